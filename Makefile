@@ -1,0 +1,48 @@
+# Fresh machine: `make demo` runs the main job, `make test` runs the tests. Both install what they
+# need into .venv (torch pinned to the local CPU build) and are safe to run again.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+SPECS  := $(sort $(wildcard specs/paper/*.yaml))
+PYTEST_WORKERS ?= 2
+
+.PHONY: install graphviz demo test lint generated clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	# torch first and pinned: a bare 'torch' would pull a multi-GB CUDA build.
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[runtime,onnx,test,dev]'
+	touch $(STAMP)
+
+graphviz:
+	@command -v dot >/dev/null 2>&1 || { \
+	  echo "Installing Graphviz (dot) from Debian's packages"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq graphviz >/dev/null; } || \
+	  echo "warning: could not install Graphviz; figures will be written as .dot only"
+
+install: $(STAMP) graphviz
+
+demo: install
+	$(BIN)/spdnnc merge $(SPECS) -o build/demo/model.py --graph build/demo/graph.json \
+	  --emit-spec build/demo/merged.yaml --svg build/demo/contracted.svg
+	$(BIN)/spdnnc explain $(SPECS)
+	@echo "demo outputs are in build/demo/"
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/pytest -n $(PYTEST_WORKERS)
+
+# Regenerate generated/ (and the golden files under tests/golden) from specs/paper.
+generated: install
+	$(PY) -m spdnn_compiler.regen
+
+clean:
+	rm -rf build .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,198 @@
+"""Stage 2a: one spec → one labelled network graph (Figs 13-20).
+
+Resolves ``id``/``from`` (chain by default), distances (longest path from the input), options
+(layer > spec defaults > built-in defaults) and the transition on every edge.
+"""
+
+from __future__ import annotations
+
+import networkx as nx
+
+from .errors import Location, SpecError
+from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, lint
+from .labels import Label
+from .shapes import infer_shapes
+from .spec import InputRef, LayerSpec, Options, SpecFile
+
+BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
+
+
+def transition(
+    src: Node, dst: Node, pool: str, unpool: str, where: Location | None
+) -> tuple[EdgeOp, int, str | None]:
+    """The operation on an edge: bring ``src``'s data to ``dst``'s pooling or form."""
+    if dst.kind == "F":
+        return ("none", 1, None) if src.kind == "F" else ("flatten", 1, None)
+    if src.kind == "F":
+        return "view", 1, None
+    if dst.pool == src.pool:
+        return "none", 1, None
+    if dst.pool % src.pool == 0:
+        return "pool", dst.pool // src.pool, pool
+    if src.pool % dst.pool == 0:
+        return "unpool", src.pool // dst.pool, unpool
+    raise SpecError(
+        f"{_layer_text(dst)}: data pooled by {src.pool} cannot be brought to pooling {dst.pool} "
+        f"(the ratio {dst.pool}/{src.pool} is not an integer)",
+        where,
+        hint="consecutive pooling factors must divide each other, e.g. 2P → 8P or 8P → 2P",
+    )
+
+
+def _layer_text(node: Node) -> str:
+    network, _, index = node.id.partition("/")
+    return f"layer {index} ({node.label})" if index else f"the output layer ({node.label})"
+
+
+def build_network(spec_file: SpecFile) -> Graph:
+    """Turn one validated spec into its labelled graph with distances, edges and shapes."""
+    spec, name = spec_file.spec, spec_file.name
+    layers: list[tuple[str, LayerSpec, tuple[str | int, ...]]] = [
+        (f"{name}/{i + 1}", layer, ("layers", i)) for i, layer in enumerate(spec.layers)
+    ]
+    layers.append((OUTPUT, spec.output, ("output",)))
+    ids = _ids(spec_file, layers)
+    # Inputs of every layer: 'from' if given, else the previous layer (the input for the first).
+    inputs: dict[str, list[tuple[str, InputRef, tuple[str | int, ...]]]] = {}
+    previous = INPUT
+    for node_id, layer, path in layers:
+        if layer.from_ is None:
+            inputs[node_id] = [(previous, InputRef.model_construct(id=previous), path)]
+        else:
+            inputs[node_id] = []
+            for j, ref in enumerate(layer.from_):
+                where = (*path, "from", j)
+                if ref.id not in ids:
+                    raise SpecError(
+                        f"{_where(layer, path)}: 'from' names '{ref.id}', which is not a layer id",
+                        spec_file.locate(*where),
+                        hint="known ids: " + ", ".join(sorted(ids)),
+                    )
+                inputs[node_id].append((ids[ref.id], ref, where))
+        previous = node_id
+    distance = _distances(spec_file, layers, inputs)
+    input_loc = spec_file.locate("input")
+    nodes = [Node(INPUT, "input", "input", 0, "input", networks=(name,), origins=(input_loc,))]
+    for node_id, layer, path in layers:
+        nodes.append(_node(spec_file, node_id, layer, path, distance[node_id]))
+    index = {n.id: n for n in nodes}
+    edges = []
+    for node_id, layer, _path in layers:
+        for src_id, ref, where in inputs[node_id]:
+            pool = ref.pool or layer.pool or spec.defaults.pool or BUILTIN.pool
+            unpool = ref.unpool or layer.unpool or spec.defaults.unpool or BUILTIN.unpool
+            loc = spec_file.locate(*where)
+            op, factor, mode = transition(index[src_id], index[node_id], pool, unpool, loc)  # type: ignore[arg-type]
+            edges.append(Edge(src_id, node_id, op, factor, mode, (name,), loc))
+    shape = (spec.input.channels, spec.input.height, spec.input.width)
+    graph = lint(Graph(tuple(nodes), tuple(edges), shape), f"build_network({name})")
+    return infer_shapes(graph)
+
+
+def _where(layer: LayerSpec, path: tuple[str | int, ...]) -> str:
+    return f"layer {int(path[1]) + 1} ({layer.label})" if path[0] == "layers" else "output layer"
+
+
+def _ids(
+    spec_file: SpecFile, layers: list[tuple[str, LayerSpec, tuple[str | int, ...]]]
+) -> dict[str, str]:
+    """Map user ids (and ``input``) to node ids; reject duplicates and reserved names."""
+    ids = {INPUT: INPUT}
+    for node_id, layer, path in layers:
+        if layer.id is None:
+            continue
+        if layer.id in ids:
+            raise SpecError(
+                f"{_where(layer, path)}: id '{layer.id}' is already used",
+                spec_file.locate(*path, "id"),
+                hint="'input' is reserved and every id must be unique"
+                if layer.id != INPUT
+                else None,
+            )
+        ids[layer.id] = node_id
+    return ids
+
+
+def _distances(
+    spec_file: SpecFile,
+    layers: list[tuple[str, LayerSpec, tuple[str | int, ...]]],
+    inputs: dict[str, list[tuple[str, InputRef, tuple[str | int, ...]]]],
+) -> dict[str, int]:
+    """Longest-path distance from the input; reject cycles and wrong stated distances."""
+    g = nx.DiGraph()
+    g.add_node(INPUT)
+    for node_id, _, _ in layers:
+        g.add_node(node_id)
+        for src, _, _ in inputs[node_id]:
+            g.add_edge(src, node_id)
+    try:
+        order = list(nx.topological_sort(g))
+    except nx.NetworkXUnfeasible:
+        cycle = [u for u, _ in nx.find_cycle(g)]
+        info = {node_id: (layer, path) for node_id, layer, path in layers}
+        names = " → ".join(_where(*info[u]) for u in [*cycle, cycle[0]])
+        layer, path = info[cycle[0]]
+        raise SpecError(
+            f"the layers' 'from' lists make a cycle: {names}",
+            spec_file.locate(*path, "from"),
+            hint="a network must be a DAG: every 'from' must lead back to the input",
+        ) from None
+    distance = {INPUT: 0}
+    for node_id in order:
+        if node_id != INPUT:
+            distance[node_id] = 1 + max(distance[s] for s in g.predecessors(node_id))
+    for node_id, layer, path in layers:
+        if layer.distance is not None and layer.distance != distance[node_id]:
+            raise SpecError(
+                f"{_where(layer, path)}: stated distance {layer.distance}, but the layer is at "
+                f"distance {distance[node_id]} from the input",
+                spec_file.locate(*path),
+                hint="the distance is the longest path from the input (layer i of a chain is i)",
+            )
+    return distance
+
+
+def _node(
+    spec_file: SpecFile, node_id: str, layer: LayerSpec, path: tuple[str | int, ...], distance: int
+) -> Node:
+    """A node with options resolved: layer, spec defaults (not for the output), built-in."""
+    defaults = spec_file.spec.defaults if node_id != OUTPUT else Options()
+    label: Label = layer.parsed
+
+    def pick(key: str) -> object:
+        for source in (layer, defaults, BUILTIN):
+            value = getattr(source, key)
+            if value is not None:
+                return value
+        return None
+
+    filters = (layer.filters or 1) if node_id == OUTPUT else pick("filters")
+    if label.is_conv and filters is None:
+        raise SpecError(
+            f"{_where(layer, path)}: a conv layer needs 'filters'",
+            spec_file.locate(*path),
+            hint="give the layer 'filters: 16', or set 'defaults: {filters: 16}' in the spec",
+        )
+    activation = pick("activation")
+    if node_id == OUTPUT and layer.activation is None:
+        activation = "sigmoid"
+    batch_norm = bool(pick("batch_norm")) if label.is_conv else False
+    dropout = float(pick("dropout")) if not label.is_conv else 0.0  # type: ignore[arg-type]
+    if node_id == OUTPUT:  # the output defaults to a plain layer: no batch norm, no dropout
+        batch_norm = bool(layer.batch_norm)
+        dropout = layer.dropout or 0.0
+    return Node(
+        id=node_id,
+        role="output" if node_id == OUTPUT else "layer",
+        label=str(label),
+        distance=distance,
+        kind=label.kind,
+        size=label.size,
+        pool=label.pool,
+        filters=int(filters) if label.is_conv else label.size,  # type: ignore[call-overload]
+        activation=str(activation),
+        batch_norm=batch_norm,
+        dropout=dropout,
+        networks=(spec_file.name,),
+        origins=(spec_file.locate(*path),),
+    )

@@ -1,0 +1,148 @@
+"""Stage 3: put the network graphs in parallel (Fig 21), letter them, contract (Fig 22).
+
+Contraction groups nodes by (label, distance) in one O(V+E) pass and rebuilds the graph; it is
+idempotent, commutative up to letters, and associative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from .errors import Location, SpecError
+from .ir import INPUT, OUTPUT, Edge, Graph, Node, letters, lint
+from .shapes import describe, infer_shapes
+
+
+@dataclass(frozen=True)
+class Merge:
+    """Every stage of a merge: the separate networks, the parallel graph and the contracted one."""
+
+    networks: tuple[Graph, ...]
+    parallel: Graph
+    contracted: Graph
+
+
+def parallel(networks: tuple[Graph, ...]) -> Graph:
+    """All networks side by side between one input and one output; nodes lettered by key."""
+    if not networks:
+        raise SpecError("no networks to merge", hint="give at least one spec file")
+    _check_same_input(networks)
+    names = _names(networks)
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise SpecError(
+            f"two specs have the same network name: {', '.join(twice)}",
+            hint="names come from 'name:' or the file stem; give each network its own name",
+        )
+    # Letters: by distance, then by first appearance in spec order (then layer order).
+    first: dict[tuple[str, int | str], int] = {}
+    for net in networks:
+        for node in net.layers():
+            first.setdefault(node.key, len(first))
+    keys = sorted(first, key=lambda k: (k[1], first[k]))
+    letter_of = dict(zip(keys, letters(), strict=False))
+    inputs = [net.node(INPUT) for net in networks]
+    nodes: list[Node] = [replace(_merge_nodes(INPUT, inputs), id=INPUT)]
+    edges: list[Edge] = []
+    for net in networks:
+        nodes.extend(replace(n, letter=letter_of[n.key]) for n in net.layers())
+        edges.extend(net.edges)
+    outputs = [net.node(OUTPUT) for net in networks]
+    output = _merge_nodes(OUTPUT, outputs)  # checks that the outputs agree
+    nodes.append(replace(output, distance=max(o.distance for o in outputs)))
+    graph = Graph(tuple(nodes), tuple(edges), networks[0].input_shape)
+    return lint(graph, "parallel")
+
+
+def contract(graph: Graph) -> Graph:
+    """Merge nodes that share a letter, keeping every connection; one grouping pass."""
+    groups: dict[str, list[Node]] = {}
+    for node in graph.nodes:
+        groups.setdefault(node.letter or node.id, []).append(node)
+    rename = {n.id: (n.letter or n.id) for n in graph.nodes}
+    nodes = tuple(_merge_nodes(name, members) for name, members in groups.items())
+    merged: dict[tuple[str, str], Edge] = {}
+    for edge in graph.edges:
+        pair = (rename[edge.source], rename[edge.target])
+        new = replace(edge, source=pair[0], target=pair[1])
+        old = merged.get(pair)
+        if old is None:
+            merged[pair] = new
+        elif (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode):
+            raise SpecError(
+                f"the edge {pair[0]} → {pair[1]} is '{old.mode} {old.op} ×{old.factor}' in "
+                f"{old.networks[0]} but '{new.mode} {new.op} ×{new.factor}' in {new.networks[0]}",
+                new.origin,
+                hint="give both networks the same pool/unpool mode on this connection",
+                related=(old.origin,) if old.origin else (),
+            )
+        else:
+            merged[pair] = replace(old, networks=old.networks + new.networks)
+    return lint(Graph(nodes, tuple(merged.values()), graph.input_shape), "contract")
+
+
+def _merge_nodes(name: str, members: list[Node]) -> Node:
+    """One node for a letter group; options must agree (else a SpecError naming both places)."""
+    head = members[0]
+    for other in members[1:]:
+        if other.options() != head.options() or other.label != head.label:
+            raise SpecError(
+                f"{_what(head, name)} is shared by {head.networks[0]} and {other.networks[0]}, "
+                f"but their options differ: {_options(head)} vs {_options(other)}",
+                other.origins[0] if other.origins else None,
+                hint="contracted layers must agree on filters, activation, batch_norm and dropout",
+                related=head.origins[:1],
+            )
+    networks = tuple(dict.fromkeys(n for m in members for n in m.networks))
+    origins = tuple(o for m in members for o in m.origins)
+    return replace(head, id=name, networks=networks, origins=origins)
+
+
+def _what(node: Node, name: str) -> str:
+    return (
+        "the output layer"
+        if node.role == "output"
+        else f"node {name} ({node.label}, {node.distance})"
+    )
+
+
+def _options(node: Node) -> str:
+    text = f"filters={node.filters} activation={node.activation} batch_norm={node.batch_norm}"
+    return text + (f" dropout={node.dropout}" if node.kind == "F" else "")
+
+
+def _names(networks: tuple[Graph, ...]) -> tuple[str, ...]:
+    return tuple(n for net in networks for n in net.node(INPUT).networks)
+
+
+def _check_same_input(networks: tuple[Graph, ...]) -> None:
+    """All networks must share one input shape."""
+    first = networks[0]
+    for net in networks[1:]:
+        if net.input_shape != first.input_shape:
+            a, b = first.node(INPUT).networks[0], net.node(INPUT).networks[0]
+            raise SpecError(
+                f"the specs' inputs disagree: {a} takes {_shape(first)} "
+                f"but {b} takes {_shape(net)}",
+                _input_loc(net),
+                hint="all merged networks share one input node; give them the same 'input'",
+                related=(_input_loc(first),),
+            )
+
+
+def _shape(graph: Graph) -> str:
+    return "×".join(map(str, graph.input_shape))
+
+
+def _input_loc(graph: Graph) -> Location:
+    return graph.node(INPUT).origins[0]
+
+
+def merge(networks: tuple[Graph, ...]) -> Merge:
+    """Run parallel → contract → infer_shapes; each pass is linted."""
+    par = parallel(networks)
+    contracted = infer_shapes(contract(par))
+    return Merge(networks, par, contracted)
+
+
+__all__ = ["Merge", "contract", "describe", "merge", "parallel"]

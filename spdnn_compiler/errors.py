@@ -1,0 +1,77 @@
+"""The one error family. The CLI catches :class:`SpdnnError` only; anything else is a bug."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Location:
+    """A place in a source file: 1-based line and column, plus the text of that line."""
+
+    file: str
+    line: int | None = None
+    column: int | None = None
+    text: str | None = None
+
+    def prefix(self) -> str:
+        """Return ``file:line`` (or just ``file`` when the line is unknown)."""
+        return f"{self.file}:{self.line}" if self.line else self.file
+
+    def excerpt(self) -> str:
+        """Return the source line with a caret under the column, or an empty string."""
+        if not self.text or not self.line:
+            return ""
+        caret = " " * max((self.column or 1) - 1, 0) + "^"
+        return f"    {self.text.rstrip()}\n    {caret}"
+
+
+class SpdnnError(Exception):
+    """Base of every error the product reports to users (printed as ``file:line: message``)."""
+
+    def __init__(
+        self,
+        message: str,
+        location: Location | None = None,
+        *,
+        hint: str | None = None,
+        related: tuple[Location, ...] = (),
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.location = location
+        self.hint = hint
+        self.related = related
+
+    def __str__(self) -> str:
+        return self.format()
+
+    def format(self) -> str:
+        """Render the error the way the CLI prints it."""
+        head = f"{self.location.prefix()}: " if self.location else ""
+        parts = [f"{head}{self.message}"]
+        if self.location and self.location.excerpt():
+            parts.append(self.location.excerpt())
+        for other in self.related:
+            parts.append(f"{other.prefix()}: note: the other definition is here")
+            if other.excerpt():
+                parts.append(other.excerpt())
+        if self.hint:
+            parts.append(f"hint: {self.hint}")
+        return "\n".join(parts)
+
+
+class SpecError(SpdnnError):
+    """A network spec (or a set of specs) is invalid."""
+
+
+class ToolError(SpdnnError):
+    """An external tool the command needs (Graphviz ``dot``) is missing or failed."""
+
+
+class DataError(SpdnnError):
+    """A data file is missing, corrupt or in the wrong format."""
+
+
+class InternalError(AssertionError):
+    """An invariant of the IR was broken by a compiler pass: a bug, never a user error."""

@@ -1,0 +1,174 @@
+"""Stage 2: the graph IR. Immutable nodes and edges, and ``lint`` that checks every invariant.
+
+A node is one layer keyed by (label, distance); pooling and un-pooling are not nodes, they live on
+the edges. Passes build new :class:`Graph` objects and never mutate their input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Literal
+
+import networkx as nx
+
+from .errors import InternalError, Location
+
+Role = Literal["input", "layer", "output"]
+EdgeOp = Literal["none", "pool", "unpool", "flatten", "view"]
+INPUT = "input"
+OUTPUT = "output"
+
+
+@dataclass(frozen=True)
+class Node:
+    """One layer (or the shared input/output) with its resolved options."""
+
+    id: str
+    role: Role
+    label: str  # "3C2P", "30F"; "input" for the input node
+    distance: int
+    kind: Literal["C", "F", "input"]
+    size: int = 0  # conv kernel or dense units
+    pool: int = 1  # pooling factor of the data this node works on (F: 1)
+    filters: int = 0  # conv output channels (F: units)
+    activation: str = "relu"
+    batch_norm: bool = False
+    dropout: float = 0.0
+    networks: tuple[str, ...] = ()
+    origins: tuple[Location, ...] = ()
+    letter: str | None = None
+    shape: tuple[int, ...] | None = None  # output shape without the batch axis
+
+    @property
+    def key(self) -> tuple[str, int | str]:
+        """Contraction key: (label, distance); input and output have one node each."""
+        return (self.role, self.role) if self.role != "layer" else (self.label, self.distance)
+
+    @property
+    def name(self) -> str:
+        """Stable display name: letter (or id) for layers, ``input``/``output`` otherwise."""
+        return self.letter or self.id
+
+    def options(self) -> tuple[object, ...]:
+        """The options that must agree when nodes are contracted."""
+        return (self.filters, self.activation, self.batch_norm, self.dropout)
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A connection; ``op`` brings the source's data to the target's resolution or form."""
+
+    source: str
+    target: str
+    op: EdgeOp = "none"
+    factor: int = 1
+    mode: str | None = None  # max | avg for pool, repeat | bilinear for unpool
+    networks: tuple[str, ...] = ()
+    origin: Location | None = None
+
+
+@dataclass(frozen=True)
+class Graph:
+    """A DAG of nodes between one ``input`` and one ``output``; nodes kept in a stable order."""
+
+    nodes: tuple[Node, ...]
+    edges: tuple[Edge, ...]
+    input_shape: tuple[int, int, int]
+    _index: dict[str, Node] = field(default_factory=dict, compare=False, repr=False)
+    _incoming: dict[str, list[Edge]] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._index.update((n.id, n) for n in self.nodes)
+        for e in self.edges:
+            self._incoming.setdefault(e.target, []).append(e)
+
+    def node(self, node_id: str) -> Node:
+        """The node with this id."""
+        return self._index[node_id]
+
+    def layers(self) -> Iterator[Node]:
+        """The layer nodes (neither input nor output), in graph order."""
+        return (n for n in self.nodes if n.role == "layer")
+
+    def inputs_of(self, node_id: str) -> list[Edge]:
+        """Incoming edges of a node in concatenation order."""
+        return self._incoming.get(node_id, [])
+
+    def to_networkx(self) -> nx.DiGraph:
+        """A networkx view with ``node``/``edge`` attributes holding the IR objects."""
+        graph = nx.DiGraph()
+        for n in self.nodes:
+            graph.add_node(n.id, node=n)
+        for e in self.edges:
+            graph.add_edge(e.source, e.target, edge=e)
+        return graph
+
+    def sorted(self) -> Graph:
+        """The same graph with nodes in topological order (distance, then letter or id order)."""
+        order = {n.id: i for i, n in enumerate(self.nodes)}
+        nodes = tuple(sorted(self.nodes, key=lambda n: (n.distance, order[n.id])))
+        rank = {n.id: i for i, n in enumerate(nodes)}
+        edges = tuple(sorted(self.edges, key=lambda e: (rank[e.target], rank[e.source])))
+        return Graph(nodes, edges, self.input_shape)
+
+
+def lint(graph: Graph, stage: str) -> Graph:
+    """Check the IR invariants after a pass; raise :class:`InternalError` naming the pass."""
+
+    def fail(why: str) -> None:
+        raise InternalError(f"IR invalid after {stage}: {why}")
+
+    ids = [n.id for n in graph.nodes]
+    if len(set(ids)) != len(ids):
+        fail("duplicate node ids")
+    roles = [n.role for n in graph.nodes]
+    if roles.count("input") != 1 or roles.count("output") != 1:
+        fail("there must be exactly one input and one output node")
+    g = graph.to_networkx()
+    if g.number_of_edges() != len(graph.edges):
+        fail("parallel edges between the same two nodes")
+    for e in graph.edges:
+        if e.source not in graph._index or e.target not in graph._index:
+            fail(f"edge {e.source}->{e.target} names a missing node")
+        if graph.node(e.source).distance >= graph.node(e.target).distance:
+            fail(f"distance does not increase along {e.source}->{e.target}")
+    if not nx.is_directed_acyclic_graph(g):
+        fail("the graph has a cycle")
+    reach = nx.descendants(g, INPUT) | {INPUT}
+    back = nx.ancestors(g, OUTPUT) | {OUTPUT}
+    for n in graph.nodes:
+        if n.id not in reach:
+            fail(f"node {n.name} is not reachable from the input")
+        if n.id not in back:
+            fail(f"node {n.name} does not reach the output")
+    if all(n.shape is not None for n in graph.nodes):
+        _lint_shapes(graph, fail)
+    return graph
+
+
+def _lint_shapes(graph: Graph, fail: object) -> None:
+    """Every edge's op must turn its source shape into something its target can take."""
+    from .shapes import edge_output_shape, node_input_shape
+
+    for n in graph.nodes:
+        if n.role == "input":
+            continue
+        try:
+            node_input_shape(n, [edge_output_shape(graph, e) for e in graph.inputs_of(n.id)])
+        except ValueError as exc:
+            fail(f"shapes at {n.name}: {exc}")  # type: ignore[operator]
+
+
+def letters() -> Iterable[str]:
+    """A, B, …, Z, AA, AB, … (spreadsheet columns)."""
+    width = 1
+    alphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
+    while True:
+        for index in range(26**width):
+            out = ""
+            for _ in range(width):
+                index, digit = divmod(index, 26)
+                out = alphabet[digit] + out
+            yield out
+        width += 1

@@ -1,0 +1,178 @@
+"""Stage 4: shape inference, parameter and FLOP counts. Pure arithmetic; no torch here.
+
+Shapes leave out the batch axis: a conv node gives ``(C, H, W)``, a dense node ``(units,)``.
+FLOPs count a multiply-add as two operations, per sample, for convs and dense layers only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+from .errors import SpecError
+from .ir import Edge, Graph, Node, lint
+
+Shape = tuple[int, ...]
+
+
+class GraphLike(Protocol):
+    """What shape inference reads of a graph."""
+
+    input_shape: tuple[int, int, int]
+
+    def node(self, node_id: str) -> Node: ...
+
+    def inputs_of(self, node_id: str) -> list[Edge]: ...
+
+
+def describe(node: Node) -> str:
+    """A plain name for a node in messages: ``layer 3 (3C2P) of net1`` or ``node K (3C2P, 4)``."""
+    if node.letter:
+        return f"node {node.letter} ({node.label}, {node.distance})"
+    if "/" in node.id:
+        network, index = node.id.split("/", 1)
+        return f"layer {index} ({node.label}) of {network}"
+    return f"the {node.id} layer ({node.label})" if node.role == "output" else node.id
+
+
+def map_size(graph: GraphLike, pool: int) -> tuple[int, int]:
+    """Height and width of the data pooled by ``pool``."""
+    _, height, width = graph.input_shape
+    return height // pool, width // pool
+
+
+def edge_output_shape(graph: GraphLike, edge: Edge) -> Shape:
+    """The shape the edge delivers to its target."""
+    src = graph.node(edge.source).shape
+    assert src is not None, f"{edge.source} has no shape yet"
+    if edge.op == "none":
+        return src
+    if edge.op == "flatten":
+        size = 1
+        for dim in src:
+            size *= dim
+        return (size,)
+    if edge.op == "view":
+        height, width = map_size(graph, graph.node(edge.target).pool)
+        return (src[0] // (height * width), height, width)
+    channels, height, width = src
+    if edge.op == "pool":
+        return (channels, height // edge.factor, width // edge.factor)
+    return (channels, height * edge.factor, width * edge.factor)
+
+
+def node_input_shape(node: Node, arriving: list[Shape]) -> Shape:
+    """Concatenate what arrives (channel axis for maps, feature axis for vectors)."""
+    if not arriving:
+        raise ValueError("no inputs")
+    rank = 3 if node.kind == "C" else 1
+    if any(len(s) != rank for s in arriving):
+        raise ValueError(f"inputs {arriving} do not all have rank {rank}")
+    if rank == 3 and len({s[1:] for s in arriving}) != 1:
+        raise ValueError(f"inputs {arriving} have different map sizes")
+    return (sum(s[0] for s in arriving), *arriving[0][1:])
+
+
+def node_output_shape(node: Node, graph: GraphLike) -> Shape:
+    """The shape a node produces."""
+    if node.kind == "C":
+        return (node.filters, *map_size(graph, node.pool))
+    return (node.filters,)
+
+
+def _check_node(node: Node, graph: GraphLike) -> None:
+    """User-facing checks that depend on the input size: divisibility, kernel size, F views."""
+    if node.kind != "C":
+        return
+    _, height, width = graph.input_shape
+    where = node.origins[0] if node.origins else None
+    if height % node.pool or width % node.pool:
+        raise SpecError(
+            f"{describe(node)}: the input {height}×{width} cannot be pooled by {node.pool} "
+            f"({height}/{node.pool} × {width}/{node.pool} is not whole)",
+            where,
+            hint=f"use an input size divisible by {node.pool}, or a smaller pooling factor",
+        )
+    h, w = map_size(graph, node.pool)
+    if node.size > min(h, w):
+        raise SpecError(
+            f"{describe(node)}: the {node.size}×{node.size} kernel is larger than the "
+            f"{h}×{w} map it runs on",
+            where,
+            hint="use a smaller kernel or less pooling",
+        )
+    for edge in graph.inputs_of(node.id):
+        units = graph.node(edge.source).shape
+        if edge.op == "view" and units is not None and units[0] % (h * w):
+            raise SpecError(
+                f"{describe(node)}: the {units[0]} units of {describe(graph.node(edge.source))} "
+                f"cannot be viewed as a {h}×{w} map ({units[0]} is not a multiple of {h * w})",
+                where,
+                hint=f"give the F layer a multiple of {h * w} units, e.g. {16 * h * w}F",
+            )
+
+
+class _Partial:
+    """A graph whose node table fills in as shapes are inferred (keeps the pass O(V+E))."""
+
+    def __init__(self, graph: Graph) -> None:
+        self.input_shape = graph.input_shape
+        self.graph = graph
+        self.nodes: dict[str, Node] = {}
+
+    def node(self, node_id: str) -> Node:
+        return self.nodes.get(node_id) or self.graph.node(node_id)
+
+    def inputs_of(self, node_id: str) -> list[Edge]:
+        return self.graph.inputs_of(node_id)
+
+
+def infer_shapes(graph: Graph) -> Graph:
+    """Return the graph with every node's output shape filled in (nodes in topological order)."""
+    graph = graph.sorted()
+    partial = _Partial(graph)
+    for node in graph.nodes:  # sources come first: nodes are sorted by distance
+        if node.role == "input":
+            partial.nodes[node.id] = replace(node, shape=graph.input_shape)
+            continue
+        _check_node(node, partial)
+        arriving = [edge_output_shape(partial, e) for e in graph.inputs_of(node.id)]
+        node_input_shape(node, arriving)
+        partial.nodes[node.id] = replace(node, shape=node_output_shape(node, partial))
+    return lint(
+        Graph(tuple(partial.nodes.values()), graph.edges, graph.input_shape), "infer_shapes"
+    )
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Parameters and FLOPs (per sample) of a node or a whole graph."""
+
+    params: int = 0
+    flops: int = 0
+
+    def __add__(self, other: Cost) -> Cost:
+        return Cost(self.params + other.params, self.flops + other.flops)
+
+
+def node_cost(graph: Graph, node: Node) -> Cost:
+    """Parameters and FLOPs of one layer (conv bias is dropped when batch norm follows)."""
+    if node.role == "input":
+        return Cost()
+    in_shape = node_input_shape(
+        node, [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
+    )
+    if node.kind == "C":
+        k2cin = node.size * node.size * in_shape[0]
+        extra = 2 * node.filters if node.batch_norm else node.filters  # BN affine, or conv bias
+        _, h, w = in_shape
+        return Cost(k2cin * node.filters + extra, 2 * k2cin * node.filters * h * w)
+    return Cost(in_shape[0] * node.filters + node.filters, 2 * in_shape[0] * node.filters)
+
+
+def graph_cost(graph: Graph) -> Cost:
+    """Total parameters and FLOPs of a graph with shapes."""
+    total = Cost()
+    for node in graph.nodes:
+        total = total + node_cost(graph, node)
+    return total

@@ -1,0 +1,243 @@
+"""Stage 1: network specs. Pydantic models of the YAML language and loading with locations."""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PositiveInt,
+    StrictBool,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from .errors import Location, SpecError
+from .labels import Label, parse_label
+from .source import Source, parse_yaml
+
+Activation = Literal["relu", "sigmoid", "tanh", "linear"]
+PoolMode = Literal["max", "avg"]
+UnpoolMode = Literal["repeat", "bilinear"]
+Identifier = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$")]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class Options(_Strict):
+    """Per-layer options; also the shape of a spec's ``defaults``."""
+
+    filters: PositiveInt | None = Field(None, description="Output channels of a conv layer.")
+    activation: Activation | None = Field(None, description="Non-linearity after the layer.")
+    batch_norm: StrictBool | None = Field(None, description="Batch norm after a conv layer.")
+    dropout: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
+        None, description="Dropout probability after a dense layer."
+    )
+    pool: PoolMode | None = Field(None, description="How data is pooled on the way in.")
+    unpool: UnpoolMode | None = Field(None, description="How data is un-pooled on the way in.")
+
+
+class InputRef(_Strict):
+    """One input of a layer: the id of a layer (or ``input``), with optional edge qualities."""
+
+    id: Identifier
+    pool: PoolMode | None = None
+    unpool: UnpoolMode | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _short_form(cls, value: Any) -> Any:
+        return {"id": value} if isinstance(value, str) else value
+
+
+class LayerSpec(Options):
+    """A layer: a label such as ``3C2P`` plus options, an optional stated distance and inputs."""
+
+    label: str = Field(description="The paper's label: kC, kCpP or nF (3C, 3C8P, 30F).")
+    distance: PositiveInt | None = Field(None, description="Stated distance; checked if given.")
+    id: Identifier | None = Field(None, description="Name for use in other layers' 'from'.")
+    from_: tuple[InputRef, ...] | None = Field(
+        None, alias="from", description="Inputs (ids or 'input'); default: the previous layer."
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _short_form(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            return {"label": value}
+        if isinstance(value, list | tuple):
+            if len(value) != 2:
+                raise ValueError("a layer written as a list must be [label, distance]")
+            return {"label": value[0], "distance": value[1]}
+        if isinstance(value, dict) and isinstance(value.get("from"), str):
+            return {**value, "from": [value["from"]]}
+        return value
+
+    @field_validator("label")
+    @classmethod
+    def _check_label(cls, value: str) -> str:
+        return str(parse_label(value))
+
+    @property
+    def parsed(self) -> Label:
+        """The parsed label."""
+        return parse_label(self.label)
+
+
+class InputShape(_Strict):
+    """The network input: channels × height × width (the paper: 1 × 80 × 264)."""
+
+    channels: PositiveInt = 1
+    height: PositiveInt = 80
+    width: PositiveInt = 264
+
+
+DEFAULT_OUTPUT = {"label": "3C", "filters": 1, "activation": "sigmoid", "batch_norm": False}
+
+
+class NetworkSpec(_Strict):
+    """A candidate network: its input, defaults, layers (a chain or a DAG) and output layer."""
+
+    name: Identifier | None = Field(None, description="Network name; default: the file stem.")
+    description: str | None = None
+    input: InputShape = InputShape()
+    defaults: Options = Options()
+    layers: list[LayerSpec] = Field(min_length=1)
+    output: LayerSpec = Field(
+        default_factory=lambda: LayerSpec.model_validate(DEFAULT_OUTPUT),
+        description="Final layer shared by all networks; default 3C, 1 filter, sigmoid, no BN.",
+    )
+
+
+@dataclass(frozen=True)
+class SpecFile:
+    """A loaded spec together with its source (for error locations) and its name."""
+
+    path: str
+    source: Source
+    spec: NetworkSpec
+    name: str
+
+    @property
+    def sha256(self) -> str:
+        """Hash of the file's text, recorded in the emitted model's header."""
+        return hashlib.sha256(self.source.text.encode()).hexdigest()
+
+    def locate(self, *path: str | int) -> Location:
+        """Location of a key path such as ``("layers", 3, "from")``."""
+        return self.source.locate(path)
+
+
+def load_spec(path: str | Path) -> SpecFile:
+    """Read and validate one spec file."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+    return parse_spec(text, file)
+
+
+def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
+    """Validate YAML text as a network spec; raise one :class:`SpecError` on the first problem."""
+    source = parse_yaml(text, file)
+    if not isinstance(source.data, dict):
+        raise SpecError(
+            "a spec must be a mapping with at least a 'layers' key",
+            source.locate(()),
+            hint="run 'spdnnc schema' to see the keys a spec may have",
+        )
+    try:
+        spec = NetworkSpec.model_validate(source.data)
+    except ValidationError as exc:
+        raise _spec_error(exc, source) from None
+    name = spec.name or Path(file).stem
+    return SpecFile(file, source, spec, name)
+
+
+def _spec_error(exc: ValidationError, source: Source) -> SpecError:
+    """Turn pydantic's first error into a SpecError that names the line and the layer."""
+    error = min(exc.errors(), key=lambda e: source.locate(tuple(e["loc"])).line or 0)
+    loc = tuple(error["loc"])
+    where = _describe(loc, source.data)
+    kind = error["type"]
+    hint = None
+    if kind == "extra_forbidden":
+        key = str(loc[-1])
+        model = _model_at(loc[:-1])
+        allowed = sorted(f.alias or n for n, f in model.model_fields.items())
+        close = difflib.get_close_matches(key, allowed, n=1)
+        message = f"{where}unknown option '{key}'"
+        hint = (f"did you mean '{close[0]}'? " if close else "") + "allowed: " + ", ".join(allowed)
+    elif kind == "missing":
+        message = f"{where}missing required key '{loc[-1]}'"
+    else:
+        text = error["msg"].removeprefix("Value error, ")
+        field = str(loc[-1]) if loc and isinstance(loc[-1], str) and kind != "value_error" else ""
+        message = f"{where}{field + ': ' if field else ''}{text}"
+        if kind == "value_error" and "label" in text:
+            hint = "labels are the paper's: 3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×, 30F"
+    return SpecError(message, source.locate(loc), hint=hint)
+
+
+def _describe(loc: tuple[Any, ...], data: Any) -> str:
+    """Name the layer an error path points into, e.g. ``layer 3 (3C2P): ``."""
+    if len(loc) >= 2 and loc[0] == "layers" and isinstance(loc[1], int):
+        item = data["layers"][loc[1]] if isinstance(data, dict) else None
+        return f"layer {loc[1] + 1} ({_label_of(item)}): "
+    if loc and loc[0] == "output":
+        return "output layer: "
+    return ""
+
+
+def _label_of(item: Any) -> str:
+    if isinstance(item, str):
+        return item
+    if isinstance(item, list) and item:
+        return str(item[0])
+    if isinstance(item, dict):
+        return str(item.get("label", "?"))
+    return "?"
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel]:
+    """The model class that owns the last key of ``loc``."""
+    if not loc:
+        return NetworkSpec
+    if loc[0] in ("layers", "output"):
+        return InputRef if "from" in loc else LayerSpec
+    return {"input": InputShape, "defaults": Options}.get(str(loc[0]), NetworkSpec)
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of a spec, accepting the short layer forms (``3C2P``, ``[3C2P, 4]``)."""
+    schema = NetworkSpec.model_json_schema(by_alias=True)
+    defs = schema["$defs"]
+    layer = defs.pop("LayerSpec")
+    defs["LayerObject"] = layer
+    defs["LayerSpec"] = {
+        "anyOf": [
+            {"type": "string", "pattern": r"^[1-9][0-9]*(C([1-9][0-9]*P)?|F)$"},
+            {
+                "type": "array",
+                "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 1}],
+                "minItems": 2,
+                "maxItems": 2,
+            },
+            {"$ref": "#/$defs/LayerObject"},
+        ]
+    }
+    ref = defs.pop("InputRef")
+    defs["InputRefObject"] = ref
+    defs["InputRef"] = {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/InputRefObject"}]}
+    schema["title"] = "SPDNN network spec"
+    return schema
