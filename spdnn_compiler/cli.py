@@ -40,3 +40,149 @@ def main() -> None:
     spdnnc render specs/paper/*.yaml -o figures/  draw the paper's figures
     spdnnc schema                                 JSON Schema of the spec language
     """
+
+
+def _paths(specs: tuple[str, ...]) -> list[str]:
+    if not specs:
+        raise click.UsageError("give at least one spec file, e.g. specs/paper/*.yaml")
+    return list(specs)
+
+
+def _options_text(class_name: str, input_channels: int | None) -> str:
+    """The non-default options, for the regenerate line in the emitted header."""
+    text = "" if class_name == "SPDNN" else f" --class-name {class_name}"
+    return text + ("" if input_channels is None else f" --input-channels {input_channels}")
+
+
+@main.command("merge")
+@click.argument("specs", nargs=-1, type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Model source file to write (e.g. model.py).",
+)
+@click.option(
+    "--graph",
+    "graph_path",
+    type=click.Path(dir_okay=False),
+    help="Also write the contracted graph as JSON.",
+)
+@click.option(
+    "--emit-spec",
+    type=click.Path(dir_okay=False),
+    help="Also write the contracted graph back as one DAG spec (YAML).",
+)
+@click.option(
+    "--svg",
+    type=click.Path(dir_okay=False),
+    help="Also draw the contracted graph (needs Graphviz 'dot').",
+)
+@click.option(
+    "--class-name", default="SPDNN", show_default=True, help="Name of the emitted nn.Module class."
+)
+@click.option(
+    "--input-channels",
+    type=click.IntRange(min=1),
+    help="Override the specs' input channels (2 = gray + segmentation).",
+)
+@reports_errors
+def merge_command(
+    specs: tuple[str, ...],
+    output: str,
+    graph_path: str | None,
+    emit_spec: str | None,
+    svg: str | None,
+    class_name: str,
+    input_channels: int | None,
+) -> None:
+    """Merge SPECS (YAML files in the paper's labels) into one PyTorch model.
+
+    The networks are put in parallel between one input and one output, nodes with the same
+    (label, distance) are contracted, and the result is written as a self-contained model file
+    that imports torch only. A summary compares the merged model with the separate networks.
+    """
+    from .emit import emit_model
+    from .fileio import write_atomic
+    from .graphjson import graph_json
+    from .pipeline import compile_paths
+    from .summary import merge_summary
+    from .writeback import spec_yaml
+
+    compiled = compile_paths(_paths(specs), input_channels)
+    graph = compiled.merge.contracted
+    source = emit_model(
+        graph,
+        list(compiled.specs),
+        class_name=class_name,
+        output_path=output,
+        options=_options_text(class_name, input_channels),
+        separate_count=compiled.separate_layers,
+    )
+    written = [write_atomic(output, source)]
+    if graph_path:
+        written.append(write_atomic(graph_path, graph_json(graph)))
+    if emit_spec:
+        written.append(write_atomic(emit_spec, spec_yaml(graph)))
+    click.echo(merge_summary(compiled), nl=False)
+    if svg:
+        from .render import write_contracted_svg
+
+        write_contracted_svg(compiled.merge, svg)
+        written.append(svg)  # type: ignore[arg-type]
+    click.echo("wrote: " + ", ".join(str(p) for p in written))
+
+
+@main.command("explain")
+@click.argument("specs", nargs=-1, type=click.Path(dir_okay=False))
+@click.option(
+    "--input-channels", type=click.IntRange(min=1), help="Override the specs' input channels."
+)
+@reports_errors
+def explain_command(specs: tuple[str, ...], input_channels: int | None) -> None:
+    """Print the contracted graph of SPECS as a letter table.
+
+    One row per contracted node: letter, label, distance, the networks that share it, its inputs
+    (with the pooling op on each edge), output shape, parameters and FLOPs per sample.
+    """
+    from .pipeline import compile_paths
+    from .summary import explain, merge_summary
+
+    compiled = compile_paths(_paths(specs), input_channels)
+    click.echo(explain(compiled), nl=False)
+    click.echo()
+    click.echo(merge_summary(compiled), nl=False)
+
+
+@main.command("schema")
+@reports_errors
+def schema_command() -> None:
+    """Print the JSON Schema of a network spec (for editors that validate YAML)."""
+    import json
+
+    from .spec import json_schema
+
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
+def _register_optional() -> None:
+    """Commands of other subpackages; each imports its heavy libraries lazily."""
+    import importlib
+
+    for module, names in (
+        ("spdnn_compiler.render.cli", ("render_command",)),
+        ("spdnn_compiler.runtime.data.cli", ("data_group", "stereo_command")),
+    ):
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("spdnn_compiler"):
+                continue  # that part is not built yet
+            raise
+        for name in names:
+            if hasattr(mod, name):
+                main.add_command(getattr(mod, name))
+
+
+_register_optional()

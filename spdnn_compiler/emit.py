@@ -1,0 +1,186 @@
+"""Stage 5: the contracted graph → one self-contained PyTorch source file (jinja2 template).
+
+The file imports torch only, names a submodule per node after its letter and label
+(``self.K_3C2P``), and writes ``forward`` in topological order with the shape of every tensor.
+"""
+
+from __future__ import annotations
+
+import keyword
+from dataclasses import dataclass
+
+import jinja2
+
+from . import __version__
+from .errors import SpecError
+from .ir import INPUT, OUTPUT, Edge, Graph, Node
+from .pyfmt import call, literal, name_list
+from .shapes import edge_output_shape, graph_cost, node_input_shape
+from .spec import SpecFile
+
+_ENV = jinja2.Environment(
+    loader=jinja2.PackageLoader("spdnn_compiler", "templates"),
+    trim_blocks=True,
+    lstrip_blocks=True,
+    keep_trailing_newline=True,
+    undefined=jinja2.StrictUndefined,
+    autoescape=False,
+)
+_RESERVED = {"x", "out", "self", "torch", "nn", "l"}  # "l": ruff E741
+_ACTIVATION = {"relu": "nn.ReLU()", "sigmoid": "nn.Sigmoid()", "tanh": "nn.Tanh()", "linear": None}
+
+
+@dataclass(frozen=True)
+class Module:
+    """One ``self.<attr> = nn.Sequential(...)`` block."""
+
+    attr: str
+    comment: str
+    parts: tuple[str, ...]
+
+
+def attr_name(node: Node) -> str:
+    """Submodule name: letter and label, ``K_3C2P``; the output layer is ``output_3C``."""
+    return f"{node.name}_{node.label}"
+
+
+def var_name(node: Node) -> str:
+    """Variable holding a node's output in ``forward``: the lowercase letter."""
+    if node.role == INPUT:
+        return "x"
+    if node.role == OUTPUT:
+        return "out"
+    name = node.name.lower()
+    return f"{name}_" if keyword.iskeyword(name) or name in _RESERVED else name
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "(N, " + ", ".join(map(str, shape)) + ")"
+
+
+def _module(graph: Graph, node: Node) -> Module:
+    """The layers of one node: conv/linear, batch norm, activation, dropout."""
+    arriving = [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
+    in_shape = node_input_shape(node, arriving)
+    assert node.shape is not None
+    parts: list[str] = []
+    if node.kind == "C":
+        pad = node.size // 2
+        bias = "" if not node.batch_norm else ", bias=False"
+        conv = f"nn.Conv2d({in_shape[0]}, {node.filters}, kernel_size={node.size}"
+        parts.append(f"{conv}, padding={pad}{bias})")
+        if node.batch_norm:
+            parts.append(f"nn.BatchNorm2d({node.filters})")
+    else:
+        parts.append(f"nn.Linear({in_shape[0]}, {node.filters})")
+    if _ACTIVATION[node.activation]:
+        parts.append(str(_ACTIVATION[node.activation]))
+    if node.kind == "F" and node.dropout > 0:
+        parts.append(f"nn.Dropout(p={node.dropout})")
+    where = "output layer" if node.role == OUTPUT else f"({node.label}, {node.distance})"
+    nets = ", ".join(node.networks) if len(node.networks) <= 8 else f"{len(node.networks)} nets"
+    comment = f"{where}: {nets} -> {_shape_text(node.shape)}"
+    return Module(attr_name(node), comment, tuple(parts))
+
+
+def _transition(graph: Graph, edge: Edge, src: str) -> tuple[str, str, list[str]] | None:
+    """(variable, function, arguments) for the op on an edge; None when data passes unchanged."""
+    k = edge.factor
+    if edge.op == "none":
+        return None
+    if edge.op == "pool":
+        if edge.mode == "max":
+            return f"{src}_pool{k}", "F.max_pool2d", [src, str(k)]
+        return f"{src}_avgpool{k}", "F.avg_pool2d", [src, str(k)]
+    if edge.op == "unpool":
+        if edge.mode == "repeat":  # value repeating (the paper's Fig 3) = nearest upsampling
+            return (
+                f"{src}_unpool{k}",
+                "F.interpolate",
+                [src, f"scale_factor={k}.0", 'mode="nearest"'],
+            )
+        args = [src, f"scale_factor={k}.0", 'mode="bilinear"', "align_corners=False"]
+        return f"{src}_bilinear{k}", "F.interpolate", args
+    if edge.op == "flatten":
+        return f"{src}_flat", "torch.flatten", [src, "1"]
+    shape = edge_output_shape(graph, edge)  # view: (units,) -> (C, H, W) at the target's pooling
+    return f"{src}_map{shape[0]}", f"{src}.view", ["-1", *map(str, shape)]
+
+
+def _forward(graph: Graph) -> list[str]:
+    """Statements of ``forward``, each with the shape it produces; transitions shared per source."""
+    lines: list[str] = []
+    done: set[str] = set()
+    for node in graph.nodes:
+        if node.role == INPUT:
+            continue
+        inputs = []
+        for edge in graph.inputs_of(node.id):
+            source = var_name(graph.node(edge.source))
+            step = _transition(graph, edge, source)
+            if step is None:
+                inputs.append(source)
+                continue
+            var, func, args = step
+            if var not in done:
+                done.add(var)
+                lines.extend(call(var, func, args, 8, _shape_text(edge_output_shape(graph, edge))))
+            inputs.append(var)
+        target = var_name(node)
+        assert node.shape is not None
+        if len(inputs) > 1:
+            arriving = [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
+            joined = _shape_text(node_input_shape(node, arriving))
+            lines.extend(
+                call(f"{target}_in", "torch.cat", [name_list(inputs, 12), "dim=1"], 8, joined)
+            )
+            inputs = [f"{target}_in"]
+        module = f"self.{attr_name(node)}"
+        lines.extend(call(target, module, inputs[:1], 8, _shape_text(node.shape)))
+    return lines
+
+
+def emit_model(
+    graph: Graph,
+    specs: list[SpecFile],
+    *,
+    class_name: str = "SPDNN",
+    output_path: str = "model.py",
+    options: str = "",
+    separate_count: int | None = None,
+) -> str:
+    """Render the model source for a contracted graph with shapes."""
+    if not class_name.isidentifier() or keyword.iskeyword(class_name):
+        raise SpecError(
+            f"class name '{class_name}' is not a Python identifier",
+            hint="use something like --class-name DepthNet",
+        )
+    cost = graph_cost(graph)
+    output = graph.node(OUTPUT)
+    assert output.shape is not None
+    networks = list(graph.node(INPUT).networks)
+    node_rows = tuple((n.name, n.label, n.distance, n.networks, n.shape or ()) for n in graph.nodes)
+    edge_rows = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
+    layer_count = sum(1 for n in graph.nodes if n.role != INPUT)
+    text = _ENV.get_template("model.py.j2").render(
+        version=__version__,
+        specs=specs,
+        output_path=output_path,
+        options=options,
+        class_name=class_name,
+        class_doc=f"SPDNN model of {len(networks)} merged networks ({layer_count} layers).",
+        networks=networks,
+        input_shape=graph.input_shape,
+        output_shape=output.shape,
+        input_shape_literal=literal(graph.input_shape, 0)[0],
+        output_shape_literal=literal(output.shape, 0)[0],
+        nodes_literal=literal(node_rows, 0, prefix="NODES = "),  # type: ignore[arg-type]
+        edges_literal=literal(edge_rows, 0, prefix="EDGES = "),  # type: ignore[arg-type]
+        modules=[_module(graph, n) for n in graph.nodes if n.role != INPUT],
+        forward=_forward(graph),
+        layer_count=layer_count,
+        separate_count=separate_count if separate_count is not None else layer_count,
+        params=cost.params,
+        flops=cost.flops,
+    )
+    return text

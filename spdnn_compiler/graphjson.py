@@ -1,0 +1,39 @@
+"""The contracted graph as JSON, the exchange format other tools read (``--graph``)."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from .ir import Graph
+
+
+def graph_dict(graph: Graph) -> dict[str, Any]:
+    """Nodes (id, label, distance, networks, shape) and edges (source, target, op, factor, mode)."""
+    nodes = [
+        {
+            "id": n.name,
+            "label": n.label,
+            "distance": n.distance,
+            "networks": list(n.networks),
+            "shape": list(n.shape or ()),
+        }
+        for n in graph.nodes
+    ]
+    edges = [
+        {
+            "source": graph.node(e.source).name,
+            "target": graph.node(e.target).name,
+            "op": e.op,
+            "factor": e.factor,
+            "mode": e.mode,
+            "networks": list(e.networks),
+        }
+        for e in graph.edges
+    ]
+    return {"input_shape": list(graph.input_shape), "nodes": nodes, "edges": edges}
+
+
+def graph_json(graph: Graph) -> str:
+    """Pretty, deterministic JSON text ending in a newline."""
+    return json.dumps(graph_dict(graph), indent=2) + "\n"

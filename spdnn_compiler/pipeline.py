@@ -1,0 +1,53 @@
+"""The whole compiler as functions: paths → specs → network graphs → merge. No torch here."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .build import build_network
+from .contract import Merge, merge
+from .shapes import Cost, graph_cost
+from .spec import InputShape, SpecFile, load_spec
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """The loaded specs and every stage of their merge."""
+
+    specs: tuple[SpecFile, ...]
+    merge: Merge
+
+    @property
+    def separate_cost(self) -> Cost:
+        """Parameters and FLOPs of the networks trained separately."""
+        total = Cost()
+        for net in self.merge.networks:
+            total = total + graph_cost(net)
+        return total
+
+    @property
+    def separate_layers(self) -> int:
+        """Layer count of the separate networks (each one's output layer included)."""
+        return sum(1 for net in self.merge.networks for n in net.nodes if n.role != "input")
+
+
+def with_channels(spec_file: SpecFile, channels: int | None) -> SpecFile:
+    """The spec with its input channels replaced (``--input-channels``)."""
+    if channels is None:
+        return spec_file
+    shape = InputShape(**{**spec_file.spec.input.model_dump(), "channels": channels})
+    spec = spec_file.spec.model_copy(update={"input": shape})
+    return SpecFile(spec_file.path, spec_file.source, spec, spec_file.name)
+
+
+def compile_specs(specs: Sequence[SpecFile], input_channels: int | None = None) -> Compiled:
+    """Build each network and merge them all."""
+    loaded = tuple(with_channels(s, input_channels) for s in specs)
+    return Compiled(loaded, merge(tuple(build_network(s) for s in loaded)))
+
+
+def compile_paths(paths: Sequence[str | Path], input_channels: int | None = None) -> Compiled:
+    """Load spec files in the given order and merge them."""
+    return compile_specs([load_spec(p) for p in paths], input_channels)

@@ -1,0 +1,53 @@
+"""The contracted graph written back as one DAG spec (``--emit-spec``), so merges compose."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+
+from .ir import INPUT, OUTPUT, Edge, Graph, Node
+
+
+def _ref(graph: Graph, edge: Edge) -> str | dict[str, str]:
+    """A ``from`` entry: the source id, with its pooling quality when the edge has one."""
+    source = graph.node(edge.source).name
+    if edge.op == "pool":
+        return {"id": source, "pool": str(edge.mode)}
+    if edge.op == "unpool":
+        return {"id": source, "unpool": str(edge.mode)}
+    return source
+
+
+def _layer(graph: Graph, node: Node) -> dict[str, Any]:
+    """A layer mapping with every option explicit."""
+    out: dict[str, Any] = {"label": node.label}
+    if node.role != OUTPUT:
+        out = {"id": node.name, "label": node.label, "distance": node.distance}
+    out["from"] = [_ref(graph, e) for e in graph.inputs_of(node.id)]
+    if node.kind == "C":
+        out["filters"] = node.filters
+        out["batch_norm"] = node.batch_norm
+    out["activation"] = node.activation
+    if node.kind == "F":
+        out["dropout"] = node.dropout
+    return out
+
+
+def _flow(data: Any) -> str:
+    return yaml.safe_dump(data, default_flow_style=True, sort_keys=False, width=10**6).strip()
+
+
+def spec_yaml(graph: Graph, name: str = "merged") -> str:
+    """YAML text of a DAG spec equivalent to the contracted graph."""
+    c, h, w = graph.input_shape
+    nets = ", ".join(graph.node(INPUT).networks)
+    lines = [
+        f"# Contracted by spdnnc from: {nets}",
+        f"name: {name}",
+        f"input: {{channels: {c}, height: {h}, width: {w}}}",
+        "layers:",
+    ]
+    lines += [f"  - {_flow(_layer(graph, n))}" for n in graph.layers()]
+    lines.append(f"output: {_flow(_layer(graph, graph.node(OUTPUT)))}")
+    return "\n".join(lines) + "\n"
