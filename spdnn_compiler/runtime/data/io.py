@@ -1,0 +1,135 @@
+"""File I/O: atomic writes and PNG readers that name the bad file in their errors.
+
+PNG conventions (KITTI): disparity and depth are 16-bit single-channel PNGs holding
+``round(value * 256)``, with 0 meaning invalid; colour images are 8-bit RGB; labels 8-bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ...errors import DataError, Location
+
+PNG16_SCALE = 256.0
+PNG16_MAX = 65535
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary name beside ``path``, then rename: never a truncated file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Atomic text write (UTF-8)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    """Atomic JSON write, keys sorted so that the bytes are deterministic."""
+    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of a uint8 (H,W) / (H,W,3 RGB) or uint16 (H,W) array; deterministic."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:  # pragma: no cover - cv2 only fails on unsupported dtypes, which we never pass
+        raise DataError("could not encode a PNG image")
+    return buf.tobytes()
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Atomically write ``image`` (see :func:`encode_png`) to ``path``."""
+    atomic_write_bytes(path, encode_png(image))
+
+
+def to_png16(values: np.ndarray) -> np.ndarray:
+    """KITTI encoding of a float map: uint16 round(v·256), 0 where v <= 0 or not finite."""
+    values = np.asarray(values, dtype=np.float64)
+    ok = np.isfinite(values) & (values > 0)
+    out = np.zeros(values.shape, dtype=np.uint16)
+    # A valid value never encodes to 0 (that would read back as invalid): clamp to 1..65535.
+    out[ok] = np.clip(np.round(values[ok] * PNG16_SCALE), 1, PNG16_MAX).astype(np.uint16)
+    return out
+
+
+def from_png16(raw: np.ndarray) -> np.ndarray:
+    """Decode a KITTI uint16 map to float32 values (0 = invalid)."""
+    return raw.astype(np.float32) / np.float32(PNG16_SCALE)
+
+
+def write_png16(path: Path, values: np.ndarray) -> None:
+    """Atomically write a float disparity/depth map in the KITTI 16-bit encoding."""
+    write_png(path, to_png16(values))
+
+
+def _read_raw(path: Path, flags: int) -> np.ndarray:
+    """Read a PNG with cv2; DataError naming the file when it is missing or not decodable."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("file not found", Location(str(path)), hint="check the dataset folder")
+    data = np.fromfile(str(path), dtype=np.uint8)
+    image = cv2.imdecode(data, flags) if data.size else None
+    if image is None:
+        raise DataError(
+            "cannot decode the image (corrupt or truncated file)",
+            Location(str(path)),
+            hint="delete the file and re-run the command that wrote it",
+        )
+    return image
+
+
+def read_png16_raw(path: Path) -> np.ndarray:
+    """Read a 16-bit single-channel PNG as uint16 (H,W); DataError on any other bit depth."""
+    image = _read_raw(path, cv2.IMREAD_UNCHANGED)
+    if image.dtype != np.uint16 or image.ndim != 2:
+        channels = 1 if image.ndim == 2 else image.shape[2]
+        bits = image.dtype.itemsize * 8
+        raise DataError(
+            f"expected a 16-bit single-channel PNG (value·256), got {bits}-bit with "
+            f"{channels} channel(s)",
+            Location(str(path)),
+            hint="KITTI disparity and depth maps are 16-bit PNGs; 8-bit maps lose the precision",
+        )
+    return image
+
+
+def read_png16(path: Path) -> np.ndarray:
+    """Read a KITTI 16-bit disparity/depth PNG as float32 (H,W), 0 = invalid."""
+    return from_png16(read_png16_raw(path))
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """Read a colour (or gray) image as uint8 RGB (H,W,3)."""
+    image = _read_raw(path, cv2.IMREAD_COLOR)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_gray(path: Path) -> np.ndarray:
+    """Read an image as uint8 gray (H,W)."""
+    return _read_raw(path, cv2.IMREAD_GRAYSCALE)
+
+
+def read_labels(path: Path) -> np.ndarray:
+    """Read an 8-bit label PNG as uint8 (H,W); DataError if it is not single-channel 8-bit."""
+    image = _read_raw(path, cv2.IMREAD_UNCHANGED)
+    if image.dtype != np.uint8 or image.ndim != 2:
+        raise DataError(
+            "expected an 8-bit single-channel label PNG", Location(str(path)), hint=None
+        )
+    return image

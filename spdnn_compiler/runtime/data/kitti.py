@@ -1,0 +1,227 @@
+"""Readers (and the calibration writer) for the real KITTI layouts.
+
+Stereo 2015: ``training/image_2``, ``image_3``, ``disp_occ_0``, ``disp_noc_0`` (``000000_10.png``)
+and ``calib_cam_to_cam/000000.txt`` (``P_rect_02``/``P_rect_03`` lines).
+Stereo 2012: ``training/colored_0``/``colored_1`` (or gray ``image_0``/``image_1``), ``disp_occ``,
+``disp_noc`` and ``calib/000000.txt`` (``P0``..``P3`` lines).
+Depth: ``<drive>/proj_depth/groundtruth/image_02/0000000005.png`` with the raw image at
+``<raw>/<date>/<drive>/image_02/data/0000000005.png``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import DataError, Location
+from .io import atomic_write_text, read_png16
+
+
+@dataclass(frozen=True)
+class StereoCalib:
+    """Focal length (px), baseline (m) and principal point of a rectified pair."""
+
+    focal: float
+    baseline: float
+    cx: float
+    cy: float
+
+
+def parse_calib(path: Path) -> dict[str, np.ndarray]:
+    """Parse a KITTI ``key: v1 v2 ...`` calibration file; non-numeric values are skipped."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("calibration file not found", Location(str(path)))
+    out: dict[str, np.ndarray] = {}
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if ":" not in line:
+            if line.strip():
+                raise DataError(
+                    "not a KITTI calibration line (expected 'key: values')",
+                    Location(str(path), number, text=line),
+                )
+            continue
+        key, _, value = line.partition(":")
+        try:
+            out[key.strip()] = np.array([float(v) for v in value.split()], dtype=np.float64)
+        except ValueError:
+            continue  # calib_time and other text fields
+    return out
+
+
+def _projection(values: dict[str, np.ndarray], keys: tuple[str, ...], path: Path) -> np.ndarray:
+    """The first of ``keys`` present, as a 3x4 matrix; DataError naming the file otherwise."""
+    for key in keys:
+        if key in values:
+            if values[key].size != 12:
+                raise DataError(f"{key} must have 12 numbers", Location(str(path)))
+            return values[key].reshape(3, 4)
+    raise DataError(f"calibration lacks {' or '.join(keys)}", Location(str(path)))
+
+
+def read_stereo_calib(path: Path, cameras: tuple[int, int] = (2, 3)) -> StereoCalib:
+    """Focal = P_left[0,0]; baseline = (P_left[0,3] - P_right[0,3]) / focal (metres)."""
+    values = parse_calib(Path(path))
+    left = _projection(values, (f"P_rect_0{cameras[0]}", f"P{cameras[0]}"), Path(path))
+    right = _projection(values, (f"P_rect_0{cameras[1]}", f"P{cameras[1]}"), Path(path))
+    focal = float(left[0, 0])
+    if focal <= 0:
+        raise DataError("focal length must be positive", Location(str(path)))
+    baseline = float(left[0, 3] - right[0, 3]) / focal
+    return StereoCalib(focal=focal, baseline=baseline, cx=float(left[0, 2]), cy=float(left[1, 2]))
+
+
+def _p_line(key: str, focal: float, cx: float, cy: float, tx: float) -> str:
+    """One ``P_rect_0X`` line in KITTI's number format."""
+    numbers = [focal, 0.0, cx, tx, 0.0, focal, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return f"{key}: " + " ".join(f"{n:.6e}" for n in numbers)
+
+
+def calib_text(focal: float, baseline: float, cx: float, cy: float, size: tuple[int, int]) -> str:
+    """A ``calib_cam_to_cam`` file (rectified part) for a rig with the left camera at the origin."""
+    height, width = size
+    lines = [
+        "calib_time: synthetic",
+        f"S_rect_02: {float(width):.6e} {float(height):.6e}",
+        "R_rect_02: " + " ".join(f"{v:.6e}" for v in np.eye(3).ravel()),
+        _p_line("P_rect_02", focal, cx, cy, 0.0),
+        f"S_rect_03: {float(width):.6e} {float(height):.6e}",
+        "R_rect_03: " + " ".join(f"{v:.6e}" for v in np.eye(3).ravel()),
+        # P_rect_03[0,3] = -f·B: the right camera sits B metres to the right.
+        _p_line("P_rect_03", focal, cx, cy, -focal * baseline),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_calib(path: Path, calib: StereoCalib, size: tuple[int, int]) -> None:
+    """Atomically write a KITTI-2015-style ``calib_cam_to_cam`` file."""
+    atomic_write_text(Path(path), calib_text(calib.focal, calib.baseline, calib.cx, calib.cy, size))
+
+
+@dataclass(frozen=True)
+class StereoSample:
+    """One KITTI stereo frame: image paths, optional ground-truth paths and calibration path."""
+
+    name: str
+    left: Path
+    right: Path
+    disp_occ: Path | None
+    disp_noc: Path | None
+    calib: Path | None
+
+
+class KittiStereo:
+    """KITTI stereo 2012 or 2015 ``training``/``testing`` folder (or the folder holding it)."""
+
+    def __init__(self, root: Path, version: int | None = None, frame: str = "10") -> None:
+        root = Path(root)
+        if (root / "training").is_dir() and not _has_images(root):
+            root = root / "training"
+        if not root.is_dir():
+            raise DataError("KITTI stereo folder not found", Location(str(root)))
+        self.root = root
+        self.version = version or (2015 if (root / "image_2").is_dir() else 2012)
+        if self.version == 2015:
+            left, right, occ, noc = "image_2", "image_3", "disp_occ_0", "disp_noc_0"
+            self.calib_dir, self.cameras = root / "calib_cam_to_cam", (2, 3)
+        elif self.version == 2012:
+            colored = (root / "colored_0").is_dir()
+            left, right = ("colored_0", "colored_1") if colored else ("image_0", "image_1")
+            occ, noc = "disp_occ", "disp_noc"
+            self.calib_dir, self.cameras = root / "calib", ((2, 3) if colored else (0, 1))
+        else:
+            raise DataError(f"unknown KITTI stereo version {self.version}", Location(str(root)))
+        if not (root / left).is_dir():
+            raise DataError(
+                f"no {left}/ folder: not a KITTI stereo {self.version} layout",
+                Location(str(root)),
+                hint="pass the folder that holds image_2/ (2015) or colored_0/ (2012)",
+            )
+        self.samples: list[StereoSample] = []
+        for path in sorted((root / left).glob(f"*_{frame}.png")):
+            name = path.stem
+            index = name.split("_")[0]
+            occ_path, noc_path = root / occ / path.name, root / noc / path.name
+            calib_path = self.calib_dir / f"{index}.txt"
+            self.samples.append(
+                StereoSample(
+                    name=name,
+                    left=path,
+                    right=root / right / path.name,
+                    disp_occ=occ_path if occ_path.exists() else None,
+                    disp_noc=noc_path if noc_path.exists() else None,
+                    calib=calib_path if calib_path.exists() else None,
+                )
+            )
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def calib(self, sample: StereoSample) -> StereoCalib:
+        """Focal and baseline of ``sample`` from its calibration file."""
+        if sample.calib is None:
+            raise DataError(
+                "no calibration file for this frame", Location(str(self.calib_dir / sample.name))
+            )
+        return read_stereo_calib(sample.calib, self.cameras)
+
+    def disparity(self, sample: StereoSample, occluded: bool = True) -> np.ndarray:
+        """Ground-truth disparity (px, float32, 0 = invalid): ``disp_occ`` or ``disp_noc``."""
+        path = sample.disp_occ if occluded else sample.disp_noc
+        if path is None:
+            kind = "disp_occ" if occluded else "disp_noc"
+            raise DataError(f"no {kind} ground truth for this frame", Location(str(sample.left)))
+        return read_png16(path)
+
+
+def _has_images(root: Path) -> bool:
+    """True if ``root`` itself holds one of the KITTI image folders."""
+    return any((root / name).is_dir() for name in ("image_2", "colored_0", "image_0"))
+
+
+@dataclass(frozen=True)
+class DepthSample:
+    """One KITTI depth frame: ground-truth depth path and (if found) the raw image path."""
+
+    drive: str
+    camera: str
+    frame: str
+    depth: Path
+    image: Path | None
+
+
+class KittiDepth:
+    """KITTI depth (``<drive>/proj_depth/groundtruth/image_0X/*.png``, metres·256, 0 = invalid)."""
+
+    def __init__(self, root: Path, raw_root: Path | None = None) -> None:
+        root = Path(root)
+        if not root.is_dir():
+            raise DataError("KITTI depth folder not found", Location(str(root)))
+        self.root = root
+        self.samples: list[DepthSample] = []
+        for path in sorted(root.glob("**/proj_depth/groundtruth/image_0[0-3]/*.png")):
+            camera = path.parent.name
+            drive_dir = path.parents[3]
+            drive = drive_dir.name
+            candidates = [drive_dir / camera / "data" / path.name]
+            if raw_root is not None:
+                candidates.insert(
+                    0, Path(raw_root) / drive[:10] / drive / camera / "data" / path.name
+                )
+            image = next((c for c in candidates if c.exists()), None)
+            self.samples.append(DepthSample(drive, camera, path.stem, path, image))
+        if not self.samples:
+            raise DataError(
+                "no proj_depth/groundtruth/image_0X/*.png files found",
+                Location(str(root)),
+                hint="pass the folder with the <drive>_sync/ folders (train/ or val/)",
+            )
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def depth(self, index: int) -> np.ndarray:
+        """Ground-truth depth (m, float32, 0 = invalid) of sample ``index``."""
+        return read_png16(self.samples[index].depth)

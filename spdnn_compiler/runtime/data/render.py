@@ -1,0 +1,255 @@
+"""Ray casting of a :class:`~scene.Scene` from one camera of the rig (vectorised numpy).
+
+Pixel (u, v) of a camera at (ox, 0, 0) casts the ray o + t·(a, b, 1) with a = (u - cx)/f and
+b = (v - cy)/f, so the ray parameter t *is* the z-depth. Each primitive is only tested inside its
+projected screen rectangle, which keeps a scene of ~150 primitives at a few ms per view.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import classes as C
+from . import scene as S
+from .camera import Rig
+from .textures import sample, textures
+
+SKY_ID, GROUND_ID = -2, -1
+
+
+@dataclass
+class View:
+    """One rendered view: colour (H,W,3) float32 in [0,1], depth (H,W) float32 (inf = sky),
+    labels (H,W) uint8."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    labels: np.ndarray
+
+
+def _slab(lo: float, hi: float, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entry/exit t of rays o + t·dir through the slab lo <= coordinate <= hi (origin at 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = lo / direction
+        t1 = hi / direction
+    near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+    parallel = direction == 0  # inside the slab forever, or never
+    inside = lo <= 0 <= hi
+    near[parallel] = -np.inf if inside else np.inf
+    far[parallel] = np.inf if inside else -np.inf
+    return near, far
+
+
+def _rect(
+    rig: Rig, xs: tuple[float, float], ys: tuple[float, float], zs: tuple[float, float]
+) -> tuple[int, int, int, int] | None:
+    """Screen rectangle (v0, v1, u0, u1) of a box in front of the camera, or None if off-screen."""
+    z_lo, z_hi = max(zs[0], 0.05), zs[1]
+    if z_hi <= 0.05:
+        return None
+    us = [rig.cx + rig.focal * x / z for x in xs for z in (z_lo, z_hi)]
+    vs = [rig.cy + rig.focal * y / z for y in ys for z in (z_lo, z_hi)]
+    u0, u1 = max(int(np.floor(min(us))), 0), min(int(np.ceil(max(us))) + 1, rig.width)
+    v0, v1 = max(int(np.floor(min(vs))), 0), min(int(np.ceil(max(vs))) + 1, rig.height)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return v0, v1, u0, u1
+
+
+def raycast(scene: S.Scene, rig: Rig, ox: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth (H,W) float64 (inf = sky), primitive id (H,W) int32, hit face axis (H,W) int8."""
+    a = (np.arange(rig.width) - rig.cx) / rig.focal  # (W,)
+    b = (np.arange(rig.height) - rig.cy) / rig.focal  # (H,)
+    depth = np.full((rig.height, rig.width), np.inf)
+    ids = np.full((rig.height, rig.width), SKY_ID, dtype=np.int32)
+    axis = np.ones((rig.height, rig.width), dtype=np.int8)  # ground and sky: y axis
+    below = b > 0
+    depth[below, :] = (scene.camera_height / b[below])[:, None]
+    ids[below, :] = GROUND_ID
+
+    for k, (x0, x1, y0, y1, z0, z1) in enumerate(scene.boxes):
+        rect = _rect(rig, (x0 - ox, x1 - ox), (y0, y1), (z0, z1))
+        if rect is None:
+            continue
+        v0, v1, u0, u1 = rect
+        xn, xf = _slab(x0 - ox, x1 - ox, a[u0:u1])  # (W',)
+        yn, yf = _slab(y0, y1, b[v0:v1])  # (H',)
+        near = np.maximum(np.maximum(xn[None, :], yn[:, None]), z0)  # (H',W')
+        far = np.minimum(np.minimum(xf[None, :], yf[:, None]), z1)
+        region = depth[v0:v1, u0:u1]
+        hit = (near <= far) & (near > 0) & (near < region)
+        if not hit.any():
+            continue
+        face = np.where(near == z0, 2, np.where(yn[:, None] >= xn[None, :], 1, 0))
+        region[hit] = near[hit]
+        ids[v0:v1, u0:u1][hit] = k
+        axis[v0:v1, u0:u1][hit] = face[hit]
+
+    base = len(scene.boxes)
+    for k, (cx, cy, cz, r) in enumerate(scene.spheres):
+        rect = _rect(rig, (cx - ox - r, cx - ox + r), (cy - r, cy + r), (cz - r, cz + r))
+        if rect is None:
+            continue
+        v0, v1, u0, u1 = rect
+        da, db = a[u0:u1][None, :], b[v0:v1][:, None]
+        dd = da * da + db * db + 1.0  # |dir|^2, (H',W')
+        dc = da * (cx - ox) + db * cy + cz  # dir . centre
+        cc = (cx - ox) ** 2 + cy**2 + cz**2 - r * r
+        disc = dc * dc - dd * cc
+        with np.errstate(invalid="ignore"):
+            t = (dc - np.sqrt(disc)) / dd
+        region = depth[v0:v1, u0:u1]
+        hit = (disc >= 0) & (t > 0) & (t < region)
+        region[hit] = t[hit]
+        ids[v0:v1, u0:u1][hit] = base + k
+        axis[v0:v1, u0:u1][hit] = 3  # sphere: normal from the hit point
+    return depth, ids, axis
+
+
+def render(scene: S.Scene, rig: Rig, ox: float, noise: np.ndarray | None = None) -> View:
+    """Render the view of the camera at x = ``ox``: colour, exact depth, semantic labels."""
+    depth, ids, axis = raycast(scene, rig, ox)
+    h, w = depth.shape
+    tex = textures()
+    a = (np.arange(w) - rig.cx) / rig.focal
+    b = (np.arange(h) - rig.cy) / rig.focal
+    rgb = np.zeros((h, w, 3), dtype=np.float32)
+    labels = np.full((h, w), C.SKY, dtype=np.uint8)
+    n_boxes = len(scene.boxes)
+    box_mat = np.array(scene.box_material + [S.FOLIAGE] * len(scene.spheres), dtype=np.int32)
+    box_cls = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)
+    colours = np.array(scene.box_colour + scene.sphere_colour, dtype=np.float32).reshape(-1, 3)
+    bounds = np.array(scene.boxes, dtype=np.float64).reshape(-1, 6)
+    params = np.array(scene.box_param, dtype=np.float64).reshape(-1, 2)
+    spheres = np.array(scene.spheres, dtype=np.float64).reshape(-1, 4)
+
+    # Sky: gradient plus clouds fixed to the pixel grid (same in both views: disparity 0).
+    sky = ids == SKY_ID
+    vv, uu = np.nonzero(sky)
+    up = np.clip(1.0 - vv / max(rig.cy, 1.0), 0, 1)[:, None]
+    cloud = tex["plaster"][3, (vv * 3) % 512, (uu * 2) % 512][:, None]
+    horizon, zenith = np.array([0.85, 0.88, 0.92]), np.array([0.4, 0.55, 0.85])
+    rgb[sky] = ((horizon * (1 - up) + zenith * up) * (0.85 + 0.15 * cloud)).astype(np.float32)
+
+    solid = ~sky
+    vv, uu = np.nonzero(solid)
+    t = depth[vv, uu].astype(np.float32)
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    px, py, pz = np.float32(ox) + t * a32[uu], t * b32[vv], t
+    footprint = t / np.float32(rig.focal)  # metres one pixel covers
+    sun = scene.sun.astype(np.float32)
+    lambert = np.empty(t.size, dtype=np.float32)
+    colour = np.ones((t.size, 3), dtype=np.float32)
+    pid = ids[vv, uu]
+    lab = np.zeros(t.size, dtype=np.uint8)
+
+    ground = pid == GROUND_ID
+    if ground.any():
+        _shade_ground(scene, px[ground], pz[ground], footprint[ground], colour, lab, ground, tex)
+        lambert[ground] = max(-float(sun[1]), 0.0)
+    obj = np.nonzero(~ground)[0]
+    oid = pid[obj]
+    lab[obj] = box_cls[oid]
+    mat = box_mat[oid]
+    ax = axis[vv, uu][obj]
+    ox_, oy, oz = px[obj], py[obj], pz[obj]
+    # Box faces face the camera along the hit axis: normal = -sign(position_k) e_k.
+    rel = np.stack([ox_ - np.float32(ox), oy, oz])  # (3, N) relative to this camera
+    boxy = ax < 3
+    axk = np.where(boxy, ax, 0)
+    pos_k = np.take_along_axis(rel, axk[None, :].astype(np.int64), 0)[0]
+    lam = np.maximum(-np.sign(pos_k) * sun[axk], 0.0)
+    sph = np.nonzero(~boxy)[0]
+    if sph.size:
+        sp = spheres[oid[sph] - n_boxes].astype(np.float32)
+        nrm = (np.stack([ox_[sph], oy[sph], oz[sph]], 1) - sp[:, :3]) / sp[:, 3:4]
+        lam[sph] = np.maximum(nrm @ sun, 0.0)
+    lambert[obj] = lam
+    bi = np.where(boxy, oid, 0)
+    # Surface coordinates (s along, t up) in metres, from the world hit point.
+    height = np.float32(scene.camera_height) - oy
+    along = np.where(ax == 0, oz, ox_ + oz * (ax == 3))
+    fp = footprint[obj]
+    oc = colours[oid]
+    val = np.ones(oid.size, dtype=np.float32)
+    for m in np.unique(mat):
+        sel = np.nonzero(mat == m)[0]
+        s, tt, f = along[sel], height[sel], fp[sel]
+        if m == S.FACADE_BRICK:
+            val[sel] = sample(tex["brick"], s, tt, f, 128.0)
+        elif m == S.FACADE_PLASTER:
+            val[sel] = sample(tex["plaster"], s * 1.7, tt * 1.3, f, 90.0)
+        elif m in (S.CAR_BODY, S.CLOTH, S.SIGN_PAINT, S.METAL):
+            val[sel] = sample(tex["smooth"], s * 1.7, tt * 1.3, f, 90.0)
+        elif m in (S.BARK, S.FENCE_WOOD):
+            v = sample(tex["gravel"], s, tt * 0.3, f, 200.0)
+            if m == S.FENCE_WOOD:  # vertical slats
+                v *= np.where((s % 0.15) < 0.03, 0.55, 1.0).astype(np.float32)
+            val[sel] = v
+        elif m == S.FOLIAGE:
+            val[sel] = sample(tex["grass"], s, tt, f, 150.0) * 1.1
+        else:  # glass, tyres: dark, faint texture
+            val[sel] = sample(tex["smooth"], s, tt, f, 60.0) * 0.9
+        if m in (S.FACADE_BRICK, S.FACADE_PLASTER):
+            k = oid[sel]
+            corner = np.where(ax[sel] == 0, bounds[k, 4], bounds[k, 0]).astype(np.float32)
+            ls = s - corner
+            ps, ph = params[k, 0].astype(np.float32), params[k, 1].astype(np.float32)
+            fs, fh = (ls % ps) / ps, (tt % ph) / ph
+            win = (fs > 0.3) & (fs < 0.75) & (fh > 0.35) & (fh < 0.8) & (tt > ph) & (ax[sel] != 1)
+            wi = np.nonzero(win)[0]
+            if wi.size:
+                shade = 0.2 + 0.12 * (
+                    (np.floor(ls[wi] / ps[wi]) * 7 + np.floor(tt[wi] / ph[wi]) * 3) % 4
+                )
+                oc[sel[wi]] = shade[:, None] * np.array([0.9, 1.0, 1.15], dtype=np.float32)
+    del bi
+    colour[obj] = oc * val[:, None]
+    labels[vv, uu] = lab
+
+    lit = colour * (0.45 + 0.65 * lambert)[:, None]
+    haze = (1.0 - np.exp(-t / np.float32(250.0)))[:, None]
+    rgb[solid] = lit * (1 - haze) + np.float32(0.85) * haze
+    if noise is not None:
+        rgb += noise
+    np.clip(rgb, 0.0, 1.0, out=rgb)
+    return View(rgb=rgb, depth=depth.astype(np.float32), labels=labels)
+
+
+def _shade_ground(
+    scene: S.Scene,
+    x: np.ndarray,
+    z: np.ndarray,
+    footprint: np.ndarray,
+    colour: np.ndarray,
+    labels: np.ndarray,
+    where: np.ndarray,
+    tex: dict[str, np.ndarray],
+) -> None:
+    """Road (asphalt, lane markings), pavement (paving) and verge (grass) on the ground plane."""
+    road_l, road_r = scene.road
+    pave_l, pave_r = scene.pavement
+    road = (x >= road_l) & (x <= road_r)
+    pave = ~road & (x >= pave_l) & (x <= pave_r)
+    verge = ~road & ~pave
+    out = np.empty((x.size, 3), dtype=np.float32)
+    lab = np.empty(x.size, dtype=np.uint8)
+    asphalt = sample(tex["gravel"], x, z, footprint, 220.0)
+    out[:] = (asphalt * 0.32)[:, None]
+    dashed = np.zeros(x.size, dtype=bool)
+    for lane_x in scene.lanes:
+        dashed |= (np.abs(x - lane_x) < 0.08) & (((z + scene.lane_phase) % 9.0) < 3.0)
+    edge = (np.abs(x - road_l - 0.25) < 0.08) | (np.abs(x - road_r + 0.25) < 0.08)
+    mark = road & (dashed | edge)
+    out[mark] = 0.85
+    lab[road] = C.ROAD
+    paving = sample(tex["brick"], x * 0.6, z * 0.6, footprint, 128.0)
+    out[pave] = (paving[pave] * 0.55)[:, None] * np.array([1.0, 0.97, 0.92], dtype=np.float32)
+    lab[pave] = C.PAVEMENT
+    grass = sample(tex["grass"], x, z, footprint, 150.0)
+    out[verge] = grass[verge][:, None] * np.array([0.3, 0.45, 0.18], dtype=np.float32)
+    lab[verge] = C.TREE
+    colour[where] = out
+    labels[where] = lab

@@ -1,0 +1,181 @@
+"""``spdnnc data synth``: render a KITTI-stereo-2015-like synthetic data set.
+
+Layout of ``DIR`` (``NNNNNN_10.png`` per sample, KITTI naming)::
+
+    manifest.json           seed, size, calibration, classes, 70/20/10 split
+    image_2/  image_3/      left / right colour views (8-bit RGB)
+    disp_occ_0/ disp_noc_0/ exact disparity, all / non-occluded pixels (16-bit, px·256, 0 = sky)
+    depth/                  exact z-depth (16-bit, m·256, 0 = sky)
+    semantic/               class id per pixel (8-bit, see classes.py)
+    calib_cam_to_cam/       NNNNNN.txt with P_rect_02 / P_rect_03
+
+Sample ``i`` is drawn from ``Generator(PCG64(seed + i))`` only, so a re-run of an interrupted
+``synth`` re-creates exactly the missing files (each written atomically) and skips the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import DataError, Location
+from . import classes as C
+from .camera import Rig, depth_to_disparity
+from .io import atomic_write_json, encode_png, to_png16, atomic_write_bytes
+from .kitti import StereoCalib, calib_text
+from .render import render
+from .scene import random_scene
+
+MANIFEST = "manifest.json"
+FOLDERS = ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "depth", "semantic")
+NOISE_SIGMA = 1.5 / 255.0  # sensor noise, independent in the two views
+
+
+def sample_name(index: int) -> str:
+    """KITTI 2015 file stem of sample ``index``: ``000007_10``."""
+    return f"{index:06d}_10"
+
+
+def split(count: int, seed: int) -> dict[str, list[str]]:
+    """Seeded 70/20/10 train/val/test split of the sample names."""
+    order = np.random.Generator(np.random.PCG64(seed)).permutation(count)
+    n_train, n_val = round(0.7 * count), round(0.2 * count)
+    names = [sample_name(int(i)) for i in order]
+    return {
+        "train": sorted(names[:n_train]),
+        "val": sorted(names[n_train : n_train + n_val]),
+        "test": sorted(names[n_train + n_val :]),
+    }
+
+
+def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
+    """The manifest of a synthetic data set (deterministic: same arguments, same bytes)."""
+    return {
+        "format": "spdnn-synth-kitti2015",
+        "version": 1,
+        "seed": seed,
+        "count": count,
+        "size": [rig.height, rig.width],
+        "calib": {"focal": rig.focal, "baseline": rig.baseline, "cx": rig.cx, "cy": rig.cy,
+                  "camera_height": rig.camera_height},
+        "classes": {str(k): v for k, v in C.CLASSES.items()},
+        "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
+        "split": split(count, seed),
+    }
+
+
+def read_manifest(root: Path) -> dict[str, Any]:
+    """Load ``root/manifest.json``; DataError naming it if missing or malformed."""
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        raise DataError("no manifest.json: not a data set made by 'spdnnc data synth'",
+                        Location(str(path)), hint="run 'spdnnc data synth --out DIR' first")
+    try:
+        data = json.loads(path.read_text())
+        _ = data["split"], data["calib"]["focal"], data["size"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DataError(f"malformed manifest ({exc})", Location(str(path))) from None
+    return data
+
+
+def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
+    """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
+    rng = np.random.Generator(np.random.PCG64(seed + index))
+    scene = random_scene(rng, rig.camera_height)
+    shape = (rig.height, rig.width, 1)
+    noise_l = rng.normal(0.0, NOISE_SIGMA, shape).astype(np.float32)
+    noise_r = rng.normal(0.0, NOISE_SIGMA, shape).astype(np.float32)
+    left = render(scene, rig, 0.0, noise_l)
+    right = render(scene, rig, rig.baseline, noise_r)
+    disp = depth_to_disparity(left.depth, rig.focal, rig.baseline)  # (H,W), 0 = sky
+    disp_r = depth_to_disparity(right.depth, rig.focal, rig.baseline)
+    # Non-occluded: the point is seen by the right camera at column u - d with the same disparity.
+    cols = np.arange(rig.width)[None, :] - disp
+    ur = np.rint(cols).astype(np.int64)
+    inside = (ur >= 0) & (disp > 0)
+    seen = np.take_along_axis(disp_r, np.clip(ur, 0, rig.width - 1), 1)
+    noc = np.where(inside & (np.abs(seen - disp) < 1.0), disp, 0.0)
+    return {
+        "image_2": (left.rgb * 255.0 + 0.5).astype(np.uint8),
+        "image_3": (right.rgb * 255.0 + 0.5).astype(np.uint8),
+        "disp_occ_0": to_png16(disp),
+        "disp_noc_0": to_png16(noc),
+        "depth": to_png16(np.where(np.isfinite(left.depth), left.depth, 0.0)),
+        "semantic": left.labels,
+    }
+
+
+def sample_paths(root: Path, index: int) -> dict[str, Path]:
+    """Every file sample ``index`` owns (images, maps, calibration)."""
+    name = sample_name(index)
+    paths = {folder: root / folder / f"{name}.png" for folder in FOLDERS}
+    paths["calib"] = root / "calib_cam_to_cam" / f"{index:06d}.txt"
+    return paths
+
+
+def _make(args: tuple[Path, int, int, Rig]) -> bool:
+    """Render and write sample ``index`` unless all its files exist; True if it was written."""
+    root, index, seed, rig = args
+    paths = sample_paths(root, index)
+    if all(p.exists() for p in paths.values()):
+        return False
+    arrays = render_sample(index, seed, rig)
+    for folder, array in arrays.items():
+        atomic_write_bytes(paths[folder], encode_png(array))
+    calib = calib_text(rig.focal, rig.baseline, rig.cx, rig.cy, (rig.height, rig.width))
+    atomic_write_bytes(paths["calib"], calib.encode())
+    return True
+
+
+def generate(
+    out: Path,
+    count: int,
+    seed: int = 0,
+    size: tuple[int, int] = (160, 528),
+    jobs: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Write ``count`` samples into ``out``; returns how many were (re-)written."""
+    out = Path(out)
+    rig = Rig.kitti(*size)
+    wanted = manifest(count, seed, rig)
+    path = out / MANIFEST
+    if path.exists():
+        old = read_manifest(out)
+        if (old.get("seed"), old.get("count"), old.get("size")) != (seed, count, list(size)):
+            raise DataError(
+                f"the folder holds a different data set (seed {old.get('seed')}, count "
+                f"{old.get('count')}, size {old.get('size')})",
+                Location(str(path)),
+                hint="use a new --out folder, or the same --seed/--count/--size to resume",
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, wanted)
+    tasks = [(out, i, seed, rig) for i in range(count)]
+    written = 0
+    if jobs <= 1:
+        for task in tasks:
+            written += _make(task)
+            if progress:
+                progress(1)
+        return written
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for done in pool.map(_make, tasks, chunksize=4):
+            written += done
+            if progress:
+                progress(1)
+    return written
+
+
+def default_jobs() -> int:
+    """Worker processes for synth/targets: the CPUs this process may use."""
+    return max(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1, 1)
+
+
+__all__ = ["StereoCalib", "generate", "read_manifest", "render_sample", "sample_name", "split"]
