@@ -37,6 +37,8 @@ class Source:
     def at(self, line: int, column: int) -> Location:
         """Return a location with the text of ``line`` (1-based)."""
         lines = self.text.splitlines()
+        if lines and line > len(lines):  # errors at the end of the stream: show the last line
+            line, column = len(lines), len(lines[-1]) + 1
         text = lines[line - 1] if 0 < line <= len(lines) else None
         return Location(self.file, line, column, text)
 

@@ -166,7 +166,11 @@ def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
 
 def _spec_error(exc: ValidationError, source: Source) -> SpecError:
     """Turn pydantic's first error into a SpecError that names the line and the layer."""
-    error = min(exc.errors(), key=lambda e: source.locate(tuple(e["loc"])).line or 0)
+    # The first problem in the file; a missing key is reported last (a misspelt key explains it).
+    error = min(
+        exc.errors(),
+        key=lambda e: (e["type"] == "missing", source.locate(tuple(e["loc"])).line or 0),
+    )
     loc = tuple(error["loc"])
     where = _describe(loc, source.data)
     kind = error["type"]

@@ -47,7 +47,7 @@ def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of a uint8 (H,W) / (H,W,3 RGB) or uint16 (H,W) array; deterministic."""
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
     if not ok:  # pragma: no cover - cv2 only fails on unsupported dtypes, which we never pass
         raise DataError("could not encode a PNG image")
     return buf.tobytes()

@@ -58,65 +58,94 @@ def _rect(
     return v0, v1, u0, u1
 
 
-def raycast(scene: S.Scene, rig: Rig, ox: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Depth (H,W) float64 (inf = sky), primitive id (H,W) int32, hit face axis (H,W) int8."""
+def raycast(
+    scene: S.Scene, rig: Rig, origins: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth (V,H,W) float64 (inf = sky), primitive id (V,H,W) int32, hit face axis (V,H,W) int8.
+
+    All V cameras (x = ``origins``) are cast together: a primitive's screen rectangle is the union
+    over the views, which overlap up to the disparity, so the per-primitive cost is paid once.
+    """
+    n = len(origins)
+    ox = np.asarray(origins, dtype=np.float64)[:, None, None]  # (V,1,1)
     a = (np.arange(rig.width) - rig.cx) / rig.focal  # (W,)
     b = (np.arange(rig.height) - rig.cy) / rig.focal  # (H,)
-    depth = np.full((rig.height, rig.width), np.inf)
-    ids = np.full((rig.height, rig.width), SKY_ID, dtype=np.int32)
-    axis = np.ones((rig.height, rig.width), dtype=np.int8)  # ground and sky: y axis
+    depth = np.full((n, rig.height, rig.width), np.inf)
+    ids = np.full((n, rig.height, rig.width), SKY_ID, dtype=np.int32)
+    axis = np.ones((n, rig.height, rig.width), dtype=np.int8)  # ground and sky: y axis
     below = b > 0
-    depth[below, :] = (scene.camera_height / b[below])[:, None]
-    ids[below, :] = GROUND_ID
+    depth[:, below, :] = (scene.camera_height / b[below])[None, :, None]
+    ids[:, below, :] = GROUND_ID
+    lo, hi = min(origins), max(origins)
 
     for k, (x0, x1, y0, y1, z0, z1) in enumerate(scene.boxes):
-        rect = _rect(rig, (x0 - ox, x1 - ox), (y0, y1), (z0, z1))
+        rect = _rect(rig, (x0 - hi, x1 - lo), (y0, y1), (z0, z1))
         if rect is None:
             continue
         v0, v1, u0, u1 = rect
-        xn, xf = _slab(x0 - ox, x1 - ox, a[u0:u1])  # (W',)
+        xn, xf = _slab_views(x0 - ox, x1 - ox, a[u0:u1])  # (V,1,W')
         yn, yf = _slab(y0, y1, b[v0:v1])  # (H',)
-        near = np.maximum(np.maximum(xn[None, :], yn[:, None]), z0)  # (H',W')
-        far = np.minimum(np.minimum(xf[None, :], yf[:, None]), z1)
-        region = depth[v0:v1, u0:u1]
+        near = np.maximum(np.maximum(xn, yn[None, :, None]), z0)  # (V,H',W')
+        far = np.minimum(np.minimum(xf, yf[None, :, None]), z1)
+        region = depth[:, v0:v1, u0:u1]
         hit = (near <= far) & (near > 0) & (near < region)
         if not hit.any():
             continue
-        face = np.where(near == z0, 2, np.where(yn[:, None] >= xn[None, :], 1, 0))
+        face = np.where(near == z0, 2, np.where(yn[None, :, None] >= xn, 1, 0))
         region[hit] = near[hit]
-        ids[v0:v1, u0:u1][hit] = k
-        axis[v0:v1, u0:u1][hit] = face[hit]
+        ids[:, v0:v1, u0:u1][hit] = k
+        axis[:, v0:v1, u0:u1][hit] = face[hit]
 
     base = len(scene.boxes)
     for k, (cx, cy, cz, r) in enumerate(scene.spheres):
-        rect = _rect(rig, (cx - ox - r, cx - ox + r), (cy - r, cy + r), (cz - r, cz + r))
+        rect = _rect(rig, (cx - hi - r, cx - lo + r), (cy - r, cy + r), (cz - r, cz + r))
         if rect is None:
             continue
         v0, v1, u0, u1 = rect
-        da, db = a[u0:u1][None, :], b[v0:v1][:, None]
-        dd = da * da + db * db + 1.0  # |dir|^2, (H',W')
-        dc = da * (cx - ox) + db * cy + cz  # dir . centre
-        cc = (cx - ox) ** 2 + cy**2 + cz**2 - r * r
+        da, db = a[u0:u1][None, None, :], b[v0:v1][None, :, None]
+        dd = da * da + db * db + 1.0  # |dir|^2, (1,H',W')
+        ccx = cx - ox  # (V,1,1) centre relative to each camera
+        dc = da * ccx + db * cy + cz  # dir . centre, (V,H',W')
+        cc = ccx**2 + cy**2 + cz**2 - r * r
         disc = dc * dc - dd * cc
         with np.errstate(invalid="ignore"):
             t = (dc - np.sqrt(disc)) / dd
-        region = depth[v0:v1, u0:u1]
+        region = depth[:, v0:v1, u0:u1]
         hit = (disc >= 0) & (t > 0) & (t < region)
         region[hit] = t[hit]
-        ids[v0:v1, u0:u1][hit] = base + k
-        axis[v0:v1, u0:u1][hit] = 3  # sphere: normal from the hit point
+        ids[:, v0:v1, u0:u1][hit] = base + k
+        axis[:, v0:v1, u0:u1][hit] = 3  # sphere: normal from the hit point
     return depth, ids, axis
 
 
-def render(scene: S.Scene, rig: Rig, ox: float, noise: np.ndarray | None = None) -> View:
-    """Render the view of the camera at x = ``ox``: colour, exact depth, semantic labels."""
-    depth, ids, axis = raycast(scene, rig, ox)
-    h, w = depth.shape
+def _slab_views(
+    lo: np.ndarray, hi: np.ndarray, direction: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_slab` for per-view bounds ``lo``/``hi`` of shape (V,1,1); returns (V,1,W')."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = lo / direction
+        t1 = hi / direction
+    near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+    parallel = np.broadcast_to(direction == 0, near.shape)
+    if parallel.any():
+        inside = np.broadcast_to((lo <= 0) & (hi >= 0), near.shape)
+        near[parallel] = np.where(inside[parallel], -np.inf, np.inf)
+        far[parallel] = np.where(inside[parallel], np.inf, -np.inf)
+    return near, far
+
+
+def render(
+    scene: S.Scene, rig: Rig, origins: tuple[float, ...], noise: np.ndarray | None = None
+) -> list[View]:
+    """Render the cameras at x = ``origins``: colour, exact depth, labels; ``noise`` (V,H,W,1)."""
+    depth, ids, axis = raycast(scene, rig, origins)
+    n, h, w = depth.shape
+    ox_view = np.asarray(origins, dtype=np.float32)
     tex = textures()
     a = (np.arange(w) - rig.cx) / rig.focal
     b = (np.arange(h) - rig.cy) / rig.focal
-    rgb = np.zeros((h, w, 3), dtype=np.float32)
-    labels = np.full((h, w), C.SKY, dtype=np.uint8)
+    rgb = np.zeros((n, h, w, 3), dtype=np.float32)
+    labels = np.full((n, h, w), C.SKY, dtype=np.uint8)
     n_boxes = len(scene.boxes)
     box_mat = np.array(scene.box_material + [S.FOLIAGE] * len(scene.spheres), dtype=np.int32)
     box_cls = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)
@@ -127,22 +156,24 @@ def render(scene: S.Scene, rig: Rig, ox: float, noise: np.ndarray | None = None)
 
     # Sky: gradient plus clouds fixed to the pixel grid (same in both views: disparity 0).
     sky = ids == SKY_ID
-    vv, uu = np.nonzero(sky)
+    _, vv, uu = np.nonzero(sky)
     up = np.clip(1.0 - vv / max(rig.cy, 1.0), 0, 1)[:, None]
     cloud = tex["plaster"][3, (vv * 3) % 512, (uu * 2) % 512][:, None]
     horizon, zenith = np.array([0.85, 0.88, 0.92]), np.array([0.4, 0.55, 0.85])
     rgb[sky] = ((horizon * (1 - up) + zenith * up) * (0.85 + 0.15 * cloud)).astype(np.float32)
 
     solid = ~sky
-    vv, uu = np.nonzero(solid)
-    t = depth[vv, uu].astype(np.float32)
+    flat = np.flatnonzero(solid)  # int indices: far faster than boolean masks on (V,H,W,3)
+    ww, vv, uu = np.unravel_index(flat, solid.shape)
+    t = depth.reshape(-1)[flat].astype(np.float32)
     a32, b32 = a.astype(np.float32), b.astype(np.float32)
-    px, py, pz = np.float32(ox) + t * a32[uu], t * b32[vv], t
+    pox = ox_view[ww]  # (N,) origin of each pixel's camera
+    px, py, pz = pox + t * a32[uu], t * b32[vv], t
     footprint = t / np.float32(rig.focal)  # metres one pixel covers
     sun = scene.sun.astype(np.float32)
     lambert = np.empty(t.size, dtype=np.float32)
     colour = np.ones((t.size, 3), dtype=np.float32)
-    pid = ids[vv, uu]
+    pid = ids.reshape(-1)[flat]
     lab = np.zeros(t.size, dtype=np.uint8)
 
     ground = pid == GROUND_ID
@@ -153,10 +184,10 @@ def render(scene: S.Scene, rig: Rig, ox: float, noise: np.ndarray | None = None)
     oid = pid[obj]
     lab[obj] = box_cls[oid]
     mat = box_mat[oid]
-    ax = axis[vv, uu][obj]
+    ax = axis.reshape(-1)[flat][obj]
     ox_, oy, oz = px[obj], py[obj], pz[obj]
     # Box faces face the camera along the hit axis: normal = -sign(position_k) e_k.
-    rel = np.stack([ox_ - np.float32(ox), oy, oz])  # (3, N) relative to this camera
+    rel = np.stack([ox_ - pox[obj], oy, oz])  # (3, N) relative to this camera
     boxy = ax < 3
     axk = np.where(boxy, ax, 0)
     pos_k = np.take_along_axis(rel, axk[None, :].astype(np.int64), 0)[0]
@@ -207,15 +238,16 @@ def render(scene: S.Scene, rig: Rig, ox: float, noise: np.ndarray | None = None)
                 oc[sel[wi]] = shade[:, None] * np.array([0.9, 1.0, 1.15], dtype=np.float32)
     del bi
     colour[obj] = oc * val[:, None]
-    labels[vv, uu] = lab
+    labels.reshape(-1)[flat] = lab
 
     lit = colour * (0.45 + 0.65 * lambert)[:, None]
     haze = (1.0 - np.exp(-t / np.float32(250.0)))[:, None]
-    rgb[solid] = lit * (1 - haze) + np.float32(0.85) * haze
+    rgb.reshape(-1, 3)[flat] = lit * (1 - haze) + np.float32(0.85) * haze
     if noise is not None:
         rgb += noise
     np.clip(rgb, 0.0, 1.0, out=rgb)
-    return View(rgb=rgb, depth=depth.astype(np.float32), labels=labels)
+    depth32 = depth.astype(np.float32)
+    return [View(rgb=rgb[i], depth=depth32[i], labels=labels[i]) for i in range(n)]
 
 
 def _shade_ground(
@@ -236,20 +268,23 @@ def _shade_ground(
     verge = ~road & ~pave
     out = np.empty((x.size, 3), dtype=np.float32)
     lab = np.empty(x.size, dtype=np.uint8)
-    asphalt = sample(tex["gravel"], x, z, footprint, 220.0)
-    out[:] = (asphalt * 0.32)[:, None]
-    dashed = np.zeros(x.size, dtype=bool)
+    r = np.flatnonzero(road)
+    xr, zr = x[r], z[r]
+    asphalt = sample(tex["gravel"], xr, zr, footprint[r], 220.0) * np.float32(0.32)
+    dashed = np.zeros(r.size, dtype=bool)
     for lane_x in scene.lanes:
-        dashed |= (np.abs(x - lane_x) < 0.08) & (((z + scene.lane_phase) % 9.0) < 3.0)
-    edge = (np.abs(x - road_l - 0.25) < 0.08) | (np.abs(x - road_r + 0.25) < 0.08)
-    mark = road & (dashed | edge)
-    out[mark] = 0.85
-    lab[road] = C.ROAD
-    paving = sample(tex["brick"], x * 0.6, z * 0.6, footprint, 128.0)
-    out[pave] = (paving[pave] * 0.55)[:, None] * np.array([1.0, 0.97, 0.92], dtype=np.float32)
-    lab[pave] = C.PAVEMENT
-    grass = sample(tex["grass"], x, z, footprint, 150.0)
-    out[verge] = grass[verge][:, None] * np.array([0.3, 0.45, 0.18], dtype=np.float32)
-    lab[verge] = C.TREE
+        dashed |= (np.abs(xr - lane_x) < 0.08) & (((zr + scene.lane_phase) % 9.0) < 3.0)
+    edge = (np.abs(xr - road_l - 0.25) < 0.08) | (np.abs(xr - road_r + 0.25) < 0.08)
+    asphalt[dashed | edge] = 0.85
+    out[r] = asphalt[:, None]
+    lab[r] = C.ROAD
+    p = np.flatnonzero(pave)
+    paving = sample(tex["brick"], x[p] * 0.6, z[p] * 0.6, footprint[p], 128.0) * np.float32(0.55)
+    out[p] = paving[:, None] * np.array([1.0, 0.97, 0.92], dtype=np.float32)
+    lab[p] = C.PAVEMENT
+    g = np.flatnonzero(verge)
+    grass = sample(tex["grass"], x[g], z[g], footprint[g], 150.0)
+    out[g] = grass[:, None] * np.array([0.3, 0.45, 0.18], dtype=np.float32)
+    lab[g] = C.TREE
     colour[where] = out
     labels[where] = lab

@@ -88,11 +88,8 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
     """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
     rng = np.random.Generator(np.random.PCG64(seed + index))
     scene = random_scene(rng, rig.camera_height)
-    shape = (rig.height, rig.width, 1)
-    noise_l = rng.normal(0.0, NOISE_SIGMA, shape).astype(np.float32)
-    noise_r = rng.normal(0.0, NOISE_SIGMA, shape).astype(np.float32)
-    left = render(scene, rig, 0.0, noise_l)
-    right = render(scene, rig, rig.baseline, noise_r)
+    noise = rng.normal(0.0, NOISE_SIGMA, (2, rig.height, rig.width, 1)).astype(np.float32)
+    left, right = render(scene, rig, (0.0, rig.baseline), noise)
     disp = depth_to_disparity(left.depth, rig.focal, rig.baseline)  # (H,W), 0 = sky
     disp_r = depth_to_disparity(right.depth, rig.focal, rig.baseline)
     # Non-occluded: the point is seen by the right camera at column u - d with the same disparity.

@@ -1,0 +1,75 @@
+"""``spdnnc render``: draw the paper's figures for a set of specs (registered by the main CLI)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import wraps
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from ..build import build_network
+from ..contract import merge
+from ..spec import load_spec
+from .dot import KINDS, figures_for
+from .run import FORMATS, render_figures
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _reports_errors(func: F) -> F:
+    """The main CLI's ``reports_errors``, looked up at call time (no import cycle with it)."""
+
+    @wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from ..cli import reports_errors
+
+        return reports_errors(func)(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+@click.command("render")
+@click.argument("specs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Directory for the figures (created if missing).",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default="svg",
+    show_default=True,
+    help="Image format written by Graphviz dot.",
+)
+@click.option(
+    "--only",
+    type=click.Choice(KINDS),
+    multiple=True,
+    help="Draw only these figures (repeatable); default: all.",
+)
+@click.option("--keep-dot", is_flag=True, help="Also keep the .dot source of every figure.")
+@_reports_errors
+def render_command(
+    specs: tuple[Path, ...], out_dir: Path, fmt: str, only: tuple[str, ...], keep_dot: bool
+) -> None:
+    """Draw the figures of SPECS: per-network diagrams (Figs 13-20), the parallel graph (Fig 21),
+    the contracted graph (Fig 22) and the merged network (Fig 2).
+
+    \b
+    Files in DIR: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
+    Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
+    """
+    networks = tuple(build_network(load_spec(path)) for path in specs)
+    figures = figures_for(merge(networks), only or None)
+    render_figures(figures, out_dir, fmt, keep_dot, on_write=lambda p: click.echo(f"wrote {p}"))
+
+
+if __name__ == "__main__":  # pragma: no cover - `python -m spdnn_compiler.render.cli`
+    render_command()

@@ -1,0 +1,333 @@
+"""DOT sources of the paper's figures (Figs 13-22 and Fig 2), built with the graphviz package.
+
+Pure and deterministic: nodes and edges are emitted in the IR's order (distance, then letter or
+spec order), names are the IR ids, and nothing depends on time or hashing. Every figure lays out
+left to right with one ``rank=same`` column per distance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from html import escape
+
+import graphviz
+
+from ..contract import Merge
+from ..ir import Edge, Graph, Node
+from ..shapes import edge_output_shape
+from .style import (
+    CONCAT_FILL,
+    FONT,
+    INK,
+    STEP_FILL,
+    Palette,
+    graph_label,
+    html_lines,
+    layer_text,
+    shape_text,
+    short_step,
+    step_text,
+)
+
+KINDS: tuple[str, ...] = ("networks", "parallel", "contracted", "model")
+SEGMENTATION_CHANNELS = 2  # the paper's second input: gray image + segmentation map
+
+
+def _digraph(name: str, legend: str) -> graphviz.Digraph:
+    """A left-to-right digraph in the figures' common style, captioned by ``legend``."""
+    g = graphviz.Digraph(name=name)
+    g.attr(
+        rankdir="LR",
+        newrank="true",
+        fontname=FONT,
+        label=legend,
+        labelloc="b",
+        labeljust="c",
+        nodesep="0.25",
+        ranksep="0.45",
+        pad="0.2",
+        ordering="out",
+    )
+    g.attr("node", fontname=FONT, fontsize="11", margin="0.08,0.04", penwidth="1.2")
+    g.attr("edge", fontname=FONT, fontsize="9", arrowsize="0.7", penwidth="1.1")
+    return g
+
+
+def _columns(nodes: Iterable[Node]) -> list[tuple[int, list[Node]]]:
+    """Nodes grouped by distance, columns in distance order, nodes in IR order within a column."""
+    columns: dict[int, list[Node]] = {}
+    for node in nodes:
+        columns.setdefault(node.distance, []).append(node)
+    return sorted(columns.items())
+
+
+def _html(inner: str) -> str:
+    return f"<{inner}>"
+
+
+def network_name(graph: Graph) -> str:
+    """The name of a single network graph (its input node's only network)."""
+    return graph.node("input").networks[0]
+
+
+def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
+    """Figs 13-20: the layer diagram (top row) above the labelled graph (bottom row)."""
+    name = network_name(graph)
+    colour, fill = palette.colour(name), palette.fill(name)
+    g = _digraph(
+        f"network_{name}",
+        palette.legend(f"{name}: layers (top) and its graph of (label, distance) (bottom)", [name]),
+    )
+    for distance, column in _columns(graph.nodes):
+        with g.subgraph(name=f"distance_{distance}") as s:
+            s.attr(rank="same")
+            for node in column:
+                layer = node.role == "layer"
+                s.node(
+                    f"layer.{node.id}",
+                    _html(html_lines(_box_lines(graph, node), True)),
+                    shape="box",
+                    style="rounded,filled",
+                    color=colour,
+                    fillcolor=fill if layer else "#ffffff",
+                    penwidth="1.2" if layer else "2",
+                )
+                s.node(
+                    f"graph.{node.id}",
+                    graph_label(node) if layer else _end_label(node),
+                    shape="ellipse",
+                    style="filled",
+                    color=colour,
+                    fillcolor=fill if layer else "#ffffff",
+                )
+            order = [f"layer.{n.id}" for n in column] + [f"graph.{n.id}" for n in column]
+            for upper, lower in zip(order, order[1:], strict=False):
+                s.edge(upper, lower, style="invis")  # keeps the layer row above the graph row
+    for edge in graph.edges:
+        src, dst = f"layer.{edge.source}", f"layer.{edge.target}"
+        if edge.op == "none":
+            g.edge(src, dst, color=colour)
+        else:
+            step = f"step.{edge.source}.{edge.target}"
+            text = step_text(edge, edge_output_shape(graph, edge))
+            g.node(
+                step,
+                text,
+                shape="box",
+                style="filled",
+                fillcolor=STEP_FILL,
+                color="#888888",
+                fontsize="9",
+                height="0.3",
+            )
+            g.edge(src, step, color=colour)
+            g.edge(step, dst, color=colour)
+        g.edge(f"graph.{edge.source}", f"graph.{edge.target}", color=colour)
+    return g
+
+
+def _end_label(node: Node) -> str:
+    """Graph-row text of the input (``input``) and of the output (``output`` and its label)."""
+    return f"output\\n{graph_label(node)}" if node.role == "output" else "input"
+
+
+def _box_lines(graph: Graph, node: Node) -> list[str]:
+    """The text of a layer-diagram box."""
+    if node.role == "input":
+        return ["input", shape_text(graph.input_shape), *_channel_names(graph.input_shape[0])]
+    lines = layer_text(node)
+    return ["output", *lines] if node.role == "output" else lines
+
+
+def _channel_names(channels: int) -> list[str]:
+    """What the input channels hold: the gray image, then the optional segmentation map."""
+    if channels == 1:
+        return ["gray image"]
+    if channels == SEGMENTATION_CHANNELS:
+        return ["gray image + segmentation"]
+    return [f"{channels} channels"]
+
+
+def _lettered(node: Node) -> str:
+    """HTML text ``<b>K</b><br/>(3C2P, 4)`` for a lettered node; the role for input/output."""
+    if node.role == "layer":
+        return f"<b>{escape(node.letter or node.id)}</b><br/>{escape(graph_label(node))}"
+    if node.role == "output":
+        return f"<b>output</b><br/>{escape(graph_label(node))}"
+    return "<b>input</b>"
+
+
+def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
+    """Fig 21: every network's graph side by side between one input and one output, lettered."""
+    graph = merge.parallel
+    g = _digraph(
+        "parallel",
+        palette.legend("Parallelized graphs between one input and one output (letter, label)"),
+    )
+    for distance, column in _columns(graph.nodes):
+        with g.subgraph(name=f"distance_{distance}") as s:
+            s.attr(rank="same")
+            for node in column:
+                colour, fill = palette.node_colours(node)
+                s.node(
+                    node.id,
+                    _html(_lettered(node)),
+                    shape="ellipse" if node.role == "layer" else "box",
+                    style="filled" if node.role == "layer" else "rounded,filled",
+                    color=colour,
+                    fillcolor=fill,
+                    penwidth="1.2" if node.role == "layer" else "2",
+                )
+    for edge in graph.edges:
+        g.edge(edge.source, edge.target, color=palette.edge_colour(edge))
+    return g
+
+
+def contracted_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
+    """Fig 22: the contracted graph; each node with letter, label, distance and its networks."""
+    graph = merge.contracted
+    g = _digraph(
+        "contracted",
+        palette.legend("Contracted graph: letter, (label, distance), networks sharing the node"),
+    )
+    for distance, column in _columns(graph.nodes):
+        with g.subgraph(name=f"distance_{distance}") as s:
+            s.attr(rank="same")
+            for node in column:
+                colour, fill = palette.node_colours(node)
+                table = _table([_lettered(node)], palette.stripe(node.networks))
+                s.node(
+                    node.id,
+                    _html(table),
+                    shape="box",
+                    style="rounded,filled",
+                    color=colour,
+                    fillcolor=fill,
+                    margin="0.04",
+                    penwidth="1.2" if node.role == "layer" else "2",
+                )
+    for edge in graph.edges:
+        g.edge(
+            edge.source,
+            edge.target,
+            label=short_step(edge) or None,
+            color=palette.edge_colour(edge),
+            fontcolor=palette.label_colour(edge),
+            tooltip=", ".join(edge.networks),
+        )
+    return g
+
+
+def _table(rows: Sequence[str], extra: str = "") -> str:
+    """An HTML-like table with one cell per text row, then ``extra`` (already a ``<tr>``)."""
+    body = "".join(f"<tr><td>{row}</td></tr>" for row in rows)
+    return f'<table border="0" cellborder="0" cellspacing="0" cellpadding="1">{body}{extra}</table>'
+
+
+def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
+    """Fig 2: the final network; layers with output shapes, steps on edges, concatenations."""
+    graph = merge.contracted
+    g = _digraph(
+        "model",
+        palette.legend("The merged network: layers with output shapes (channels×height×width)"),
+    )
+    for distance, column in _columns(graph.nodes):
+        with g.subgraph(name=f"distance_{distance}") as s:
+            s.attr(rank="same")
+            for node in column:
+                colour, fill = palette.node_colours(node)
+                s.node(
+                    node.id,
+                    _html(_model_table(graph, node, palette)),
+                    shape="box",
+                    style="rounded,filled",
+                    color=colour,
+                    fillcolor=fill,
+                    margin="0.04",
+                    penwidth="1.2" if node.role == "layer" else "2.5",
+                )
+    for node in graph.nodes:
+        incoming = graph.inputs_of(node.id)
+        target = node.id
+        if len(incoming) > 1:
+            target = f"concat.{node.id}"
+            axis = "features" if node.kind == "F" else "channels"
+            g.node(
+                target,
+                _html(
+                    html_lines(
+                        [f"concat ({axis})", shape_text(_concat_shape(graph, node, incoming))],
+                        True,
+                    )
+                ),
+                shape="box",
+                style="filled",
+                fillcolor=CONCAT_FILL,
+                color="#b08800",
+                fontsize="9",
+            )
+            g.edge(target, node.id, color=INK)
+        for edge in incoming:
+            text = step_text(edge, edge_output_shape(graph, edge))
+            g.edge(
+                edge.source,
+                target,
+                label=text or None,
+                color=palette.edge_colour(edge),
+                fontcolor=palette.label_colour(edge),
+                tooltip=", ".join(edge.networks),
+            )
+    return g
+
+
+def _concat_shape(graph: Graph, node: Node, incoming: list[Edge]) -> tuple[int, ...]:
+    """What the concatenation in front of ``node`` produces."""
+    arriving = [edge_output_shape(graph, e) for e in incoming]
+    return (sum(s[0] for s in arriving), *arriving[0][1:])
+
+
+def _model_table(graph: Graph, node: Node, palette: Palette) -> str:
+    """The HTML-like label of a node in the final-network figure."""
+    if node.role == "input":
+        rows = [
+            "<b>INPUT</b>",
+            escape(shape_text(graph.input_shape)),
+            *(escape(c) for c in _input_channels(graph.input_shape[0])),
+        ]
+        return _table(rows)
+    head = f"<b>{escape(node.letter or node.id)}</b> {escape(graph_label(node))}"
+    if node.role == "output":
+        head = f"<b>OUTPUT</b> depth map {escape(graph_label(node))}"
+    lines = layer_text(node)
+    rows = [head, escape(f"{lines[0]}, {lines[1]}"), escape(lines[2])]
+    rows.append(f"<b>{escape(shape_text(node.shape))}</b>")
+    return _table(rows, palette.stripe(node.networks))
+
+
+def _input_channels(channels: int) -> list[str]:
+    """One line per input channel: gray image, then the segmentation map when there are two."""
+    if channels == 1:
+        return ["ch 0: gray image"]
+    if channels == SEGMENTATION_CHANNELS:
+        return ["ch 0: gray image", "ch 1: segmentation map"]
+    return [f"ch 0-{channels - 1}: image channels"]
+
+
+def figures_for(merge: Merge, only: Iterable[str] | None = None) -> dict[str, graphviz.Digraph]:
+    """All figures of a merge by file stem, in a stable order; ``only`` picks kinds of KINDS."""
+    kinds = set(KINDS if only is None else only)
+    unknown = kinds - set(KINDS)
+    if unknown:
+        raise ValueError(f"unknown figure kinds: {', '.join(sorted(unknown))}")
+    palette = Palette.of(merge.networks)
+    out: dict[str, graphviz.Digraph] = {}
+    if "networks" in kinds:
+        for net in merge.networks:
+            out[f"network-{network_name(net)}"] = network_figure(net, palette)
+    if "parallel" in kinds:
+        out["parallel"] = parallel_figure(merge, palette)
+    if "contracted" in kinds:
+        out["contracted"] = contracted_figure(merge, palette)
+    if "model" in kinds:
+        out["model"] = model_figure(merge, palette)
+    return out

@@ -1,0 +1,130 @@
+"""Every invalid spec gives one SpecError with file:line, the layer, what is wrong and a hint.
+
+Messages are compared with golden files (tests/golden/errors/, SPDNN_UPDATE_GOLDEN=1 rewrites
+them) and the key facts are asserted here too, so a golden can never hide a wrong message.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from conftest import check_golden
+
+from spdnn_compiler.cli import main
+
+OK = "defaults: {filters: 8}\nlayers:\n  - 3C\n"
+
+CASES: dict[str, tuple[dict[str, str], list[str]]] = {
+    "yaml_syntax": ({"bad": "layers:\n  - 3C\n  - [3C2P\n"}, ["bad.yaml:3:", "YAML syntax error"]),
+    "empty_file": ({"empty": ""}, ["empty.yaml:", "the file is empty", "hint:"]),
+    "not_a_mapping": ({"list": "- 3C\n- 3C\n"}, ["list.yaml:1:", "must be a mapping"]),
+    "unknown_label": (
+        {"lab": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - 3X2P\n"},
+        ["lab.yaml:4:", "layer 2 (3X2P)", "unknown label '3X2P'", "hint:"],
+    ),
+    "unknown_option": (
+        {"opt": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C2P, activaton: relu}\n"},
+        ["opt.yaml:4:", "layer 2 (3C2P)", "unknown option 'activaton'", "did you mean 'activation'"],
+    ),
+    "unknown_top_level_key": (
+        {"top": "defaults: {filters: 8}\nlayer:\n  - 3C\n"},
+        ["top.yaml:", "unknown option 'layer'", "did you mean 'layers'"],
+    ),
+    "bad_option_value": (
+        {"val": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, activation: swish}\n"},
+        ["val.yaml:3:", "layer 1 (3C)", "activation", "'relu'"],
+    ),
+    "non_integer_pooling_ratio": (
+        {"ratio": "defaults: {filters: 8}\nlayers:\n  - 3C2P\n  - 3C3P\n"},
+        ["ratio.yaml:4:", "layer 2 (3C3P)", "ratio 3/2 is not an integer"],
+    ),
+    "size_not_divisible": (
+        {"div": "input: {height: 81}\ndefaults: {filters: 8}\nlayers:\n  - 3C\n  - 3C2P\n"},
+        ["div.yaml:5:", "layer 2 (3C2P)", "81×264 cannot be pooled by 2"],
+    ),
+    "f_view_does_not_divide": (
+        {"fv": "defaults: {filters: 8}\nlayers:\n  - 3C8P\n  - 100F\n  - 3C8P\n"},
+        ["fv.yaml:5:", "layer 3 (3C8P)", "100 units", "10×33 map"],
+    ),
+    "wrong_stated_distance": (
+        {"dist": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - [3C2P, 3]\n"},
+        ["dist.yaml:4:", "layer 2 (3C2P)", "stated distance 3", "at distance 2"],
+    ),
+    "unknown_from": (
+        {"frm": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C, from: [nope]}\n"},
+        ["frm.yaml:4:", "layer 2 (3C)", "'nope'", "not a layer id"],
+    ),
+    "cycle": (
+        {
+            "cyc": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a, from: [b]}\n"
+            "  - {label: 3C, id: b, from: [a]}\n"
+        },
+        ["cyc.yaml:3:", "cycle", "layer 1 (3C) → layer 2 (3C) → layer 1 (3C)"],
+    ),
+    "duplicate_id": (
+        {"dup": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: a}\n"},
+        ["dup.yaml:4:", "id 'a' is already used"],
+    ),
+    "duplicate_key": (
+        {"dk": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, filters: 2, filters: 3}\n"},
+        ["dk.yaml:3:", "duplicate key 'filters'"],
+    ),
+    "kernel_larger_than_map": (
+        {"ker": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - 15C8P\n"},
+        ["ker.yaml:4:", "layer 2 (15C8P)", "15×15 kernel is larger than the 10×33 map"],
+    ),
+    "inputs_disagree": (
+        {"a": OK, "two": "input: {channels: 2}\n" + OK},
+        ["two.yaml:1:", "inputs disagree", "a takes 1×80×264", "two takes 2×80×264"],
+    ),
+    "outputs_disagree": (
+        {"a": OK, "tanh": OK + "output: {label: 3C, activation: tanh}\n"},
+        ["tanh.yaml:4:", "output layer", "activation=sigmoid", "activation=tanh"],
+    ),
+    "options_conflict_at_contracted_node": (
+        {"a": OK, "b": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, filters: 4}\n"},
+        ["b.yaml:3:", "a.yaml:3: note", "node A (3C, 1)", "filters=8", "filters=4"],
+    ),
+    "pool_mode_conflict": (
+        {"a": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - 3C2P\n",
+         "b": "defaults: {filters: 8, pool: avg}\nlayers:\n  - 3C\n  - 3C2P\n"},
+        ["b.yaml:4:", "a.yaml:4: note", "A → B", "max pool", "avg pool"],
+    ),
+    "same_network_name": (
+        {"a": OK, "b": "name: a\n" + OK},
+        ["two specs have the same network name: a"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_error_message(case: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    files, facts = CASES[case]
+    monkeypatch.chdir(tmp_path)
+    for stem, text in files.items():
+        Path(f"{stem}.yaml").write_text(text, encoding="utf-8")
+    result = CliRunner().invoke(main, ["merge", *[f"{s}.yaml" for s in files], "-o", "m.py"])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.stderr
+    for fact in facts:
+        assert fact in result.stderr, f"{fact!r} not in:\n{result.stderr}"
+    assert not Path("m.py").exists()  # nothing written for an invalid spec
+    check_golden(f"errors/{case}.txt", result.stderr)
+
+
+def test_missing_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(main, ["merge", "nothere.yaml", "-o", "m.py"])
+    assert result.exit_code == 2
+    assert result.stderr.startswith("nothere.yaml: cannot read spec")
+
+
+def test_error_excerpt_has_caret_under_the_problem(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    Path("x.yaml").write_text("defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C, filtrs: 2}\n")
+    lines = CliRunner().invoke(main, ["merge", "x.yaml", "-o", "m.py"]).stderr.splitlines()
+    source, caret = lines[1], lines[2]
+    assert source.strip() == "- {label: 3C, filtrs: 2}"
+    assert source[caret.index("^"):].startswith("filtrs")

@@ -1,0 +1,100 @@
+"""The spec language: label grammar, short forms, defaults, DAGs, schema."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from spdnn_compiler.build import build_network
+from spdnn_compiler.errors import SpecError
+from spdnn_compiler.labels import Label, parse_label
+from spdnn_compiler.spec import json_schema, parse_spec
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("3C", Label("C", 3, 1)), ("3C8P", Label("C", 3, 8)), ("30F", Label("F", 30, 1)),
+     ("13C2P", Label("C", 13, 2)), ("3C1P", Label("C", 3, 1))],
+)
+def test_labels_parse(text: str, expected: Label) -> None:
+    assert parse_label(text) == expected
+
+
+def test_label_round_trips_without_redundant_suffix() -> None:
+    assert str(parse_label("3C1P")) == "3C"
+    assert str(parse_label("5C4P")) == "5C4P"
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [("3X", "unknown label"), ("30F2P", "fully connected"), ("4C", "even kernel"),
+     ("C3", "unknown label"), ("0C", "unknown label"), ("3C0P", "unknown label")],
+)
+def test_bad_labels(text: str, words: str) -> None:
+    with pytest.raises(ValueError, match=words):
+        parse_label(text)
+
+
+def test_short_forms_defaults_and_stated_distances() -> None:
+    spec = parse_spec(
+        "input: {height: 8, width: 16}\n"
+        "defaults: {filters: 8, activation: tanh}\n"
+        "layers:\n  - 3C\n  - [3C2P, 2]\n  - {label: 256F, dropout: 0.1}\n  - {label: 3C, filters: 4}\n"
+        "output: {label: 3C}\n",
+        "x.yaml",
+    )
+    net = build_network(spec)
+    layers = {n.id: n for n in net.nodes}
+    assert [layers[f"x/{i}"].distance for i in range(1, 5)] == [1, 2, 3, 4]
+    assert layers["x/1"].filters == 8 and layers["x/1"].activation == "tanh"
+    assert layers["x/3"].dropout == 0.1 and layers["x/3"].kind == "F"
+    assert layers["x/4"].filters == 4
+    # The output uses its own defaults, not the spec's: 1 filter, sigmoid, no batch norm.
+    out = layers["output"]
+    assert (out.filters, out.activation, out.batch_norm) == (1, "sigmoid", False)
+    assert out.distance == 5
+    assert layers["x/3"].shape == (256,) and layers["x/4"].shape == (4, 8, 16)
+    assert [e.op for e in net.edges] == ["none", "pool", "flatten", "view", "none"]
+
+
+def test_dag_distance_is_longest_path_and_from_accepts_edge_qualities() -> None:
+    spec = parse_spec(
+        "defaults: {filters: 4}\n"
+        "layers:\n"
+        "  - {label: 3C, id: a}\n"
+        "  - {label: 3C2P, id: b, from: a}\n"
+        "  - {label: 3C2P, id: c, from: b}\n"
+        "  - {label: 3C, id: d, from: [a, {id: c, unpool: bilinear}]}\n",
+        "dag.yaml",
+    )
+    net = build_network(spec)
+    d = net.node("dag/4")
+    assert d.distance == 4  # input → a → b → c → d is longer than input → a → d
+    edges = {(e.source, e.target): e for e in net.edges}
+    assert edges[("dag/3", "dag/4")].op == "unpool"
+    assert edges[("dag/3", "dag/4")].mode == "bilinear"
+    assert edges[("dag/1", "dag/2")].op == "pool" and edges[("dag/1", "dag/2")].mode == "max"
+    assert d.shape == (4, 80, 264)
+
+
+def test_name_defaults_to_file_stem() -> None:
+    assert parse_spec("layers: [{label: 3C, filters: 2}]\n", "dir/mynet.yaml").name == "mynet"
+    assert parse_spec("name: other\nlayers: [{label: 3C, filters: 2}]\n", "x.yaml").name == "other"
+
+
+def test_conv_without_filters_is_an_error() -> None:
+    spec = parse_spec("layers:\n  - 3C\n", "nofilters.yaml")
+    with pytest.raises(SpecError, match="needs 'filters'") as info:
+        build_network(spec)
+    assert info.value.location is not None and info.value.location.line == 2
+
+
+def test_schema_is_json_and_accepts_short_forms() -> None:
+    schema = json_schema()
+    text = json.dumps(schema)
+    assert schema["title"] == "SPDNN network spec"
+    assert "layers" in schema["properties"] and "LayerObject" in schema["$defs"]
+    assert "filters" in schema["$defs"]["LayerObject"]["properties"]
+    assert schema["$defs"]["LayerObject"]["additionalProperties"] is False
+    assert "pattern" in text
