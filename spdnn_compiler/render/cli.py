@@ -9,9 +9,7 @@ from typing import Any, TypeVar
 
 import click
 
-from ..build import build_network
-from ..contract import merge
-from ..spec import load_spec
+from ..pipeline import compile_paths
 from .dot import KINDS, figures_for
 from .run import FORMATS, render_figures
 
@@ -55,9 +53,19 @@ def _reports_errors(func: F) -> F:
     help="Draw only these figures (repeatable); default: all.",
 )
 @click.option("--keep-dot", is_flag=True, help="Also keep the .dot source of every figure.")
+@click.option(
+    "--input-channels",
+    type=click.IntRange(min=1),
+    help="Override the specs' input channels (2 = gray image + segmentation map).",
+)
 @_reports_errors
 def render_command(
-    specs: tuple[Path, ...], out_dir: Path, fmt: str, only: tuple[str, ...], keep_dot: bool
+    specs: tuple[Path, ...],
+    out_dir: Path,
+    fmt: str,
+    only: tuple[str, ...],
+    keep_dot: bool,
+    input_channels: int | None,
 ) -> None:
     """Draw the figures of SPECS: per-network diagrams (Figs 13-20), the parallel graph (Fig 21),
     the contracted graph (Fig 22) and the merged network (Fig 2).
@@ -66,8 +74,7 @@ def render_command(
     Files in DIR: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
     Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
     """
-    networks = tuple(build_network(load_spec(path)) for path in specs)
-    figures = figures_for(merge(networks), only or None)
+    figures = figures_for(compile_paths(specs, input_channels).merge, only or None)
     render_figures(figures, out_dir, fmt, keep_dot, on_write=lambda p: click.echo(f"wrote {p}"))
 
 

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from html import escape
+from typing import cast
 
 import graphviz
 
 from ..contract import Merge
 from ..ir import Edge, Graph, Node
-from ..shapes import edge_output_shape
+from ..shapes import GraphLike, edge_output_shape
 from .style import (
     CONCAT_FILL,
     FONT,
@@ -59,6 +60,11 @@ def _columns(nodes: Iterable[Node]) -> list[tuple[int, list[Node]]]:
     for node in nodes:
         columns.setdefault(node.distance, []).append(node)
     return sorted(columns.items())
+
+
+def _arriving(graph: Graph, edge: Edge) -> tuple[int, ...]:
+    """The shape an edge delivers to its target (shape inference's own rule)."""
+    return edge_output_shape(cast(GraphLike, graph), edge)
 
 
 def _html(inner: str) -> str:
@@ -109,7 +115,7 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
             g.edge(src, dst, color=colour)
         else:
             step = f"step.{edge.source}.{edge.target}"
-            text = step_text(edge, edge_output_shape(graph, edge))
+            text = step_text(edge, _arriving(graph, edge))
             g.node(
                 step,
                 text,
@@ -268,7 +274,7 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
             )
             g.edge(target, node.id, color=INK)
         for edge in incoming:
-            text = step_text(edge, edge_output_shape(graph, edge))
+            text = step_text(edge, _arriving(graph, edge))
             g.edge(
                 edge.source,
                 target,
@@ -282,7 +288,7 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
 
 def _concat_shape(graph: Graph, node: Node, incoming: list[Edge]) -> tuple[int, ...]:
     """What the concatenation in front of ``node`` produces."""
-    arriving = [edge_output_shape(graph, e) for e in incoming]
+    arriving = [_arriving(graph, e) for e in incoming]
     return (sum(s[0] for s in arriving), *arriving[0][1:])
 
 

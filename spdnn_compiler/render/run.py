@@ -84,7 +84,7 @@ def render_figures(
     return written
 
 
-def write_contracted_svg(merge: Merge, path: Path) -> None:
+def write_contracted_svg(merge: Merge, path: str | Path) -> None:
     """Draw the contracted graph (Fig 22) to ``path`` (format from its suffix, default SVG).
 
     Without ``dot``, writes the DOT source beside it (same stem, ``.dot``) and raises ToolError.
