@@ -240,9 +240,9 @@ def render(
     colour[obj] = oc * val[:, None]
     labels.reshape(-1)[flat] = lab
 
-    lit = colour * (0.45 + 0.65 * lambert)[:, None]
-    haze = (1.0 - np.exp(-t / np.float32(250.0)))[:, None]
-    rgb.reshape(-1, 3)[flat] = lit * (1 - haze) + np.float32(0.85) * haze
+    clear = np.exp(-t / np.float32(250.0))  # haze: 1 - clear blends to a light gray
+    gain = (0.45 + 0.65 * lambert) * clear
+    rgb.reshape(-1, 3)[flat] = colour * gain[:, None] + (np.float32(0.85) * (1 - clear))[:, None]
     if noise is not None:
         rgb += noise
     np.clip(rgb, 0.0, 1.0, out=rgb)

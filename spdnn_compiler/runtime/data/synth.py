@@ -31,6 +31,7 @@ from .io import atomic_write_json, encode_png, to_png16, atomic_write_bytes
 from .kitti import StereoCalib, calib_text
 from .render import render
 from .scene import random_scene
+from .textures import textures
 
 MANIFEST = "manifest.json"
 FOLDERS = ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "depth", "semantic")
@@ -88,7 +89,8 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
     """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
     rng = np.random.Generator(np.random.PCG64(seed + index))
     scene = random_scene(rng, rig.camera_height)
-    noise = rng.normal(0.0, NOISE_SIGMA, (2, rig.height, rig.width, 1)).astype(np.float32)
+    noise = rng.standard_normal((2, rig.height, rig.width, 1), dtype=np.float32)
+    noise *= np.float32(NOISE_SIGMA)
     left, right = render(scene, rig, (0.0, rig.baseline), noise)
     disp = depth_to_disparity(left.depth, rig.focal, rig.baseline)  # (H,W), 0 = sky
     disp_r = depth_to_disparity(right.depth, rig.focal, rig.baseline)
@@ -162,6 +164,7 @@ def generate(
             if progress:
                 progress(1)
         return written
+    textures()  # build once here: forked workers inherit it instead of rebuilding it each
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         for done in pool.map(_make, tasks, chunksize=4):
             written += done
