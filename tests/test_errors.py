@@ -26,7 +26,12 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
     ),
     "unknown_option": (
         {"opt": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C2P, activaton: relu}\n"},
-        ["opt.yaml:4:", "layer 2 (3C2P)", "unknown option 'activaton'", "did you mean 'activation'"],
+        [
+            "opt.yaml:4:",
+            "layer 2 (3C2P)",
+            "unknown option 'activaton'",
+            "did you mean 'activation'",
+        ],
     ),
     "unknown_top_level_key": (
         {"top": "defaults: {filters: 8}\nlayer:\n  - 3C\n"},
@@ -64,7 +69,9 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         ["cyc.yaml:3:", "cycle", "layer 1 (3C) → layer 2 (3C) → layer 1 (3C)"],
     ),
     "duplicate_id": (
-        {"dup": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: a}\n"},
+        {
+            "dup": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: a}\n"
+        },
         ["dup.yaml:4:", "id 'a' is already used"],
     ),
     "duplicate_key": (
@@ -88,8 +95,10 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         ["b.yaml:3:", "a.yaml:3: note", "node A (3C, 1)", "filters=8", "filters=4"],
     ),
     "pool_mode_conflict": (
-        {"a": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - 3C2P\n",
-         "b": "defaults: {filters: 8, pool: avg}\nlayers:\n  - 3C\n  - 3C2P\n"},
+        {
+            "a": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - 3C2P\n",
+            "b": "defaults: {filters: 8, pool: avg}\nlayers:\n  - 3C\n  - 3C2P\n",
+        },
         ["b.yaml:4:", "a.yaml:4: note", "A → B", "max pool", "avg pool"],
     ),
     "same_network_name": (
@@ -121,10 +130,14 @@ def test_missing_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert result.stderr.startswith("nothere.yaml: cannot read spec")
 
 
-def test_error_excerpt_has_caret_under_the_problem(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_error_excerpt_has_caret_under_the_problem(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.chdir(tmp_path)
-    Path("x.yaml").write_text("defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C, filtrs: 2}\n")
+    Path("x.yaml").write_text(
+        "defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C, filtrs: 2}\n"
+    )
     lines = CliRunner().invoke(main, ["merge", "x.yaml", "-o", "m.py"]).stderr.splitlines()
     source, caret = lines[1], lines[2]
     assert source.strip() == "- {label: 3C, filtrs: 2}"
-    assert source[caret.index("^"):].startswith("filtrs")
+    assert source[caret.index("^") :].startswith("filtrs")

@@ -14,8 +14,13 @@ from spdnn_compiler.spec import json_schema, parse_spec
 
 @pytest.mark.parametrize(
     ("text", "expected"),
-    [("3C", Label("C", 3, 1)), ("3C8P", Label("C", 3, 8)), ("30F", Label("F", 30, 1)),
-     ("13C2P", Label("C", 13, 2)), ("3C1P", Label("C", 3, 1))],
+    [
+        ("3C", Label("C", 3, 1)),
+        ("3C8P", Label("C", 3, 8)),
+        ("30F", Label("F", 30, 1)),
+        ("13C2P", Label("C", 13, 2)),
+        ("3C1P", Label("C", 3, 1)),
+    ],
 )
 def test_labels_parse(text: str, expected: Label) -> None:
     assert parse_label(text) == expected
@@ -28,8 +33,14 @@ def test_label_round_trips_without_redundant_suffix() -> None:
 
 @pytest.mark.parametrize(
     ("text", "words"),
-    [("3X", "unknown label"), ("30F2P", "fully connected"), ("4C", "even kernel"),
-     ("C3", "unknown label"), ("0C", "unknown label"), ("3C0P", "unknown label")],
+    [
+        ("3X", "unknown label"),
+        ("30F2P", "fully connected"),
+        ("4C", "even kernel"),
+        ("C3", "unknown label"),
+        ("0C", "unknown label"),
+        ("3C0P", "unknown label"),
+    ],
 )
 def test_bad_labels(text: str, words: str) -> None:
     with pytest.raises(ValueError, match=words):

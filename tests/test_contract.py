@@ -1,0 +1,137 @@
+"""Contraction: the paper's graph, and the algebra (idempotent, commutative, associative)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import networkx as nx
+from conftest import PAPER_SPECS
+from hypothesis import HealthCheck, given, settings
+from strategies import specs
+
+from spdnn_compiler.build import build_network
+from spdnn_compiler.contract import merge
+from spdnn_compiler.ir import Graph
+from spdnn_compiler.pipeline import compile_paths, compile_specs
+from spdnn_compiler.spec import SpecFile, parse_spec
+from spdnn_compiler.writeback import spec_yaml
+
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _key(graph: Graph) -> nx.DiGraph:
+    """networkx graph whose attributes are what must be equal (not names or letters)."""
+    g = nx.DiGraph()
+    for n in graph.nodes:
+        g.add_node(n.id, key=(n.role, n.label, n.distance, n.shape, n.options()))
+    for e in graph.edges:
+        g.add_edge(e.source, e.target, key=(e.op, e.factor, e.mode))
+    return g
+
+
+def isomorphic(a: Graph, b: Graph) -> bool:
+    """Same graph up to node names."""
+
+    def same(x: dict[str, object], y: dict[str, object]) -> bool:
+        return x["key"] == y["key"]
+
+    return nx.is_isomorphic(_key(a), _key(b), node_match=same, edge_match=same)
+
+
+def renamed(spec: SpecFile, name: str) -> SpecFile:
+    """The same spec under another network name."""
+    return replace(spec, name=name)
+
+
+def test_paper_graph_matches_appendix_a() -> None:
+    graph = compile_paths(PAPER_SPECS).merge.contracted
+    layers = {n.name: n for n in graph.layers()}
+    assert sorted(layers) == [chr(c) for c in range(ord("A"), ord("V") + 1)]
+    a = layers["A"]
+    assert (a.label, a.distance, len(a.networks)) == ("3C", 1, 8)
+    succ = sorted(e.target for e in graph.edges if e.source == "A")
+    assert succ == ["B", "C", "D", "E"] and all(layers[s].distance == 2 for s in succ)
+    assert [(layers[x].label, layers[x].distance) for x in "JKLM"] == [
+        ("3C", 4),
+        ("3C2P", 4),
+        ("3C4P", 4),
+        ("3C8P", 4),
+    ]
+    at5 = sorted((n.label, n.name) for n in layers.values() if n.distance == 5)
+    assert at5 == [("3C", "N"), ("3C8P", "O")]
+    for node in ("N", "O"):
+        assert sorted(e.source for e in graph.inputs_of(node)) == ["J", "K", "L", "M"]
+    ops_n = {e.source: (e.op, e.factor) for e in graph.inputs_of("N")}
+    assert ops_n == {"J": ("none", 1), "K": ("unpool", 2), "L": ("unpool", 4), "M": ("unpool", 8)}
+    ops_o = {e.source: (e.op, e.factor) for e in graph.inputs_of("O")}
+    assert ops_o == {"J": ("pool", 8), "K": ("pool", 4), "L": ("pool", 2), "M": ("none", 1)}
+    assert sorted(e.source for e in graph.inputs_of("output")) == ["R", "V"]
+    assert graph.node("output").shape == (1, 80, 264)
+    assert layers["T"].label == "5280F" and layers["U"].shape == (16, 10, 33)
+
+
+def test_parallel_graph_letters_every_copy() -> None:
+    m = compile_paths(PAPER_SPECS).merge
+    letters = [n.letter for n in m.parallel.layers()]
+    assert len(letters) == sum(len(list(net.layers())) for net in m.networks) == 68
+    assert letters.count("A") == 8 and letters.count("K") == 2 and letters.count("N") == 4
+    assert m.parallel.node("net2/4").letter == "K"
+
+
+def test_letters_go_past_z() -> None:
+    layers = "\n".join(f"  - {{label: 1C, filters: {1 + i % 2}}}" for i in range(30))
+    spec = parse_spec(f"input: {{height: 8, width: 8}}\nlayers:\n{layers}\n", "long.yaml")
+    graph = compile_specs([spec]).merge.contracted
+    names = [n.name for n in graph.layers()]
+    assert names[:2] == ["A", "B"] and names[25:28] == ["Z", "AA", "AB"]
+
+
+def test_contraction_does_not_mutate_its_input() -> None:
+    m = compile_paths(PAPER_SPECS[:2]).merge
+    before = (m.parallel.nodes, m.parallel.edges)
+    merge(m.networks)
+    assert (m.parallel.nodes, m.parallel.edges) == before
+
+
+@SETTINGS
+@given(specs("a"))
+def test_one_net_in_gives_the_same_net_out(a: SpecFile) -> None:
+    net = build_network(a)
+    assert isomorphic(merge((net,)).contracted, net)
+
+
+@SETTINGS
+@given(specs("a"))
+def test_idempotent(a: SpecFile) -> None:
+    once = compile_specs([a]).merge.contracted
+    thrice = compile_specs([a, renamed(a, "copy1"), renamed(a, "copy2")]).merge.contracted
+    assert isomorphic(once, thrice)
+
+
+@SETTINGS
+@given(specs("a"), specs("b"))
+def test_commutative(a: SpecFile, b: SpecFile) -> None:
+    ab = compile_specs([a, b]).merge.contracted
+    ba = compile_specs([b, a]).merge.contracted
+    assert isomorphic(ab, ba)
+
+
+@SETTINGS
+@given(specs("a"), specs("b"), specs("c"))
+def test_associative_through_the_written_back_spec(a: SpecFile, b: SpecFile, c: SpecFile) -> None:
+    ab = compile_specs([a, b]).merge.contracted
+    written = parse_spec(spec_yaml(ab, name="ab"), "ab.yaml")
+    left = compile_specs([written, c]).merge.contracted
+    right = compile_specs([a, b, c]).merge.contracted
+    assert isomorphic(left, right)
+
+
+@SETTINGS
+@given(specs("a"), specs("b"), specs("c"))
+def test_node_count_never_above_the_sum(a: SpecFile, b: SpecFile, c: SpecFile) -> None:
+    compiled = compile_specs([a, b, c])
+    after = sum(1 for n in compiled.merge.contracted.nodes if n.role != "input")
+    assert after <= compiled.separate_layers
+    assert after >= max(
+        sum(1 for n in net.nodes if n.role != "input") for net in compiled.merge.networks
+    )
