@@ -8,6 +8,7 @@ sources when asked to keep them).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from collections.abc import Callable, Mapping
@@ -20,6 +21,8 @@ from ..errors import ToolError
 from .dot import figures_for
 
 FORMATS: tuple[str, ...] = ("svg", "png", "pdf")
+LAYOUT_FORMATS: tuple[str, ...] = (*FORMATS, "json")  # json: node boxes and label places
+_PDF_DATE = re.compile(rb"(/?CreationDate \(D:)(\d+)")
 DOT_MISSING = "Graphviz 'dot' was not found; install it with: apt-get install -y graphviz"
 DOT_TIMEOUT_S = 120
 
@@ -31,7 +34,7 @@ def find_dot() -> str | None:
 
 def render_bytes(source: str, fmt: str, dot: str, name: str = "figure") -> bytes:
     """Run ``dot -T<fmt>`` on a DOT source; a failure is a :class:`ToolError`."""
-    if fmt not in FORMATS:
+    if fmt not in LAYOUT_FORMATS:
         raise ToolError(f"unknown figure format '{fmt}'", hint="use one of: " + ", ".join(FORMATS))
     env = {**os.environ, "SOURCE_DATE_EPOCH": "0"}  # no creation timestamps in PDF output
     try:
@@ -51,7 +54,13 @@ def render_bytes(source: str, fmt: str, dot: str, name: str = "figure") -> bytes
             f"Graphviz 'dot' failed on {name} (exit {done.returncode})"
             + (f": {why[0]}" if why else "")
         )
-    return done.stdout
+    return _fixed_date(done.stdout) if fmt == "pdf" else done.stdout
+
+
+def _fixed_date(pdf: bytes) -> bytes:
+    """Replace the PDF creation date by a constant of the same length (offsets stay valid)."""
+    epoch = b"19700101000000"
+    return _PDF_DATE.sub(lambda m: m[1] + (epoch + b"0" * len(m[2]))[: len(m[2])], pdf)
 
 
 def render_figures(
@@ -107,6 +116,7 @@ def write_contracted_svg(merge: Merge, path: str | Path) -> None:
 __all__ = [
     "DOT_MISSING",
     "FORMATS",
+    "LAYOUT_FORMATS",
     "ToolError",
     "find_dot",
     "render_bytes",
