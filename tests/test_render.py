@@ -73,7 +73,8 @@ def test_dot_is_deterministic_across_processes(paper: Merge) -> None:
         "import glob;from spdnn_compiler.build import build_network;"
         "from spdnn_compiler.contract import merge;from spdnn_compiler.spec import load_spec;"
         "from spdnn_compiler.render import figures_for;import sys;"
-        "m=merge(tuple(build_network(load_spec(p)) for p in sorted(glob.glob('specs/paper/*.yaml'))));"
+        "paths=sorted(glob.glob('specs/paper/*.yaml'));"
+        "m=merge(tuple(build_network(load_spec(p)) for p in paths));"
         "sys.stdout.write('\\x00'.join(f.source for f in figures_for(m).values()))"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
