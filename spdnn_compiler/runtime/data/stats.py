@@ -1,0 +1,125 @@
+"""``spdnnc data stats``: quality of the stereo targets against the renderer's exact depth.
+
+Per target (raw, post) over the pixels with valid exact disparity, pooled over the samples:
+
+- coverage: % of valid pixels the target covers (target > 0);
+- bad-2.0: % with |d - d_gt| > 2 px, on the covered pixels and on all (a hole counts as bad);
+- D1 (KITTI): % with |d - d_gt| > 3 px and > 5 % of d_gt, covered / all (hole = outlier);
+- Abs Rel: mean |z - z_gt| / z_gt of the depth z = f·B/d on covered pixels, z_gt in (1e-3, 80] m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import DataError
+from .camera import MAX_DEPTH, disparity_to_depth
+from .io import read_png16
+from .kitti import read_stereo_calib
+from .synth import read_manifest
+
+TARGETS = ("raw", "post")
+
+
+@dataclass
+class Quality:
+    """Pooled pixel counts and error sums of one target."""
+
+    valid: int = 0
+    covered: int = 0
+    bad2: int = 0
+    d1: int = 0
+    absrel_sum: float = 0.0
+    absrel_n: int = 0
+
+    def add(self, disp: np.ndarray, gt: np.ndarray, gt_depth: np.ndarray, fb: float) -> None:
+        """Accumulate one image: target and exact disparity (px), exact depth (m), f·B."""
+        valid = gt > 0
+        cov = valid & (disp > 0)
+        err = np.abs(disp - gt)
+        self.valid += int(valid.sum())
+        self.covered += int(cov.sum())
+        self.bad2 += int((cov & (err > 2.0)).sum())
+        self.d1 += int((cov & (err > 3.0) & (err > 0.05 * gt)).sum())
+        ok = cov & (gt_depth > 1e-3) & (gt_depth <= MAX_DEPTH)
+        z = disparity_to_depth(disp[ok], fb, 1.0)
+        self.absrel_sum += float(np.sum(np.abs(z - gt_depth[ok]) / gt_depth[ok]))
+        self.absrel_n += int(ok.sum())
+
+    def figures(self) -> dict[str, float]:
+        """Percentages (and Abs Rel) as printed and documented."""
+        v, c = max(self.valid, 1), max(self.covered, 1)
+        holes = self.valid - self.covered
+        return {
+            "coverage_pct": 100.0 * self.covered / v,
+            "bad2_covered_pct": 100.0 * self.bad2 / c,
+            "bad2_all_pct": 100.0 * (self.bad2 + holes) / v,
+            "d1_covered_pct": 100.0 * self.d1 / c,
+            "d1_all_pct": 100.0 * (self.d1 + holes) / v,
+            "abs_rel": self.absrel_sum / max(self.absrel_n, 1),
+        }
+
+
+@dataclass
+class Report:
+    """Quality per target plus the samples used and skipped."""
+
+    quality: dict[str, Quality] = field(default_factory=lambda: {t: Quality() for t in TARGETS})
+    samples: int = 0
+    skipped: list[str] = field(default_factory=list)
+
+
+def dataset_quality(
+    root: Path,
+    split: str | None = None,
+    skip_bad: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> Report:
+    """Compare ``disp_raw``/``disp_post`` with ``disp_occ_0``/``depth`` over the samples."""
+    root = Path(root)
+    manifest = read_manifest(root)
+    parts = [split] if split else list(manifest["split"])
+    for part in parts:
+        if part not in manifest["split"]:
+            raise DataError(f"unknown split '{part}' (have {', '.join(manifest['split'])})")
+    names = sorted(n for part in parts for n in manifest["split"][part])
+    report = Report()
+    for name in names:
+        try:
+            gt = read_png16(root / "disp_occ_0" / f"{name}.png")
+            depth = read_png16(root / "depth" / f"{name}.png")
+            calib = read_stereo_calib(root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt")
+            maps = {t: read_png16(root / f"disp_{t}" / f"{name}.png") for t in TARGETS}
+        except DataError as exc:
+            if not skip_bad:
+                if "not found" in exc.message and exc.location and any(f"disp_{t}" in exc.location.file for t in TARGETS):
+                    exc.hint = "run 'spdnnc data targets DIR' first"
+                raise
+            report.skipped.append(name)
+        else:
+            fb = calib.focal * calib.baseline
+            for target, disp in maps.items():
+                report.quality[target].add(disp, gt, depth, fb)
+            report.samples += 1
+        if progress:
+            progress(1)
+    return report
+
+
+def format_report(report: Report) -> str:
+    """The table ``spdnnc data stats`` prints."""
+    head = (f"{'target':<7}{'coverage %':>11}{'bad-2.0 % (cov/all)':>22}"
+            f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}")
+    lines = [f"{report.samples} samples ({len(report.skipped)} skipped)", head]
+    for target, quality in report.quality.items():
+        f = quality.figures()
+        lines.append(
+            f"{target:<7}{f['coverage_pct']:>11.2f}"
+            f"{f['bad2_covered_pct']:>12.2f} /{f['bad2_all_pct']:>7.2f}"
+            f"{f['d1_covered_pct']:>10.2f} /{f['d1_all_pct']:>6.2f}{f['abs_rel']:>9.4f}"
+        )
+    return "\n".join(lines)

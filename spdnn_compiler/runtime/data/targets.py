@@ -1,0 +1,126 @@
+"""``spdnnc data targets``: stereo targets and LIDAR-like ground truth for a whole data set.
+
+Writes, beside the synth folders, ``disp_raw/`` and ``disp_post/`` (SGBM raw and post-processed
+disparity, 16-bit px·256, 0 = invalid) and ``lidar/`` (the exact depth sampled on 64 scan lines
+as a Velodyne HDL-64E sees it, 16-bit m·256, 0 = no return). Each file is written atomically and
+samples whose three files exist are skipped, so an interrupted run can simply be repeated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import DataError
+from .io import read_png16, read_rgb, write_png16
+from .kitti import read_stereo_calib
+from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
+from .synth import read_manifest
+
+TARGET_FOLDERS = ("disp_raw", "disp_post", "lidar")
+# HDL-64E: 64 lasers from +2.0 deg to -24.8 deg elevation; KITTI's returns end near 120 m.
+LIDAR_ELEVATION_DEG = (2.0, -24.8)
+LIDAR_LINES = 64
+LIDAR_RANGE = 120.0
+
+
+def lidar_scan(depth: np.ndarray, focal: float, cx: float, cy: float,
+               lines: int = LIDAR_LINES) -> np.ndarray:
+    """Sparse depth (H,W): ``depth`` kept only where one of ``lines`` scan lines crosses a column.
+
+    A laser at elevation e meets column u (azimuth phi = atan((u - cx)/f)) at the image row
+    v = cy - f·tan(e)/cos(phi): the curved scan lines of KITTI's projected Velodyne.
+    """
+    h, w = depth.shape
+    elevation = np.deg2rad(np.linspace(*LIDAR_ELEVATION_DEG, lines))  # (L,)
+    phi = np.arctan((np.arange(w) - cx) / focal)  # (W,)
+    rows = np.rint(cy - focal * np.tan(elevation)[:, None] / np.cos(phi)[None, :])  # (L,W)
+    cols = np.broadcast_to(np.arange(w)[None, :], rows.shape)
+    keep = (rows >= 0) & (rows < h)
+    r, c = rows[keep].astype(np.int64), cols[keep]
+    out = np.zeros_like(depth, dtype=np.float32)
+    values = depth[r, c]
+    ok = (values > 0) & (values <= LIDAR_RANGE)
+    out[r[ok], c[ok]] = values[ok]
+    return out
+
+
+@dataclass(frozen=True)
+class TargetJob:
+    """One sample's inputs and outputs."""
+
+    root: Path
+    name: str
+    calib: Path
+    max_disp: int | None
+    skip_bad: bool
+
+
+def make_targets(job: TargetJob) -> str:
+    """Write the sample's targets; returns 'written', 'kept' (all existed) or 'skipped' (bad)."""
+    outs = {folder: job.root / folder / f"{job.name}.png" for folder in TARGET_FOLDERS}
+    if all(p.exists() for p in outs.values()):
+        return "kept"
+    try:
+        left = read_rgb(job.root / "image_2" / f"{job.name}.png")
+        right = read_rgb(job.root / "image_3" / f"{job.name}.png")
+        depth = read_png16(job.root / "depth" / f"{job.name}.png")
+        calib = read_stereo_calib(job.calib)
+    except DataError:
+        if job.skip_bad:
+            return "skipped"
+        raise
+    params = SgbmParams(max_disp=job.max_disp or default_max_disp(left.shape[1]))
+    try:
+        raw = raw_disparity(left, right, params)
+        post = post_disparity(left, right, params)
+    except ValueError as exc:  # shapes differ, image narrower than the disparity range
+        if job.skip_bad:
+            return "skipped"
+        from ...errors import Location
+
+        raise DataError(str(exc), Location(str(job.root / "image_2" / f"{job.name}.png"))) from None
+    write_png16(outs["disp_raw"], raw)
+    write_png16(outs["disp_post"], post)
+    write_png16(outs["lidar"], lidar_scan(depth, calib.focal, calib.cx, calib.cy))
+    return "written"
+
+
+def dataset_jobs(root: Path, max_disp: int | None, skip_bad: bool) -> list[TargetJob]:
+    """One job per sample named in the manifest's split."""
+    manifest = read_manifest(root)
+    names = sorted(n for part in manifest["split"].values() for n in part)
+    return [
+        TargetJob(root, name, root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt", max_disp,
+                  skip_bad)
+        for name in names
+    ]
+
+
+def make_dataset_targets(
+    root: Path,
+    max_disp: int | None = None,
+    skip_bad: bool = False,
+    jobs: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, int]:
+    """Targets for every sample of ``root``; returns counts of written/kept/skipped samples."""
+    todo = dataset_jobs(Path(root), max_disp, skip_bad)
+    counts = {"written": 0, "kept": 0, "skipped": 0}
+    if jobs <= 1:
+        results = map(make_targets, todo)
+        for result in results:
+            counts[result] += 1
+            if progress:
+                progress(1)
+        return counts
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for result in pool.map(make_targets, todo, chunksize=2):
+            counts[result] += 1
+            if progress:
+                progress(1)
+    return counts
