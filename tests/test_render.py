@@ -13,6 +13,7 @@ import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -279,3 +280,31 @@ def test_kinds_are_the_cli_choices() -> None:
     assert result.exit_code == 2
     for kind in KINDS:
         assert kind in result.output
+
+
+DAG = """name: skip
+input: {channels: 2, height: 16, width: 16}
+defaults: {filters: 4}
+layers:
+  - {label: 3C, id: a}
+  - {label: 3C2P, id: b}
+  - {label: 3C, from: [a, b]}
+  - 128F
+  - 3C2P
+"""
+
+
+@needs_dot
+def test_dag_network_with_segmentation_input(tmp_path: Path, write_specs: Any) -> None:
+    (spec,) = write_specs(skip=DAG)
+    out = tmp_path / "figs"
+    result = CliRunner().invoke(render_command, [str(spec), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    network = svg_nodes(out / "network-skip.svg")
+    assert "8×16×16" in network["concat.skip/3"]  # 4 + 4 channels at full resolution
+    assert "gray image + segmentation" in network["layer.input"]
+    model = svg_nodes(out / "model.svg")
+    assert [n for n in model if n.startswith("concat.")] == ["concat.C"]
+    assert model["input"] == ["INPUT", "2×16×16", "ch 0: gray image", "ch 1: segmentation map"]
+    contracted = svg_nodes(out / "contracted.svg")
+    assert set(contracted) == {"input", "A", "B", "C", "D", "E", "output"}

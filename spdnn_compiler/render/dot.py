@@ -109,8 +109,14 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
             order = [f"layer.{n.id}" for n in column] + [f"graph.{n.id}" for n in column]
             for upper, lower in zip(order, order[1:], strict=False):
                 s.edge(upper, lower, style="invis")  # keeps the layer row above the graph row
+    for node in graph.nodes:
+        if len(graph.inputs_of(node.id)) > 1:
+            g.node(f"concat.{node.id}", **_concat_attrs(graph, node))
+            g.edge(f"concat.{node.id}", f"layer.{node.id}", color=colour)
     for edge in graph.edges:
         src, dst = f"layer.{edge.source}", f"layer.{edge.target}"
+        if len(graph.inputs_of(edge.target)) > 1:
+            dst = f"concat.{edge.target}"
         if edge.op == "none":
             g.edge(src, dst, color=colour)
         else:
@@ -257,21 +263,7 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         target = node.id
         if len(incoming) > 1:
             target = f"concat.{node.id}"
-            axis = "features" if node.kind == "F" else "channels"
-            g.node(
-                target,
-                _html(
-                    html_lines(
-                        [f"concat ({axis})", shape_text(_concat_shape(graph, node, incoming))],
-                        True,
-                    )
-                ),
-                shape="box",
-                style="filled",
-                fillcolor=CONCAT_FILL,
-                color="#b08800",
-                fontsize="9",
-            )
+            g.node(target, **_concat_attrs(graph, node))
             g.edge(target, node.id, color=INK)
         for edge in incoming:
             text = step_text(edge, _arriving(graph, edge))
@@ -284,6 +276,20 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
                 tooltip=", ".join(edge.networks),
             )
     return g
+
+
+def _concat_attrs(graph: Graph, node: Node) -> dict[str, str]:
+    """The concatenation in front of a node with several inputs: axis and resulting shape."""
+    axis = "features" if node.kind == "F" else "channels"
+    shape = shape_text(_concat_shape(graph, node, graph.inputs_of(node.id)))
+    return {
+        "label": _html(html_lines([f"concat ({axis})", shape], True)),
+        "shape": "box",
+        "style": "filled",
+        "fillcolor": CONCAT_FILL,
+        "color": "#b08800",
+        "fontsize": "9",
+    }
 
 
 def _concat_shape(graph: Graph, node: Node, incoming: list[Edge]) -> tuple[int, ...]:
