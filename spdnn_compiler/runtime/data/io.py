@@ -47,7 +47,11 @@ def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of a uint8 (H,W) / (H,W,3 RGB) or uint16 (H,W) array; deterministic."""
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+    ok, buf = cv2.imencode(
+        ".png",
+        image,
+        [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE],
+    )
     if not ok:  # pragma: no cover - cv2 only fails on unsupported dtypes, which we never pass
         raise DataError("could not encode a PNG image")
     return buf.tobytes()
@@ -82,7 +86,7 @@ def _read_raw(path: Path, flags: int) -> np.ndarray:
     """Read a PNG with cv2; DataError naming the file when it is missing or not decodable."""
     path = Path(path)
     if not path.is_file():
-        raise DataError("file not found", Location(str(path)), hint="check the dataset folder")
+        raise DataError("file not found", Location(str(path)), hint="check the path")
     data = np.fromfile(str(path), dtype=np.uint8)
     image = cv2.imdecode(data, flags) if data.size else None
     if image is None:

@@ -96,7 +96,11 @@ def dataset_quality(
             maps = {t: read_png16(root / f"disp_{t}" / f"{name}.png") for t in TARGETS}
         except DataError as exc:
             if not skip_bad:
-                if "not found" in exc.message and exc.location and any(f"disp_{t}" in exc.location.file for t in TARGETS):
+                if (
+                    "not found" in exc.message
+                    and exc.location
+                    and any(f"disp_{t}" in exc.location.file for t in TARGETS)
+                ):
                     exc.hint = "run 'spdnnc data targets DIR' first"
                 raise
             report.skipped.append(name)
@@ -112,8 +116,10 @@ def dataset_quality(
 
 def format_report(report: Report) -> str:
     """The table ``spdnnc data stats`` prints."""
-    head = (f"{'target':<7}{'coverage %':>11}{'bad-2.0 % (cov/all)':>22}"
-            f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}")
+    head = (
+        f"{'target':<7}{'coverage %':>11}{'bad-2.0 % (cov/all)':>22}"
+        f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}"
+    )
     lines = [f"{report.samples} samples ({len(report.skipped)} skipped)", head]
     for target, quality in report.quality.items():
         f = quality.figures()

@@ -41,7 +41,7 @@ def _gray(image: np.ndarray) -> np.ndarray:
 def _matcher(params: SgbmParams) -> cv2.StereoSGBM:
     """The left matcher (gray input, so P1/P2 use one channel)."""
     block = params.block
-    return cv2.StereoSGBM_create(
+    return cv2.StereoSGBM.create(
         minDisparity=0,
         numDisparities=params.max_disp,
         blockSize=block,
@@ -65,8 +65,9 @@ def _check(left: np.ndarray, right: np.ndarray, params: SgbmParams) -> None:
         raise ValueError(f"image width {left.shape[1]} must exceed max disparity {params.max_disp}")
 
 
-def _compute(matcher: cv2.StereoMatcher, first: np.ndarray, second: np.ndarray, pad: int,
-             right: bool = False) -> np.ndarray:
+def _compute(
+    matcher: cv2.StereoMatcher, first: np.ndarray, second: np.ndarray, pad: int, right: bool = False
+) -> np.ndarray:
     """``matcher.compute`` on images padded by ``pad`` columns, cropped back: int16 (H,W).
 
     SGBM leaves the first ``max_disp`` columns unmatched; padding lets the pixels there whose

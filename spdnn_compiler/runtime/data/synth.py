@@ -27,7 +27,7 @@ import numpy as np
 from ...errors import DataError, Location
 from . import classes as C
 from .camera import Rig, depth_to_disparity
-from .io import atomic_write_json, encode_png, to_png16, atomic_write_bytes
+from .io import atomic_write_bytes, atomic_write_json, encode_png, to_png16
 from .kitti import StereoCalib, calib_text
 from .render import render
 from .scene import random_scene
@@ -63,8 +63,13 @@ def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
         "seed": seed,
         "count": count,
         "size": [rig.height, rig.width],
-        "calib": {"focal": rig.focal, "baseline": rig.baseline, "cx": rig.cx, "cy": rig.cy,
-                  "camera_height": rig.camera_height},
+        "calib": {
+            "focal": rig.focal,
+            "baseline": rig.baseline,
+            "cx": rig.cx,
+            "cy": rig.cy,
+            "camera_height": rig.camera_height,
+        },
         "classes": {str(k): v for k, v in C.CLASSES.items()},
         "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
         "split": split(count, seed),
@@ -75,8 +80,11 @@ def read_manifest(root: Path) -> dict[str, Any]:
     """Load ``root/manifest.json``; DataError naming it if missing or malformed."""
     path = Path(root) / MANIFEST
     if not path.is_file():
-        raise DataError("no manifest.json: not a data set made by 'spdnnc data synth'",
-                        Location(str(path)), hint="run 'spdnnc data synth --out DIR' first")
+        raise DataError(
+            "no manifest.json: not a data set made by 'spdnnc data synth'",
+            Location(str(path)),
+            hint="run 'spdnnc data synth --out DIR' first",
+        )
     try:
         data = json.loads(path.read_text())
         _ = data["split"], data["calib"]["focal"], data["size"]

@@ -28,8 +28,9 @@ LIDAR_LINES = 64
 LIDAR_RANGE = 120.0
 
 
-def lidar_scan(depth: np.ndarray, focal: float, cx: float, cy: float,
-               lines: int = LIDAR_LINES) -> np.ndarray:
+def lidar_scan(
+    depth: np.ndarray, focal: float, cx: float, cy: float, lines: int = LIDAR_LINES
+) -> np.ndarray:
     """Sparse depth (H,W): ``depth`` kept only where one of ``lines`` scan lines crosses a column.
 
     A laser at elevation e meets column u (azimuth phi = atan((u - cx)/f)) at the image row
@@ -95,8 +96,9 @@ def dataset_jobs(root: Path, max_disp: int | None, skip_bad: bool) -> list[Targe
     manifest = read_manifest(root)
     names = sorted(n for part in manifest["split"].values() for n in part)
     return [
-        TargetJob(root, name, root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt", max_disp,
-                  skip_bad)
+        TargetJob(
+            root, name, root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt", max_disp, skip_bad
+        )
         for name in names
     ]
 

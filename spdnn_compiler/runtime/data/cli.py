@@ -1,0 +1,226 @@
+"""Click commands of the data side: ``spdnnc data synth|targets|stats`` and ``spdnnc stereo``.
+
+Nothing heavy (numpy, cv2, torch, skimage) is imported at module level: the compiler CLI loads
+this module on start-up, so every command imports its pipeline module when it runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ...cli import reports_errors
+from ...errors import DataError, Location
+
+
+def _size(text: str) -> tuple[int, int]:
+    """Parse ``HxW`` (e.g. 160x528)."""
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"expected HxW such as 160x528, got '{text}'") from None
+    if h < 16 or w < 32:
+        raise click.BadParameter(f"size {text} is too small (at least 16x32)")
+    return h, w
+
+
+def _jobs(value: int | None) -> int:
+    """Worker processes: the given number, or every CPU this process may use."""
+    if value is not None:
+        return max(value, 1)
+    from .synth import default_jobs
+
+    return default_jobs()
+
+
+def _bar(total: int, desc: str) -> Any:
+    """A tqdm progress bar on stderr (hidden when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="sample", disable=None, leave=False)
+
+
+@click.group("data", context_settings={"help_option_names": ["-h", "--help"]})
+def data_group() -> None:
+    """Synthetic KITTI-like data sets, stereo targets and their quality.
+
+    \b
+    spdnnc data synth --out data/synth --count 1000   render scenes (KITTI 2015 layout)
+    spdnnc data targets data/synth                    SGBM raw + post targets, LIDAR-like GT
+    spdnnc data stats data/synth                      target quality against the exact depth
+    """
+
+
+@data_group.command("synth")
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Output folder (created). Re-running with the same options resumes it.",
+)
+@click.option(
+    "--count", type=click.IntRange(min=1), required=True, help="Number of stereo samples to render."
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seed: sample i is drawn from PCG64(seed + i); same seed, same bytes.",
+)
+@click.option(
+    "--size",
+    "size",
+    default="160x528",
+    show_default=True,
+    help="Render size HxW; the KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
+)
+@click.option(
+    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
+)
+@reports_errors
+def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None) -> None:
+    """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
+    import time
+
+    from .synth import generate
+
+    shape = _size(size)
+    start = time.perf_counter()
+    bar = _bar(count, "synth")
+    with bar:
+        written = generate(out, count, seed, shape, _jobs(jobs), bar.update)
+    rate = count / max(time.perf_counter() - start, 1e-9)
+    click.echo(
+        f"{out}: {written} samples written, {count - written} already there ({rate:.1f} samples/s)"
+    )
+
+
+@data_group.command("targets")
+@click.argument("root", metavar="DIR", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--max-disp",
+    type=click.IntRange(min=16),
+    default=None,
+    help="SGBM disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
+)
+@click.option(
+    "--skip-bad",
+    is_flag=True,
+    help="Skip (and count) samples with missing or corrupt files instead of failing.",
+)
+@click.option(
+    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
+)
+@reports_errors
+def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int | None) -> None:
+    """Write disp_raw/ and disp_post/ (SGBM, post-processed) and lidar/ (64-line sparse GT)."""
+    from .synth import read_manifest
+    from .targets import make_dataset_targets
+
+    if max_disp is not None and max_disp % 16:
+        raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
+    manifest = read_manifest(root)
+    total = sum(len(v) for v in manifest["split"].values())
+    bar = _bar(total, "targets")
+    with bar:
+        counts = make_dataset_targets(root, max_disp, skip_bad, _jobs(jobs), bar.update)
+    click.echo(
+        f"{root}: {counts['written']} written, {counts['kept']} already there, "
+        f"{counts['skipped']} skipped (bad input)"
+    )
+
+
+@data_group.command("stats")
+@click.argument("root", metavar="DIR", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--split",
+    type=click.Choice(["train", "val", "test"]),
+    default=None,
+    help="Only this split [default: all samples].",
+)
+@click.option(
+    "--skip-bad",
+    is_flag=True,
+    help="Skip (and count) samples with missing or corrupt files instead of failing.",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the figures to this JSON file.",
+)
+@reports_errors
+def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path | None) -> None:
+    """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the exact depth."""
+    from .io import atomic_write_json
+    from .stats import dataset_quality, format_report
+    from .synth import read_manifest
+
+    manifest = read_manifest(root)
+    parts = [split] if split else list(manifest["split"])
+    bar = _bar(sum(len(manifest["split"][p]) for p in parts), "stats")
+    with bar:
+        report = dataset_quality(root, split, skip_bad, bar.update)
+    click.echo(format_report(report))
+    if json_out is not None:
+        figures = {t: q.figures() for t, q in report.quality.items()}
+        atomic_write_json(
+            json_out, {"samples": report.samples, "skipped": report.skipped, "targets": figures}
+        )
+    if report.samples == 0:
+        raise DataError("no usable sample", Location(str(root)))
+
+
+@click.command("stereo", context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("left", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("right", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output disparity PNG (KITTI 16-bit: px·256, 0 = invalid).",
+)
+@click.option(
+    "--post",
+    is_flag=True,
+    help="Post-process: right matcher, left-right check, WLS filter, hole filling (dense output).",
+)
+@click.option(
+    "--max-disp",
+    type=click.IntRange(min=16),
+    default=None,
+    help="Disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
+)
+@reports_errors
+def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int | None) -> None:
+    """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM."""
+    import numpy as np
+
+    from .io import read_rgb, write_png16
+    from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
+
+    if max_disp is not None and max_disp % 16:
+        raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
+    image_l, image_r = read_rgb(left), read_rgb(right)
+    params = SgbmParams(max_disp=max_disp or default_max_disp(image_l.shape[1]))
+    try:
+        disp = (post_disparity if post else raw_disparity)(image_l, image_r, params)
+    except ValueError as exc:
+        raise DataError(
+            str(exc),
+            Location(str(right)),
+            hint="the pair must be rectified images of the same size",
+        ) from None
+    write_png16(out, disp)
+    covered = 100.0 * float(np.mean(disp > 0))
+    click.echo(
+        f"{out}: {disp.shape[1]}x{disp.shape[0]}, max disparity {params.max_disp}, "
+        f"{covered:.1f}% covered"
+    )

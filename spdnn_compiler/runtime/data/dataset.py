@@ -1,0 +1,192 @@
+"""The PyTorch ``Dataset`` for training and evaluation on a synth (+ targets) folder.
+
+Each item is a dict of tensors at ``size`` (default 80x264, the paper's input size):
+
+- ``input``  (C,H,W) float32 in [0,1]: gray = left image / 255; with ``inputs="gray+seg"`` a
+  second channel = class id / (NUM_CLASSES - 1) (classes.py).
+- ``target`` (1,H,W) float32: the chosen target's depth normalised as clip(z / 80 m, 0, 1)
+  (DESIGN section 7); 0 where ``target_valid`` is False. :func:`denormalise_depth` inverts it.
+- ``target_valid`` (1,H,W) bool: pixels the target covers (raw has holes, lidar is sparse).
+- ``depth`` (1,H,W) float32: the ground truth for metrics in metres (exact or lidar), 0 = invalid;
+  ``valid`` (1,H,W) bool is ``depth > 0``.
+- ``name`` (str) and ``flip`` (tuple[bool, bool]: horizontal, vertical).
+
+Resizing: images with area averaging, labels and dense depth maps with nearest neighbour (never
+a depth that blends a car into the building behind it); sparse lidar depth with a masked area
+average (every low-resolution pixel that held a return keeps one).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ...errors import DataError, Location
+from .camera import MAX_DEPTH, disparity_to_depth, normalise_depth
+from .classes import NUM_CLASSES
+from .io import read_gray, read_labels, read_png16
+from .synth import read_manifest
+
+Inputs = Literal["gray", "gray+seg"]
+Target = Literal["raw", "post", "exact", "lidar"]
+Truth = Literal["exact", "lidar"]
+Augment = Literal["none", "random", "expand"]
+
+# Which folder and encoding each target / ground truth is read from.
+_SOURCES: dict[str, tuple[str, str]] = {
+    "raw": ("disp_raw", "disparity"),
+    "post": ("disp_post", "disparity"),
+    "exact": ("depth", "depth"),
+    "lidar": ("lidar", "depth"),
+}
+_FLIPS = ((False, False), (True, False), (False, True), (True, True))
+
+
+def resize_depth(depth: np.ndarray, size: tuple[int, int], sparse: bool) -> np.ndarray:
+    """Resize a depth map (0 = invalid) to ``size`` (H,W): nearest, or masked area if sparse."""
+    h, w = size
+    if depth.shape == (h, w):
+        return depth
+    if not sparse:
+        return cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
+    valid = (depth > 0).astype(np.float32)
+    total = cv2.resize(depth * valid, (w, h), interpolation=cv2.INTER_AREA)
+    weight = cv2.resize(valid, (w, h), interpolation=cv2.INTER_AREA)
+    return np.where(weight > 1e-6, total / np.maximum(weight, 1e-6), 0.0).astype(np.float32)
+
+
+class DepthDataset(Dataset[dict[str, Any]]):
+    """Monocular depth samples of a ``spdnnc data synth`` folder (targets from ``data targets``).
+
+    ``augment``: "none"; "random" (each flip with p = 0.5, drawn from (seed, epoch, index) so
+    workers agree; call :meth:`set_epoch`); "expand" (the paper's fourfold set: every sample
+    as is, flipped horizontally, vertically, and both).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        inputs: Inputs = "gray",
+        target: Target = "post",
+        size: tuple[int, int] = (80, 264),
+        augment: Augment = "none",
+        truth: Truth = "exact",
+        seed: int = 0,
+        skip_bad: bool = False,
+        max_depth: float = MAX_DEPTH,
+    ) -> None:
+        self.root = Path(root)
+        manifest = read_manifest(self.root)
+        if split not in manifest["split"]:
+            raise DataError(
+                f"unknown split '{split}' (have {', '.join(manifest['split'])})",
+                Location(str(self.root / "manifest.json")),
+            )
+        if inputs not in ("gray", "gray+seg"):
+            raise ValueError(f"inputs must be 'gray' or 'gray+seg', got {inputs!r}")
+        if target not in _SOURCES or truth not in ("exact", "lidar"):
+            raise ValueError(f"unknown target {target!r} or truth {truth!r}")
+        if augment not in ("none", "random", "expand"):
+            raise ValueError(f"augment must be none, random or expand, got {augment!r}")
+        self.inputs, self.target, self.truth = inputs, target, truth
+        self.size: tuple[int, int] = (int(size[0]), int(size[1]))
+        self.augment, self.seed, self.max_depth = augment, seed, max_depth
+        calib = manifest["calib"]
+        self.focal_baseline = float(calib["focal"]) * float(calib["baseline"])
+        self.epoch = 0
+        self.skipped: list[str] = []
+        self.names: list[str] = []
+        for name in manifest["split"][split]:
+            missing = [p for p in self._paths(name).values() if not p.is_file()]
+            if not missing:
+                self.names.append(name)
+            elif skip_bad:
+                self.skipped.append(name)
+            else:
+                hint = "run 'spdnnc data targets DIR'" if "disp_" in str(missing[0]) else None
+                raise DataError("file not found", Location(str(missing[0])), hint=hint)
+
+    @property
+    def channels(self) -> int:
+        """Input channels: 1 (gray) or 2 (gray + segmentation)."""
+        return 2 if self.inputs == "gray+seg" else 1
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the epoch's random flips (``augment="random"``)."""
+        self.epoch = epoch
+
+    def _paths(self, name: str) -> dict[str, Path]:
+        """Files sample ``name`` needs for the chosen inputs, target and truth."""
+        paths = {"image": self.root / "image_2" / f"{name}.png"}
+        if self.inputs == "gray+seg":
+            paths["seg"] = self.root / "semantic" / f"{name}.png"
+        paths["target"] = self.root / _SOURCES[self.target][0] / f"{name}.png"
+        paths["truth"] = self.root / _SOURCES[self.truth][0] / f"{name}.png"
+        return paths
+
+    def __len__(self) -> int:
+        return len(self.names) * (4 if self.augment == "expand" else 1)
+
+    def _flip(self, index: int) -> tuple[bool, bool]:
+        """(horizontal, vertical) flips of item ``index``."""
+        if self.augment == "expand":
+            return _FLIPS[index // len(self.names)]
+        if self.augment == "random":
+            rng = np.random.Generator(np.random.PCG64([self.seed, self.epoch, index]))
+            h, v = rng.random(2) < 0.5
+            return bool(h), bool(v)
+        return False, False
+
+    def _depth(self, path: Path, kind: str) -> np.ndarray:
+        """Metric depth (H,W) float32 from a disparity or depth PNG, 0 = invalid."""
+        values = read_png16(path)
+        if kind == "disparity":
+            return disparity_to_depth(values, self.focal_baseline, 1.0)
+        return values
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        if not 0 <= index < len(self):
+            raise IndexError(index)
+        name = self.names[index % len(self.names)]
+        paths = self._paths(name)
+        h, w = self.size
+        gray = read_gray(paths["image"])
+        channels = [cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32) / 255]
+        if self.inputs == "gray+seg":
+            labels = read_labels(paths["seg"])
+            small = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST)
+            channels.append(small.astype(np.float32) / (NUM_CLASSES - 1))
+        image = np.stack(channels)  # (C,H,W)
+        folder, kind = _SOURCES[self.target]
+        target_depth = resize_depth(
+            self._depth(paths["target"], kind), self.size, self.target == "lidar"
+        )
+        truth = resize_depth(
+            self._depth(paths["truth"], _SOURCES[self.truth][1]), self.size, self.truth == "lidar"
+        )
+        target_valid = target_depth > 0
+        target = np.where(target_valid, normalise_depth(target_depth, self.max_depth), 0.0)
+        maps = [image, target[None], target_valid[None], truth[None], (truth > 0)[None]]
+        hflip, vflip = self._flip(index)
+        if hflip:
+            maps = [m[..., ::-1] for m in maps]
+        if vflip:
+            maps = [m[..., ::-1, :] for m in maps]
+        image_t, target_t, tvalid_t, truth_t, valid_t = (
+            torch.from_numpy(np.ascontiguousarray(m)) for m in maps
+        )
+        return {
+            "input": image_t.float(),
+            "target": target_t.float(),
+            "target_valid": tvalid_t,
+            "depth": truth_t.float(),
+            "valid": valid_t,
+            "name": name,
+            "flip": (hflip, vflip),
+        }
