@@ -71,7 +71,7 @@ def render_command(
     the contracted graph (Fig 22) and the merged network (Fig 2).
 
     \b
-    Files in DIR: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
+    Files written: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
     Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
     """
     figures = figures_for(compile_paths(specs, input_channels).merge, only or None)

@@ -45,7 +45,7 @@ def _digraph(name: str, legend: str) -> graphviz.Digraph:
         labelloc="b",
         labeljust="c",
         nodesep="0.25",
-        ranksep="0.45",
+        ranksep="0.3",
         pad="0.2",
         ordering="out",
     )
@@ -308,10 +308,10 @@ def _model_table(graph: Graph, node: Node, palette: Palette) -> str:
         ]
         return _table(rows)
     head = f"<b>{escape(node.letter or node.id)}</b> {escape(graph_label(node))}"
+    rows = [head]
     if node.role == "output":
-        head = f"<b>OUTPUT</b> depth map {escape(graph_label(node))}"
-    lines = layer_text(node)
-    rows = [head, escape(f"{lines[0]}, {lines[1]}"), escape(lines[2])]
+        rows = ["<b>OUTPUT</b>", f"depth map {escape(graph_label(node))}"]
+    rows += [escape(line) for line in layer_text(node)]
     rows.append(f"<b>{escape(shape_text(node.shape))}</b>")
     return _table(rows, palette.stripe(node.networks))
 
