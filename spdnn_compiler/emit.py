@@ -162,6 +162,7 @@ def emit_model(
     node_rows = tuple((n.name, n.label, n.distance, n.networks, n.shape or ()) for n in graph.nodes)
     edge_rows = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
     layer_count = sum(1 for n in graph.nodes if n.role != INPUT)
+    forward = _forward(graph)
     text = _ENV.get_template("model.py.j2").render(
         version=__version__,
         specs=specs,
@@ -177,7 +178,8 @@ def emit_model(
         nodes_literal=literal(node_rows, 0, prefix="NODES = "),  # type: ignore[arg-type]
         edges_literal=literal(edge_rows, 0, prefix="EDGES = "),  # type: ignore[arg-type]
         modules=[_module(graph, n) for n in graph.nodes if n.role != INPUT],
-        forward=_forward(graph),
+        forward=forward,
+        uses_functional=any(" F." in line for line in forward),
         layer_count=layer_count,
         separate_count=separate_count if separate_count is not None else layer_count,
         params=cost.params,

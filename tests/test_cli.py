@@ -1,0 +1,119 @@
+"""The CLI as a user runs it: merge, explain, schema, --help; no torch on the compiler side."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+from click.testing import CliRunner
+from conftest import PAPER_SPECS, ROOT
+
+from spdnn_compiler.cli import main
+
+
+def test_merge_writes_model_graph_and_spec(tmp_path: Path) -> None:
+    out = tmp_path / "model.py"
+    graph, spec = tmp_path / "graph.json", tmp_path / "merged.yaml"
+    args = ["merge", *map(str, PAPER_SPECS), "-o", str(out), "--graph", str(graph)]
+    result = CliRunner().invoke(main, [*args, "--emit-spec", str(spec), "--class-name", "Depth"])
+    assert result.exit_code == 0, result.output
+    assert "networks:   8 (net1, net2, net3, net4, net5, net6, net7, net8)" in result.stdout
+    assert "layers:     76 in the separate networks -> 23 contracted" in result.stdout
+    assert "parameters: 380,783 merged vs 1,412,480 separate (×0.27)" in result.stdout
+    assert "class Depth(nn.Module):" in out.read_text()
+    data = json.loads(graph.read_text())
+    nodes = {n["id"]: n for n in data["nodes"]}
+    assert nodes["K"] == {
+        "id": "K",
+        "label": "3C2P",
+        "distance": 4,
+        "networks": ["net2", "net6"],
+        "shape": [16, 40, 132],
+    }
+    assert nodes["S"]["shape"] == [30] and nodes["input"]["distance"] == 0
+    edge = next(e for e in data["edges"] if (e["source"], e["target"]) == ("A", "C"))
+    assert (edge["op"], edge["factor"], edge["mode"]) == ("pool", 2, "max")
+    assert {e["op"] for e in data["edges"]} == {"none", "pool", "unpool", "flatten", "view"}
+    assert yaml.safe_load(spec.read_text())["name"] == "merged"
+
+
+def test_input_channels_override(tmp_path: Path) -> None:
+    out = tmp_path / "m.py"
+    result = CliRunner().invoke(
+        main, ["merge", *map(str, PAPER_SPECS), "-o", str(out), "--input-channels", "2"]
+    )
+    assert result.exit_code == 0
+    text = out.read_text()
+    assert "INPUT_SHAPE = (2, 80, 264)" in text and "nn.Conv2d(2, 16" in text
+    assert "--input-channels 2" in text  # the regenerate line keeps the option
+
+
+def test_explain_prints_the_letter_table() -> None:
+    result = CliRunner().invoke(main, ["explain", *map(str, PAPER_SPECS)])
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].split() == [
+        "node",
+        "label",
+        "dist",
+        "networks",
+        "inputs",
+        "output",
+        "params",
+        "FLOPs",
+    ]
+    row = next(line.split() for line in lines if line.startswith("N "))
+    assert row[:4] == ["N", "3C", "5", "net1,net2,net3,net4"]
+    assert row[4:8] == ["J", "K(unpool2)", "L(unpool4)", "M(unpool8)"]
+    assert row[8:] == ["16×80×264", "9,248", "389,283,840"]  # 9·64·16 + 2·16; 2·9·64·16·80·264
+
+
+def test_schema_is_valid_json() -> None:
+    result = CliRunner().invoke(main, ["schema"])
+    assert result.exit_code == 0
+    assert json.loads(result.stdout)["title"] == "SPDNN network spec"
+
+
+def test_no_specs_is_a_usage_error() -> None:
+    result = CliRunner().invoke(main, ["merge", "-o", "x.py"])
+    assert result.exit_code == 2 and "give at least one spec file" in result.output
+
+
+def test_help_explains_every_command() -> None:
+    top = CliRunner().invoke(main, ["--help"]).stdout
+    for command in ("merge", "explain", "schema"):
+        assert command in top
+    merge_help = CliRunner().invoke(main, ["merge", "--help"]).stdout
+    for option in ("--graph", "--emit-spec", "--class-name", "--input-channels", "--svg"):
+        assert option in merge_help
+
+
+def test_compiler_side_never_imports_torch(tmp_path: Path) -> None:
+    code = (
+        "import sys\n"
+        "from spdnn_compiler.cli import main\n"
+        f"args = ['merge', *{[str(p) for p in PAPER_SPECS]!r}, '-o', {str(tmp_path / 'm.py')!r}]\n"
+        "try:\n    main(args)\nexcept SystemExit:\n    pass\n"
+        "for cmd in (['explain', *args[1:-2]], ['schema']):\n"
+        "    try:\n        main(cmd)\n    except SystemExit:\n        pass\n"
+        "heavy = sorted(m for m in ('torch', 'numpy', 'cv2') if m in sys.modules)\n"
+        "print('HEAVY', heavy)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert "HEAVY []" in result.stdout, result.stdout + result.stderr
+    assert (tmp_path / "m.py").exists()
+
+
+def test_console_script_exit_status(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("layers:\n  - 3Q\n")
+    exe = Path(sys.executable).with_name("spdnnc")
+    result = subprocess.run(
+        [str(exe), "merge", str(bad), "-o", str(tmp_path / "m.py")], capture_output=True, text=True
+    )
+    assert result.returncode == 2
+    assert result.stderr.startswith(f"{bad}:2: layer 1 (3Q): unknown label '3Q'")
+    assert "Traceback" not in result.stderr
