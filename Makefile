@@ -42,7 +42,7 @@ test: lint
 
 # Regenerate generated/ (and the golden files under tests/golden) from specs/paper.
 generated: install
-	$(PY) -m spdnn_compiler.regen
+	$(PY) tools/regenerate.py
 
 clean:
 	rm -rf build .pytest_cache .mypy_cache .ruff_cache

@@ -70,7 +70,8 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
     ),
     "duplicate_id": (
         {
-            "dup": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: a}\n"
+            "dup": "defaults: {filters: 8}\nlayers:\n"
+            "  - {label: 3C, id: a}\n  - {label: 3C, id: a}\n"
         },
         ["dup.yaml:4:", "id 'a' is already used"],
     ),

@@ -1,4 +1,4 @@
-"""The emitted model runs: shapes, value range, fx, TorchScript, torch.compile, ONNX, equivalence."""
+"""The emitted model runs: shapes, range, fx, TorchScript, torch.compile, ONNX, equivalence."""
 
 from __future__ import annotations
 

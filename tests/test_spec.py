@@ -51,7 +51,8 @@ def test_short_forms_defaults_and_stated_distances() -> None:
     spec = parse_spec(
         "input: {height: 8, width: 16}\n"
         "defaults: {filters: 8, activation: tanh}\n"
-        "layers:\n  - 3C\n  - [3C2P, 2]\n  - {label: 256F, dropout: 0.1}\n  - {label: 3C, filters: 4}\n"
+        "layers:\n  - 3C\n  - [3C2P, 2]\n  - {label: 256F, dropout: 0.1}\n"
+        "  - {label: 3C, filters: 4}\n"
         "output: {label: 3C}\n",
         "x.yaml",
     )
