@@ -1,0 +1,126 @@
+"""The synthetic generator: rig, layout, geometry against hand computations, determinism."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spdnn_compiler.errors import DataError
+from spdnn_compiler.runtime.data import camera, classes, io, kitti, synth
+
+# Must match conftest.py's synth_dir fixture.
+SIZE = (64, 212)
+COUNT = 4
+SEED = 7
+
+
+def test_kitti_rig_scaled_to_render_size() -> None:
+    rig = camera.Rig.kitti(160, 528)
+    assert rig.focal == pytest.approx(721.5377 * 528 / 1242)  # ~306.7 px
+    assert rig.baseline == 0.54 and rig.camera_height == 1.65
+    assert rig.cx == pytest.approx(609.5593 * 528 / 1242)
+    assert rig.cy == pytest.approx(172.854 * 160 / 375)
+
+
+def test_depth_disparity_conversion_by_hand() -> None:
+    # f = 700 px, B = 0.5 m: 35 px -> 10 m, 7 px -> 50 m; 0 stays invalid.
+    depth = camera.disparity_to_depth(np.array([35.0, 7.0, 0.0]), 700.0, 0.5)
+    np.testing.assert_allclose(depth, [10.0, 50.0, 0.0])
+    disp = camera.depth_to_disparity(np.array([10.0, np.inf, 0.0]), 700.0, 0.5)
+    np.testing.assert_allclose(disp, [35.0, 0.0, 0.0])
+
+
+def test_normalisation_is_inverted_exactly_in_range() -> None:
+    depth = np.array([0.0, 1.0, 12.34, 79.9, 80.0, 120.0], dtype=np.float32)
+    target = camera.normalise_depth(depth)
+    np.testing.assert_allclose(target, [0, 1 / 80, 12.34 / 80, 79.9 / 80, 1, 1], rtol=1e-6)
+    np.testing.assert_allclose(camera.denormalise_depth(target), np.minimum(depth, 80), rtol=1e-6)
+
+
+def test_layout_and_manifest(synth_dir: Path) -> None:
+    manifest = json.loads((synth_dir / "manifest.json").read_text())
+    assert manifest["seed"] == SEED and manifest["size"] == list(SIZE)
+    names = [synth.sample_name(i) for i in range(COUNT)]
+    for folder in synth.FOLDERS:
+        assert sorted(p.stem for p in (synth_dir / folder).glob("*.png")) == names
+    split = manifest["split"]
+    assert sorted(split["train"] + split["val"] + split["test"]) == names
+    calib = kitti.read_stereo_calib(synth_dir / "calib_cam_to_cam" / "000000.txt")
+    assert calib.focal == pytest.approx(manifest["calib"]["focal"], rel=1e-6)
+    assert calib.baseline == pytest.approx(0.54, rel=1e-6)
+
+
+def test_split_is_70_20_10_and_seeded() -> None:
+    split = synth.split(1000, 3)
+    assert [len(split[k]) for k in ("train", "val", "test")] == [700, 200, 100]
+    assert split == synth.split(1000, 3)
+    assert split != synth.split(1000, 4)
+    assert not set(split["train"]) & set(split["test"])
+
+
+def test_exact_depth_and_disparity_agree_with_geometry(synth_dir: Path) -> None:
+    rig = camera.Rig.kitti(*SIZE)
+    for i in range(COUNT):
+        name = synth.sample_name(i)
+        depth = io.read_png16(synth_dir / "depth" / f"{name}.png")
+        disp = io.read_png16(synth_dir / "disp_occ_0" / f"{name}.png")
+        labels = io.read_labels(synth_dir / "semantic" / f"{name}.png")
+        sky = labels == classes.SKY
+        assert (depth[sky] == 0).all() and (disp[sky] == 0).all() and (depth[~sky] > 0).all()
+        # disparity = f·B / z (both quantised to 1/256)
+        ok = depth > 1.0
+        np.testing.assert_allclose(disp[ok], rig.focal_baseline / depth[ok], rtol=2e-3, atol=4e-3)
+        # Road pixels lie on the ground plane: z = h·f / (v - cy), row by row.
+        v, u = np.nonzero(labels == classes.ROAD)
+        expected = rig.camera_height * rig.focal / (v - rig.cy)
+        close = expected < 200
+        np.testing.assert_allclose(depth[v, u][close], expected[close], rtol=1e-3, atol=2 / 256)
+
+
+def test_left_and_right_views_are_photometrically_consistent(synth_dir: Path) -> None:
+    """Non-occluded pixels reappear in the right view d pixels to the left."""
+    name = synth.sample_name(0)
+    left = io.read_rgb(synth_dir / "image_2" / f"{name}.png").astype(np.float32)
+    right = io.read_rgb(synth_dir / "image_3" / f"{name}.png").astype(np.float32)
+    noc = io.read_png16(synth_dir / "disp_noc_0" / f"{name}.png")
+    occ = io.read_png16(synth_dir / "disp_occ_0" / f"{name}.png")
+    assert ((noc > 0) <= (occ > 0)).all() and (noc > 0).sum() < (occ > 0).sum()
+    v, u = np.nonzero(noc > 0)
+    ur = np.rint(u - noc[v, u]).astype(int)
+    diff = np.abs(left[v, u] - right[v, ur]).mean(axis=1)
+    shuffled = np.abs(left[v, u] - right[v, np.roll(ur, 97)]).mean(axis=1)
+    assert np.median(diff) < 8.0 < np.median(shuffled)
+
+
+def test_scene_has_the_road_classes(synth_dir: Path) -> None:
+    seen: set[int] = set()
+    for i in range(COUNT):
+        labels = io.read_labels(synth_dir / "semantic" / f"{synth.sample_name(i)}.png")
+        seen |= set(np.unique(labels).tolist())
+    wanted = {classes.SKY, classes.BUILDING, classes.ROAD, classes.PAVEMENT, classes.CAR}
+    assert wanted <= seen and seen <= set(classes.CLASSES)
+
+
+def test_same_seed_same_bytes_and_resume(synth_dir: Path, tmp_path: Path) -> None:
+    other = tmp_path / "again"
+    # Interrupt: only samples 1 and 3 exist, one of them with a file missing and a stale temp.
+    assert synth.generate(other, COUNT, SEED, SIZE) == COUNT
+    (other / "image_3" / "000001_10.png").unlink()
+    (other / "depth" / ".000001_10.png.tmp123").write_bytes(b"half a png")
+    assert synth.generate(other, COUNT, SEED, SIZE, jobs=2) == 1
+    for path in sorted(synth_dir.rglob("*.png")) + [synth_dir / "manifest.json"]:
+        if path.parent.name in ("disp_raw", "disp_post", "lidar"):
+            continue
+        twin = other / path.relative_to(synth_dir)
+        assert twin.read_bytes() == path.read_bytes(), path
+
+
+def test_other_seed_differs_and_mismatch_is_refused(synth_dir: Path, tmp_path: Path) -> None:
+    a = synth.render_sample(0, 1, camera.Rig.kitti(*SIZE))
+    b = synth.render_sample(0, 2, camera.Rig.kitti(*SIZE))
+    assert not np.array_equal(a["image_2"], b["image_2"])
+    with pytest.raises(DataError, match="different data set"):
+        synth.generate(synth_dir, COUNT, SEED + 1, SIZE)
