@@ -9,7 +9,7 @@ from __future__ import annotations
 import networkx as nx
 
 from .errors import Location, SpecError
-from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, lint
+from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node
 from .labels import Label
 from .shapes import infer_shapes
 from .spec import InputRef, LayerSpec, Options, SpecFile
@@ -85,8 +85,7 @@ def build_network(spec_file: SpecFile) -> Graph:
             op, factor, mode = transition(index[src_id], index[node_id], pool, unpool, loc)  # type: ignore[arg-type]
             edges.append(Edge(src_id, node_id, op, factor, mode, (name,), loc))
     shape = (spec.input.channels, spec.input.height, spec.input.width)
-    graph = lint(Graph(tuple(nodes), tuple(edges), shape), f"build_network({name})")
-    return infer_shapes(graph)
+    return infer_shapes(Graph(tuple(nodes), tuple(edges), shape))  # infer_shapes lints
 
 
 def _where(layer: LayerSpec, path: tuple[str | int, ...]) -> str:

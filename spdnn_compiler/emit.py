@@ -175,8 +175,8 @@ def emit_model(
         output_shape=output.shape,
         input_shape_literal=literal(graph.input_shape, 0)[0],
         output_shape_literal=literal(output.shape, 0)[0],
-        nodes_literal=literal(node_rows, 0, prefix="NODES = "),  # type: ignore[arg-type]
-        edges_literal=literal(edge_rows, 0, prefix="EDGES = "),  # type: ignore[arg-type]
+        nodes_literal=literal(node_rows, 0, prefix="NODES = "),
+        edges_literal=literal(edge_rows, 0, prefix="EDGES = "),
         modules=[_module(graph, n) for n in graph.nodes if n.role != INPUT],
         forward=forward,
         uses_functional=any(" F." in line for line in forward),

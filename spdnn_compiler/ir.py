@@ -114,29 +114,35 @@ class Graph:
 
 
 def lint(graph: Graph, stage: str) -> Graph:
-    """Check the IR invariants after a pass; raise :class:`InternalError` naming the pass."""
+    """Check the IR invariants after a pass; raise :class:`InternalError` naming the pass.
+
+    Distances strictly increasing along every edge implies the graph is a DAG, so the checks are
+    plain O(V+E) walks over the edge lists.
+    """
 
     def fail(why: str) -> None:
         raise InternalError(f"IR invalid after {stage}: {why}")
 
-    ids = [n.id for n in graph.nodes]
-    if len(set(ids)) != len(ids):
+    index = graph._index
+    if len(index) != len(graph.nodes):
         fail("duplicate node ids")
     roles = [n.role for n in graph.nodes]
     if roles.count("input") != 1 or roles.count("output") != 1:
         fail("there must be exactly one input and one output node")
-    g = graph.to_networkx()
-    if g.number_of_edges() != len(graph.edges):
-        fail("parallel edges between the same two nodes")
+    forward: dict[str, list[str]] = {}
+    backward: dict[str, list[str]] = {}
+    pairs = set()
     for e in graph.edges:
-        if e.source not in graph._index or e.target not in graph._index:
+        if e.source not in index or e.target not in index:
             fail(f"edge {e.source}->{e.target} names a missing node")
-        if graph.node(e.source).distance >= graph.node(e.target).distance:
+        if index[e.source].distance >= index[e.target].distance:
             fail(f"distance does not increase along {e.source}->{e.target}")
-    if not nx.is_directed_acyclic_graph(g):
-        fail("the graph has a cycle")
-    reach = nx.descendants(g, INPUT) | {INPUT}
-    back = nx.ancestors(g, OUTPUT) | {OUTPUT}
+        pairs.add((e.source, e.target))
+        forward.setdefault(e.source, []).append(e.target)
+        backward.setdefault(e.target, []).append(e.source)
+    if len(pairs) != len(graph.edges):
+        fail("parallel edges between the same two nodes")
+    reach, back = _walk(INPUT, forward), _walk(OUTPUT, backward)
     for n in graph.nodes:
         if n.id not in reach:
             fail(f"node {n.name} is not reachable from the input")
@@ -145,6 +151,18 @@ def lint(graph: Graph, stage: str) -> Graph:
     if all(n.shape is not None for n in graph.nodes):
         _lint_shapes(graph, fail)
     return graph
+
+
+def _walk(start: str, adjacency: dict[str, list[str]]) -> set[str]:
+    """Every node reachable from ``start`` (itself included)."""
+    seen = {start}
+    stack = [start]
+    while stack:
+        for nxt in adjacency.get(stack.pop(), ()):
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return seen
 
 
 def _lint_shapes(graph: Graph, fail: object) -> None:

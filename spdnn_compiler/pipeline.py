@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import gc
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,12 +44,27 @@ def with_channels(spec_file: SpecFile, channels: int | None) -> SpecFile:
     return SpecFile(spec_file.path, spec_file.source, spec, spec_file.name)
 
 
+@contextmanager
+def _no_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector: the IR makes no cycles, and with tens of thousands of
+    live nodes its full collections would make compile time grow faster than linearly."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def compile_specs(specs: Sequence[SpecFile], input_channels: int | None = None) -> Compiled:
     """Build each network and merge them all."""
-    loaded = tuple(with_channels(s, input_channels) for s in specs)
-    return Compiled(loaded, merge(tuple(build_network(s) for s in loaded)))
+    with _no_gc():
+        loaded = tuple(with_channels(s, input_channels) for s in specs)
+        return Compiled(loaded, merge(tuple(build_network(s) for s in loaded)))
 
 
 def compile_paths(paths: Sequence[str | Path], input_channels: int | None = None) -> Compiled:
     """Load spec files in the given order and merge them."""
-    return compile_specs([load_spec(p) for p in paths], input_channels)
+    with _no_gc():
+        return compile_specs([load_spec(p) for p in paths], input_channels)

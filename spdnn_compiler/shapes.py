@@ -18,7 +18,8 @@ Shape = tuple[int, ...]
 class GraphLike(Protocol):
     """What shape inference reads of a graph."""
 
-    input_shape: tuple[int, int, int]
+    @property
+    def input_shape(self) -> tuple[int, int, int]: ...
 
     def node(self, node_id: str) -> Node: ...
 
@@ -116,9 +117,12 @@ class _Partial:
     """A graph whose node table fills in as shapes are inferred (keeps the pass O(V+E))."""
 
     def __init__(self, graph: Graph) -> None:
-        self.input_shape = graph.input_shape
         self.graph = graph
         self.nodes: dict[str, Node] = {}
+
+    @property
+    def input_shape(self) -> tuple[int, int, int]:
+        return self.graph.input_shape
 
     def node(self, node_id: str) -> Node:
         return self.nodes.get(node_id) or self.graph.node(node_id)

@@ -9,10 +9,10 @@ import yaml
 
 from .errors import Location, SpecError
 
-try:  # the C loader is several times faster; behaviour is the same
-    _Loader: type[yaml.SafeLoader] = yaml.CSafeLoader  # type: ignore[attr-defined]
-except AttributeError:  # pragma: no cover - depends on how PyYAML was built
-    _Loader = yaml.SafeLoader
+# The C loader is several times faster where PyYAML was built with libyaml; behaviour is the same.
+_Loader: type[yaml.SafeLoader] | type[yaml.CSafeLoader] = getattr(
+    yaml, "CSafeLoader", yaml.SafeLoader
+)
 
 Path = tuple[str | int, ...]
 

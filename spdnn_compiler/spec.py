@@ -219,7 +219,8 @@ def _model_at(loc: tuple[Any, ...]) -> type[BaseModel]:
         return NetworkSpec
     if loc[0] in ("layers", "output"):
         return InputRef if "from" in loc else LayerSpec
-    return {"input": InputShape, "defaults": Options}.get(str(loc[0]), NetworkSpec)
+    owners: dict[str, type[BaseModel]] = {"input": InputShape, "defaults": Options}
+    return owners.get(str(loc[0]), NetworkSpec)
 
 
 def json_schema() -> dict[str, Any]:

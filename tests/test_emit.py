@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import PAPER_SPECS, ROOT
+from conftest import PAPER_SPECS, ROOT, import_source
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from regenerate import generated_files
@@ -88,3 +90,29 @@ def test_random_models_are_ruff_clean(
         text=True,
     )
     assert check.returncode == 0, check.stdout
+
+
+def test_example_beyond_the_paper_runs(tmp_path: Path) -> None:
+    torch = pytest.importorskip("torch")
+
+    paths = sorted((ROOT / "examples" / "denoise").glob("*.yaml"))
+    compiled = compile_paths(paths)
+    module = import_source(
+        emit_model(compiled.merge.contracted, list(compiled.specs)), tmp_path, "denoise_model"
+    )
+    y = module.SPDNN().eval()(torch.rand(2, 1, 64, 64))
+    assert y.shape == (2, 1, 64, 64)
+    node_i = compiled.merge.contracted.node("I")
+    assert node_i.networks == ("fine", "texture")
+    assert [e.source for e in compiled.merge.contracted.inputs_of("I")] == ["A", "F", "G"]
+
+
+def test_generated_svg_shows_every_contracted_node() -> None:
+    svg = ET.parse(ROOT / "generated" / "contracted.svg")
+    ns = "{http://www.w3.org/2000/svg}"
+    titles = {
+        t.text for g in svg.iter(f"{ns}g") if g.get("class") == "node" for t in g.iter(f"{ns}title")
+    }
+    graph = json.loads((ROOT / "generated" / "graph.json").read_text())
+    expected = {row["id"] for row in graph["nodes"]}
+    assert expected <= titles

@@ -16,6 +16,7 @@ def generated_files() -> dict[str, str]:
     from spdnn_compiler.emit import emit_model
     from spdnn_compiler.graphjson import graph_json
     from spdnn_compiler.pipeline import compile_paths
+    from spdnn_compiler.render import figures_for
     from spdnn_compiler.writeback import spec_yaml
 
     compiled = compile_paths([ROOT / p for p in PAPER_SPECS])
@@ -28,7 +29,22 @@ def generated_files() -> dict[str, str]:
         ),
         "generated/graph.json": graph_json(graph),
         "generated/merged.yaml": spec_yaml(graph),
+        "generated/contracted.dot": figures_for(compiled.merge, ["contracted"])[
+            "contracted"
+        ].source,
     }
+
+
+def render_svg() -> None:
+    """Draw generated/contracted.svg from generated/contracted.dot (needs Graphviz ``dot``)."""
+    from spdnn_compiler.render.run import DOT_MISSING, find_dot, render_bytes
+
+    dot = find_dot()
+    if dot is None:
+        raise SystemExit(DOT_MISSING)
+    source = (ROOT / "generated" / "contracted.dot").read_text(encoding="utf-8")
+    (ROOT / "generated" / "contracted.svg").write_bytes(render_bytes(source, "svg", dot))
+    print("wrote generated/contracted.svg")
 
 
 def main() -> None:
@@ -38,6 +54,7 @@ def main() -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")
         print(f"wrote {rel}")
+    render_svg()
 
 
 if __name__ == "__main__":
