@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import ROOT
 
 from spdnn_compiler.build import build_network
 from spdnn_compiler.errors import SpecError
 from spdnn_compiler.labels import Label, parse_label
+from spdnn_compiler.pipeline import compile_specs
 from spdnn_compiler.spec import json_schema, parse_spec
 
 
@@ -110,3 +112,12 @@ def test_schema_is_json_and_accepts_short_forms() -> None:
     assert "filters" in schema["$defs"]["LayerObject"]["properties"]
     assert schema["$defs"]["LayerObject"]["additionalProperties"] is False
     assert "pattern" in text
+
+
+def test_readme_spec_example_is_valid() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.split("```yaml\n", 1)[1].split("```", 1)[0]
+    graph = compile_specs([parse_spec(block, "README.md")]).merge.contracted
+    last = [n for n in graph.layers()][-1]
+    assert (last.label, last.distance, last.shape) == ("3C", 8, (16, 80, 264))
+    assert [e.op for e in graph.inputs_of(last.id)] == ["none", "unpool"]
