@@ -59,9 +59,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
     args = parser.parse_args()
     rng = random.Random(args.seed)
-    print(
-        f"{'networks':>8} {'layers':>7} {'contracted':>10} {'seconds':>8} {'ratio':>6} {'us/layer':>8}"
-    )
+    print(f"{'networks':>8} {'layers':>7} {'contracted':>10} {'seconds':>8} {'ratio':>6}", end="")
+    print(f" {'us/layer':>8}")
     previous = None
     with tempfile.TemporaryDirectory() as tmp:
         for size in args.sizes:
