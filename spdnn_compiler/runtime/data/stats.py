@@ -5,7 +5,8 @@ Per target (raw, post) over the pixels with valid exact disparity, pooled over t
 - coverage: % of valid pixels the target covers (target > 0);
 - bad-2.0: % with |d - d_gt| > 2 px, on the covered pixels and on all (a hole counts as bad);
 - D1 (KITTI): % with |d - d_gt| > 3 px and > 5 % of d_gt, covered / all (hole = outlier);
-- Abs Rel: mean |z - z_gt| / z_gt of the depth z = f·B/d on covered pixels, z_gt in (1e-3, 80] m.
+- Abs Rel: mean |z - z_gt| / z_gt of the depth z = f·B/d on covered pixels, z_gt in (1e-3, 80] m
+  and z clamped to [1e-3, 80] m (the monodepth2 convention the evaluation uses).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ class Quality:
         self.bad2 += int((cov & (err > 2.0)).sum())
         self.d1 += int((cov & (err > 3.0) & (err > 0.05 * gt)).sum())
         ok = cov & (gt_depth > 1e-3) & (gt_depth <= MAX_DEPTH)
-        z = disparity_to_depth(disp[ok], fb, 1.0)
+        # Depth of the target, clamped to [1e-3, 80] m as the KITTI/Eigen metrics do (DESIGN 7).
+        z = np.clip(disparity_to_depth(disp[ok], fb, 1.0), 1e-3, MAX_DEPTH)
         self.absrel_sum += float(np.sum(np.abs(z - gt_depth[ok]) / gt_depth[ok]))
         self.absrel_n += int(ok.sum())
 

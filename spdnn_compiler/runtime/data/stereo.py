@@ -72,7 +72,7 @@ def _compute(
 
     SGBM leaves the first ``max_disp`` columns unmatched; padding lets the pixels there whose
     disparity is smaller than their column still find their match (the right matcher's band is
-    on the other side).
+    on the other side); the left-right check then removes the pixels that matched the padding.
     """
     border = (0, pad) if right else (pad, 0)
     a = cv2.copyMakeBorder(first, 0, 0, *border, cv2.BORDER_CONSTANT, value=0)
@@ -82,10 +82,13 @@ def _compute(
 
 
 def raw_disparity(left: np.ndarray, right: np.ndarray, params: SgbmParams) -> np.ndarray:
-    """SGBM disparity (H,W) float32 in px; 0 where matching failed."""
+    """SGBM disparity (H,W) float32 in px; 0 where matching failed.
+
+    Plain OpenCV behaviour (no padding): the left ``max_disp`` columns stay holes, as do the
+    pixels the uniqueness and speckle tests reject.
+    """
     _check(left, right, params)
-    # int16 in 1/16 px; -16 = invalid
-    fixed = _compute(_matcher(params), _gray(left), _gray(right), params.max_disp)
+    fixed = _matcher(params).compute(_gray(left), _gray(right))  # int16, 1/16 px, -16 = invalid
     disp = fixed.astype(np.float32) / 16.0
     disp[disp <= 0] = 0.0
     return disp

@@ -1,0 +1,45 @@
+"""Synth throughput: samples/s of ``spdnnc data synth`` at 160x528 (goal: >= 20 on 2 cores).
+
+Usage: python benchmarks/synth_speed.py [--count 120] [--jobs N] [--size 160x528]
+Renders into a temporary folder (deleted afterwards) and prints one line per setting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from spdnn_compiler.runtime.data.synth import default_jobs, generate
+
+
+def measure(count: int, jobs: int, size: tuple[int, int]) -> float:
+    """Samples per second for one fresh synth run (all files written, PNGs encoded)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        written = generate(Path(tmp) / "ds", count, seed=0, size=size, jobs=jobs)
+        elapsed = time.perf_counter() - start
+    assert written == count
+    return count / elapsed
+
+
+def main() -> None:
+    """Print samples/s for 1 worker and for all CPUs."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--count", type=int, default=120)
+    parser.add_argument("--jobs", type=int, default=None)
+    parser.add_argument("--size", default="160x528")
+    args = parser.parse_args()
+    h, w = (int(v) for v in args.size.split("x"))
+    cpus = default_jobs()
+    settings = [args.jobs] if args.jobs else sorted({1, cpus})
+    print(f"synth {h}x{w}, {args.count} samples, {cpus} CPUs ({os.cpu_count()} on the machine)")
+    for jobs in settings:
+        rate = measure(args.count, jobs, (h, w))
+        print(f"jobs={jobs}: {rate:.1f} samples/s")
+
+
+if __name__ == "__main__":
+    main()
