@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 from click.testing import CliRunner
-from conftest import PAPER_SPECS, ROOT
+from helpers import PAPER_SPECS, ROOT
 
 from spdnn_compiler.cli import main
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import networkx as nx
-from conftest import PAPER_SPECS
+from helpers import PAPER_SPECS
 from hypothesis import HealthCheck, given, settings
 from strategies import specs
 

@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import PAPER_SPECS, ROOT, import_source
+from helpers import PAPER_SPECS, ROOT, import_source
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from regenerate import generated_files

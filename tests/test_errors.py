@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from conftest import check_golden
+from helpers import check_golden
 
 from spdnn_compiler.cli import main
 

@@ -8,7 +8,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 import torch
-from conftest import PAPER_SPECS, import_source
+from helpers import PAPER_SPECS, import_source
 from torch import nn
 from torch.nn import functional as F
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 from click.testing import CliRunner
-from conftest import PAPER_SPECS, ROOT, check_golden
+from helpers import PAPER_SPECS, ROOT, check_golden
 
 from spdnn_compiler.build import build_network
 from spdnn_compiler.contract import Merge, merge

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import ROOT
+from helpers import ROOT
 
 from spdnn_compiler.build import build_network
 from spdnn_compiler.errors import SpecError
