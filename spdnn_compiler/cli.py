@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from collections.abc import Callable
 from functools import wraps
 from typing import Any, TypeVar
@@ -130,7 +131,7 @@ def merge_command(
         from .render import write_contracted_svg
 
         write_contracted_svg(compiled.merge, svg)
-        written.append(svg)  # type: ignore[arg-type]
+        written.append(Path(svg))
     click.echo("wrote: " + ", ".join(str(p) for p in written))
 
 

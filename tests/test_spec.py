@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 
 import pytest
+import yaml
 from helpers import ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from spdnn_compiler.build import build_network
 from spdnn_compiler.errors import SpecError
@@ -121,3 +124,38 @@ def test_readme_spec_example_is_valid() -> None:
     last = [n for n in graph.layers()][-1]
     assert (last.label, last.distance, last.shape) == ("3C", 8, (16, 80, 264))
     assert [e.op for e in graph.inputs_of(last.id)] == ["none", "unpool"]
+
+
+_scalars = st.one_of(
+    st.sampled_from(["3C", "3C2P", "3C8P", "30F", "5280F", "4C", "x", "input", "relu", "max"]),
+    st.integers(-2, 40),
+    st.booleans(),
+    st.none(),
+    st.floats(-1, 2, allow_nan=False),
+)
+_keys = st.sampled_from(
+    ["label", "filters", "from", "id", "distance", "activation", "dropout", "pool", "unpool",
+     "batch_norm", "channels", "height", "width", "bogus"]
+)
+_values = st.recursive(
+    _scalars, lambda inner: st.lists(inner, max_size=3) | st.dictionaries(_keys, inner, max_size=4),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(["layers", "input", "defaults", "output", "name", "extra"]), _values,
+        max_size=4,
+    )
+)
+def test_any_document_gives_a_graph_or_a_spec_error(document: dict[str, object]) -> None:
+    """Nothing but SpecError may escape the compiler, whatever the YAML holds."""
+    text = yaml.safe_dump(document)
+    try:
+        spec = parse_spec(text, "fuzz.yaml")
+        compile_specs([spec])
+    except SpecError as exc:
+        assert exc.location is None or exc.location.file == "fuzz.yaml"
+        assert str(exc)
