@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from spdnn_compiler.runtime.data.stats import dataset_quality, format_report
+from spdnn_compiler.runtime.data.stats import dataset_quality, format_report, report_figures
 from spdnn_compiler.runtime.data.synth import default_jobs, generate
 from spdnn_compiler.runtime.data.targets import make_dataset_targets
 
@@ -33,7 +33,7 @@ def main() -> None:
         report = dataset_quality(root)
         print(format_report(report))
         print(f"targets: {rate:.1f} samples/s with {jobs} workers")
-        figures = {t: q.figures() for t, q in report.quality.items()}
+        figures = report_figures(report)
         print(json.dumps(figures, indent=1))
 
 

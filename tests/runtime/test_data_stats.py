@@ -36,6 +36,9 @@ def test_dataset_report_post_beats_raw(synth_dir: Path) -> None:
     assert raw["coverage_pct"] < post["coverage_pct"]
     assert post["bad2_all_pct"] < raw["bad2_all_pct"]
     assert post["d1_all_pct"] < raw["d1_all_pct"]
+    figures = stats.report_figures(report)
+    assert figures["post"]["abs_rel_common"] < figures["raw"]["abs_rel_common"]
+    assert figures["raw"]["abs_rel_common"] == pytest.approx(figures["raw"]["abs_rel"], rel=0.2)
     text = stats.format_report(report)
     assert "raw" in text and "post" in text and "Abs Rel" in text
 

@@ -158,7 +158,7 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
 def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path | None) -> None:
     """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the exact depth."""
     from .io import atomic_write_json
-    from .stats import dataset_quality, format_report
+    from .stats import dataset_quality, format_report, report_figures
     from .synth import read_manifest
 
     manifest = read_manifest(root)
@@ -168,7 +168,7 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
         report = dataset_quality(root, split, skip_bad, bar.update)
     click.echo(format_report(report))
     if json_out is not None:
-        figures = {t: q.figures() for t, q in report.quality.items()}
+        figures = report_figures(report)
         atomic_write_json(
             json_out, {"samples": report.samples, "skipped": report.skipped, "targets": figures}
         )

@@ -230,7 +230,8 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
     for side in (-1, 1):
         kerb = road_l if side < 0 else road_r
         outer = pave_l if side < 0 else pave_r
-        z = float(rng.uniform(2, 20))
+        # Nothing closer than ~4 m: SGBM's 64 px range at 160x528 ends at f·B / 64 = 2.6 m.
+        z = float(rng.uniform(4, 20))
         while z < z_end - 2:  # poles
             xc = kerb + side * 0.5
             w = float(rng.uniform(0.12, 0.25))
@@ -256,7 +257,7 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
                 )
             z += float(rng.uniform(10, 30))
         if rng.random() < 0.6:  # a row of trees
-            z = float(rng.uniform(0, 12))
+            z = float(rng.uniform(6, 14))
             while z < z_end - 2:
                 xc = (kerb + outer) / 2 + float(rng.uniform(-0.3, 0.3))
                 trunk = float(rng.uniform(1.8, 3.0))

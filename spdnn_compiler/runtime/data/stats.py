@@ -6,7 +6,8 @@ Per target (raw, post) over the pixels with valid exact disparity, pooled over t
 - bad-2.0: % with |d - d_gt| > 2 px, on the covered pixels and on all (a hole counts as bad);
 - D1 (KITTI): % with |d - d_gt| > 3 px and > 5 % of d_gt, covered / all (hole = outlier);
 - Abs Rel: mean |z - z_gt| / z_gt of the depth z = f·B/d on covered pixels, z_gt in (1e-3, 80] m
-  and z clamped to [1e-3, 80] m (the monodepth2 convention the evaluation uses).
+  and z clamped to [1e-3, 80] m (the monodepth2 convention the evaluation uses); "common" is the
+  Abs Rel over the pixels that all targets cover (like for like; raw's holes excluded for all).
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ class Report:
     """Quality per target plus the samples used and skipped."""
 
     quality: dict[str, Quality] = field(default_factory=lambda: {t: Quality() for t in TARGETS})
+    # The same figures restricted to the pixels every target covers (a like-for-like Abs Rel).
+    common: dict[str, Quality] = field(default_factory=lambda: {t: Quality() for t in TARGETS})
     samples: int = 0
     skipped: list[str] = field(default_factory=list)
 
@@ -108,19 +111,31 @@ def dataset_quality(
             report.skipped.append(name)
         else:
             fb = calib.focal * calib.baseline
+            both = np.logical_and.reduce([d > 0 for d in maps.values()])
             for target, disp in maps.items():
                 report.quality[target].add(disp, gt, depth, fb)
+                report.common[target].add(np.where(both, disp, 0.0), gt, depth, fb)
             report.samples += 1
         if progress:
             progress(1)
     return report
 
 
+def report_figures(report: Report) -> dict[str, dict[str, float]]:
+    """target -> figures (plus ``abs_rel_common``), as ``data stats --json`` writes them."""
+    out = {}
+    for target, quality in report.quality.items():
+        figures = quality.figures()
+        figures["abs_rel_common"] = report.common[target].figures()["abs_rel"]
+        out[target] = figures
+    return out
+
+
 def format_report(report: Report) -> str:
     """The table ``spdnnc data stats`` prints."""
     head = (
         f"{'target':<7}{'coverage %':>11}{'bad-2.0 % (cov/all)':>22}"
-        f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}"
+        f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}{'Abs Rel common':>16}"
     )
     lines = [f"{report.samples} samples ({len(report.skipped)} skipped)", head]
     for target, quality in report.quality.items():
@@ -129,5 +144,6 @@ def format_report(report: Report) -> str:
             f"{target:<7}{f['coverage_pct']:>11.2f}"
             f"{f['bad2_covered_pct']:>12.2f} /{f['bad2_all_pct']:>7.2f}"
             f"{f['d1_covered_pct']:>10.2f} /{f['d1_all_pct']:>6.2f}{f['abs_rel']:>9.4f}"
+            f"{report.common[target].figures()['abs_rel']:>16.4f}"
         )
     return "\n".join(lines)
