@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +114,7 @@ def test_same_seed_same_bytes_and_resume(synth_dir: Path, tmp_path: Path) -> Non
     (other / "image_3" / "000001_10.png").unlink()
     (other / "depth" / ".000001_10.png.tmp123").write_bytes(b"half a png")
     assert synth.generate(other, COUNT, SEED, SIZE, jobs=2) == 1
+    assert not list(other.rglob(".*.tmp*"))  # the stale temporary is gone
     for path in sorted(synth_dir.rglob("*.png")) + [synth_dir / "manifest.json"]:
         if path.parent.name in ("disp_raw", "disp_post", "lidar"):
             continue
@@ -124,3 +128,25 @@ def test_other_seed_differs_and_mismatch_is_refused(synth_dir: Path, tmp_path: P
     assert not np.array_equal(a["image_2"], b["image_2"])
     with pytest.raises(DataError, match="different data set"):
         synth.generate(synth_dir, COUNT, SEED + 1, SIZE)
+
+
+def test_killed_synth_resumes_to_identical_files(synth_dir: Path, tmp_path: Path) -> None:
+    """SIGKILL a synth run mid-way, re-run it: every file matches an uninterrupted run."""
+    out = tmp_path / "killed"
+    code = (
+        "from spdnn_compiler.runtime.data.synth import generate; "
+        f"generate({str(out)!r}, {COUNT}, {SEED}, {SIZE!r}, jobs=1)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list((out / "image_2").glob("*.png"))) >= 1:
+            break
+        time.sleep(0.005)
+    proc.kill()
+    proc.wait()
+    synth.generate(out, COUNT, SEED, SIZE)
+    for path in sorted(synth_dir.rglob("*")):
+        if path.is_file() and path.parent.name not in ("disp_raw", "disp_post", "lidar"):
+            assert (out / path.relative_to(synth_dir)).read_bytes() == path.read_bytes(), path
+    assert not list(out.rglob(".*.tmp*"))

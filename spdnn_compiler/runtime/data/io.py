@@ -33,6 +33,16 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             tmp.unlink()
 
 
+def remove_stale_temporaries(root: Path, folders: tuple[str, ...]) -> int:
+    """Delete temporaries (``.NAME.tmpPID``) an interrupted run left in ``root/folder``."""
+    removed = 0
+    for folder in folders:
+        for path in (Path(root) / folder).glob(".*.tmp*"):
+            path.unlink(missing_ok=True)
+            removed += 1
+    return removed
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Atomic text write (UTF-8)."""
     atomic_write_bytes(path, text.encode("utf-8"))

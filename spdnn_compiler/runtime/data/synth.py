@@ -27,7 +27,13 @@ import numpy as np
 from ...errors import DataError, Location
 from . import classes as C
 from .camera import Rig, depth_to_disparity
-from .io import atomic_write_bytes, atomic_write_json, encode_png, to_png16
+from .io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    encode_png,
+    remove_stale_temporaries,
+    to_png16,
+)
 from .kitti import StereoCalib, calib_text
 from .render import render
 from .scene import random_scene
@@ -163,6 +169,7 @@ def generate(
                 hint="use a new --out folder, or the same --seed/--count/--size to resume",
             )
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out, (".", *FOLDERS, "calib_cam_to_cam"))
     atomic_write_json(path, wanted)
     tasks = [(out, i, seed, rig) for i in range(count)]
     written = 0

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError
-from .io import read_png16, read_rgb, write_png16
+from .io import read_png16, read_rgb, remove_stale_temporaries, write_png16
 from .kitti import read_stereo_calib
 from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
 from .synth import read_manifest
@@ -112,6 +112,7 @@ def make_dataset_targets(
 ) -> dict[str, int]:
     """Targets for every sample of ``root``; returns counts of written/kept/skipped samples."""
     todo = dataset_jobs(Path(root), max_disp, skip_bad)
+    remove_stale_temporaries(Path(root), TARGET_FOLDERS)
     counts = {"written": 0, "kept": 0, "skipped": 0}
     if jobs <= 1:
         results = map(make_targets, todo)
