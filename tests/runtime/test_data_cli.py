@@ -41,9 +41,10 @@ def test_targets_corrupt_image_names_the_file_or_is_skipped(synth_copy: Path) ->
             path.unlink()
     bad = synth_copy / "image_3" / "000001_10.png"
     bad.write_bytes(bad.read_bytes()[:100])  # truncated
-    result = runner.invoke(data_group, ["targets", str(synth_copy), "--jobs", "1"])
-    assert result.exit_code == 2
-    assert str(bad) in result.output and "corrupt" in result.output
+    for jobs in ("1", "2"):  # the error names the file also when it comes from a worker
+        result = runner.invoke(data_group, ["targets", str(synth_copy), "--jobs", jobs])
+        assert result.exit_code == 2
+        assert str(bad) in result.output and "corrupt" in result.output
     result = runner.invoke(data_group, ["targets", str(synth_copy), "--skip-bad", "--jobs", "2"])
     assert result.exit_code == 0, result.output
     assert "1 skipped" in result.output
@@ -111,3 +112,11 @@ def test_cli_module_imports_nothing_heavy() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_unwritable_output_is_a_data_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    args = ["synth", "--out", str(blocker / "ds"), "--count", "1", "--size", "32x96"]
+    result = CliRunner().invoke(data_group, args)
+    assert result.exit_code == 2 and str(blocker) in result.output

@@ -22,12 +22,14 @@ PNG16_MAX = 65535
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary name beside ``path``, then rename: never a truncated file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as handle:
             handle.write(data)
         os.replace(tmp, path)
+    except OSError as exc:
+        raise DataError(f"cannot write the file ({exc.strerror})", Location(str(path))) from None
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -51,6 +53,19 @@ def atomic_write_text(path: Path, text: str) -> None:
 def atomic_write_json(path: Path, obj: Any) -> None:
     """Atomic JSON write, keys sorted so that the bytes are deterministic."""
     atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
+
+
+def portable(error: DataError) -> tuple[str, str | None, int | None, str | None]:
+    """A DataError as plain data, so it crosses a process pool intact (the exception's own
+    pickling keeps only the message)."""
+    loc = error.location
+    return (error.message, loc.file if loc else None, loc.line if loc else None, error.hint)
+
+
+def restore(payload: tuple[str, str | None, int | None, str | None]) -> DataError:
+    """Inverse of :func:`portable`."""
+    message, file, line, hint = payload
+    return DataError(message, Location(file, line) if file else None, hint=hint)
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -97,7 +112,10 @@ def _read_raw(path: Path, flags: int) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DataError("file not found", Location(str(path)), hint="check the path")
-    data = np.fromfile(str(path), dtype=np.uint8)
+    try:
+        data = np.fromfile(str(path), dtype=np.uint8)
+    except OSError as exc:
+        raise DataError(f"cannot read the file ({exc.strerror})", Location(str(path))) from None
     image = cv2.imdecode(data, flags) if data.size else None
     if image is None:
         raise DataError(

@@ -31,7 +31,9 @@ from .io import (
     atomic_write_bytes,
     atomic_write_json,
     encode_png,
+    portable,
     remove_stale_temporaries,
+    restore,
     to_png16,
 )
 from .kitti import StereoCalib, calib_text
@@ -132,6 +134,14 @@ def sample_paths(root: Path, index: int) -> dict[str, Path]:
     return paths
 
 
+def _make_portable(args: tuple[Path, int, int, Rig]) -> bool | tuple:
+    """:func:`_make` for a worker process: a DataError comes back as data (see io.portable)."""
+    try:
+        return _make(args)
+    except DataError as exc:
+        return portable(exc)
+
+
 def _make(args: tuple[Path, int, int, Rig]) -> bool:
     """Render and write sample ``index`` unless all its files exist; True if it was written."""
     root, index, seed, rig = args
@@ -168,7 +178,10 @@ def generate(
                 Location(str(path)),
                 hint="use a new --out folder, or the same --seed/--count/--size to resume",
             )
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DataError(f"cannot create the folder ({exc.strerror})", Location(str(out))) from None
     remove_stale_temporaries(out, (".", *FOLDERS, "calib_cam_to_cam"))
     atomic_write_json(path, wanted)
     tasks = [(out, i, seed, rig) for i in range(count)]
@@ -181,7 +194,9 @@ def generate(
         return written
     textures()  # build once here: forked workers inherit it instead of rebuilding it each
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for done in pool.map(_make, tasks, chunksize=4):
+        for done in pool.map(_make_portable, tasks, chunksize=4):
+            if isinstance(done, tuple):
+                raise restore(done)
             written += done
             if progress:
                 progress(1)

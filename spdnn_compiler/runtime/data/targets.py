@@ -16,7 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError
-from .io import read_png16, read_rgb, remove_stale_temporaries, write_png16
+from .io import (
+    portable,
+    read_png16,
+    read_rgb,
+    remove_stale_temporaries,
+    restore,
+    write_png16,
+)
 from .kitti import read_stereo_calib
 from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
 from .synth import read_manifest
@@ -59,6 +66,14 @@ class TargetJob:
     calib: Path
     max_disp: int | None
     skip_bad: bool
+
+
+def _make_portable(job: TargetJob) -> str | tuple:
+    """:func:`make_targets` for a worker process: a DataError comes back as data."""
+    try:
+        return make_targets(job)
+    except DataError as exc:
+        return portable(exc)
 
 
 def make_targets(job: TargetJob) -> str:
@@ -122,8 +137,10 @@ def make_dataset_targets(
                 progress(1)
         return counts
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for result in pool.map(make_targets, todo, chunksize=2):
-            counts[result] += 1
+        for outcome in pool.map(_make_portable, todo, chunksize=2):
+            if isinstance(outcome, tuple):
+                raise restore(outcome)
+            counts[outcome] += 1
             if progress:
                 progress(1)
     return counts
