@@ -227,9 +227,13 @@ def render(
             k = oid[sel]
             corner = np.where(ax[sel] == 0, bounds[k, 4], bounds[k, 0]).astype(np.float32)
             ls = s - corner
+            # Window periods (m); 0 = a plain facade (NaN-free: the period becomes 1, no window).
             ps, ph = params[k, 0].astype(np.float32), params[k, 1].astype(np.float32)
+            plain = (ps <= 0) | (ph <= 0)
+            ps, ph = np.where(plain, 1, ps), np.where(plain, 1, ph)
             fs, fh = (ls % ps) / ps, (tt % ph) / ph
             win = (fs > 0.3) & (fs < 0.75) & (fh > 0.35) & (fh < 0.8) & (tt > ph) & (ax[sel] != 1)
+            win &= ~plain
             wi = np.nonzero(win)[0]
             if wi.size:
                 shade = 0.2 + 0.12 * (
