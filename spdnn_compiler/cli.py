@@ -2,32 +2,14 @@
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable
-from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
 
 import click
 
 from . import __version__
-from .errors import SpdnnError
+from .clitools import input_channels_option, reports_errors
 
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def reports_errors(func: F) -> F:
-    """Print a :class:`SpdnnError` as ``file:line: message`` plus hint, and exit with status 2."""
-
-    @wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return func(*args, **kwargs)
-        except SpdnnError as exc:
-            click.echo(f"error: {exc.format()}" if exc.location is None else exc.format(), err=True)
-            sys.exit(2)
-
-    return wrapper  # type: ignore[return-value]
+__all__ = ["main", "reports_errors"]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -83,11 +65,7 @@ def _options_text(class_name: str, input_channels: int | None) -> str:
 @click.option(
     "--class-name", default="SPDNN", show_default=True, help="Name of the emitted nn.Module class."
 )
-@click.option(
-    "--input-channels",
-    type=click.IntRange(min=1),
-    help="Override the specs' input channels (2 = gray + segmentation).",
-)
+@input_channels_option
 @reports_errors
 def merge_command(
     specs: tuple[str, ...],
@@ -137,9 +115,7 @@ def merge_command(
 
 @main.command("explain")
 @click.argument("specs", nargs=-1, type=click.Path(dir_okay=False))
-@click.option(
-    "--input-channels", type=click.IntRange(min=1), help="Override the specs' input channels."
-)
+@input_channels_option
 @reports_errors
 def explain_command(specs: tuple[str, ...], input_channels: int | None) -> None:
     """Print the contracted graph of SPECS as a letter table.

@@ -2,30 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
 
 import click
 
+from ..clitools import input_channels_option, reports_errors
 from ..pipeline import compile_paths
 from .dot import KINDS, figures_for
 from .run import FORMATS, render_figures
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def _reports_errors(func: F) -> F:
-    """The main CLI's ``reports_errors``, looked up at call time (no import cycle with it)."""
-
-    @wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        from ..cli import reports_errors
-
-        return reports_errors(func)(*args, **kwargs)
-
-    return wrapper  # type: ignore[return-value]
 
 
 @click.command("render")
@@ -53,12 +37,8 @@ def _reports_errors(func: F) -> F:
     help="Draw only these figures (repeatable); default: all.",
 )
 @click.option("--keep-dot", is_flag=True, help="Also keep the .dot source of every figure.")
-@click.option(
-    "--input-channels",
-    type=click.IntRange(min=1),
-    help="Override the specs' input channels (2 = gray image + segmentation map).",
-)
-@_reports_errors
+@input_channels_option
+@reports_errors
 def render_command(
     specs: tuple[Path, ...],
     out_dir: Path,

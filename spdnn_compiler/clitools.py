@@ -1,0 +1,35 @@
+"""Pieces shared by every command: error reporting and common options (no heavy imports)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from functools import wraps
+from typing import Any, TypeVar
+
+import click
+
+from .errors import SpdnnError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def reports_errors(func: F) -> F:
+    """Print a :class:`SpdnnError` as ``file:line: message`` plus hint, and exit with status 2."""
+
+    @wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except SpdnnError as exc:
+            click.echo(f"error: {exc.format()}" if exc.location is None else exc.format(), err=True)
+            sys.exit(2)
+
+    return wrapper  # type: ignore[return-value]
+
+
+input_channels_option = click.option(
+    "--input-channels",
+    type=click.IntRange(min=1),
+    help="Override the specs' input channels (2 = gray image + segmentation map).",
+)
