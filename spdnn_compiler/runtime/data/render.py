@@ -29,19 +29,6 @@ class View:
     labels: np.ndarray
 
 
-def _slab(lo: float, hi: float, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Entry/exit t of rays o + t·dir through the slab lo <= coordinate <= hi (origin at 0)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = lo / direction
-        t1 = hi / direction
-    near, far = np.minimum(t0, t1), np.maximum(t0, t1)
-    parallel = direction == 0  # inside the slab forever, or never
-    inside = lo <= 0 <= hi
-    near[parallel] = -np.inf if inside else np.inf
-    far[parallel] = np.inf if inside else -np.inf
-    return near, far
-
-
 def _rect(
     rig: Rig, xs: tuple[float, float], ys: tuple[float, float], zs: tuple[float, float]
 ) -> tuple[int, int, int, int] | None:
@@ -77,14 +64,21 @@ def raycast(
     depth[:, below, :] = (scene.camera_height / b[below])[None, :, None]
     ids[:, below, :] = GROUND_ID
     lo, hi = min(origins), max(origins)
+    # Slab tests multiply by 1/direction; a direction of exactly 0 is nudged to 1e-12 so the
+    # products become +-1e12-ish "infinities" with the right signs (no division warnings).
+    inv_a = 1.0 / np.where(a == 0, 1e-12, a)  # (W,)
+    inv_b = 1.0 / np.where(b == 0, 1e-12, b)  # (H,)
 
     for k, (x0, x1, y0, y1, z0, z1) in enumerate(scene.boxes):
         rect = _rect(rig, (x0 - hi, x1 - lo), (y0, y1), (z0, z1))
         if rect is None:
             continue
         v0, v1, u0, u1 = rect
-        xn, xf = _slab_views(x0 - ox, x1 - ox, a[u0:u1])  # (V,1,W')
-        yn, yf = _slab(y0, y1, b[v0:v1])  # (H',)
+        ia, ib = inv_a[u0:u1], inv_b[v0:v1]
+        tx0, tx1 = (x0 - ox) * ia, (x1 - ox) * ia  # (V,1,W')
+        xn, xf = np.minimum(tx0, tx1), np.maximum(tx0, tx1)
+        ty0, ty1 = y0 * ib, y1 * ib  # (H',)
+        yn, yf = np.minimum(ty0, ty1), np.maximum(ty0, ty1)
         near = np.maximum(np.maximum(xn, yn[None, :, None]), z0)  # (V,H',W')
         far = np.minimum(np.minimum(xf, yf[None, :, None]), z1)
         region = depth[:, v0:v1, u0:u1]
@@ -116,22 +110,6 @@ def raycast(
         ids[:, v0:v1, u0:u1][hit] = base + k
         axis[:, v0:v1, u0:u1][hit] = 3  # sphere: normal from the hit point
     return depth, ids, axis
-
-
-def _slab_views(
-    lo: np.ndarray, hi: np.ndarray, direction: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_slab` for per-view bounds ``lo``/``hi`` of shape (V,1,1); returns (V,1,W')."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = lo / direction
-        t1 = hi / direction
-    near, far = np.minimum(t0, t1), np.maximum(t0, t1)
-    parallel = np.broadcast_to(direction == 0, near.shape)
-    if parallel.any():
-        inside = np.broadcast_to((lo <= 0) & (hi >= 0), near.shape)
-        near[parallel] = np.where(inside[parallel], -np.inf, np.inf)
-        far[parallel] = np.where(inside[parallel], np.inf, -np.inf)
-    return near, far
 
 
 def render(
