@@ -19,6 +19,7 @@ import json
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -105,8 +106,12 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
     """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
     rng = np.random.Generator(np.random.PCG64(seed + index))
     scene = random_scene(rng, rig.camera_height)
-    noise = rng.standard_normal((2, rig.height, rig.width, 1), dtype=np.float32)
-    noise *= np.float32(NOISE_SIGMA)
+    # Sensor noise: two windows at random offsets into a fixed Gaussian bank (independent views,
+    # deterministic, and ~20x cheaper than drawing 2·H·W normals per sample).
+    bank = _noise_bank()
+    size = rig.height * rig.width
+    offsets = rng.integers(0, bank.size - size, 2)
+    noise = np.stack([bank[o : o + size] for o in offsets]).reshape(2, rig.height, rig.width, 1)
     left, right = render(scene, rig, (0.0, rig.baseline), noise)
     disp = depth_to_disparity(left.depth, rig.focal, rig.baseline)  # (H,W), 0 = sky
     disp_r = depth_to_disparity(right.depth, rig.focal, rig.baseline)
@@ -124,6 +129,13 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
         "depth": to_png16(np.where(np.isfinite(left.depth), left.depth, 0.0)),
         "semantic": left.labels,
     }
+
+
+@lru_cache(maxsize=1)
+def _noise_bank() -> np.ndarray:
+    """4M float32 N(0, NOISE_SIGMA) samples from a fixed seed (same on every machine)."""
+    rng = np.random.Generator(np.random.PCG64(20240601))
+    return rng.standard_normal(1 << 22, dtype=np.float32) * np.float32(NOISE_SIGMA)
 
 
 def sample_paths(root: Path, index: int) -> dict[str, Path]:
@@ -192,7 +204,10 @@ def generate(
             if progress:
                 progress(1)
         return written
-    textures()  # build once here: forked workers inherit it instead of rebuilding it each
+    # Build the textures and the noise bank once here: forked workers inherit them instead of
+    # rebuilding them each.
+    textures()
+    _noise_bank()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         for done in pool.map(_make_portable, tasks, chunksize=4):
             if isinstance(done, tuple):

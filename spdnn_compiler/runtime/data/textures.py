@@ -51,13 +51,18 @@ def sample(
     """Texture values at surface coordinates (s, t) metres; ``footprint`` = metres per pixel.
 
     The photo is mirror-tiled (seamless); the level is log2 of the texels one pixel covers.
+    One flat ``np.take`` instead of 3-D fancy indexing: this is the renderer's hot loop.
     """
-    size = stack.shape[1]
+    levels, size = stack.shape[0], stack.shape[1]
+    assert size & (size - 1) == 0, "texture size must be a power of two"
     scale = np.float32(texels_per_m)
-    level = np.log2(np.maximum(footprint * scale, np.float32(1.0))).astype(np.int32)
-    np.clip(level, 0, LEVELS - 1, out=level)
-    i = np.floor(t * scale).astype(np.int32) % (2 * size)
-    j = np.floor(s * scale).astype(np.int32) % (2 * size)
-    i = np.minimum(i, 2 * size - 1 - i)  # mirror: i in [size, 2size) -> 2size-1-i
-    j = np.minimum(j, 2 * size - 1 - j)
-    return stack[level, i, j]
+    texels = footprint * scale
+    level = np.zeros(texels.shape, dtype=np.int32)
+    for k in range(1, levels):  # floor(log2(texels)) clipped to [0, levels - 1]
+        level += texels >= np.float32(2**k)
+    period = 2 * size - 1  # mirror tiling has period 2·size: bit mask instead of modulo
+    i = (t * scale).astype(np.int32) & period
+    j = (s * scale).astype(np.int32) & period
+    i = np.minimum(i, period - i)  # mirror: i in [size, 2size) -> 2size-1-i
+    j = np.minimum(j, period - j)
+    return np.take(stack.reshape(-1), (level * size + i) * size + j)
