@@ -62,6 +62,12 @@ def build_network(spec_file: SpecFile) -> Graph:
             inputs[node_id] = []
             for j, ref in enumerate(layer.from_):
                 where = (*path, "from", j)
+                if ref.id in [r.id for r in layer.from_[:j]]:
+                    raise SpecError(
+                        f"{_where(layer, path)}: 'from' names '{ref.id}' twice",
+                        spec_file.locate(*where),
+                        hint="each input is taken once; concatenation order follows 'from'",
+                    )
                 if ref.id not in ids:
                     raise SpecError(
                         f"{_where(layer, path)}: 'from' names '{ref.id}', which is not a layer id",
@@ -71,6 +77,7 @@ def build_network(spec_file: SpecFile) -> Graph:
                 inputs[node_id].append((ids[ref.id], ref, where))
         previous = node_id
     distance = _distances(spec_file, layers, inputs)
+    _check_reaches_output(spec_file, layers, inputs)
     input_loc = spec_file.locate("input")
     nodes = [Node(INPUT, "input", "input", 0, "input", networks=(name,), origins=(input_loc,))]
     for node_id, layer, path in layers:
@@ -101,15 +108,37 @@ def _ids(
         if layer.id is None:
             continue
         if layer.id in ids:
+            used = "is reserved for the network input" if layer.id == INPUT else "is already used"
             raise SpecError(
-                f"{_where(layer, path)}: id '{layer.id}' is already used",
+                f"{_where(layer, path)}: id '{layer.id}' {used}",
                 spec_file.locate(*path, "id"),
-                hint="'input' is reserved and every id must be unique"
-                if layer.id != INPUT
-                else None,
+                hint="every id must be unique, and 'input' names the network input",
             )
         ids[layer.id] = node_id
     return ids
+
+
+def _check_reaches_output(
+    spec_file: SpecFile,
+    layers: list[tuple[str, LayerSpec, tuple[str | int, ...]]],
+    inputs: dict[str, list[tuple[str, InputRef, tuple[str | int, ...]]]],
+) -> None:
+    """Every layer must lead to the output; a dead end would be silently dropped otherwise."""
+    used = {OUTPUT}
+    stack = [OUTPUT]
+    while stack:
+        for src, _, _ in inputs.get(stack.pop(), ()):
+            if src not in used:
+                used.add(src)
+                stack.append(src)
+    for node_id, layer, path in layers:
+        if node_id not in used:
+            raise SpecError(
+                f"{_where(layer, path)}: the layer does not lead to the output "
+                "(no later layer takes it as an input)",
+                spec_file.locate(*path),
+                hint="name it in a later layer's 'from', or remove it",
+            )
 
 
 def _distances(
@@ -172,6 +201,14 @@ def _node(
             spec_file.locate(*path),
             hint="give the layer 'filters: 16', or set 'defaults: {filters: 16}' in the spec",
         )
+    for option, kind, allowed in (("dropout", "C", "F"), ("filters", "F", "C")):
+        if getattr(layer, option) is not None and label.kind == kind:
+            units = " (a dense layer's units are in its label, e.g. 30F)" if kind == "F" else ""
+            raise SpecError(
+                f"{_where(layer, path)}: '{option}' does not apply to a {label} layer",
+                spec_file.locate(*path, option),
+                hint=f"'{option}' is an option of {allowed} layers{units}",
+            )
     activation = pick("activation")
     if node_id == OUTPUT and layer.activation is None:
         activation = "sigmoid"

@@ -6,6 +6,7 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
+_LIMITS = {"C": 255, "F": 10**8}
 _LABEL = re.compile(r"^(?P<size>[1-9][0-9]*)(?P<kind>[CF])(?:(?P<pool>[1-9][0-9]*)P)?$")
 
 
@@ -41,6 +42,10 @@ def parse_label(text: str) -> Label:
         raise ValueError(
             f"label '{text}' puts a pooling suffix on a fully connected layer; "
             "an F layer has no P (its output is not a map)"
+        )
+    if size > _LIMITS[kind] or pool > 16384:
+        raise ValueError(
+            f"label '{text}' is out of range (kernel ≤ 255, units ≤ 10^8, pool ≤ 16384)"
         )
     if kind == "C" and size % 2 == 0:
         raise ValueError(

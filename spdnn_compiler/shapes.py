@@ -30,9 +30,8 @@ def describe(node: Node) -> str:
     """A plain name for a node in messages: ``layer 3 (3C2P) of net1`` or ``node K (3C2P, 4)``."""
     if node.letter:
         return f"node {node.letter} ({node.label}, {node.distance})"
-    if "/" in node.id:
-        network, index = node.id.split("/", 1)
-        return f"layer {index} ({node.label}) of {network}"
+    if "/" in node.id:  # the error's location names the file, so the network is implied
+        return f"layer {node.id.split('/', 1)[1]} ({node.label})"
     return f"the {node.id} layer ({node.label})" if node.role == "output" else node.id
 
 

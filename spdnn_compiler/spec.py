@@ -12,8 +12,8 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    PositiveInt,
     StrictBool,
+    StrictInt,
     ValidationError,
     field_validator,
     model_validator,
@@ -27,6 +27,10 @@ Activation = Literal["relu", "sigmoid", "tanh", "linear"]
 PoolMode = Literal["max", "avg"]
 UnpoolMode = Literal["repeat", "bilinear"]
 Identifier = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$")]
+# Integers are strict (no `true` or "8" for 8) and bounded, so a typo cannot ask for 10**20 filters.
+Channels = Annotated[StrictInt, Field(ge=1, le=65536)]
+Size = Annotated[StrictInt, Field(ge=1, le=16384)]
+Distance = Annotated[StrictInt, Field(ge=1, le=100000)]
 
 
 class _Strict(BaseModel):
@@ -36,7 +40,7 @@ class _Strict(BaseModel):
 class Options(_Strict):
     """Per-layer options; also the shape of a spec's ``defaults``."""
 
-    filters: PositiveInt | None = Field(None, description="Output channels of a conv layer.")
+    filters: Channels | None = Field(None, description="Output channels of a conv layer.")
     activation: Activation | None = Field(None, description="Non-linearity after the layer.")
     batch_norm: StrictBool | None = Field(None, description="Batch norm after a conv layer.")
     dropout: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
@@ -63,10 +67,13 @@ class LayerSpec(Options):
     """A layer: a label such as ``3C2P`` plus options, an optional stated distance and inputs."""
 
     label: str = Field(description="The paper's label: kC, kCpP or nF (3C, 3C8P, 30F).")
-    distance: PositiveInt | None = Field(None, description="Stated distance; checked if given.")
+    distance: Distance | None = Field(None, description="Stated distance; checked if given.")
     id: Identifier | None = Field(None, description="Name for use in other layers' 'from'.")
     from_: tuple[InputRef, ...] | None = Field(
-        None, alias="from", description="Inputs (ids or 'input'); default: the previous layer."
+        None,
+        alias="from",
+        min_length=1,
+        description="Inputs (ids or 'input'); default: the previous layer.",
     )
 
     @model_validator(mode="before")
@@ -96,9 +103,9 @@ class LayerSpec(Options):
 class InputShape(_Strict):
     """The network input: channels × height × width (the paper: 1 × 80 × 264)."""
 
-    channels: PositiveInt = 1
-    height: PositiveInt = 80
-    width: PositiveInt = 264
+    channels: Channels = 1
+    height: Size = 80
+    width: Size = 264
 
 
 DEFAULT_OUTPUT = {"label": "3C", "filters": 1, "activation": "sigmoid", "batch_norm": False}
@@ -141,9 +148,15 @@ def load_spec(path: str | Path) -> SpecFile:
     """Read and validate one spec file."""
     file = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")
     except OSError as exc:
         raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(
+            f"the file is not UTF-8 text (byte {exc.start} cannot be decoded)",
+            Location(file),
+            hint="save the spec as UTF-8",
+        ) from None
     return parse_spec(text, file)
 
 
@@ -185,12 +198,44 @@ def _spec_error(exc: ValidationError, source: Source) -> SpecError:
     elif kind == "missing":
         message = f"{where}missing required key '{loc[-1]}'"
     else:
-        text = error["msg"].removeprefix("Value error, ")
+        text = _PLAIN.get(kind, error["msg"].removeprefix("Value error, "))
         field = str(loc[-1]) if loc and isinstance(loc[-1], str) and kind != "value_error" else ""
         message = f"{where}{field + ': ' if field else ''}{text}"
         if kind == "value_error" and "label" in text:
             hint = "labels are the paper's: 3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×, 30F"
+        else:
+            hint = _HINTS.get(field, "run 'spdnnc schema' for every key and the values it takes")
     return SpecError(message, source.locate(loc), hint=hint)
+
+
+# Pydantic's wording for the common cases, said the way a spec author thinks of them.
+_PLAIN = {
+    "dict_type": "expected a mapping (key: value)",
+    "model_type": "expected a label such as 3C2P, [label, distance], or a mapping with 'label'",
+    "list_type": "expected a list",
+    "tuple_type": "expected a list",
+    "too_short": "must not be empty",
+    "string_pattern_mismatch": "must be a name of letters, digits, '_' or '-', not starting "
+    "with a digit",
+    "string_type": "expected text",
+    "int_type": "expected a whole number",
+    "bool_type": "expected true or false",
+    "float_type": "expected a number",
+}
+_HINTS = {
+    "filters": "filters is a whole number of output channels, 1 to 65536",
+    "distance": "the distance of layer i of a chain is i (the input is 0)",
+    "activation": "one of relu, sigmoid, tanh, linear",
+    "pool": "pooling is max or avg",
+    "unpool": "un-pooling is repeat (the paper's value repeating) or bilinear",
+    "dropout": "a probability in [0, 1)",
+    "batch_norm": "true or false",
+    "layers": "a spec needs a list of layers, e.g. 'layers: [3C, 3C2P, 3C]'",
+    "from": "'from' lists layer ids (or 'input'), e.g. 'from: [a, b]'",
+    "height": "height and width are whole pixels, 1 to 16384",
+    "width": "height and width are whole pixels, 1 to 16384",
+    "channels": "1 for a gray image, 2 for gray + segmentation",
+}
 
 
 def _describe(loc: tuple[Any, ...], data: Any) -> str:

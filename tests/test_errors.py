@@ -102,6 +102,47 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         },
         ["b.yaml:4:", "a.yaml:4: note", "A → B", "max pool", "avg pool"],
     ),
+    "layer_not_leading_to_output": (
+        {
+            "dead": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: b}\n"
+            "  - {label: 3C, from: [a]}\n"
+        },
+        ["dead.yaml:4:", "layer 2 (3C)", "does not lead to the output", "hint:"],
+    ),
+    "empty_from": (
+        {"ef": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, from: []}\n"},
+        ["ef.yaml:3:", "layer 1 (3C)", "from: must not be empty"],
+    ),
+    "input_named_twice": (
+        {
+            "tw": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n"
+            "  - {label: 3C, from: [a, a]}\n"
+        },
+        ["tw.yaml:4:", "layer 2 (3C)", "'from' names 'a' twice"],
+    ),
+    "id_input_is_reserved": (
+        {"res": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: input}\n"},
+        ["res.yaml:3:", "id 'input' is reserved"],
+    ),
+    "dropout_on_a_conv": (
+        {"dc": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, dropout: 0.3}\n"},
+        ["dc.yaml:3:", "'dropout' does not apply to a 3C layer", "option of F layers"],
+    ),
+    "filters_on_a_dense_layer": (
+        {
+            "fd": "defaults: {filters: 8}\nlayers:\n  - 3C8P\n  - {label: 330F, filters: 4}\n"
+            "  - 3C8P\n"
+        },
+        ["fd.yaml:4:", "'filters' does not apply to a 330F layer", "units are in its label"],
+    ),
+    "filters_not_a_whole_number": (
+        {"fb": "layers:\n  - {label: 3C, filters: true}\n"},
+        ["fb.yaml:2:", "filters: expected a whole number", "hint: filters is a whole number"],
+    ),
+    "filters_out_of_range": (
+        {"fr": "layers:\n  - {label: 3C, filters: 99999999999}\n"},
+        ["fr.yaml:2:", "filters", "65536"],
+    ),
     "same_network_name": (
         {"a": OK, "b": "name: a\n" + OK},
         ["two specs have the same network name: a"],
@@ -122,6 +163,14 @@ def test_error_message(case: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         assert fact in result.stderr, f"{fact!r} not in:\n{result.stderr}"
     assert not Path("m.py").exists()  # nothing written for an invalid spec
     check_golden(f"errors/{case}.txt", result.stderr)
+
+
+def test_file_that_is_not_utf8(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    Path("latin.yaml").write_bytes(b"name: r\xe9seau\nlayers: [3C]\n")
+    result = CliRunner().invoke(main, ["merge", "latin.yaml", "-o", "m.py"])
+    assert result.exit_code == 2
+    assert result.stderr.startswith("latin.yaml: the file is not UTF-8 text")
 
 
 def test_missing_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
