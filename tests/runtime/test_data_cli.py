@@ -120,3 +120,25 @@ def test_unwritable_output_is_a_data_error(tmp_path: Path) -> None:
     args = ["synth", "--out", str(blocker / "ds"), "--count", "1", "--size", "32x96"]
     result = CliRunner().invoke(data_group, args)
     assert result.exit_code == 2 and str(blocker) in result.output
+
+
+def test_installed_spdnnc_runs_the_data_commands(tmp_path: Path) -> None:
+    exe = Path(sys.executable).parent / "spdnnc"
+    if not exe.exists():
+        import pytest
+
+        pytest.skip("spdnnc is not installed next to this interpreter")
+    out = tmp_path / "ds"
+    args = ["data", "synth", "--out", str(out), "--count", "2", "--size", "32x96", "--jobs", "1"]
+    done = subprocess.run([str(exe), *args], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (out / "image_3" / "000001_10.png").exists()
+    left = out / "image_2" / "000000_10.png"
+    missing = tmp_path / "nope.png"
+    done = subprocess.run(
+        [str(exe), "stereo", str(left), str(missing), "-o", str(tmp_path / "d.png")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert f"{missing}: file not found" in done.stderr and "Traceback" not in done.stderr

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from ...cli import reports_errors
+from ...clitools import reports_errors
 from ...errors import DataError, Location
 
 
@@ -76,6 +76,7 @@ def data_group() -> None:
     "size",
     default="160x528",
     show_default=True,
+    metavar="HxW",
     help="Render size HxW; the KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
 )
 @click.option(
@@ -200,7 +201,11 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
 )
 @reports_errors
 def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int | None) -> None:
-    """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM."""
+    """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM.
+
+    Without --post: the raw SGBM map, with holes (0) where matching fails, including the left
+    max-disparity columns. With --post: a dense, edge-preserving map.
+    """
     import numpy as np
 
     from .io import read_rgb, write_png16
