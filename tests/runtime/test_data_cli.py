@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 from PIL import Image
 
@@ -125,8 +126,6 @@ def test_unwritable_output_is_a_data_error(tmp_path: Path) -> None:
 def test_installed_spdnnc_runs_the_data_commands(tmp_path: Path) -> None:
     exe = Path(sys.executable).parent / "spdnnc"
     if not exe.exists():
-        import pytest
-
         pytest.skip("spdnnc is not installed next to this interpreter")
     out = tmp_path / "ds"
     args = ["data", "synth", "--out", str(out), "--count", "2", "--size", "32x96", "--jobs", "1"]
