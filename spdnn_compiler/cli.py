@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import click
 
 from . import __version__
-from .clitools import input_channels_option, reports_errors
+from .clitools import input_channels_option, on_conflict_option, reports_errors
+from .contract import Policy
+from .errors import Location, OutputError
 
 __all__ = ["main", "reports_errors"]
 
@@ -31,10 +34,29 @@ def _paths(specs: tuple[str, ...]) -> list[str]:
     return list(specs)
 
 
-def _options_text(class_name: str, input_channels: int | None) -> str:
+def _refuse_overwriting_specs(specs: list[str], outputs: list[str | None]) -> None:
+    """An output path that names one of the input specs would destroy it."""
+    inputs = {Path(p).resolve(): p for p in specs}
+    for out in outputs:
+        if out and Path(out).resolve() in inputs:
+            raise OutputError(
+                "refusing to overwrite an input spec with an output",
+                Location(out),
+                hint="choose another output path, e.g. -o model.py",
+            )
+
+
+def _spec_name(path: str) -> str:
+    """Network name for a written-back spec: its file stem, made a valid name."""
+    stem = re.sub(r"[^A-Za-z0-9_\-]", "_", Path(path).stem)
+    return stem if stem[:1].isalpha() or stem[:1] == "_" else f"merged_{stem}"
+
+
+def _options_text(class_name: str, input_channels: int | None, on_conflict: str) -> str:
     """The non-default options, for the regenerate line in the emitted header."""
     text = "" if class_name == "SPDNN" else f" --class-name {class_name}"
-    return text + ("" if input_channels is None else f" --input-channels {input_channels}")
+    text += "" if input_channels is None else f" --input-channels {input_channels}"
+    return text + ("" if on_conflict == "error" else f" --on-conflict {on_conflict}")
 
 
 @main.command("merge")
@@ -66,6 +88,7 @@ def _options_text(class_name: str, input_channels: int | None) -> str:
     "--class-name", default="SPDNN", show_default=True, help="Name of the emitted nn.Module class."
 )
 @input_channels_option
+@on_conflict_option
 @reports_errors
 def merge_command(
     specs: tuple[str, ...],
@@ -75,6 +98,7 @@ def merge_command(
     svg: str | None,
     class_name: str,
     input_channels: int | None,
+    on_conflict: Policy,
 ) -> None:
     """Merge SPECS (YAML files in the paper's labels) into one PyTorch model.
 
@@ -89,21 +113,23 @@ def merge_command(
     from .summary import merge_summary
     from .writeback import spec_yaml
 
-    compiled = compile_paths(_paths(specs), input_channels)
+    paths = _paths(specs)
+    _refuse_overwriting_specs(paths, [output, graph_path, emit_spec, svg])
+    compiled = compile_paths(paths, input_channels, on_conflict)
     graph = compiled.merge.contracted
     source = emit_model(
         graph,
         list(compiled.specs),
         class_name=class_name,
         output_path=output,
-        options=_options_text(class_name, input_channels),
+        options=_options_text(class_name, input_channels, on_conflict),
         separate_count=compiled.separate_layers,
     )
     written = [write_atomic(output, source)]
     if graph_path:
         written.append(write_atomic(graph_path, graph_json(graph)))
     if emit_spec:
-        written.append(write_atomic(emit_spec, spec_yaml(graph)))
+        written.append(write_atomic(emit_spec, spec_yaml(graph, name=_spec_name(emit_spec))))
     click.echo(merge_summary(compiled), nl=False)
     if svg:
         from .render import write_contracted_svg
@@ -116,8 +142,11 @@ def merge_command(
 @main.command("explain")
 @click.argument("specs", nargs=-1, type=click.Path(dir_okay=False))
 @input_channels_option
+@on_conflict_option
 @reports_errors
-def explain_command(specs: tuple[str, ...], input_channels: int | None) -> None:
+def explain_command(
+    specs: tuple[str, ...], input_channels: int | None, on_conflict: Policy
+) -> None:
     """Print the contracted graph of SPECS as a letter table.
 
     One row per contracted node: letter, label, distance, the networks that share it, its inputs
@@ -126,7 +155,7 @@ def explain_command(specs: tuple[str, ...], input_channels: int | None) -> None:
     from .pipeline import compile_paths
     from .summary import explain, merge_summary
 
-    compiled = compile_paths(_paths(specs), input_channels)
+    compiled = compile_paths(_paths(specs), input_channels, on_conflict)
     click.echo(explain(compiled), nl=False)
     click.echo()
     click.echo(merge_summary(compiled), nl=False)

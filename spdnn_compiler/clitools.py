@@ -33,3 +33,13 @@ input_channels_option = click.option(
     type=click.IntRange(min=1),
     help="Override the specs' input channels (2 = gray image + segmentation map).",
 )
+
+
+on_conflict_option = click.option(
+    "--on-conflict",
+    type=click.Choice(["error", "first"]),
+    default="error",
+    show_default=True,
+    help="When contracted layers disagree on options: stop with an error, or keep the options "
+    "of the first spec given.",
+)

@@ -7,10 +7,13 @@ idempotent, commutative up to letters, and associative.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, letters, lint
 from .shapes import describe, infer_shapes
+
+Policy = Literal["error", "first"]  # what to do when contracted nodes disagree on options
 
 
 @dataclass(frozen=True)
@@ -22,18 +25,11 @@ class Merge:
     contracted: Graph
 
 
-def parallel(networks: tuple[Graph, ...]) -> Graph:
+def parallel(networks: tuple[Graph, ...], policy: Policy = "error") -> Graph:
     """All networks side by side between one input and one output; nodes lettered by key."""
     if not networks:
         raise SpecError("no networks to merge", hint="give at least one spec file")
     _check_same_input(networks)
-    names = _names(networks)
-    if len(set(names)) != len(names):
-        twice = sorted({n for n in names if names.count(n) > 1})
-        raise SpecError(
-            f"two specs have the same network name: {', '.join(twice)}",
-            hint="names come from 'name:' or the file stem; give each network its own name",
-        )
     # Letters: by distance, then by first appearance in spec order (then layer order).
     first: dict[tuple[str, int | str], int] = {}
     for net in networks:
@@ -42,25 +38,25 @@ def parallel(networks: tuple[Graph, ...]) -> Graph:
     keys = sorted(first, key=lambda k: (k[1], first[k]))
     letter_of = dict(zip(keys, letters(), strict=False))
     inputs = [net.node(INPUT) for net in networks]
-    nodes: list[Node] = [replace(_merge_nodes(INPUT, inputs), id=INPUT)]
+    nodes: list[Node] = [replace(_merge_nodes(INPUT, inputs, "error"), id=INPUT)]
     edges: list[Edge] = []
     for net in networks:
         nodes.extend(replace(n, letter=letter_of[n.key]) for n in net.layers())
         edges.extend(net.edges)
     outputs = [net.node(OUTPUT) for net in networks]
-    output = _merge_nodes(OUTPUT, outputs)  # checks that the outputs agree
+    output = _merge_nodes(OUTPUT, outputs, policy)  # checks that the outputs agree
     nodes.append(replace(output, distance=max(o.distance for o in outputs)))
     graph = Graph(tuple(nodes), tuple(edges), networks[0].input_shape)
     return lint(graph, "parallel")
 
 
-def contract(graph: Graph) -> Graph:
+def contract(graph: Graph, policy: Policy = "error") -> Graph:
     """Merge nodes that share a letter, keeping every connection; one grouping pass."""
     groups: dict[str, list[Node]] = {}
     for node in graph.nodes:
         groups.setdefault(node.letter or node.id, []).append(node)
     rename = {n.id: (n.letter or n.id) for n in graph.nodes}
-    nodes = tuple(_merge_nodes(name, members) for name, members in groups.items())
+    nodes = tuple(_merge_nodes(name, members, policy) for name, members in groups.items())
     merged: dict[tuple[str, str], Edge] = {}
     for edge in graph.edges:
         pair = (rename[edge.source], rename[edge.target])
@@ -68,12 +64,13 @@ def contract(graph: Graph) -> Graph:
         old = merged.get(pair)
         if old is None:
             merged[pair] = new
-        elif (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode):
+        elif (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode) and policy == "error":
             raise SpecError(
                 f"the edge {pair[0]} → {pair[1]} is '{old.mode} {old.op} ×{old.factor}' in "
                 f"{old.networks[0]} but '{new.mode} {new.op} ×{new.factor}' in {new.networks[0]}",
                 new.origin,
-                hint="give both networks the same pool/unpool mode on this connection",
+                hint="give both networks the same pool/unpool mode, or merge with "
+                "--on-conflict first to keep the first network's",
                 related=(old.origin,) if old.origin else (),
             )
         else:
@@ -81,16 +78,18 @@ def contract(graph: Graph) -> Graph:
     return lint(Graph(nodes, tuple(merged.values()), graph.input_shape), "contract")
 
 
-def _merge_nodes(name: str, members: list[Node]) -> Node:
-    """One node for a letter group; options must agree (else a SpecError naming both places)."""
+def _merge_nodes(name: str, members: list[Node], policy: Policy) -> Node:
+    """One node for a letter group; options must agree unless the policy keeps the first's."""
     head = members[0]
     for other in members[1:]:
-        if other.options() != head.options() or other.label != head.label:
+        differs = other.options() != head.options() or other.label != head.label
+        if differs and policy == "error":
             raise SpecError(
                 f"{_what(head, name)} is shared by {head.networks[0]} and {other.networks[0]}, "
                 f"but their options differ: {_options(head)} vs {_options(other)}",
                 other.origins[0] if other.origins else None,
-                hint="contracted layers must agree on filters, activation, batch_norm and dropout",
+                hint="contracted layers must agree on filters, activation, batch_norm and dropout; "
+                "merge with --on-conflict first to keep the first network's options",
                 related=head.origins[:1],
             )
     networks = tuple(dict.fromkeys(n for m in members for n in m.networks))
@@ -108,6 +107,8 @@ def _what(node: Node, name: str) -> str:
 
 def _options(node: Node) -> str:
     text = f"filters={node.filters} activation={node.activation} batch_norm={node.batch_norm}"
+    if node.role == "output":  # outputs share one node whatever their labels
+        text = f"label={node.label} {text}"
     return text + (f" dropout={node.dropout}" if node.kind == "F" else "")
 
 
@@ -138,10 +139,10 @@ def _input_loc(graph: Graph) -> Location:
     return graph.node(INPUT).origins[0]
 
 
-def merge(networks: tuple[Graph, ...]) -> Merge:
+def merge(networks: tuple[Graph, ...], policy: Policy = "error") -> Merge:
     """Run parallel → contract → infer_shapes; each pass is linted."""
-    par = parallel(networks)
-    contracted = infer_shapes(contract(par))
+    par = parallel(networks, policy)
+    contracted = infer_shapes(contract(par, policy))
     return Merge(networks, par, contracted)
 
 

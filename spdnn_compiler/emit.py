@@ -13,7 +13,7 @@ import jinja2
 
 from . import __version__
 from .errors import SpecError
-from .ir import INPUT, OUTPUT, Edge, Graph, Node
+from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
 from .pyfmt import call, literal, name_list
 from .shapes import edge_output_shape, graph_cost, node_input_shape
 from .spec import SpecFile
@@ -88,19 +88,14 @@ def _transition(graph: Graph, edge: Edge, src: str) -> tuple[str, str, list[str]
     k = edge.factor
     if edge.op == "none":
         return None
+    var = f"{src}_{edge_tag(edge)}"
     if edge.op == "pool":
-        if edge.mode == "max":
-            return f"{src}_pool{k}", "F.max_pool2d", [src, str(k)]
-        return f"{src}_avgpool{k}", "F.avg_pool2d", [src, str(k)]
+        return var, "F.max_pool2d" if edge.mode == "max" else "F.avg_pool2d", [src, str(k)]
     if edge.op == "unpool":
         if edge.mode == "repeat":  # value repeating (the paper's Fig 3) = nearest upsampling
-            return (
-                f"{src}_unpool{k}",
-                "F.interpolate",
-                [src, f"scale_factor={k}.0", 'mode="nearest"'],
-            )
+            return var, "F.interpolate", [src, f"scale_factor={k}.0", 'mode="nearest"']
         args = [src, f"scale_factor={k}.0", 'mode="bilinear"', "align_corners=False"]
-        return f"{src}_bilinear{k}", "F.interpolate", args
+        return var, "F.interpolate", args
     if edge.op == "flatten":
         return f"{src}_flat", "torch.flatten", [src, "1"]
     shape = edge_output_shape(graph, edge)  # view: (units,) -> (C, H, W) at the target's pooling
@@ -150,11 +145,16 @@ def emit_model(
     separate_count: int | None = None,
 ) -> str:
     """Render the model source for a contracted graph with shapes."""
-    if not class_name.isidentifier() or keyword.iskeyword(class_name):
-        raise SpecError(
-            f"class name '{class_name}' is not a Python identifier",
-            hint="use something like --class-name DepthNet",
+    taken = {"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES"}
+    if not class_name.isidentifier() or keyword.iskeyword(class_name) or class_name in taken:
+        why = (
+            "is a Python keyword"
+            if keyword.iskeyword(class_name)
+            else "is already a name in the emitted file"
+            if class_name in taken
+            else "is not a Python identifier"
         )
+        raise SpecError(f"class name '{class_name}' {why}", hint="use e.g. --class-name DepthNet")
     cost = graph_cost(graph)
     output = graph.node(OUTPUT)
     assert output.shape is not None

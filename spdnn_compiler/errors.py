@@ -69,6 +69,10 @@ class ToolError(SpdnnError):
     """An external tool the command needs (Graphviz ``dot``) is missing or failed."""
 
 
+class OutputError(SpdnnError):
+    """An output file cannot be written (or writing it would destroy an input)."""
+
+
 class DataError(SpdnnError):
     """A data file is missing, corrupt or in the wrong format."""
 

@@ -68,6 +68,14 @@ class Edge:
     origin: Location | None = None
 
 
+def edge_tag(edge: Edge) -> str:
+    """Short name of an edge's op: pool2, avgpool2, unpool2 (repeat), bilinear2, flatten, view."""
+    if edge.op in ("none", "flatten", "view"):
+        return "" if edge.op == "none" else edge.op
+    prefix = {"max": "pool", "avg": "avgpool", "repeat": "unpool", "bilinear": "bilinear"}
+    return f"{prefix[str(edge.mode)]}{edge.factor}"
+
+
 @dataclass(frozen=True)
 class Graph:
     """A DAG of nodes between one ``input`` and one ``output``; nodes kept in a stable order."""

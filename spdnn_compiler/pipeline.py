@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .build import build_network
-from .contract import Merge, merge
+from .contract import Merge, Policy, merge
+from .errors import SpecError
 from .shapes import Cost, graph_cost
 from .spec import InputShape, SpecFile, load_spec
 
@@ -57,14 +58,34 @@ def _no_gc() -> Iterator[None]:
             gc.enable()
 
 
-def compile_specs(specs: Sequence[SpecFile], input_channels: int | None = None) -> Compiled:
+def distinct(specs: Sequence[SpecFile]) -> tuple[SpecFile, ...]:
+    """Drop repeats of the same spec (merging is idempotent); two different specs may not share
+    a network name."""
+    seen: dict[str, SpecFile] = {}
+    for spec in specs:
+        first = seen.setdefault(spec.name, spec)
+        if first is not spec and first.spec != spec.spec:
+            raise SpecError(
+                f"two different specs are both named '{spec.name}' ({first.path} and {spec.path})",
+                spec.locate("name"),
+                hint="network names come from 'name:' or else the file stem; make them unique",
+                related=(first.locate("name"),),
+            )
+    return tuple(seen.values())
+
+
+def compile_specs(
+    specs: Sequence[SpecFile], input_channels: int | None = None, policy: Policy = "error"
+) -> Compiled:
     """Build each network and merge them all."""
     with _no_gc():
-        loaded = tuple(with_channels(s, input_channels) for s in specs)
-        return Compiled(loaded, merge(tuple(build_network(s) for s in loaded)))
+        loaded = distinct([with_channels(s, input_channels) for s in specs])
+        return Compiled(loaded, merge(tuple(build_network(s) for s in loaded), policy))
 
 
-def compile_paths(paths: Sequence[str | Path], input_channels: int | None = None) -> Compiled:
+def compile_paths(
+    paths: Sequence[str | Path], input_channels: int | None = None, policy: Policy = "error"
+) -> Compiled:
     """Load spec files in the given order and merge them."""
     with _no_gc():
-        return compile_specs([load_spec(p) for p in paths], input_channels)
+        return compile_specs([load_spec(p) for p in paths], input_channels, policy)

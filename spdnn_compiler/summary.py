@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .ir import INPUT
+from .ir import INPUT, edge_tag
 from .pipeline import Compiled
 from .shapes import graph_cost, node_cost
 
@@ -30,9 +30,7 @@ def explain(compiled: Compiled) -> str:
         inputs = []
         for e in graph.inputs_of(node.id):
             src = graph.node(e.source).name
-            inputs.append(
-                src if e.op == "none" else f"{src}({e.op}{'' if e.factor == 1 else e.factor})"
-            )
+            inputs.append(f"{src}({edge_tag(e)})" if edge_tag(e) else src)
         cost = node_cost(graph, node)
         nets = ",".join(node.networks) if len(node.networks) <= 4 else f"{len(node.networks)} nets"
         shape = "×".join(map(str, node.shape or ()))

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 from helpers import PAPER_SPECS, ROOT
 
 from spdnn_compiler.cli import main
@@ -117,3 +120,114 @@ def test_console_script_exit_status(tmp_path: Path) -> None:
     assert result.returncode == 2
     assert result.stderr.startswith(f"{bad}:2: layer 1 (3Q): unknown label '3Q'")
     assert "Traceback" not in result.stderr
+
+
+def _merge(*args: str) -> Result:
+    return CliRunner().invoke(main, ["merge", *args])
+
+
+@pytest.mark.parametrize(
+    ("name", "why"),
+    [
+        ("F", "already a name in the emitted file"),
+        ("nn", "already a name"),
+        ("INPUT_SHAPE", "already a name"),
+        ("class", "is a Python keyword"),
+        ("2net", "not a Python identifier"),
+    ],
+)
+def test_class_names_that_would_break_the_model(tmp_path: Path, name: str, why: str) -> None:
+    result = _merge(str(PAPER_SPECS[1]), "-o", str(tmp_path / "m.py"), "--class-name", name)
+    assert result.exit_code == 2 and why in result.stderr
+    assert not (tmp_path / "m.py").exists()
+
+
+def test_refuses_to_overwrite_an_input_spec(tmp_path: Path) -> None:
+    spec = tmp_path / "n1.yaml"
+    spec.write_text(PAPER_SPECS[0].read_text())
+    result = _merge(str(spec), "-o", str(spec))
+    assert result.exit_code == 2 and "refusing to overwrite an input spec" in result.stderr
+    assert spec.read_text() == PAPER_SPECS[0].read_text()
+
+
+def test_unwritable_output_is_a_plain_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    result = _merge(str(PAPER_SPECS[0]), "-o", str(blocker / "sub" / "m.py"))
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"{blocker / 'sub' / 'm.py'}: cannot write")
+    assert "Traceback" not in result.stderr
+
+
+def test_written_files_follow_the_umask(tmp_path: Path) -> None:
+    out = tmp_path / "m.py"
+    old = os.umask(0o022)
+    try:
+        assert _merge(str(PAPER_SPECS[0]), "-o", str(out)).exit_code == 0
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
+
+
+def test_written_back_specs_merge_with_each_other(tmp_path: Path) -> None:
+    m14, m58 = tmp_path / "m14.yaml", tmp_path / "m58.yaml"
+    assert (
+        _merge(
+            *map(str, PAPER_SPECS[:4]), "-o", str(tmp_path / "a.py"), "--emit-spec", str(m14)
+        ).exit_code
+        == 0
+    )
+    assert (
+        _merge(
+            *map(str, PAPER_SPECS[4:]), "-o", str(tmp_path / "b.py"), "--emit-spec", str(m58)
+        ).exit_code
+        == 0
+    )
+    assert yaml.safe_load(m14.read_text())["name"] == "m14"
+    both = tmp_path / "both.yaml"
+    result = _merge(str(m14), str(m58), "-o", str(tmp_path / "c.py"), "--emit-spec", str(both))
+    assert result.exit_code == 0, result.stderr
+    everything = tmp_path / "all.yaml"
+    assert (
+        _merge(
+            *map(str, PAPER_SPECS), "-o", str(tmp_path / "d.py"), "--emit-spec", str(everything)
+        ).exit_code
+        == 0
+    )
+    body = lambda p: p.read_text().split("\n", 2)[2]  # noqa: E731 - skip comment and name lines
+    assert body(both) == body(everything)
+
+
+def test_the_same_spec_twice_is_idempotent(tmp_path: Path) -> None:
+    once, twice = tmp_path / "once.py", tmp_path / "twice.py"
+    assert _merge(str(PAPER_SPECS[0]), "-o", str(once)).exit_code == 0
+    assert _merge(str(PAPER_SPECS[0]), str(PAPER_SPECS[0]), "-o", str(twice)).exit_code == 0
+    assert once.read_text().split('"""', 1)[1] == twice.read_text().split('"""', 1)[1]
+
+
+def test_two_different_specs_with_one_name(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("name: net\nlayers: [{label: 3C, filters: 4}]\n")
+    b.write_text("name: net\nlayers: [{label: 3C, filters: 8}]\n")
+    result = _merge(str(a), str(b), "-o", str(tmp_path / "m.py"))
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"{b}:1: two different specs are both named 'net'")
+    assert f"{a}:1: note" in result.stderr
+
+
+def test_on_conflict_first_keeps_the_first_specs_options(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("layers: [{label: 3C, filters: 4}]\n")
+    b.write_text("layers: [{label: 3C, filters: 8}]\n")
+    out = tmp_path / "m.py"
+    assert _merge(str(a), str(b), "-o", str(out)).exit_code == 2
+    result = _merge(str(a), str(b), "-o", str(out), "--on-conflict", "first")
+    assert result.exit_code == 0, result.stderr
+    assert "nn.Conv2d(1, 4, kernel_size=3" in out.read_text()
+    assert "--on-conflict first" in out.read_text()
+
+
+def test_explain_names_the_pooling_mode(tmp_path: Path) -> None:
+    paths = sorted((ROOT / "examples" / "denoise").glob("*.yaml"))
+    table = CliRunner().invoke(main, ["explain", *map(str, paths)]).stdout
+    assert "A(avgpool4)" in table and "G(bilinear4)" in table and "B(flatten)" in table

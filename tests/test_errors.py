@@ -104,8 +104,8 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
     ),
     "layer_not_leading_to_output": (
         {
-            "dead": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n  - {label: 3C, id: b}\n"
-            "  - {label: 3C, from: [a]}\n"
+            "dead": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n"
+            "  - {label: 3C, id: b}\n  - {label: 3C, from: [a]}\n"
         },
         ["dead.yaml:4:", "layer 2 (3C)", "does not lead to the output", "hint:"],
     ),
@@ -145,7 +145,11 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
     ),
     "same_network_name": (
         {"a": OK, "b": "name: a\n" + OK},
-        ["two specs have the same network name: a"],
+        [
+            "b.yaml:1:",
+            "two different specs are both named 'a' (a.yaml and b.yaml)",
+            "a.yaml:1: note",
+        ],
     ),
 }
 

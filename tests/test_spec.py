@@ -134,11 +134,26 @@ _scalars = st.one_of(
     st.floats(-1, 2, allow_nan=False),
 )
 _keys = st.sampled_from(
-    ["label", "filters", "from", "id", "distance", "activation", "dropout", "pool", "unpool",
-     "batch_norm", "channels", "height", "width", "bogus"]
+    [
+        "label",
+        "filters",
+        "from",
+        "id",
+        "distance",
+        "activation",
+        "dropout",
+        "pool",
+        "unpool",
+        "batch_norm",
+        "channels",
+        "height",
+        "width",
+        "bogus",
+    ]
 )
 _values = st.recursive(
-    _scalars, lambda inner: st.lists(inner, max_size=3) | st.dictionaries(_keys, inner, max_size=4),
+    _scalars,
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(_keys, inner, max_size=4),
     max_leaves=12,
 )
 
@@ -146,7 +161,8 @@ _values = st.recursive(
 @settings(max_examples=300, deadline=None)
 @given(
     st.dictionaries(
-        st.sampled_from(["layers", "input", "defaults", "output", "name", "extra"]), _values,
+        st.sampled_from(["layers", "input", "defaults", "output", "name", "extra"]),
+        _values,
         max_size=4,
     )
 )

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import click
 
-from ..clitools import input_channels_option, reports_errors
+from ..clitools import input_channels_option, on_conflict_option, reports_errors
+from ..contract import Policy
 from ..pipeline import compile_paths
 from .dot import KINDS, figures_for
 from .run import FORMATS, render_figures
@@ -38,6 +39,7 @@ from .run import FORMATS, render_figures
 )
 @click.option("--keep-dot", is_flag=True, help="Also keep the .dot source of every figure.")
 @input_channels_option
+@on_conflict_option
 @reports_errors
 def render_command(
     specs: tuple[Path, ...],
@@ -46,6 +48,7 @@ def render_command(
     only: tuple[str, ...],
     keep_dot: bool,
     input_channels: int | None,
+    on_conflict: Policy,
 ) -> None:
     """Draw the figures of SPECS: per-network diagrams (Figs 13-20), the parallel graph (Fig 21),
     the contracted graph (Fig 22) and the merged network (Fig 2).
@@ -54,7 +57,7 @@ def render_command(
     Files written: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
     Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
     """
-    figures = figures_for(compile_paths(specs, input_channels).merge, only or None)
+    figures = figures_for(compile_paths(specs, input_channels, on_conflict).merge, only or None)
     render_figures(figures, out_dir, fmt, keep_dot, on_write=lambda p: click.echo(f"wrote {p}"))
 
 
