@@ -46,6 +46,10 @@ class SpdnnError(Exception):
     def __str__(self) -> str:
         return self.format()
 
+    def __reduce__(self) -> tuple[object, ...]:
+        """Keep location and hint when the error crosses a process boundary (worker pools)."""
+        return (_rebuild, (type(self), self.message, self.location, self.hint, self.related))
+
     def format(self) -> str:
         """Render the error the way the CLI prints it."""
         head = f"{self.location.prefix()}: " if self.location else ""
@@ -59,6 +63,17 @@ class SpdnnError(Exception):
         if self.hint:
             parts.append(f"hint: {self.hint}")
         return "\n".join(parts)
+
+
+def _rebuild(
+    cls: type[SpdnnError],
+    message: str,
+    location: Location | None,
+    hint: str | None,
+    related: tuple[Location, ...],
+) -> SpdnnError:
+    """Unpickle an error (see ``SpdnnError.__reduce__``)."""
+    return cls(message, location, hint=hint, related=related)
 
 
 class SpecError(SpdnnError):

@@ -6,6 +6,7 @@ them) and the key facts are asserted here too, so a golden can never hide a wron
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ from click.testing import CliRunner
 from helpers import check_golden
 
 from spdnn_compiler.cli import main
+from spdnn_compiler.errors import Location, SpecError
 
 OK = "defaults: {filters: 8}\nlayers:\n  - 3C\n"
 
@@ -195,3 +197,12 @@ def test_error_excerpt_has_caret_under_the_problem(
     source, caret = lines[1], lines[2]
     assert source.strip() == "- {label: 3C, filtrs: 2}"
     assert source[caret.index("^") :].startswith("filtrs")
+
+
+def test_errors_keep_location_and_hint_through_pickle() -> None:
+    """Worker pools pickle exceptions; the file, line and hint must survive the trip."""
+    error = SpecError("bad", Location("a.yaml", 3, 5, "x: 1"), hint="h", related=(Location("b"),))
+    again = pickle.loads(pickle.dumps(error))
+    assert type(again) is SpecError
+    assert again.format() == error.format()
+    assert again.related == error.related

@@ -7,14 +7,14 @@ PNG conventions (KITTI): disparity and depth are 16-bit single-channel PNGs hold
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from ...errors import DataError, Location
+from ...errors import DataError, Location, OutputError
+from ...fileio import write_atomic
 
 PNG16_SCALE = 256.0
 PNG16_MAX = 65535
@@ -22,17 +22,10 @@ PNG16_MAX = 65535
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary name beside ``path``, then rename: never a truncated file."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise DataError(f"cannot write the file ({exc.strerror})", Location(str(path))) from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+        write_atomic(path, data)
+    except OutputError as exc:
+        raise DataError(exc.message, exc.location) from None
 
 
 def remove_stale_temporaries(root: Path, folders: tuple[str, ...]) -> int:
@@ -53,19 +46,6 @@ def atomic_write_text(path: Path, text: str) -> None:
 def atomic_write_json(path: Path, obj: Any) -> None:
     """Atomic JSON write, keys sorted so that the bytes are deterministic."""
     atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
-
-
-def portable(error: DataError) -> tuple[str, str | None, int | None, str | None]:
-    """A DataError as plain data, so it crosses a process pool intact (the exception's own
-    pickling keeps only the message)."""
-    loc = error.location
-    return (error.message, loc.file if loc else None, loc.line if loc else None, error.hint)
-
-
-def restore(payload: tuple[str, str | None, int | None, str | None]) -> DataError:
-    """Inverse of :func:`portable`."""
-    message, file, line, hint = payload
-    return DataError(message, Location(file, line) if file else None, hint=hint)
 
 
 def encode_png(image: np.ndarray) -> bytes:

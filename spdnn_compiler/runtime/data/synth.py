@@ -32,9 +32,7 @@ from .io import (
     atomic_write_bytes,
     atomic_write_json,
     encode_png,
-    portable,
     remove_stale_temporaries,
-    restore,
     to_png16,
 )
 from .kitti import StereoCalib, calib_text
@@ -146,14 +144,6 @@ def sample_paths(root: Path, index: int) -> dict[str, Path]:
     return paths
 
 
-def _make_portable(args: tuple[Path, int, int, Rig]) -> bool | tuple:
-    """:func:`_make` for a worker process: a DataError comes back as data (see io.portable)."""
-    try:
-        return _make(args)
-    except DataError as exc:
-        return portable(exc)
-
-
 def _make(args: tuple[Path, int, int, Rig]) -> bool:
     """Render and write sample ``index`` unless all its files exist; True if it was written."""
     root, index, seed, rig = args
@@ -209,9 +199,8 @@ def generate(
     textures()
     _noise_bank()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for done in pool.map(_make_portable, tasks, chunksize=4):
-            if isinstance(done, tuple):
-                raise restore(done)
+        # A DataError raised in a worker arrives here intact (SpdnnError pickles its location).
+        for done in pool.map(_make, tasks, chunksize=4):
             written += done
             if progress:
                 progress(1)

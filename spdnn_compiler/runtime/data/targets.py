@@ -17,11 +17,9 @@ import numpy as np
 
 from ...errors import DataError
 from .io import (
-    portable,
     read_png16,
     read_rgb,
     remove_stale_temporaries,
-    restore,
     write_png16,
 )
 from .kitti import read_stereo_calib
@@ -66,14 +64,6 @@ class TargetJob:
     calib: Path
     max_disp: int | None
     skip_bad: bool
-
-
-def _make_portable(job: TargetJob) -> str | tuple:
-    """:func:`make_targets` for a worker process: a DataError comes back as data."""
-    try:
-        return make_targets(job)
-    except DataError as exc:
-        return portable(exc)
 
 
 def make_targets(job: TargetJob) -> str:
@@ -137,9 +127,8 @@ def make_dataset_targets(
                 progress(1)
         return counts
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for outcome in pool.map(_make_portable, todo, chunksize=2):
-            if isinstance(outcome, tuple):
-                raise restore(outcome)
+        # A DataError raised in a worker arrives here intact (SpdnnError pickles its location).
+        for outcome in pool.map(make_targets, todo, chunksize=2):
             counts[outcome] += 1
             if progress:
                 progress(1)
