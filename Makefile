@@ -26,11 +26,19 @@ graphviz:
 
 install: $(STAMP) graphviz
 
+DEMO_DATA := build/demo/data/synth
+
+# The main job on the built-in defaults: merge the paper's networks, draw them, and make a small
+# synthetic KITTI-like data set with its stereo targets and their quality report.
 demo: install
 	$(BIN)/spdnnc merge $(SPECS) -o build/demo/model.py --graph build/demo/graph.json \
 	  --emit-spec build/demo/merged.yaml --svg build/demo/contracted.svg
 	$(BIN)/spdnnc explain $(SPECS)
-	@echo "demo outputs are in build/demo/"
+	$(BIN)/spdnnc render $(SPECS) -o build/demo/figures
+	$(BIN)/spdnnc data synth --out $(DEMO_DATA) --count 40 --seed 0
+	$(BIN)/spdnnc data targets $(DEMO_DATA)
+	$(BIN)/spdnnc data stats $(DEMO_DATA)
+	@echo "demo outputs are in build/demo/ (model.py, graph.json, figures/, data/synth/)"
 
 lint: install
 	$(BIN)/ruff check .
