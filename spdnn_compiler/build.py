@@ -40,7 +40,7 @@ def transition(
 
 
 def _layer_text(node: Node) -> str:
-    network, _, index = node.id.partition("/")
+    _, _, index = node.id.partition("/")
     return f"layer {index} ({node.label})" if index else f"the output layer ({node.label})"
 
 

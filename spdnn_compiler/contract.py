@@ -11,7 +11,7 @@ from typing import Literal
 
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, letters, lint
-from .shapes import describe, infer_shapes
+from .shapes import infer_shapes
 
 Policy = Literal["error", "first"]  # what to do when contracted nodes disagree on options
 
@@ -112,10 +112,6 @@ def _options(node: Node) -> str:
     return text + (f" dropout={node.dropout}" if node.kind == "F" else "")
 
 
-def _names(networks: tuple[Graph, ...]) -> tuple[str, ...]:
-    return tuple(n for net in networks for n in net.node(INPUT).networks)
-
-
 def _check_same_input(networks: tuple[Graph, ...]) -> None:
     """All networks must share one input shape."""
     first = networks[0]
@@ -144,6 +140,3 @@ def merge(networks: tuple[Graph, ...], policy: Policy = "error") -> Merge:
     par = parallel(networks, policy)
     contracted = infer_shapes(contract(par, policy))
     return Merge(networks, par, contracted)
-
-
-__all__ = ["Merge", "contract", "describe", "merge", "parallel"]

@@ -10,8 +10,6 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Literal
 
-import networkx as nx
-
 from .errors import InternalError, Location
 
 Role = Literal["input", "layer", "output"]
@@ -102,15 +100,6 @@ class Graph:
     def inputs_of(self, node_id: str) -> list[Edge]:
         """Incoming edges of a node in concatenation order."""
         return self._incoming.get(node_id, [])
-
-    def to_networkx(self) -> nx.DiGraph:
-        """A networkx view with ``node``/``edge`` attributes holding the IR objects."""
-        graph = nx.DiGraph()
-        for n in self.nodes:
-            graph.add_node(n.id, node=n)
-        for e in self.edges:
-            graph.add_edge(e.source, e.target, edge=e)
-        return graph
 
     def sorted(self) -> Graph:
         """The same graph with nodes in topological order (distance, then letter or id order)."""
