@@ -66,7 +66,7 @@ def build_network(spec_file: SpecFile) -> Graph:
                     raise SpecError(
                         f"{_where(layer, path)}: 'from' names '{ref.id}' twice",
                         spec_file.locate(*where),
-                        hint="each input is taken once; concatenation order follows 'from'",
+                        hint="each input is taken once",
                     )
                 if ref.id not in ids:
                     raise SpecError(
