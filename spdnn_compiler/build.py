@@ -6,7 +6,7 @@ Resolves ``id``/``from`` (chain by default), distances (longest path from the in
 
 from __future__ import annotations
 
-import networkx as nx
+import graphlib
 
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node
@@ -147,18 +147,17 @@ def _distances(
     inputs: dict[str, list[tuple[str, InputRef, tuple[str | int, ...]]]],
 ) -> dict[str, int]:
     """Longest-path distance from the input; reject cycles and wrong stated distances."""
-    g = nx.DiGraph()
-    g.add_node(INPUT)
-    for node_id, _, _ in layers:
-        g.add_node(node_id)
-        for src, _, _ in inputs[node_id]:
-            g.add_edge(src, node_id)
+    # graphlib (stdlib) rather than networkx: it keeps `spdnnc` start-up fast.
+    preds = {
+        INPUT: [],
+        **{node_id: [src for src, _, _ in inputs[node_id]] for node_id, _, _ in layers},
+    }
     try:
-        order = list(nx.topological_sort(g))
-    except nx.NetworkXUnfeasible:
-        cycle = [u for u, _ in nx.find_cycle(g)]
+        order = list(graphlib.TopologicalSorter(preds).static_order())
+    except graphlib.CycleError as exc:
+        cycle = exc.args[1]  # [a, b, ..., a]: each node an input of the next
         info = {node_id: (layer, path) for node_id, layer, path in layers}
-        names = " → ".join(_where(*info[u]) for u in [*cycle, cycle[0]])
+        names = " → ".join(_where(*info[u]) for u in cycle)
         layer, path = info[cycle[0]]
         raise SpecError(
             f"the layers' 'from' lists make a cycle: {names}",
@@ -168,7 +167,7 @@ def _distances(
     distance = {INPUT: 0}
     for node_id in order:
         if node_id != INPUT:
-            distance[node_id] = 1 + max(distance[s] for s in g.predecessors(node_id))
+            distance[node_id] = 1 + max(distance[s] for s in preds[node_id])
     for node_id, layer, path in layers:
         if layer.distance is not None and layer.distance != distance[node_id]:
             raise SpecError(
