@@ -7,9 +7,9 @@ left to right with one ``rank=same`` column per distance.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from html import escape
-from typing import cast
+from typing import Any, cast
 
 import graphviz
 
@@ -62,6 +62,14 @@ def _columns(nodes: Iterable[Node]) -> list[tuple[int, list[Node]]]:
     return sorted(columns.items())
 
 
+def _ranked(g: graphviz.Digraph, nodes: Iterable[Node]) -> Iterator[tuple[Any, list[Node]]]:
+    """One ``rank=same`` subgraph per distance, left to right: the paper's columns."""
+    for distance, column in _columns(nodes):
+        with g.subgraph(name=f"distance_{distance}") as sub:
+            sub.attr(rank="same")
+            yield sub, column
+
+
 def _arriving(graph: Graph, edge: Edge) -> tuple[int, ...]:
     """The shape an edge delivers to its target (shape inference's own rule)."""
     return edge_output_shape(cast(GraphLike, graph), edge)
@@ -84,31 +92,29 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
         f"network_{name}",
         palette.legend(f"{name}: layers (top) and its graph of (label, distance) (bottom)", [name]),
     )
-    for distance, column in _columns(graph.nodes):
-        with g.subgraph(name=f"distance_{distance}") as s:
-            s.attr(rank="same")
-            for node in column:
-                layer = node.role == "layer"
-                s.node(
-                    f"layer.{node.id}",
-                    _html(html_lines(_box_lines(graph, node), True)),
-                    shape="box",
-                    style="rounded,filled",
-                    color=colour,
-                    fillcolor=fill if layer else "#ffffff",
-                    penwidth="1.2" if layer else "2",
-                )
-                s.node(
-                    f"graph.{node.id}",
-                    graph_label(node) if layer else _end_label(node),
-                    shape="ellipse",
-                    style="filled",
-                    color=colour,
-                    fillcolor=fill if layer else "#ffffff",
-                )
-            order = [f"layer.{n.id}" for n in column] + [f"graph.{n.id}" for n in column]
-            for upper, lower in zip(order, order[1:], strict=False):
-                s.edge(upper, lower, style="invis")  # keeps the layer row above the graph row
+    for s, column in _ranked(g, graph.nodes):
+        for node in column:
+            layer = node.role == "layer"
+            s.node(
+                f"layer.{node.id}",
+                _html(html_lines(_box_lines(graph, node), True)),
+                shape="box",
+                style="rounded,filled",
+                color=colour,
+                fillcolor=fill if layer else "#ffffff",
+                penwidth="1.2" if layer else "2",
+            )
+            s.node(
+                f"graph.{node.id}",
+                graph_label(node) if layer else _end_label(node),
+                shape="ellipse",
+                style="filled",
+                color=colour,
+                fillcolor=fill if layer else "#ffffff",
+            )
+        order = [f"layer.{n.id}" for n in column] + [f"graph.{n.id}" for n in column]
+        for upper, lower in zip(order, order[1:], strict=False):
+            s.edge(upper, lower, style="invis")  # keeps the layer row above the graph row
     for node in graph.nodes:
         if len(graph.inputs_of(node.id)) > 1:
             g.node(f"concat.{node.id}", **_concat_attrs(graph, node))
@@ -176,20 +182,18 @@ def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "parallel",
         palette.legend("Parallelized graphs between one input and one output (letter, label)"),
     )
-    for distance, column in _columns(graph.nodes):
-        with g.subgraph(name=f"distance_{distance}") as s:
-            s.attr(rank="same")
-            for node in column:
-                colour, fill = palette.node_colours(node)
-                s.node(
-                    node.id,
-                    _html(_lettered(node)),
-                    shape="ellipse" if node.role == "layer" else "box",
-                    style="filled" if node.role == "layer" else "rounded,filled",
-                    color=colour,
-                    fillcolor=fill,
-                    penwidth="1.2" if node.role == "layer" else "2",
-                )
+    for s, column in _ranked(g, graph.nodes):
+        for node in column:
+            colour, fill = palette.node_colours(node)
+            s.node(
+                node.id,
+                _html(_lettered(node)),
+                shape="ellipse" if node.role == "layer" else "box",
+                style="filled" if node.role == "layer" else "rounded,filled",
+                color=colour,
+                fillcolor=fill,
+                penwidth="1.2" if node.role == "layer" else "2",
+            )
     for edge in graph.edges:
         g.edge(edge.source, edge.target, color=palette.edge_colour(edge))
     return g
@@ -202,22 +206,20 @@ def contracted_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "contracted",
         palette.legend("Contracted graph: letter, (label, distance), networks sharing the node"),
     )
-    for distance, column in _columns(graph.nodes):
-        with g.subgraph(name=f"distance_{distance}") as s:
-            s.attr(rank="same")
-            for node in column:
-                colour, fill = palette.node_colours(node)
-                table = _table([_lettered(node)], palette.stripe(node.networks))
-                s.node(
-                    node.id,
-                    _html(table),
-                    shape="box",
-                    style="rounded,filled",
-                    color=colour,
-                    fillcolor=fill,
-                    margin="0.04",
-                    penwidth="1.2" if node.role == "layer" else "2",
-                )
+    for s, column in _ranked(g, graph.nodes):
+        for node in column:
+            colour, fill = palette.node_colours(node)
+            table = _table([_lettered(node)], palette.stripe(node.networks))
+            s.node(
+                node.id,
+                _html(table),
+                shape="box",
+                style="rounded,filled",
+                color=colour,
+                fillcolor=fill,
+                margin="0.04",
+                penwidth="1.2" if node.role == "layer" else "2",
+            )
     for edge in graph.edges:
         g.edge(
             edge.source,
@@ -243,21 +245,19 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "model",
         palette.legend("The merged network: layers with output shapes (channels×height×width)"),
     )
-    for distance, column in _columns(graph.nodes):
-        with g.subgraph(name=f"distance_{distance}") as s:
-            s.attr(rank="same")
-            for node in column:
-                colour, fill = palette.node_colours(node)
-                s.node(
-                    node.id,
-                    _html(_model_table(graph, node, palette)),
-                    shape="box",
-                    style="rounded,filled",
-                    color=colour,
-                    fillcolor=fill,
-                    margin="0.04",
-                    penwidth="1.2" if node.role == "layer" else "2.5",
-                )
+    for s, column in _ranked(g, graph.nodes):
+        for node in column:
+            colour, fill = palette.node_colours(node)
+            s.node(
+                node.id,
+                _html(_model_table(graph, node, palette)),
+                shape="box",
+                style="rounded,filled",
+                color=colour,
+                fillcolor=fill,
+                margin="0.04",
+                penwidth="1.2" if node.role == "layer" else "2.5",
+            )
     for node in graph.nodes:
         incoming = graph.inputs_of(node.id)
         target = node.id
