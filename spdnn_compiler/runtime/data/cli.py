@@ -50,6 +50,7 @@ def data_group() -> None:
     spdnnc data synth --out data/synth --count 1000   render scenes (KITTI 2015 layout)
     spdnnc data targets data/synth                    SGBM raw + post targets, LIDAR-like GT
     spdnnc data stats data/synth                      target quality against the exact depth
+    spdnnc data targets data_scene_flow/training      the same on a real KITTI stereo folder
     """
 
 
@@ -118,15 +119,17 @@ def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None)
 )
 @reports_errors
 def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int | None) -> None:
-    """Write disp_raw/ and disp_post/ (SGBM, post-processed) and lidar/ (64-line sparse GT)."""
-    from .synth import read_manifest
+    """Write disp_raw/ and disp_post/ (SGBM, post-processed) and, on synth folders, lidar/.
+
+    DIR is a 'data synth' folder or a real KITTI stereo 2012/2015 folder (image_2/, image_3/,
+    calib_cam_to_cam/ ...), whose disp_occ_0/ already is the sparse LIDAR ground truth.
+    """
+    from .sources import open_source
     from .targets import make_dataset_targets
 
     if max_disp is not None and max_disp % 16:
         raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
-    manifest = read_manifest(root)
-    total = sum(len(v) for v in manifest["split"].values())
-    bar = _bar(total, "targets")
+    bar = _bar(len(open_source(root).names()), "targets")
     with bar:
         counts = make_dataset_targets(root, max_disp, skip_bad, _jobs(jobs), bar.update)
     click.echo(
@@ -157,14 +160,16 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
 )
 @reports_errors
 def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path | None) -> None:
-    """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the exact depth."""
-    from .io import atomic_write_json
-    from .stats import dataset_quality, format_report, report_figures
-    from .synth import read_manifest
+    """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the ground truth.
 
-    manifest = read_manifest(root)
-    parts = [split] if split else list(manifest["split"])
-    bar = _bar(sum(len(manifest["split"][p]) for p in parts), "stats")
+    The ground truth is the exact disparity (synth) or KITTI's sparse disp_occ_0 (real KITTI
+    stereo folders, whose split is a seeded 70/20/10 one of the sorted frame names).
+    """
+    from .io import atomic_write_json
+    from .sources import open_source
+    from .stats import dataset_quality, format_report, report_figures
+
+    bar = _bar(len(open_source(root).names(split)), "stats")
     with bar:
         report = dataset_quality(root, split, skip_bad, bar.update)
     click.echo(format_report(report))

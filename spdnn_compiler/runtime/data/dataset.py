@@ -1,4 +1,8 @@
-"""The PyTorch ``Dataset`` for training and evaluation on a synth (+ targets) folder.
+"""The PyTorch ``Dataset`` for training and evaluation on a synth or KITTI stereo folder.
+
+The folder's layout, split, maps and calibration come from :func:`sources.open_source`: on a
+real KITTI folder the ground truth ("exact" and "lidar" alike) is the sparse ``disp_occ_0``
+converted to depth with each frame's calibration, and the split is a seeded 70/20/10 one.
 
 Each item is a dict of tensors at ``size`` (default 80x264, the paper's input size):
 
@@ -27,23 +31,17 @@ import torch
 from torch.utils.data import Dataset
 
 from ...errors import DataError, Location
-from .camera import MAX_DEPTH, disparity_to_depth, normalise_depth
+from .camera import MAX_DEPTH, normalise_depth
 from .classes import NUM_CLASSES
-from .io import read_gray, read_labels, read_png16
-from .synth import read_manifest
+from .io import read_gray, read_labels
+from .sources import open_source
 
 Inputs = Literal["gray", "gray+seg"]
 Target = Literal["raw", "post", "exact", "lidar"]
 Truth = Literal["exact", "lidar"]
 Augment = Literal["none", "random", "expand"]
 
-# Which folder and encoding each target / ground truth is read from.
-_SOURCES: dict[str, tuple[str, str]] = {
-    "raw": ("disp_raw", "disparity"),
-    "post": ("disp_post", "disparity"),
-    "exact": ("depth", "depth"),
-    "lidar": ("lidar", "depth"),
-}
+_TARGETS = ("raw", "post", "exact", "lidar")
 _FLIPS = ((False, False), (True, False), (False, True), (True, True))
 
 
@@ -61,7 +59,7 @@ def resize_depth(depth: np.ndarray, size: tuple[int, int], sparse: bool) -> np.n
 
 
 class DepthDataset(Dataset[dict[str, Any]]):
-    """Monocular depth samples of a ``spdnnc data synth`` folder (targets from ``data targets``).
+    """Monocular depth samples of a synth or KITTI stereo folder (targets from ``data targets``).
 
     ``augment``: "none"; "random" (each flip with p = 0.5, drawn from (seed, epoch, index) so
     workers agree; call :meth:`set_epoch`); "expand" (the paper's fourfold set: every sample
@@ -81,28 +79,23 @@ class DepthDataset(Dataset[dict[str, Any]]):
         skip_bad: bool = False,
         max_depth: float = MAX_DEPTH,
     ) -> None:
-        self.root = Path(root)
-        manifest = read_manifest(self.root)
-        if split not in manifest["split"]:
-            raise DataError(
-                f"unknown split '{split}' (have {', '.join(manifest['split'])})",
-                Location(str(self.root / "manifest.json")),
-            )
+        self.source = open_source(Path(root))
+        self.root = self.source.root
         if inputs not in ("gray", "gray+seg"):
             raise ValueError(f"inputs must be 'gray' or 'gray+seg', got {inputs!r}")
-        if target not in _SOURCES or truth not in ("exact", "lidar"):
+        if target not in _TARGETS or truth not in ("exact", "lidar"):
             raise ValueError(f"unknown target {target!r} or truth {truth!r}")
         if augment not in ("none", "random", "expand"):
             raise ValueError(f"augment must be none, random or expand, got {augment!r}")
+        if inputs == "gray+seg":
+            self.source.require_segmentation()
         self.inputs, self.target, self.truth = inputs, target, truth
         self.size: tuple[int, int] = (int(size[0]), int(size[1]))
         self.augment, self.seed, self.max_depth = augment, seed, max_depth
-        calib = manifest["calib"]
-        self.focal_baseline = float(calib["focal"]) * float(calib["baseline"])
         self.epoch = 0
         self.skipped: list[str] = []
         self.names: list[str] = []
-        for name in manifest["split"][split]:
+        for name in self.source.names(split):
             missing = [p for p in self._paths(name).values() if not p.is_file()]
             if not missing:
                 self.names.append(name)
@@ -123,11 +116,12 @@ class DepthDataset(Dataset[dict[str, Any]]):
 
     def _paths(self, name: str) -> dict[str, Path]:
         """Files sample ``name`` needs for the chosen inputs, target and truth."""
-        paths = {"image": self.root / "image_2" / f"{name}.png"}
+        paths = {"image": self.source.samples[name].left}
         if self.inputs == "gray+seg":
-            paths["seg"] = self.root / "semantic" / f"{name}.png"
-        paths["target"] = self.root / _SOURCES[self.target][0] / f"{name}.png"
-        paths["truth"] = self.root / _SOURCES[self.truth][0] / f"{name}.png"
+            paths["seg"] = self.source.segmentation_path(name)
+        paths["target"] = self.source.map_path(name, self.target)
+        paths["truth"] = self.source.map_path(name, self.truth)
+        paths["calib"] = self.source.calib_path(name)
         return paths
 
     def __len__(self) -> int:
@@ -143,12 +137,10 @@ class DepthDataset(Dataset[dict[str, Any]]):
             return bool(h), bool(v)
         return False, False
 
-    def _depth(self, path: Path, kind: str) -> np.ndarray:
-        """Metric depth (H,W) float32 from a disparity or depth PNG, 0 = invalid."""
-        values = read_png16(path)
-        if kind == "disparity":
-            return disparity_to_depth(values, self.focal_baseline, 1.0)
-        return values
+    def _depth(self, name: str, key: str) -> np.ndarray:
+        """Metric depth of map ``key`` (a target or truth) at ``self.size``, 0 = invalid."""
+        depth = self.source.depth(name, key)
+        return resize_depth(depth, self.size, self.source.maps[key].sparse)
 
     def __getitem__(self, index: int) -> dict[str, Any]:
         if not 0 <= index < len(self):
@@ -163,13 +155,8 @@ class DepthDataset(Dataset[dict[str, Any]]):
             small = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST)
             channels.append(small.astype(np.float32) / (NUM_CLASSES - 1))
         image = np.stack(channels)  # (C,H,W)
-        folder, kind = _SOURCES[self.target]
-        target_depth = resize_depth(
-            self._depth(paths["target"], kind), self.size, self.target == "lidar"
-        )
-        truth = resize_depth(
-            self._depth(paths["truth"], _SOURCES[self.truth][1]), self.size, self.truth == "lidar"
-        )
+        target_depth = self._depth(name, self.target)
+        truth = self._depth(name, self.truth)
         target_valid = target_depth > 0
         target = np.where(target_valid, normalise_depth(target_depth, self.max_depth), 0.0)
         maps = [image, target[None], target_valid[None], truth[None], (truth > 0)[None]]

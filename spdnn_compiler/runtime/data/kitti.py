@@ -117,7 +117,7 @@ class KittiStereo:
 
     def __init__(self, root: Path, version: int | None = None, frame: str = "10") -> None:
         root = Path(root)
-        if (root / "training").is_dir() and not _has_images(root):
+        if (root / "training").is_dir() and not has_stereo_images(root):
             root = root / "training"
         if not root.is_dir():
             raise DataError("KITTI stereo folder not found", Location(str(root)))
@@ -133,6 +133,7 @@ class KittiStereo:
             self.calib_dir, self.cameras = root / "calib", ((2, 3) if colored else (0, 1))
         else:
             raise DataError(f"unknown KITTI stereo version {self.version}", Location(str(root)))
+        self.left_folder, self.disp_folders = left, (occ, noc)
         if not (root / left).is_dir():
             raise DataError(
                 f"no {left}/ folder: not a KITTI stereo {self.version} layout",
@@ -176,7 +177,7 @@ class KittiStereo:
         return read_png16(path)
 
 
-def _has_images(root: Path) -> bool:
+def has_stereo_images(root: Path) -> bool:
     """True if ``root`` itself holds one of the KITTI image folders."""
     return any((root / name).is_dir() for name in ("image_2", "colored_0", "image_0"))
 

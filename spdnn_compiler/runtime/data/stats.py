@@ -1,6 +1,8 @@
-"""``spdnnc data stats``: quality of the stereo targets against the renderer's exact depth.
+"""``spdnnc data stats``: quality of the stereo targets against the ground-truth disparity.
 
-Per target (raw, post) over the pixels with valid exact disparity, pooled over the samples:
+The ground truth is the renderer's exact disparity and depth (synth) or KITTI's sparse LIDAR
+``disp_occ_0`` with depth = f·B/d (sources.py). Per target (raw, post) over the pixels with valid
+ground-truth disparity, pooled over the samples:
 
 - coverage: % of valid pixels the target covers (target > 0);
 - bad-2.0: % with |d - d_gt| > 2 px, on the covered pixels and on all (a hole counts as bad);
@@ -21,8 +23,7 @@ import numpy as np
 from ...errors import DataError
 from .camera import MAX_DEPTH, disparity_to_depth
 from .io import read_png16
-from .kitti import read_stereo_calib
-from .synth import read_manifest
+from .sources import open_source
 
 TARGETS = ("raw", "post")
 
@@ -84,21 +85,15 @@ def dataset_quality(
     skip_bad: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> Report:
-    """Compare ``disp_raw``/``disp_post`` with ``disp_occ_0``/``depth`` over the samples."""
-    root = Path(root)
-    manifest = read_manifest(root)
-    parts = [split] if split else list(manifest["split"])
-    for part in parts:
-        if part not in manifest["split"]:
-            raise DataError(f"unknown split '{part}' (have {', '.join(manifest['split'])})")
-    names = sorted(n for part in parts for n in manifest["split"][part])
+    """Compare ``disp_raw``/``disp_post`` with the ground truth over the samples (sources.py)."""
+    source = open_source(Path(root))
     report = Report()
-    for name in names:
+    for name in source.names(split):
         try:
-            gt = read_png16(root / "disp_occ_0" / f"{name}.png")
-            depth = read_png16(root / "depth" / f"{name}.png")
-            calib = read_stereo_calib(root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt")
-            maps = {t: read_png16(root / f"disp_{t}" / f"{name}.png") for t in TARGETS}
+            gt = read_png16(source.disparity_path(name))
+            depth = source.depth(name, "exact")
+            calib = source.calib(name)
+            maps = {t: read_png16(source.map_path(name, t)) for t in TARGETS}
         except DataError as exc:
             if not skip_bad:
                 if (

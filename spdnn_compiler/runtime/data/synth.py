@@ -52,9 +52,15 @@ def sample_name(index: int) -> str:
 
 def split(count: int, seed: int) -> dict[str, list[str]]:
     """Seeded 70/20/10 train/val/test split of the sample names."""
+    return split_names([sample_name(i) for i in range(count)], seed)
+
+
+def split_names(names: list[str], seed: int) -> dict[str, list[str]]:
+    """70/20/10 split: ``names`` permuted by PCG64(seed); first 70 % train, next 20 % val."""
+    count = len(names)
     order = np.random.Generator(np.random.PCG64(seed)).permutation(count)
     n_train, n_val = round(0.7 * count), round(0.2 * count)
-    names = [sample_name(int(i)) for i in order]
+    names = [names[int(i)] for i in order]
     return {
         "train": sorted(names[:n_train]),
         "val": sorted(names[n_train : n_train + n_val]),

@@ -1,9 +1,11 @@
 """``spdnnc data targets``: stereo targets and LIDAR-like ground truth for a whole data set.
 
-Writes, beside the synth folders, ``disp_raw/`` and ``disp_post/`` (SGBM raw and post-processed
-disparity, 16-bit px·256, 0 = invalid) and ``lidar/`` (the exact depth sampled on 64 scan lines
-as a Velodyne HDL-64E sees it, 16-bit m·256, 0 = no return). Each file is written atomically and
-samples whose three files exist are skipped, so an interrupted run can simply be repeated.
+Writes, beside the image folders of a synth or real KITTI stereo folder (sources.py),
+``disp_raw/`` and ``disp_post/`` (SGBM raw and post-processed disparity, 16-bit px·256,
+0 = invalid) and, for synth folders only, ``lidar/`` (the exact depth sampled on 64 scan lines
+as a Velodyne HDL-64E sees it, 16-bit m·256, 0 = no return; KITTI's ``disp_occ_0`` already is
+LIDAR ground truth). Each file is written atomically and samples whose files all exist are
+skipped, so an interrupted run can simply be repeated.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import DataError
+from ...errors import DataError, Location
 from .io import (
     read_png16,
     read_rgb,
@@ -23,10 +25,9 @@ from .io import (
     write_png16,
 )
 from .kitti import read_stereo_calib
+from .sources import DataSource, open_source
 from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
-from .synth import read_manifest
 
-TARGET_FOLDERS = ("disp_raw", "disp_post", "lidar")
 # HDL-64E: 64 lasers from +2.0 deg to -24.8 deg elevation; KITTI's returns end near 120 m.
 LIDAR_ELEVATION_DEG = (2.0, -24.8)
 LIDAR_LINES = 64
@@ -57,25 +58,28 @@ def lidar_scan(
 
 @dataclass(frozen=True)
 class TargetJob:
-    """One sample's inputs and outputs."""
+    """One sample's inputs and outputs (picklable, for the worker processes)."""
 
-    root: Path
     name: str
+    left: Path
+    right: Path
     calib: Path
+    cameras: tuple[int, int]
+    depth: Path | None  # exact depth to sample LIDAR-like (synth), None: no lidar/ target
+    outs: dict[str, Path]  # target folder -> output PNG
     max_disp: int | None
     skip_bad: bool
 
 
 def make_targets(job: TargetJob) -> str:
     """Write the sample's targets; returns 'written', 'kept' (all existed) or 'skipped' (bad)."""
-    outs = {folder: job.root / folder / f"{job.name}.png" for folder in TARGET_FOLDERS}
-    if all(p.exists() for p in outs.values()):
+    if all(p.exists() for p in job.outs.values()):
         return "kept"
     try:
-        left = read_rgb(job.root / "image_2" / f"{job.name}.png")
-        right = read_rgb(job.root / "image_3" / f"{job.name}.png")
-        depth = read_png16(job.root / "depth" / f"{job.name}.png")
-        calib = read_stereo_calib(job.calib)
+        left = read_rgb(job.left)
+        right = read_rgb(job.right)
+        depth = read_png16(job.depth) if job.depth is not None else None
+        calib = read_stereo_calib(job.calib, job.cameras)
     except DataError:
         if job.skip_bad:
             return "skipped"
@@ -87,25 +91,33 @@ def make_targets(job: TargetJob) -> str:
     except ValueError as exc:  # shapes differ, image narrower than the disparity range
         if job.skip_bad:
             return "skipped"
-        from ...errors import Location
-
-        raise DataError(str(exc), Location(str(job.root / "image_2" / f"{job.name}.png"))) from None
-    write_png16(outs["disp_raw"], raw)
-    write_png16(outs["disp_post"], post)
-    write_png16(outs["lidar"], lidar_scan(depth, calib.focal, calib.cx, calib.cy))
+        raise DataError(str(exc), Location(str(job.left))) from None
+    write_png16(job.outs["disp_raw"], raw)
+    write_png16(job.outs["disp_post"], post)
+    if depth is not None:
+        write_png16(job.outs["lidar"], lidar_scan(depth, calib.focal, calib.cx, calib.cy))
     return "written"
 
 
-def dataset_jobs(root: Path, max_disp: int | None, skip_bad: bool) -> list[TargetJob]:
-    """One job per sample named in the manifest's split."""
-    manifest = read_manifest(root)
-    names = sorted(n for part in manifest["split"].values() for n in part)
-    return [
-        TargetJob(
-            root, name, root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt", max_disp, skip_bad
+def dataset_jobs(source: DataSource, max_disp: int | None, skip_bad: bool) -> list[TargetJob]:
+    """One job per sample of ``source`` (synth: the manifest's; KITTI: every frame)."""
+    jobs = []
+    for name in source.names():
+        sample = source.samples[name]
+        jobs.append(
+            TargetJob(
+                name=name,
+                left=sample.left,
+                right=sample.right,
+                calib=source.calib_path(name),
+                cameras=source.cameras,
+                depth=source.map_path(name, "exact") if source.writes_lidar else None,
+                outs={f: source.root / f / f"{name}.png" for f in source.target_folders},
+                max_disp=max_disp,
+                skip_bad=skip_bad,
+            )
         )
-        for name in names
-    ]
+    return jobs
 
 
 def make_dataset_targets(
@@ -116,8 +128,9 @@ def make_dataset_targets(
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, int]:
     """Targets for every sample of ``root``; returns counts of written/kept/skipped samples."""
-    todo = dataset_jobs(Path(root), max_disp, skip_bad)
-    remove_stale_temporaries(Path(root), TARGET_FOLDERS)
+    source = open_source(Path(root))
+    todo = dataset_jobs(source, max_disp, skip_bad)
+    remove_stale_temporaries(source.root, source.target_folders)
     counts = {"written": 0, "kept": 0, "skipped": 0}
     if jobs <= 1:
         results = map(make_targets, todo)
