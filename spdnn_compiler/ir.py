@@ -6,7 +6,7 @@ the edges. Passes build new :class:`Graph` objects and never mutate their input.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -162,17 +162,27 @@ def _walk(start: str, adjacency: dict[str, list[str]]) -> set[str]:
     return seen
 
 
-def _lint_shapes(graph: Graph, fail: object) -> None:
-    """Every edge's op must turn its source shape into something its target can take."""
-    from .shapes import edge_output_shape, node_input_shape
+def _lint_shapes(graph: Graph, fail: Callable[[str], None]) -> None:
+    """Each edge's op turns its source shape into what its target takes, and each node's shape
+    is what its layer makes of that."""
+    from .shapes import edge_output_shape, map_size, node_input_shape, node_output_shape
 
+    if graph.node(INPUT).shape != graph.input_shape:
+        fail("the input node's shape is not the graph's input shape")
     for n in graph.nodes:
         if n.role == "input":
             continue
         try:
-            node_input_shape(n, [edge_output_shape(graph, e) for e in graph.inputs_of(n.id)])
+            arriving = node_input_shape(
+                n, [edge_output_shape(graph, e) for e in graph.inputs_of(n.id)]
+            )
         except ValueError as exc:
-            fail(f"shapes at {n.name}: {exc}")  # type: ignore[operator]
+            fail(f"shapes at {n.name}: {exc}")
+            continue
+        if n.kind == "C" and arriving[1:] != map_size(graph, n.pool):
+            fail(f"shapes at {n.name}: inputs arrive as {arriving[1:]}, not at pooling {n.pool}")
+        if n.shape != node_output_shape(n, graph):
+            fail(f"shapes at {n.name}: recorded {n.shape}, but the layer makes a different shape")
 
 
 def letters() -> Iterable[str]:
