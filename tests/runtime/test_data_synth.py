@@ -147,6 +147,7 @@ def test_killed_synth_resumes_to_identical_files(synth_dir: Path, tmp_path: Path
     proc.wait()
     synth.generate(out, COUNT, SEED, SIZE)
     for path in sorted(synth_dir.rglob("*")):
-        if path.is_file() and path.parent.name not in ("disp_raw", "disp_post", "lidar"):
+        made_by_targets = path.parent.name in ("disp_raw", "disp_post", "lidar")
+        if path.is_file() and not made_by_targets and path.name != "targets.json":
             assert (out / path.relative_to(synth_dir)).read_bytes() == path.read_bytes(), path
     assert not list(out.rglob(".*.tmp*"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -65,11 +66,18 @@ def depth_to_disparity(depth: np.ndarray, focal: float, baseline: float) -> np.n
     return out
 
 
-def normalise_depth(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> np.ndarray:
-    """The training target: clip(depth / 80 m, 0, 1) (DESIGN section 7); invalid (0) stays 0."""
-    return np.clip(np.asarray(depth, dtype=np.float32) / np.float32(max_depth), 0.0, 1.0)
+def normalise_depth(depth: Any, max_depth: float = MAX_DEPTH) -> Any:
+    """The training target: clip(depth / 80 m, 0, 1) (DESIGN section 7); invalid (0) stays 0.
+
+    Works on numpy arrays and torch tensors alike (autograd included): both have ``clip``.
+    """
+    if isinstance(depth, np.ndarray | list | tuple | float | int):
+        return np.clip(np.asarray(depth, dtype=np.float32) / np.float32(max_depth), 0.0, 1.0)
+    return (depth / max_depth).clip(0.0, 1.0)
 
 
-def denormalise_depth(target: np.ndarray, max_depth: float = MAX_DEPTH) -> np.ndarray:
+def denormalise_depth(target: Any, max_depth: float = MAX_DEPTH) -> Any:
     """Inverse of :func:`normalise_depth`: exact for depths in [0, 80] m (beyond clips to 80)."""
-    return np.asarray(target, dtype=np.float32) * np.float32(max_depth)
+    if isinstance(target, np.ndarray | list | tuple | float | int):
+        return np.asarray(target, dtype=np.float32) * np.float32(max_depth)
+    return target * max_depth

@@ -67,7 +67,7 @@ def data_group() -> None:
 )
 @click.option(
     "--seed",
-    type=int,
+    type=click.IntRange(min=0),
     default=0,
     show_default=True,
     help="Seed: sample i is drawn from PCG64(seed + i); same seed, same bytes.",
@@ -172,14 +172,18 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     bar = _bar(len(open_source(root).names(split)), "stats")
     with bar:
         report = dataset_quality(root, split, skip_bad, bar.update)
+    if report.samples == 0:  # a table of zeros would read as perfect targets
+        raise DataError(
+            f"no usable sample ({len(report.skipped)} skipped as bad input)",
+            Location(str(root)),
+            hint="run without --skip-bad to see the first bad file",
+        )
     click.echo(format_report(report))
     if json_out is not None:
         figures = report_figures(report)
         atomic_write_json(
             json_out, {"samples": report.samples, "skipped": report.skipped, "targets": figures}
         )
-    if report.samples == 0:
-        raise DataError("no usable sample", Location(str(root)))
 
 
 @click.command("stereo", context_settings={"help_option_names": ["-h", "--help"]})
@@ -209,7 +213,8 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
     """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM.
 
     Without --post: the raw SGBM map, with holes (0) where matching fails, including the left
-    max-disparity columns. With --post: a dense, edge-preserving map.
+    max-disparity columns. With --post: a dense, edge-preserving map. The output is always a
+    KITTI 16-bit PNG (disparity × 256, 0 = invalid).
     """
     import numpy as np
 
@@ -218,6 +223,10 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
 
     if max_disp is not None and max_disp % 16:
         raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
+    if out.suffix.lower() != ".png":
+        raise click.BadParameter(
+            f"'{out}' must end in .png: disparity maps are KITTI 16-bit PNGs", param_hint="-o"
+        )
     image_l, image_r = read_rgb(left), read_rgb(right)
     params = SgbmParams(max_disp=max_disp or default_max_disp(image_l.shape[1]))
     try:

@@ -83,8 +83,14 @@ class DepthDataset(Dataset[dict[str, Any]]):
         self.root = self.source.root
         if inputs not in ("gray", "gray+seg"):
             raise ValueError(f"inputs must be 'gray' or 'gray+seg', got {inputs!r}")
-        if target not in _TARGETS or truth not in ("exact", "lidar"):
-            raise ValueError(f"unknown target {target!r} or truth {truth!r}")
+        if target not in _TARGETS:
+            raise ValueError(f"target must be one of {', '.join(_TARGETS)}, got {target!r}")
+        if truth not in ("exact", "lidar"):
+            raise ValueError(f"truth must be 'exact' or 'lidar', got {truth!r}")
+        if len(size) != 2 or min(size) < 1:
+            raise ValueError(f"size must be (height, width) of positive integers, got {size!r}")
+        if not max_depth > 0:
+            raise ValueError(f"max_depth must be positive, got {max_depth!r}")
         if augment not in ("none", "random", "expand"):
             raise ValueError(f"augment must be none, random or expand, got {augment!r}")
         if inputs == "gray+seg":

@@ -133,6 +133,9 @@ def format_report(report: Report) -> str:
         f"{'D1 % (cov/all)':>18}{'Abs Rel':>9}{'Abs Rel common':>16}"
     )
     lines = [f"{report.samples} samples ({len(report.skipped)} skipped)", head]
+    if report.skipped:  # name them: a count alone sends the user hunting
+        shown = ", ".join(report.skipped[:10]) + (", …" if len(report.skipped) > 10 else "")
+        lines.insert(1, f"skipped as bad input: {shown}")
     for target, quality in report.quality.items():
         f = quality.figures()
         lines.append(

@@ -177,6 +177,14 @@ def generate(
     rig = Rig.kitti(*size)
     wanted = manifest(count, seed, rig)
     path = out / MANIFEST
+    if not path.exists() and out.is_dir() and any(out.iterdir()):
+        # Without our manifest the folder is someone else's (a real KITTI set, say): never
+        # write into it, or its images would be silently replaced.
+        raise DataError(
+            "the folder is not empty and holds no synthetic data set (no manifest.json)",
+            Location(str(out)),
+            hint="give --out a new or empty folder",
+        )
     if path.exists():
         old = read_manifest(out)
         if (old.get("seed"), old.get("count"), old.get("size")) != (seed, count, list(size)):

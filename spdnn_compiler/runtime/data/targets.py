@@ -10,6 +10,7 @@ skipped, so an interrupted run can simply be repeated.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ import numpy as np
 
 from ...errors import DataError, Location
 from .io import (
+    atomic_write_json,
     read_png16,
     read_rgb,
     remove_stale_temporaries,
@@ -120,6 +122,33 @@ def dataset_jobs(source: DataSource, max_disp: int | None, skip_bad: bool) -> li
     return jobs
 
 
+SETTINGS = "targets.json"
+
+
+def _check_settings(root: Path, max_disp: int | None) -> None:
+    """Record the matcher settings; refuse to resume a folder made with other settings, which
+    would silently mix targets of two disparity ranges."""
+    path = root / SETTINGS
+    wanted = {"max_disp": max_disp}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise DataError(
+                f"cannot read the target settings ({exc})", Location(str(path))
+            ) from None
+        if old != wanted:
+            was, now = old.get("max_disp") or "default", max_disp or "default"
+            raise DataError(
+                f"the targets here were made with --max-disp {was}, this run asks for {now}",
+                Location(str(path)),
+                hint=f"pass --max-disp {was} to resume, or delete the target folders and "
+                f"{SETTINGS} to remake them",
+            )
+        return
+    atomic_write_json(path, wanted)
+
+
 def make_dataset_targets(
     root: Path,
     max_disp: int | None = None,
@@ -129,6 +158,7 @@ def make_dataset_targets(
 ) -> dict[str, int]:
     """Targets for every sample of ``root``; returns counts of written/kept/skipped samples."""
     source = open_source(Path(root))
+    _check_settings(source.root, max_disp)
     todo = dataset_jobs(source, max_disp, skip_bad)
     remove_stale_temporaries(source.root, source.target_folders)
     counts = {"written": 0, "kept": 0, "skipped": 0}
