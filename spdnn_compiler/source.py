@@ -59,7 +59,18 @@ def parse_yaml(text: str, file: str) -> Source:
         mark = exc.problem_mark or exc.context_mark
         src = Source(file, text, None)
         loc = src.at(mark.line + 1, mark.column + 1) if mark else Location(file)
-        raise SpecError(f"YAML syntax error: {exc.problem or exc}", loc) from None
+        # Where the unfinished construct began is often the more useful line (an unclosed '{').
+        opened = exc.context_mark
+        context = (
+            f" ({exc.context} at line {opened.line + 1})"
+            if exc.context and opened and opened.line + 1 != loc.line
+            else ""
+        )
+        raise SpecError(
+            f"YAML syntax error: {exc.problem or exc}{context}",
+            loc,
+            hint="check the brackets, quotes and indentation around these lines",
+        ) from None
     except yaml.YAMLError as exc:
         raise SpecError(f"YAML error: {exc}", Location(file)) from None
     finally:

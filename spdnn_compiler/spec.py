@@ -290,4 +290,5 @@ def json_schema() -> dict[str, Any]:
     defs["InputRefObject"] = ref
     defs["InputRef"] = {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/InputRefObject"}]}
     schema["title"] = "SPDNN network spec"
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"  # prefixItems needs 2020-12
     return schema

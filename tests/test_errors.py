@@ -20,6 +20,13 @@ OK = "defaults: {filters: 8}\nlayers:\n  - 3C\n"
 
 CASES: dict[str, tuple[dict[str, str], list[str]]] = {
     "yaml_syntax": ({"bad": "layers:\n  - 3C\n  - [3C2P\n"}, ["bad.yaml:3:", "YAML syntax error"]),
+    "yaml_unclosed_mapping": (
+        {
+            "uncl": "defaults: {filters: 8}\nlayers:\n  - 3C\n  - {label: 3C\n  - 3C\n"
+            "output: {label: 3C}\n"
+        },
+        ["uncl.yaml:6:", "did not find expected ',' or '}'", "flow mapping at line 4"],
+    ),
     "empty_file": ({"empty": ""}, ["empty.yaml:", "the file is empty", "hint:"]),
     "not_a_mapping": ({"list": "- 3C\n- 3C\n"}, ["list.yaml:1:", "must be a mapping"]),
     "unknown_label": (

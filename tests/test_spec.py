@@ -175,3 +175,26 @@ def test_any_document_gives_a_graph_or_a_spec_error(document: dict[str, object])
     except SpecError as exc:
         assert exc.location is None or exc.location.file == "fuzz.yaml"
         assert str(exc)
+
+
+def test_schema_validates_every_shipped_spec_and_rejects_bad_ones() -> None:
+    """An independent validator (jsonschema) agrees with the loader on real and broken specs."""
+    jsonschema = pytest.importorskip("jsonschema")
+    validator = jsonschema.Draft202012Validator(json_schema())
+    shipped = [
+        *sorted((ROOT / "specs" / "paper").glob("*.yaml")),
+        ROOT / "generated" / "merged.yaml",
+        *sorted((ROOT / "examples" / "denoise").glob("*.yaml")),
+    ]
+    for path in shipped:
+        assert not list(validator.iter_errors(yaml.safe_load(path.read_text()))), path
+    for bad in (
+        {"layers": ["3X"]},
+        {"layers": [], "x": 1},
+        {"layers": [{"label": "3C", "filtrs": 2}]},
+        {"layers": ["3C"], "input": {"channels": 0}},
+        {"layers": [["3C", 1, 2]]},
+    ):
+        assert list(validator.iter_errors(bad)), bad
+        with pytest.raises(SpecError):
+            compile_specs([parse_spec(yaml.safe_dump(bad), "bad.yaml")])
