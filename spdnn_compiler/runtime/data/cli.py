@@ -42,6 +42,30 @@ def _bar(total: int, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="sample", disable=None, leave=False)
 
 
+def _multiple_of_16(ctx: click.Context, param: click.Parameter, value: int | None) -> int | None:
+    """SGBM needs a disparity range that is a multiple of 16."""
+    if value is not None and value % 16:
+        raise click.BadParameter("must be a multiple of 16", ctx=ctx, param=param)
+    return value
+
+
+jobs_option = click.option(
+    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
+)
+skip_bad_option = click.option(
+    "--skip-bad",
+    is_flag=True,
+    help="Skip (and count) samples with missing or corrupt files instead of failing.",
+)
+max_disp_option = click.option(
+    "--max-disp",
+    type=click.IntRange(min=16),
+    default=None,
+    callback=_multiple_of_16,
+    help="SGBM disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
+)
+
+
 @click.group("data", context_settings={"help_option_names": ["-h", "--help"]})
 def data_group() -> None:
     """Synthetic KITTI-like data sets, stereo targets and their quality.
@@ -80,9 +104,7 @@ def data_group() -> None:
     metavar="HxW",
     help="Render size HxW; the KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
 )
-@click.option(
-    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
-)
+@jobs_option
 @reports_errors
 def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None) -> None:
     """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
@@ -103,20 +125,9 @@ def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None)
 
 @data_group.command("targets")
 @click.argument("root", metavar="DIR", type=click.Path(file_okay=False, path_type=Path))
-@click.option(
-    "--max-disp",
-    type=click.IntRange(min=16),
-    default=None,
-    help="SGBM disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
-)
-@click.option(
-    "--skip-bad",
-    is_flag=True,
-    help="Skip (and count) samples with missing or corrupt files instead of failing.",
-)
-@click.option(
-    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
-)
+@max_disp_option
+@skip_bad_option
+@jobs_option
 @reports_errors
 def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int | None) -> None:
     """Write disp_raw/ and disp_post/ (SGBM, post-processed) and, on synth folders, lidar/.
@@ -127,8 +138,6 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
     from .sources import open_source
     from .targets import make_dataset_targets
 
-    if max_disp is not None and max_disp % 16:
-        raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
     bar = _bar(len(open_source(root).names()), "targets")
     with bar:
         counts = make_dataset_targets(root, max_disp, skip_bad, _jobs(jobs), bar.update)
@@ -146,11 +155,7 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
     default=None,
     help="Only this split [default: all samples].",
 )
-@click.option(
-    "--skip-bad",
-    is_flag=True,
-    help="Skip (and count) samples with missing or corrupt files instead of failing.",
-)
+@skip_bad_option
 @click.option(
     "--json",
     "json_out",
@@ -202,12 +207,7 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     is_flag=True,
     help="Post-process: right matcher, left-right check, WLS filter, hole filling (dense output).",
 )
-@click.option(
-    "--max-disp",
-    type=click.IntRange(min=16),
-    default=None,
-    help="Disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
-)
+@max_disp_option
 @reports_errors
 def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int | None) -> None:
     """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM.
@@ -221,8 +221,6 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
     from .io import read_rgb, write_png16
     from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
 
-    if max_disp is not None and max_disp % 16:
-        raise click.BadParameter("must be a multiple of 16", param_hint="--max-disp")
     if out.suffix.lower() != ".png":
         raise click.BadParameter(
             f"'{out}' must end in .png: disparity maps are KITTI 16-bit PNGs", param_hint="-o"
