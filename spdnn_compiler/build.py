@@ -11,7 +11,7 @@ import graphlib
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node
 from .labels import Label
-from .shapes import infer_shapes
+from .shapes import describe, infer_shapes
 from .spec import InputRef, LayerSpec, Options, SpecFile
 
 BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
@@ -32,16 +32,11 @@ def transition(
     if src.pool % dst.pool == 0:
         return "unpool", src.pool // dst.pool, unpool
     raise SpecError(
-        f"{_layer_text(dst)}: data pooled by {src.pool} cannot be brought to pooling {dst.pool} "
+        f"{describe(dst)}: data pooled by {src.pool} cannot be brought to pooling {dst.pool} "
         f"(the ratio {dst.pool}/{src.pool} is not an integer)",
         where,
         hint="consecutive pooling factors must divide each other, e.g. 2P → 8P or 8P → 2P",
     )
-
-
-def _layer_text(node: Node) -> str:
-    _, _, index = node.id.partition("/")
-    return f"layer {index} ({node.label})" if index else f"the output layer ({node.label})"
 
 
 def build_network(spec_file: SpecFile) -> Graph:

@@ -172,23 +172,10 @@ def schema_command() -> None:
     click.echo(json.dumps(json_schema(), indent=2))
 
 
-def _register_optional() -> None:
-    """Commands of other subpackages; each imports its heavy libraries lazily."""
-    import importlib
+# Commands of the other subpackages; their modules import heavy libraries (numpy, cv2, torch)
+# only inside the commands, so registering them keeps start-up light.
+from .render.cli import render_command  # noqa: E402
+from .runtime.data.cli import data_group, stereo_command  # noqa: E402
 
-    for module, names in (
-        ("spdnn_compiler.render.cli", ("render_command",)),
-        ("spdnn_compiler.runtime.data.cli", ("data_group", "stereo_command")),
-    ):
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith("spdnn_compiler"):
-                continue  # that part is not built yet
-            raise
-        for name in names:
-            if hasattr(mod, name):
-                main.add_command(getattr(mod, name))
-
-
-_register_optional()
+for _command in (render_command, data_group, stereo_command):
+    main.add_command(_command)

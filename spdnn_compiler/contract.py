@@ -11,7 +11,7 @@ from typing import Literal
 
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, letters, lint
-from .shapes import infer_shapes
+from .shapes import infer_shapes, shape_text
 
 Policy = Literal["error", "first"]  # what to do when contracted nodes disagree on options
 
@@ -128,7 +128,7 @@ def _check_same_input(networks: tuple[Graph, ...]) -> None:
 
 
 def _shape(graph: Graph) -> str:
-    return "×".join(map(str, graph.input_shape))
+    return shape_text(graph.input_shape)
 
 
 def _input_loc(graph: Graph) -> Location:

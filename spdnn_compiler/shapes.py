@@ -26,8 +26,13 @@ class GraphLike(Protocol):
     def inputs_of(self, node_id: str) -> list[Edge]: ...
 
 
+def shape_text(shape: tuple[int, ...] | None) -> str:
+    """``16×40×132`` (channels × height × width) or ``30`` for a vector; ``?`` before inference."""
+    return "×".join(str(d) for d in shape) if shape else "?"
+
+
 def describe(node: Node) -> str:
-    """A plain name for a node in messages: ``layer 3 (3C2P) of net1`` or ``node K (3C2P, 4)``."""
+    """A plain name for a node in messages: ``layer 3 (3C2P)`` or ``node K (3C2P, 4)``."""
     if node.letter:
         return f"node {node.letter} ({node.label}, {node.distance})"
     if "/" in node.id:  # the error's location names the file, so the network is implied

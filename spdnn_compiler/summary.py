@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .ir import INPUT, edge_tag
 from .pipeline import Compiled
-from .shapes import graph_cost, node_cost
+from .shapes import graph_cost, node_cost, shape_text
 
 
 def _table(rows: list[list[str]], right: set[int]) -> str:
@@ -33,7 +33,7 @@ def explain(compiled: Compiled) -> str:
             inputs.append(f"{src}({edge_tag(e)})" if edge_tag(e) else src)
         cost = node_cost(graph, node)
         nets = ",".join(node.networks) if len(node.networks) <= 4 else f"{len(node.networks)} nets"
-        shape = "×".join(map(str, node.shape or ()))
+        shape = shape_text(node.shape)
         rows.append(
             [
                 node.name,

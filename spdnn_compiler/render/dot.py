@@ -15,7 +15,7 @@ import graphviz
 
 from ..contract import Merge
 from ..ir import Edge, Graph, Node
-from ..shapes import GraphLike, edge_output_shape
+from ..shapes import GraphLike, edge_output_shape, shape_text
 from .style import (
     CONCAT_FILL,
     FONT,
@@ -25,7 +25,6 @@ from .style import (
     graph_label,
     html_lines,
     layer_text,
-    shape_text,
     short_step,
     step_text,
 )

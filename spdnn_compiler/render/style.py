@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from html import escape
 
 from ..ir import Edge, Graph, Node
+from ..shapes import shape_text
 
 FONT = "Helvetica"
 INK = "#333333"  # text and edges shared by several networks
@@ -119,11 +120,6 @@ class Palette:
             f'<tr><td><font point-size="12">networks:&nbsp;&nbsp;{keys}</font></td></tr>'
             "</table>>"
         )
-
-
-def shape_text(shape: tuple[int, ...] | None) -> str:
-    """``16×40×132`` (channels × height × width) or ``30`` for a vector."""
-    return "×".join(str(d) for d in shape) if shape else "?"
 
 
 def graph_label(node: Node) -> str:
