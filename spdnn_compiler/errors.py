@@ -94,3 +94,7 @@ class DataError(SpdnnError):
 
 class InternalError(AssertionError):
     """An invariant of the IR was broken by a compiler pass: a bug, never a user error."""
+
+
+class ModelError(SpdnnError):
+    """A model file, checkpoint or training run cannot be used as asked."""
