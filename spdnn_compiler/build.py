@@ -9,9 +9,9 @@ from __future__ import annotations
 import graphlib
 
 from .errors import Location, SpecError
-from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node
+from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, Role, describe
 from .labels import Label
-from .shapes import describe, infer_shapes
+from .shapes import infer_shapes
 from .spec import InputRef, LayerSpec, Options, SpecFile
 
 BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
@@ -59,13 +59,14 @@ def build_network(spec_file: SpecFile) -> Graph:
                 where = (*path, "from", j)
                 if ref.id in [r.id for r in layer.from_[:j]]:
                     raise SpecError(
-                        f"{_where(layer, path)}: 'from' names '{ref.id}' twice",
+                        f"{_where(node_id, layer)}: 'from' names '{ref.id}' twice",
                         spec_file.locate(*where),
                         hint="each input is taken once",
                     )
                 if ref.id not in ids:
                     raise SpecError(
-                        f"{_where(layer, path)}: 'from' names '{ref.id}', which is not a layer id",
+                        f"{_where(node_id, layer)}: 'from' names '{ref.id}', "
+                        "which is not a layer id",
                         spec_file.locate(*where),
                         hint="known ids: " + ", ".join(sorted(ids)),
                     )
@@ -90,8 +91,10 @@ def build_network(spec_file: SpecFile) -> Graph:
     return infer_shapes(Graph(tuple(nodes), tuple(edges), shape))  # infer_shapes lints
 
 
-def _where(layer: LayerSpec, path: tuple[str | int, ...]) -> str:
-    return f"layer {int(path[1]) + 1} ({layer.label})" if path[0] == "layers" else "output layer"
+def _where(node_id: str, layer: LayerSpec) -> str:
+    """``describe`` for a layer whose node is not built yet."""
+    role: Role = "output" if node_id == OUTPUT else "layer"
+    return describe(Node(node_id, role, layer.label, 0, layer.parsed.kind))
 
 
 def _ids(
@@ -105,7 +108,7 @@ def _ids(
         if layer.id in ids:
             used = "is reserved for the network input" if layer.id == INPUT else "is already used"
             raise SpecError(
-                f"{_where(layer, path)}: id '{layer.id}' {used}",
+                f"{_where(node_id, layer)}: id '{layer.id}' {used}",
                 spec_file.locate(*path, "id"),
                 hint="every id must be unique, and 'input' names the network input",
             )
@@ -129,7 +132,7 @@ def _check_reaches_output(
     for node_id, layer, path in layers:
         if node_id not in used:
             raise SpecError(
-                f"{_where(layer, path)}: the layer does not lead to the output "
+                f"{_where(node_id, layer)}: the layer does not lead to the output "
                 "(no later layer takes it as an input)",
                 spec_file.locate(*path),
                 hint="name it in a later layer's 'from', or remove it",
@@ -152,7 +155,7 @@ def _distances(
     except graphlib.CycleError as exc:
         cycle = exc.args[1]  # [a, b, ..., a]: each node an input of the next
         info = {node_id: (layer, path) for node_id, layer, path in layers}
-        names = " → ".join(_where(*info[u]) for u in cycle)
+        names = " → ".join(_where(u, info[u][0]) for u in cycle)
         layer, path = info[cycle[0]]
         raise SpecError(
             f"the layers' 'from' lists make a cycle: {names}",
@@ -166,12 +169,34 @@ def _distances(
     for node_id, layer, path in layers:
         if layer.distance is not None and layer.distance != distance[node_id]:
             raise SpecError(
-                f"{_where(layer, path)}: stated distance {layer.distance}, but the layer is at "
+                f"{_where(node_id, layer)}: stated distance {layer.distance}, but the layer is at "
                 f"distance {distance[node_id]} from the input",
                 spec_file.locate(*path),
                 hint="the distance is the longest path from the input (layer i of a chain is i)",
             )
     return distance
+
+
+# Options that only one kind of layer has, and why.
+_ONLY_FOR: dict[str, tuple[str, str | None]] = {
+    "filters": ("C", "a dense layer's units are in its label, e.g. 30F"),
+    "batch_norm": ("C", "dense layers have no batch norm"),
+    "dropout": ("F", None),
+    "pool": ("C", "an F layer flattens its input instead of pooling it"),
+    "unpool": ("C", "an F layer flattens its input instead of un-pooling it"),
+}
+
+
+def _not_for(
+    spec_file: SpecFile, node_id: str, layer: LayerSpec, option: str, where: tuple[str | int, ...]
+) -> None:
+    """Refuse an option that the layer's kind does not have (it would be silently dropped)."""
+    kind, why = _ONLY_FOR[option]
+    raise SpecError(
+        f"{_where(node_id, layer)}: '{option}' does not apply to a {layer.label} layer",
+        spec_file.locate(*where),
+        hint=f"'{option}' is an option of {kind} layers" + (f" ({why})" if why else ""),
+    )
 
 
 def _node(
@@ -191,18 +216,18 @@ def _node(
     filters = (layer.filters or 1) if node_id == OUTPUT else pick("filters")
     if label.is_conv and filters is None:
         raise SpecError(
-            f"{_where(layer, path)}: a conv layer needs 'filters'",
+            f"{_where(node_id, layer)}: a conv layer needs 'filters'",
             spec_file.locate(*path),
             hint="give the layer 'filters: 16', or set 'defaults: {filters: 16}' in the spec",
         )
-    for option, kind, allowed in (("dropout", "C", "F"), ("filters", "F", "C")):
-        if getattr(layer, option) is not None and label.kind == kind:
-            units = " (a dense layer's units are in its label, e.g. 30F)" if kind == "F" else ""
-            raise SpecError(
-                f"{_where(layer, path)}: '{option}' does not apply to a {label} layer",
-                spec_file.locate(*path, option),
-                hint=f"'{option}' is an option of {allowed} layers{units}",
-            )
+    for option in _ONLY_FOR:
+        if getattr(layer, option) is not None and label.kind != _ONLY_FOR[option][0]:
+            _not_for(spec_file, node_id, layer, option, (*path, option))
+    if label.kind == "F":  # an F layer's input is flattened, never pooled: edge options too
+        for j, ref in enumerate(layer.from_ or ()):
+            for option in ("pool", "unpool"):
+                if getattr(ref, option) is not None:
+                    _not_for(spec_file, node_id, layer, option, (*path, "from", j, option))
     activation = pick("activation")
     if node_id == OUTPUT and layer.activation is None:
         activation = "sigmoid"

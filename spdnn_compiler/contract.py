@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from .errors import Location, SpecError
-from .ir import INPUT, OUTPUT, Edge, Graph, Node, letters, lint
+from .ir import INPUT, OUTPUT, Edge, Graph, Node, describe, edge_tag, letters, lint
 from .shapes import infer_shapes, shape_text
 
 Policy = Literal["error", "first"]  # what to do when contracted nodes disagree on options
@@ -23,10 +23,16 @@ class Merge:
     networks: tuple[Graph, ...]
     parallel: Graph
     contracted: Graph
+    dropped: tuple[str, ...] = ()  # what --on-conflict first left out, one sentence each
 
 
-def parallel(networks: tuple[Graph, ...], policy: Policy = "error") -> Graph:
-    """All networks side by side between one input and one output; nodes lettered by key."""
+def parallel(
+    networks: tuple[Graph, ...], policy: Policy = "error", dropped: list[str] | None = None
+) -> Graph:
+    """All networks side by side between one input and one output; nodes lettered by key.
+
+    With ``policy="first"``, each option left out is described in ``dropped``.
+    """
     if not networks:
         raise SpecError("no networks to merge", hint="give at least one spec file")
     _check_same_input(networks)
@@ -38,25 +44,28 @@ def parallel(networks: tuple[Graph, ...], policy: Policy = "error") -> Graph:
     keys = sorted(first, key=lambda k: (k[1], first[k]))
     letter_of = dict(zip(keys, letters(), strict=False))
     inputs = [net.node(INPUT) for net in networks]
-    nodes: list[Node] = [replace(_merge_nodes(INPUT, inputs, "error"), id=INPUT)]
+    nodes: list[Node] = [replace(_merge_nodes(INPUT, inputs, "error", []), id=INPUT)]
     edges: list[Edge] = []
     for net in networks:
         nodes.extend(replace(n, letter=letter_of[n.key]) for n in net.layers())
         edges.extend(net.edges)
     outputs = [net.node(OUTPUT) for net in networks]
-    output = _merge_nodes(OUTPUT, outputs, policy)  # checks that the outputs agree
+    output = _merge_nodes(OUTPUT, outputs, policy, dropped)  # checks that the outputs agree
     nodes.append(replace(output, distance=max(o.distance for o in outputs)))
     graph = Graph(tuple(nodes), tuple(edges), networks[0].input_shape)
     return lint(graph, "parallel")
 
 
-def contract(graph: Graph, policy: Policy = "error") -> Graph:
-    """Merge nodes that share a letter, keeping every connection; one grouping pass."""
+def contract(graph: Graph, policy: Policy = "error", dropped: list[str] | None = None) -> Graph:
+    """Merge nodes that share a letter, keeping every connection; one grouping pass.
+
+    With ``policy="first"``, each option left out is described in ``dropped``.
+    """
     groups: dict[str, list[Node]] = {}
     for node in graph.nodes:
         groups.setdefault(node.letter or node.id, []).append(node)
     rename = {n.id: (n.letter or n.id) for n in graph.nodes}
-    nodes = tuple(_merge_nodes(name, members, policy) for name, members in groups.items())
+    nodes = tuple(_merge_nodes(name, members, policy, dropped) for name, members in groups.items())
     merged: dict[tuple[str, str], Edge] = {}
     for edge in graph.edges:
         pair = (rename[edge.source], rename[edge.target])
@@ -64,45 +73,63 @@ def contract(graph: Graph, policy: Policy = "error") -> Graph:
         old = merged.get(pair)
         if old is None:
             merged[pair] = new
-        elif (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode) and policy == "error":
-            raise SpecError(
-                f"the edge {pair[0]} → {pair[1]} is '{old.mode} {old.op} ×{old.factor}' in "
-                f"{old.networks[0]} but '{new.mode} {new.op} ×{new.factor}' in {new.networks[0]}",
-                new.origin,
-                hint="give both networks the same pool/unpool mode, or merge with "
-                "--on-conflict first to keep the first network's",
-                related=(old.origin,) if old.origin else (),
-            )
-        else:
-            merged[pair] = replace(old, networks=old.networks + new.networks)
+            continue
+        if (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode):
+            if policy == "error":
+                raise SpecError(
+                    f"the edge {pair[0]} → {pair[1]} is '{old.mode} {old.op} ×{old.factor}' in "
+                    f"{old.networks[0]} but '{new.mode} {new.op} ×{new.factor}' in "
+                    f"{new.networks[0]}",
+                    new.origin,
+                    hint="give both networks the same pool/unpool mode, or merge with "
+                    "--on-conflict first to keep the first network's",
+                    related=(old.origin,) if old.origin else (),
+                )
+            if dropped is not None:
+                dropped.append(
+                    f"kept {old.networks[0]}'s {_edge_text(old)} on {pair[0]} → {pair[1]}, "
+                    f"dropped {new.networks[0]}'s {_edge_text(new)}"
+                )
+        merged[pair] = replace(old, networks=old.networks + new.networks)
     return lint(Graph(nodes, tuple(merged.values()), graph.input_shape), "contract")
 
 
-def _merge_nodes(name: str, members: list[Node], policy: Policy) -> Node:
+def _merge_nodes(name: str, members: list[Node], policy: Policy, dropped: list[str] | None) -> Node:
     """One node for a letter group; options must agree unless the policy keeps the first's."""
     head = members[0]
     for other in members[1:]:
         differs = other.options() != head.options() or other.label != head.label
         if differs and policy == "error":
             raise SpecError(
-                f"{_what(head, name)} is shared by {head.networks[0]} and {other.networks[0]}, "
+                f"{describe(head)} is shared by {head.networks[0]} and {other.networks[0]}, "
                 f"but their options differ: {_options(head)} vs {_options(other)}",
                 other.origins[0] if other.origins else None,
                 hint="contracted layers must agree on filters, activation, batch_norm and dropout; "
                 "merge with --on-conflict first to keep the first network's options",
                 related=head.origins[:1],
             )
+        if differs and dropped is not None:
+            kept, lost = _differences(head, other)
+            dropped.append(
+                f"kept {head.networks[0]}'s {kept} at {describe(head)}, "
+                f"dropped {other.networks[0]}'s {lost}"
+            )
     networks = tuple(dict.fromkeys(n for m in members for n in m.networks))
     origins = tuple(o for m in members for o in m.origins)
     return replace(head, id=name, networks=networks, origins=origins)
 
 
-def _what(node: Node, name: str) -> str:
-    return (
-        "the output layer"
-        if node.role == "output"
-        else f"node {name} ({node.label}, {node.distance})"
-    )
+def _differences(head: Node, other: Node) -> tuple[str, str]:
+    """The options in which two nodes differ, as ``key=value`` text for each."""
+    keys = ("label", "filters", "activation", "batch_norm", "dropout")
+    pairs = [(k, getattr(head, k), getattr(other, k)) for k in keys]
+    differ = [(k, a, b) for k, a, b in pairs if a != b]
+    return " ".join(f"{k}={a}" for k, a, _ in differ), " ".join(f"{k}={b}" for k, _, b in differ)
+
+
+def _edge_text(edge: Edge) -> str:
+    """``avgpool2`` and the like, or the op's name."""
+    return edge_tag(edge) or edge.op
 
 
 def _options(node: Node) -> str:
@@ -137,6 +164,7 @@ def _input_loc(graph: Graph) -> Location:
 
 def merge(networks: tuple[Graph, ...], policy: Policy = "error") -> Merge:
     """Run parallel → contract → infer_shapes; each pass is linted."""
-    par = parallel(networks, policy)
-    contracted = infer_shapes(contract(par, policy))
-    return Merge(networks, par, contracted)
+    dropped: list[str] = []
+    par = parallel(networks, policy, dropped)
+    contracted = infer_shapes(contract(par, policy, dropped))
+    return Merge(networks, par, contracted, tuple(dropped))

@@ -1,12 +1,13 @@
-"""Stage 2: the graph IR. Immutable nodes and edges, and ``lint`` that checks every invariant.
+"""Stage 2: the graph IR. Immutable nodes and edges, and ``lint`` that checks the structure.
 
 A node is one layer keyed by (label, distance); pooling and un-pooling are not nodes, they live on
-the edges. Passes build new :class:`Graph` objects and never mutate their input.
+the edges. Passes build new :class:`Graph` objects and never mutate their input. Shapes are
+checked by the shape pass (``shapes.check_shapes``), not here: the IR knows no pass.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -102,7 +103,8 @@ class Graph:
         return self._incoming.get(node_id, [])
 
     def sorted(self) -> Graph:
-        """The same graph with nodes in topological order (distance, then letter or id order)."""
+        """The same graph with nodes in topological order: by distance, and nodes at the same
+        distance in the order this graph lists them (the sort is stable)."""
         order = {n.id: i for i, n in enumerate(self.nodes)}
         nodes = tuple(sorted(self.nodes, key=lambda n: (n.distance, order[n.id])))
         rank = {n.id: i for i, n in enumerate(nodes)}
@@ -111,7 +113,7 @@ class Graph:
 
 
 def lint(graph: Graph, stage: str) -> Graph:
-    """Check the IR invariants after a pass; raise :class:`InternalError` naming the pass.
+    """Check the structural invariants after a pass; raise :class:`InternalError` naming the pass.
 
     Distances strictly increasing along every edge implies the graph is a DAG, so the checks are
     plain O(V+E) walks over the edge lists.
@@ -145,8 +147,6 @@ def lint(graph: Graph, stage: str) -> Graph:
             fail(f"node {n.name} is not reachable from the input")
         if n.id not in back:
             fail(f"node {n.name} does not reach the output")
-    if all(n.shape is not None for n in graph.nodes):
-        _lint_shapes(graph, fail)
     return graph
 
 
@@ -162,27 +162,16 @@ def _walk(start: str, adjacency: dict[str, list[str]]) -> set[str]:
     return seen
 
 
-def _lint_shapes(graph: Graph, fail: Callable[[str], None]) -> None:
-    """Each edge's op turns its source shape into what its target takes, and each node's shape
-    is what its layer makes of that."""
-    from .shapes import edge_output_shape, map_size, node_input_shape, node_output_shape
-
-    if graph.node(INPUT).shape != graph.input_shape:
-        fail("the input node's shape is not the graph's input shape")
-    for n in graph.nodes:
-        if n.role == "input":
-            continue
-        try:
-            arriving = node_input_shape(
-                n, [edge_output_shape(graph, e) for e in graph.inputs_of(n.id)]
-            )
-        except ValueError as exc:
-            fail(f"shapes at {n.name}: {exc}")
-            continue
-        if n.kind == "C" and arriving[1:] != map_size(graph, n.pool):
-            fail(f"shapes at {n.name}: inputs arrive as {arriving[1:]}, not at pooling {n.pool}")
-        if n.shape != node_output_shape(n, graph):
-            fail(f"shapes at {n.name}: recorded {n.shape}, but the layer makes a different shape")
+def describe(node: Node) -> str:
+    """A plain name for a node in messages: ``layer 3 (3C2P)``, ``node K (3C2P, 4)`` or ``the
+    output layer``; the error's location names the file, so the network is implied."""
+    if node.role == "output":
+        return "the output layer"
+    if node.letter:
+        return f"node {node.letter} ({node.label}, {node.distance})"
+    if "/" in node.id:  # build's ids: <network>/<layer number>
+        return f"layer {node.id.rsplit('/', 1)[1]} ({node.label})"
+    return node.id
 
 
 def letters() -> Iterable[str]:

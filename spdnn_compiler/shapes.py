@@ -9,10 +9,16 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Protocol
 
-from .errors import SpecError
-from .ir import Edge, Graph, Node, lint
+from .errors import InternalError, Location, SpecError
+from .ir import INPUT, Edge, Graph, Node, describe, lint
 
 Shape = tuple[int, ...]
+# What a spec may ask for: above WARN_PARAMS the summary warns; above MAX_PARAMS parameters, or a
+# tensor of more than MAX_ELEMENTS values per sample, the model could not be allocated (float32:
+# 400 GB of weights, 40 GB for one sample's tensor), so the spec is refused.
+WARN_PARAMS = 10**9
+MAX_PARAMS = 10**11
+MAX_ELEMENTS = 10**10
 
 
 class GraphLike(Protocol):
@@ -29,15 +35,6 @@ class GraphLike(Protocol):
 def shape_text(shape: tuple[int, ...] | None) -> str:
     """``16×40×132`` (channels × height × width) or ``30`` for a vector; ``?`` before inference."""
     return "×".join(str(d) for d in shape) if shape else "?"
-
-
-def describe(node: Node) -> str:
-    """A plain name for a node in messages: ``layer 3 (3C2P)`` or ``node K (3C2P, 4)``."""
-    if node.letter:
-        return f"node {node.letter} ({node.label}, {node.distance})"
-    if "/" in node.id:  # the error's location names the file, so the network is implied
-        return f"layer {node.id.split('/', 1)[1]} ({node.label})"
-    return f"the {node.id} layer ({node.label})" if node.role == "output" else node.id
 
 
 def map_size(graph: GraphLike, pool: int) -> tuple[int, int]:
@@ -136,20 +133,90 @@ class _Partial:
 
 
 def infer_shapes(graph: Graph) -> Graph:
-    """Return the graph with every node's output shape filled in (nodes in topological order)."""
+    """Return the graph with every node's output shape filled in (nodes in topological order);
+    refuse a model too large to allocate, then lint the structure and check every shape."""
     graph = graph.sorted()
     partial = _Partial(graph)
+    params = 0
     for node in graph.nodes:  # sources come first: nodes are sorted by distance
         if node.role == "input":
             partial.nodes[node.id] = replace(node, shape=graph.input_shape)
+            _check_size(node, graph.input_shape, 0)
             continue
         _check_node(node, partial)
         arriving = [edge_output_shape(partial, e) for e in graph.inputs_of(node.id)]
-        node_input_shape(node, arriving)
-        partial.nodes[node.id] = replace(node, shape=node_output_shape(node, partial))
-    return lint(
-        Graph(tuple(partial.nodes.values()), graph.edges, graph.input_shape), "infer_shapes"
+        shape = node_output_shape(node, partial)
+        params += _cost(node, node_input_shape(node, arriving)).params
+        _check_size(node, shape, params)
+        partial.nodes[node.id] = replace(node, shape=shape)
+    shaped = Graph(tuple(partial.nodes.values()), graph.edges, graph.input_shape)
+    return check_shapes(lint(shaped, "infer_shapes"), "infer_shapes")
+
+
+def _check_size(node: Node, shape: Shape, params: int) -> None:
+    """Refuse a tensor or a parameter count that no machine could allocate."""
+    elements = 1
+    for dim in shape:
+        elements *= dim
+    where: Location | None = node.origins[0] if node.origins else None
+    name = "the input" if node.role == "input" else describe(node)
+    if elements > MAX_ELEMENTS:
+        raise SpecError(
+            f"{name}: one sample's {shape_text(shape)} tensor holds {elements:,} values "
+            f"({_gigabytes(elements)} as float32), more than the {MAX_ELEMENTS:,} that can be "
+            "allocated",
+            where,
+            hint="use a smaller input, fewer filters or more pooling",
+        )
+    if params > MAX_PARAMS:
+        raise SpecError(
+            f"{name}: the network reaches {params:,} parameters here ({_gigabytes(params)} as "
+            f"float32), more than the {MAX_PARAMS:,} that can be allocated",
+            where,
+            hint="use fewer units or filters, or pool more before a dense layer",
+        )
+
+
+def _gigabytes(values: int) -> str:
+    return f"{values * 4 / 1e9:,.1f} GB"
+
+
+def size_warning(params: int) -> str | None:
+    """A warning for a model that is large but can be allocated, or ``None``."""
+    if params <= WARN_PARAMS:
+        return None
+    return (
+        f"the merged model has {params:,} parameters ({_gigabytes(params)} as float32); "
+        "check the filters and dense units"
     )
+
+
+def check_shapes(graph: Graph, stage: str) -> Graph:
+    """Check that each edge's op turns its source shape into what its target takes, and that each
+    node's shape is what its layer makes of that; raise :class:`InternalError` naming the pass."""
+
+    def fail(why: str) -> None:
+        raise InternalError(f"IR invalid after {stage}: {why}")
+
+    if any(n.shape is None for n in graph.nodes):
+        fail("a node has no shape")
+    if graph.node(INPUT).shape != graph.input_shape:
+        fail("the input node's shape is not the graph's input shape")
+    for n in graph.nodes:
+        if n.role == "input":
+            continue
+        try:
+            arriving = node_input_shape(
+                n, [edge_output_shape(graph, e) for e in graph.inputs_of(n.id)]
+            )
+        except ValueError as exc:
+            fail(f"shapes at {n.name}: {exc}")
+            continue
+        if n.kind == "C" and arriving[1:] != map_size(graph, n.pool):
+            fail(f"shapes at {n.name}: inputs arrive as {arriving[1:]}, not at pooling {n.pool}")
+        if n.shape != node_output_shape(n, graph):
+            fail(f"shapes at {n.name}: recorded {n.shape}, but the layer makes a different shape")
+    return graph
 
 
 @dataclass(frozen=True)
@@ -163,13 +230,18 @@ class Cost:
         return Cost(self.params + other.params, self.flops + other.flops)
 
 
-def node_cost(graph: Graph, node: Node) -> Cost:
+def node_cost(graph: GraphLike, node: Node) -> Cost:
     """Parameters and FLOPs of one layer (conv bias is dropped when batch norm follows)."""
     if node.role == "input":
         return Cost()
     in_shape = node_input_shape(
         node, [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
     )
+    return _cost(node, in_shape)
+
+
+def _cost(node: Node, in_shape: Shape) -> Cost:
+    """Parameters and FLOPs of a layer given the shape it takes."""
     if node.kind == "C":
         k2cin = node.size * node.size * in_shape[0]
         extra = 2 * node.filters if node.batch_norm else node.filters  # BN affine, or conv bias

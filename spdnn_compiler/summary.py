@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from .ir import INPUT, edge_tag
 from .pipeline import Compiled
-from .shapes import graph_cost, node_cost, shape_text
+from .shapes import graph_cost, node_cost, shape_text, size_warning
+
+SHOWN_DROPPED = 20  # --on-conflict first: list this many dropped options, then count the rest
 
 
 def _table(rows: list[list[str]], right: set[int]) -> str:
@@ -65,6 +67,13 @@ def merge_summary(compiled: Compiled) -> str:
         f"parameters: {params} ({_ratio(cost.params, sep.params)})",
         f"FLOPs:      {flops} ({_ratio(cost.flops, sep.flops)}) per sample",
     ]
+    dropped = compiled.merge.dropped
+    lines += [f"on-conflict first: {text}" for text in dropped[:SHOWN_DROPPED]]
+    if len(dropped) > SHOWN_DROPPED:
+        lines.append(f"on-conflict first: … and {len(dropped) - SHOWN_DROPPED} more dropped")
+    warning = size_warning(cost.params)
+    if warning:
+        lines.append(f"warning: {warning}")
     return "\n".join(lines) + "\n"
 
 

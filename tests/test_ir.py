@@ -10,6 +10,7 @@ from helpers import PAPER_SPECS
 from spdnn_compiler.errors import InternalError
 from spdnn_compiler.ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag, letters, lint
 from spdnn_compiler.pipeline import compile_paths
+from spdnn_compiler.shapes import check_shapes, infer_shapes
 
 IN = Node(INPUT, "input", "input", 0, "input")
 A = Node("A", "layer", "3C", 1, "C", size=3, filters=4)
@@ -48,17 +49,32 @@ def test_broken_invariants_are_caught(broken: Graph, why: str) -> None:
     assert why in str(info.value)
 
 
-def test_shape_mismatch_is_caught() -> None:
+def test_shape_mismatch_is_caught_by_the_shape_pass() -> None:
     shaped = compile_paths(PAPER_SPECS[1:2]).merge.contracted  # net2: B = (3C2P, 2)
-    lint(shaped, "ok")
+    check_shapes(shaped, "ok")
     # B claims full resolution: its own shape and its successor's input are now wrong.
-    bad = tuple(replace(n, shape=(16, 80, 264)) if n.name == "B" else n for n in shaped.nodes)
-    with pytest.raises(InternalError, match="shapes at B: recorded"):
-        lint(Graph(bad, shaped.edges, shaped.input_shape), "infer_shapes")
+    bad = Graph(
+        tuple(replace(n, shape=(16, 80, 264)) if n.name == "B" else n for n in shaped.nodes),
+        shaped.edges,
+        shaped.input_shape,
+    )
+    lint(bad, "infer_shapes")  # structure only: the IR knows nothing of shapes
+    with pytest.raises(InternalError, match="after infer_shapes: shapes at B: recorded"):
+        check_shapes(bad, "infer_shapes")
     # C claims pooling 4, but its input arrives pooled by 2.
     wrong = tuple(replace(n, pool=4) if n.name == "C" else n for n in shaped.nodes)
     with pytest.raises(InternalError, match="shapes at C: inputs arrive as"):
-        lint(Graph(wrong, shaped.edges, shaped.input_shape), "infer_shapes")
+        check_shapes(Graph(wrong, shaped.edges, shaped.input_shape), "infer_shapes")
+    # A node without a shape is caught too, not skipped.
+    bare = tuple(replace(n, shape=None) if n.name == "C" else n for n in shaped.nodes)
+    with pytest.raises(InternalError, match="a node has no shape"):
+        check_shapes(Graph(bare, shaped.edges, shaped.input_shape), "infer_shapes")
+
+
+def test_infer_shapes_fills_in_what_check_shapes_accepts() -> None:
+    shaped = infer_shapes(graph())
+    assert [n.shape for n in shaped.nodes] == [(1, 8, 8), (4, 8, 8), (4, 4, 4), (1, 8, 8)]
+    assert check_shapes(shaped, "test") is shaped
 
 
 def test_letters_are_spreadsheet_columns() -> None:
