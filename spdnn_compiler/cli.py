@@ -1,8 +1,7 @@
-"""Command-line wiring only: every command calls into the pipeline modules."""
+"""Command-line wiring only: every command calls into the pipeline modules and writes files."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import click
@@ -10,7 +9,7 @@ import click
 from . import __version__
 from .clitools import input_channels_option, on_conflict_option, reports_errors
 from .contract import Policy
-from .errors import Location, OutputError
+from .errors import Location, OutputError, ToolError
 
 __all__ = ["main", "reports_errors"]
 
@@ -35,28 +34,36 @@ def _paths(specs: tuple[str, ...]) -> list[str]:
 
 
 def _refuse_overwriting_specs(specs: list[str], outputs: list[str | None]) -> None:
-    """An output path that names one of the input specs would destroy it."""
+    """An output path that names one of the input specs (or another output) would destroy it."""
     inputs = {Path(p).resolve(): p for p in specs}
+    seen: set[Path] = set()
     for out in outputs:
-        if out and Path(out).resolve() in inputs:
+        if not out:
+            continue
+        where = Path(out).resolve()
+        if where in inputs:
             raise OutputError(
                 "refusing to overwrite an input spec with an output",
                 Location(out),
                 hint="choose another output path, e.g. -o model.py",
             )
+        if where in seen:
+            raise OutputError(
+                "two outputs are given the same path",
+                Location(out),
+                hint="give -o, --graph, --emit-spec and --svg different paths",
+            )
+        seen.add(where)
 
 
-def _spec_name(path: str) -> str:
-    """Network name for a written-back spec: its file stem, made a valid name."""
-    stem = re.sub(r"[^A-Za-z0-9_\-]", "_", Path(path).stem)
-    return stem if stem[:1].isalpha() or stem[:1] == "_" else f"merged_{stem}"
+def _class_name(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    """``--class-name`` must be a Python identifier that the emitted file does not use."""
+    from .emit import class_name_problem
 
-
-def _options_text(class_name: str, input_channels: int | None, on_conflict: str) -> str:
-    """The non-default options, for the regenerate line in the emitted header."""
-    text = "" if class_name == "SPDNN" else f" --class-name {class_name}"
-    text += "" if input_channels is None else f" --input-channels {input_channels}"
-    return text + ("" if on_conflict == "error" else f" --on-conflict {on_conflict}")
+    problem = class_name_problem(value)
+    if problem:
+        raise click.BadParameter(f"'{value}' {problem}; use e.g. --class-name DepthNet")
+    return value
 
 
 @main.command("merge")
@@ -85,7 +92,11 @@ def _options_text(class_name: str, input_channels: int | None, on_conflict: str)
     help="Also draw the contracted graph (needs Graphviz 'dot').",
 )
 @click.option(
-    "--class-name", default="SPDNN", show_default=True, help="Name of the emitted nn.Module class."
+    "--class-name",
+    default="SPDNN",
+    show_default=True,
+    callback=_class_name,
+    help="Name of the emitted nn.Module class.",
 )
 @input_channels_option
 @on_conflict_option
@@ -106,37 +117,36 @@ def merge_command(
     (label, distance) are contracted, and the result is written as a self-contained model file
     that imports torch only. A summary compares the merged model with the separate networks.
     """
-    from .emit import emit_model
-    from .fileio import write_atomic
-    from .graphjson import graph_json
-    from .pipeline import compile_paths
+    from .fileio import write_all
+    from .pipeline import compile_paths, merge_outputs, options_text, spec_name_for
+    from .render import contracted_dot, image_file
+    from .render.graphviz import DOT_MISSING
     from .summary import merge_summary
-    from .writeback import spec_yaml
 
     paths = _paths(specs)
     _refuse_overwriting_specs(paths, [output, graph_path, emit_spec, svg])
     compiled = compile_paths(paths, input_channels, on_conflict)
-    graph = compiled.merge.contracted
-    source = emit_model(
-        graph,
-        list(compiled.specs),
+    made = merge_outputs(
+        compiled,
+        model_path=output,
         class_name=class_name,
-        output_path=output,
-        options=_options_text(class_name, input_channels, on_conflict),
-        separate_count=compiled.separate_layers,
+        options=options_text(class_name, input_channels, on_conflict),
+        spec_name=spec_name_for(emit_spec) if emit_spec else "merged",
+        figure=contracted_dot if svg else None,
     )
-    written = [write_atomic(output, source)]
+    files: dict[str, str | bytes] = {output: made.model}
     if graph_path:
-        written.append(write_atomic(graph_path, graph_json(graph)))
+        files[graph_path] = made.graph_json
     if emit_spec:
-        written.append(write_atomic(emit_spec, spec_yaml(graph, name=_spec_name(emit_spec))))
+        files[emit_spec] = made.spec_yaml
+    image = image_file(svg, made.dot) if svg and made.dot is not None else None
+    if image is not None:
+        files[str(image.path)] = image.data
+    written = write_all(files)
     click.echo(merge_summary(compiled), nl=False)
-    if svg:
-        from .render import write_contracted_svg
-
-        write_contracted_svg(compiled.merge, svg)
-        written.append(Path(svg))
     click.echo("wrote: " + ", ".join(str(p) for p in written))
+    if image is not None and not image.drawn:
+        raise ToolError(DOT_MISSING)
 
 
 @main.command("explain")

@@ -8,15 +8,32 @@ from __future__ import annotations
 
 import keyword
 from dataclasses import dataclass
+from typing import Any
 
 import jinja2
 
 from . import __version__
-from .errors import SpecError
+from .errors import InternalError
+from .escape import py_comment, py_docstring, py_identifier
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
 from .pyfmt import call, literal, name_list
 from .shapes import edge_output_shape, graph_cost, node_input_shape
 from .spec import SpecFile
+
+
+class Code(str):
+    """Text that is already Python source: built here from escaped pieces, numbers and our own
+    words. The template interpolates nothing else (see :func:`_only_code`)."""
+
+    __slots__ = ()
+
+
+def _only_code(value: Any) -> Any:
+    """Jinja ``finalize``: refuse to write a plain string into the source unescaped."""
+    if isinstance(value, Code) or (isinstance(value, int) and not isinstance(value, bool)):
+        return value
+    raise InternalError(f"unescaped {type(value).__name__} in the model template: {value!r}")
+
 
 _ENV = jinja2.Environment(
     loader=jinja2.PackageLoader("spdnn_compiler", "templates"),
@@ -25,23 +42,38 @@ _ENV = jinja2.Environment(
     keep_trailing_newline=True,
     undefined=jinja2.StrictUndefined,
     autoescape=False,
+    finalize=_only_code,
 )
-_RESERVED = {"x", "out", "self", "torch", "nn", "l"}  # "l": ruff E741
+_ENV.filters["comment"] = lambda text: Code(py_comment(str(text)))
+_ENV.filters["docstring"] = lambda text: Code(py_docstring(str(text)))
+_RESERVED = frozenset({"x", "out", "self", "torch", "nn", "l"})  # "l": ruff E741
+TAKEN = frozenset({"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES"})
 _ACTIVATION = {"relu": "nn.ReLU()", "sigmoid": "nn.Sigmoid()", "tanh": "nn.Tanh()", "linear": None}
 
 
 @dataclass(frozen=True)
 class Module:
-    """One ``self.<attr> = nn.Sequential(...)`` block."""
+    """One ``self.<attr> = nn.Sequential(...)`` block; ``comment`` is plain text."""
 
-    attr: str
+    attr: Code
     comment: str
-    parts: tuple[str, ...]
+    parts: tuple[Code, ...]
+
+
+def class_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name the emitted class, or None when it can."""
+    if keyword.iskeyword(name):
+        return "is a Python keyword"
+    if name in TAKEN:
+        return "is already a name in the emitted file"
+    if not name.isascii() or not name.isidentifier():
+        return "is not a Python identifier (ASCII letters, digits and '_')"
+    return None
 
 
 def attr_name(node: Node) -> str:
     """Submodule name: letter and label, ``K_3C2P``; the output layer is ``output_3C``."""
-    return f"{node.name}_{node.label}"
+    return py_identifier(f"{node.name}_{node.label}")
 
 
 def var_name(node: Node) -> str:
@@ -51,7 +83,9 @@ def var_name(node: Node) -> str:
     if node.role == OUTPUT:
         return "out"
     name = node.name.lower()
-    return f"{name}_" if keyword.iskeyword(name) or name in _RESERVED else name
+    if name.isascii() and name.isidentifier() and (keyword.iskeyword(name) or name in _RESERVED):
+        return f"{name}_"
+    return py_identifier(name, _RESERVED)
 
 
 def _shape_text(shape: tuple[int, ...]) -> str:
@@ -80,7 +114,7 @@ def _module(graph: Graph, node: Node) -> Module:
     where = "output layer" if node.role == OUTPUT else f"({node.label}, {node.distance})"
     nets = ", ".join(node.networks) if len(node.networks) <= 8 else f"{len(node.networks)} nets"
     comment = f"{where}: {nets} -> {_shape_text(node.shape)}"
-    return Module(attr_name(node), comment, tuple(parts))
+    return Module(Code(attr_name(node)), comment, tuple(Code(p) for p in parts))
 
 
 def _transition(graph: Graph, edge: Edge, src: str) -> tuple[str, str, list[str]] | None:
@@ -144,17 +178,15 @@ def emit_model(
     options: str = "",
     separate_count: int | None = None,
 ) -> str:
-    """Render the model source for a contracted graph with shapes."""
-    taken = {"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES"}
-    if not class_name.isidentifier() or keyword.iskeyword(class_name) or class_name in taken:
-        why = (
-            "is a Python keyword"
-            if keyword.iskeyword(class_name)
-            else "is already a name in the emitted file"
-            if class_name in taken
-            else "is not a Python identifier"
-        )
-        raise SpecError(f"class name '{class_name}' {why}", hint="use e.g. --class-name DepthNet")
+    """Render the model source for a contracted graph with shapes.
+
+    Names, ids, paths and ``options`` may hold any text: each reaches the source through the
+    escaping function of its place (``escape.py``). ``class_name`` must pass
+    :func:`class_name_problem` (the CLI checks it as a usage error).
+    """
+    problem = class_name_problem(class_name)
+    if problem:
+        raise ValueError(f"class name {class_name!r} {problem}")
     cost = graph_cost(graph)
     output = graph.node(OUTPUT)
     assert output.shape is not None
@@ -163,26 +195,28 @@ def emit_model(
     edge_rows = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
     layer_count = sum(1 for n in graph.nodes if n.role != INPUT)
     forward = _forward(graph)
+    nets = "network" if len(networks) == 1 else "networks"
     text = _ENV.get_template("model.py.j2").render(
         version=__version__,
         specs=specs,
+        spec_plural=Code("" if len(specs) == 1 else "s"),
         output_path=output_path,
         options=options,
-        class_name=class_name,
-        class_doc=f"SPDNN model of {len(networks)} merged networks ({layer_count} layers).",
-        networks=networks,
-        input_shape=graph.input_shape,
-        output_shape=output.shape,
-        input_shape_literal=literal(graph.input_shape, 0)[0],
-        output_shape_literal=literal(output.shape, 0)[0],
-        nodes_literal=literal(node_rows, 0, prefix="NODES = "),
-        edges_literal=literal(edge_rows, 0, prefix="EDGES = "),
+        class_name=Code(class_name),
+        class_doc=Code(f"SPDNN model of {len(networks)} merged {nets} ({layer_count} layers)."),
+        contracted_from=", ".join(networks) if len(networks) <= 8 else f"{len(networks)} networks",
+        input_text=Code(_shape_text(graph.input_shape)),
+        output_text=Code(_shape_text(output.shape)),
+        input_shape_literal=Code(literal(graph.input_shape, 0)[0]),
+        output_shape_literal=Code(literal(output.shape, 0)[0]),
+        nodes_literal=[Code(line) for line in literal(node_rows, 0, prefix="NODES = ")],
+        edges_literal=[Code(line) for line in literal(edge_rows, 0, prefix="EDGES = ")],
         modules=[_module(graph, n) for n in graph.nodes if n.role != INPUT],
-        forward=forward,
+        forward=[Code(line) for line in forward],
         uses_functional=any(" F." in line for line in forward),
         layer_count=layer_count,
         separate_count=separate_count if separate_count is not None else layer_count,
-        params=cost.params,
-        flops=cost.flops,
+        params=Code(f"{cost.params:,}"),
+        flops=Code(f"{cost.flops:,}"),
     )
     return text

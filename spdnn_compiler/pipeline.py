@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import gc
-from collections.abc import Iterator, Sequence
+import re
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .build import build_network
 from .contract import Merge, Policy, merge
+from .emit import emit_model
 from .errors import SpecError
+from .graphjson import graph_json
 from .shapes import Cost, graph_cost
 from .spec import InputShape, SpecFile, load_spec
+from .writeback import spec_yaml
 
 
 @dataclass(frozen=True)
@@ -89,3 +93,59 @@ def compile_paths(
     """Load spec files in the given order and merge them."""
     with _no_gc():
         return compile_specs([load_spec(p) for p in paths], input_channels, policy)
+
+
+@dataclass(frozen=True)
+class MergeOutputs:
+    """The texts ``spdnnc merge`` writes: model source, graph JSON, written-back spec and, when
+    a figure function was given, the DOT source of the contracted graph."""
+
+    model: str
+    graph_json: str
+    spec_yaml: str
+    dot: str | None = None
+
+
+def options_text(class_name: str, input_channels: int | None, on_conflict: str) -> str:
+    """The non-default options, for the regenerate line in the emitted header."""
+    text = "" if class_name == "SPDNN" else f" --class-name {class_name}"
+    text += "" if input_channels is None else f" --input-channels {input_channels}"
+    return text + ("" if on_conflict == "error" else f" --on-conflict {on_conflict}")
+
+
+def spec_name_for(path: str | Path) -> str:
+    """Network name for a written-back spec: its file stem, made a valid name."""
+    stem = re.sub(r"[^A-Za-z0-9_\-]", "_", Path(path).stem)
+    return stem if stem[:1].isalpha() or stem[:1] == "_" else f"merged_{stem}"
+
+
+def merge_outputs(
+    compiled: Compiled,
+    *,
+    model_path: str = "model.py",
+    class_name: str = "SPDNN",
+    options: str = "",
+    spec_name: str = "merged",
+    shown_paths: Sequence[str] | None = None,
+    figure: Callable[[Merge], str] | None = None,
+) -> MergeOutputs:
+    """Everything a merge writes, as texts (nothing is written here).
+
+    ``shown_paths`` replaces the spec paths named in the model's header (e.g. repo-relative
+    paths); ``figure`` draws the contracted graph as DOT (``render.contracted_dot``: the
+    compiler core never imports the figures).
+    """
+    specs = list(compiled.specs)
+    if shown_paths is not None:
+        specs = [replace(s, path=p) for s, p in zip(specs, shown_paths, strict=True)]
+    graph = compiled.merge.contracted
+    model = emit_model(
+        graph,
+        specs,
+        class_name=class_name,
+        output_path=model_path,
+        options=options,
+        separate_count=compiled.separate_layers,
+    )
+    dot = figure(compiled.merge) if figure is not None else None
+    return MergeOutputs(model, graph_json(graph), spec_yaml(graph, name=spec_name), dot)

@@ -8,6 +8,8 @@ configured line length of ``WIDTH`` or more.
 
 from __future__ import annotations
 
+from .escape import py_string
+
 WIDTH = 79
 Literal = str | int | float | bool | None | tuple["Literal", ...]
 
@@ -48,10 +50,10 @@ def name_list(names: list[str], indent: int) -> str:
 
 
 def _flat(value: Literal) -> str:
-    """One-line repr with double quotes, as ruff writes strings."""
+    """One-line repr with double quotes, as ruff writes strings (any text, escaped)."""
     if isinstance(value, tuple):
         inner = ", ".join(_flat(v) for v in value)
         return f"({inner},)" if len(value) == 1 else f"({inner})"
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return py_string(value)
     return repr(value)

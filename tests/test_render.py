@@ -24,7 +24,7 @@ from spdnn_compiler.contract import Merge, merge
 from spdnn_compiler.errors import ToolError
 from spdnn_compiler.render import KINDS, figures_for, write_contracted_svg
 from spdnn_compiler.render.cli import render_command
-from spdnn_compiler.render.run import DOT_MISSING, find_dot, render_bytes
+from spdnn_compiler.render.graphviz import DOT_MISSING, find_dot, render_bytes
 from spdnn_compiler.spec import load_spec
 
 SVG = "{http://www.w3.org/2000/svg}"

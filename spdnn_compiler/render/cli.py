@@ -9,8 +9,8 @@ import click
 from ..clitools import input_channels_option, on_conflict_option, reports_errors
 from ..contract import Policy
 from ..pipeline import compile_paths
-from .dot import KINDS, figures_for
-from .run import FORMATS, render_figures
+from .dotsource import KINDS, figures_for
+from .graphviz import FORMATS, render_figures
 
 
 @click.command("render")

@@ -2,13 +2,14 @@
 
 Pure and deterministic: nodes and edges are emitted in the IR's order (distance, then letter or
 spec order), names are the IR ids, and nothing depends on time or hashing. Every figure lays out
-left to right with one ``rank=same`` column per distance.
+left to right with one ``rank=same`` column per distance; a figure of more than ``ROW`` columns
+wraps into rows of ``ROW`` columns, one under the other. Outside text (names, ids, labels) is
+written only through ``dot_id``, ``dot_text`` and ``html_text`` (style.py): never as markup.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
-from html import escape
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, cast
 
 import graphviz
@@ -22,8 +23,12 @@ from .style import (
     INK,
     STEP_FILL,
     Palette,
+    dot_id,
+    dot_text,
+    file_stem,
     graph_label,
     html_lines,
+    html_text,
     layer_text,
     short_step,
     step_text,
@@ -31,11 +36,13 @@ from .style import (
 
 KINDS: tuple[str, ...] = ("networks", "parallel", "contracted", "model")
 SEGMENTATION_CHANNELS = 2  # the paper's second input: gray image + segmentation map
+ROW = 20  # columns (distances) per row; a longer figure wraps
+NO_CONSTRAINT: dict[str, str] = {"constraint": "false"}
 
 
 def _digraph(name: str, legend: str) -> graphviz.Digraph:
     """A left-to-right digraph in the figures' common style, captioned by ``legend``."""
-    g = graphviz.Digraph(name=name)
+    g = graphviz.Digraph(name=dot_id(name))
     g.attr(
         rankdir="LR",
         newrank="true",
@@ -61,12 +68,56 @@ def _columns(nodes: Iterable[Node]) -> list[tuple[int, list[Node]]]:
     return sorted(columns.items())
 
 
-def _ranked(g: graphviz.Digraph, nodes: Iterable[Node]) -> Iterator[tuple[Any, list[Node]]]:
-    """One ``rank=same`` subgraph per distance, left to right: the paper's columns."""
-    for distance, column in _columns(nodes):
-        with g.subgraph(name=f"distance_{distance}") as sub:
+class Rows:
+    """Which row each node is drawn in: 0 for all while a figure has at most ``ROW`` columns."""
+
+    def __init__(self, nodes: Iterable[Node]) -> None:
+        self.columns = _columns(nodes)
+        self.wrapped = len(self.columns) > ROW
+        self.row = {n.id: i // ROW for i, (_, col) in enumerate(self.columns) for n in col}
+
+    def across(self, source: str, target: str) -> dict[str, str]:
+        """Edge attributes for an edge between two nodes' rows: one that goes on to a later
+        row must not pull that row's columns to the right (``constraint=false``)."""
+        return NO_CONSTRAINT if self.row[source] != self.row[target] else {}
+
+
+def _ranked(
+    g: graphviz.Digraph,
+    rows: Rows,
+    order: Callable[[list[Node]], list[str]] | None = None,
+) -> Iterator[tuple[Any, list[Node]]]:
+    """One ``rank=same`` subgraph per distance, left to right: the paper's columns.
+
+    ``order`` names a column's DOT nodes top to bottom; they are chained by invisible edges to
+    keep that order. A wrapped figure puts column ``i`` in rank ``i % ROW`` and chains the
+    columns of each rank row by row, so the rows stack; the ranks are chained left to right.
+    """
+    if not rows.wrapped:
+        for distance, column in rows.columns:
+            with g.subgraph(name=f"distance_{distance}") as sub:
+                sub.attr(rank="same")
+                yield sub, column
+                if order is not None:
+                    _chain(sub, order(column))
+        return
+    firsts: list[str] = []
+    for place in range(min(ROW, len(rows.columns))):
+        with g.subgraph(name=f"place_{place}") as sub:
             sub.attr(rank="same")
-            yield sub, column
+            names: list[str] = []
+            for _, column in rows.columns[place::ROW]:
+                yield sub, column
+                names += order(column) if order is not None else [dot_id(n.id) for n in column]
+            _chain(sub, names)
+            firsts.append(names[0])
+    _chain(g, firsts)
+
+
+def _chain(g: Any, names: list[str]) -> None:
+    """Invisible edges through ``names`` in order (they fix the order, draw nothing)."""
+    for upper, lower in zip(names, names[1:], strict=False):
+        g.edge(upper, lower, style="invis")
 
 
 def _arriving(graph: Graph, edge: Edge) -> tuple[int, ...]:
@@ -83,6 +134,11 @@ def network_name(graph: Graph) -> str:
     return graph.node("input").networks[0]
 
 
+def _name(*parts: str) -> str:
+    """The DOT name of a figure node: ``layer.K``, ``concat.N``, ``step.A.C`` (escaped)."""
+    return dot_id(".".join(parts))
+
+
 def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
     """Figs 13-20: the layer diagram (top row) above the labelled graph (bottom row)."""
     name = network_name(graph)
@@ -91,11 +147,16 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
         f"network_{name}",
         palette.legend(f"{name}: layers (top) and its graph of (label, distance) (bottom)", [name]),
     )
-    for s, column in _ranked(g, graph.nodes):
+    rows = Rows(graph.nodes)
+
+    def order(column: list[Node]) -> list[str]:  # the layer row above the graph row
+        return [_name("layer", n.id) for n in column] + [_name("graph", n.id) for n in column]
+
+    for s, column in _ranked(g, rows, order):
         for node in column:
             layer = node.role == "layer"
             s.node(
-                f"layer.{node.id}",
+                _name("layer", node.id),
                 _html(html_lines(_box_lines(graph, node), True)),
                 shape="box",
                 style="rounded,filled",
@@ -104,32 +165,30 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
                 penwidth="1.2" if layer else "2",
             )
             s.node(
-                f"graph.{node.id}",
-                graph_label(node) if layer else _end_label(node),
+                _name("graph", node.id),
+                dot_text(graph_label(node)) if layer else _end_label(node),
                 shape="ellipse",
                 style="filled",
                 color=colour,
                 fillcolor=fill if layer else "#ffffff",
             )
-        order = [f"layer.{n.id}" for n in column] + [f"graph.{n.id}" for n in column]
-        for upper, lower in zip(order, order[1:], strict=False):
-            s.edge(upper, lower, style="invis")  # keeps the layer row above the graph row
     for node in graph.nodes:
         if len(graph.inputs_of(node.id)) > 1:
-            g.node(f"concat.{node.id}", **_concat_attrs(graph, node))
-            g.edge(f"concat.{node.id}", f"layer.{node.id}", color=colour)
+            g.node(_name("concat", node.id), **_concat_attrs(graph, node))
+            g.edge(_name("concat", node.id), _name("layer", node.id), color=colour)
     for edge in graph.edges:
-        src, dst = f"layer.{edge.source}", f"layer.{edge.target}"
+        src, dst = _name("layer", edge.source), _name("layer", edge.target)
+        across = rows.across(edge.source, edge.target)
         if len(graph.inputs_of(edge.target)) > 1:
-            dst = f"concat.{edge.target}"
+            dst = _name("concat", edge.target)
         if edge.op == "none":
-            g.edge(src, dst, color=colour)
+            g.edge(src, dst, color=colour, **across)
         else:
-            step = f"step.{edge.source}.{edge.target}"
+            step = _name("step", edge.source, edge.target)
             text = step_text(edge, _arriving(graph, edge))
             g.node(
                 step,
-                text,
+                dot_text(text),
                 shape="box",
                 style="filled",
                 fillcolor=STEP_FILL,
@@ -138,14 +197,16 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
                 height="0.3",
             )
             g.edge(src, step, color=colour)
-            g.edge(step, dst, color=colour)
-        g.edge(f"graph.{edge.source}", f"graph.{edge.target}", color=colour)
+            g.edge(step, dst, color=colour, **across)
+        g.edge(_name("graph", edge.source), _name("graph", edge.target), color=colour, **across)
     return g
 
 
 def _end_label(node: Node) -> str:
     """Graph-row text of the input (``input``) and of the output (``output`` and its label)."""
-    return f"output\\n{graph_label(node)}" if node.role == "output" else "input"
+    if node.role != "output":
+        return "input"
+    return graphviz.nohtml("output\\n" + dot_text(graph_label(node)))  # \n: a DOT line break
 
 
 def _box_lines(graph: Graph, node: Node) -> list[str]:
@@ -168,9 +229,9 @@ def _channel_names(channels: int) -> list[str]:
 def _lettered(node: Node) -> str:
     """HTML text ``<b>K</b><br/>(3C2P, 4)`` for a lettered node; the role for input/output."""
     if node.role == "layer":
-        return f"<b>{escape(node.letter or node.id)}</b><br/>{escape(graph_label(node))}"
+        return f"<b>{html_text(node.letter or node.id)}</b><br/>{html_text(graph_label(node))}"
     if node.role == "output":
-        return f"<b>output</b><br/>{escape(graph_label(node))}"
+        return f"<b>output</b><br/>{html_text(graph_label(node))}"
     return "<b>input</b>"
 
 
@@ -181,11 +242,12 @@ def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "parallel",
         palette.legend("Parallelized graphs between one input and one output (letter, label)"),
     )
-    for s, column in _ranked(g, graph.nodes):
+    rows = Rows(graph.nodes)
+    for s, column in _ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             s.node(
-                node.id,
+                dot_id(node.id),
                 _html(_lettered(node)),
                 shape="ellipse" if node.role == "layer" else "box",
                 style="filled" if node.role == "layer" else "rounded,filled",
@@ -194,7 +256,12 @@ def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
                 penwidth="1.2" if node.role == "layer" else "2",
             )
     for edge in graph.edges:
-        g.edge(edge.source, edge.target, color=palette.edge_colour(edge))
+        g.edge(
+            dot_id(edge.source),
+            dot_id(edge.target),
+            color=palette.edge_colour(edge),
+            **rows.across(edge.source, edge.target),
+        )
     return g
 
 
@@ -205,12 +272,13 @@ def contracted_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "contracted",
         palette.legend("Contracted graph: letter, (label, distance), networks sharing the node"),
     )
-    for s, column in _ranked(g, graph.nodes):
+    rows = Rows(graph.nodes)
+    for s, column in _ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             table = _table([_lettered(node)], palette.stripe(node.networks))
             s.node(
-                node.id,
+                dot_id(node.id),
                 _html(table),
                 shape="box",
                 style="rounded,filled",
@@ -221,12 +289,13 @@ def contracted_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
             )
     for edge in graph.edges:
         g.edge(
-            edge.source,
-            edge.target,
-            label=short_step(edge) or None,
+            dot_id(edge.source),
+            dot_id(edge.target),
+            label=dot_text(short_step(edge)) or None,
             color=palette.edge_colour(edge),
             fontcolor=palette.label_colour(edge),
-            tooltip=", ".join(edge.networks),
+            tooltip=dot_text(", ".join(edge.networks)),
+            **rows.across(edge.source, edge.target),
         )
     return g
 
@@ -244,11 +313,12 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         "model",
         palette.legend("The merged network: layers with output shapes (channels×height×width)"),
     )
-    for s, column in _ranked(g, graph.nodes):
+    rows = Rows(graph.nodes)
+    for s, column in _ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             s.node(
-                node.id,
+                dot_id(node.id),
                 _html(_model_table(graph, node, palette)),
                 shape="box",
                 style="rounded,filled",
@@ -259,20 +329,21 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
             )
     for node in graph.nodes:
         incoming = graph.inputs_of(node.id)
-        target = node.id
+        target = dot_id(node.id)
         if len(incoming) > 1:
-            target = f"concat.{node.id}"
+            target = _name("concat", node.id)
             g.node(target, **_concat_attrs(graph, node))
-            g.edge(target, node.id, color=INK)
+            g.edge(target, dot_id(node.id), color=INK)
         for edge in incoming:
             text = step_text(edge, _arriving(graph, edge))
             g.edge(
-                edge.source,
+                dot_id(edge.source),
                 target,
-                label=text or None,
+                label=dot_text(text) or None,
                 color=palette.edge_colour(edge),
                 fontcolor=palette.label_colour(edge),
-                tooltip=", ".join(edge.networks),
+                tooltip=dot_text(", ".join(edge.networks)),
+                **rows.across(edge.source, node.id),
             )
     return g
 
@@ -302,16 +373,16 @@ def _model_table(graph: Graph, node: Node, palette: Palette) -> str:
     if node.role == "input":
         rows = [
             "<b>INPUT</b>",
-            escape(shape_text(graph.input_shape)),
-            *(escape(c) for c in _input_channels(graph.input_shape[0])),
+            html_text(shape_text(graph.input_shape)),
+            *(html_text(c) for c in _input_channels(graph.input_shape[0])),
         ]
         return _table(rows)
-    head = f"<b>{escape(node.letter or node.id)}</b> {escape(graph_label(node))}"
+    head = f"<b>{html_text(node.letter or node.id)}</b> {html_text(graph_label(node))}"
     rows = [head]
     if node.role == "output":
-        rows = ["<b>OUTPUT</b>", f"depth map {escape(graph_label(node))}"]
-    rows += [escape(line) for line in layer_text(node)]
-    rows.append(f"<b>{escape(shape_text(node.shape))}</b>")
+        rows = ["<b>OUTPUT</b>", f"depth map {html_text(graph_label(node))}"]
+    rows += [html_text(line) for line in layer_text(node)]
+    rows.append(f"<b>{html_text(shape_text(node.shape))}</b>")
     return _table(rows, palette.stripe(node.networks))
 
 
@@ -334,7 +405,7 @@ def figures_for(merge: Merge, only: Iterable[str] | None = None) -> dict[str, gr
     out: dict[str, graphviz.Digraph] = {}
     if "networks" in kinds:
         for net in merge.networks:
-            out[f"network-{network_name(net)}"] = network_figure(net, palette)
+            out[f"network-{file_stem(network_name(net))}"] = network_figure(net, palette)
     if "parallel" in kinds:
         out["parallel"] = parallel_figure(merge, palette)
     if "contracted" in kinds:
@@ -342,3 +413,8 @@ def figures_for(merge: Merge, only: Iterable[str] | None = None) -> dict[str, gr
     if "model" in kinds:
         out["model"] = model_figure(merge, palette)
     return out
+
+
+def contracted_dot(merge: Merge) -> str:
+    """The DOT source of the contracted graph (Fig 22), as ``merge --svg`` draws it."""
+    return figures_for(merge, ["contracted"])["contracted"].source

@@ -12,19 +12,30 @@ import re
 import shutil
 import subprocess
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import graphviz
 
 from ..contract import Merge
 from ..errors import ToolError
-from .dot import figures_for
+from ..fileio import write_all
+from .dotsource import contracted_dot
 
 FORMATS: tuple[str, ...] = ("svg", "png", "pdf")
 LAYOUT_FORMATS: tuple[str, ...] = (*FORMATS, "json")  # json: node boxes and label places
 _PDF_DATE = re.compile(rb"(/?CreationDate \(D:)(\d+)")
 DOT_MISSING = "Graphviz 'dot' was not found; install it with: apt-get install -y graphviz"
 DOT_TIMEOUT_S = 120
+
+
+@dataclass(frozen=True)
+class DrawnFile:
+    """One figure file to write; ``drawn`` is False when it is the DOT source (no ``dot``)."""
+
+    path: Path
+    data: bytes
+    drawn: bool
 
 
 def find_dot() -> str | None:
@@ -70,27 +81,38 @@ def render_figures(
     keep_dot: bool = False,
     on_write: Callable[[Path], None] | None = None,
 ) -> list[Path]:
-    """Write ``<stem>.<fmt>`` per figure into ``out_dir``; without dot write ``.dot`` and raise."""
+    """Write ``<stem>.<fmt>`` per figure into ``out_dir``; without dot write ``.dot`` and raise.
+
+    Every image is drawn in memory first and the files are written all or none.
+    """
     if fmt not in FORMATS:
         raise ToolError(f"unknown figure format '{fmt}'", hint="use one of: " + ", ".join(FORMATS))
-    out_dir.mkdir(parents=True, exist_ok=True)
     dot = find_dot()
-    written: list[Path] = []
-
-    def write(path: Path, data: bytes) -> None:
-        path.write_bytes(data)
-        written.append(path)
-        if on_write is not None:
-            on_write(path)
-
+    files: dict[Path, bytes | str] = {}
     for stem, figure in figures.items():
         if dot is None or keep_dot:
-            write(out_dir / f"{stem}.dot", figure.source.encode("utf-8"))
+            files[out_dir / f"{stem}.dot"] = figure.source
+    if dot is not None:
+        for stem, figure in figures.items():
+            files[out_dir / f"{stem}.{fmt}"] = render_bytes(figure.source, fmt, dot, stem)
+    written = write_all(files)
+    if on_write is not None:
+        for path in written:
+            on_write(path)
     if dot is None:
         raise ToolError(DOT_MISSING)
-    for stem, figure in figures.items():
-        write(out_dir / f"{stem}.{fmt}", render_bytes(figure.source, fmt, dot, stem))
     return written
+
+
+def image_file(path: str | Path, source: str, name: str = "the contracted graph") -> DrawnFile:
+    """What to write for one figure asked for at ``path`` (format from its suffix, default SVG):
+    the image, or without ``dot`` the DOT source beside it (same stem, ``.dot``)."""
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower()
+    dot = find_dot()
+    if dot is None:
+        return DrawnFile(path.with_suffix(".dot"), source.encode("utf-8"), drawn=False)
+    return DrawnFile(path, render_bytes(source, fmt if fmt in FORMATS else "svg", dot, name), True)
 
 
 def write_contracted_svg(merge: Merge, path: str | Path) -> None:
@@ -98,27 +120,20 @@ def write_contracted_svg(merge: Merge, path: str | Path) -> None:
 
     Without ``dot``, writes the DOT source beside it (same stem, ``.dot``) and raises ToolError.
     """
-    path = Path(path)
-    fmt = path.suffix.lstrip(".").lower()
-    if fmt not in FORMATS:
-        fmt = "svg"
-    figure = figures_for(merge, ["contracted"])["contracted"]
-    dot = find_dot()
-    if dot is None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.with_suffix(".dot").write_text(figure.source, encoding="utf-8")
+    image = image_file(path, contracted_dot(merge))
+    write_all({image.path: image.data})
+    if not image.drawn:
         raise ToolError(DOT_MISSING)
-    data = render_bytes(figure.source, fmt, dot, "the contracted graph")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(data)
 
 
 __all__ = [
     "DOT_MISSING",
     "FORMATS",
+    "DrawnFile",
     "LAYOUT_FORMATS",
     "ToolError",
     "find_dot",
+    "image_file",
     "render_bytes",
     "render_figures",
     "write_contracted_svg",

@@ -6,10 +6,15 @@ network's position in the merge, and every helper returns plain strings for DOT.
 
 from __future__ import annotations
 
+import hashlib
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from html import escape
 
+import graphviz
+
+from ..escape import visible
 from ..ir import Edge, Graph, Node
 from ..shapes import shape_text
 
@@ -34,6 +39,37 @@ COLOURS: tuple[str, ...] = (
     "#1f3a93",
     "#8c564b",
 )
+
+
+_PLAIN_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_./\-]*")
+_PLAIN_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}")
+
+
+def html_text(text: str) -> str:
+    """Text for an HTML-like label: markup characters escaped, on one line; never markup."""
+    return escape(visible(text))
+
+
+def dot_text(text: str) -> str:
+    """Text for a plain DOT label or attribute: quoted by graphviz as a string (never HTML),
+    backslashes doubled so none starts an escape such as ``\\N``, on one line."""
+    return graphviz.escape(visible(text))
+
+
+def dot_id(text: str) -> str:
+    """A DOT node or graph name for an IR id: the id itself when it is plain (letters, digits,
+    ``_ . / -``), else ``~`` and the hex of its UTF-8 bytes (distinct, no quotes, no ports)."""
+    if _PLAIN_ID.fullmatch(text):
+        return text
+    return "~" + text.encode("utf-8", "surrogatepass").hex()
+
+
+def file_stem(name: str) -> str:
+    """A network name made safe as part of a file name (no folders, no odd characters)."""
+    if _PLAIN_STEM.fullmatch(name):
+        return name
+    digest = hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:12]
+    return re.sub(r"[^A-Za-z0-9_\-]", "", name)[:40] + "_" + digest
 
 
 def tint(colour: str, amount: float = 0.72) -> str:
@@ -111,12 +147,12 @@ class Palette:
         shown = self.ordered(names) if names is not None else list(self.names)
         keys = "&nbsp;&nbsp;&nbsp;".join(
             f'<font color="{self.colour(n)}" point-size="16">&#9632;</font>'
-            f"&nbsp;{self.index(n)}&nbsp;{escape(n)}"
+            f"&nbsp;{self.index(n)}&nbsp;{html_text(n)}"
             for n in shown
         )
         return (
             '<<table border="0" cellborder="0" cellspacing="2" cellpadding="1">'
-            f'<tr><td><font point-size="14">{escape(title)}</font></td></tr>'
+            f'<tr><td><font point-size="14">{html_text(title)}</font></td></tr>'
             f'<tr><td><font point-size="12">networks:&nbsp;&nbsp;{keys}</font></td></tr>'
             "</table>>"
         )
@@ -162,7 +198,7 @@ def short_step(edge: Edge) -> str:
 
 def html_lines(lines: Iterable[str], bold_first: bool = False) -> str:
     """Escaped lines joined with ``<br/>``; the first one bold if asked."""
-    out = [escape(line) for line in lines]
+    out = [html_text(line) for line in lines]
     if bold_first and out:
         out[0] = f"<b>{out[0]}</b>"
     return "<br/>".join(out)
