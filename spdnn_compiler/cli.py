@@ -185,7 +185,8 @@ def schema_command() -> None:
 # Commands of the other subpackages; their modules import heavy libraries (numpy, cv2, torch)
 # only inside the commands, so registering them keeps start-up light.
 from .render.cli import render_command  # noqa: E402
+from .runtime.cli import runtime_commands  # noqa: E402
 from .runtime.data.cli import data_group, stereo_command  # noqa: E402
 
-for _command in (render_command, data_group, stereo_command):
+for _command in (render_command, data_group, stereo_command, *runtime_commands()):
     main.add_command(_command)

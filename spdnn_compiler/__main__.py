@@ -1,0 +1,6 @@
+"""``python -m spdnn_compiler`` is ``spdnnc`` (so ``torchrun -m spdnn_compiler train ...`` works)."""
+
+from .cli import main
+
+if __name__ == "__main__":
+    main(prog_name="spdnnc")
