@@ -1,0 +1,341 @@
+"""Click commands of the training runtime: ``spdnnc train|eval|predict|export|bench``.
+
+Wiring only, and nothing heavy at import time: the top-level CLI loads this module on start-up,
+so torch is imported inside each command.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..clitools import reports_errors
+
+_DEVICE = click.Choice(["cpu", "cuda", "auto"])
+
+
+def _echo(text: str) -> None:
+    """A line on stdout that does not break a live progress bar."""
+    from tqdm import tqdm
+
+    tqdm.write(text)
+
+
+def _threads(threads: int | None) -> None:
+    """Intra-op threads for torch (default: torch's own choice)."""
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+@click.command("train")
+@click.argument("model", nargs=-1, required=True)
+@click.option(
+    "--data",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.",
+)
+@click.option(
+    "--input",
+    "inputs",
+    type=click.Choice(["gray", "gray+seg"]),
+    default="gray",
+    show_default=True,
+    help="Network input: gray image, or gray + segmentation map.",
+)
+@click.option(
+    "--target",
+    type=click.Choice(["post", "raw", "exact", "lidar"]),
+    default="post",
+    show_default=True,
+    help="Training target: post-processed or raw stereo, exact "
+    "depth, or the LIDAR-like sparse depth.",
+)
+@click.option("--epochs", type=click.IntRange(1, 100_000), default=10, show_default=True)
+@click.option("--batch-size", type=click.IntRange(1, 65_536), default=8, show_default=True)
+@click.option(
+    "--lr",
+    type=click.FloatRange(0, 10, min_open=True),
+    default=0.01,
+    show_default=True,
+    help="Learning rate (SGD with Nesterov momentum).",
+)
+@click.option(
+    "--momentum", type=click.FloatRange(0, 1, max_open=True), default=0.9, show_default=True
+)
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=0, show_default=True)
+@click.option(
+    "--workers",
+    type=click.IntRange(0, 64),
+    default=1,
+    show_default=True,
+    help="DataLoader worker processes.",
+)
+@click.option("--device", type=_DEVICE, default="auto", show_default=True)
+@click.option(
+    "--augment",
+    type=click.Choice(["none", "random", "expand"]),
+    default="none",
+    show_default=True,
+    help="Flips: none; random per epoch; expand = the paper's "
+    "fourfold set (as is, flipped horizontally, vertically, both).",
+)
+@click.option("--limit", type=click.IntRange(1), help="Use only the first N training samples.")
+@click.option("--threads", type=click.IntRange(1, 1024), help="torch intra-op threads.")
+@click.option(
+    "--input-channels",
+    type=click.IntRange(1, 2),
+    help="Override the specs' input channels (when MODEL is spec files).",
+)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
+@reports_errors
+def train_command(
+    model: tuple[str, ...],
+    data: str,
+    out: str,
+    inputs: str,
+    target: str,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    momentum: float,
+    seed: int,
+    workers: int,
+    device: str,
+    augment: str,
+    limit: int | None,
+    threads: int | None,
+    input_channels: int | None,
+    resume: bool,
+) -> None:
+    """Train MODEL (spec files, or an emitted or hand-written model.py) on a data folder.
+
+    \b
+    spdnnc train generated/model.py --data data/synth --out runs/exp2 --epochs 20
+    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp1 --input gray+seg \\
+        --input-channels 2
+    torchrun --nproc_per_node=2 -m spdnn_compiler train ...   (DistributedDataParallel)
+
+    Loss: MSE over the target's valid pixels; SGD with Nesterov momentum; validation on the
+    'val' split every epoch. Ctrl-C or a crash keeps RUN/last.pt; continue with --resume.
+    """
+    from .train import TrainConfig, train_run
+
+    if (
+        input_channels is None
+        and inputs == "gray+seg"
+        and all(m.endswith((".yaml", ".yml")) for m in model)
+    ):
+        input_channels = 2
+    cfg = TrainConfig(
+        data=data,
+        out=out,
+        model=" ".join(model),
+        input=inputs,
+        target=target,
+        epochs=epochs,
+        batch_size=batch_size,
+        lr=lr,
+        momentum=momentum,
+        seed=seed,
+        workers=workers,
+        device=device,
+        augment=augment,
+        limit=limit,
+        threads=threads,
+    )
+    _threads(threads)
+    try:
+        train_run(list(model), cfg, input_channels, resume, _echo)
+    except KeyboardInterrupt:
+        last = Path(out) / "last.pt"
+        kept = f"{last} is intact" if last.is_file() else "no epoch had finished"
+        click.echo(f"\ninterrupted: {kept}; continue with the same command and --resume", err=True)
+        sys.exit(130)
+
+
+@click.command("eval")
+@click.argument("checkpoint", required=False, type=click.Path(dir_okay=False))
+@click.option("--data", type=click.Path(file_okay=False), help="Data folder to evaluate on.")
+@click.option(
+    "--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True
+)
+@click.option(
+    "--truth",
+    type=click.Choice(["exact", "lidar", "stereo"]),
+    default="exact",
+    show_default=True,
+    help="Ground truth: exact depth, the LIDAR-like sparse depth, "
+    "or the post-processed stereo target.",
+)
+@click.option(
+    "--pred",
+    "pred_dir",
+    type=click.Path(file_okay=False),
+    help="Instead of a checkpoint: a folder of predicted 16-bit depth PNGs.",
+)
+@click.option(
+    "--gt-dir",
+    type=click.Path(file_okay=False),
+    help="With --pred: the ground-truth depth PNGs (matched by file name).",
+)
+@click.option(
+    "--median-scaling",
+    is_flag=True,
+    help="Scale each prediction by median(gt) / median(pred) before the KITTI metrics.",
+)
+@click.option(
+    "--model",
+    "model_file",
+    type=click.Path(dir_okay=False),
+    help="The model file of a checkpoint of a hand-written model.",
+)
+@click.option("--batch-size", type=click.IntRange(1, 65_536), default=8, show_default=True)
+@click.option(
+    "--json", "json_path", type=click.Path(dir_okay=False), help="Also write the metrics as JSON."
+)
+@click.option("--threads", type=click.IntRange(1, 1024), help="torch intra-op threads.")
+@reports_errors
+def eval_command(
+    checkpoint: str | None,
+    data: str | None,
+    split: str,
+    truth: str,
+    pred_dir: str | None,
+    gt_dir: str | None,
+    median_scaling: bool,
+    model_file: str | None,
+    batch_size: int,
+    json_path: str | None,
+    threads: int | None,
+) -> None:
+    """Evaluate a CHECKPOINT on a data split, or predicted depth PNGs against ground truth.
+
+    \b
+    spdnnc eval runs/demo/best.pt --data data/synth [--split test] [--truth exact|lidar|stereo]
+    spdnnc eval --pred preds/ --gt-dir gt/          (16-bit PNGs, metres x 256, 0 = invalid)
+
+    Prints the paper's eight metrics on clip(depth / 80 m, 0, 1) and the KITTI metrics on
+    metric depth, per image then averaged over images (definitions: docs/metrics.md).
+    """
+    from .evaluate import evaluate_folders, evaluate_model, write_json
+
+    _threads(threads)
+    if pred_dir or gt_dir:
+        if checkpoint or not (pred_dir and gt_dir):
+            raise click.UsageError(
+                "give --pred DIR and --gt-dir DIR together, without a checkpoint"
+            )
+        result = evaluate_folders(
+            pred_dir,
+            gt_dir,
+            median_scaling=median_scaling,
+            name=Path(pred_dir).name or "prediction",
+        )
+    else:
+        if not checkpoint or not data:
+            raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
+        from .model import load_for_inference
+
+        loaded = load_for_inference([checkpoint], model_file)
+        config: dict[str, Any] = loaded.checkpoint["config"] if loaded.checkpoint else {}  # type: ignore[assignment]
+        result = evaluate_model(
+            loaded.model,
+            data,
+            inputs=str(config.get("input", "gray")),
+            size=loaded.size,
+            split=split,
+            truth=truth,
+            batch_size=batch_size,
+            median_scaling=median_scaling,
+            name=Path(checkpoint).parent.name or "model",
+        )
+        result.info["checkpoint"] = checkpoint
+    click.echo(
+        f"{result.images} images; truth: {result.info.get('truth', result.info.get('gt_dir'))}"
+    )
+    click.echo(result.tables(), nl=False)
+    if json_path:
+        write_json(result, json_path)
+        click.echo(f"wrote: {json_path}")
+
+
+@click.command("predict")
+@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.argument("images", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Folder for <name>_depth.png (16-bit, metres x 256) and <name>_color.png.",
+)
+@click.option(
+    "--seg",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="Segmentation map (class-id PNG) for a gray+seg model; one per image.",
+)
+@click.option(
+    "--upsample",
+    type=click.Choice(["bilateral", "bilinear"]),
+    default="bilateral",
+    show_default=True,
+    help="How depth is brought back to the image's size.",
+)
+@click.option(
+    "--model",
+    "model_file",
+    type=click.Path(dir_okay=False),
+    help="The model file of a checkpoint of a hand-written model.",
+)
+@click.option("--threads", type=click.IntRange(1, 1024), help="torch intra-op threads.")
+@reports_errors
+def predict_command(
+    checkpoint: str,
+    images: tuple[str, ...],
+    out: str,
+    seg: tuple[str, ...],
+    upsample: str,
+    model_file: str | None,
+    threads: int | None,
+) -> None:
+    """Predict depth for IMAGES (any size, 8- or 16-bit) with a trained CHECKPOINT."""
+    from .model import load_for_inference
+    from .predict import predict_image
+
+    _threads(threads)
+    loaded = load_for_inference([checkpoint], model_file)
+    if loaded.channels == 2 and len(seg) != len(images):
+        raise click.UsageError(
+            f"this model takes gray + segmentation: give one --seg per image "
+            f"({len(images)} image(s), {len(seg)} --seg)"
+        )
+    if loaded.channels == 1 and seg:
+        raise click.UsageError("this model takes a gray image only; drop --seg")
+    target = Path(out)
+    for i, image in enumerate(images):
+        mask = Path(seg[i]) if seg else None
+        depth, colour = predict_image(
+            loaded.model, Path(image), mask, loaded.size, target, upsample
+        )
+        click.echo(f"{image}: {depth}, {colour}")
+
+
+def runtime_commands() -> list[Any]:
+    """Every command of this module, for the top-level CLI."""
+    return [train_command, eval_command, predict_command]
+
+
+__all__ = ["runtime_commands"]
