@@ -6,10 +6,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-
-SIZE = (64, 212)  # small render size: SGBM still gets a 32-disparity range (12% of 212 px)
-COUNT = 4
-SEED = 7
+from synth_fixture import COUNT, SEED, SIZE
 
 
 @pytest.fixture(scope="session")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +40,38 @@ def test_negative_seed_is_a_usage_error(tmp_path: Path) -> None:
 def test_targets_refuse_to_mix_disparity_ranges(synth_copy: Path) -> None:
     runner = CliRunner()
     assert runner.invoke(data_group, ["targets", str(synth_copy)]).exit_code == 0
+    # The default range is stored resolved: 12 % of 212 px -> 32.
+    assert json.loads((synth_copy / "targets.json").read_text()) == {"max_disp": 32}
+    result = runner.invoke(data_group, ["targets", str(synth_copy), "--max-disp", "32"])
+    assert result.exit_code == 0 and "0 written, 4 already there" in result.output
     result = runner.invoke(data_group, ["targets", str(synth_copy), "--max-disp", "16"])
     assert result.exit_code == 2
-    assert "made with --max-disp default, this run asks for 16" in result.output
+    assert "made with --max-disp 32, this run asks for 16" in result.output
     assert "targets.json" in result.output
+    # The hint suggests an option value that the option accepts, and that resumes.
+    suggested = re.search(r"pass (--max-disp \S+)", result.output)
+    assert suggested is not None
+    result = runner.invoke(data_group, ["targets", str(synth_copy), *suggested[1].split()])
+    assert result.exit_code == 0, result.output
+
+
+def test_targets_json_of_older_versions_means_the_default(synth_copy: Path) -> None:
+    """Older versions wrote null for the default range: it resolves to this folder's default."""
+    (synth_copy / "targets.json").write_text('{"max_disp": null}')
+    runner = CliRunner()
+    result = runner.invoke(data_group, ["targets", str(synth_copy), "--max-disp", "32"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((synth_copy / "targets.json").read_text()) == {"max_disp": 32}
+    result = runner.invoke(data_group, ["targets", str(synth_copy), "--max-disp", "48"])
+    assert result.exit_code == 2 and "made with --max-disp 32" in result.output
+
+
+def test_hostile_targets_json_is_a_data_error(synth_copy: Path) -> None:
+    for text in ('{"max_disp": "64; rm"}', "[1, 2]", "\xff\xfe", '{"max_disp": true}'):
+        (synth_copy / "targets.json").write_text(text, encoding="latin-1")
+        result = CliRunner().invoke(data_group, ["targets", str(synth_copy)])
+        assert result.exit_code == 2 and "target settings" in result.output, text
+        assert "Traceback" not in result.output
 
 
 def test_stats_with_nothing_usable_prints_no_table(synth_copy: Path, tmp_path: Path) -> None:

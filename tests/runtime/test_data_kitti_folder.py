@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
+from synth_fixture import SIZE
 
 from spdnn_compiler.errors import DataError
-from spdnn_compiler.runtime.data import camera, io, kitti, sources
+from spdnn_compiler.runtime.data import camera, io, kitti, layout, sources
 from spdnn_compiler.runtime.data.cli import data_group
 from spdnn_compiler.runtime.data.dataset import DepthDataset
 
-SIZE = (64, 212)  # must match conftest.py's synth_dir fixture
 GT_FRACTION = 0.3  # KITTI's LIDAR ground truth covers roughly a third of the pixels
 
 
@@ -54,7 +54,7 @@ def test_layout_detection_and_split(kitti_dir: Path) -> None:
     assert source.layout == "kitti" and source.root == kitti_dir
     names = sorted(p.stem for p in (kitti_dir / "image_2").glob("*.png"))
     assert source.names() == names
-    assert source.split == sources.split_names(names, sources.KITTI_SPLIT_SEED)
+    assert source.split == layout.split_names(names, sources.KITTI_SPLIT_SEED)
     assert sorted(n for part in source.split.values() for n in part) == names
     assert [len(source.split[k]) for k in ("train", "val", "test")] == [3, 1, 0]
     assert source.target_folders == ("disp_raw", "disp_post")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spdnn_compiler.runtime.data import classes, render, scene
+from spdnn_compiler.runtime.data import classes, raycast, scene
 from spdnn_compiler.runtime.data.camera import Rig, depth_to_disparity
 
 
@@ -30,7 +30,7 @@ def test_fronto_parallel_wall_and_ground() -> None:
         classes.BUILDING,
         (0.5, 0.5, 0.5),
     )
-    left, right = render.render(sc, rig, (0.0, rig.baseline))
+    left, right = raycast.render(sc, rig, (0.0, rig.baseline))
     v = np.arange(rig.height)[:, None] + np.zeros(rig.width)
     with np.errstate(divide="ignore"):
         ground = np.where(v > rig.cy, rig.camera_height * rig.focal / (v - rig.cy), np.inf)
@@ -46,7 +46,7 @@ def test_fronto_parallel_wall_and_ground() -> None:
 
 def test_sky_is_infinite_and_identical_in_both_views() -> None:
     rig = Rig.kitti(64, 212)
-    left, right = render.render(_empty(rig), rig, (0.0, rig.baseline))
+    left, right = raycast.render(_empty(rig), rig, (0.0, rig.baseline))
     sky = left.labels == classes.SKY
     assert sky[: int(rig.cy)].all() and np.isinf(left.depth[sky]).all()
     np.testing.assert_array_equal(left.rgb[sky], right.rgb[sky])  # disparity 0
@@ -57,7 +57,7 @@ def test_sphere_depth_is_the_closed_form() -> None:
     sc = _empty(rig)
     sc.spheres.append((0.0, -1.0, 15.0, 2.0))
     sc.sphere_colour.append((0.2, 0.5, 0.2))
-    (view,) = render.render(sc, rig, (0.0,))
+    (view,) = raycast.render(sc, rig, (0.0,))
     # Centre pixel of the sphere: the ray through (0, -1, 15) enters at distance 2 before it.
     u = int(round(rig.cx))
     v = int(round(rig.cy - rig.focal / 15.0))

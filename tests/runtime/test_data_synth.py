@@ -10,14 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synth_fixture import COUNT, SEED, SIZE
 
 from spdnn_compiler.errors import DataError
-from spdnn_compiler.runtime.data import camera, classes, io, kitti, synth
-
-# Must match conftest.py's synth_dir fixture.
-SIZE = (64, 212)
-COUNT = 4
-SEED = 7
+from spdnn_compiler.runtime.data import camera, classes, io, kitti, layout, synth
 
 
 def test_kitti_rig_scaled_to_render_size() -> None:
@@ -46,8 +42,8 @@ def test_normalisation_is_inverted_exactly_in_range() -> None:
 def test_layout_and_manifest(synth_dir: Path) -> None:
     manifest = json.loads((synth_dir / "manifest.json").read_text())
     assert manifest["seed"] == SEED and manifest["size"] == list(SIZE)
-    names = [synth.sample_name(i) for i in range(COUNT)]
-    for folder in synth.FOLDERS:
+    names = [layout.sample_name(i) for i in range(COUNT)]
+    for folder in layout.SYNTH_FOLDERS:
         assert sorted(p.stem for p in (synth_dir / folder).glob("*.png")) == names
     split = manifest["split"]
     assert sorted(split["train"] + split["val"] + split["test"]) == names
@@ -57,17 +53,17 @@ def test_layout_and_manifest(synth_dir: Path) -> None:
 
 
 def test_split_is_70_20_10_and_seeded() -> None:
-    split = synth.split(1000, 3)
+    split = layout.synth_split(1000, 3)
     assert [len(split[k]) for k in ("train", "val", "test")] == [700, 200, 100]
-    assert split == synth.split(1000, 3)
-    assert split != synth.split(1000, 4)
+    assert split == layout.synth_split(1000, 3)
+    assert split != layout.synth_split(1000, 4)
     assert not set(split["train"]) & set(split["test"])
 
 
 def test_exact_depth_and_disparity_agree_with_geometry(synth_dir: Path) -> None:
     rig = camera.Rig.kitti(*SIZE)
     for i in range(COUNT):
-        name = synth.sample_name(i)
+        name = layout.sample_name(i)
         depth = io.read_png16(synth_dir / "depth" / f"{name}.png")
         disp = io.read_png16(synth_dir / "disp_occ_0" / f"{name}.png")
         labels = io.read_labels(synth_dir / "semantic" / f"{name}.png")
@@ -85,7 +81,7 @@ def test_exact_depth_and_disparity_agree_with_geometry(synth_dir: Path) -> None:
 
 def test_left_and_right_views_are_photometrically_consistent(synth_dir: Path) -> None:
     """Non-occluded pixels reappear in the right view d pixels to the left."""
-    name = synth.sample_name(0)
+    name = layout.sample_name(0)
     left = io.read_rgb(synth_dir / "image_2" / f"{name}.png").astype(np.float32)
     right = io.read_rgb(synth_dir / "image_3" / f"{name}.png").astype(np.float32)
     noc = io.read_png16(synth_dir / "disp_noc_0" / f"{name}.png")
@@ -101,7 +97,7 @@ def test_left_and_right_views_are_photometrically_consistent(synth_dir: Path) ->
 def test_scene_has_the_road_classes(synth_dir: Path) -> None:
     seen: set[int] = set()
     for i in range(COUNT):
-        labels = io.read_labels(synth_dir / "semantic" / f"{synth.sample_name(i)}.png")
+        labels = io.read_labels(synth_dir / "semantic" / f"{layout.sample_name(i)}.png")
         seen |= set(np.unique(labels).tolist())
     wanted = {classes.SKY, classes.BUILDING, classes.ROAD, classes.PAVEMENT, classes.CAR}
     assert wanted <= seen and seen <= set(classes.CLASSES)

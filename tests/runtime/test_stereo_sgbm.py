@@ -102,5 +102,7 @@ def test_lidar_scan_lines_follow_the_laser_geometry() -> None:
     assert set(np.unique(sparse).tolist()) == {0.0, 10.0}
     depth[:, :100] = 0.0  # sky: no return
     depth[:, 100:200] = 150.0  # beyond the 120 m range
-    assert sparse.shape == targets.lidar_scan(depth, f, cx, cy).shape
-    assert (targets.lidar_scan(depth, f, cx, cy)[:, :200] == 0).all()
+    cut = targets.lidar_scan(depth, f, cx, cy)
+    assert (cut[:, :200] == 0).all()
+    # The other columns keep exactly their returns: the sky and range cuts are per pixel.
+    np.testing.assert_array_equal(cut[:, 200:], sparse[:, 200:])

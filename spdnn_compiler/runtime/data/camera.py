@@ -15,7 +15,7 @@ KITTI_CX = 609.5593
 KITTI_CY = 172.854
 KITTI_BASELINE = 0.54  # metres between the two colour cameras
 KITTI_CAMERA_HEIGHT = 1.65  # metres above the road
-MAX_DEPTH = 80.0  # metres: the normalisation range of DESIGN section 7
+MAX_DEPTH = 80.0  # metres: the normalisation range (docs/data.md)
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ def depth_to_disparity(depth: np.ndarray, focal: float, baseline: float) -> np.n
 
 
 def normalise_depth(depth: Any, max_depth: float = MAX_DEPTH) -> Any:
-    """The training target: clip(depth / 80 m, 0, 1) (DESIGN section 7); invalid (0) stays 0.
+    """The training target: clip(depth / 80 m, 0, 1) (docs/data.md); invalid (0) stays 0.
 
     Works on numpy arrays and torch tensors alike (autograd included): both have ``clip``.
     """

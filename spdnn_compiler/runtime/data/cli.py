@@ -7,39 +7,34 @@ this module on start-up, so every command imports its pipeline module when it ru
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import click
 
 from ...clitools import reports_errors
 from ...errors import DataError, Location
+from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE
 
 
 def _size(text: str) -> tuple[int, int]:
-    """Parse ``HxW`` (e.g. 160x528)."""
+    """Parse ``HxW`` (e.g. 160x528) within ``MIN_SIZE`` .. ``MAX_SIZE``."""
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise click.BadParameter(f"expected HxW such as 160x528, got '{text}'") from None
-    if h < 16 or w < 32:
-        raise click.BadParameter(f"size {text} is too small (at least 16x32)")
+        raise click.BadParameter(f"expected HxW such as 160x528, got '{text[:40]}'") from None
+    (h_lo, w_lo), (h_hi, w_hi) = MIN_SIZE, MAX_SIZE
+    if h < h_lo or w < w_lo:
+        raise click.BadParameter(f"size {text} is too small (at least {h_lo}x{w_lo})")
+    if h > h_hi or w > w_hi:
+        raise click.BadParameter(f"size {text[:40]} is too large (at most {h_hi}x{w_hi})")
     return h, w
 
 
 def _jobs(value: int | None) -> int:
-    """Worker processes: the given number, or every CPU this process may use."""
-    if value is not None:
-        return max(value, 1)
-    from .synth import default_jobs
+    """Worker processes: the given number capped at the pool's limit (with a note), or every
+    CPU this process may use."""
+    from ..workers import check_jobs
 
-    return default_jobs()
-
-
-def _bar(total: int, desc: str) -> Any:
-    """A tqdm progress bar on stderr (hidden when stderr is not a terminal)."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="sample", disable=None, leave=False)
+    return check_jobs(value, note=lambda text: click.echo(f"note: {text}", err=True))
 
 
 def _multiple_of_16(ctx: click.Context, param: click.Parameter, value: int | None) -> int | None:
@@ -50,7 +45,10 @@ def _multiple_of_16(ctx: click.Context, param: click.Parameter, value: int | Non
 
 
 jobs_option = click.option(
-    "--jobs", type=click.IntRange(min=1), default=None, help="Worker processes [default: all CPUs]."
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Worker processes, at most 2 per CPU [default: all CPUs].",
 )
 skip_bad_option = click.option(
     "--skip-bad",
@@ -59,7 +57,7 @@ skip_bad_option = click.option(
 )
 max_disp_option = click.option(
     "--max-disp",
-    type=click.IntRange(min=16),
+    type=click.IntRange(min=16, max=MAX_DISP),
     default=None,
     callback=_multiple_of_16,
     help="SGBM disparity range, a multiple of 16 [default: 12% of the width, e.g. 64].",
@@ -87,11 +85,14 @@ def data_group() -> None:
     help="Output folder (created). Re-running with the same options resumes it.",
 )
 @click.option(
-    "--count", type=click.IntRange(min=1), required=True, help="Number of stereo samples to render."
+    "--count",
+    type=click.IntRange(min=1, max=MAX_COUNT),
+    required=True,
+    help=f"Number of stereo samples to render (at most {MAX_COUNT:,}).",
 )
 @click.option(
     "--seed",
-    type=click.IntRange(min=0),
+    type=click.IntRange(min=0, max=MAX_SEED),
     default=0,
     show_default=True,
     help="Seed: sample i is drawn from PCG64(seed + i); same seed, same bytes.",
@@ -102,7 +103,8 @@ def data_group() -> None:
     default="160x528",
     show_default=True,
     metavar="HxW",
-    help="Render size HxW; the KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
+    help=f"Render size HxW, from {MIN_SIZE[0]}x{MIN_SIZE[1]} to {MAX_SIZE[0]}x{MAX_SIZE[1]}; the "
+    "KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
 )
 @jobs_option
 @reports_errors
@@ -113,10 +115,9 @@ def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None)
     from .synth import generate
 
     shape = _size(size)
+    workers = _jobs(jobs)
     start = time.perf_counter()
-    bar = _bar(count, "synth")
-    with bar:
-        written = generate(out, count, seed, shape, _jobs(jobs), bar.update)
+    written = generate(out, count, seed, shape, workers, desc="synth")
     rate = count / max(time.perf_counter() - start, 1e-9)
     click.echo(
         f"{out}: {written} samples written, {count - written} already there ({rate:.1f} samples/s)"
@@ -138,9 +139,8 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
     from .sources import open_source
     from .targets import make_dataset_targets
 
-    bar = _bar(len(open_source(root).names()), "targets")
-    with bar:
-        counts = make_dataset_targets(root, max_disp, skip_bad, _jobs(jobs), bar.update)
+    workers = _jobs(jobs)
+    counts = make_dataset_targets(open_source(root), max_disp, skip_bad, workers, desc="targets")
     click.echo(
         f"{root}: {counts['written']} written, {counts['kept']} already there, "
         f"{counts['skipped']} skipped (bad input)"
@@ -174,9 +174,7 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     from .sources import open_source
     from .stats import dataset_quality, format_report, report_figures
 
-    bar = _bar(len(open_source(root).names(split)), "stats")
-    with bar:
-        report = dataset_quality(root, split, skip_bad, bar.update)
+    report = dataset_quality(open_source(root), split, skip_bad, desc="stats")
     if report.samples == 0:  # a table of zeros would read as perfect targets
         raise DataError(
             f"no usable sample ({len(report.skipped)} skipped as bad input)",
@@ -216,28 +214,16 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
     max-disparity columns. With --post: a dense, edge-preserving map. The output is always a
     KITTI 16-bit PNG (disparity × 256, 0 = invalid).
     """
-    import numpy as np
-
-    from .io import read_rgb, write_png16
-    from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
+    from .io import write_png16
+    from .stereo import match_files
 
     if out.suffix.lower() != ".png":
         raise click.BadParameter(
             f"'{out}' must end in .png: disparity maps are KITTI 16-bit PNGs", param_hint="-o"
         )
-    image_l, image_r = read_rgb(left), read_rgb(right)
-    params = SgbmParams(max_disp=max_disp or default_max_disp(image_l.shape[1]))
-    try:
-        disp = (post_disparity if post else raw_disparity)(image_l, image_r, params)
-    except ValueError as exc:
-        raise DataError(
-            str(exc),
-            Location(str(right)),
-            hint="the pair must be rectified images of the same size",
-        ) from None
-    write_png16(out, disp)
-    covered = 100.0 * float(np.mean(disp > 0))
+    match = match_files(left, right, post, max_disp)
+    write_png16(out, match.disparity)
+    height, width = match.disparity.shape
     click.echo(
-        f"{out}: {disp.shape[1]}x{disp.shape[0]}, max disparity {params.max_disp}, "
-        f"{covered:.1f}% covered"
+        f"{out}: {width}x{height}, max disparity {match.max_disp}, {match.covered_pct:.1f}% covered"
     )

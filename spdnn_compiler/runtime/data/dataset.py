@@ -9,7 +9,8 @@ Each item is a dict of tensors at ``size`` (default 80x264, the paper's input si
 - ``input``  (C,H,W) float32 in [0,1]: gray = left image / 255; with ``inputs="gray+seg"`` a
   second channel = class id / (NUM_CLASSES - 1) (classes.py).
 - ``target`` (1,H,W) float32: the chosen target's depth normalised as clip(z / 80 m, 0, 1)
-  (DESIGN section 7); 0 where ``target_valid`` is False. :func:`denormalise_depth` inverts it.
+  (docs/data.md, "Target normalisation"); 0 where ``target_valid`` is False;
+  :func:`denormalise_depth` inverts it.
 - ``target_valid`` (1,H,W) bool: pixels the target covers (raw has holes, lidar is sparse).
 - ``depth`` (1,H,W) float32: the ground truth for metrics in metres (exact or lidar), 0 = invalid;
   ``valid`` (1,H,W) bool is ``depth > 0``.

@@ -6,7 +6,9 @@ PNG conventions (KITTI): disparity and depth are 16-bit single-channel PNGs hold
 
 from __future__ import annotations
 
+import io
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +20,8 @@ from ...fileio import write_atomic
 
 PNG16_SCALE = 256.0
 PNG16_MAX = 65535
+MAX_IMAGE_BYTES = 256 << 20  # KITTI's PNGs are ~1 MB
+MAX_PIXELS = 1 << 26  # 67 megapixels: far above KITTI's 0.47, far below a decompression bomb
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -29,7 +33,11 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def remove_stale_temporaries(root: Path, folders: tuple[str, ...]) -> int:
-    """Delete temporaries (``.NAME.tmpPID``) an interrupted run left in ``root/folder``."""
+    """Delete the temporaries an interrupted run left in ``root/folder``.
+
+    :func:`fileio.write_atomic` names them ``.NAME.RANDOM.tmp``; the pattern also matches the
+    ``.NAME.tmpPID`` names older versions used.
+    """
     removed = 0
     for folder in folders:
         for path in (Path(root) / folder).glob(".*.tmp*"):
@@ -94,23 +102,85 @@ def write_png16(path: Path, values: np.ndarray) -> None:
     write_png(path, to_png16(values))
 
 
-def _read_raw(path: Path, flags: int) -> np.ndarray:
-    """Read a PNG with cv2; DataError naming the file when it is missing or not decodable."""
+def _read_bytes(path: Path) -> np.ndarray:
+    """The bytes of an image file; DataError naming it if missing, unreadable or too large."""
     path = Path(path)
     if not path.is_file():
         raise DataError("file not found", Location(str(path)), hint="check the path")
     try:
-        data = np.fromfile(str(path), dtype=np.uint8)
+        size = path.stat().st_size
+        if size > MAX_IMAGE_BYTES:
+            raise DataError(
+                f"the file is {size:,} bytes, more than the {MAX_IMAGE_BYTES:,} an image may have",
+                Location(str(path)),
+            )
+        return np.fromfile(str(path), dtype=np.uint8)
     except OSError as exc:
         raise DataError(f"cannot read the file ({exc.strerror})", Location(str(path))) from None
-    image = cv2.imdecode(data, flags) if data.size else None
-    if image is None:
+
+
+def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
+    """((H, W), PIL mode) from the image header alone; DataError if it is no image or its size
+    is above ``MAX_PIXELS`` (a decompression bomb: a small file that decodes to gigabytes)."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data.tobytes())) as image:
+                (width, height), mode = image.size, image.mode
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError):
+        raise _undecodable(path) from None
+    if width * height > MAX_PIXELS:
         raise DataError(
-            "cannot decode the image (corrupt or truncated file)",
+            f"the image header says {width}x{height} pixels, more than the {MAX_PIXELS:,} "
+            "allowed (a corrupt or hostile file?)",
             Location(str(path)),
-            hint="delete the file and re-run the command that wrote it",
         )
+    return (height, width), mode
+
+
+def _undecodable(path: Path) -> DataError:
+    """The error for a file that is no decodable image."""
+    return DataError(
+        "cannot decode the image (corrupt or truncated file)",
+        Location(str(path)),
+        hint="delete the file and re-run the command that wrote it",
+    )
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(H, W) of an image file, from its header; DataError as for the readers."""
+    return _header(_read_bytes(path), Path(path))[0]
+
+
+def _read_raw(path: Path, flags: int) -> np.ndarray:
+    """Read an image with cv2; DataError naming the file when it is missing or not decodable."""
+    image, _ = _read_checked(path, flags)
     return image
+
+
+def _read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
+    """The decoded image and its PIL mode (``L``, ``RGB``, ``I;16`` ...)."""
+    data = _read_bytes(path)
+    if not data.size:
+        raise _undecodable(Path(path))
+    _, mode = _header(data, Path(path))
+    image = cv2.imdecode(data, flags)
+    if image is None:
+        raise _undecodable(Path(path))
+    return image, mode
+
+
+def _check_photo(mode: str, path: Path) -> None:
+    """DataError for a 16-bit single-channel image read as a photo: a depth or disparity map."""
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N", "I"):
+        raise DataError(
+            f"{Path(path).name} is a 16-bit single-channel image, which looks like a depth or "
+            "disparity map, not a photo",
+            Location(str(path)),
+            hint="pass the 8-bit colour or gray views (KITTI: image_2/ and image_3/)",
+        )
 
 
 def read_png16_raw(path: Path) -> np.ndarray:
@@ -134,14 +204,22 @@ def read_png16(path: Path) -> np.ndarray:
 
 
 def read_rgb(path: Path) -> np.ndarray:
-    """Read a colour (or gray) image as uint8 RGB (H,W,3)."""
-    image = _read_raw(path, cv2.IMREAD_COLOR)
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    """Read a colour (or gray) photo as uint8 RGB (H,W,3); DataError for a 16-bit map."""
+    return read_photo(path)[0]
+
+
+def read_photo(path: Path) -> tuple[np.ndarray, str]:
+    """:func:`read_rgb` plus the file's PIL mode (``L`` = 8-bit gray, ``P`` = palette ...)."""
+    image, mode = _read_checked(path, cv2.IMREAD_COLOR)
+    _check_photo(mode, path)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB), mode
 
 
 def read_gray(path: Path) -> np.ndarray:
-    """Read an image as uint8 gray (H,W)."""
-    return _read_raw(path, cv2.IMREAD_GRAYSCALE)
+    """Read a photo as uint8 gray (H,W); DataError for a 16-bit map."""
+    image, mode = _read_checked(path, cv2.IMREAD_GRAYSCALE)
+    _check_photo(mode, path)
+    return image
 
 
 def read_labels(path: Path) -> np.ndarray:

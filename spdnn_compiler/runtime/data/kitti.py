@@ -16,7 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError, Location
+from . import layout as L
 from .io import atomic_write_text, read_png16
+
+MAX_CALIB_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -34,8 +37,17 @@ def parse_calib(path: Path) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise DataError("calibration file not found", Location(str(path)))
+    try:
+        if path.stat().st_size > MAX_CALIB_BYTES:
+            raise DataError(
+                f"a calibration file is a few kB; this one is over {MAX_CALIB_BYTES:,} bytes",
+                Location(str(path)),
+            )
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise DataError(f"cannot read the file ({exc.strerror})", Location(str(path))) from None
     out: dict[str, np.ndarray] = {}
-    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+    for number, line in enumerate(text.splitlines(), start=1):
         if ":" not in line:
             if line.strip():
                 raise DataError(
@@ -66,10 +78,17 @@ def read_stereo_calib(path: Path, cameras: tuple[int, int] = (2, 3)) -> StereoCa
     values = parse_calib(Path(path))
     left = _projection(values, (f"P_rect_0{cameras[0]}", f"P{cameras[0]}"), Path(path))
     right = _projection(values, (f"P_rect_0{cameras[1]}", f"P{cameras[1]}"), Path(path))
+    if not (np.isfinite(left).all() and np.isfinite(right).all()):
+        raise DataError("the projection matrices must be finite numbers", Location(str(path)))
     focal = float(left[0, 0])
     if focal <= 0:
         raise DataError("focal length must be positive", Location(str(path)))
     baseline = float(left[0, 3] - right[0, 3]) / focal
+    if baseline <= 0:
+        raise DataError(
+            f"the baseline must be positive, got {baseline:g} m (left and right swapped?)",
+            Location(str(path)),
+        )
     return StereoCalib(focal=focal, baseline=baseline, cx=float(left[0, 2]), cy=float(left[1, 2]))
 
 
@@ -115,22 +134,26 @@ class StereoSample:
 class KittiStereo:
     """KITTI stereo 2012 or 2015 ``training``/``testing`` folder (or the folder holding it)."""
 
-    def __init__(self, root: Path, version: int | None = None, frame: str = "10") -> None:
+    def __init__(self, root: Path, version: int | None = None, frame: str = L.FRAME) -> None:
         root = Path(root)
-        if (root / "training").is_dir() and not has_stereo_images(root):
-            root = root / "training"
+        if (root / L.TRAINING).is_dir() and not has_stereo_images(root):
+            root = root / L.TRAINING
         if not root.is_dir():
             raise DataError("KITTI stereo folder not found", Location(str(root)))
         self.root = root
-        self.version = version or (2015 if (root / "image_2").is_dir() else 2012)
+        self.version = version or (2015 if (root / L.LEFT).is_dir() else 2012)
         if self.version == 2015:
-            left, right, occ, noc = "image_2", "image_3", "disp_occ_0", "disp_noc_0"
-            self.calib_dir, self.cameras = root / "calib_cam_to_cam", (2, 3)
+            left, right, occ, noc = L.LEFT, L.RIGHT, L.DISP_OCC, L.DISP_NOC
+            self.calib_dir, self.cameras = root / L.CALIB, (2, 3)
         elif self.version == 2012:
-            colored = (root / "colored_0").is_dir()
-            left, right = ("colored_0", "colored_1") if colored else ("image_0", "image_1")
-            occ, noc = "disp_occ", "disp_noc"
-            self.calib_dir, self.cameras = root / "calib", ((2, 3) if colored else (0, 1))
+            colored = (root / L.LEFT_2012_COLOUR).is_dir()
+            left, right = (
+                (L.LEFT_2012_COLOUR, L.RIGHT_2012_COLOUR)
+                if colored
+                else (L.LEFT_2012_GRAY, L.RIGHT_2012_GRAY)
+            )
+            occ, noc = L.DISP_OCC_2012, L.DISP_NOC_2012
+            self.calib_dir, self.cameras = root / L.CALIB_2012, ((2, 3) if colored else (0, 1))
         else:
             raise DataError(f"unknown KITTI stereo version {self.version}", Location(str(root)))
         self.left_folder, self.disp_folders = left, (occ, noc)
@@ -143,9 +166,8 @@ class KittiStereo:
         self.samples: list[StereoSample] = []
         for path in sorted((root / left).glob(f"*_{frame}.png")):
             name = path.stem
-            index = name.split("_")[0]
             occ_path, noc_path = root / occ / path.name, root / noc / path.name
-            calib_path = self.calib_dir / f"{index}.txt"
+            calib_path = self.calib_dir / L.calib_name(name)
             self.samples.append(
                 StereoSample(
                     name=name,
@@ -179,7 +201,7 @@ class KittiStereo:
 
 def has_stereo_images(root: Path) -> bool:
     """True if ``root`` itself holds one of the KITTI image folders."""
-    return any((root / name).is_dir() for name in ("image_2", "colored_0", "image_0"))
+    return any((root / name).is_dir() for name in L.LEFT_IMAGE_FOLDERS)
 
 
 @dataclass(frozen=True)

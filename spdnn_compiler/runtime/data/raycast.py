@@ -112,124 +112,187 @@ def raycast(
     return depth, ids, axis
 
 
+@dataclass
+class _Hits:
+    """The solid (non-sky) pixels of all views, flattened: where each ray hit what."""
+
+    flat: np.ndarray  # (N,) indices into the (V,H,W) grid
+    t: np.ndarray  # (N,) float32 z-depth
+    pox: np.ndarray  # (N,) float32 x of the pixel's camera
+    px: np.ndarray  # (N,) float32 world hit point
+    py: np.ndarray
+    pz: np.ndarray
+    footprint: np.ndarray  # (N,) metres one pixel covers
+    pid: np.ndarray  # (N,) primitive id (GROUND_ID, box k, or len(boxes) + sphere k)
+    axis: np.ndarray  # (N,) int8 hit face axis (3: sphere)
+
+
 def render(
     scene: S.Scene, rig: Rig, origins: tuple[float, ...], noise: np.ndarray | None = None
 ) -> list[View]:
     """Render the cameras at x = ``origins``: colour, exact depth, labels; ``noise`` (V,H,W,1)."""
     depth, ids, axis = raycast(scene, rig, origins)
     n, h, w = depth.shape
-    ox_view = np.asarray(origins, dtype=np.float32)
     tex = textures()
-    a = (np.arange(w) - rig.cx) / rig.focal
-    b = (np.arange(h) - rig.cy) / rig.focal
     rgb = np.zeros((n, h, w, 3), dtype=np.float32)
     labels = np.full((n, h, w), C.SKY, dtype=np.uint8)
-    n_boxes = len(scene.boxes)
-    box_mat = np.array(scene.box_material + [S.FOLIAGE] * len(scene.spheres), dtype=np.int32)
-    box_cls = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)
-    colours = np.array(scene.box_colour + scene.sphere_colour, dtype=np.float32).reshape(-1, 3)
-    bounds = np.array(scene.boxes, dtype=np.float64).reshape(-1, 6)
-    params = np.array(scene.box_param, dtype=np.float64).reshape(-1, 2)
-    spheres = np.array(scene.spheres, dtype=np.float64).reshape(-1, 4)
-
-    # Sky: gradient plus clouds fixed to the pixel grid (same in both views: disparity 0).
     sky = ids == SKY_ID
+    _paint_sky(rgb, sky, rig, tex)
+    hits = _hits(~sky, depth, ids, axis, rig, origins)
+    sun = scene.sun.astype(np.float32)
+    lambert = np.empty(hits.t.size, dtype=np.float32)
+    colour = np.ones((hits.t.size, 3), dtype=np.float32)
+    lab = np.zeros(hits.t.size, dtype=np.uint8)
+
+    ground = hits.pid == GROUND_ID
+    if ground.any():
+        x, z, fp = hits.px[ground], hits.pz[ground], hits.footprint[ground]
+        _shade_ground(scene, x, z, fp, colour, lab, ground, tex)
+        lambert[ground] = max(-float(sun[1]), 0.0)
+    obj = np.nonzero(~ground)[0]
+    oid = hits.pid[obj]
+    lab[obj] = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)[oid]
+    lambert[obj] = _object_lambert(scene, hits, obj, sun)
+    colour[obj] = _object_colours(scene, hits, obj, tex)
+    labels.reshape(-1)[hits.flat] = lab
+
+    clear = np.exp(-hits.t / np.float32(250.0))  # haze: 1 - clear blends to a light gray
+    gain = (0.45 + 0.65 * lambert) * clear
+    haze = (np.float32(0.85) * (1 - clear))[:, None]
+    rgb.reshape(-1, 3)[hits.flat] = colour * gain[:, None] + haze
+    if noise is not None:
+        rgb += noise
+    np.clip(rgb, 0.0, 1.0, out=rgb)
+    depth32 = depth.astype(np.float32)
+    return [View(rgb=rgb[i], depth=depth32[i], labels=labels[i]) for i in range(n)]
+
+
+def _paint_sky(rgb: np.ndarray, sky: np.ndarray, rig: Rig, tex: dict[str, np.ndarray]) -> None:
+    """Sky: gradient plus clouds fixed to the pixel grid (same in both views: disparity 0)."""
     _, vv, uu = np.nonzero(sky)
     up = np.clip(1.0 - vv / max(rig.cy, 1.0), 0, 1)[:, None]
     cloud = tex["plaster"][3, (vv * 3) % 512, (uu * 2) % 512][:, None]
     horizon, zenith = np.array([0.85, 0.88, 0.92]), np.array([0.4, 0.55, 0.85])
     rgb[sky] = ((horizon * (1 - up) + zenith * up) * (0.85 + 0.15 * cloud)).astype(np.float32)
 
-    solid = ~sky
-    flat = np.flatnonzero(solid)  # int indices: far faster than boolean masks on (V,H,W,3)
+
+def _hits(
+    solid: np.ndarray,
+    depth: np.ndarray,
+    ids: np.ndarray,
+    axis: np.ndarray,
+    rig: Rig,
+    origins: tuple[float, ...],
+) -> _Hits:
+    """World hit points of the ``solid`` (V,H,W) pixels, flattened to int indices (far faster
+    than boolean masks on (V,H,W,3))."""
+    flat = np.flatnonzero(solid)
     ww, vv, uu = np.unravel_index(flat, solid.shape)
     t = depth.reshape(-1)[flat].astype(np.float32)
-    a32, b32 = a.astype(np.float32), b.astype(np.float32)
-    pox = ox_view[ww]  # (N,) origin of each pixel's camera
-    px, py, pz = pox + t * a32[uu], t * b32[vv], t
-    footprint = t / np.float32(rig.focal)  # metres one pixel covers
-    sun = scene.sun.astype(np.float32)
-    lambert = np.empty(t.size, dtype=np.float32)
-    colour = np.ones((t.size, 3), dtype=np.float32)
-    pid = ids.reshape(-1)[flat]
-    lab = np.zeros(t.size, dtype=np.uint8)
+    a32 = ((np.arange(rig.width) - rig.cx) / rig.focal).astype(np.float32)
+    b32 = ((np.arange(rig.height) - rig.cy) / rig.focal).astype(np.float32)
+    pox = np.asarray(origins, dtype=np.float32)[ww]  # (N,) origin of each pixel's camera
+    return _Hits(
+        flat=flat,
+        t=t,
+        pox=pox,
+        px=pox + t * a32[uu],
+        py=t * b32[vv],
+        pz=t,
+        footprint=t / np.float32(rig.focal),
+        pid=ids.reshape(-1)[flat],
+        axis=axis.reshape(-1)[flat],
+    )
 
-    ground = pid == GROUND_ID
-    if ground.any():
-        _shade_ground(scene, px[ground], pz[ground], footprint[ground], colour, lab, ground, tex)
-        lambert[ground] = max(-float(sun[1]), 0.0)
-    obj = np.nonzero(~ground)[0]
-    oid = pid[obj]
-    lab[obj] = box_cls[oid]
-    mat = box_mat[oid]
-    ax = axis.reshape(-1)[flat][obj]
-    ox_, oy, oz = px[obj], py[obj], pz[obj]
+
+def _object_lambert(scene: S.Scene, hits: _Hits, obj: np.ndarray, sun: np.ndarray) -> np.ndarray:
+    """Lambertian factor of the box and sphere hits ``obj`` (indices into ``hits``)."""
+    oid, ax = hits.pid[obj], hits.axis[obj]
+    ox_, oy, oz = hits.px[obj], hits.py[obj], hits.pz[obj]
     # Box faces face the camera along the hit axis: normal = -sign(position_k) e_k.
-    rel = np.stack([ox_ - pox[obj], oy, oz])  # (3, N) relative to this camera
+    rel = np.stack([ox_ - hits.pox[obj], oy, oz])  # (3, N) relative to this camera
     boxy = ax < 3
     axk = np.where(boxy, ax, 0)
     pos_k = np.take_along_axis(rel, axk[None, :].astype(np.int64), 0)[0]
     lam = np.maximum(-np.sign(pos_k) * sun[axk], 0.0)
     sph = np.nonzero(~boxy)[0]
     if sph.size:
-        sp = spheres[oid[sph] - n_boxes].astype(np.float32)
+        spheres = np.array(scene.spheres, dtype=np.float64).reshape(-1, 4)
+        sp = spheres[oid[sph] - len(scene.boxes)].astype(np.float32)
         nrm = (np.stack([ox_[sph], oy[sph], oz[sph]], 1) - sp[:, :3]) / sp[:, 3:4]
         lam[sph] = np.maximum(nrm @ sun, 0.0)
-    lambert[obj] = lam
-    bi = np.where(boxy, oid, 0)
+    return lam
+
+
+def _object_colours(
+    scene: S.Scene, hits: _Hits, obj: np.ndarray, tex: dict[str, np.ndarray]
+) -> np.ndarray:
+    """Colour (N,3) of the box and sphere hits ``obj``: base colour times the material texture,
+    with windows on facades."""
+    oid, ax = hits.pid[obj], hits.axis[obj]
+    ox_, oy, oz = hits.px[obj], hits.py[obj], hits.pz[obj]
+    mat = np.array(scene.box_material + [S.FOLIAGE] * len(scene.spheres), dtype=np.int32)[oid]
+    colours = np.array(scene.box_colour + scene.sphere_colour, dtype=np.float32).reshape(-1, 3)
     # Surface coordinates (s along, t up) in metres, from the world hit point.
     height = np.float32(scene.camera_height) - oy
     along = np.where(ax == 0, oz, ox_ + oz * (ax == 3))
-    fp = footprint[obj]
+    fp = hits.footprint[obj]
     oc = colours[oid]
     val = np.ones(oid.size, dtype=np.float32)
     for m in np.unique(mat):
         sel = np.nonzero(mat == m)[0]
-        s, tt, f = along[sel], height[sel], fp[sel]
-        if m == S.FACADE_BRICK:
-            val[sel] = sample(tex["brick"], s, tt, f, 128.0)
-        elif m == S.FACADE_PLASTER:
-            val[sel] = sample(tex["plaster"], s * 1.7, tt * 1.3, f, 90.0)
-        elif m in (S.CAR_BODY, S.CLOTH, S.SIGN_PAINT, S.METAL):
-            val[sel] = sample(tex["smooth"], s * 1.7, tt * 1.3, f, 90.0)
-        elif m in (S.BARK, S.FENCE_WOOD):
-            v = sample(tex["gravel"], s, tt * 0.3, f, 200.0)
-            if m == S.FENCE_WOOD:  # vertical slats
-                v *= np.where((s % 0.15) < 0.03, 0.55, 1.0).astype(np.float32)
-            val[sel] = v
-        elif m == S.FOLIAGE:
-            val[sel] = sample(tex["grass"], s, tt, f, 150.0) * 1.1
-        else:  # glass, tyres: dark, faint texture
-            val[sel] = sample(tex["smooth"], s, tt, f, 60.0) * 0.9
+        s, tt = along[sel], height[sel]
+        val[sel] = _texture(int(m), s, tt, fp[sel], tex)
         if m in (S.FACADE_BRICK, S.FACADE_PLASTER):
-            k = oid[sel]
-            corner = np.where(ax[sel] == 0, bounds[k, 4], bounds[k, 0]).astype(np.float32)
-            ls = s - corner
-            # Window periods (m); 0 = a plain facade (NaN-free: the period becomes 1, no window).
-            ps, ph = params[k, 0].astype(np.float32), params[k, 1].astype(np.float32)
-            plain = (ps <= 0) | (ph <= 0)
-            ps, ph = np.where(plain, 1, ps), np.where(plain, 1, ph)
-            fs, fh = (ls % ps) / ps, (tt % ph) / ph
-            win = (fs > 0.3) & (fs < 0.75) & (fh > 0.35) & (fh < 0.8) & (tt > ph) & (ax[sel] != 1)
-            win &= ~plain
-            wi = np.nonzero(win)[0]
-            if wi.size:
-                shade = 0.2 + 0.12 * (
-                    (np.floor(ls[wi] / ps[wi]) * 7 + np.floor(tt[wi] / ph[wi]) * 3) % 4
-                )
-                oc[sel[wi]] = shade[:, None] * np.array([0.9, 1.0, 1.15], dtype=np.float32)
-    del bi
-    colour[obj] = oc * val[:, None]
-    labels.reshape(-1)[flat] = lab
+            _paint_windows(scene, oc, sel, oid[sel], ax[sel], s, tt)
+    return oc * val[:, None]
 
-    clear = np.exp(-t / np.float32(250.0))  # haze: 1 - clear blends to a light gray
-    gain = (0.45 + 0.65 * lambert) * clear
-    rgb.reshape(-1, 3)[flat] = colour * gain[:, None] + (np.float32(0.85) * (1 - clear))[:, None]
-    if noise is not None:
-        rgb += noise
-    np.clip(rgb, 0.0, 1.0, out=rgb)
-    depth32 = depth.astype(np.float32)
-    return [View(rgb=rgb[i], depth=depth32[i], labels=labels[i]) for i in range(n)]
+
+def _texture(
+    m: int, s: np.ndarray, tt: np.ndarray, f: np.ndarray, tex: dict[str, np.ndarray]
+) -> np.ndarray:
+    """Texture brightness of material ``m`` at surface coordinates (s, tt), footprint ``f``."""
+    if m == S.FACADE_BRICK:
+        return sample(tex["brick"], s, tt, f, 128.0)
+    if m == S.FACADE_PLASTER:
+        return sample(tex["plaster"], s * 1.7, tt * 1.3, f, 90.0)
+    if m in (S.CAR_BODY, S.CLOTH, S.SIGN_PAINT, S.METAL):
+        return sample(tex["smooth"], s * 1.7, tt * 1.3, f, 90.0)
+    if m in (S.BARK, S.FENCE_WOOD):
+        v = sample(tex["gravel"], s, tt * 0.3, f, 200.0)
+        if m == S.FENCE_WOOD:  # vertical slats
+            v *= np.where((s % 0.15) < 0.03, 0.55, 1.0).astype(np.float32)
+        return v
+    if m == S.FOLIAGE:
+        return sample(tex["grass"], s, tt, f, 150.0) * 1.1
+    return sample(tex["smooth"], s, tt, f, 60.0) * 0.9  # glass, tyres: dark, faint texture
+
+
+def _paint_windows(
+    scene: S.Scene,
+    oc: np.ndarray,
+    sel: np.ndarray,
+    k: np.ndarray,
+    ax: np.ndarray,
+    s: np.ndarray,
+    tt: np.ndarray,
+) -> None:
+    """Overwrite ``oc[sel]`` with window glass where facade boxes ``k`` have windows."""
+    bounds = np.array(scene.boxes, dtype=np.float64).reshape(-1, 6)
+    params = np.array(scene.box_param, dtype=np.float64).reshape(-1, 2)
+    corner = np.where(ax == 0, bounds[k, 4], bounds[k, 0]).astype(np.float32)
+    ls = s - corner
+    # Window periods (m); 0 = a plain facade (NaN-free: the period becomes 1, no window).
+    ps, ph = params[k, 0].astype(np.float32), params[k, 1].astype(np.float32)
+    plain = (ps <= 0) | (ph <= 0)
+    ps, ph = np.where(plain, 1, ps), np.where(plain, 1, ph)
+    fs, fh = (ls % ps) / ps, (tt % ph) / ph
+    win = (fs > 0.3) & (fs < 0.75) & (fh > 0.35) & (fh < 0.8) & (tt > ph) & (ax != 1)
+    win &= ~plain
+    wi = np.nonzero(win)[0]
+    if wi.size:
+        shade = 0.2 + 0.12 * ((np.floor(ls[wi] / ps[wi]) * 7 + np.floor(tt[wi] / ph[wi]) * 3) % 4)
+        oc[sel[wi]] = shade[:, None] * np.array([0.9, 1.0, 1.15], dtype=np.float32)
 
 
 def _shade_ground(

@@ -25,16 +25,33 @@ from typing import Literal
 import numpy as np
 
 from ...errors import DataError, Location
+from . import layout as L
 from .camera import disparity_to_depth
 from .io import read_png16
 from .kitti import KittiStereo, StereoCalib, StereoSample, has_stereo_images, read_stereo_calib
-from .synth import MANIFEST, read_manifest, split_names
+from .layout import (
+    CALIB,
+    DEPTH,
+    DISP_NOC,
+    DISP_OCC,
+    DISP_POST,
+    DISP_RAW,
+    LEFT,
+    LIDAR,
+    MANIFEST,
+    RIGHT,
+    SEMANTIC,
+    calib_name,
+    read_manifest,
+    split_names,
+)
 
 KITTI_SPLIT_SEED = 0
 LAYOUT_HINT = (
-    "expected manifest.json (a 'spdnnc data synth' folder), or a KITTI stereo folder: 2015 "
-    "image_2/ image_3/ disp_occ_0/ disp_noc_0/ calib_cam_to_cam/, 2012 colored_0/ colored_1/ "
-    "(or image_0/ image_1/) disp_occ/ disp_noc/ calib/"
+    f"expected {MANIFEST} (a 'spdnnc data synth' folder), or a KITTI stereo folder: 2015 "
+    f"{LEFT}/ {RIGHT}/ {DISP_OCC}/ {DISP_NOC}/ {CALIB}/, 2012 {L.LEFT_2012_COLOUR}/ "
+    f"{L.RIGHT_2012_COLOUR}/ (or {L.LEFT_2012_GRAY}/ {L.RIGHT_2012_GRAY}/) {L.DISP_OCC_2012}/ "
+    f"{L.DISP_NOC_2012}/ {L.CALIB_2012}/"
 )
 
 
@@ -49,8 +66,8 @@ class MapSpec:
 
 # Targets written by ``data targets`` (both layouts).
 _TARGET_MAPS = {
-    "raw": MapSpec("disp_raw", "disparity", False),
-    "post": MapSpec("disp_post", "disparity", False),
+    "raw": MapSpec(DISP_RAW, "disparity", False),
+    "post": MapSpec(DISP_POST, "disparity", False),
 }
 
 
@@ -95,7 +112,7 @@ class DataSource:
 
     def calib_path(self, name: str) -> Path:
         """The calibration file of sample ``name`` (KITTI: one per frame index)."""
-        return self.calib_dir / f"{name.split('_')[0]}.txt"
+        return self.calib_dir / calib_name(name)
 
     def calib(self, name: str) -> StereoCalib:
         """Focal, baseline and principal point of sample ``name``."""
@@ -132,14 +149,19 @@ def _read_calib(path: Path, cameras: tuple[int, int]) -> StereoCalib:
     return read_stereo_calib(path, cameras)
 
 
-def open_source(root: Path) -> DataSource:
-    """Detect the layout of ``root``: synth (manifest.json), KITTI stereo, or a DataError."""
+def open_source(root: Path | DataSource) -> DataSource:
+    """Detect the layout of ``root``: synth (manifest.json), KITTI stereo, or a DataError.
+
+    A :class:`DataSource` is returned as it is, so callers may hand on one already opened.
+    """
+    if isinstance(root, DataSource):
+        return root
     root = Path(root)
     if not root.is_dir():
         raise DataError("data folder not found", Location(str(root)), hint=LAYOUT_HINT)
     if (root / MANIFEST).is_file():
         return _synth_source(root)
-    if has_stereo_images(root) or has_stereo_images(root / "training"):
+    if has_stereo_images(root) or has_stereo_images(root / L.TRAINING):
         return _kitti_source(root)
     raise DataError(
         "not a data folder: no manifest.json and no KITTI stereo image folder",
@@ -157,28 +179,28 @@ def _synth_source(root: Path) -> DataSource:
         file = f"{name}.png"
         samples[name] = StereoSample(
             name=name,
-            left=root / "image_2" / file,
-            right=root / "image_3" / file,
-            disp_occ=root / "disp_occ_0" / file,
-            disp_noc=root / "disp_noc_0" / file,
-            calib=root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt",
+            left=root / LEFT / file,
+            right=root / RIGHT / file,
+            disp_occ=root / DISP_OCC / file,
+            disp_noc=root / DISP_NOC / file,
+            calib=root / CALIB / calib_name(name),
         )
     maps = {
         **_TARGET_MAPS,
-        "exact": MapSpec("depth", "depth", False),
-        "lidar": MapSpec("lidar", "depth", True),
+        "exact": MapSpec(DEPTH, "depth", False),
+        "lidar": MapSpec(LIDAR, "depth", True),
     }
     return DataSource(
         root=root,
         layout="synth",
         split=split,
         samples=samples,
-        disp_folder="disp_occ_0",
-        calib_dir=root / "calib_cam_to_cam",
+        disp_folder=DISP_OCC,
+        calib_dir=root / CALIB,
         cameras=(2, 3),
         maps=maps,
-        target_folders=("disp_raw", "disp_post", "lidar"),
-        seg_folder="semantic",
+        target_folders=(DISP_RAW, DISP_POST, LIDAR),
+        seg_folder=SEMANTIC,
     )
 
 
@@ -193,7 +215,7 @@ def _kitti_source(root: Path) -> DataSource:
         )
     samples = {s.name: s for s in stereo.samples}
     truth = MapSpec(stereo.disp_folders[0], "disparity", True)
-    has_seg = (stereo.root / "semantic").is_dir()
+    has_seg = (stereo.root / SEMANTIC).is_dir()
     return DataSource(
         root=stereo.root,
         layout="kitti",
@@ -203,6 +225,6 @@ def _kitti_source(root: Path) -> DataSource:
         calib_dir=stereo.calib_dir,
         cameras=stereo.cameras,
         maps={**_TARGET_MAPS, "exact": truth, "lidar": truth},
-        target_folders=("disp_raw", "disp_post"),
-        seg_folder="semantic" if has_seg else None,
+        target_folders=(DISP_RAW, DISP_POST),
+        seg_folder=SEMANTIC if has_seg else None,
     )

@@ -14,16 +14,18 @@ ground-truth disparity, pooled over the samples:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import DataError
+from ..workers import imap_progress
 from .camera import MAX_DEPTH, disparity_to_depth
 from .io import read_png16
-from .sources import open_source
+from .kitti import StereoCalib
+from .sources import DataSource, open_source
 
 TARGETS = ("raw", "post")
 
@@ -49,7 +51,8 @@ class Quality:
         self.bad2 += int((cov & (err > 2.0)).sum())
         self.d1 += int((cov & (err > 3.0) & (err > 0.05 * gt)).sum())
         ok = cov & (gt_depth > 1e-3) & (gt_depth <= MAX_DEPTH)
-        # Depth of the target, clamped to [1e-3, 80] m as the KITTI/Eigen metrics do (DESIGN 7).
+        # Depth of the target, clamped to [1e-3, 80] m as the KITTI/Eigen metrics do
+        # (docs/metrics.md).
         z = np.clip(disparity_to_depth(disp[ok], fb, 1.0), 1e-3, MAX_DEPTH)
         self.absrel_sum += float(np.sum(np.abs(z - gt_depth[ok]) / gt_depth[ok]))
         self.absrel_n += int(ok.sum())
@@ -80,40 +83,55 @@ class Report:
 
 
 def dataset_quality(
-    root: Path,
+    root: Path | DataSource,
     split: str | None = None,
     skip_bad: bool = False,
-    progress: Callable[[int], None] | None = None,
+    desc: str | None = None,
 ) -> Report:
-    """Compare ``disp_raw``/``disp_post`` with the ground truth over the samples (sources.py)."""
-    source = open_source(Path(root))
+    """Compare ``disp_raw``/``disp_post`` with the ground truth over the samples (sources.py).
+
+    ``root`` is a folder or a source already opened; ``desc`` labels a progress bar.
+    """
+    source = open_source(root)
+    names = source.names(split)
     report = Report()
-    for name in source.names(split):
-        try:
-            gt = read_png16(source.disparity_path(name))
-            depth = source.depth(name, "exact")
-            calib = source.calib(name)
-            maps = {t: read_png16(source.map_path(name, t)) for t in TARGETS}
-        except DataError as exc:
-            if not skip_bad:
-                if (
-                    "not found" in exc.message
-                    and exc.location
-                    and any(f"disp_{t}" in exc.location.file for t in TARGETS)
-                ):
-                    exc.hint = "run 'spdnnc data targets DIR' first"
-                raise
+    loaded = imap_progress(partial(_load, source, skip_bad), names, 1, desc, len(names))
+    for name, sample in zip(names, loaded, strict=True):
+        if sample is None:
             report.skipped.append(name)
-        else:
-            fb = calib.focal * calib.baseline
-            both = np.logical_and.reduce([d > 0 for d in maps.values()])
-            for target, disp in maps.items():
-                report.quality[target].add(disp, gt, depth, fb)
-                report.common[target].add(np.where(both, disp, 0.0), gt, depth, fb)
-            report.samples += 1
-        if progress:
-            progress(1)
+            continue
+        gt, depth, calib, maps = sample
+        fb = calib.focal * calib.baseline
+        both = np.logical_and.reduce([d > 0 for d in maps.values()])
+        for target, disp in maps.items():
+            report.quality[target].add(disp, gt, depth, fb)
+            report.common[target].add(np.where(both, disp, 0.0), gt, depth, fb)
+        report.samples += 1
     return report
+
+
+Sample = tuple[np.ndarray, np.ndarray, StereoCalib, dict[str, np.ndarray]]
+
+
+def _load(source: DataSource, skip_bad: bool, name: str) -> Sample | None:
+    """Ground-truth disparity and depth, calibration and target maps of ``name``; None if a
+    file is bad and ``skip_bad`` (else its DataError, with a hint when targets are missing)."""
+    try:
+        gt = read_png16(source.disparity_path(name))
+        depth = source.depth(name, "exact")
+        calib = source.calib(name)
+        maps = {t: read_png16(source.map_path(name, t)) for t in TARGETS}
+    except DataError as exc:
+        if skip_bad:
+            return None
+        if (
+            "not found" in exc.message
+            and exc.location
+            and any(source.maps[t].folder in exc.location.file for t in TARGETS)
+        ):
+            exc.hint = "run 'spdnnc data targets DIR' first"
+        raise
+    return gt, depth, calib, maps
 
 
 def report_figures(report: Report) -> dict[str, dict[str, float]]:

@@ -9,9 +9,14 @@ of ``cv2.ximgproc`` guided by the left image, then hole filling: a dense map.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
+
+from ...errors import DataError, Location
+from .classes import NUM_CLASSES
+from .io import read_photo
 
 
 @dataclass(frozen=True)
@@ -148,3 +153,44 @@ def post_disparity(left: np.ndarray, right: np.ndarray, params: SgbmParams) -> n
     smooth = wls.filter(fixed, guide).astype(np.float32) / 16.0
     smooth = np.where(smooth > 0, smooth, 0.0)
     return fill_holes(smooth, smooth > 0)
+
+
+@dataclass(frozen=True)
+class Match:
+    """The disparity of one pair, the range used and the share of pixels it covers."""
+
+    disparity: np.ndarray  # (H,W) float32 px, 0 = invalid
+    max_disp: int
+    covered_pct: float
+
+
+def match_files(left: Path, right: Path, post: bool = False, max_disp: int | None = None) -> Match:
+    """Read a rectified pair and match it (raw SGBM, or post-processed with ``post``).
+
+    DataError naming the file for a pair that is not two photos of the same size: a 16-bit map
+    or a label map given as an image, sizes that differ, an image narrower than the range.
+    """
+    image_l, image_r = _read_view(Path(left)), _read_view(Path(right))
+    params = SgbmParams(max_disp=max_disp or default_max_disp(image_l.shape[1]))
+    try:
+        disp = (post_disparity if post else raw_disparity)(image_l, image_r, params)
+    except ValueError as exc:
+        raise DataError(
+            str(exc),
+            Location(str(right)),
+            hint="the pair must be rectified images of the same size",
+        ) from None
+    return Match(disp, params.max_disp, 100.0 * float(np.mean(disp > 0)))
+
+
+def _read_view(path: Path) -> np.ndarray:
+    """One view as uint8 RGB; DataError if it looks like a map rather than a photo."""
+    image, mode = read_photo(path)
+    if mode in ("L", "P") and int(image.max()) < NUM_CLASSES:
+        raise DataError(
+            f"{path.name} is an 8-bit single-channel image whose values are all below "
+            f"{NUM_CLASSES}, which looks like a label map (class ids), not a photo",
+            Location(str(path)),
+            hint="pass the 8-bit colour or gray views (KITTI: image_2/ and image_3/)",
+        )
+    return image

@@ -1,13 +1,7 @@
 """``spdnnc data synth``: render a KITTI-stereo-2015-like synthetic data set.
 
-Layout of ``DIR`` (``NNNNNN_10.png`` per sample, KITTI naming)::
-
-    manifest.json           seed, size, calibration, classes, 70/20/10 split
-    image_2/  image_3/      left / right colour views (8-bit RGB)
-    disp_occ_0/ disp_noc_0/ exact disparity, all / non-occluded pixels (16-bit, px·256, 0 = sky)
-    depth/                  exact z-depth (16-bit, m·256, 0 = sky)
-    semantic/               class id per pixel (8-bit, see classes.py)
-    calib_cam_to_cam/       NNNNNN.txt with P_rect_02 / P_rect_03
+The folder layout (KITTI 2015 names plus ``depth/``, ``semantic/`` and ``manifest.json``) is
+spelled in layout.py and described in docs/data.md.
 
 Sample ``i`` is drawn from ``Generator(PCG64(seed + i))`` only, so a re-run of an interrupted
 ``synth`` re-creates exactly the missing files (each written atomically) and skips the rest.
@@ -15,10 +9,7 @@ Sample ``i`` is drawn from ``Generator(PCG64(seed + i))`` only, so a re-run of a
 
 from __future__ import annotations
 
-import json
-import os
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Iterator
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -26,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from ...errors import DataError, Location
+from ..workers import imap_progress
 from . import classes as C
+from . import layout
 from .camera import Rig, depth_to_disparity
 from .io import (
     atomic_write_bytes,
@@ -35,37 +28,14 @@ from .io import (
     remove_stale_temporaries,
     to_png16,
 )
-from .kitti import StereoCalib, calib_text
-from .render import render
+from .kitti import calib_text
+from .layout import MANIFEST, SYNTH_FOLDERS, read_manifest, sample_name
+from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE
+from .raycast import render
 from .scene import random_scene
 from .textures import textures
 
-MANIFEST = "manifest.json"
-FOLDERS = ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "depth", "semantic")
 NOISE_SIGMA = 1.5 / 255.0  # sensor noise, independent in the two views
-
-
-def sample_name(index: int) -> str:
-    """KITTI 2015 file stem of sample ``index``: ``000007_10``."""
-    return f"{index:06d}_10"
-
-
-def split(count: int, seed: int) -> dict[str, list[str]]:
-    """Seeded 70/20/10 train/val/test split of the sample names."""
-    return split_names([sample_name(i) for i in range(count)], seed)
-
-
-def split_names(names: list[str], seed: int) -> dict[str, list[str]]:
-    """70/20/10 split: ``names`` permuted by PCG64(seed); first 70 % train, next 20 % val."""
-    count = len(names)
-    order = np.random.Generator(np.random.PCG64(seed)).permutation(count)
-    n_train, n_val = round(0.7 * count), round(0.2 * count)
-    names = [names[int(i)] for i in order]
-    return {
-        "train": sorted(names[:n_train]),
-        "val": sorted(names[n_train : n_train + n_val]),
-        "test": sorted(names[n_train + n_val :]),
-    }
 
 
 def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
@@ -85,25 +55,8 @@ def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
         },
         "classes": {str(k): v for k, v in C.CLASSES.items()},
         "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
-        "split": split(count, seed),
+        "split": layout.synth_split(count, seed),
     }
-
-
-def read_manifest(root: Path) -> dict[str, Any]:
-    """Load ``root/manifest.json``; DataError naming it if missing or malformed."""
-    path = Path(root) / MANIFEST
-    if not path.is_file():
-        raise DataError(
-            "no manifest.json: not a data set made by 'spdnnc data synth'",
-            Location(str(path)),
-            hint="run 'spdnnc data synth --out DIR' first",
-        )
-    try:
-        data = json.loads(path.read_text())
-        _ = data["split"], data["calib"]["focal"], data["size"]
-    except (ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"malformed manifest ({exc})", Location(str(path))) from None
-    return data
 
 
 def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
@@ -145,8 +98,8 @@ def _noise_bank() -> np.ndarray:
 def sample_paths(root: Path, index: int) -> dict[str, Path]:
     """Every file sample ``index`` owns (images, maps, calibration)."""
     name = sample_name(index)
-    paths = {folder: root / folder / f"{name}.png" for folder in FOLDERS}
-    paths["calib"] = root / "calib_cam_to_cam" / f"{index:06d}.txt"
+    paths = {folder: root / folder / f"{name}.png" for folder in SYNTH_FOLDERS}
+    paths["calib"] = root / layout.CALIB / layout.calib_name(name)
     return paths
 
 
@@ -170,10 +123,14 @@ def generate(
     seed: int = 0,
     size: tuple[int, int] = (160, 528),
     jobs: int = 1,
-    progress: Callable[[int], None] | None = None,
+    desc: str | None = None,
 ) -> int:
-    """Write ``count`` samples into ``out``; returns how many were (re-)written."""
+    """Write ``count`` samples into ``out``; returns how many were (re-)written.
+
+    ``jobs`` worker processes (capped, see workers.py); ``desc`` labels a progress bar.
+    """
     out = Path(out)
+    _check_arguments(count, size)
     rig = Rig.kitti(*size)
     wanted = manifest(count, seed, rig)
     path = out / MANIFEST
@@ -198,32 +155,30 @@ def generate(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise DataError(f"cannot create the folder ({exc.strerror})", Location(str(out))) from None
-    remove_stale_temporaries(out, (".", *FOLDERS, "calib_cam_to_cam"))
+    remove_stale_temporaries(out, (".", *SYNTH_FOLDERS, layout.CALIB))
     atomic_write_json(path, wanted)
-    tasks = [(out, i, seed, rig) for i in range(count)]
-    written = 0
-    if jobs <= 1:
-        for task in tasks:
-            written += _make(task)
-            if progress:
-                progress(1)
-        return written
-    # Build the textures and the noise bank once here: forked workers inherit them instead of
-    # rebuilding them each.
-    textures()
-    _noise_bank()
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        # A DataError raised in a worker arrives here intact (SpdnnError pickles its location).
-        for done in pool.map(_make, tasks, chunksize=4):
-            written += done
-            if progress:
-                progress(1)
-    return written
+    if jobs > 1:
+        # Build the textures and the noise bank once here: forked workers inherit them instead
+        # of rebuilding them each.
+        textures()
+        _noise_bank()
+    results = imap_progress(_make, _tasks(out, count, seed, rig), jobs, desc, count, chunksize=4)
+    return sum(results)
 
 
-def default_jobs() -> int:
-    """Worker processes for synth/targets: the CPUs this process may use."""
-    return max(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1, 1)
+def _tasks(out: Path, count: int, seed: int, rig: Rig) -> Iterator[tuple[Path, int, int, Rig]]:
+    """The work items of :func:`generate`, made as they are consumed (never all at once)."""
+    for index in range(count):
+        yield out, index, seed, rig
 
 
-__all__ = ["StereoCalib", "generate", "read_manifest", "render_sample", "sample_name", "split"]
+def _check_arguments(count: int, size: tuple[int, int]) -> None:
+    """ValueError for a count or size outside the supported range (the CLI checks them first)."""
+    if not 1 <= count <= MAX_COUNT:
+        raise ValueError(f"count must be from 1 to {MAX_COUNT:,}, got {count}")
+    (h_lo, w_lo), (h_hi, w_hi) = MIN_SIZE, MAX_SIZE
+    if not (h_lo <= size[0] <= h_hi and w_lo <= size[1] <= w_hi):
+        raise ValueError(f"size must be from {h_lo}x{w_lo} to {h_hi}x{w_hi}, got {size}")
+
+
+__all__ = ["generate", "manifest", "render_sample", "sample_paths"]

@@ -10,23 +10,23 @@ skipped, so an interrupted run can simply be repeated.
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import DataError, Location
+from ..workers import imap_progress
 from .io import (
     atomic_write_json,
+    image_size,
     read_png16,
     read_rgb,
     remove_stale_temporaries,
     write_png16,
 )
 from .kitti import read_stereo_calib
+from .layout import MAX_SETTINGS_BYTES, TARGET_SETTINGS, read_json
 from .sources import DataSource, open_source
 from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
 
@@ -122,57 +122,64 @@ def dataset_jobs(source: DataSource, max_disp: int | None, skip_bad: bool) -> li
     return jobs
 
 
-SETTINGS = "targets.json"
-
-
-def _check_settings(root: Path, max_disp: int | None) -> None:
-    """Record the matcher settings; refuse to resume a folder made with other settings, which
-    would silently mix targets of two disparity ranges."""
-    path = root / SETTINGS
-    wanted = {"max_disp": max_disp}
-    if path.exists():
+def folder_max_disp(source: DataSource) -> int | None:
+    """The default disparity range of a folder: 12 % of the width of its first readable left
+    image (see :func:`stereo.default_max_disp`); None if no image can be read."""
+    for name in source.names():
         try:
-            old = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
+            _, width = image_size(source.samples[name].left)
+        except DataError:
+            continue
+        return default_max_disp(width)
+    return None
+
+
+def _check_settings(root: Path, max_disp: int, default: int) -> None:
+    """Record the resolved disparity range; refuse to resume a folder made with another one,
+    which would silently mix targets of two ranges. ``default`` is this folder's default range
+    (what a ``targets.json`` of an older version that says null meant)."""
+    path = root / TARGET_SETTINGS
+    if path.exists():
+        old = read_json(path, "target settings", MAX_SETTINGS_BYTES)
+        was = old.get("max_disp", 0) if isinstance(old, dict) else 0
+        was = default if was is None else was
+        if not isinstance(was, int) or isinstance(was, bool) or was < 16:
             raise DataError(
-                f"cannot read the target settings ({exc})", Location(str(path))
-            ) from None
-        if old != wanted:
-            was, now = old.get("max_disp") or "default", max_disp or "default"
-            raise DataError(
-                f"the targets here were made with --max-disp {was}, this run asks for {now}",
+                "malformed target settings (max_disp must be a whole number of at least 16)",
                 Location(str(path)),
-                hint=f"pass --max-disp {was} to resume, or delete the target folders and "
-                f"{SETTINGS} to remake them",
+                hint=f"delete the target folders and {TARGET_SETTINGS} to remake them",
             )
-        return
-    atomic_write_json(path, wanted)
+        if was != max_disp:
+            keep = f"pass --max-disp {was}" + (" (or leave it out)" if was == default else "")
+            raise DataError(
+                f"the targets here were made with --max-disp {was}, this run asks for {max_disp}",
+                Location(str(path)),
+                hint=f"{keep} to resume, or delete the target folders and {TARGET_SETTINGS} "
+                "to remake them",
+            )
+        if old == {"max_disp": max_disp}:
+            return
+    atomic_write_json(path, {"max_disp": max_disp})
 
 
 def make_dataset_targets(
-    root: Path,
+    root: Path | DataSource,
     max_disp: int | None = None,
     skip_bad: bool = False,
     jobs: int = 1,
-    progress: Callable[[int], None] | None = None,
+    desc: str | None = None,
 ) -> dict[str, int]:
-    """Targets for every sample of ``root``; returns counts of written/kept/skipped samples."""
-    source = open_source(Path(root))
-    _check_settings(source.root, max_disp)
-    todo = dataset_jobs(source, max_disp, skip_bad)
+    """Targets for every sample of ``root`` (a folder, or a source already opened); returns
+    counts of written/kept/skipped samples. ``desc`` labels a progress bar."""
+    source = open_source(root)
+    default = folder_max_disp(source)
+    resolved = default if max_disp is None else max_disp
+    if resolved is not None:  # None: no image readable, every sample fails or is skipped
+        _check_settings(source.root, resolved, resolved if default is None else default)
+    todo = dataset_jobs(source, resolved, skip_bad)
     remove_stale_temporaries(source.root, source.target_folders)
     counts = {"written": 0, "kept": 0, "skipped": 0}
-    if jobs <= 1:
-        results = map(make_targets, todo)
-        for result in results:
-            counts[result] += 1
-            if progress:
-                progress(1)
-        return counts
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        # A DataError raised in a worker arrives here intact (SpdnnError pickles its location).
-        for outcome in pool.map(make_targets, todo, chunksize=2):
-            counts[outcome] += 1
-            if progress:
-                progress(1)
+    # A DataError raised in a worker arrives here intact (SpdnnError pickles its location).
+    for outcome in imap_progress(make_targets, todo, jobs, desc, len(todo), chunksize=2):
+        counts[outcome] += 1
     return counts
