@@ -6,15 +6,14 @@ Resolves ``id``/``from`` (chain by default), distances (longest path from the in
 
 from __future__ import annotations
 
+import difflib
 import graphlib
 
 from .errors import Location, SpecError
 from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, Role, describe
 from .labels import Label
 from .shapes import infer_shapes
-from .spec import InputRef, LayerSpec, Options, SpecFile
-
-BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
+from .spec import BUILTIN, InputRef, LayerSpec, Options, SpecFile
 
 
 def transition(
@@ -68,7 +67,7 @@ def build_network(spec_file: SpecFile) -> Graph:
                         f"{_where(node_id, layer)}: 'from' names '{ref.id}', "
                         "which is not a layer id",
                         spec_file.locate(*where),
-                        hint="known ids: " + ", ".join(sorted(ids)),
+                        hint=_known_ids(ref.id, ids),
                     )
                 inputs[node_id].append((ids[ref.id], ref, where))
         previous = node_id
@@ -89,6 +88,16 @@ def build_network(spec_file: SpecFile) -> Graph:
             edges.append(Edge(src_id, node_id, op, factor, mode, (name,), loc))
     shape = (spec.input.channels, spec.input.height, spec.input.width)
     return infer_shapes(Graph(tuple(nodes), tuple(edges), shape))  # infer_shapes lints
+
+
+def _known_ids(wrong: str, ids: dict[str, str]) -> str:
+    """A hint naming the ids a 'from' may use: the closest ones first, at most a dozen."""
+    close = difflib.get_close_matches(wrong, ids, n=3)
+    rest = [i for i in sorted(ids) if i not in close]
+    shown = close + rest[: 12 - len(close)]
+    more = f", … ({len(ids)} in all)" if len(ids) > len(shown) else ""
+    lead = f"did you mean '{close[0]}'? " if close else ""
+    return f"{lead}known ids: " + ", ".join(shown) + more
 
 
 def _where(node_id: str, layer: LayerSpec) -> str:

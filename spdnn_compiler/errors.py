@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+EXCERPT_WIDTH = 100  # characters of a source line shown under an error
+
 
 @dataclass(frozen=True)
 class Location:
@@ -19,11 +21,17 @@ class Location:
         return f"{self.file}:{self.line}" if self.line else self.file
 
     def excerpt(self) -> str:
-        """Return the source line with a caret under the column, or an empty string."""
+        """Return the source line with a caret under the column, or an empty string; a long line
+        is cut to a window around the column."""
         if not self.text or not self.line:
             return ""
-        caret = " " * max((self.column or 1) - 1, 0) + "^"
-        return f"    {self.text.rstrip()}\n    {caret}"
+        text, column = self.text.rstrip(), max((self.column or 1) - 1, 0)
+        if len(text) > EXCERPT_WIDTH:
+            start = max(0, min(column - EXCERPT_WIDTH // 2, len(text) - EXCERPT_WIDTH))
+            end = start + EXCERPT_WIDTH
+            head, tail = ("…" if start else ""), ("…" if end < len(text) else "")
+            text, column = head + text[start:end] + tail, column - start + len(head)
+        return f"    {text}\n    {' ' * column}^"
 
 
 class SpdnnError(Exception):

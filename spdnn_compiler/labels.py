@@ -30,7 +30,9 @@ class Label:
 
 def parse_label(text: str) -> Label:
     """Parse ``3C``, ``3C8P`` or ``30F``; raise ``ValueError`` with a plain sentence otherwise."""
-    match = _LABEL.match(text.strip())
+    match = _LABEL.match(text.strip()) if len(text) <= 40 else None
+    if len(text) > 40:  # no label is this long; do not echo a whole file into the message
+        text = text[:39] + "…"
     if match is None:
         raise ValueError(
             f"unknown label '{text}': expected kC, kCpP or nF, such as 3C, 3C2P or 30F"

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import os
+import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -26,7 +29,13 @@ from .source import Source, parse_yaml
 Activation = Literal["relu", "sigmoid", "tanh", "linear"]
 PoolMode = Literal["max", "avg"]
 UnpoolMode = Literal["repeat", "bilinear"]
-Identifier = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$")]
+NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_\-]*$"  # ASCII; a letter or '_' first
+NAME_RULE = (
+    "ASCII letters, digits, '_' or '-', starting with a letter or '_', at most 100 characters"
+)
+Identifier = Annotated[str, Field(pattern=NAME_PATTERN, max_length=100)]
+MAX_SPEC_BYTES = 10 * 1024 * 1024  # a spec is a few kB; 10 MB is far beyond any real one
+MAX_LAYERS = 100000  # as many as a stated distance may be
 # Integers are strict (no `true` or "8" for 8) and bounded, so a typo cannot ask for 10**20 filters.
 Channels = Annotated[StrictInt, Field(ge=1, le=65536)]
 Size = Annotated[StrictInt, Field(ge=1, le=16384)]
@@ -48,6 +57,10 @@ class Options(_Strict):
     )
     pool: PoolMode | None = Field(None, description="How data is pooled on the way in.")
     unpool: UnpoolMode | None = Field(None, description="How data is un-pooled on the way in.")
+
+
+# Built-in defaults, below a spec's ``defaults`` (the output layer has its own: see DEFAULT_OUTPUT).
+BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
 
 
 class InputRef(_Strict):
@@ -118,7 +131,7 @@ class NetworkSpec(_Strict):
     description: str | None = None
     input: InputShape = InputShape()
     defaults: Options = Options()
-    layers: list[LayerSpec] = Field(min_length=1)
+    layers: list[LayerSpec] = Field(min_length=1, max_length=MAX_LAYERS)
     output: LayerSpec = Field(
         default_factory=lambda: LayerSpec.model_validate(DEFAULT_OUTPUT),
         description="Final layer shared by all networks; default 3C, 1 filter, sigmoid, no BN.",
@@ -145,12 +158,11 @@ class SpecFile:
 
 
 def load_spec(path: str | Path) -> SpecFile:
-    """Read and validate one spec file."""
+    """Read and validate one spec file (a regular file of at most ``MAX_SPEC_BYTES``)."""
     file = str(path)
+    data = _read_regular(file)
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise SpecError(
             f"the file is not UTF-8 text (byte {exc.start} cannot be decoded)",
@@ -158,6 +170,35 @@ def load_spec(path: str | Path) -> SpecFile:
             hint="save the spec as UTF-8",
         ) from None
     return parse_spec(text, file)
+
+
+def _read_regular(file: str) -> bytes:
+    """The bytes of a regular file; never blocks on a FIFO nor reads a device without end."""
+    try:
+        # O_NONBLOCK: opening a FIFO would otherwise wait for a writer; fstat then refuses it.
+        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+    with os.fdopen(fd, "rb") as handle:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+            raise SpecError(
+                f"cannot read spec: {kind}",
+                Location(file),
+                hint="give the path of a .yaml spec file",
+            )
+        try:
+            data = handle.read(MAX_SPEC_BYTES + 1)
+        except OSError as exc:
+            raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+    if len(data) > MAX_SPEC_BYTES:
+        raise SpecError(
+            f"the file is larger than {MAX_SPEC_BYTES // (1024 * 1024)} MB; a spec is a few kB",
+            Location(file),
+            hint="check that this is the spec you meant",
+        )
+    return data
 
 
 def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
@@ -173,8 +214,26 @@ def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
         spec = NetworkSpec.model_validate(source.data)
     except ValidationError as exc:
         raise _spec_error(exc, source) from None
-    name = spec.name or Path(file).stem
-    return SpecFile(file, source, spec, name)
+    return SpecFile(file, source, spec, spec.name or _stem_name(file, source))
+
+
+def _stem_name(file: str, source: Source) -> str:
+    """The network name taken from the file's stem, which must be a valid name like ``name:``."""
+    stem = Path(file).stem
+    if len(stem) <= 100 and re.fullmatch(NAME_PATTERN, stem):
+        return stem
+    raise SpecError(
+        f"the spec has no 'name:', and its file stem '{_clip(stem)}' is not a valid network "
+        f"name ({NAME_RULE})",
+        source.at(1, 1),
+        hint="add a line such as 'name: net1' to the spec, or rename the file (e.g. net1.yaml)",
+    )
+
+
+def _clip(text: str, limit: int = 40) -> str:
+    """User text shortened for a message, with control characters shown as escapes."""
+    text = text if len(text) <= limit else text[: limit - 1] + "…"
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _spec_error(exc: ValidationError, source: Source) -> SpecError:
@@ -192,8 +251,8 @@ def _spec_error(exc: ValidationError, source: Source) -> SpecError:
         key = str(loc[-1])
         model = _model_at(loc[:-1])
         allowed = sorted(f.alias or n for n, f in model.model_fields.items())
-        close = difflib.get_close_matches(key, allowed, n=1)
-        message = f"{where}unknown option '{key}'"
+        close = difflib.get_close_matches(key[:40], allowed, n=1)
+        message = f"{where}unknown option '{_clip(key)}'"
         hint = (f"did you mean '{close[0]}'? " if close else "") + "allowed: " + ", ".join(allowed)
     elif kind == "missing":
         message = f"{where}missing required key '{loc[-1]}'"
@@ -215,8 +274,9 @@ _PLAIN = {
     "list_type": "expected a list",
     "tuple_type": "expected a list",
     "too_short": "must not be empty",
-    "string_pattern_mismatch": "must be a name of letters, digits, '_' or '-', not starting "
-    "with a digit",
+    "string_pattern_mismatch": f"must be a name of {NAME_RULE}",
+    "string_too_long": f"must be a name of {NAME_RULE}",
+    "too_long": f"has more than {MAX_LAYERS:,} items",
     "string_type": "expected text",
     "int_type": "expected a whole number",
     "bool_type": "expected true or false",
@@ -249,13 +309,12 @@ def _describe(loc: tuple[Any, ...], data: Any) -> str:
 
 
 def _label_of(item: Any) -> str:
-    if isinstance(item, str):
-        return item
+    """The label a layer's raw YAML gives, shortened for a message; ``?`` if it has none."""
     if isinstance(item, list) and item:
-        return str(item[0])
-    if isinstance(item, dict):
-        return str(item.get("label", "?"))
-    return "?"
+        item = item[0]
+    elif isinstance(item, dict):
+        item = item.get("label", "?")
+    return _clip(str(item)) if isinstance(item, str | int | float) else "?"
 
 
 def _model_at(loc: tuple[Any, ...]) -> type[BaseModel]:
@@ -286,9 +345,22 @@ def json_schema() -> dict[str, Any]:
             {"$ref": "#/$defs/LayerObject"},
         ]
     }
+    # Options say None for "not given here"; what applies then is the built-in default.
+    for model in ("Options", "LayerObject"):
+        for key, value in BUILTIN.model_dump(exclude_none=True).items():
+            prop = defs[model]["properties"][key]
+            prop["default"] = value
+            prop["description"] = f"{prop['description']} Default: {_json(value)}" + (
+                "." if model == "Options" else " (the output layer has its own, see 'output')."
+            )
     ref = defs.pop("InputRef")
     defs["InputRefObject"] = ref
     defs["InputRef"] = {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/InputRefObject"}]}
     schema["title"] = "SPDNN network spec"
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"  # prefixItems needs 2020-12
     return schema
+
+
+def _json(value: object) -> str:
+    """A default as a spec author writes it: ``true``, ``0.5``, ``max``."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
