@@ -53,14 +53,12 @@ def sha256(text: str) -> str:
 
 
 def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
-    """The canonical model of a merged spec (the same source for the same spec, byte for byte)."""
+    """The canonical model of a merged spec: the same source for the same text, byte for byte."""
     from ..emit import emit_model
-    from ..writeback import spec_yaml as write_spec
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
-    canonical_spec = write_spec(compiled.merge.contracted, name="merged")
     source = emit_model(compiled.merge.contracted, list(compiled.specs), output_path="model.py")
-    return ModelPlan(source, sha256(source), canonical_spec, origin)
+    return ModelPlan(source, sha256(source), spec_yaml, origin)
 
 
 def plan_from_specs(paths: list[str], input_channels: int | None = None) -> ModelPlan:

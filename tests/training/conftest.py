@@ -1,0 +1,65 @@
+"""Fixtures for the training runtime: a small synth data set with targets, and a tiny spec."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+# 12 samples split 70/20/10 -> 8 train, 2 val, 2 test; small renders keep the suite fast.
+COUNT, SIZE, SEED = 12, "64x212", 3
+
+# Two convs, a dense bottleneck with dropout (so resuming must restore the RNG) and the default
+# sigmoid output; 1x32x96 input (the data is resized to it).
+TINY_SPEC = """\
+name: tiny
+input: {channels: 1, height: 32, width: 96}
+defaults: {filters: 4}
+layers:
+  - 3C
+  - 3C4P
+  - 8F
+  - 192F
+  - 3C4P
+"""
+
+
+def spdnnc(*args: str, check: bool = True, **kw: object) -> subprocess.CompletedProcess[str]:
+    """Run the installed CLI (``python -m spdnn_compiler``) and return its result."""
+    cmd = [sys.executable, "-m", "spdnn_compiler", *args]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)  # type: ignore[call-overload]
+    if check and result.returncode != 0:
+        raise AssertionError(f"{' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
+    return result
+
+
+@pytest.fixture(scope="session")
+def train_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 12-sample synth folder with stereo targets; tests must not modify it."""
+    root = tmp_path_factory.mktemp("train") / "synth"
+    spdnnc(
+        "data",
+        "synth",
+        "--out",
+        str(root),
+        "--count",
+        str(COUNT),
+        "--size",
+        SIZE,
+        "--seed",
+        str(SEED),
+        "--jobs",
+        "1",
+    )
+    spdnnc("data", "targets", str(root), "--jobs", "1")
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_spec(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny spec as a file."""
+    path = tmp_path_factory.mktemp("spec") / "tiny.yaml"
+    path.write_text(TINY_SPEC, encoding="utf-8")
+    return path

@@ -1,0 +1,147 @@
+"""spdnnc train: the files of a run, checkpoints as data, exact resume, errors before step 1."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import spdnnc
+
+from spdnn_compiler.runtime.model import plan_from_spec_yaml
+
+TRAIN = ("--batch-size", "2", "--workers", "0", "--threads", "1", "--seed", "5")
+
+
+def _train(model: Path, data: Path, out: Path, *extra: str, check: bool = True):
+    return spdnnc(
+        "train", str(model), "--data", str(data), "--out", str(out), *TRAIN, *extra, check=check
+    )
+
+
+def _weights(run: Path) -> dict[str, torch.Tensor]:
+    return torch.load(run / "last.pt", weights_only=True)["model"]
+
+
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.fixture(scope="module")
+def run2(tiny_spec: Path, train_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished 2-epoch run of the tiny spec (never modified by the tests)."""
+    out = tmp_path_factory.mktemp("runs") / "two"
+    result = _train(tiny_spec, train_data, out, "--epochs", "2")
+    assert "epoch 2/2" in result.stdout and "samples/s" in result.stdout
+    return out
+
+
+def test_run_folder_holds_log_plot_config_and_checkpoints(run2: Path, tiny_spec: Path) -> None:
+    rows = list(csv.DictReader((run2 / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert list(rows[0]) == [
+        "epoch",
+        "step",
+        "train_loss",
+        "val_loss",
+        "val_psnr",
+        "val_rmse",
+        "lr",
+        "seconds",
+    ]
+    assert [int(r["step"]) for r in rows] == [4, 8]  # 8 training samples, batch 2
+    assert all(0 < float(r["train_loss"]) < 1 and float(r["val_psnr"]) > 0 for r in rows)
+    assert (run2 / "loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    config = json.loads((run2 / "config.json").read_text())
+    assert config["lr"] == 0.01 and config["momentum"] == 0.9 and config["seed"] == 5
+    assert config["model"] == str(tiny_spec)
+    assert (run2 / "best.pt").is_file()
+
+
+def test_checkpoint_is_data_with_spec_hash_and_rng_states(run2: Path) -> None:
+    ckpt = torch.load(run2 / "last.pt", weights_only=True)  # never unpickles code
+    assert ckpt["epoch"] == 2 and ckpt["step"] == 8
+    assert set(ckpt["rng"]) == {"python", "numpy", "torch", "cuda"}
+    assert ckpt["optimizer"]["param_groups"][0]["nesterov"] is True
+    plan = plan_from_spec_yaml(ckpt["spec_yaml"], "x")
+    assert ckpt["source_sha256"] == hashlib.sha256(plan.source.encode()).hexdigest()
+    assert ckpt["config"]["batch_size"] == 2
+    assert not list(run2.glob(".*.tmp")), "no temporary file is left behind"
+
+
+def test_resume_after_sigkill_is_bit_identical(
+    run2: Path, tiny_spec: Path, train_data: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "killed"
+    cmd = [
+        sys.executable,
+        "-m",
+        "spdnn_compiler",
+        "train",
+        str(tiny_spec),
+        "--data",
+        str(train_data),
+        "--out",
+        str(out),
+        *TRAIN,
+        "--epochs",
+        "2",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (out / "last.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert torch.load(out / "last.pt", weights_only=True)["epoch"] == 1
+    result = _train(tiny_spec, train_data, out, "--epochs", "2", "--resume")
+    assert "resuming after epoch 1" in result.stdout
+    assert _same(_weights(out), _weights(run2))
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]  # no duplicated epoch after the crash
+
+
+def test_larger_epochs_extends_a_finished_run(
+    run2: Path, tiny_spec: Path, train_data: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "short"
+    _train(tiny_spec, train_data, out, "--epochs", "1")
+    again = _train(tiny_spec, train_data, out, "--epochs", "1", "--resume")
+    assert "has trained 1 epochs already" in again.stdout
+    _train(tiny_spec, train_data, out, "--epochs", "2", "--resume")
+    assert _same(_weights(out), _weights(run2))
+
+
+def test_resume_refuses_other_data_model_or_settings(
+    run2: Path, tiny_spec: Path, train_data: Path, tmp_path: Path, synth_other: Path
+) -> None:
+    out = tmp_path / "copy"
+    _train(tiny_spec, train_data, out, "--epochs", "1")
+    other = _train(tiny_spec, synth_other, out, "--epochs", "2", "--resume", check=False)
+    assert other.returncode == 2 and "was trained on" in other.stderr
+    changed = tmp_path / "other.yaml"
+    changed.write_text(tiny_spec.read_text().replace("filters: 4", "filters: 6"))
+    model = _train(changed, train_data, out, "--epochs", "2", "--resume", check=False)
+    assert model.returncode == 2 and "another model" in model.stderr
+    lr = _train(tiny_spec, train_data, out, "--epochs", "2", "--resume", "--lr", "0.1", check=False)
+    assert lr.returncode == 2 and "--lr 0.01" in lr.stderr
+    fresh = _train(tiny_spec, train_data, out, "--epochs", "2", check=False)
+    assert fresh.returncode == 2 and "already holds a training run" in fresh.stderr
+    missing = _train(tiny_spec, train_data, tmp_path / "none", "--resume", check=False)
+    assert missing.returncode == 2 and "no run to resume" in missing.stderr
+
+
+@pytest.fixture
+def synth_other(train_data: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(train_data, tmp_path / "other_data"))
