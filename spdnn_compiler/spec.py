@@ -179,15 +179,14 @@ def _read_regular(file: str) -> bytes:
         fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
         raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+        raise SpecError(
+            f"cannot read spec: {kind}", Location(file), hint="give the path of a .yaml spec file"
+        )
     with os.fdopen(fd, "rb") as handle:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
-            raise SpecError(
-                f"cannot read spec: {kind}",
-                Location(file),
-                hint="give the path of a .yaml spec file",
-            )
         try:
             data = handle.read(MAX_SPEC_BYTES + 1)
         except OSError as exc:
@@ -295,6 +294,8 @@ _HINTS = {
     "height": "height and width are whole pixels, 1 to 16384",
     "width": "height and width are whole pixels, 1 to 16384",
     "channels": "1 for a gray image, 2 for gray + segmentation",
+    "name": "a network name such as net1 or small_depth",
+    "id": "an id such as enc1 or skip_a",
 }
 
 

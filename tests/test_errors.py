@@ -152,6 +152,33 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         {"fr": "layers:\n  - {label: 3C, filters: 99999999999}\n"},
         ["fr.yaml:2:", "filters", "65536"],
     ),
+    "batch_norm_on_a_dense_layer": (
+        {"bd": "defaults: {filters: 8}\nlayers:\n  - 3C8P\n  - {label: 330F, batch_norm: true}\n"},
+        ["bd.yaml:4:", "'batch_norm' does not apply to a 330F layer", "no batch norm"],
+    ),
+    "pool_on_a_dense_layer": (
+        {
+            "pd": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n"
+            "  - {label: 30F, from: [{id: a, pool: avg}]}\n"
+        },
+        ["pd.yaml:4:", "'pool' does not apply to a 30F layer", "flattens its input"],
+    ),
+    "yaml_alias": (
+        {"al": "defaults: &d {filters: 8}\nlayers:\n  - {label: 3C, <<: *d}\n"},
+        ["al.yaml:1:", "YAML anchor '&d' is not allowed", "hint: write the value out"],
+    ),
+    "file_stem_not_a_name": (
+        {"1st": OK},
+        ["1st.yaml:1:", "no 'name:'", "file stem '1st' is not a valid network name", "rename"],
+    ),
+    "bad_name": (
+        {"nm": "name: réseau\n" + OK},
+        ["nm.yaml:1:", "name: must be a name of ASCII letters", "starting with a letter or '_'"],
+    ),
+    "too_many_parameters": (
+        {"huge": "layers: [1000000F, 1000000F]\noutput: 1F\n"},
+        ["huge.yaml:1:", "layer 2 (1000000F)", "1,021,122,000,000 parameters", "be allocated"],
+    ),
     "same_network_name": (
         {"a": OK, "b": "name: a\n" + OK},
         [
