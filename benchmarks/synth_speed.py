@@ -12,7 +12,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from spdnn_compiler.runtime.data.synth import default_jobs, generate
+from spdnn_compiler.runtime.data.synth import generate
+from spdnn_compiler.runtime.workers import default_jobs
 
 
 def measure(count: int, jobs: int, size: tuple[int, int]) -> float:

@@ -12,8 +12,9 @@ import time
 from pathlib import Path
 
 from spdnn_compiler.runtime.data.stats import dataset_quality, format_report, report_figures
-from spdnn_compiler.runtime.data.synth import default_jobs, generate
+from spdnn_compiler.runtime.data.synth import generate
 from spdnn_compiler.runtime.data.targets import make_dataset_targets
+from spdnn_compiler.runtime.workers import default_jobs
 
 
 def main() -> None:

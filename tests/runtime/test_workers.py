@@ -7,9 +7,72 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from spdnn_compiler.errors import DataError, Location
+from spdnn_compiler.runtime import workers
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _fail_on_3(x: int) -> int:
+    if x == 3:
+        raise DataError("bad sample", Location("x/3.png"))
+    return x
+
+
+def _pid(_: int) -> int:
+    time.sleep(0.05)
+    return os.getpid()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_results_come_in_order(jobs: int) -> None:
+    items = range(23)
+    results = list(workers.imap_progress(_square, items, jobs, chunksize=4))
+    assert results == [x * x for x in items]
+
+
+def test_pool_runs_in_other_processes() -> None:
+    pids = set(workers.imap_progress(_pid, range(8), jobs=2, total=8))
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2
+
+
+def test_worker_error_arrives_with_its_location() -> None:
+    with pytest.raises(DataError, match="bad sample") as info:
+        list(workers.imap_progress(_fail_on_3, range(10), jobs=2))
+    assert info.value.location is not None and info.value.location.file == "x/3.png"
+
+
+def test_items_are_consumed_lazily() -> None:
+    """An endless iterable works: only a few chunks are submitted ahead of the results."""
+    taken = []
+
+    def endless() -> Iterator[int]:
+        n = 0
+        while True:
+            taken.append(n)
+            yield n
+            n += 1
+
+    results = workers.imap_progress(_square, endless(), jobs=2, chunksize=3)
+    assert [next(results) for _ in range(5)] == [0, 1, 4, 9, 16]
+    results.close()  # type: ignore[attr-defined]
+    assert len(taken) <= (workers.AHEAD * 2 + 2) * 3
+
+
+def test_check_jobs_caps_with_a_note() -> None:
+    notes: list[str] = []
+    assert workers.check_jobs(None) == workers.default_jobs()
+    assert workers.check_jobs(1, notes.append) == 1 and notes == []
+    assert workers.check_jobs(10**6, notes.append) == workers.max_jobs()
+    assert workers.max_jobs() == workers.JOBS_PER_CPU * workers.default_jobs()
+    assert notes and "--jobs 1000000" in notes[0] and str(workers.max_jobs()) in notes[0]
 
 
 def _children(pid: int) -> set[int]:

@@ -227,3 +227,9 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
     click.echo(
         f"{out}: {width}x{height}, max disparity {match.max_disp}, {match.covered_pct:.1f}% covered"
     )
+    if match.covered_pct < 1.0:
+        click.echo(
+            "note: almost no pixel matched; the views must be a rectified pair of textured "
+            "photos (left first), with disparities below --max-disp",
+            err=True,
+        )

@@ -129,15 +129,22 @@ def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(io.BytesIO(data.tobytes())) as image:
                 (width, height), mode = image.size, image.mode
-    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError):
+    except Image.DecompressionBombError:
+        raise _too_large(path, "far more") from None
+    except (OSError, ValueError, SyntaxError):
         raise _undecodable(path) from None
     if width * height > MAX_PIXELS:
-        raise DataError(
-            f"the image header says {width}x{height} pixels, more than the {MAX_PIXELS:,} "
-            "allowed (a corrupt or hostile file?)",
-            Location(str(path)),
-        )
+        raise _too_large(path, f"{width}x{height} pixels,")
     return (height, width), mode
+
+
+def _too_large(path: Path, what: str) -> DataError:
+    """The error for a header that declares an absurd size (a corrupt or hostile file)."""
+    return DataError(
+        f"the image header declares {what} more than the {MAX_PIXELS:,} pixels allowed "
+        "(a corrupt or hostile file?)",
+        Location(str(path)),
+    )
 
 
 def _undecodable(path: Path) -> DataError:

@@ -52,7 +52,7 @@ class Quality:
         self.d1 += int((cov & (err > 3.0) & (err > 0.05 * gt)).sum())
         ok = cov & (gt_depth > 1e-3) & (gt_depth <= MAX_DEPTH)
         # Depth of the target, clamped to [1e-3, 80] m as the KITTI/Eigen metrics do
-        # (docs/metrics.md).
+        # (docs/data.md, "Quality of the targets"; the model metrics: docs/metrics.md).
         z = np.clip(disparity_to_depth(disp[ok], fb, 1.0), 1e-3, MAX_DEPTH)
         self.absrel_sum += float(np.sum(np.abs(z - gt_depth[ok]) / gt_depth[ok]))
         self.absrel_n += int(ok.sum())
