@@ -52,12 +52,11 @@ def _as_batch(x: Any, what: str) -> torch.Tensor:
     return t
 
 
-def gaussian_window(size: int = WINDOW, sigma: float = SIGMA, **kw: Any) -> torch.Tensor:
-    """The (1, 1, size, size) normalised Gaussian window, built exactly as torchmetrics does."""
+def gaussian_1d(size: int = WINDOW, sigma: float = SIGMA, **kw: Any) -> torch.Tensor:
+    """The normalised 1-D Gaussian of torchmetrics; the 2-D window is its outer product."""
     dist = torch.arange((1 - size) / 2, (1 + size) / 2, 1.0, **kw)
     g = torch.exp(-((dist / sigma) ** 2) / 2)
-    g = g / g.sum()
-    return (g[:, None] * g[None, :])[None, None]
+    return g / g.sum()
 
 
 def _window_stats(x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -68,8 +67,9 @@ def _window_stats(x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> tuple[to
         stack = F.pad(stack, (pad, pad, pad, pad), mode="reflect")
     else:  # too small to reflect: pixels outside the image are simply invalid
         stack = F.pad(stack, (pad, pad, pad, pad))
-    kernel = gaussian_window(dtype=x.dtype, device=x.device).expand(6, 1, WINDOW, WINDOW)
-    out = F.conv2d(stack, kernel, groups=6)
+    g = gaussian_1d(dtype=x.dtype, device=x.device)
+    out = F.conv2d(stack, g.view(1, 1, -1, 1).expand(6, 1, WINDOW, 1), groups=6)
+    out = F.conv2d(out, g.view(1, 1, 1, -1).expand(6, 1, 1, WINDOW), groups=6)  # separable
     weight = out[:, :1]
     mean = torch.where(weight > 0, out[:, 1:] / weight.clamp_min(1e-300), 0.0)
     mu_x, mu_y, xx, yy, xy = mean.split(1, dim=1)
@@ -88,28 +88,35 @@ def _masked_mean(values: torch.Tensor, m: torch.Tensor) -> list[float | None]:
     return [float(t / c) if c > 0 else None for t, c in zip(total, count, strict=True)]
 
 
-def ssim(pred: Any, gt: Any, valid: Any = None) -> list[float | None]:
-    """Per-image SSIM of maps in [0, 1] (data_range 1), averaged over valid pixels."""
+def ssim_uqi(
+    pred: Any, gt: Any, valid: Any = None
+) -> tuple[list[float | None], list[float | None]]:
+    """Per-image SSIM and UQI of maps in [0, 1] (data_range 1) over the valid pixels.
+
+    SSIM averages its map over all valid pixels; UQI, as torchmetrics, first drops the map's
+    5-pixel border (None when no valid pixel is left).
+    """
     x, y = _as_batch(pred, "prediction").double(), _as_batch(gt, "ground truth").double()
     m = torch.ones_like(y) if valid is None else _as_batch(valid, "mask").to(y)
-    x, y = x * (m > 0), y * (m > 0)
+    x, y = torch.where(m > 0, x, 0.0), torch.where(m > 0, y, 0.0)  # NaN at invalid pixels too
     mu_x, mu_y, var_x, var_y, cov = _window_stats(x, y, m)
     c1, c2 = K1**2, K2**2
     num = (2 * mu_x * mu_y + c1) * (2 * cov + c2)
-    den = (mu_x**2 + mu_y**2 + c1) * (var_x + var_y + c2)
-    return _masked_mean(num / den, m)
+    ssim_map = num / ((mu_x**2 + mu_y**2 + c1) * (var_x + var_y + c2))
+    eps = torch.finfo(torch.float64).eps
+    uqi_map = (2 * mu_x * mu_y) * (2 * cov) / ((mu_x**2 + mu_y**2) * (var_x + var_y) + eps)
+    p = WINDOW // 2
+    return _masked_mean(ssim_map, m), _masked_mean(uqi_map[..., p:-p, p:-p], m[..., p:-p, p:-p])
+
+
+def ssim(pred: Any, gt: Any, valid: Any = None) -> list[float | None]:
+    """Per-image SSIM of maps in [0, 1] (see :func:`ssim_uqi`)."""
+    return ssim_uqi(pred, gt, valid)[0]
 
 
 def uqi(pred: Any, gt: Any, valid: Any = None) -> list[float | None]:
-    """Per-image UQI: the map without its 5-pixel border, averaged over valid pixels there."""
-    x, y = _as_batch(pred, "prediction").double(), _as_batch(gt, "ground truth").double()
-    m = torch.ones_like(y) if valid is None else _as_batch(valid, "mask").to(y)
-    x, y = x * (m > 0), y * (m > 0)
-    mu_x, mu_y, var_x, var_y, cov = _window_stats(x, y, m)
-    eps = torch.finfo(torch.float64).eps
-    index = (2 * mu_x * mu_y) * (2 * cov) / ((mu_x**2 + mu_y**2) * (var_x + var_y) + eps)
-    p = WINDOW // 2
-    return _masked_mean(index[..., p:-p, p:-p], m[..., p:-p, p:-p])
+    """Per-image UQI of maps in [0, 1] (see :func:`ssim_uqi`)."""
+    return ssim_uqi(pred, gt, valid)[1]
 
 
 def _db(signal: float, noise: float) -> float:
@@ -177,7 +184,7 @@ def batch_metrics(
     pred = torch.where(m, pred, 0.0)
     gt = torch.where(m, gt, 0.0)
     p, g, mf = (pred / max_depth).clamp(0, 1), (gt / max_depth).clamp(0, 1), m.double()
-    ssims, uqis = ssim(p, g, mf), uqi(p, g, mf)
+    ssims, uqis = ssim_uqi(p, g, mf)
     rows: list[Metrics] = []
     for i in range(gt.shape[0]):
         pv, gv = p[i][m[i]], g[i][m[i]]
