@@ -5,15 +5,18 @@ from __future__ import annotations
 from dataclasses import replace
 
 import networkx as nx
+import pytest
 from helpers import PAPER_SPECS
 from hypothesis import HealthCheck, given, settings
 from strategies import specs
 
 from spdnn_compiler.build import build_network
-from spdnn_compiler.contract import merge
+from spdnn_compiler.contract import contract, merge
+from spdnn_compiler.errors import SpecError
 from spdnn_compiler.ir import Graph
 from spdnn_compiler.pipeline import compile_paths, compile_specs
 from spdnn_compiler.spec import SpecFile, parse_spec
+from spdnn_compiler.summary import merge_summary
 from spdnn_compiler.writeback import spec_yaml
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -86,11 +89,58 @@ def test_letters_go_past_z() -> None:
     assert names[:2] == ["A", "B"] and names[25:28] == ["Z", "AA", "AB"]
 
 
+def _contents(graph: Graph) -> tuple[object, ...]:
+    """Everything a pass could change in a graph, copied (the index tables are mutable dicts)."""
+    incoming = {k: list(v) for k, v in graph._incoming.items()}
+    return (graph.nodes, graph.edges, graph.input_shape, dict(graph._index), incoming)
+
+
 def test_contraction_does_not_mutate_its_input() -> None:
-    m = compile_paths(PAPER_SPECS[:2]).merge
-    before = (m.parallel.nodes, m.parallel.edges)
-    merge(m.networks)
-    assert (m.parallel.nodes, m.parallel.edges) == before
+    networks = tuple(build_network(s) for s in compile_paths(PAPER_SPECS[:3]).specs)
+    before = [_contents(net) for net in networks]
+    first = merge(networks)
+    assert [_contents(net) for net in networks] == before  # the inputs are untouched
+    # Every stage reads only its input: merging again gives equal graphs, and contracting the
+    # parallel graph a second time leaves it as it was.
+    par_before = _contents(first.parallel)
+    again = merge(networks)
+    assert (again.parallel, again.contracted) == (first.parallel, first.contracted)
+    contract(first.parallel)
+    assert _contents(first.parallel) == par_before
+
+
+def _two(a_options: str, b_options: str) -> list[SpecFile]:
+    return [
+        parse_spec(
+            f"layers: [3C, {{label: 3C2P, {a_options}}}]\ndefaults: {{filters: 4}}\n", "a.yaml"
+        ),
+        parse_spec(
+            f"layers: [3C, {{label: 3C2P, {b_options}}}]\ndefaults: {{filters: 4}}\n", "b.yaml"
+        ),
+    ]
+
+
+def test_on_conflict_first_keeps_the_first_and_says_what_it_dropped() -> None:
+    specs = _two("filters: 16", "filters: 32, activation: tanh")
+    with pytest.raises(SpecError, match="node B"):
+        compile_specs(specs)
+    compiled = compile_specs(specs, policy="first")
+    assert compiled.merge.contracted.node("B").filters == 16
+    assert compiled.merge.dropped == (
+        "kept a's filters=16 activation=relu at node B (3C2P, 2), "
+        "dropped b's filters=32 activation=tanh",
+    )
+    summary = merge_summary(compiled)
+    assert summary.splitlines()[-1] == f"on-conflict first: {compiled.merge.dropped[0]}"
+    # Agreeing networks drop nothing, and the summary says nothing about it.
+    agreeing = compile_specs(_two("filters: 16", "filters: 16"), policy="first")
+    assert agreeing.merge.dropped == () and "on-conflict" not in merge_summary(agreeing)
+
+
+def test_on_conflict_first_names_a_dropped_pooling_mode() -> None:
+    compiled = compile_specs(_two("pool: max", "pool: avg"), policy="first")
+    assert compiled.merge.dropped == ("kept a's pool2 on A → B, dropped b's avgpool2",)
+    assert [e.mode for e in compiled.merge.contracted.inputs_of("B")] == ["max"]
 
 
 @SETTINGS

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import pytest
 import yaml
 from helpers import ROOT
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from spdnn_compiler.build import build_network
@@ -100,6 +102,48 @@ def test_name_defaults_to_file_stem() -> None:
     assert parse_spec("name: other\nlayers: [{label: 3C, filters: 2}]\n", "x.yaml").name == "other"
 
 
+NAME_RULE = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,99}")  # the rule the docs state, written anew
+RULE_TEXT = "ASCII letters, digits, '_' or '-', starting with a letter or '_'"
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.from_regex(NAME_RULE, fullmatch=True) | st.text(min_size=1, max_size=120))
+@example("_1")
+@example("-a")
+@example("1a")
+@example("é")
+@example("a" * 100)
+@example("a" * 101)
+@example("a\n")
+def test_names_ids_and_stems_follow_one_rule(name: str) -> None:
+    """``name:``, an id and a file stem are accepted exactly when they match the stated rule."""
+    valid = NAME_RULE.fullmatch(name) is not None
+    for key, text in (
+        ("name", yaml.safe_dump({"name": name, "layers": [{"label": "3C", "filters": 2}]})),
+        ("id", yaml.safe_dump({"layers": [{"label": "3C", "filters": 2, "id": name}]})),
+    ):
+        assert yaml.safe_load(text)  # the document round-trips the text
+        try:
+            spec = parse_spec(text, "x.yaml")
+        except SpecError as exc:
+            assert not valid, exc.message
+            assert f"{key}: must be a name of {RULE_TEXT}" in exc.message
+        else:
+            assert valid, name
+            assert spec.name == (name if key == "name" else "x")
+    if "/" in name or "\0" in name:
+        return
+    stem = Path(f"dir/{name}.yaml").stem
+    try:
+        spec = parse_spec("layers: [{label: 3C, filters: 2}]\n", f"dir/{name}.yaml")
+    except SpecError as exc:
+        assert NAME_RULE.fullmatch(stem) is None, stem
+        assert RULE_TEXT in exc.message and exc.location is not None and exc.location.line == 1
+        assert exc.hint is not None and "name:" in exc.hint and "rename" in exc.hint
+    else:
+        assert NAME_RULE.fullmatch(stem) and spec.name == stem
+
+
 def test_conv_without_filters_is_an_error() -> None:
     spec = parse_spec("layers:\n  - 3C\n", "nofilters.yaml")
     with pytest.raises(SpecError, match="needs 'filters'") as info:
@@ -115,6 +159,27 @@ def test_schema_is_json_and_accepts_short_forms() -> None:
     assert "filters" in schema["$defs"]["LayerObject"]["properties"]
     assert schema["$defs"]["LayerObject"]["additionalProperties"] is False
     assert "pattern" in text
+
+
+def test_schema_states_the_defaults_the_compiler_applies() -> None:
+    """Each default in the schema is what a layer that leaves the option out gets."""
+    props = json_schema()["$defs"]["Options"]["properties"]
+    spec = parse_spec(
+        "input: {height: 8, width: 8}\ndefaults: {filters: 4}\n"
+        "layers:\n  - 3C\n  - 3C2P\n  - 64F\n  - 3C2P\n  - 3C\n",
+        "d.yaml",
+    )
+    net = build_network(spec)
+    conv, dense = net.node("d/1"), net.node("d/3")
+    assert props["dropout"]["default"] == dense.dropout == 0.5
+    assert props["activation"]["default"] == conv.activation == dense.activation
+    assert props["batch_norm"]["default"] is conv.batch_norm is True
+    modes = {e.op: e.mode for e in net.edges}
+    assert (
+        props["pool"]["default"] == modes["pool"] and props["unpool"]["default"] == modes["unpool"]
+    )
+    assert "Default: 0.5" in props["dropout"]["description"]
+    assert json_schema()["$defs"]["LayerObject"]["properties"]["dropout"]["default"] == 0.5
 
 
 def test_readme_spec_example_is_valid() -> None:
@@ -174,7 +239,12 @@ def test_any_document_gives_a_graph_or_a_spec_error(document: dict[str, object])
         compile_specs([spec])
     except SpecError as exc:
         assert exc.location is None or exc.location.file == "fuzz.yaml"
-        assert str(exc)
+        # One plain sentence, located, in our words: no pydantic dump, URL or Python repr.
+        assert exc.message.strip() and "\n" not in exc.message, exc.message
+        assert "pydantic" not in exc.format() and "validation error" not in exc.message
+        assert "{'" not in exc.message and "Traceback" not in exc.format()
+        if exc.location is not None and exc.location.line:
+            assert exc.format().startswith(f"fuzz.yaml:{exc.location.line}: {exc.message}")
 
 
 def test_schema_validates_every_shipped_spec_and_rejects_bad_ones() -> None:
