@@ -63,3 +63,24 @@ def tiny_spec(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("spec") / "tiny.yaml"
     path.write_text(TINY_SPEC, encoding="utf-8")
     return path
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tiny_spec: Path, train_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished 1-epoch run of the tiny spec; tests must not modify it."""
+    out = tmp_path_factory.mktemp("tiny_run") / "run"
+    spdnnc(
+        "train",
+        str(tiny_spec),
+        "--data",
+        str(train_data),
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+        "--workers",
+        "0",
+    )
+    return out
