@@ -1,4 +1,4 @@
-"""``python -m spdnn_compiler`` is ``spdnnc`` (so ``torchrun -m spdnn_compiler train ...`` works)."""
+"""``python -m spdnn_compiler`` is ``spdnnc``: ``torchrun -m spdnn_compiler train ...`` works."""
 
 from .cli import main
 
