@@ -279,7 +279,9 @@ def _grid(cells: list[list[str]], markdown: bool) -> str:
         ]
         lines.append(("| " + " | ".join(parts) + " |") if markdown else "  ".join(parts))
         if i == 0:
-            rule = [("-" * w) if j == 0 else "-" * (w - 1) + ":" for j, w in enumerate(widths)]
+            rule = ["-" * w for w in widths]
+            if markdown:  # right-align the value columns
+                rule = [r if j == 0 else r[:-1] + ":" for j, r in enumerate(rule)]
             lines.append(("| " + " | ".join(rule) + " |") if markdown else "  ".join(rule))
     return "\n".join(lines)
 

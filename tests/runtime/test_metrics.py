@@ -264,6 +264,7 @@ def test_paper_table_layout() -> None:
     rows = _rows()
     lines = format_table(rows).splitlines()
     assert lines[0].split() == ["Metric", "model", "mean", "depth"]
+    assert set(lines[1]) == {"-", " "}
     labels = [line.split("  ")[0].strip() for line in lines[2:]]
     assert labels == ["PSNR (dB)", "MSE", "RMSE", "SNR (dB)", "MAE", "SSIM", "UQI", "PCC"]
     psnr = lines[2].split()
