@@ -15,15 +15,17 @@ from ...errors import DataError, Location
 from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE
 
 
-def _size(text: str) -> tuple[int, int]:
-    """Parse ``HxW`` (e.g. 160x528) within ``MIN_SIZE`` .. ``MAX_SIZE``."""
+def _size(ctx: click.Context, param: click.Parameter, text: str) -> tuple[int, int]:
+    """Parse ``HxW`` (e.g. 160x528) within ``MIN_SIZE`` .. ``MAX_SIZE`` (an option callback)."""
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise click.BadParameter(f"expected HxW such as 160x528, got '{text[:40]}'") from None
+        raise click.BadParameter(
+            f"expected HxW such as 160x528, got '{text[:40]}'", ctx=ctx, param=param
+        ) from None
     (h_lo, w_lo), (h_hi, w_hi) = MIN_SIZE, MAX_SIZE
     if h < h_lo or w < w_lo:
-        raise click.BadParameter(f"size {text} is too small (at least {h_lo}x{w_lo})")
+        raise click.BadParameter(f"size {text[:40]} is too small (at least {h_lo}x{w_lo})")
     if h > h_hi or w > w_hi:
         raise click.BadParameter(f"size {text[:40]} is too large (at most {h_hi}x{w_hi})")
     return h, w
@@ -103,21 +105,23 @@ def data_group() -> None:
     default="160x528",
     show_default=True,
     metavar="HxW",
+    callback=_size,
     help=f"Render size HxW, from {MIN_SIZE[0]}x{MIN_SIZE[1]} to {MAX_SIZE[0]}x{MAX_SIZE[1]}; the "
     "KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
 )
 @jobs_option
 @reports_errors
-def synth_command(out: Path, count: int, seed: int, size: str, jobs: int | None) -> None:
+def synth_command(
+    out: Path, count: int, seed: int, size: tuple[int, int], jobs: int | None
+) -> None:
     """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
     import time
 
     from .synth import generate
 
-    shape = _size(size)
     workers = _jobs(jobs)
     start = time.perf_counter()
-    written = generate(out, count, seed, shape, workers, desc="synth")
+    written = generate(out, count, seed, size, workers, desc="synth")
     rate = count / max(time.perf_counter() - start, 1e-9)
     click.echo(
         f"{out}: {written} samples written, {count - written} already there ({rate:.1f} samples/s)"
