@@ -1,0 +1,134 @@
+"""The package's layers point one way: the compiler core never reaches the runtime or the figures,
+no modules import each other in a cycle, and every module imports on its own.
+
+The import graph is read from the source (every ``import`` statement, those inside functions
+too) and checked against what a fresh interpreter actually loads.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+
+PACKAGE = "spdnn_compiler"
+SOURCE = ROOT / PACKAGE
+CORE = ("spec", "build", "ir", "contract", "shapes", "emit", "pipeline")
+FORBIDDEN = (f"{PACKAGE}.runtime", f"{PACKAGE}.render")  # and what they bring: torch, numpy
+HEAVY = ("torch", "numpy")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for p in sorted(SOURCE.rglob("*.py"))}
+
+
+def _resolve(module: str, level: int, target: str | None) -> str:
+    """The absolute name of a (possibly relative) import made in ``module``."""
+    if level == 0:
+        return target or ""
+    is_package = MODULES[module].name == "__init__.py"
+    base = module.split(".")
+    base = base if is_package else base[:-1]
+    base = base[: len(base) - (level - 1)]
+    return ".".join([*base, target] if target else base)
+
+
+def imports_of(module: str) -> set[str]:
+    """The package modules that ``module`` imports anywhere in its source."""
+    tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = _resolve(module, node.level, node.module)
+            names = [base]
+            # `from . import x` imports the submodule x when there is one.
+            names += [f"{base}.{alias.name}" for alias in node.names]
+        for name in names:
+            if name in MODULES and name != module:
+                found.add(name)
+    return found
+
+
+GRAPH = {module: imports_of(module) for module in MODULES}
+
+
+def _closure(start: str) -> set[str]:
+    seen: set[str] = set()
+    stack = [start]
+    while stack:
+        for nxt in GRAPH[stack.pop()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return seen
+
+
+def test_the_import_graph_is_read_from_the_source() -> None:
+    """The reader is right on modules whose imports are known."""
+    assert f"{PACKAGE}.errors" in GRAPH[f"{PACKAGE}.spec"]
+    assert f"{PACKAGE}.ir" in GRAPH[f"{PACKAGE}.shapes"]
+    assert GRAPH[f"{PACKAGE}.errors"] == set()
+    assert _resolve(f"{PACKAGE}.render.cli", 2, "clitools") == f"{PACKAGE}.clitools"
+    assert _resolve(f"{PACKAGE}.render", 1, "style") == f"{PACKAGE}.render.style"
+
+
+@pytest.mark.parametrize("core", CORE)
+def test_the_compiler_core_never_reaches_runtime_or_render(core: str) -> None:
+    reached = _closure(f"{PACKAGE}.{core}")
+    assert not {m for m in reached if m.startswith(FORBIDDEN)}, sorted(reached)
+
+
+def test_no_import_cycles() -> None:
+    """No module reaches itself through its imports (so no two modules import each other)."""
+    cycles = sorted(m for m in GRAPH if m in _closure(m))
+    pairs = sorted((a, b) for a in GRAPH for b in GRAPH[a] if a < b and a in GRAPH[b])
+    assert not pairs, f"modules that import each other: {pairs}"
+    assert not cycles, f"modules in an import cycle: {cycles}"
+
+
+_PROBE = (
+    "import importlib, json, sys; importlib.import_module(sys.argv[1]); "
+    "print(json.dumps(sorted(sys.modules)))"
+)
+
+
+def _fresh_import(module: str) -> tuple[str, int, str, list[str]]:
+    """Import one module in a new interpreter; its exit status, errors and loaded modules."""
+    run = subprocess.run(
+        [sys.executable, "-c", _PROBE, module],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        cwd=ROOT,
+    )
+    loaded = json.loads(run.stdout) if run.returncode == 0 else []
+    return module, run.returncode, run.stderr, loaded
+
+
+def test_every_module_imports_in_a_fresh_interpreter_and_the_core_loads_no_runtime() -> None:
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(_fresh_import, sorted(MODULES)))
+    failed = {m: err.strip().splitlines()[-1:] for m, rc, err, _ in results if rc != 0}
+    assert not failed, failed
+    loaded = {m: set(mods) for m, _, _, mods in results}
+    for core in CORE:
+        name = f"{PACKAGE}.{core}"
+        heavy = {m for m in loaded[name] if m.startswith(FORBIDDEN) or m.split(".")[0] in HEAVY}
+        assert not heavy, f"{name} loads {sorted(heavy)}"
+        # What the interpreter loaded from the package is what the source says, and no more.
+        ours = {m for m in loaded[name] if m.startswith(f"{PACKAGE}.")}
+        assert ours <= _closure(name) | {name}, sorted(ours - _closure(name))
