@@ -180,7 +180,7 @@ def batch_metrics(
             raise DataError("the ground truth has no valid pixel (all 0 or masked out)", where)
         bad = int((~torch.isfinite(pred[i]) & m[i]).sum())
         if bad:
-            raise DataError(f"the prediction has {bad} non-finite values on valid pixels", where)
+            raise DataError(f"the prediction is not finite at {bad} valid pixel(s)", where)
     pred = torch.where(m, pred, 0.0)
     gt = torch.where(m, gt, 0.0)
     p, g, mf = (pred / max_depth).clamp(0, 1), (gt / max_depth).clamp(0, 1), m.double()
@@ -202,22 +202,41 @@ def batch_metrics(
         kv = m[i] & (gt[i] > MIN_DEPTH) & (gt[i] <= max_depth)
         gk, pk = gt[i][kv], pred[i][kv]
         if median_scaling and gk.numel():
-            median = float(torch.quantile(pk, 0.5))  # numpy's median (mean of the middle two)
-            gk, pk = (
-                (gk, pk * float(torch.quantile(gk, 0.5)) / median) if median > 0 else (gk[:0], pk)
-            )
+            median = float(torch.quantile(pk, 0.5))  # as numpy.median: mean of the middle two
+            if median > 0:
+                pk = pk * float(torch.quantile(gk, 0.5)) / median
+            else:  # no scale to apply: the KITTI metrics are undefined
+                gk = gk[:0]
         row.update(kitti_errors(pk, gk, max_depth) if gk.numel() else dict.fromkeys(KITTI_KEYS))
         rows.append(row)
     return rows
 
 
 def image_metrics(
-    pred_depth_m: Any, gt_depth_m: Any, valid: Any = None, *, median_scaling: bool = False
+    pred_depth_m: Any,
+    gt_depth_m: Any,
+    valid: Any = None,
+    *,
+    name: str | None = None,
+    median_scaling: bool = False,
+    max_depth: float = MAX_DEPTH,
 ) -> Metrics:
-    """All METRIC_KEYS for one predicted and one ground-truth depth map in metres."""
+    """All METRIC_KEYS for one predicted and one ground-truth depth map in metres.
+
+    ``name`` (a file name, say) prefixes the messages of the errors raised for this image.
+    """
+    where = Location(name) if name is not None else None
     if _as_batch(gt_depth_m, "ground truth").shape[0] != 1:
-        raise DataError("image_metrics takes one image; use batch_metrics for a batch")
-    return batch_metrics(pred_depth_m, gt_depth_m, valid, median_scaling=median_scaling)[0]
+        raise DataError("image_metrics takes one image; use batch_metrics for a batch", where)
+    names = None if name is None else [name]
+    return batch_metrics(
+        pred_depth_m,
+        gt_depth_m,
+        valid,
+        names=names,
+        median_scaling=median_scaling,
+        max_depth=max_depth,
+    )[0]
 
 
 class MetricAccumulator:

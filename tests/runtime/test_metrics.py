@@ -198,8 +198,9 @@ def test_bad_inputs_are_clear_errors() -> None:
         image_metrics(np.ones((2, 8, 8)), np.ones((2, 8, 8)))
     pred = np.ones((8, 8))
     pred[3, 3] = np.nan
-    with pytest.raises(DataError, match="1 non-finite"):
-        image_metrics(pred, np.ones((8, 8)))
+    with pytest.raises(DataError, match="not finite at 1 valid pixel") as info:
+        image_metrics(pred, np.ones((8, 8)), name="pred/000001_10.png")
+    assert str(info.value).startswith("pred/000001_10.png: the prediction")
 
 
 def test_only_the_kitti_range_empty_gives_null_kitti_metrics() -> None:
