@@ -1,0 +1,253 @@
+"""``spdnnc experiment run``: train and evaluate every run of a study, then write its results.
+
+Layout of the study folder OUT:
+
+    runs/<run>/seed<k>/      a training run (spdnnc train's files) and its eval.json
+    ablation/<spec>/seed<k>/ each spec trained alone in the ablation's setting
+    examples/<image>/        input, truth, stereo and each run's prediction (16-bit PNGs)
+    results.json             everything below, read by ``spdnnc report``
+    tables.txt               the paper's tables as printed
+
+A finished run (its eval.json exists) is skipped; an interrupted one resumes from its last.pt.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..fileio import write_atomic
+from .evaluate import evaluate_model
+from .metrics import METRIC_KEYS, Metrics
+from .study import RunSpec, Study, load_study
+from .train import TrainConfig, train_run
+
+Echo = Callable[[str], None]
+TRUTHS = ("exact", "lidar", "stereo")
+
+
+@dataclass(frozen=True)
+class Options:
+    """Command-line overrides of the study file."""
+
+    epochs: int | None = None
+    seeds: tuple[int, ...] | None = None
+    limit: int | None = None
+    ablation: bool = False
+    device: str = "auto"
+    threads: int | None = None
+
+
+def _channels(run: RunSpec) -> int:
+    return 2 if run.input == "gray+seg" else 1
+
+
+def train_and_eval(
+    specs: list[str],
+    run: RunSpec,
+    study: Study,
+    opts: Options,
+    data: str,
+    folder: Path,
+    seed: int,
+    echo: Echo,
+) -> dict[str, Any]:
+    """One training run (skipped when finished, resumed when interrupted) and its evaluation."""
+    from .checkpoint import load
+
+    done = folder / "eval.json"
+    if done.is_file():
+        echo(f"{folder}: finished, skipped")
+        return dict(json.loads(done.read_text()))
+    settings = study.train
+    epochs = opts.epochs or settings.epochs
+    cfg = TrainConfig(
+        data=data,
+        out=str(folder),
+        model=" ".join(specs),
+        input=run.input,
+        target=run.target,
+        epochs=epochs,
+        batch_size=settings.batch_size,
+        lr=settings.lr,
+        momentum=settings.momentum,
+        seed=seed,
+        workers=settings.workers,
+        device=opts.device,
+        augment=settings.augment,
+        limit=opts.limit or settings.limit,
+        threads=opts.threads,
+    )
+    resume = (folder / "last.pt").is_file()
+    if not resume:
+        (folder / "config.json").unlink(missing_ok=True)  # died before its first epoch
+    echo(
+        f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
+        f"seed {seed}, {epochs} epochs)"
+    )
+    train_run(specs, cfg, _channels(run), resume, echo)
+    ckpt = load(folder / "best.pt")
+    model, size = _model(folder / "best.pt")
+    result = {
+        "dir": str(folder),
+        "history": ckpt["history"],
+        "train_seconds": sum(float(r["seconds"]) for r in load(folder / "last.pt")["history"]),
+        "samples_per_s": statistics.median(float(r["samples_per_s"]) for r in ckpt["history"]),
+        "parameters": int(ckpt["parameters"]),
+        "eval": {
+            t: evaluate_model(model, data, inputs=run.input, size=size, truth=t).metrics
+            for t in TRUTHS
+        },
+    }
+    write_atomic(done, json.dumps(result, indent=1, sort_keys=True) + "\n")
+    return result
+
+
+def _model(ckpt: Path) -> tuple[torch.nn.Module, tuple[int, int]]:
+    from .model import load_for_inference
+
+    loaded = load_for_inference([str(ckpt)])
+    return loaded.model, loaded.size
+
+
+def mean_std(rows: list[Metrics]) -> tuple[Metrics, Metrics]:
+    """Per-key mean and sample standard deviation over seeds (std None with one seed)."""
+    mean: Metrics = {}
+    std: Metrics = {}
+    for key in METRIC_KEYS:
+        values = [float(v) for r in rows if (v := r.get(key)) is not None]
+        mean[key] = statistics.fmean(values) if values else None
+        std[key] = statistics.stdev(values) if len(values) > 1 else None
+    return mean, std
+
+
+def _runs(
+    study: Study, specs: list[str], opts: Options, data: str, out: Path, echo: Echo
+) -> dict[str, Any]:
+    """Every run of the study, every seed."""
+    seeds = opts.seeds or tuple(study.seeds)
+    runs: dict[str, Any] = {}
+    for run in study.runs:
+        per_seed = {
+            str(seed): train_and_eval(
+                specs, run, study, opts, data, out / "runs" / run.name / f"seed{seed}", seed, echo
+            )
+            for seed in seeds
+        }
+        means, stds = {}, {}
+        for truth in TRUTHS:
+            means[truth], stds[truth] = mean_std([s["eval"][truth] for s in per_seed.values()])
+        runs[run.name] = {
+            "label": run.title,
+            "input": run.input,
+            "target": run.target,
+            "seeds": per_seed,
+            "mean": means,
+            "std": stds,
+        }
+    return runs
+
+
+def _ablation(
+    study: Study,
+    specs: list[str],
+    opts: Options,
+    data: str,
+    out: Path,
+    runs: dict[str, Any],
+    echo: Echo,
+) -> dict[str, Any] | None:
+    """Each spec trained alone in the ablation run's setting, beside the merged model."""
+    from .baselines import network_cost, step_times
+
+    if study.ablation is None or not opts.ablation:
+        return None
+    run = next(r for r in study.runs if r.name == study.ablation.run)
+    seed = (opts.seeds or tuple(study.seeds))[0]
+    networks: dict[str, Any] = {}
+    for spec in specs:
+        name = Path(spec).stem
+        result = train_and_eval(
+            [spec], run, study, opts, data, out / "ablation" / name / f"seed{seed}", seed, echo
+        )
+        networks[name] = {**result, **network_cost([spec], _channels(run))}
+    merged_seed = runs[run.name]["seeds"][str(seed)]
+    merged = {**merged_seed, **network_cost(specs, _channels(run))}
+    timing = step_times(specs, run, data, study.train.batch_size)
+    return {"setting": run.name, "networks": networks, "merged": merged, "step_time": timing}
+
+
+def versions() -> dict[str, Any]:
+    """The versions a result depends on."""
+    import os
+
+    import cv2
+    import numpy as np
+
+    from .. import __version__
+
+    return {
+        "spdnnc": __version__,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "threads": torch.get_num_threads(),
+    }
+
+
+def run_study(path: str, data: str, out: str, opts: Options, echo: Echo) -> dict[str, Any]:
+    """The whole study: runs, baselines, stereo, ablation, examples; writes results.json."""
+    from . import baselines
+    from .tables import render_tables
+
+    study, base = load_study(path)
+    specs = [str(base / s) for s in study.specs]
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    runs = _runs(study, specs, opts, data, root, echo)
+    first = next(iter(runs[study.runs[0].name]["seeds"].values()))
+    size = _model(Path(first["dir"]) / "best.pt")[1]
+    echo("baselines, stereo matching and examples")
+    results: dict[str, Any] = {
+        "format": "spdnnc-study",
+        "version": 1,
+        "study": study.name,
+        "study_file": str(path),
+        "study_yaml": Path(path).read_text(encoding="utf-8"),
+        "settings": {
+            **study.train.model_dump(),
+            "epochs": opts.epochs or study.train.epochs,
+            "limit": opts.limit or study.train.limit,
+            "seeds": list(opts.seeds or study.seeds),
+            "ablation": opts.ablation,
+        },
+        "versions": versions(),
+        "data": baselines.data_info(data, size),
+        "model": baselines.model_info(specs, root),
+        "runs": runs,
+        "baselines": baselines.prior_baselines(data, size),
+        "stereo": baselines.stereo_baselines(data, size),
+        "best": min(runs, key=lambda n: runs[n]["mean"]["exact"]["mse"]),
+        "speed": baselines.model_speed(specs),
+        "examples": baselines.examples(study, runs, data, size, root),
+        "ablation": _ablation(study, specs, replace(opts), data, root, runs, echo),
+    }
+    results["seconds"] = time.perf_counter() - start
+    write_atomic(root / "results.json", json.dumps(results, indent=1, sort_keys=True) + "\n")
+    tables = render_tables(results)
+    write_atomic(root / "tables.txt", tables)
+    echo(tables)
+    echo(f"wrote: {root / 'results.json'}, {root / 'tables.txt'}")
+    return results

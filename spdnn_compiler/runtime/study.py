@@ -1,0 +1,136 @@
+"""A study is a file: the specs, the runs and their settings, validated like a spec.
+
+```yaml
+name: paper
+specs: [../specs/paper/net1.yaml, ...]   # relative to this file
+train: {epochs: 8, batch_size: 8, lr: 0.01, momentum: 0.9}
+seeds: [0, 1, 2]
+runs:
+  - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
+ablation: {run: exp2}                      # each spec alone, in that run's setting
+```
+
+Every mistake is a :class:`SpecError` at ``file:line`` with the line and a caret.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..errors import Location, SpecError
+from ..source import Source, parse_yaml
+
+MAX_STUDY_BYTES = 1024 * 1024
+Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]{0,39}$")]
+Label = Annotated[str, Field(min_length=1, max_length=40)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class TrainSettings(_Strict):
+    """Optimisation settings shared by every run of the study."""
+
+    epochs: int = Field(10, ge=1, le=100_000)
+    batch_size: int = Field(8, ge=1, le=65_536)
+    lr: float = Field(0.01, gt=0, le=10)
+    momentum: float = Field(0.9, ge=0, lt=1)
+    augment: Literal["none", "random", "expand"] = "none"
+    limit: int | None = Field(None, ge=1)
+    workers: int = Field(1, ge=0, le=64)
+
+
+class RunSpec(_Strict):
+    """One experiment: what the network sees and what it learns."""
+
+    name: Name
+    label: Label | None = None
+    input: Literal["gray", "gray+seg"] = "gray"
+    target: Literal["post", "raw", "exact", "lidar"] = "post"
+
+    @property
+    def title(self) -> str:
+        """The column title in tables."""
+        return self.label or self.name
+
+
+class Ablation(_Strict):
+    """Train each spec alone in the setting of one run."""
+
+    run: Name
+
+
+class Study(_Strict):
+    """The whole study file."""
+
+    name: Name
+    specs: list[Annotated[str, Field(min_length=1, max_length=4096)]] = Field(
+        min_length=1, max_length=64
+    )
+    runs: list[RunSpec] = Field(min_length=1, max_length=32)
+    train: TrainSettings = TrainSettings()
+    seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field([0], min_length=1, max_length=16)
+    ablation: Ablation | None = None
+    examples: int = Field(3, ge=0, le=16)
+
+    @model_validator(mode="after")
+    def _names(self) -> Study:
+        names = [r.name for r in self.runs]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"run names must be unique: {', '.join(repeated)} is repeated")
+        if self.ablation and self.ablation.run not in names:
+            raise ValueError(f"ablation.run '{self.ablation.run}' is not one of the runs")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError("seeds must be distinct")
+        return self
+
+
+def _error(exc: ValidationError, source: Source) -> SpecError:
+    """pydantic's first error as a located SpecError."""
+    error = exc.errors()[0]
+    loc = tuple(error["loc"])
+    field = ".".join(str(p) for p in loc)
+    message = error["msg"].removeprefix("Value error, ")
+    if error["type"] == "extra_forbidden":
+        message = f"unknown key '{str(loc[-1])[:40]}'"
+    text = f"{field}: {message}" if field else message
+    return SpecError(text, source.locate(loc), hint="see docs/study.md for the study file keys")
+
+
+def load_study(path: str | Path) -> tuple[Study, Path]:
+    """Read and validate a study file; returns it with the folder its paths are relative to."""
+    file = Path(path)
+    if not file.is_file():
+        raise SpecError(
+            "study file not found", Location(str(file)), hint="e.g. experiments/paper.yaml"
+        )
+    if file.stat().st_size > MAX_STUDY_BYTES:
+        raise SpecError("the study file is larger than 1 MB", Location(str(file)))
+    try:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(f"cannot read the study file: {exc}", Location(str(file))) from None
+    source = parse_yaml(text, str(file))
+    if not isinstance(source.data, dict):
+        raise SpecError(
+            "a study file is a mapping (name:, specs:, runs:, ...)",
+            Location(str(file), 1, 1, text.splitlines()[0] if text else None),
+        )
+    try:
+        study = Study.model_validate(source.data)
+    except ValidationError as exc:
+        raise _error(exc, source) from None
+    base = file.parent
+    for i, spec in enumerate(study.specs):
+        if not (base / spec).is_file():
+            raise SpecError(
+                f"spec file not found: {spec[:200]}",
+                source.locate(("specs", i)),
+                hint="spec paths are relative to the study file",
+            )
+    return study, base
