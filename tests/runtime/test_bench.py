@@ -1,0 +1,250 @@
+"""Batch-norm folding, FLOP counting and the benchmark records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from spdnn_compiler.errors import ModelError
+from spdnn_compiler.pipeline import compile_paths
+from spdnn_compiler.runtime import bench, fold
+from spdnn_compiler.runtime.model import Loaded, load_for_inference
+from spdnn_compiler.shapes import graph_cost
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER_SPECS = sorted(str(p) for p in (ROOT / "specs" / "paper").glob("net*.yaml"))
+TINY = """\
+name: tiny
+input: {channels: 1, height: 16, width: 32}
+defaults: {filters: 4}
+layers:
+  - 3C
+  - 3C
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Loaded:
+    spec = tmp_path_factory.mktemp("tiny") / "tiny.yaml"
+    spec.write_text(TINY, encoding="utf-8")
+    return load_for_inference([str(spec)])
+
+
+@pytest.fixture(scope="module")
+def paper() -> Loaded:
+    return load_for_inference([str(ROOT / "generated" / "model.py")])
+
+
+def trained_looking(model: nn.Module, seed: int = 0) -> nn.Module:
+    """Give every batch norm random statistics and affine weights, as after training."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, nn.BatchNorm2d):
+                n = m.num_features
+                m.running_mean.copy_(torch.randn(n, generator=g) * 0.5)
+                m.running_var.copy_(torch.rand(n, generator=g) * 2 + 0.1)
+                m.weight.copy_(torch.randn(n, generator=g))
+                m.bias.copy_(torch.randn(n, generator=g) * 0.2)
+    return model.eval()
+
+
+def max_diff(a: nn.Module, b: nn.Module, x: torch.Tensor) -> float:
+    with torch.inference_mode():
+        return float((a(x) - b(x)).abs().max())
+
+
+def test_folding_the_paper_model_keeps_its_output(paper: Loaded) -> None:
+    model = trained_looking(paper.model, seed=1)
+    folded = fold.inference_model(model)
+    assert fold.batchnorm_count(model) == 20 and fold.batchnorm_count(folded) == 0
+    x = torch.rand(2, 1, 80, 264, generator=torch.Generator().manual_seed(0))
+    xc = x.contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        assert float((folded(xc) - model(x)).abs().max()) <= 1e-4
+    assert fold.batchnorm_count(model) == 20  # the original is left alone
+
+
+def test_folding_the_tiny_model_with_trained_statistics(tiny: Loaded) -> None:
+    model = trained_looking(tiny.model, seed=2)
+    folded = fold.fold_batchnorm(model)
+    conv = folded.A_3C[0]
+    assert conv.bias is not None and isinstance(folded.A_3C[1], nn.Identity)
+    x = torch.rand(3, 1, 16, 32, generator=torch.Generator().manual_seed(0))
+    assert max_diff(folded, model, x) <= 1e-5
+    # The folded conv is conv(x) * gamma / sqrt(var + eps) + (beta - gamma * mean / sqrt(...)).
+    bn = model.A_3C[1]
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    with torch.no_grad():
+        reference = (
+            F.conv2d(x, model.A_3C[0].weight, padding=1) * scale[:, None, None]
+            + (bn.bias - bn.running_mean * scale)[:, None, None]
+        )
+        torch.testing.assert_close(conv(x), reference, atol=1e-5, rtol=1e-5)
+
+
+class Loose(nn.Module):
+    """Conv and batch norm as separate attributes (no nn.Sequential), one bn not after a conv."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(2, 3, 3, padding=1)
+        self.bn = nn.BatchNorm2d(3)
+        self.other = nn.BatchNorm2d(3)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.relu(self.bn(self.conv(x)))
+        return self.other(y)
+
+
+def test_folding_a_model_without_sequential_blocks() -> None:
+    model = trained_looking(Loose(), seed=3)
+    folded = fold.fold_batchnorm(model)
+    assert fold.batchnorm_count(folded) == 1  # `other` follows a ReLU: kept
+    x = torch.rand(2, 2, 8, 8)
+    assert not hasattr(folded, "bn") and hasattr(folded, "other")
+    assert not torch.equal(folded.conv.weight, model.conv.weight)
+    assert max_diff(folded, model, x) <= 1e-5
+
+
+def test_count_flops_equals_the_compiler(paper: Loaded, tiny: Loaded) -> None:
+    expected = graph_cost(compile_paths(PAPER_SPECS).merge.contracted).flops
+    assert expected == 1_097_015_040
+    assert bench.count_flops(paper.model, 1, (80, 264)) == expected
+    assert bench.model_flops(paper.model, 1, (80, 264), paper.plan.spec_yaml) == expected
+    # By hand: 2 * 9 * cin * cout * 16 * 32 for 1->4, 4->4 and the 4->1 output conv.
+    by_hand = 2 * 9 * 16 * 32 * (1 * 4 + 4 * 4 + 4 * 1)
+    assert bench.count_flops(tiny.model, 1, (16, 32)) == by_hand
+    assert bench.spec_flops(str(tiny.plan.spec_yaml)) == by_hand
+    # At another size the compiler's figure (for the spec's size) is not used: counted instead.
+    assert bench.model_flops(tiny.model, 1, (8, 16), tiny.plan.spec_yaml, (16, 32)) == by_hand // 4
+
+
+def test_count_flops_counts_dense_layers() -> None:
+    model = nn.Sequential(nn.Flatten(), nn.Linear(12, 5), nn.ReLU(), nn.Linear(5, 2))
+    assert bench.count_flops(model, 3, (2, 2)) == 2 * (12 * 5 + 5 * 2)
+
+
+KEYS = {
+    "backend",
+    "batch",
+    "fps",
+    "seconds_per_megapixel",
+    "gflops",
+    "fraction_of_matmul",
+    "matmul_gflops",
+    "threads",
+    "seconds",
+}
+
+
+def test_bench_records(tiny: Loaded) -> None:
+    lines: list[str] = []
+    records = bench.bench(
+        tiny.model,
+        1,
+        (16, 32),
+        batches=(1, 3),
+        threads=1,
+        backends=("eager", "folded"),
+        train=True,
+        repeats=2,
+        warmup=1,
+        matmul_size=256,
+        log=lines.append,
+    )
+    assert [(r["backend"], r["batch"]) for r in records] == [
+        ("eager", 1),
+        ("eager", 3),
+        ("folded", 1),
+        ("folded", 3),
+        ("train", 1),
+        ("train", 3),
+    ]
+    for r in records:
+        assert KEYS <= set(r)
+        for key in KEYS - {"backend", "batch"}:
+            assert r[key] > 0, key
+        assert r["threads"] == 1
+        assert r["fps"] == pytest.approx(r["batch"] / r["seconds"])
+        assert r["seconds_per_megapixel"] == pytest.approx(r["seconds"] / (r["batch"] * 512e-6))
+        assert r["fraction_of_matmul"] == pytest.approx(r["gflops"] / r["matmul_gflops"])
+    flops = 2 * 9 * 512 * 24
+    assert records[0]["gflops"] == pytest.approx(flops / records[0]["seconds"] / 1e9)
+    assert records[4]["train_samples_per_s"] == records[4]["fps"]
+    assert records[4]["gflops"] == pytest.approx(3 * flops / records[4]["seconds"] / 1e9)
+    assert records[2]["max_abs_diff"] <= 1e-4
+    assert len(lines) == 6 and lines[0].startswith("eager batch 1:")
+    table = bench.format_table(records)
+    assert table.splitlines()[0].split() == [
+        "backend",
+        "batch",
+        "fps",
+        "s/MP",
+        "GFLOP/s",
+        "of",
+        "matmul",
+    ]
+    assert "folded       3" in table and "1 threads" in table and "input 16x32" in table
+
+
+def test_bench_restores_threads(tiny: Loaded) -> None:
+    before = torch.get_num_threads()
+    bench.bench(
+        tiny.model,
+        1,
+        (16, 32),
+        batches=(1,),
+        threads=1,
+        backends=("eager",),
+        repeats=1,
+        warmup=0,
+        matmul_size=64,
+    )
+    assert torch.get_num_threads() == before
+
+
+def test_matmul_rate_is_positive() -> None:
+    assert bench.matmul_gflops(threads=1, repeats=2, n=128) > 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"backends": ("eager", "tvm")}, "unknown backend 'tvm'"),
+        ({"batches": (0,)}, "batch sizes must be at least 1"),
+        ({"batches": ()}, "batch sizes must be at least 1"),
+        ({"threads": 0}, "--threads must be at least 1"),
+        ({"repeats": 0}, "repeats must be at least 1"),
+    ],
+)
+def test_bench_refuses_bad_arguments(tiny: Loaded, kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ModelError, match=message):
+        bench.bench(tiny.model, 1, (16, 32), matmul_size=64, **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_backend_that_disagrees_is_an_error(
+    tiny: Loaded, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(model: nn.Module) -> nn.Module:
+        wrong = fold.fold_batchnorm(model)
+        with torch.no_grad():
+            wrong.output_3C[0].bias.add_(1.0)
+        return wrong
+
+    monkeypatch.setattr(fold, "inference_model", broken)
+    with pytest.raises(ModelError, match="the folded backend disagrees with eager by"):
+        bench.bench(
+            tiny.model,
+            1,
+            (16, 32),
+            batches=(1,),
+            backends=("folded",),
+            repeats=1,
+            warmup=0,
+            matmul_size=64,
+        )
