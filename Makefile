@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 SPECS  := $(sort $(wildcard specs/paper/*.yaml))
 PYTEST_WORKERS ?= 2
 
-.PHONY: install graphviz demo test lint generated clean
+.PHONY: install graphviz demo test lint generated clean paper
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -28,17 +28,33 @@ install: $(STAMP) graphviz
 
 DEMO_DATA := build/demo/data/synth
 
-# The main job on the built-in defaults: merge the paper's networks, draw them, and make a small
-# synthetic KITTI-like data set with its stereo targets and their quality report.
+# The main job on the built-in defaults: merge the paper's networks, draw them, make a small
+# synthetic KITTI-like data set with its stereo targets and their quality report, then run a
+# small study of the paper's four experiments and write its report.
 demo: install
 	$(BIN)/spdnnc merge $(SPECS) -o build/demo/model.py --graph build/demo/graph.json \
 	  --emit-spec build/demo/merged.yaml --svg build/demo/contracted.svg
 	$(BIN)/spdnnc explain $(SPECS)
 	$(BIN)/spdnnc render $(SPECS) -o build/demo/figures
-	$(BIN)/spdnnc data synth --out $(DEMO_DATA) --count 40 --seed 0
+	$(BIN)/spdnnc data synth --out $(DEMO_DATA) --count 240 --seed 0
 	$(BIN)/spdnnc data targets $(DEMO_DATA)
 	$(BIN)/spdnnc data stats $(DEMO_DATA)
-	@echo "demo outputs are in build/demo/ (model.py, graph.json, figures/, data/synth/)"
+	$(BIN)/spdnnc experiment run experiments/demo.yaml --data $(DEMO_DATA) --out build/demo/study
+	$(BIN)/spdnnc report build/demo/study -o build/demo/report.html
+	@echo "demo outputs are in build/demo/ (model.py, graph.json, figures/, data/synth/, study/)"
+	@echo "report: build/demo/report.html"
+
+PAPER_DATA := build/paper/data
+
+# The full study of the paper (about an hour on 2 cores): 600 scenes, three seeds, ablation.
+# Finished runs are skipped, so running it again continues an interrupted study.
+paper: install
+	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 600 --seed 1
+	$(BIN)/spdnnc data targets $(PAPER_DATA)
+	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) --out results/paper \
+	  --ablation
+	$(BIN)/spdnnc report results/paper -o results/paper/report.html
+	@echo "report: results/paper/report.html"
 
 lint: install
 	$(BIN)/ruff check .

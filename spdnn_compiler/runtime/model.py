@@ -5,10 +5,11 @@ A model comes from one of three places:
 - spec files (``*.yaml``): merged in-process by the compiler;
 - an emitted ``model.py`` that carries its merged spec (the ``SPEC`` constant): rebuilt from it;
 - a hand-written ``model.py``: imported as the user's own code (checkpoints of it record the
-  file's sha256, and ``eval``/``predict``/``export`` need ``--model FILE`` to rebuild it).
+  sha256 of its code, and ``eval``/``predict``/``export`` need ``--model FILE`` to rebuild it).
 
 For the first two the model is built from the *canonical source*: the compiler's emission of the
-merged spec, whose sha256 goes into every checkpoint and is checked when the model is rebuilt.
+merged spec, whose code's sha256 (:func:`code_sha256`) goes into every checkpoint and is
+checked when the model is rebuilt.
 """
 
 from __future__ import annotations
@@ -47,9 +48,29 @@ class ModelPlan:
         return self.spec_yaml is None
 
 
-def sha256(text: str) -> str:
-    """Hex sha256 of a text's UTF-8 bytes."""
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+def code_sha256(source: str) -> str:
+    """sha256 of a Python source's code: comments, docstrings and layout do not count.
+
+    So a checkpoint stays loadable when the emitter only rewords a comment or the header, and
+    any change to what the model computes (or is named) is caught. Unparsable text is hashed as
+    it is (it fails later with a located error).
+    """
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return hashlib.sha256(source.encode("utf-8")).hexdigest()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and isinstance(body, list)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            body[0] = ast.Pass()  # a docstring says nothing about the computation
+    return hashlib.sha256(ast.dump(tree).encode("utf-8")).hexdigest()
 
 
 def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
@@ -58,7 +79,7 @@ def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
     source = emit_model(compiled.merge.contracted, list(compiled.specs), output_path="model.py")
-    return ModelPlan(source, sha256(source), spec_yaml, origin)
+    return ModelPlan(source, code_sha256(source), spec_yaml, origin)
 
 
 def plan_from_specs(paths: list[str], input_channels: int | None = None) -> ModelPlan:
@@ -104,7 +125,7 @@ def plan_from_file(path: str | Path) -> ModelPlan:
             raise ModelError(
                 f"the spec inside the model file is invalid: {exc.message}", Location(str(file))
             ) from None
-    return ModelPlan(source, sha256(source), None, str(file), module_file=str(file))
+    return ModelPlan(source, code_sha256(source), None, str(file), module_file=str(file))
 
 
 def resolve(model: list[str], input_channels: int | None = None) -> ModelPlan:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import os
 import signal
@@ -16,7 +15,7 @@ import pytest
 import torch
 from conftest import spdnnc
 
-from spdnn_compiler.runtime.model import plan_from_spec_yaml
+from spdnn_compiler.runtime.model import code_sha256, plan_from_spec_yaml
 
 TRAIN = ("--batch-size", "2", "--workers", "0", "--threads", "1", "--seed", "5")
 
@@ -72,7 +71,9 @@ def test_checkpoint_is_data_with_spec_hash_and_rng_states(run2: Path) -> None:
     assert set(ckpt["rng"]) == {"python", "numpy", "torch", "cuda"}
     assert ckpt["optimizer"]["param_groups"][0]["nesterov"] is True
     plan = plan_from_spec_yaml(ckpt["spec_yaml"], "x")
-    assert ckpt["source_sha256"] == hashlib.sha256(plan.source.encode()).hexdigest()
+    assert ckpt["source_sha256"] == plan.source_sha256 == code_sha256(plan.source)
+    assert code_sha256("# a comment\n" + plan.source) == plan.source_sha256
+    assert code_sha256(plan.source.replace("nn.ReLU()", "nn.Tanh()", 1)) != plan.source_sha256
     assert ckpt["config"]["batch_size"] == 2
     assert not list(run2.glob(".*.tmp")), "no temporary file is left behind"
 

@@ -1,0 +1,17 @@
+# The paper's study (Section 2.3): four experiments on one seeded split, three seeds, and the
+# ablation of the merged model against its eight parts. `make paper` runs it on 600 synthetic
+# scenes (about an hour on 2 CPU cores); pass --data for your own folder (a KITTI stereo folder
+# with `spdnnc data targets` run on it) and --epochs for a longer schedule on a GPU.
+name: paper
+specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
+        ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,
+        ../specs/paper/net7.yaml, ../specs/paper/net8.yaml]
+train: {epochs: 6, batch_size: 4, lr: 0.01, momentum: 0.9, augment: none}
+seeds: [0, 1, 2]
+runs:
+  - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
+  - {name: exp2, label: Exp. 2, input: gray, target: post}
+  - {name: exp3, label: Exp. 3, input: gray+seg, target: raw}
+  - {name: exp4, label: Exp. 4, input: gray, target: raw}
+ablation: {run: exp2}
+examples: 3
