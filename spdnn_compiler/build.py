@@ -54,9 +54,10 @@ def build_network(spec_file: SpecFile) -> Graph:
             inputs[node_id] = [(previous, InputRef.model_construct(id=previous), path)]
         else:
             inputs[node_id] = []
+            named: set[str] = set()  # a set: a long 'from' list stays linear
             for j, ref in enumerate(layer.from_):
                 where = (*path, "from", j)
-                if ref.id in [r.id for r in layer.from_[:j]]:
+                if ref.id in named:
                     raise SpecError(
                         f"{_where(node_id, layer)}: 'from' names '{ref.id}' twice",
                         spec_file.locate(*where),
@@ -69,6 +70,7 @@ def build_network(spec_file: SpecFile) -> Graph:
                         spec_file.locate(*where),
                         hint=_known_ids(ref.id, ids),
                     )
+                named.add(ref.id)
                 inputs[node_id].append((ids[ref.id], ref, where))
         previous = node_id
     distance = _distances(spec_file, layers, inputs)

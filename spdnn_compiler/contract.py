@@ -67,12 +67,14 @@ def contract(graph: Graph, policy: Policy = "error", dropped: list[str] | None =
     rename = {n.id: (n.letter or n.id) for n in graph.nodes}
     nodes = tuple(_merge_nodes(name, members, policy, dropped) for name, members in groups.items())
     merged: dict[tuple[str, str], Edge] = {}
+    sharing: dict[tuple[str, str], list[str]] = {}  # networks per edge, joined once at the end
     for edge in graph.edges:
         pair = (rename[edge.source], rename[edge.target])
         new = replace(edge, source=pair[0], target=pair[1])
         old = merged.get(pair)
         if old is None:
             merged[pair] = new
+            sharing[pair] = list(new.networks)
             continue
         if (old.op, old.factor, old.mode) != (new.op, new.factor, new.mode):
             if policy == "error":
@@ -90,8 +92,9 @@ def contract(graph: Graph, policy: Policy = "error", dropped: list[str] | None =
                     f"kept {old.networks[0]}'s {_edge_text(old)} on {pair[0]} → {pair[1]}, "
                     f"dropped {new.networks[0]}'s {_edge_text(new)}"
                 )
-        merged[pair] = replace(old, networks=old.networks + new.networks)
-    return lint(Graph(nodes, tuple(merged.values()), graph.input_shape), "contract")
+        sharing[pair].extend(new.networks)
+    edges = tuple(replace(e, networks=tuple(sharing[pair])) for pair, e in merged.items())
+    return lint(Graph(nodes, edges, graph.input_shape), "contract")
 
 
 def _merge_nodes(name: str, members: list[Node], policy: Policy, dropped: list[str] | None) -> Node:
