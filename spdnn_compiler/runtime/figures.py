@@ -1,0 +1,141 @@
+"""The report's pictures as PNG bytes: colour-coded depth, a colour bar, bar and speed charts.
+
+Depth uses the mapping of ``spdnnc predict`` (:func:`.predict.colour_map`): red near, blue far
+on one fixed 0-80 m scale, so every map of a page is on the same scale. Charts are drawn with
+matplotlib's Agg backend without a ``Software`` tag, so the same data give the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from .data.camera import MAX_DEPTH
+from .data.io import encode_png
+
+INVALID_RGB = (128, 128, 128)  # pixels without depth (0 in a KITTI map) are drawn gray
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+MAX_LABEL = 48  # characters of a name drawn into a chart
+
+
+def chart_text(text: str) -> str:
+    """Outside text made safe to draw with matplotlib: no mathtext, no hidden legend entry.
+
+    ``$`` starts mathtext (a malformed formula raises), a leading ``_`` hides a legend entry,
+    control characters break the layout; long names are cut.
+    """
+    text = _CONTROL.sub(" ", str(text))
+    if len(text) > MAX_LABEL:
+        text = text[: MAX_LABEL - 1] + "…"
+    text = text.replace("$", r"\$")
+    return (" " + text) if text.startswith("_") else text
+
+
+def nearness_rgb(nearness: np.ndarray) -> np.ndarray:
+    """cv2's JET colours (RGB uint8) of values in [0, 1]: 0 blue, 1 red."""
+    import cv2
+
+    grey = (np.clip(nearness, 0.0, 1.0) * 255).astype(np.uint8)
+    bgr = cv2.applyColorMap(grey, cv2.COLORMAP_JET)
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def colour_depth(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> np.ndarray:
+    """Depth in metres as RGB: :func:`.predict.colour_map`'s colours, gray where depth is 0."""
+    depth = np.asarray(depth, dtype=np.float64)
+    valid = np.isfinite(depth) & (depth > 0)
+    rgb = nearness_rgb(1.0 - np.clip(np.where(valid, depth, 0.0) / max_depth, 0, 1))
+    rgb[~valid] = INVALID_RGB
+    return rgb
+
+
+def depth_png(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> bytes:
+    """PNG bytes of :func:`colour_depth`."""
+    return encode_png(colour_depth(depth, max_depth))
+
+
+def gray_png(gray: np.ndarray) -> bytes:
+    """PNG bytes of an 8-bit gray image."""
+    return encode_png(np.ascontiguousarray(gray, dtype=np.uint8))
+
+
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig: Any) -> bytes:
+    """The figure as deterministic PNG bytes; the figure is closed."""
+    plt = _pyplot()
+    out = io.BytesIO()
+    fig.savefig(out, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return out.getvalue()
+
+
+def colour_bar(max_depth: float = MAX_DEPTH) -> bytes:
+    """A horizontal colour bar in metres (near = red on the left, far = blue on the right)."""
+    plt = _pyplot()
+    ramp = nearness_rgb(np.linspace(1.0, 0.0, 256)[None, :].repeat(12, axis=0))
+    fig, ax = plt.subplots(figsize=(6.0, 0.8), dpi=100)
+    ax.imshow(ramp, aspect="auto", extent=(0.0, max_depth, 0.0, 1.0))
+    ax.set_yticks([])
+    ax.set_xticks(np.linspace(0.0, max_depth, 5))
+    ax.set_xlabel("depth (m); gray: no depth")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def bar_chart(
+    values: Mapping[str, float | None],
+    *,
+    ylabel: str,
+    title: str = "",
+    highlight: str | None = None,
+    reference: tuple[str, float] | None = None,
+) -> bytes:
+    """One bar per name (None is left empty); ``highlight`` in a second colour; ``reference``
+    is drawn as a dashed horizontal line with its label."""
+    plt = _pyplot()
+    names = list(values)
+    heights = [v if v is not None else 0.0 for v in values.values()]
+    colours = ["C3" if n == highlight else "C0" for n in names]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
+    ax.bar(range(len(names)), heights, color=colours)
+    ax.set_xticks(range(len(names)), [chart_text(n) for n in names], rotation=30, ha="right")
+    if reference is not None:
+        ax.axhline(reference[1], color="k", linestyle="--", linewidth=1)
+        ax.text(len(names) - 0.5, reference[1], chart_text(reference[0]), ha="right", va="bottom")
+    ax.set_ylabel(chart_text(ylabel))
+    ax.grid(True, axis="y", alpha=0.3)
+    if title:
+        ax.set_title(chart_text(title))
+    fig.tight_layout()
+    return _png(fig)
+
+
+def speed_chart(entries: Sequence[tuple[str, float, bool]]) -> bytes:
+    """Seconds per megapixel on a log scale, one bar per (name, s/MP, measured here): the
+    paper's numbers in gray, those measured here in colour (as the paper's Fig 12)."""
+    plt = _pyplot()
+    rows = sorted(entries, key=lambda e: e[1])
+    fig, ax = plt.subplots(figsize=(7.0, 0.28 * len(rows) + 1.2), dpi=100)
+    y = range(len(rows))
+    ax.barh(y, [r[1] for r in rows], color=["C3" if r[2] else "0.6" for r in rows])
+    ax.set_yticks(y, [chart_text(r[0]) for r in rows], fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds per megapixel (log scale; red: measured here, gray: from the paper)")
+    ax.grid(True, axis="x", which="both", alpha=0.3)
+    for i, (_, seconds, _) in enumerate(rows):
+        ax.text(seconds, i, f" {seconds:.3g}", va="center", fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
