@@ -18,7 +18,6 @@ Nothing heavy is imported here, so command lines may import this module on start
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import multiprocessing
 import os
 import signal
@@ -157,7 +156,7 @@ def _die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return  # pragma: no cover - the watchdog thread covers other systems
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc = ctypes.CDLL(None, use_errno=True)  # the loaded C library; no ldconfig lookup
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     except (OSError, AttributeError):  # pragma: no cover - no libc prctl: the watchdog remains
         pass

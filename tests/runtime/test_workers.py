@@ -31,6 +31,20 @@ def _pid(_: int) -> int:
     return os.getpid()
 
 
+def _death_signal(_: int) -> int:
+    """PR_GET_PDEATHSIG of the calling process."""
+    import ctypes
+
+    value = ctypes.c_int()
+    ctypes.CDLL(None).prctl(2, ctypes.byref(value), 0, 0, 0)  # PR_GET_PDEATHSIG
+    return value.value
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl is Linux only")
+def test_workers_ask_for_sigkill_when_the_parent_dies() -> None:
+    assert set(workers.imap_progress(_death_signal, range(4), jobs=2)) == {signal.SIGKILL}
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_results_come_in_order(jobs: int) -> None:
     items = range(23)
