@@ -14,7 +14,6 @@ from typing import TypeVar
 
 from .errors import Location, OutputError
 
-
 P = TypeVar("P", str, Path)
 
 

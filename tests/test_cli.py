@@ -85,10 +85,19 @@ def test_no_specs_is_a_usage_error() -> None:
     assert result.exit_code == 2 and "give at least one spec file" in result.output
 
 
-def test_help_explains_every_command() -> None:
-    top = CliRunner().invoke(main, ["--help"]).stdout
-    for command in ("merge", "explain", "schema"):
-        assert command in top
+def test_help_explains_every_registered_command() -> None:
+    """Every command that main registers is listed in the top help and has its own --help."""
+    assert {"merge", "explain", "schema", "render", "data", "stereo"} <= set(main.commands)
+    top = CliRunner().invoke(main, ["--help"])
+    assert top.exit_code == 0
+    listed = top.stdout.split("Commands:", 1)[1].split()
+    for name, command in main.commands.items():
+        assert name in listed, f"{name} is missing from spdnnc --help"
+        result = CliRunner().invoke(main, [name, "--help"])
+        assert result.exit_code == 0, result.output
+        assert f"Usage: main {name}" in result.stdout
+        for sub in getattr(command, "commands", {}):
+            assert CliRunner().invoke(main, [name, sub, "--help"]).exit_code == 0
     merge_help = CliRunner().invoke(main, ["merge", "--help"]).stdout
     for option in ("--graph", "--emit-spec", "--class-name", "--input-channels", "--svg"):
         assert option in merge_help
@@ -139,6 +148,7 @@ def _merge(*args: str) -> Result:
 def test_class_names_that_would_break_the_model(tmp_path: Path, name: str, why: str) -> None:
     result = _merge(str(PAPER_SPECS[1]), "-o", str(tmp_path / "m.py"), "--class-name", name)
     assert result.exit_code == 2 and why in result.stderr
+    assert "Invalid value for '--class-name'" in result.stderr  # a usage error, before any work
     assert not (tmp_path / "m.py").exists()
 
 
@@ -157,6 +167,41 @@ def test_unwritable_output_is_a_plain_error(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert result.stderr.startswith(f"{blocker / 'sub' / 'm.py'}: cannot write")
     assert "Traceback" not in result.stderr
+
+
+def test_merge_writes_all_outputs_or_none(tmp_path: Path) -> None:
+    """An output that cannot be written (here its folder is a file, which stops root too) fails
+    the merge with a plain error before any other output is written."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    out, graph = tmp_path / "m.py", tmp_path / "g.json"
+    for bad in (["--svg", str(blocker / "c.svg")], ["--emit-spec", str(blocker / "m.yaml")]):
+        result = _merge(str(PAPER_SPECS[0]), "-o", str(out), "--graph", str(graph), *bad)
+        assert result.exit_code == 2, result.output
+        assert result.stderr.startswith(f"{bad[1]}: cannot write")
+        assert "Traceback" not in result.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_two_outputs_with_one_path(tmp_path: Path) -> None:
+    out = tmp_path / "m.py"
+    result = _merge(str(PAPER_SPECS[0]), "-o", str(out), "--graph", str(tmp_path / "." / "m.py"))
+    assert result.exit_code == 2 and "two outputs are given the same path" in result.stderr
+    assert not out.exists()
+
+
+def test_write_all_stages_every_file_before_renaming(tmp_path: Path) -> None:
+    from spdnn_compiler.errors import OutputError
+    from spdnn_compiler.fileio import write_all
+
+    (tmp_path / "old.txt").write_text("old")
+    (tmp_path / "file").write_text("")
+    files = {tmp_path / "old.txt": "new", tmp_path / "file" / "x.txt": b"x"}
+    with pytest.raises(OutputError, match="cannot write"):
+        write_all(files)
+    assert (tmp_path / "old.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "old.txt"]  # no temp left
+    assert write_all({tmp_path / "a" / "b.txt": "b"}) == [tmp_path / "a" / "b.txt"]
 
 
 def test_written_files_follow_the_umask(tmp_path: Path) -> None:

@@ -308,3 +308,111 @@ def test_dag_network_with_segmentation_input(tmp_path: Path, write_specs: Any) -
     assert model["input"] == ["INPUT", "2×16×16", "ch 0: gray image", "ch 1: segmentation map"]
     contracted = svg_nodes(out / "contracted.svg")
     assert set(contracted) == {"input", "A", "B", "C", "D", "E", "output"}
+
+
+def test_unwritable_output_folder_is_a_plain_error(tmp_path: Path) -> None:
+    """Root ignores permissions, so the folder is made impossible: its parent is a file."""
+    blocker = tmp_path / "file"
+    blocker.write_text("", encoding="utf-8")
+    args = [str(PAPER_SPECS[0]), "-o", str(blocker / "figs"), "--keep-dot"]
+    result = CliRunner().invoke(render_command, args)
+    assert result.exit_code == 2, result.output
+    assert "cannot write" in result.stderr and "Traceback" not in result.stderr
+    assert result.stdout == ""  # nothing is reported written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def chain_merge(tmp_path: Path, layers: int) -> Merge:
+    """The merge of one chain of ``layers`` 3C layers (a long, one-node-per-column figure)."""
+    spec = tmp_path / "chain.yaml"
+    body = "".join("  - 3C\n" for _ in range(layers))
+    spec.write_text(
+        f"name: chain\ninput: {{channels: 1, height: 8, width: 8}}\n"
+        f"defaults: {{filters: 2}}\nlayers:\n{body}",
+        encoding="utf-8",
+    )
+    return merged([spec])
+
+
+def test_long_chains_wrap_into_rows_of_twenty_columns(tmp_path: Path) -> None:
+    figures = figures_for(chain_merge(tmp_path, 95))  # 97 columns with input and output
+    for figure in figures.values():
+        source = figure.source
+        assert "subgraph distance_" not in source
+        assert [f"cluster_row_{r}" in source for r in range(6)] == [True] * 5 + [False]
+        assert [f"place_{p} {{" in source for p in range(21)] == [True] * 20 + [False]
+    short = figures_for(chain_merge(tmp_path, 18))["contracted"].source  # 20 columns
+    assert "cluster_row_" not in short and "subgraph distance_19 {" in short
+
+
+@needs_dot
+@pytest.mark.parametrize("stem", ["network-chain", "contracted", "model", "parallel"])
+def test_wrapped_rows_stack_and_read_left_to_right(tmp_path: Path, stem: str) -> None:
+    from spdnn_compiler.render.dotsource import ROW
+
+    merge = chain_merge(tmp_path, 298)  # 300 columns: 15 rows
+    source = figures_for(merge)[stem].source
+    dot = find_dot()
+    assert dot is not None
+    layout = json.loads(render_bytes(source, "json", dot))
+    pos = {
+        o["name"]: tuple(map(float, o["pos"].split(","))) for o in layout["objects"] if "pos" in o
+    }
+    graph = merge.networks[0] if stem.startswith("network") else merge.contracted
+    prefix = "layer." if stem.startswith("network") else ""
+    columns = [node.id for node in graph.nodes]  # a chain: one node per distance
+    if stem == "parallel":
+        columns = [node.id for node in merge.parallel.nodes]
+    assert len(columns) == 300
+    xy = [pos[prefix + c] for c in columns]
+    width, height = (float(v) for v in layout["bb"].split(",")[2:])
+    assert width < 4000 and height < 6000, (width, height)  # points; one row was 32,000 px
+    for i in range(1, len(xy)):
+        same_row = i % ROW != 0
+        if same_row:  # left to right along a row, on one line
+            assert xy[i][0] > xy[i - 1][0] and abs(xy[i][1] - xy[i - 1][1]) < 20
+        else:  # the next row starts at the left, below
+            assert xy[i][0] < xy[i - 1][0] and xy[i][1] < xy[i - 1][1]
+    if stem.startswith("network"):  # the layer row stays above the graph row
+        assert all(pos[f"layer.{c}"][1] > pos[f"graph.{c}"][1] for c in columns)
+    boxes = list(_boxes(source))
+    for i, (a, ax0, ay0, ax1, ay1) in enumerate(boxes):
+        for b, bx0, by0, bx1, by1 in boxes[i + 1 : i + 60]:
+            overlap = min(ax1, bx1) - max(ax0, bx0) > 1 and min(ay1, by1) - max(ay0, by0) > 1
+            assert not overlap, f"{stem}: {a} overlaps {b}"
+
+
+@needs_dot
+def test_wrapped_figures_of_several_networks_keep_rows_apart(tmp_path: Path) -> None:
+    """Three different 45-layer networks with a skip: rows of several nodes per column."""
+    paths = []
+    for kernel in (1, 3, 5):  # different labels: nothing contracts
+        layers = [f"  - {{label: {kernel}C, id: first}}\n"]
+        layers += [f"  - {kernel}C\n"] * 42 + [f"  - {{label: {kernel}C, id: last}}\n"]
+        layers.append(f"  - {{label: {kernel}C, from: [first, last]}}\n")
+        spec = tmp_path / f"k{kernel}.yaml"
+        spec.write_text(
+            "input: {channels: 1, height: 8, width: 8}\ndefaults: {filters: 2}\n"
+            "layers:\n" + "".join(layers),
+            encoding="utf-8",
+        )
+        paths.append(spec)
+    merge = merged(paths)
+    dot = find_dot()
+    assert dot is not None
+    for stem in ("parallel", "model"):
+        source = figures_for(merge)[stem].source
+        assert "cluster_row_2" in source
+        layout = json.loads(render_bytes(source, "json", dot))
+        graph = merge.parallel if stem == "parallel" else merge.contracted
+        ys = {o["name"]: float(o["pos"].split(",")[1]) for o in layout["objects"] if "pos" in o}
+        columns = sorted({n.distance for n in graph.nodes})
+        row = {n.id: columns.index(n.distance) // 20 for n in graph.nodes}
+        for r in range(max(row.values())):
+            lowest = min(ys[i] for i in row if row[i] == r)
+            assert all(ys[i] < lowest for i in row if row[i] == r + 1), f"{stem}: rows mix"
+        boxes = list(_boxes(source))
+        for i, (a, ax0, ay0, ax1, ay1) in enumerate(boxes):
+            for b, bx0, by0, bx1, by1 in boxes[i + 1 :]:
+                overlap = min(ax1, bx1) - max(ax0, bx0) > 1 and min(ay1, by1) - max(ay0, by0) > 1
+                assert not overlap, f"{stem}: {a} overlaps {b}"

@@ -81,6 +81,12 @@ class Rows:
         row must not pull that row's columns to the right (``constraint=false``)."""
         return NO_CONSTRAINT if self.row[source] != self.row[target] else {}
 
+    def claim(self, g: graphviz.Digraph, name: str, node_id: str) -> None:
+        """Put a helper node (a concatenation, a step) in the row of the IR node ``node_id``."""
+        if self.wrapped:
+            with g.subgraph(name=f"cluster_row_{self.row[node_id]}") as band:
+                band.node(name)
+
 
 def _ranked(
     g: graphviz.Digraph,
@@ -90,8 +96,10 @@ def _ranked(
     """One ``rank=same`` subgraph per distance, left to right: the paper's columns.
 
     ``order`` names a column's DOT nodes top to bottom; they are chained by invisible edges to
-    keep that order. A wrapped figure puts column ``i`` in rank ``i % ROW`` and chains the
-    columns of each rank row by row, so the rows stack; the ranks are chained left to right.
+    keep that order. A wrapped figure draws each row of ``ROW`` columns in its own borderless
+    cluster (clusters never overlap, so the rows stack) and puts column ``i`` in rank
+    ``i % ROW``; the ranks are chained left to right. Edges between rows do not constrain the
+    ranks (``Rows.across``), and helper nodes join their node's row (``Rows.claim``).
     """
     if not rows.wrapped:
         for distance, column in rows.columns:
@@ -101,17 +109,30 @@ def _ranked(
                 if order is not None:
                     _chain(sub, order(column))
         return
-    firsts: list[str] = []
-    for place in range(min(ROW, len(rows.columns))):
+    columns = [
+        [dot_id(n.id) for n in col] if order is None else order(col) for _, col in rows.columns
+    ]
+    starts = range(0, len(columns), ROW)
+    # Invisible edges from each row's first column to the next row's second, before any other
+    # edge: dot orders the row clusters as it first reaches them, so it meets them in order
+    # (a skip connection to a later row would otherwise pull that row up).
+    heads = [(columns[s][0], columns[min(s + 1, len(columns) - 1)][0]) for s in starts]
+    for (upper, _), (_, lower) in zip(heads, heads[1:], strict=False):
+        g.edge(upper, lower, style="invis", constraint="false")
+    for start in starts:
+        with g.subgraph(name=f"cluster_row_{start // ROW}") as band:
+            band.attr(label="", peripheries="0", margin="4")
+            for i, (_, column) in enumerate(rows.columns[start : start + ROW], start):
+                yield band, column
+                if order is not None:  # in a cluster, dot stacks a flat chain bottom-up
+                    _chain(band, columns[i][::-1])
+    for place in range(min(ROW, len(columns))):
         with g.subgraph(name=f"place_{place}") as sub:
             sub.attr(rank="same")
-            names: list[str] = []
-            for _, column in rows.columns[place::ROW]:
-                yield sub, column
-                names += order(column) if order is not None else [dot_id(n.id) for n in column]
-            _chain(sub, names)
-            firsts.append(names[0])
-    _chain(g, firsts)
+            for names in columns[place::ROW]:
+                for name in names:
+                    sub.node(name)
+    _chain(g, [columns[place][0] for place in range(min(ROW, len(columns)))])
 
 
 def _chain(g: Any, names: list[str]) -> None:
@@ -175,6 +196,7 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
     for node in graph.nodes:
         if len(graph.inputs_of(node.id)) > 1:
             g.node(_name("concat", node.id), **_concat_attrs(graph, node))
+            rows.claim(g, _name("concat", node.id), node.id)
             g.edge(_name("concat", node.id), _name("layer", node.id), color=colour)
     for edge in graph.edges:
         src, dst = _name("layer", edge.source), _name("layer", edge.target)
@@ -196,6 +218,7 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
                 fontsize="9",
                 height="0.3",
             )
+            rows.claim(g, step, edge.source)
             g.edge(src, step, color=colour)
             g.edge(step, dst, color=colour, **across)
         g.edge(_name("graph", edge.source), _name("graph", edge.target), color=colour, **across)
@@ -333,6 +356,7 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
         if len(incoming) > 1:
             target = _name("concat", node.id)
             g.node(target, **_concat_attrs(graph, node))
+            rows.claim(g, target, node.id)
             g.edge(target, dot_id(node.id), color=INK)
         for edge in incoming:
             text = step_text(edge, _arriving(graph, edge))
