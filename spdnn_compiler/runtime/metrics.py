@@ -270,12 +270,15 @@ class MetricAccumulator:
         return {k: self.sums[k] / self.counts[k] if self.counts[k] else None for k in METRIC_KEYS}
 
 
-def _fmt(key: str, value: float | None) -> str:
-    """A metric value as the tables print it."""
+def format_value(key: str, value: float | None) -> str:
+    """A metric value as the tables print it ("-" when undefined)."""
     if value is None:
         return "-"
     digits = {"psnr": 2, "snr": 2, "mse": 5}.get(key, 4 if key in PAPER_KEYS else 3)
     return f"{value:.{digits}f}"
+
+
+_fmt = format_value  # the old private name, still imported elsewhere
 
 
 def _best(rows: Mapping[str, Mapping[str, float | None]], key: str) -> set[str]:
@@ -307,7 +310,7 @@ def _grid(cells: list[list[str]], markdown: bool) -> str:
 
 def _cell(rows: Mapping[str, Mapping[str, float | None]], name: str, key: str, md: bool) -> str:
     """One value, marked as the best of its metric (bold in markdown, * in text)."""
-    text = _fmt(key, rows[name].get(key))
+    text = format_value(key, rows[name].get(key))
     if name in _best(rows, key):
         text = f"**{text}**" if md else f"{text}*"
     return text
