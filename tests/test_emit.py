@@ -116,3 +116,20 @@ def test_generated_svg_shows_every_contracted_node() -> None:
     graph = json.loads((ROOT / "generated" / "graph.json").read_text())
     expected = {row["id"] for row in graph["nodes"]}
     assert expected <= titles
+
+
+def test_one_network_is_singular() -> None:
+    compiled = compile_paths(PAPER_SPECS[:1])
+    text = emit_model(compiled.merge.contracted, list(compiled.specs))
+    assert "# Merged from 1 network spec (sha256, path):" in text
+    assert '"""SPDNN model of 1 merged network (8 layers)."""' in text
+    both = compile_paths(PAPER_SPECS[:2])
+    text = emit_model(both.merge.contracted, list(both.specs))
+    assert "# Merged from 2 network specs" in text and "of 2 merged networks" in text
+
+
+def test_the_api_refuses_a_class_name_that_breaks_the_file() -> None:
+    compiled = compile_paths(PAPER_SPECS[:1])
+    for bad in ("class", "NODES", "a b", "Ünet", 'X"""'):
+        with pytest.raises(ValueError, match="class name"):
+            emit_model(compiled.merge.contracted, list(compiled.specs), class_name=bad)

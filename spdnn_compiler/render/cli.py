@@ -8,7 +8,6 @@ import click
 
 from ..clitools import input_channels_option, on_conflict_option, reports_errors
 from ..contract import Policy
-from ..pipeline import compile_paths
 from .dotsource import KINDS, figures_for
 from .graphviz import FORMATS, render_figures
 
@@ -57,6 +56,8 @@ def render_command(
     Files written: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
     Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
     """
+    from ..pipeline import compile_paths  # here, so that registering the command stays light
+
     figures = figures_for(compile_paths(specs, input_channels, on_conflict).merge, only or None)
     render_figures(figures, out_dir, fmt, keep_dot, on_write=lambda p: click.echo(f"wrote {p}"))
 

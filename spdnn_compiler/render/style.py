@@ -153,7 +153,8 @@ class Palette:
         return (
             '<<table border="0" cellborder="0" cellspacing="2" cellpadding="1">'
             f'<tr><td><font point-size="14">{html_text(title)}</font></td></tr>'
-            f'<tr><td><font point-size="12">networks:&nbsp;&nbsp;{keys}</font></td></tr>'
+            f'<tr><td><font point-size="12">{_plural(len(shown), "network")}:&nbsp;&nbsp;'
+            f"{keys}</font></td></tr>"
             "</table>>"
         )
 
@@ -166,11 +167,13 @@ def graph_label(node: Node) -> str:
 def layer_text(node: Node) -> list[str]:
     """Lines describing a layer: kernel and filters, or units; then the non-default options."""
     if node.kind == "C":
-        unit = "filter" if node.filters == 1 else "filters"
-        lines = [f"{node.size}×{node.size} conv", f"{node.filters} {unit}"]
+        lines = [
+            f"{node.size}×{node.size} conv",
+            f"{node.filters} {_plural(node.filters, 'filter')}",
+        ]
         extras = (["BN"] if node.batch_norm else []) + [node.activation]
     else:
-        lines = ["dense", f"{node.filters} units"]
+        lines = ["dense", f"{node.filters} {_plural(node.filters, 'unit')}"]
         extras = [node.activation] + ([f"dropout {node.dropout:g}"] if node.dropout else [])
     lines.append(", ".join(extras))
     return lines
@@ -202,3 +205,8 @@ def html_lines(lines: Iterable[str], bold_first: bool = False) -> str:
     if bold_first and out:
         out[0] = f"<b>{out[0]}</b>"
     return "<br/>".join(out)
+
+
+def _plural(count: int, word: str) -> str:
+    """``word`` for one, ``words`` otherwise (the count is written by the caller)."""
+    return word if count == 1 else f"{word}s"
