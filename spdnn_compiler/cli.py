@@ -117,6 +117,7 @@ def merge_command(
     (label, distance) are contracted, and the result is written as a self-contained model file
     that imports torch only. A summary compares the merged model with the separate networks.
     """
+    from .escape import visible
     from .fileio import write_all
     from .pipeline import compile_paths, merge_outputs, options_text, spec_name_for
     from .render import contracted_dot, image_file
@@ -144,7 +145,7 @@ def merge_command(
         files[str(image.path)] = image.data
     written = write_all(files)
     click.echo(merge_summary(compiled), nl=False)
-    click.echo("wrote: " + ", ".join(str(p) for p in written))
+    click.echo("wrote: " + ", ".join(visible(str(p)) for p in written))
     if image is not None and not image.drawn:
         raise ToolError(DOT_MISSING)
 

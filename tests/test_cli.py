@@ -276,3 +276,25 @@ def test_explain_names_the_pooling_mode(tmp_path: Path) -> None:
     paths = sorted((ROOT / "examples" / "denoise").glob("*.yaml"))
     table = CliRunner().invoke(main, ["explain", *map(str, paths)]).stdout
     assert "A(avgpool4)" in table and "G(bilinear4)" in table and "B(flatten)" in table
+
+
+def test_merge_svg_without_dot_writes_the_dot_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    empty = tmp_path / "empty-path"
+    empty.mkdir()
+    monkeypatch.setenv("PATH", str(empty))
+    out, svg = tmp_path / "m.py", tmp_path / "c.svg"
+    result = _merge(*map(str, PAPER_SPECS), "-o", str(out), "--svg", str(svg))
+    assert result.exit_code == 2
+    assert "Graphviz 'dot' was not found" in result.stderr and "Traceback" not in result.stderr
+    assert out.exists() and not svg.exists()
+    dot = (ROOT / "generated" / "contracted.dot").read_text(encoding="utf-8")
+    assert (tmp_path / "c.dot").read_text(encoding="utf-8") == dot
+
+
+def test_wrote_line_shows_control_characters_escaped(tmp_path: Path) -> None:
+    out = tmp_path / "m\x1b[2J.py"
+    result = _merge(str(PAPER_SPECS[0]), "-o", str(out))
+    assert result.exit_code == 0 and "\x1b" not in result.stdout
+    assert "m\\x1b[2J.py" in result.stdout and out.exists()

@@ -8,6 +8,7 @@ import click
 
 from ..clitools import input_channels_option, on_conflict_option, reports_errors
 from ..contract import Policy
+from ..escape import visible
 from .dotsource import KINDS, figures_for
 from .graphviz import FORMATS, render_figures
 
@@ -59,7 +60,11 @@ def render_command(
     from ..pipeline import compile_paths  # here, so that registering the command stays light
 
     figures = figures_for(compile_paths(specs, input_channels, on_conflict).merge, only or None)
-    render_figures(figures, out_dir, fmt, keep_dot, on_write=lambda p: click.echo(f"wrote {p}"))
+
+    def report(path: Path) -> None:
+        click.echo(f"wrote {visible(str(path))}")
+
+    render_figures(figures, out_dir, fmt, keep_dot, on_write=report)
 
 
 if __name__ == "__main__":  # pragma: no cover - `python -m spdnn_compiler.render.cli`
