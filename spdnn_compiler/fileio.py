@@ -46,7 +46,9 @@ def _stage(target: Path, data: str | bytes) -> str:
     raw = data.encode("utf-8") if isinstance(data, str) else data
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        # a short prefix, so that a name near the length limit still leaves room for the rest
+        prefix = f".{target.name[:40]}."
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=target.parent)
     except OSError as exc:
         raise _error(exc, target) from None
     try:

@@ -202,6 +202,8 @@ def test_write_all_stages_every_file_before_renaming(tmp_path: Path) -> None:
     assert (tmp_path / "old.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "old.txt"]  # no temp left
     assert write_all({tmp_path / "a" / "b.txt": "b"}) == [tmp_path / "a" / "b.txt"]
+    long = tmp_path / ("n" * 250)  # near the name-length limit: the temporary still fits
+    assert write_all({long: "x"}) == [long] and long.read_text() == "x"
 
 
 def test_written_files_follow_the_umask(tmp_path: Path) -> None:

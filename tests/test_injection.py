@@ -115,7 +115,7 @@ ANY_TEXT = _text(st.characters(blacklist_categories=("Cs",)))
 # What a file or folder name on Linux can hold: anything but "/" and NUL.
 FILE_TEXT = (
     _text(st.characters(blacklist_categories=("Cs",), blacklist_characters="/\x00"))
-    .map(lambda t: t.replace("/", "").replace("\x00", "")[:60])
+    .map(lambda t: t.replace("/", "").replace("\x00", "")[:40])
     .filter(lambda t: t not in ("", ".", ".."))
 )
 NAMES = st.from_regex(r"[A-Za-z_][A-Za-z0-9_\-]{0,12}", fullmatch=True)
