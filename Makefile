@@ -24,6 +24,15 @@ graphviz:
 	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq graphviz >/dev/null; } || \
 	  echo "warning: could not install Graphviz; figures will be written as .dot only"
 
+# Headless Chromium renders the study report in its test (the test skips without it).
+.PHONY: chromium
+chromium:
+	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || { \
+	  echo "Installing Chromium from Debian's packages (for the report's browser test)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq chromium >/dev/null; } || \
+	  echo "warning: could not install Chromium; the report's browser test will be skipped"
+
 install: $(STAMP) graphviz
 
 DEMO_DATA := build/demo/data/synth

@@ -110,11 +110,14 @@ def bar_chart(
     heights = [v if v is not None else 0.0 for v in values.values()]
     colours = ["C3" if n == highlight else "C0" for n in names]
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
+    ax.set_axisbelow(True)
     ax.bar(range(len(names)), heights, color=colours)
     ax.set_xticks(range(len(names)), [chart_text(n) for n in names], rotation=30, ha="right")
     if reference is not None:
-        ax.axhline(reference[1], color="k", linestyle="--", linewidth=1)
-        ax.text(len(names) - 0.5, reference[1], chart_text(reference[0]), ha="right", va="bottom")
+        ax.axhline(
+            reference[1], color="k", linestyle="--", linewidth=1, label=chart_text(reference[0])
+        )
+        ax.legend(fontsize=8, loc="lower right")
     ax.set_ylabel(chart_text(ylabel))
     ax.grid(True, axis="y", alpha=0.3)
     if title:
@@ -123,19 +126,24 @@ def bar_chart(
     return _png(fig)
 
 
-def speed_chart(entries: Sequence[tuple[str, float, bool]]) -> bytes:
-    """Seconds per megapixel on a log scale, one bar per (name, s/MP, measured here): the
-    paper's numbers in gray, those measured here in colour (as the paper's Fig 12)."""
+SPEED_COLOURS = {"paper": "0.6", "paper model": "C0", "here": "C3"}
+
+
+def speed_chart(entries: Sequence[tuple[str, float, str]]) -> bytes:
+    """Seconds per megapixel on a log scale, one bar per (name, s/MP, kind) as the paper's Fig 12;
+    kind is ``paper`` (its Table 1, gray), ``paper model`` (blue) or ``here`` (measured, red)."""
     plt = _pyplot()
     rows = sorted(entries, key=lambda e: e[1])
     fig, ax = plt.subplots(figsize=(7.0, 0.28 * len(rows) + 1.2), dpi=100)
     y = range(len(rows))
-    ax.barh(y, [r[1] for r in rows], color=["C3" if r[2] else "0.6" for r in rows])
+    ax.barh(y, [r[1] for r in rows], color=[SPEED_COLOURS[r[2]] for r in rows])
     ax.set_yticks(y, [chart_text(r[0]) for r in rows], fontsize=8)
     ax.set_xscale("log")
-    ax.set_xlabel("seconds per megapixel (log scale; red: measured here, gray: from the paper)")
-    ax.grid(True, axis="x", which="both", alpha=0.3)
+    ax.set_xlabel("seconds per megapixel (log scale)")
+    ax.set_axisbelow(True)
+    ax.grid(True, axis="x", which="major", alpha=0.3)
     for i, (_, seconds, _) in enumerate(rows):
         ax.text(seconds, i, f" {seconds:.3g}", va="center", fontsize=7)
+    ax.set_xlim(right=max(r[1] for r in rows) * 8)  # room for the value labels
     fig.tight_layout()
     return _png(fig)

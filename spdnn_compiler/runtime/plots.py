@@ -13,6 +13,7 @@ def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = ""
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     for i, (name, history) in enumerate(sorted(runs.items())):
@@ -29,6 +30,7 @@ def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = ""
             label=f"{name} validation",
         )
     ax.set_xlabel("epoch")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("MSE loss")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)

@@ -34,6 +34,7 @@ MAX_RESULTS_BYTES = 64 << 20
 MAX_EMBED_BYTES = 32 << 20  # an SVG or PNG larger than this is not embedded
 MAX_EXAMPLES = 12
 TRUTHS = {"exact": "exact ground truth", "lidar": "LIDAR-like sparse ground truth"}
+TARGETS = {**TRUTHS, "stereo": "stereo (post-processed) target"}
 PAPER_NOTE = "numbers from the paper, on real KITTI; not comparable, for orientation"
 
 Metrics = dict[str, float | None]
@@ -310,15 +311,15 @@ def experiment_table(results: Mapping[str, Any], truth: str, table_id: str, titl
     columns = models + bases
     table = Table(
         table_id,
-        f"{title}, against the {TRUTHS.get(truth, truth)}",
+        f"{title}, against the {TARGETS[truth]}",
         ["Metric", *(c.name for c in columns)],
         [Group("", metric_rows(columns, PAPER_KEYS))],
     )
     if not models:
-        table.notes.append(f"No run has metrics against the {TRUTHS.get(truth, truth)}.")
+        table.notes.append(f"No run has metrics against the {TARGETS[truth]}.")
     if any(m.std is not None for m in models):
         table.notes.append("Cells are mean ± standard deviation over the seeds.")
-    table.notes += baseline_notes(models, bases, PAPER_KEYS, TRUTHS.get(truth, truth))
+    table.notes += baseline_notes(models, bases, PAPER_KEYS, TARGETS[truth])
     return table
 
 
@@ -343,8 +344,7 @@ def stereo_table(results: Mapping[str, Any], truth: str, table_id: str) -> Table
     columns += models + bases
     table = Table(
         table_id,
-        f"Table 4: stereo matching against the best mono model, against the "
-        f"{TRUTHS.get(truth, truth)}",
+        f"Table 4: stereo matching against the best mono model, against the {TARGETS[truth]}",
         ["Metric", *(c.name for c in columns)],
         [Group("", metric_rows(columns, PAPER_KEYS))],
     )
@@ -355,7 +355,7 @@ def stereo_table(results: Mapping[str, Any], truth: str, table_id: str) -> Table
             table.notes.append(f"{label} gives depth at {coverage:.1%} of the pixels.")
     if not models:
         table.notes.append("The results name no best model.")
-    table.notes += baseline_notes(models, bases, PAPER_KEYS, TRUTHS.get(truth, truth))
+    table.notes += baseline_notes(models, bases, PAPER_KEYS, TARGETS[truth])
     return table
 
 
@@ -664,20 +664,19 @@ def ablation(results: Mapping[str, Any]) -> Ablation | None:
 
 def speed(results: Mapping[str, Any], paper: Any) -> tuple[Image, list[str]]:
     """The speed chart (the paper's Fig 12) and its sentences."""
-    entries: list[tuple[str, float, bool]] = []
+    entries: list[tuple[str, float, str]] = []
     table1 = _paper_table(paper, "STEREO_SECONDS_PER_MP")
     for name, value in table1.items():
         if (seconds := _num(value)) is not None and seconds > 0:
-            entries.append((f"{name} (paper's Table 1)", seconds, False))
-    entries.append(
-        ("SPDNN, the paper (i7-2600 CPU)", float(paper.PAPER_MODEL_SECONDS_PER_MP), False)
-    )
+            entries.append((f"{name} (paper's Table 1)", seconds, "paper"))
+    paper_model = float(paper.PAPER_MODEL_SECONDS_PER_MP)
+    entries.append(("SPDNN, the paper (i7-2600 CPU)", paper_model, "paper model"))
     lines = []
     model = _obj(results.get("speed"))
     backend = _text(model.get("backend"), "?")
     seconds = _num(model.get("model_seconds_per_megapixel"))
     if seconds is not None and seconds > 0:
-        entries.append((f"SPDNN here ({backend})", seconds, True))
+        entries.append((f"SPDNN here ({backend})", seconds, "here"))
         fps = _num(model.get("model_fps"))
         rate = f", {fps:.1f} images/s." if fps is not None else "."
         lines.append(f"SPDNN here ({backend}, batch 1): {seconds:.4g} s/MP{rate}")
@@ -685,14 +684,17 @@ def speed(results: Mapping[str, Any], paper: Any) -> tuple[Image, list[str]]:
         lines.append("The model's speed was not measured.")
     sgbm = _num(_get(results, "stereo", "seconds_per_megapixel"))
     if sgbm is not None and sgbm > 0:
-        entries.append(("SGBM here (raw + post)", sgbm, True))
+        entries.append(("SGBM here (raw + post)", sgbm, "here"))
         lines.append(f"SGBM here (matching and post-processing one pair): {sgbm:.4g} s/MP.")
     else:
         lines.append("The stereo matcher's speed was not measured.")
     from .figures import speed_chart
 
     png = speed_chart(entries)
-    caption = "Seconds per megapixel, log scale (the paper's Fig 12)"
+    caption = (
+        "Seconds per megapixel, log scale (the paper's Fig 12): red measured here, blue the "
+        "paper's model, gray the stereo methods of the paper's Table 1"
+    )
     return Image(caption, data_uri(png, "image/png")), lines
 
 

@@ -309,7 +309,7 @@ def test_depth_maps_share_one_colour_scale(study: Path) -> None:
 def test_hostile_names_are_only_escaped(study: Path) -> None:
     """The study name, a run label, an example name and the YAML appear only escaped."""
     _, text = render(study)
-    for hostile in (SCRIPT, ATTR, EXAMPLE, "onerror=alert"):
+    for hostile in (SCRIPT, ATTR, EXAMPLE, "<img src=x", "<img src=y"):
         assert hostile not in text
     for hostile in (SCRIPT, ATTR, EXAMPLE):
         assert str(markupsafe.escape(hostile)) in text
