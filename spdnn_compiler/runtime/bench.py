@@ -5,6 +5,13 @@ Every figure is the median of ``repeats`` timed runs after ``warmup`` untimed on
 sample (as the compiler counts them); a training step counts 3 times the forward FLOPs (forward,
 and a backward that costs about twice as much). The matmul rate is a large float32 ``torch.mm``
 measured in the same run with the same threads, before and after the models.
+
+Backends: "eager" (the model as written, ``torch.inference_mode``); "folded" (a copy with batch
+norm folded into the convs, convs with 1-2 outputs as tap sums, channels-last weights and input);
+"onnx" (that folded model exported to ONNX, run by ONNX Runtime with every graph optimisation,
+sequential execution, ``threads`` intra-op threads); "compile" (``torch.compile`` of the folded
+model: inductor, static shapes, frozen weights). Each rewritten backend is checked against eager
+to 1e-4 on the benchmark's own input.
 """
 
 from __future__ import annotations
@@ -102,25 +109,32 @@ def torch_threads(threads: int | None) -> Iterator[int]:
         torch.set_num_threads(before)
 
 
-def time_runs(run: Runner, repeats: int, warmup: int) -> list[float]:
+Clock = Callable[[], float]
+
+
+def time_runs(
+    run: Runner, repeats: int, warmup: int, clock: Clock = time.perf_counter
+) -> list[float]:
     """Seconds of each of ``repeats`` calls of ``run`` after ``warmup`` untimed ones."""
     for _ in range(warmup):
         run()
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         run()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return times
 
 
-def matmul_times(repeats: int, n: int = MATMUL_SIZE) -> list[float]:
+def matmul_times(
+    repeats: int, n: int = MATMUL_SIZE, clock: Clock = time.perf_counter
+) -> list[float]:
     """Seconds per ``n × n`` float32 ``torch.mm`` (current torch threads)."""
     generator = torch.Generator().manual_seed(0)
     a = torch.rand(n, n, generator=generator)
     b = torch.rand(n, n, generator=generator)
     out = torch.empty(n, n)
-    return time_runs(lambda: torch.mm(a, b, out=out), repeats, warmup=2)
+    return time_runs(lambda: torch.mm(a, b, out=out), repeats, 2, clock)
 
 
 def matmul_gflops(threads: int | None = None, repeats: int = 10, n: int = MATMUL_SIZE) -> float:
@@ -177,7 +191,10 @@ def _folded(model: nn.Module) -> _Backend:
 
 
 def _compiled(model: nn.Module) -> _Backend:
-    compiled = torch.compile(fold.inference_model(model))
+    """torch.compile (inductor, static shapes, weights frozen) of the folded model."""
+    import torch._inductor.config as inductor
+
+    compiled = torch.compile(fold.inference_model(model), dynamic=False)
 
     def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
         xc = x.contiguous(memory_format=torch.channels_last)
@@ -186,7 +203,9 @@ def _compiled(model: nn.Module) -> _Backend:
             with torch.no_grad():
                 return compiled(xc)
 
-        return run, run()
+        with inductor.patch(freezing=True):  # the first call compiles: convs fused with ReLU
+            first = run()
+        return run, first
 
     return _Backend("compile", prepare)
 
@@ -194,7 +213,8 @@ def _compiled(model: nn.Module) -> _Backend:
 def _onnx(model: nn.Module, channels: int, size: tuple[int, int], threads: int) -> _Backend:
     from . import export
 
-    session = export.ort_session(export.onnx_bytes(model, channels, size), threads)
+    rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))  # ORT folds BN itself too
+    session = export.ort_session(export.onnx_bytes(rewritten, channels, size), threads)
 
     def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
         array = np.ascontiguousarray(x.numpy())
@@ -273,6 +293,7 @@ def bench(
     flops: int | None = None,
     log: Callable[[str], None] | None = None,
     matmul_size: int = MATMUL_SIZE,
+    clock: Clock = time.perf_counter,
 ) -> list[dict[str, Any]]:
     """One record per (backend, batch), plus ("train", batch) records with ``train=True``.
 
@@ -280,7 +301,9 @@ def bench(
     ``seconds_min``/``seconds_max``), ``fps``, ``seconds_per_megapixel``, ``gflops`` (achieved),
     ``matmul_gflops`` and ``fraction_of_matmul``; rewritten backends add ``max_abs_diff`` to
     eager, train records ``train_samples_per_s``. ``flops`` is per sample (counted when None);
-    ``matmul_size`` is the side of the square matmul that measures the machine's rate.
+    ``matmul_size`` is the side of the square matmul that measures the machine's rate. ``clock``
+    is wall-clock time; ``time.thread_time`` with one thread measures the work alone, which
+    other processes on a shared machine disturb less.
     "onnx" is skipped (with a ``log`` line) when ONNX Runtime is not installed.
     """
     say = log or (lambda _line: None)
@@ -296,7 +319,7 @@ def bench(
     per_sample = flops if flops is not None else count_flops(model, channels, size)
     records: list[dict[str, Any]] = []
     with torch_threads(threads) as used:
-        mm = matmul_times(repeats, matmul_size)
+        mm = matmul_times(repeats, matmul_size, clock)
         makers: dict[str, Callable[[], _Backend]] = {
             "eager": lambda: _eager(model),
             "folded": lambda: _folded(model),
@@ -311,7 +334,9 @@ def bench(
             for batch in batches:
                 x = _inputs(batch, channels, size)
                 run, first = backend.prepare(x)
-                rec = _record(name, batch, time_runs(run, repeats, warmup), per_sample, size, used)
+                rec = _record(
+                    name, batch, time_runs(run, repeats, warmup, clock), per_sample, size, used
+                )
                 if name != "eager":
                     with torch.inference_mode():
                         rec["max_abs_diff"] = _agree(name, first, model(x))
@@ -321,12 +346,17 @@ def bench(
             for batch in batches:
                 step = _train_runner(model, _inputs(batch, channels, size))
                 rec = _record(
-                    "train", batch, time_runs(step, repeats, warmup), 3 * per_sample, size, used
+                    "train",
+                    batch,
+                    time_runs(step, repeats, warmup, clock),
+                    3 * per_sample,
+                    size,
+                    used,
                 )
                 rec["train_samples_per_s"] = rec["fps"]
                 records.append(rec)
                 say(f"train batch {batch}: {rec['fps']:.1f} samples/s")
-        mm += matmul_times(repeats, matmul_size)
+        mm += matmul_times(repeats, matmul_size, clock)
     rate = 2 * matmul_size**3 / statistics.median(mm) / 1e9
     for rec in records:
         rec["matmul_size"] = matmul_size

@@ -248,3 +248,35 @@ def test_a_backend_that_disagrees_is_an_error(
             warmup=0,
             matmul_size=64,
         )
+
+
+@pytest.mark.parametrize(
+    ("cin", "cout", "k", "bias"), [(32, 1, 3, True), (4, 2, 5, True), (3, 1, 3, False)]
+)
+def test_tap_sum_equals_the_conv(cin: int, cout: int, k: int, bias: bool) -> None:
+    torch.manual_seed(cin + cout + k)
+    conv = nn.Conv2d(cin, cout, k, padding=k // 2, bias=bias)
+    tapped = fold.TapSumConv(conv)
+    x = torch.randn(2, cin, 7, 11)
+    with torch.no_grad():
+        torch.testing.assert_close(tapped(x), conv(x), atol=1e-5, rtol=1e-5)
+        xc = x.contiguous(memory_format=torch.channels_last)
+        torch.testing.assert_close(fold.channels_last(tapped)(xc), conv(x), atol=1e-5, rtol=1e-5)
+
+
+def test_only_small_same_convs_become_tap_sums() -> None:
+    model = nn.Sequential(
+        nn.Conv2d(3, 1, 3, padding=1),  # replaced
+        nn.Conv2d(1, 2, 3, padding=1, stride=2),  # strided: kept
+        nn.Conv2d(2, 16, 3, padding=1),  # many outputs: kept
+        nn.Conv2d(16, 1, 1),  # 1×1: kept
+    )
+    fold.tap_sum_small_convs(model)
+    assert [type(m).__name__ for m in model] == ["TapSumConv", "Conv2d", "Conv2d", "Conv2d"]
+
+
+def test_the_folded_backend_model(tiny: Loaded) -> None:
+    model = fold.inference_model(trained_looking(tiny.model, seed=4))
+    assert isinstance(model.output_3C[0], fold.TapSumConv) and fold.batchnorm_count(model) == 0
+    x = torch.rand(2, 1, 16, 32)
+    assert max_diff(model, tiny.model, x) <= 1e-5
