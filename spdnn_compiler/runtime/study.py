@@ -94,12 +94,26 @@ def _error(exc: ValidationError, source: Source) -> SpecError:
     """pydantic's first error as a located SpecError."""
     error = exc.errors()[0]
     loc = tuple(error["loc"])
-    field = ".".join(str(p) for p in loc)
-    message = error["msg"].removeprefix("Value error, ")
+    hint = "see docs/study.md for the study file keys"
     if error["type"] == "extra_forbidden":
-        message = f"unknown key '{str(loc[-1])[:40]}'"
+        field, message = ".".join(str(p) for p in loc[:-1]), f"unknown key '{str(loc[-1])[:40]}'"
+        hint = "allowed keys: " + ", ".join(_allowed(loc[:-1]))
+    else:
+        field, message = ".".join(str(p) for p in loc), error["msg"].removeprefix("Value error, ")
     text = f"{field}: {message}" if field else message
-    return SpecError(text, source.locate(loc), hint="see docs/study.md for the study file keys")
+    return SpecError(text, source.locate(loc), hint=hint)
+
+
+def _allowed(loc: tuple[object, ...]) -> list[str]:
+    """The keys of the model at a data path."""
+    model: type[BaseModel] = Study
+    if loc[:1] == ("train",):
+        model = TrainSettings
+    elif loc[:1] == ("runs",):
+        model = RunSpec
+    elif loc[:1] == ("ablation",):
+        model = Ablation
+    return sorted(model.model_fields)
 
 
 def load_study(path: str | Path) -> tuple[Study, Path]:

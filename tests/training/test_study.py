@@ -1,0 +1,171 @@
+"""spdnnc experiment run: a tiny study end to end, skipping and resuming, and study-file errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from conftest import spdnnc
+
+from spdnn_compiler.cli import main
+from spdnn_compiler.runtime.metrics import METRIC_KEYS
+
+SPEC = """\
+name: {name}
+input: {{channels: 1, height: 32, width: 96}}
+defaults: {{filters: 4}}
+layers: [3C, 3C{pool}P, 3C]
+"""
+
+STUDY = """\
+name: tiny
+specs: [a.yaml, b.yaml]
+train: {epochs: 2, batch_size: 4}
+seeds: [0]
+runs:
+  - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
+  - {name: exp2, label: Exp. 2, input: gray, target: raw}
+ablation: {run: exp2}
+examples: 2
+"""
+
+
+@pytest.fixture(scope="module")
+def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """40 small synthetic scenes with targets (28 train, 8 val, 4 test)."""
+    root = tmp_path_factory.mktemp("study") / "data"
+    spdnnc(
+        "data",
+        "synth",
+        "--out",
+        str(root),
+        "--count",
+        "40",
+        "--size",
+        "48x160",
+        "--seed",
+        "11",
+        "--jobs",
+        "2",
+    )
+    spdnnc("data", "targets", str(root), "--jobs", "2")
+    return root
+
+
+def _study(folder: Path, text: str = STUDY) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "a.yaml").write_text(SPEC.format(name="a", pool=2))
+    (folder / "b.yaml").write_text(SPEC.format(name="b", pool=4))
+    (folder / "study.yaml").write_text(text)
+    return folder / "study.yaml"
+
+
+@pytest.fixture(scope="module")
+def study_out(study_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The finished tiny study, with its ablation."""
+    base = tmp_path_factory.mktemp("tiny_study")
+    out = base / "out"
+    result = spdnnc(
+        "experiment",
+        "run",
+        str(_study(base / "spec")),
+        "--data",
+        str(study_data),
+        "--out",
+        str(out),
+        "--ablation",
+        "--threads",
+        "1",
+    )
+    assert "Table 2" in result.stdout and "Ablation" in result.stdout
+    return out
+
+
+def test_results_hold_every_table_input(study_out: Path) -> None:
+    results = json.loads((study_out / "results.json").read_text())
+    assert results["format"] == "spdnnc-study" and results["study"] == "tiny"
+    assert list(results["runs"]) == ["exp1", "exp2"]
+    exp1 = results["runs"]["exp1"]
+    assert exp1["input"] == "gray+seg" and len(exp1["seeds"]["0"]["history"]) == 2
+    for truth in ("exact", "lidar", "stereo"):
+        assert set(exp1["mean"][truth]) == set(METRIC_KEYS)
+        assert exp1["mean"][truth] == exp1["seeds"]["0"]["eval"][truth]  # one seed: the mean
+        assert all(v is None for v in exp1["std"][truth].values())
+    assert set(results["baselines"]) == {"row_mean", "constant"}
+    assert 0 < results["stereo"]["raw"]["coverage"] < 1 == results["stereo"]["post"]["coverage"]
+    assert results["data"]["train"] == 28 and results["data"]["test"] == 4
+    assert results["best"] in results["runs"]
+    ablation = results["ablation"]
+    assert set(ablation["networks"]) == {"a", "b"} and ablation["setting"] == "exp2"
+    assert ablation["merged"]["parameters"] > ablation["networks"]["a"]["parameters"]
+    assert ablation["step_time"]["ratio"] > 0
+    assert len(results["examples"]) == 2
+    for example in results["examples"]:
+        assert (study_out / example["truth"]).is_file()
+        assert set(example["predictions"]) == {"exp1", "exp2"}
+    tables = (study_out / "tables.txt").read_text()
+    assert "Table 5" in tables and "[paper]" in tables and "Row-mean prior" in tables
+
+
+def test_the_row_mean_prior_is_what_its_name_says(study_out: Path, study_data: Path) -> None:
+    import numpy as np
+    import torch
+
+    from spdnn_compiler.runtime.baselines import prior_baselines
+    from spdnn_compiler.runtime.data.dataset import DepthDataset
+
+    train = DepthDataset(study_data, "train", "gray", "post", (32, 96))
+    targets = torch.stack([train[i]["target"] for i in range(len(train))]) * 80
+    valid = torch.stack([train[i]["target_valid"] for i in range(len(train))])
+    rows = (targets * valid).sum((0, 1, 3)) / valid.sum((0, 1, 3))
+    test = DepthDataset(study_data, "test", "gray", "post", (32, 96))
+    # MSE on normalised depth of the prior against the exact truth, by hand.
+    errors = []
+    for i in range(len(test)):
+        gt, ok = test[i]["depth"][0], test[i]["valid"][0]
+        pred = rows[:, None].expand(32, 96)
+        diff = (pred / 80).clamp(0, 1) - (gt / 80).clamp(0, 1)  # metrics clip both to [0, 1]
+        errors.append(float((diff[ok] ** 2).mean()))
+    ours = prior_baselines(str(study_data), (32, 96))["row_mean"]["eval"]["exact"]["mse"]
+    assert ours == pytest.approx(np.mean(errors), rel=1e-4)
+
+
+def test_finished_runs_are_skipped(study_out: Path, study_data: Path) -> None:
+    before = (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns
+    result = spdnnc(
+        "experiment",
+        "run",
+        str(study_out.parent / "spec" / "study.yaml"),
+        "--data",
+        str(study_data),
+        "--out",
+        str(study_out),
+        "--threads",
+        "1",
+    )
+    assert result.stdout.count("finished, skipped") == 2
+    assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("epochs: 2", "epochs: 0"), "study.yaml:3: train.epochs: Input should be greater"),
+        (("examples: 2", "examples: 2\nextra: 1"), "study.yaml:10: unknown key 'extra'"),
+        (("{run: exp2}", "{run: exp9}"), "ablation.run 'exp9' is not one of the runs"),
+        (("b.yaml]", "c.yaml]"), "study.yaml:2: spec file not found: c.yaml"),
+        (("name: exp2", "name: exp1"), "run names must be unique: exp1 is repeated"),
+        (("input: gray,", "input: rgb,"), "study.yaml:7: runs.1.input: Input should be 'gray'"),
+    ],
+)
+def test_study_file_errors(
+    tmp_path: Path, study_data: Path, change: tuple[str, str], message: str
+) -> None:
+    path = _study(tmp_path, STUDY.replace(*change))
+    result = CliRunner().invoke(
+        main,
+        ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")],
+    )
+    assert result.exit_code == 2 and message in result.output, result.output
