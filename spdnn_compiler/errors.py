@@ -25,13 +25,22 @@ class Location:
         is cut to a window around the column."""
         if not self.text or not self.line:
             return ""
-        text, column = self.text.rstrip(), max((self.column or 1) - 1, 0)
+        # One character for one: control characters (a terminal would obey them) become '?'.
+        text = "".join(c if c.isprintable() else " " if c == "\t" else "?" for c in self.text)
+        text, column = text.rstrip(), max((self.column or 1) - 1, 0)
         if len(text) > EXCERPT_WIDTH:
             start = max(0, min(column - EXCERPT_WIDTH // 2, len(text) - EXCERPT_WIDTH))
             end = start + EXCERPT_WIDTH
             head, tail = ("…" if start else ""), ("…" if end < len(text) else "")
             text, column = head + text[start:end] + tail, column - start + len(head)
         return f"    {text}\n    {' ' * column}^"
+
+
+def printable(text: str) -> str:
+    """``text`` with each control or other unprintable character written as an escape."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class SpdnnError(Exception):
@@ -59,17 +68,18 @@ class SpdnnError(Exception):
         return (_rebuild, (type(self), self.message, self.location, self.hint, self.related))
 
     def format(self) -> str:
-        """Render the error the way the CLI prints it."""
-        head = f"{self.location.prefix()}: " if self.location else ""
-        parts = [f"{head}{self.message}"]
+        """Render the error the way the CLI prints it; text from outside (file names, labels)
+        cannot smuggle control characters to the terminal."""
+        head = f"{printable(self.location.prefix())}: " if self.location else ""
+        parts = [f"{head}{printable(self.message)}"]
         if self.location and self.location.excerpt():
             parts.append(self.location.excerpt())
         for other in self.related:
-            parts.append(f"{other.prefix()}: note: the other definition is here")
+            parts.append(f"{printable(other.prefix())}: note: the other definition is here")
             if other.excerpt():
                 parts.append(other.excerpt())
         if self.hint:
-            parts.append(f"hint: {self.hint}")
+            parts.append(f"hint: {printable(self.hint)}")
         return "\n".join(parts)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -16,6 +17,8 @@ _Loader: type[yaml.SafeLoader] | type[yaml.CSafeLoader] = getattr(
 )
 
 Path = tuple[str | int, ...]
+# Line breaks as YAML counts them (str.splitlines also splits at \v, \f and others).
+_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")
 # A spec is a few levels deep (layers → layer → from → entry); deeper nesting is not a spec.
 MAX_DEPTH = 32
 
@@ -31,8 +34,9 @@ class Source:
 
     @cached_property
     def lines(self) -> list[str]:
-        """The file's lines, split once (every location lookup is then O(1))."""
-        return self.text.splitlines()
+        """The file's lines as YAML counts them, split once (every lookup is then O(1))."""
+        lines = _BREAK.split(self.text)
+        return lines[:-1] if lines and not lines[-1] else lines
 
     def locate(self, path: Path) -> Location:
         """Return the location of the deepest prefix of ``path`` that the file spells out."""
@@ -51,10 +55,12 @@ class Source:
         return Location(self.file, line, column, text)
 
     def at_offset(self, offset: int) -> Location:
-        """Return the location of a character offset into the text (error paths only)."""
-        before = self.text[:offset]
-        line = before.count("\n") + 1
-        return self.at(line, offset - (before.rfind("\n") + 1) + 1)
+        """Return the location of an offset into the text (error paths only); libyaml counts
+        offsets in bytes of UTF-8, the pure-Python loader in characters."""
+        if _Loader is not yaml.SafeLoader:
+            offset = len(self.text.encode("utf-8")[:offset].decode("utf-8", errors="ignore"))
+        lines = _BREAK.split(self.text[:offset])
+        return self.at(len(lines), len(lines[-1]) + 1)
 
 
 def parse_yaml(text: str, file: str) -> Source:

@@ -202,3 +202,20 @@ def test_a_large_model_is_merged_with_a_warning(tmp_path: Path) -> None:
     (tmp_path / "small.yaml").write_text(_dense(1000), encoding="utf-8")
     small = CliRunner().invoke(main, ["explain", str(tmp_path / "small.yaml")])
     assert small.exit_code == 0 and "warning" not in small.stdout
+
+
+def test_control_characters_never_reach_the_terminal() -> None:
+    """An escape sequence in a label, a file name or a line is shown escaped, never sent raw."""
+    with pytest.raises(SpecError) as info:
+        parse_spec('layers: ["\\e[2J3C"]\n', "c\x1b[31m.yaml")  # YAML's \e is ESC
+    text = info.value.format()
+    assert "\x1b" not in text
+    assert text.startswith("c\\x1b[31m.yaml:1: layer 1 (\\x1b[2J3C): unknown label")
+    with pytest.raises(SpecError) as info:
+        parse_spec("description: ééé\nlayers: [3C]\n# a\x1b[2Jb\n", "c.yaml")
+    lines = info.value.format().splitlines()
+    assert (
+        lines[0]
+        == "c.yaml:3: the file holds the control character U+001B, which YAML does not allow"
+    )
+    assert lines[1:3] == ["    # a?[2Jb", "       ^"]  # one '?' per character: the caret still fits
