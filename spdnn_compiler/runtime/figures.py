@@ -101,10 +101,10 @@ def bar_chart(
     ylabel: str,
     title: str = "",
     highlight: str | None = None,
-    reference: tuple[str, float] | None = None,
+    references: Sequence[tuple[str, float]] = (),
 ) -> bytes:
-    """One bar per name (None is left empty); ``highlight`` in a second colour; ``reference``
-    is drawn as a dashed horizontal line with its label."""
+    """One bar per name (None is left empty); ``highlight`` in a second colour; each of the
+    ``references`` (label, value) is drawn as a horizontal line in the legend."""
     plt = _pyplot()
     names = list(values)
     heights = [v if v is not None else 0.0 for v in values.values()]
@@ -113,10 +113,10 @@ def bar_chart(
     ax.set_axisbelow(True)
     ax.bar(range(len(names)), heights, color=colours)
     ax.set_xticks(range(len(names)), [chart_text(n) for n in names], rotation=30, ha="right")
-    if reference is not None:
-        ax.axhline(
-            reference[1], color="k", linestyle="--", linewidth=1, label=chart_text(reference[0])
-        )
+    for i, (label, value) in enumerate(references):
+        style = ("--", ":", "-.")[i % 3]
+        ax.axhline(value, color="k", linestyle=style, linewidth=1, label=chart_text(label))
+    if references:
         ax.legend(fontsize=8, loc="lower right")
     ax.set_ylabel(chart_text(ylabel))
     ax.grid(True, axis="y", alpha=0.3)

@@ -650,11 +650,11 @@ def ablation(results: Mapping[str, Any]) -> Ablation | None:
     if any(v is not None for v in values.values()):
         from .figures import bar_chart
 
-        base = _baselines(results, "exact")
-        ref_rmse = base[0].mean["rmse"] if base else None
-        ref = (base[0].name, ref_rmse) if ref_rmse is not None else None
+        refs = [
+            (b.name, v) for b in _baselines(results, "exact") if (v := b.mean["rmse"]) is not None
+        ]
         png = bar_chart(
-            values, ylabel="RMSE (exact truth, lower is better)", highlight=MERGED, reference=ref
+            values, ylabel="RMSE (exact truth, lower is better)", highlight=MERGED, references=refs
         )
         chart = Image(caption, data_uri(png, "image/png"))
     else:

@@ -32,7 +32,8 @@ ATTR = '"><img src=x onerror=alert(1)>'
 EXAMPLE = "x<img src=y onerror=alert(2)>"  # a folder name too (no slash)
 NOW = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
 RUNS = ("exp1", "exp2", "exp3", "exp4")
-LABELS = {"exp1": "Exp. 1", "exp2": "Exp. 2", "exp3": f"Exp. 3 {ATTR}", "exp4": "Exp. 4"}
+MATH = r"Exp. 4 $\frac{$"  # malformed mathtext: matplotlib raises unless it is escaped
+LABELS = {"exp1": "Exp. 1", "exp2": "Exp. 2", "exp3": f"Exp. 3 {ATTR}", "exp4": MATH}
 # Exact-truth RMSE of each run's two seeds: exp2 is best (mean 0.21), exp3 is worse than the
 # row-mean baseline (0.25).
 RMSE = {"exp1": (0.23, 0.25), "exp2": (0.20, 0.22), "exp3": (0.27, 0.29), "exp4": (0.24, 0.24)}
@@ -306,6 +307,28 @@ def test_depth_maps_share_one_colour_scale(study: Path) -> None:
     assert far[0] > 100 and far[2] < 50, far
 
 
+def test_depth_colours_are_those_of_predict() -> None:
+    """The page's colours are ``spdnnc predict``'s (one fixed 0-80 m scale); 0 m is gray."""
+    from spdnn_compiler.runtime.figures import INVALID_RGB, colour_depth
+    from spdnn_compiler.runtime.predict import colour_map
+
+    depth = np.linspace(0.5, 95.0, 40 * 60).reshape(40, 60)  # beyond 80 m too: clipped
+    assert (colour_depth(depth) == colour_map(depth)[:, :60]).all()
+    depth[3, 4] = 0.0
+    assert tuple(colour_depth(depth)[3, 4]) == INVALID_RGB
+
+
+def test_chart_text_disarms_mathtext() -> None:
+    """Dollars are escaped, a leading underscore kept visible, control characters dropped."""
+    from spdnn_compiler.runtime.figures import bar_chart, chart_text
+
+    assert chart_text("a $x$ b") == r"a \$x\$ b"
+    assert chart_text("_hidden") == " _hidden"
+    assert chart_text("a\nb\x00") == "a b "
+    assert len(chart_text("x" * 500)) <= 48
+    assert bar_chart({MATH: 1.0, "_n": None}, ylabel=MATH, title=MATH).startswith(PNG)
+
+
 def test_hostile_names_are_only_escaped(study: Path) -> None:
     """The study name, a run label, an example name and the YAML appear only escaped."""
     _, text = render(study)
@@ -323,8 +346,7 @@ def test_best_value_of_a_row_is_bold(study: Path) -> None:
     _, text = render(study)
     page = Page(text)
     header = page.header("table2-exact")
-    assert header == ["Exp. 1", "Exp. 2", f"Exp. 3 {ATTR}", "Exp. 4", "Row-mean prior",
-                      "Constant mean"]  # fmt: skip
+    assert header == [*LABELS.values(), "Row-mean prior", "Constant mean"]
     rmse = page.row("table2-exact", "RMSE")
     std = statistics.stdev([0.20, 0.22])
     assert rmse[1] == (f"0.2100 ± {std:.4f}", True)
