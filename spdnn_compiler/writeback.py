@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import yaml
 
+from .errors import printable
 from .ir import INPUT, OUTPUT, Edge, Graph, Node
 
 
@@ -34,6 +36,24 @@ def _layer(graph: Graph, node: Node) -> dict[str, Any]:
     return out
 
 
+def _scalar(text: str) -> str:
+    """A name as YAML: plain when it is an identifier, else a double-quoted string in which
+    every character that is not printable ASCII is an escape."""
+    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text):
+        return text
+    return '"' + "".join(_escape(c) for c in text) + '"'
+
+
+def _escape(char: str) -> str:
+    """One character of a double-quoted YAML string."""
+    if " " <= char <= "~" and char not in '"\\':
+        return char
+    code = ord(char)
+    if code < 0x100:
+        return f"\\x{code:02x}"
+    return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
+
+
 def _flow(data: Any) -> str:
     return yaml.safe_dump(data, default_flow_style=True, sort_keys=False, width=10**6).strip()
 
@@ -41,10 +61,11 @@ def _flow(data: Any) -> str:
 def spec_yaml(graph: Graph, name: str = "merged") -> str:
     """YAML text of a DAG spec equivalent to the contracted graph."""
     c, h, w = graph.input_shape
-    nets = ", ".join(graph.node(INPUT).networks)
+    # Names are validated identifiers; quoting anything else keeps every text to its own line.
+    nets = printable(", ".join(graph.node(INPUT).networks))
     lines = [
         f"# Contracted by spdnnc from: {nets}",
-        f"name: {name}",
+        f"name: {_scalar(name)}",
         f"input: {{channels: {c}, height: {h}, width: {w}}}",
         "layers:",
     ]

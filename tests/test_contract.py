@@ -6,8 +6,10 @@ from dataclasses import replace
 
 import networkx as nx
 import pytest
+import yaml
 from helpers import PAPER_SPECS
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from strategies import specs
 
 from spdnn_compiler.build import build_network
@@ -185,3 +187,15 @@ def test_node_count_never_above_the_sum(a: SpecFile, b: SpecFile, c: SpecFile) -
     assert after >= max(
         sum(1 for n in net.nodes if n.role != "input") for net in compiled.merge.networks
     )
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.text(max_size=30))
+def test_written_back_spec_keeps_any_name_on_its_own_line(name: str) -> None:
+    """Whatever name a caller gives, the YAML keeps it a name: no extra keys, same layers."""
+    graph = compile_paths(PAPER_SPECS[:1]).merge.contracted
+    text = spec_yaml(graph, name=name)
+    data = yaml.safe_load(text)
+    assert data["name"] == name
+    assert sorted(data) == ["input", "layers", "name", "output"]
+    assert len(data["layers"]) == len(list(graph.layers()))
