@@ -209,6 +209,13 @@ def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
             source.locate(()),
             hint="run 'spdnnc schema' to see the keys a spec may have",
         )
+    layers = source.data.get("layers")
+    if isinstance(layers, list) and len(layers) > MAX_LAYERS:  # before validating each of them
+        raise SpecError(
+            f"layers: has {len(layers):,} items, more than {MAX_LAYERS:,}",
+            source.locate(("layers",)),
+            hint="a network has at most as many layers as a distance may be large",
+        )
     try:
         spec = NetworkSpec.model_validate(source.data)
     except ValidationError as exc:

@@ -22,7 +22,7 @@ from spdnn_compiler.errors import Location, SpecError
 from spdnn_compiler.pipeline import compile_specs
 from spdnn_compiler.shapes import MAX_ELEMENTS, MAX_PARAMS, WARN_PARAMS
 from spdnn_compiler.source import MAX_DEPTH
-from spdnn_compiler.spec import MAX_SPEC_BYTES, load_spec, parse_spec
+from spdnn_compiler.spec import MAX_LAYERS, MAX_SPEC_BYTES, load_spec, parse_spec
 
 SPDNNC = Path(sys.executable).with_name("spdnnc")
 MEMORY_LIMIT = 3 * 1024**3  # bytes of address space for the child: far below a YAML bomb's need
@@ -219,3 +219,11 @@ def test_control_characters_never_reach_the_terminal() -> None:
         == "c.yaml:3: the file holds the control character U+001B, which YAML does not allow"
     )
     assert lines[1:3] == ["    # a?[2Jb", "       ^"]  # one '?' per character: the caret still fits
+
+
+def test_too_many_layers_are_refused_before_each_is_validated() -> None:
+    text = "layers:\n" + "  - 1C\n" * (MAX_LAYERS + 1)
+    with pytest.raises(SpecError) as info:
+        parse_spec(text, "many.yaml")
+    assert info.value.message == f"layers: has {MAX_LAYERS + 1:,} items, more than {MAX_LAYERS:,}"
+    assert info.value.location is not None and info.value.location.line == 1
