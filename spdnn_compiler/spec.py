@@ -307,12 +307,13 @@ _HINTS = {
 
 
 def _describe(loc: tuple[Any, ...], data: Any) -> str:
-    """Name the layer an error path points into, e.g. ``layer 3 (3C2P): ``."""
+    """Name the layer an error path points into, e.g. ``layer 3 (3C2P): ``: the words of
+    ``ir.describe``, taken from the raw YAML (the spec is not valid yet, so there is no node)."""
     if len(loc) >= 2 and loc[0] == "layers" and isinstance(loc[1], int):
         item = data["layers"][loc[1]] if isinstance(data, dict) else None
         return f"layer {loc[1] + 1} ({_label_of(item)}): "
     if loc and loc[0] == "output":
-        return "output layer: "
+        return "the output layer: "
     return ""
 
 
