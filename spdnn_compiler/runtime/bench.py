@@ -143,6 +143,20 @@ def matmul_gflops(threads: int | None = None, repeats: int = 10, n: int = MATMUL
         return 2 * n**3 / statistics.median(matmul_times(repeats, n)) / 1e9
 
 
+def accepts(model: nn.Module, channels: int, size: tuple[int, int]) -> None:
+    """Refuse (ModelError) a model that fails on input of shape (1, channels, *size)."""
+    try:
+        with torch.inference_mode():
+            model(torch.zeros(1, channels, *size))
+    except Exception as exc:  # a shape mismatch inside the model's forward
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ModelError(
+            f"the model does not accept input of shape (N, {channels}, {size[0]}, {size[1]}): "
+            f"{type(exc).__name__}: {first}"[:400],
+            hint="an emitted model runs at the size of its spec only (see its INPUT_SHAPE)",
+        ) from None
+
+
 def _inputs(batch: int, channels: int, size: tuple[int, int]) -> torch.Tensor:
     generator = torch.Generator().manual_seed(batch)
     return torch.rand(batch, channels, *size, generator=generator)
@@ -316,6 +330,7 @@ def bench(
     if repeats < 1 or warmup < 0:
         raise ModelError("repeats must be at least 1 and warm-up runs at least 0")
     model = model.eval()
+    accepts(model, channels, size)
     per_sample = flops if flops is not None else count_flops(model, channels, size)
     records: list[dict[str, Any]] = []
     with torch_threads(threads) as used:

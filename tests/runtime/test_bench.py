@@ -224,7 +224,13 @@ def test_matmul_rate_is_positive() -> None:
 )
 def test_bench_refuses_bad_arguments(tiny: Loaded, kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ModelError, match=message):
-        bench.bench(tiny.model, 1, (16, 32), matmul_size=64, **kwargs)  # type: ignore[arg-type]
+        args = {"size": (16, 32), "matmul_size": 64, **kwargs}
+        bench.bench(tiny.model, 1, **args)  # type: ignore[arg-type]
+
+
+def test_bench_refuses_a_size_the_model_cannot_take(paper: Loaded) -> None:
+    with pytest.raises(ModelError, match=r"does not accept input of shape \(N, 1, 40, 132\)"):
+        bench.bench(paper.model, 1, (40, 132), matmul_size=64, repeats=1)
 
 
 def test_a_backend_that_disagrees_is_an_error(
