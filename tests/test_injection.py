@@ -158,7 +158,8 @@ def test_dot_escapes(text: str) -> None:
     label = dot_text(text)
     assert "\n" not in label and "\\" not in label.replace("\\\\", "")
     markup = html_text(text)
-    assert "<" not in markup and ">" not in markup and html.unescape(markup) == visible(text)
+    assert "<" not in markup and ">" not in markup
+    assert html.unescape(markup).replace("\\\\", "\\") == visible(text)
 
 
 # --- the emitted model -------------------------------------------------------------------------
@@ -339,6 +340,7 @@ def _figure_texts(source: str) -> list[str]:
 @settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck))
 @given(names=st.lists(ANY_TEXT, min_size=1, max_size=2, unique=True))
 @example(names=['a"\\"<b>x</b>\n\\N', PWNED])
+@example(names=["\\\\", "\\N\\G&#92;"])
 def test_hostile_names_in_figures_are_text(names: list[str]) -> None:
     hostile = compile_specs(_hostile_specs(names, ["a.yaml"] * len(names))).merge
     plain = [f"n{i}" for i in range(len(names))]

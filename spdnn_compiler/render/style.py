@@ -46,8 +46,9 @@ _PLAIN_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}")
 
 
 def html_text(text: str) -> str:
-    """Text for an HTML-like label: markup characters escaped, on one line; never markup."""
-    return escape(visible(text))
+    """Text for an HTML-like label: markup characters escaped, on one line; never markup.
+    Backslashes are doubled: dot reads ``\\N`` and the like in HTML text too."""
+    return escape(visible(text)).replace("\\", "\\\\")
 
 
 def dot_text(text: str) -> str:
