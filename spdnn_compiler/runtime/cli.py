@@ -333,6 +333,135 @@ def predict_command(
         click.echo(f"{image}: {depth}, {colour}")
 
 
+@click.command("export")
+@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="ONNX file to write (dynamic batch axis).",
+)
+@click.option(
+    "--model",
+    "model_file",
+    type=click.Path(dir_okay=False),
+    help="The model file of a checkpoint of a hand-written model.",
+)
+@reports_errors
+def export_command(checkpoint: str, output: str, model_file: str | None) -> None:
+    """Export a trained CHECKPOINT (or spec files / a model.py) to ONNX.
+
+    The file is written only after ONNX Runtime agrees with torch to 1e-4 on a random batch.
+    """
+    from .export import export_onnx
+    from .model import load_for_inference
+
+    loaded = load_for_inference([checkpoint], model_file)
+    diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size)
+    click.echo(
+        f"wrote: {output} (input N x {loaded.channels} x {loaded.size[0]} x "
+        f"{loaded.size[1]}, dynamic N); ONNX Runtime agrees with torch to {diff:.2e}"
+    )
+
+
+def _sizes(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    """``--size HxW``."""
+    if value is None:
+        return None
+    try:
+        h, w = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter("expected HxW such as 80x264", ctx, param) from None
+    if not (1 <= h <= 4096 and 1 <= w <= 4096):
+        raise click.BadParameter("height and width must be 1 to 4096", ctx, param)
+    return h, w
+
+
+def _batches(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, ...]:
+    """``--batch 1,8``."""
+    try:
+        batches = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter("expected batch sizes such as 1,8", ctx, param) from None
+    if not batches or any(not 1 <= b <= 1024 for b in batches):
+        raise click.BadParameter("batch sizes must be 1 to 1024", ctx, param)
+    return batches
+
+
+@click.command("bench")
+@click.argument("model", nargs=-1, required=True)
+@click.option("--size", callback=_sizes, help="Input HxW (default: the model's, e.g. 80x264).")
+@click.option(
+    "--batch",
+    "batches",
+    default="1,8",
+    show_default=True,
+    callback=_batches,
+    help="Batch sizes, comma-separated.",
+)
+@click.option("--threads", type=click.IntRange(1, 1024), help="torch and ONNX Runtime threads.")
+@click.option("--train", is_flag=True, help="Also time training steps (samples/s).")
+@click.option("--compile", "use_compile", is_flag=True, help="Also time torch.compile.")
+@click.option("--repeats", type=click.IntRange(1, 10_000), default=10, show_default=True)
+@click.option(
+    "--model",
+    "model_file",
+    type=click.Path(dir_okay=False),
+    help="The model file of a checkpoint of a hand-written model.",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False),
+    help="Also write one record per (backend, batch) as JSON.",
+)
+@reports_errors
+def bench_command(
+    model: tuple[str, ...],
+    size: tuple[int, int] | None,
+    batches: tuple[int, ...],
+    threads: int | None,
+    train: bool,
+    use_compile: bool,
+    repeats: int,
+    model_file: str | None,
+    json_path: str | None,
+) -> None:
+    """Benchmark MODEL (spec files, a model.py or a checkpoint) on this machine's CPU.
+
+    Per backend (eager; batch norm folded into the convs, channels-last; ONNX Runtime when
+    installed; torch.compile with --compile) and batch: fps, seconds per megapixel, achieved
+    GFLOP/s and the fraction of the machine's float32 matmul rate, measured in the same run with
+    the same threads. Warm-up excluded, median of repeats.
+    """
+    import json
+
+    from ..fileio import write_atomic
+    from .bench import bench, format_table, model_flops
+    from .model import load_for_inference
+
+    loaded = load_for_inference(list(model), model_file)
+    shape = size or loaded.size
+    flops = model_flops(loaded.model, loaded.channels, shape, loaded.plan.spec_yaml, loaded.size)
+    records = bench(
+        loaded.model,
+        loaded.channels,
+        shape,
+        batches,
+        threads,
+        compile=use_compile,
+        train=train,
+        repeats=repeats,
+        flops=flops,
+        log=_echo,
+    )
+    click.echo(format_table(records), nl=False)
+    if json_path:
+        write_atomic(json_path, json.dumps(records, indent=2) + "\n")
+        click.echo(f"wrote: {json_path}")
+
+
 def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[int, ...] | None:
     """``--seeds 0,1,2``."""
     if value is None:
@@ -423,7 +552,15 @@ def report_command(study_dir: str, output: str) -> None:
 
 def runtime_commands() -> list[Any]:
     """Every command of this module, for the top-level CLI."""
-    return [train_command, eval_command, predict_command, experiment_group, report_command]
+    return [
+        train_command,
+        eval_command,
+        predict_command,
+        export_command,
+        bench_command,
+        experiment_group,
+        report_command,
+    ]
 
 
 __all__ = ["runtime_commands"]
