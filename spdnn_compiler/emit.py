@@ -14,11 +14,12 @@ import jinja2
 
 from . import __version__
 from .errors import InternalError
-from .escape import py_comment, py_docstring, py_identifier
+from .escape import py_comment, py_docstring, py_identifier, py_string
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
 from .pyfmt import call, literal, name_list
 from .shapes import edge_output_shape, graph_cost, node_input_shape
 from .spec import SpecFile
+from .writeback import spec_yaml
 
 
 class Code(str):
@@ -46,8 +47,9 @@ _ENV = jinja2.Environment(
 )
 _ENV.filters["comment"] = lambda text: Code(py_comment(str(text)))
 _ENV.filters["docstring"] = lambda text: Code(py_docstring(str(text)))
+SPEC_WIDTH = 88  # the embedded spec's lines stay within ruff's line length
 _RESERVED = frozenset({"x", "out", "self", "torch", "nn", "l"})  # "l": ruff E741
-TAKEN = frozenset({"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES"})
+TAKEN = frozenset({"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES", "SPEC"})
 _ACTIVATION = {"relu": "nn.ReLU()", "sigmoid": "nn.Sigmoid()", "tanh": "nn.Tanh()", "linear": None}
 
 
@@ -218,5 +220,17 @@ def emit_model(
         separate_count=separate_count if separate_count is not None else layer_count,
         params=Code(f"{cost.params:,}"),
         flops=Code(f"{cost.flops:,}"),
+        spec_literal=Code(spec_literal(spec_yaml(graph, "merged", width=SPEC_WIDTH))),
     )
     return text
+
+
+def spec_literal(text: str) -> str:
+    """The ``SPEC`` constant's literal: a readable triple-quoted block when the text allows it
+    (printable ASCII lines, no backslash or triple quote), else one escaped string."""
+    lines = text.splitlines()
+    if all(line.isascii() and line.isprintable() for line in lines) and not (
+        "\\" in text or '"""' in text or text.endswith('"')
+    ):
+        return '"""\\\n' + text + '"""'
+    return py_string(text)

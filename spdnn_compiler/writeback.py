@@ -54,12 +54,18 @@ def _escape(char: str) -> str:
     return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
 
 
-def _flow(data: Any) -> str:
-    return yaml.safe_dump(data, default_flow_style=True, sort_keys=False, width=10**6).strip()
+def _flow(data: Any, width: int = 10**6) -> str:
+    """One flow-style YAML value; past ``width`` it continues on lines indented by 6 spaces."""
+    text = yaml.safe_dump(data, default_flow_style=True, sort_keys=False, width=width).strip()
+    return "\n      ".join(line.strip() for line in text.splitlines())
 
 
-def spec_yaml(graph: Graph, name: str = "merged") -> str:
-    """YAML text of a DAG spec equivalent to the contracted graph."""
+def spec_yaml(graph: Graph, name: str = "merged", width: int | None = None) -> str:
+    """YAML text of a DAG spec equivalent to the contracted graph.
+
+    One line per layer, or with ``width`` lines wrapped near that many characters (the emitted
+    model embeds it so)."""
+    wrap = width - 6 if width else 10**6
     c, h, w = graph.input_shape
     # Names are validated identifiers; quoting anything else keeps every text to its own line.
     nets = printable(", ".join(graph.node(INPUT).networks))
@@ -69,6 +75,6 @@ def spec_yaml(graph: Graph, name: str = "merged") -> str:
         f"input: {{channels: {c}, height: {h}, width: {w}}}",
         "layers:",
     ]
-    lines += [f"  - {_flow(_layer(graph, n))}" for n in graph.layers()]
-    lines.append(f"output: {_flow(_layer(graph, graph.node(OUTPUT)))}")
+    lines += [f"  - {_flow(_layer(graph, n), wrap)}" for n in graph.layers()]
+    lines.append(f"output: {_flow(_layer(graph, graph.node(OUTPUT)), wrap)}")
     return "\n".join(lines) + "\n"

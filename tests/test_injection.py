@@ -81,7 +81,7 @@ NASTY = [
     '")\nimport os\nos.system("touch PWNED")\n#',
     "\n__import__('os').system('touch PWNED')\n",
 ]
-TOP_LEVEL = {"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES", "SPDNN"}
+TOP_LEVEL = {"torch", "F", "nn", "INPUT_SHAPE", "OUTPUT_SHAPE", "NODES", "EDGES", "SPEC", "SPDNN"}
 # Events that a module defining constants and a class has no reason to raise.
 WATCHED = (
     "open",

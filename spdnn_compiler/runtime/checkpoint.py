@@ -9,10 +9,8 @@ crash at any moment leaves either the old file or the new one, never half of one
 from __future__ import annotations
 
 import os
-import pickle
 import random
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -91,14 +89,7 @@ def load(path: str | Path) -> dict[str, Any]:
         )
     try:
         data = torch.load(file, map_location="cpu", weights_only=True)
-    except (
-        RuntimeError,
-        EOFError,
-        pickle.UnpicklingError,
-        zipfile.BadZipFile,
-        ValueError,
-        OSError,
-    ) as exc:
+    except Exception as exc:  # any failure to unpickle untrusted bytes means "not a checkpoint"
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ModelError(
             f"not a readable checkpoint (truncated, or not written by spdnnc train): {first[:200]}",
