@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 SPECS  := $(sort $(wildcard specs/paper/*.yaml))
 PYTEST_WORKERS ?= 2
 
-.PHONY: install graphviz demo test lint generated clean paper
+.PHONY: install graphviz chromium demo test lint generated clean paper
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -25,7 +25,6 @@ graphviz:
 	  echo "warning: could not install Graphviz; figures will be written as .dot only"
 
 # Headless Chromium renders the study report in its test (the test skips without it).
-.PHONY: chromium
 chromium:
 	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || { \
 	  echo "Installing Chromium from Debian's packages (for the report's browser test)"; \
@@ -70,7 +69,7 @@ lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-test: lint
+test: lint chromium
 	$(BIN)/pytest -n $(PYTEST_WORKERS)
 
 # Regenerate generated/ (and the golden files under tests/golden) from specs/paper.
