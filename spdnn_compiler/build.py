@@ -255,7 +255,7 @@ def _node(
         kind=label.kind,
         size=label.size,
         pool=label.pool,
-        filters=int(filters) if label.is_conv else label.size,  # type: ignore[call-overload]
+        outputs=int(filters) if label.is_conv else label.size,  # type: ignore[call-overload]
         activation=str(activation),
         batch_norm=batch_norm,
         dropout=dropout,

@@ -17,7 +17,7 @@ from .errors import InternalError
 from .escape import py_comment, py_docstring, py_identifier, py_string
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
 from .pyfmt import call, literal, name_list
-from .shapes import edge_output_shape, graph_cost, node_input_shape
+from .shapes import edge_output_shape, graph_cost, node_input_shape, shape_text
 from .spec import SpecFile
 from .writeback import spec_yaml
 
@@ -90,8 +90,9 @@ def var_name(node: Node) -> str:
     return py_identifier(name, _RESERVED)
 
 
-def _shape_text(shape: tuple[int, ...]) -> str:
-    return "(N, " + ", ".join(map(str, shape)) + ")"
+def _shape_text(shape: tuple[int, ...] | None) -> str:
+    """A tensor's shape in a comment: ``(N, 16, 40, 132)``."""
+    return shape_text(shape, batched=True)
 
 
 def _module(graph: Graph, node: Node) -> Module:
@@ -103,12 +104,12 @@ def _module(graph: Graph, node: Node) -> Module:
     if node.kind == "C":
         pad = node.size // 2
         bias = "" if not node.batch_norm else ", bias=False"
-        conv = f"nn.Conv2d({in_shape[0]}, {node.filters}, kernel_size={node.size}"
+        conv = f"nn.Conv2d({in_shape[0]}, {node.outputs}, kernel_size={node.size}"
         parts.append(f"{conv}, padding={pad}{bias})")
         if node.batch_norm:
-            parts.append(f"nn.BatchNorm2d({node.filters})")
+            parts.append(f"nn.BatchNorm2d({node.outputs})")
     else:
-        parts.append(f"nn.Linear({in_shape[0]}, {node.filters})")
+        parts.append(f"nn.Linear({in_shape[0]}, {node.outputs})")
     if _ACTIVATION[node.activation]:
         parts.append(str(_ACTIVATION[node.activation]))
     if node.kind == "F" and node.dropout > 0:

@@ -30,7 +30,7 @@ class Node:
     kind: Literal["C", "F", "input"]
     size: int = 0  # conv kernel or dense units
     pool: int = 1  # pooling factor of the data this node works on (F: 1)
-    filters: int = 0  # conv output channels (F: units)
+    outputs: int = 0  # output channels of a conv, units of a dense layer
     activation: str = "relu"
     batch_norm: bool = False
     dropout: float = 0.0
@@ -51,7 +51,7 @@ class Node:
 
     def options(self) -> tuple[object, ...]:
         """The options that must agree when nodes are contracted."""
-        return (self.filters, self.activation, self.batch_norm, self.dropout)
+        return (self.outputs, self.activation, self.batch_norm, self.dropout)
 
 
 @dataclass(frozen=True)

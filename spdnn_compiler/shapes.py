@@ -32,8 +32,12 @@ class GraphLike(Protocol):
     def inputs_of(self, node_id: str) -> list[Edge]: ...
 
 
-def shape_text(shape: tuple[int, ...] | None) -> str:
-    """``16×40×132`` (channels × height × width) or ``30`` for a vector; ``?`` before inference."""
+def shape_text(shape: tuple[int, ...] | None, batched: bool = False) -> str:
+    """``16×40×132`` (channels × height × width) or ``30`` for a vector; ``?`` before inference.
+
+    ``batched``: the tensor with its batch axis, as Python writes it, ``(N, 16, 40, 132)``."""
+    if batched:
+        return "(N, " + ", ".join(map(str, shape or ())) + ")"
     return "×".join(str(d) for d in shape) if shape else "?"
 
 
@@ -78,8 +82,8 @@ def node_input_shape(node: Node, arriving: list[Shape]) -> Shape:
 def node_output_shape(node: Node, graph: GraphLike) -> Shape:
     """The shape a node produces."""
     if node.kind == "C":
-        return (node.filters, *map_size(graph, node.pool))
-    return (node.filters,)
+        return (node.outputs, *map_size(graph, node.pool))
+    return (node.outputs,)
 
 
 def _check_node(node: Node, graph: GraphLike) -> None:
@@ -244,10 +248,10 @@ def _cost(node: Node, in_shape: Shape) -> Cost:
     """Parameters and FLOPs of a layer given the shape it takes."""
     if node.kind == "C":
         k2cin = node.size * node.size * in_shape[0]
-        extra = 2 * node.filters if node.batch_norm else node.filters  # BN affine, or conv bias
+        extra = 2 * node.outputs if node.batch_norm else node.outputs  # BN affine, or conv bias
         _, h, w = in_shape
-        return Cost(k2cin * node.filters + extra, 2 * k2cin * node.filters * h * w)
-    return Cost(in_shape[0] * node.filters + node.filters, 2 * in_shape[0] * node.filters)
+        return Cost(k2cin * node.outputs + extra, 2 * k2cin * node.outputs * h * w)
+    return Cost(in_shape[0] * node.outputs + node.outputs, 2 * in_shape[0] * node.outputs)
 
 
 def graph_cost(graph: Graph) -> Cost:

@@ -28,7 +28,7 @@ def _layer(graph: Graph, node: Node) -> dict[str, Any]:
         out = {"id": node.name, "label": node.label, "distance": node.distance}
     out["from"] = [_ref(graph, e) for e in graph.inputs_of(node.id)]
     if node.kind == "C":
-        out["filters"] = node.filters
+        out["filters"] = node.outputs
         out["batch_norm"] = node.batch_norm
     out["activation"] = node.activation
     if node.kind == "F":

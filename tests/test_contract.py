@@ -127,7 +127,7 @@ def test_on_conflict_first_keeps_the_first_and_says_what_it_dropped() -> None:
     with pytest.raises(SpecError, match="node B"):
         compile_specs(specs)
     compiled = compile_specs(specs, policy="first")
-    assert compiled.merge.contracted.node("B").filters == 16
+    assert compiled.merge.contracted.node("B").outputs == 16
     assert compiled.merge.dropped == (
         "kept a's filters=16 activation=relu at node B (3C2P, 2), "
         "dropped b's filters=32 activation=tanh",

@@ -13,9 +13,9 @@ from spdnn_compiler.pipeline import compile_paths
 from spdnn_compiler.shapes import check_shapes, infer_shapes
 
 IN = Node(INPUT, "input", "input", 0, "input")
-A = Node("A", "layer", "3C", 1, "C", size=3, filters=4)
-B = Node("B", "layer", "3C2P", 2, "C", size=3, pool=2, filters=4)
-OUT = Node(OUTPUT, "output", "3C", 3, "C", size=3, filters=1)
+A = Node("A", "layer", "3C", 1, "C", size=3, outputs=4)
+B = Node("B", "layer", "3C2P", 2, "C", size=3, pool=2, outputs=4)
+OUT = Node(OUTPUT, "output", "3C", 3, "C", size=3, outputs=1)
 CHAIN = (
     Edge(INPUT, "A"),
     Edge("A", "B", "pool", 2, "max"),

@@ -66,12 +66,12 @@ def test_short_forms_defaults_and_stated_distances() -> None:
     net = build_network(spec)
     layers = {n.id: n for n in net.nodes}
     assert [layers[f"x/{i}"].distance for i in range(1, 5)] == [1, 2, 3, 4]
-    assert layers["x/1"].filters == 8 and layers["x/1"].activation == "tanh"
+    assert layers["x/1"].outputs == 8 and layers["x/1"].activation == "tanh"
     assert layers["x/3"].dropout == 0.1 and layers["x/3"].kind == "F"
-    assert layers["x/4"].filters == 4
+    assert layers["x/4"].outputs == 4
     # The output uses its own defaults, not the spec's: 1 filter, sigmoid, no batch norm.
     out = layers["output"]
-    assert (out.filters, out.activation, out.batch_norm) == (1, "sigmoid", False)
+    assert (out.outputs, out.activation, out.batch_norm) == (1, "sigmoid", False)
     assert out.distance == 5
     assert layers["x/3"].shape == (256,) and layers["x/4"].shape == (4, 8, 16)
     assert [e.op for e in net.edges] == ["none", "pool", "flatten", "view", "none"]

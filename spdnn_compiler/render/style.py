@@ -170,11 +170,11 @@ def layer_text(node: Node) -> list[str]:
     if node.kind == "C":
         lines = [
             f"{node.size}×{node.size} conv",
-            f"{node.filters} {_plural(node.filters, 'filter')}",
+            f"{node.outputs} {_plural(node.outputs, 'filter')}",
         ]
         extras = (["BN"] if node.batch_norm else []) + [node.activation]
     else:
-        lines = ["dense", f"{node.filters} {_plural(node.filters, 'unit')}"]
+        lines = ["dense", f"{node.outputs} {_plural(node.outputs, 'unit')}"]
         extras = [node.activation] + ([f"dropout {node.dropout:g}"] if node.dropout else [])
     lines.append(", ".join(extras))
     return lines
