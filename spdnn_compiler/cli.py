@@ -24,6 +24,9 @@ def main() -> None:
     spdnnc explain specs/paper/*.yaml             print the contracted graph as a table
     spdnnc render specs/paper/*.yaml -o figures/  draw the paper's figures
     spdnnc schema                                 JSON Schema of the spec language
+    spdnnc data synth --out data/synth --count N  make a synthetic stereo data set
+    spdnnc train model.py --data DIR --out RUN    train (then eval, predict, export, bench)
+    spdnnc experiment run STUDY.yaml --data DIR --out OUT; spdnnc report OUT -o report.html
     """
 
 

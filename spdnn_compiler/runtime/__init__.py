@@ -1,1 +1,2 @@
-"""The runtime: data, training and evaluation of emitted models. This side may import torch."""
+"""The runtime: data (``data/``), training, evaluation, prediction, export, benchmarks and
+studies of emitted models. This side may import torch; the compiler never imports it."""

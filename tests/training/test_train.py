@@ -146,3 +146,20 @@ def synth_other(train_data: Path, tmp_path: Path) -> Path:
     import shutil
 
     return Path(shutil.copytree(train_data, tmp_path / "other_data"))
+
+
+def test_ctrl_c_keeps_the_checkpoint_and_says_how_to_resume(
+    tiny_spec: Path, train_data: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "interrupted"
+    cmd = [sys.executable, "-m", "spdnn_compiler", "train", str(tiny_spec), "--data",
+           str(train_data), "--out", str(out), *TRAIN, "--epochs", "50"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "last.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "last.pt is intact" in err and "--resume" in err and "Traceback" not in err
+    assert torch.load(out / "last.pt", weights_only=True)["epoch"] >= 1
