@@ -11,7 +11,10 @@
 #   99d516aac77f4be476eb94d2186cfe22baa3c04891e92d29e9ffedaef6509b2a  specs/paper/net8.yaml
 #
 # Regenerate with:
-#   spdnnc merge <the specs above> -o generated/model.py
+#   spdnnc merge specs/paper/net1.yaml specs/paper/net2.yaml \
+#     specs/paper/net3.yaml specs/paper/net4.yaml specs/paper/net5.yaml \
+#     specs/paper/net6.yaml specs/paper/net7.yaml specs/paper/net8.yaml \
+#     -o generated/model.py
 """SPDNN: an SPDNN model contracted from net1, net2, net3, net4, net5, net6, net7, net8.
 
 Input (N, 1, 80, 264) -> output (N, 1, 80, 264).
@@ -304,33 +307,20 @@ class SPDNN(nn.Module):
         k = self.K_3C2P(g)  # (N, 16, 40, 132)
         l_ = self.L_3C4P(h)  # (N, 16, 20, 66)
         m = self.M_3C8P(i)  # (N, 16, 10, 33)
-        k_unpool2 = F.interpolate(
-            k,
-            scale_factor=2.0,
-            mode="nearest",
-        )  # (N, 16, 80, 264)
-        l__unpool4 = F.interpolate(
-            l_,
-            scale_factor=4.0,
-            mode="nearest",
-        )  # (N, 16, 80, 264)
-        m_unpool8 = F.interpolate(
-            m,
-            scale_factor=8.0,
-            mode="nearest",
-        )  # (N, 16, 80, 264)
-        n_in = torch.cat(
-            [j, k_unpool2, l__unpool4, m_unpool8],
-            dim=1,
-        )  # (N, 64, 80, 264)
+        # (N, 16, 80, 264)
+        k_unpool2 = F.interpolate(k, scale_factor=2.0, mode="nearest")
+        # (N, 16, 80, 264)
+        l_unpool4 = F.interpolate(l_, scale_factor=4.0, mode="nearest")
+        # (N, 16, 80, 264)
+        m_unpool8 = F.interpolate(m, scale_factor=8.0, mode="nearest")
+        # (N, 64, 80, 264)
+        n_in = torch.cat([j, k_unpool2, l_unpool4, m_unpool8], dim=1)
         n = self.N_3C(n_in)  # (N, 16, 80, 264)
         j_pool8 = F.max_pool2d(j, 8)  # (N, 16, 10, 33)
         k_pool4 = F.max_pool2d(k, 4)  # (N, 16, 10, 33)
-        l__pool2 = F.max_pool2d(l_, 2)  # (N, 16, 10, 33)
-        o_in = torch.cat(
-            [j_pool8, k_pool4, l__pool2, m],
-            dim=1,
-        )  # (N, 64, 10, 33)
+        l_pool2 = F.max_pool2d(l_, 2)  # (N, 16, 10, 33)
+        # (N, 64, 10, 33)
+        o_in = torch.cat([j_pool8, k_pool4, l_pool2, m], dim=1)
         o = self.O_3C8P(o_in)  # (N, 16, 10, 33)
         p = self.P_3C(n)  # (N, 16, 80, 264)
         q = self.Q_3C8P(o)  # (N, 16, 10, 33)
@@ -340,11 +330,8 @@ class SPDNN(nn.Module):
         t = self.T_5280F(s)  # (N, 5280)
         t_map16 = t.view(-1, 16, 10, 33)  # (N, 16, 10, 33)
         u = self.U_3C8P(t_map16)  # (N, 16, 10, 33)
-        u_unpool8 = F.interpolate(
-            u,
-            scale_factor=8.0,
-            mode="nearest",
-        )  # (N, 16, 80, 264)
+        # (N, 16, 80, 264)
+        u_unpool8 = F.interpolate(u, scale_factor=8.0, mode="nearest")
         v = self.V_3C(u_unpool8)  # (N, 16, 80, 264)
         out_in = torch.cat([r, v], dim=1)  # (N, 32, 80, 264)
         out = self.output_3C(out_in)  # (N, 1, 80, 264)

@@ -81,15 +81,72 @@ def build_network(spec_file: SpecFile) -> Graph:
         nodes.append(_node(spec_file, node_id, layer, path, distance[node_id]))
     index = {n.id: n for n in nodes}
     edges = []
-    for node_id, layer, _path in layers:
+    for node_id, layer, path in layers:
+        ops = set()
         for src_id, ref, where in inputs[node_id]:
             pool = ref.pool or layer.pool or spec.defaults.pool or BUILTIN.pool
             unpool = ref.unpool or layer.unpool or spec.defaults.unpool or BUILTIN.unpool
             loc = spec_file.locate(*where)
             op, factor, mode = transition(index[src_id], index[node_id], pool, unpool, loc)  # type: ignore[arg-type]
+            for option in ("pool", "unpool"):
+                if getattr(ref, option) is not None and op != option:
+                    _idle_edge_option(
+                        spec_file, index[src_id], index[node_id], layer, ref, option, where
+                    )
+            ops.add(op)
             edges.append(Edge(src_id, node_id, op, factor, mode, (name,), loc))
+        for option in ("pool", "unpool"):
+            if getattr(layer, option) is not None and option not in ops:
+                _idle_layer_option(spec_file, node_id, layer, option, (*path, option))
     shape = (spec.input.channels, spec.input.height, spec.input.width)
     return infer_shapes(Graph(tuple(nodes), tuple(edges), shape))  # infer_shapes lints
+
+
+_DOES = {"pool": "pooled", "unpool": "un-pooled"}
+_WHEN = {
+    "pool": "'pool' says how data is pooled where a layer works at a larger pooling factor than "
+    "its input (3C → 3C2P)",
+    "unpool": "'unpool' says how data is un-pooled where a layer works at a smaller pooling "
+    "factor than its input (3C2P → 3C)",
+}
+
+
+def _idle_edge_option(
+    spec_file: SpecFile,
+    src: Node,
+    dst: Node,
+    layer: LayerSpec,
+    ref: InputRef,
+    option: str,
+    where: tuple[str | int, ...],
+) -> None:
+    """Refuse a ``pool``/``unpool`` on a ``from`` entry whose data is not pooled/un-pooled."""
+    origin = "the input" if src.role == "input" else f"'{ref.id}'"
+    if src.kind == "F":
+        what = "it is viewed as a map"
+    elif src.pool == dst.pool:
+        what = f"it arrives unchanged (both work at pooling {src.pool})"
+    else:
+        other = "unpool" if option == "pool" else "pool"
+        what = f"it is {_DOES[other]} from {src.pool} to {dst.pool}"
+    raise SpecError(
+        f"{_where(dst.id, layer)}: the data from {origin} has '{option}: {getattr(ref, option)}', "
+        f"but it is not {_DOES[option]} on the way in: {what}",
+        spec_file.locate(*where, option),
+        hint=f"remove '{option}' there; {_WHEN[option]}",
+    )
+
+
+def _idle_layer_option(
+    spec_file: SpecFile, node_id: str, layer: LayerSpec, option: str, where: tuple[str | int, ...]
+) -> None:
+    """Refuse a layer's ``pool``/``unpool`` when none of its inputs is pooled/un-pooled."""
+    raise SpecError(
+        f"{_where(node_id, layer)}: '{option}: {getattr(layer, option)}' applies to none of the "
+        f"layer's inputs (none is {_DOES[option]} on the way in)",
+        spec_file.locate(*where),
+        hint=f"remove '{option}' there; {_WHEN[option]}",
+    )
 
 
 def _known_ids(wrong: str, ids: dict[str, str]) -> str:

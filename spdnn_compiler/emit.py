@@ -7,6 +7,7 @@ The file imports torch only, names a submodule per node after its letter and lab
 from __future__ import annotations
 
 import keyword
+import shlex
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +17,7 @@ from . import __version__
 from .errors import InternalError
 from .escape import py_comment, py_docstring, py_identifier, py_string
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
-from .pyfmt import call, literal, name_list
+from .pyfmt import WIDTH, call, literal, name_list
 from .shapes import edge_output_shape, graph_cost, node_input_shape, shape_text
 from .spec import SpecFile
 from .writeback import spec_yaml
@@ -90,6 +91,17 @@ def var_name(node: Node) -> str:
     return py_identifier(name, _RESERVED)
 
 
+def derived_base(node: Node) -> str:
+    """Start of the names derived from a node's output (``l_unpool4``, ``n_in``): the lowercase
+    letter even where the variable itself needs a ``_`` (``l_``); ``x_`` and ``out_`` stay, so
+    that node X's names never meet the input's (``x_pool2``) nor output's (``out_in``)."""
+    var = var_name(node)
+    base = node.name.lower()
+    if node.role == "layer" and var == f"{base}_" and base not in ("x", "out"):
+        return base
+    return var
+
+
 def _shape_text(shape: tuple[int, ...] | None) -> str:
     """A tensor's shape in a comment: ``(N, 16, 40, 132)``."""
     return shape_text(shape, batched=True)
@@ -120,12 +132,13 @@ def _module(graph: Graph, node: Node) -> Module:
     return Module(Code(attr_name(node)), comment, tuple(Code(p) for p in parts))
 
 
-def _transition(graph: Graph, edge: Edge, src: str) -> tuple[str, str, list[str]] | None:
-    """(variable, function, arguments) for the op on an edge; None when data passes unchanged."""
+def _transition(graph: Graph, edge: Edge, src: str, base: str) -> tuple[str, str, list[str]] | None:
+    """(variable, function, arguments) for the op on an edge; None when data passes unchanged.
+    ``src`` is the source's variable, ``base`` the start of names derived from it."""
     k = edge.factor
     if edge.op == "none":
         return None
-    var = f"{src}_{edge_tag(edge)}"
+    var = f"{base}_{edge_tag(edge)}"
     if edge.op == "pool":
         return var, "F.max_pool2d" if edge.mode == "max" else "F.avg_pool2d", [src, str(k)]
     if edge.op == "unpool":
@@ -134,9 +147,9 @@ def _transition(graph: Graph, edge: Edge, src: str) -> tuple[str, str, list[str]
         args = [src, f"scale_factor={k}.0", 'mode="bilinear"', "align_corners=False"]
         return var, "F.interpolate", args
     if edge.op == "flatten":
-        return f"{src}_flat", "torch.flatten", [src, "1"]
+        return f"{base}_flat", "torch.flatten", [src, "1"]
     shape = edge_output_shape(graph, edge)  # view: (units,) -> (C, H, W) at the target's pooling
-    return f"{src}_map{shape[0]}", f"{src}.view", ["-1", *map(str, shape)]
+    return f"{base}_map{shape[0]}", f"{src}.view", ["-1", *map(str, shape)]
 
 
 def _forward(graph: Graph) -> list[str]:
@@ -148,8 +161,9 @@ def _forward(graph: Graph) -> list[str]:
             continue
         inputs = []
         for edge in graph.inputs_of(node.id):
-            source = var_name(graph.node(edge.source))
-            step = _transition(graph, edge, source)
+            origin = graph.node(edge.source)
+            source = var_name(origin)
+            step = _transition(graph, edge, source, derived_base(origin))
             if step is None:
                 inputs.append(source)
                 continue
@@ -163,10 +177,9 @@ def _forward(graph: Graph) -> list[str]:
         if len(inputs) > 1:
             arriving = [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
             joined = _shape_text(node_input_shape(node, arriving))
-            lines.extend(
-                call(f"{target}_in", "torch.cat", [name_list(inputs, 12), "dim=1"], 8, joined)
-            )
-            inputs = [f"{target}_in"]
+            joined_var = f"{derived_base(node)}_in"
+            lines.extend(call(joined_var, "torch.cat", [name_list(inputs, 12), "dim=1"], 8, joined))
+            inputs = [joined_var]
         module = f"self.{attr_name(node)}"
         lines.extend(call(target, module, inputs[:1], 8, _shape_text(node.shape)))
     return lines
@@ -203,8 +216,7 @@ def emit_model(
         version=__version__,
         specs=specs,
         spec_plural=Code("" if len(specs) == 1 else "s"),
-        output_path=output_path,
-        options=options,
+        regenerate=regenerate_lines([s.path for s in specs], output_path, options),
         class_name=Code(class_name),
         class_doc=Code(f"SPDNN model of {len(networks)} merged {nets} ({layer_count} layers)."),
         contracted_from=", ".join(networks) if len(networks) <= 8 else f"{len(networks)} networks",
@@ -224,6 +236,27 @@ def emit_model(
         spec_literal=Code(spec_literal(spec_yaml(graph, "merged", width=SPEC_WIDTH))),
     )
     return text
+
+
+def regenerate_lines(paths: list[str], output_path: str, options: str) -> list[str]:
+    """The ``spdnnc merge`` command that writes this file again, in lines of at most about
+    ``WIDTH`` columns joined by `` \\``: every spec, ``-o`` and the options that change the
+    output (``options`` is one text, kept whole on the last line)."""
+    words = ["spdnnc", "merge", *map(shlex.quote, paths), "-o " + shlex.quote(output_path)]
+    lines: list[str] = []
+    line = ""
+    for word in words:
+        if line and len(line) + 1 + len(word) > WIDTH - 8:
+            lines.append(line + " \\")
+            line = "  " + word
+        else:
+            line = f"{line} {word}" if line else word
+    if options and len(line) + len(options) > WIDTH - 6:
+        lines.append(line + " \\")
+        line = " " + options
+    else:
+        line += options
+    return [*lines, line]
 
 
 def spec_literal(text: str) -> str:

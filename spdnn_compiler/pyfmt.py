@@ -28,12 +28,18 @@ def literal(value: Literal, indent: int, prefix: str = "", suffix: str = "") -> 
 
 
 def call(target: str, func: str, args: list[str], indent: int, comment: str = "") -> list[str]:
-    """Lines for ``target = func(args...)  # comment``; args are already-formatted snippets."""
+    """Lines for ``target = func(args...)  # comment``; args are already-formatted snippets.
+
+    The call stays on one line when it fits; the comment follows it when both fit, else it goes
+    on the line above. Only a call too long for one line is expanded, one argument per line."""
     pad = " " * indent
     tail = f"  # {comment}" if comment else ""
-    flat = f"{pad}{target} = {func}({', '.join(args)}){tail}"
-    if len(flat) <= WIDTH and "\n" not in flat:
-        return [flat]
+    code = f"{pad}{target} = {func}({', '.join(args)})"
+    if "\n" not in code:
+        if len(code + tail) <= WIDTH:
+            return [code + tail]
+        if len(code) <= WIDTH:  # a short call stays on one line, under its comment
+            return [f"{pad}# {comment}", code] if comment else [code]
     lines = [f"{pad}{target} = {func}("]
     lines.extend(f"{pad}    {arg}," for arg in args)
     lines.append(f"{pad}){tail}")

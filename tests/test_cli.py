@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import stat
 import subprocess
 import sys
@@ -300,3 +301,27 @@ def test_wrote_line_shows_control_characters_escaped(tmp_path: Path) -> None:
     result = _merge(str(PAPER_SPECS[0]), "-o", str(out))
     assert result.exit_code == 0 and "\x1b" not in result.stdout
     assert "m\\x1b[2J.py" in result.stdout and out.exists()
+
+
+def _regenerate_command(model: Path) -> list[str]:
+    """The words of the header's "Regenerate with" command (continued lines joined)."""
+    head = model.read_text().split('"""')[0].split("# Regenerate with:\n")[1]
+    text = " ".join(line.removeprefix("#").strip().removesuffix("\\") for line in head.splitlines())
+    return shlex.split(text)
+
+
+def test_the_regenerate_line_writes_the_same_file_again(tmp_path: Path) -> None:
+    a = tmp_path / "a b.yaml"  # a space: the path must be quoted in the command
+    a.write_text("name: a\nlayers: [{label: 3C, filters: 4}, 3C2P]\ndefaults: {filters: 4}\n")
+    b = tmp_path / "b.yaml"
+    b.write_text("layers: [{label: 3C, filters: 8}]\n")
+    out = tmp_path / "m.py"
+    flags = ["--class-name", "Depth", "--input-channels", "2", "--on-conflict", "first"]
+    assert _merge(str(a), str(b), "-o", str(out), *flags).exit_code == 0
+    first = out.read_text()
+    words = _regenerate_command(out)
+    assert words[:2] == ["spdnnc", "merge"] and words[2:4] == [str(a), str(b)]
+    assert words[4:] == ["-o", str(out), *flags]
+    out.unlink()
+    assert _merge(*words[2:]).exit_code == 0
+    assert out.read_text() == first

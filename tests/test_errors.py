@@ -163,6 +163,24 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         },
         ["pd.yaml:4:", "'pool' does not apply to a 30F layer", "flattens its input"],
     ),
+    "pool_where_pooling_does_not_change": (
+        {
+            "pn": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n"
+            "  - {label: 3C, from: [{id: a, pool: avg}]}\n"
+        },
+        ["pn.yaml:4:", "layer 2 (3C)", "'pool: avg'", "not pooled", "both work at pooling 1"],
+    ),
+    "unpool_where_data_is_pooled": (
+        {
+            "up": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, id: a}\n"
+            "  - {label: 3C4P, from: [{id: a, unpool: bilinear}]}\n"
+        },
+        ["up.yaml:4:", "layer 2 (3C4P)", "'unpool: bilinear'", "it is pooled from 1 to 4"],
+    ),
+    "layer_pool_applies_to_no_input": (
+        {"lp": "defaults: {filters: 8}\nlayers:\n  - 3C2P\n  - {label: 3C2P, pool: avg}\n"},
+        ["lp.yaml:4:", "layer 2 (3C2P)", "'pool: avg' applies to none", "hint: remove 'pool'"],
+    ),
     "yaml_alias": (
         {"al": "defaults: &d {filters: 8}\nlayers:\n  - {label: 3C, <<: *d}\n"},
         ["al.yaml:1:", "YAML anchor '&d' is not allowed", "hint: write the value out"],

@@ -11,6 +11,7 @@ import ast
 import builtins
 import html
 import json
+import shlex
 import subprocess
 import sys
 import types
@@ -281,7 +282,7 @@ def test_hostile_names_and_paths_never_become_code(
     specs = _hostile_specs(names, paths[: len(names)])
     compiled = compile_specs(specs)
     source = emit_model(compiled.merge.contracted, list(compiled.specs), output_path=output)
-    check_model(source, names, [*paths[: len(names)], output])
+    check_model(source, names, [*paths[: len(names)], shlex.quote(output)])
     source = emit_model(compiled.merge.contracted, list(compiled.specs), options=options)
     check_model(source, names, [visible(options)])
 
@@ -299,7 +300,7 @@ def test_hostile_file_and_folder_names_through_the_cli(
     out = root / folder / "out" / output
     result = CliRunner().invoke(main, ["merge", str(spec), "-o", str(out), "--graph", f"{out}.j"])
     assert result.exit_code == 0, result.output
-    check_model(out.read_text(encoding="utf-8"), [name], [str(spec), str(out)])
+    check_model(out.read_text(encoding="utf-8"), [name], [str(spec), shlex.quote(str(out))])
     assert json.loads(Path(f"{out}.j").read_text(encoding="utf-8"))["nodes"]
 
 
