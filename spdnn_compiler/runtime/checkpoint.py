@@ -80,6 +80,11 @@ def save(path: Path, payload: dict[str, Any]) -> None:
 
 def load(path: str | Path) -> dict[str, Any]:
     """Read a checkpoint without executing anything in it; refuse anything else."""
+    return load_any(path, FORMAT)
+
+
+def load_any(path: str | Path, kind: str) -> dict[str, Any]:
+    """Read a data file of format ``kind`` (a checkpoint, an init.pt) written by :func:`save`."""
     file = Path(path)
     if not file.is_file():
         raise ModelError(
@@ -95,11 +100,14 @@ def load(path: str | Path) -> dict[str, Any]:
             f"not a readable checkpoint (truncated, or not written by spdnnc train): {first[:200]}",
             Location(str(file)),
         ) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    if not isinstance(data, dict) or data.get("format") != kind:
+        what = "an spdnnc checkpoint" if kind == FORMAT else f"a {kind} file"
         raise ModelError(
-            "not an spdnnc checkpoint",
+            f"not {what}",
             Location(str(file)),
-            hint="checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'",
+            hint="checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
+            if kind == FORMAT
+            else "make it with spdnnc inherit",
         )
     if data.get("version") != VERSION:
         raise ModelError(

@@ -99,6 +99,12 @@ def _threads(threads: int | None) -> None:
     help="Override the specs' input channels (when MODEL is spec files).",
 )
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
+@click.option(
+    "--init",
+    "init",
+    type=click.Path(dir_okay=False),
+    help="Starting weights from 'spdnnc inherit' (warm start from trained parts).",
+)
 @reports_errors
 def train_command(
     model: tuple[str, ...],
@@ -118,13 +124,13 @@ def train_command(
     threads: int | None,
     input_channels: int | None,
     resume: bool,
+    init: str | None,
 ) -> None:
     """Train MODEL (spec files, or an emitted or hand-written model.py) on a data folder.
 
     \b
     spdnnc train generated/model.py --data data/synth --out runs/exp2 --epochs 20
-    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp1 --input gray+seg \\
-        --input-channels 2
+    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp1 --input gray+seg
     torchrun --nproc_per_node=2 -m spdnn_compiler train ...   (DistributedDataParallel)
 
     Loss: MSE over the target's valid pixels; SGD with Nesterov momentum; validation on the
@@ -154,6 +160,7 @@ def train_command(
         augment=augment,
         limit=limit,
         threads=threads,
+        init=init,
     )
     _threads(threads)
     try:
@@ -462,6 +469,70 @@ def bench_command(
         click.echo(f"wrote: {json_path}")
 
 
+def _part(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> dict[str, str]:
+    """``--from NAME=CKPT`` (repeated)."""
+    parts: dict[str, str] = {}
+    for item in value:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise click.BadParameter(
+                f"expected NAME=CKPT, e.g. net1=runs/net1/best.pt, got {item!r}", ctx, param
+            )
+        if name in parts:
+            raise click.BadParameter(f"network {name!r} is given twice", ctx, param)
+        parts[name] = path
+    if not parts:
+        raise click.BadParameter("give at least one --from NAME=CKPT", ctx, param)
+    return parts
+
+
+@click.command("inherit")
+@click.argument("specs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "--from",
+    "parts",
+    multiple=True,
+    callback=_part,
+    metavar="NAME=CKPT",
+    help="A part's trained checkpoint, named after its network (repeat per part).",
+)
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The init file to write (for spdnnc train --init).",
+)
+@click.option(
+    "--input-channels",
+    type=click.IntRange(1, 2),
+    help="Override the specs' input channels (2 for gray+seg).",
+)
+@reports_errors
+def inherit_command(
+    specs: tuple[str, ...], parts: dict[str, str], output: str, input_channels: int | None
+) -> None:
+    """Starting weights for the model merged from SPECS, from its parts' checkpoints.
+
+    \b
+    spdnnc inherit specs/paper/*.yaml --from net1=runs/net1/best.pt ... -o init.pt
+    spdnnc train specs/paper/*.yaml --init init.pt --data DIR --out runs/warm
+
+    A node shared by several parts takes the mean of their layers; a node concatenating several
+    inputs takes, for each input's slice, the parts' weights for that input divided by the
+    number of parts sharing the node (its pre-activation is the mean of theirs); batch-norm
+    parameters and statistics are averaged; nodes no part covers keep random weights.
+    """
+    from .inherit import inherit, write_init
+
+    result = inherit(list(specs), parts, input_channels)
+    for node, sources in result.sources.items():
+        click.echo(f"{node}: mean of {', '.join(sources)}")
+    if result.random:
+        click.echo(f"random initialisation (no part given covers them): {', '.join(result.random)}")
+    click.echo(f"wrote: {write_init(result, parts, output)}")
+
+
 def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[int, ...] | None:
     """``--seeds 0,1,2``."""
     if value is None:
@@ -558,6 +629,7 @@ def runtime_commands() -> list[Any]:
         predict_command,
         export_command,
         bench_command,
+        inherit_command,
         experiment_group,
         report_command,
     ]

@@ -29,7 +29,9 @@ from .distributed import Dist, reduce_sum
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
 
 # Settings that must not change when a run is resumed (the weights would not mean the same).
-FIXED_ON_RESUME = ("input", "target", "batch_size", "lr", "momentum", "seed", "augment", "limit")
+FIXED_ON_RESUME = (
+    "input", "target", "batch_size", "lr", "momentum", "seed", "augment", "limit", "init"
+)  # fmt: skip
 LOG_COLUMNS = ("epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds")
 
 
@@ -180,6 +182,10 @@ class Trainer:
                 hint="merge with --input-channels 2 for gray+seg, or pass --input "
                 + ("gray+seg" if shape[0] == 2 else "gray"),
             )
+        if cfg.init:  # warm start (spdnnc inherit); a resume overwrites it with the checkpoint
+            from .inherit import load_init
+
+            self.model.load_state_dict(load_init(cfg.init, plan.source_sha256))
         check_io(self.model, channels, self.size, plan.origin)
         self.model.to(dist.device)
         self.optimizer = torch.optim.SGD(

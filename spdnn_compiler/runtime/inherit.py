@@ -1,0 +1,209 @@
+"""Warm-start the merged model from its parts' trained checkpoints (``spdnnc inherit``).
+
+Each part is one network of the merge, trained alone. A merged node keyed (label, distance) is
+the contraction of the parts' layers with that key, so it inherits from them:
+
+- a node shared by m parts takes the mean of their layers: weights, biases, batch-norm
+  parameters and running statistics;
+- a node that concatenates several inputs splits its weights by input (channel slices of a
+  conv, feature slices of a dense layer, in letter order). A part whose layer has that input
+  contributes its slice divided by m, so the node's pre-activation is the mean of the parts'
+  pre-activations (an input no part had keeps zero weights there);
+- a node no given part covers keeps its random initialisation, and the command says which.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from math import prod
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..emit import attr_name
+from ..errors import Location, ModelError
+from ..ir import Edge, Graph, Node
+from ..pipeline import compile_paths, compile_specs
+from ..shapes import edge_output_shape
+from ..spec import parse_spec
+from . import checkpoint
+from .model import CANONICAL_FILE, instantiate, plan_from_checkpoint, plan_from_specs
+
+Key = tuple[str, int | str]
+
+
+@dataclass
+class Inheritance:
+    """The merged model's starting weights and what each node got them from."""
+
+    state: dict[str, torch.Tensor]
+    spec_yaml: str
+    source_sha256: str
+    sources: dict[str, list[str]] = field(default_factory=dict)  # node -> parts
+    random: list[str] = field(default_factory=list)  # nodes no part covers
+
+    def payload(self, parts: Mapping[str, str]) -> dict[str, Any]:
+        """The ``init.pt`` content (data only, like a checkpoint)."""
+        return {
+            "format": "spdnnc-init",
+            "version": 1,
+            "model": self.state,
+            "spec_yaml": self.spec_yaml,
+            "source_sha256": self.source_sha256,
+            "parts": dict(parts),
+            "sources": self.sources,
+            "random": self.random,
+        }
+
+
+@dataclass(frozen=True)
+class _Part:
+    name: str
+    graph: Graph  # the part's own contracted graph (its module names)
+    state: dict[str, torch.Tensor]
+    where: str
+
+
+def _slices(graph: Graph, node: Node) -> list[tuple[Key, int, int]]:
+    """(source key, start, stop) of each input's share of a node's input channels/features."""
+    out, start = [], 0
+    for edge in graph.inputs_of(node.id):
+        shape = edge_output_shape(graph, edge)
+        width = shape[0] if node.kind == "C" else prod(shape)
+        out.append((graph.node(edge.source).key, start, start + width))
+        start += width
+    return out
+
+
+def _load_part(name: str, path: str) -> _Part:
+    """A part's checkpoint, its graph and weights."""
+    ckpt = checkpoint.load(path)
+    plan = plan_from_checkpoint(ckpt, path, None)
+    assert plan.spec_yaml is not None
+    graph = compile_specs([parse_spec(plan.spec_yaml, CANONICAL_FILE)]).merge.contracted
+    return _Part(name, graph, dict(ckpt["model"]), path)
+
+
+def _tensor(part: _Part, key: str) -> torch.Tensor:
+    if key not in part.state:
+        raise ModelError(
+            f"the checkpoint of '{part.name}' has no weight {key}",
+            Location(part.where),
+            hint="pass the checkpoint of that network alone",
+        )
+    return part.state[key]
+
+
+def _merge_weight(
+    merged: torch.Tensor, node: Node, graph: Graph, covering: list[tuple[_Part, Node]], suffix: str
+) -> torch.Tensor:
+    """A conv/linear weight (out, in, ...) from the parts' weights, slice by input."""
+    out = torch.zeros_like(merged)
+    m = len(covering)
+    targets = {key: (a, b) for key, a, b in _slices(graph, node)}
+    for part, pnode in covering:
+        weight = _tensor(part, f"{attr_name(pnode)}.{suffix}")
+        if weight.shape[0] != merged.shape[0] or weight.shape[2:] != merged.shape[2:]:
+            raise ModelError(
+                f"network '{part.name}', layer {pnode.label} at distance {pnode.distance}: weight "
+                f"of shape {tuple(weight.shape)} does not fit the merged {tuple(merged.shape)}",
+                Location(part.where),
+                hint="the part must be trained from the same spec",
+            )
+        for key, a, b in _slices(part.graph, pnode):
+            if key not in targets:
+                raise ModelError(
+                    f"network '{part.name}': layer {pnode.label} at distance "
+                    f"{pnode.distance} has an input the merged node lacks",
+                    Location(part.where),
+                )
+            ta, tb = targets[key]
+            if tb - ta != b - a:
+                raise ModelError(
+                    f"network '{part.name}': layer {pnode.label} at distance "
+                    f"{pnode.distance} gets {b - a} inputs from one source, the "
+                    f"merged node {tb - ta}",
+                    Location(part.where),
+                )
+            out[:, ta:tb] += weight[:, a:b] / m
+    return out
+
+
+def inherit(
+    merged_specs: list[str], parts: Mapping[str, str], input_channels: int | None = None
+) -> Inheritance:
+    """Starting weights for the model of ``merged_specs`` from the parts' checkpoints."""
+    plan = plan_from_specs(merged_specs, input_channels)
+    model = instantiate(plan)
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    original = compile_paths(merged_specs, input_channels).merge.contracted
+    assert plan.spec_yaml is not None
+    graph = compile_specs([parse_spec(plan.spec_yaml, CANONICAL_FILE)]).merge.contracted
+    names = list(original.node("input").networks)
+    loaded = []
+    for name, path in parts.items():
+        if name not in names:
+            raise ModelError(
+                f"'{name}' is not one of the merged networks ({', '.join(names)})",
+                Location(path),
+                hint="name each checkpoint NAME=CKPT after its spec",
+            )
+        loaded.append(_load_part(name, path))
+    result = Inheritance(state, plan.spec_yaml, plan.source_sha256)
+    for node in graph.nodes:
+        if node.role == "input":
+            continue
+        networks = original.node(node.id).networks
+        covering = []
+        for part in loaded:
+            if part.name not in networks:
+                continue
+            pnode = next((n for n in part.graph.nodes if n.key == node.key), None)
+            if pnode is None:
+                raise ModelError(
+                    f"network '{part.name}' has no layer {node.label} at distance {node.distance}",
+                    Location(part.where),
+                    hint="the checkpoint is of another network",
+                )
+            covering.append((part, pnode))
+        attr = attr_name(node)
+        if not covering:
+            result.random.append(node.name)
+            continue
+        result.sources[node.name] = [p.name for p, _ in covering]
+        state[f"{attr}.0.weight"] = _merge_weight(
+            state[f"{attr}.0.weight"], node, graph, covering, "0.weight"
+        )
+        keys = [k.removeprefix(f"{attr}.") for k in state if k.startswith(f"{attr}.")]
+        for key in keys:
+            if key == "0.weight":
+                continue
+            values = [_tensor(p, f"{attr_name(pn)}.{key}") for p, pn in covering]
+            stacked = torch.stack([v.double() for v in values])
+            mean = stacked.max(0).values if key.endswith("num_batches_tracked") else stacked.mean(0)
+            state[f"{attr}.{key}"] = mean.to(state[f"{attr}.{key}"].dtype)
+    return result
+
+
+def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Path:
+    """Write ``init.pt`` atomically."""
+    path = Path(output)
+    checkpoint.save(path, result.payload(parts))
+    return path
+
+
+def load_init(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
+    """The weights of an ``init.pt`` for a model whose code hashes to ``source_sha256``."""
+    data = checkpoint.load_any(path, "spdnnc-init")
+    if data["source_sha256"] != source_sha256:
+        raise ModelError(
+            "this init.pt was built for another merged model",
+            Location(path),
+            hint="build it with spdnnc inherit for the MODEL you train",
+        )
+    return dict(data["model"])
+
+
+__all__ = ["Edge", "Inheritance", "inherit", "load_init", "write_init"]
