@@ -24,7 +24,7 @@ import torch
 
 from ..emit import attr_name
 from ..errors import Location, ModelError
-from ..ir import Edge, Graph, Node
+from ..ir import Graph, Node
 from ..pipeline import compile_paths, compile_specs
 from ..shapes import edge_output_shape
 from ..spec import parse_spec
@@ -206,4 +206,4 @@ def load_init(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
     return dict(data["model"])
 
 
-__all__ = ["Edge", "Inheritance", "inherit", "load_init", "write_init"]
+__all__ = ["Inheritance", "inherit", "load_init", "write_init"]
