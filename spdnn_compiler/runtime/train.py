@@ -345,6 +345,14 @@ def write_config(cfg: TrainConfig, plan: ModelPlan) -> None:
     write_atomic(Path(cfg.out) / "config.json", json.dumps(body, indent=2, sort_keys=True) + "\n")
 
 
+def _short(origin: str) -> str:
+    """Spec paths as the networks they name: ``8 specs (net1 ... net8)``."""
+    paths = origin.split(" ")
+    if len(paths) < 3:
+        return origin
+    return f"{len(paths)} specs ({Path(paths[0]).stem} ... {Path(paths[-1]).stem})"
+
+
 def _prepare_folder(run: Path, resume: bool) -> None:
     """Refuse to overwrite a run, or to resume one that is not there."""
     last = run / "last.pt"
@@ -395,7 +403,8 @@ def train_run(
         if dist.is_main:
             where = f"{dist.world} processes" if dist.active else str(dist.device)
             echo(
-                f"model {plan.origin}: {parameter_count(trainer.model):,} parameters, input "
+                f"model {_short(plan.origin)}: {parameter_count(trainer.model):,} parameters, "
+                "input "
                 f"{trainer.train_set.channels}x{trainer.size[0]}x{trainer.size[1]}; "
                 f"{len(trainer.train_set)} training / {len(trainer.val_set)} validation samples"
                 f"; {where}" + (f"; resuming after epoch {trainer.epoch}" if resume else "")
