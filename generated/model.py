@@ -29,8 +29,10 @@ from torch import nn
 INPUT_SHAPE = (1, 80, 264)
 OUTPUT_SHAPE = (1, 80, 264)
 
-# The contracted graph, for tools: nodes (id, label, distance, networks, shape)
-# and edges (source, target, op, factor, mode), in topological order.
+# The contracted graph, for tools, in topological order: nodes (id, label, distance,
+# networks, shape, provenance) and edges (source, target, op, factor, mode). The
+# provenance lists, per network, the layer the node came from: (network, layer
+# number in its spec or "output", the layer's id or None).
 NODES = (
     (
         "input",
@@ -38,6 +40,7 @@ NODES = (
         0,
         ("net1", "net2", "net3", "net4", "net5", "net6", "net7", "net8"),
         (1, 80, 264),
+        (),
     ),
     (
         "A",
@@ -45,34 +48,246 @@ NODES = (
         1,
         ("net1", "net2", "net3", "net4", "net5", "net6", "net7", "net8"),
         (16, 80, 264),
+        (
+            ("net1", 1, None),
+            ("net2", 1, None),
+            ("net3", 1, None),
+            ("net4", 1, None),
+            ("net5", 1, None),
+            ("net6", 1, None),
+            ("net7", 1, None),
+            ("net8", 1, None),
+        ),
     ),
-    ("B", "3C", 2, ("net1", "net5"), (16, 80, 264)),
-    ("C", "3C2P", 2, ("net2", "net6"), (16, 40, 132)),
-    ("D", "3C4P", 2, ("net3", "net7"), (16, 20, 66)),
-    ("E", "3C8P", 2, ("net4", "net8"), (16, 10, 33)),
-    ("F", "3C", 3, ("net1", "net5"), (16, 80, 264)),
-    ("G", "3C2P", 3, ("net2", "net6"), (16, 40, 132)),
-    ("H", "3C4P", 3, ("net3", "net7"), (16, 20, 66)),
-    ("I", "3C8P", 3, ("net4", "net8"), (16, 10, 33)),
-    ("J", "3C", 4, ("net1", "net5"), (16, 80, 264)),
-    ("K", "3C2P", 4, ("net2", "net6"), (16, 40, 132)),
-    ("L", "3C4P", 4, ("net3", "net7"), (16, 20, 66)),
-    ("M", "3C8P", 4, ("net4", "net8"), (16, 10, 33)),
-    ("N", "3C", 5, ("net1", "net2", "net3", "net4"), (16, 80, 264)),
-    ("O", "3C8P", 5, ("net5", "net6", "net7", "net8"), (16, 10, 33)),
-    ("P", "3C", 6, ("net1", "net2", "net3", "net4"), (16, 80, 264)),
-    ("Q", "3C8P", 6, ("net5", "net6", "net7", "net8"), (16, 10, 33)),
-    ("R", "3C", 7, ("net1", "net2", "net3", "net4"), (16, 80, 264)),
-    ("S", "30F", 7, ("net5", "net6", "net7", "net8"), (30,)),
-    ("T", "5280F", 8, ("net5", "net6", "net7", "net8"), (5280,)),
-    ("U", "3C8P", 9, ("net5", "net6", "net7", "net8"), (16, 10, 33)),
-    ("V", "3C", 10, ("net5", "net6", "net7", "net8"), (16, 80, 264)),
+    (
+        "B",
+        "3C",
+        2,
+        ("net1", "net5"),
+        (16, 80, 264),
+        (("net1", 2, None), ("net5", 2, None)),
+    ),
+    (
+        "C",
+        "3C2P",
+        2,
+        ("net2", "net6"),
+        (16, 40, 132),
+        (("net2", 2, None), ("net6", 2, None)),
+    ),
+    (
+        "D",
+        "3C4P",
+        2,
+        ("net3", "net7"),
+        (16, 20, 66),
+        (("net3", 2, None), ("net7", 2, None)),
+    ),
+    (
+        "E",
+        "3C8P",
+        2,
+        ("net4", "net8"),
+        (16, 10, 33),
+        (("net4", 2, None), ("net8", 2, None)),
+    ),
+    (
+        "F",
+        "3C",
+        3,
+        ("net1", "net5"),
+        (16, 80, 264),
+        (("net1", 3, None), ("net5", 3, None)),
+    ),
+    (
+        "G",
+        "3C2P",
+        3,
+        ("net2", "net6"),
+        (16, 40, 132),
+        (("net2", 3, None), ("net6", 3, None)),
+    ),
+    (
+        "H",
+        "3C4P",
+        3,
+        ("net3", "net7"),
+        (16, 20, 66),
+        (("net3", 3, None), ("net7", 3, None)),
+    ),
+    (
+        "I",
+        "3C8P",
+        3,
+        ("net4", "net8"),
+        (16, 10, 33),
+        (("net4", 3, None), ("net8", 3, None)),
+    ),
+    (
+        "J",
+        "3C",
+        4,
+        ("net1", "net5"),
+        (16, 80, 264),
+        (("net1", 4, None), ("net5", 4, None)),
+    ),
+    (
+        "K",
+        "3C2P",
+        4,
+        ("net2", "net6"),
+        (16, 40, 132),
+        (("net2", 4, None), ("net6", 4, None)),
+    ),
+    (
+        "L",
+        "3C4P",
+        4,
+        ("net3", "net7"),
+        (16, 20, 66),
+        (("net3", 4, None), ("net7", 4, None)),
+    ),
+    (
+        "M",
+        "3C8P",
+        4,
+        ("net4", "net8"),
+        (16, 10, 33),
+        (("net4", 4, None), ("net8", 4, None)),
+    ),
+    (
+        "N",
+        "3C",
+        5,
+        ("net1", "net2", "net3", "net4"),
+        (16, 80, 264),
+        (
+            ("net1", 5, None),
+            ("net2", 5, None),
+            ("net3", 5, None),
+            ("net4", 5, None),
+        ),
+    ),
+    (
+        "O",
+        "3C8P",
+        5,
+        ("net5", "net6", "net7", "net8"),
+        (16, 10, 33),
+        (
+            ("net5", 5, None),
+            ("net6", 5, None),
+            ("net7", 5, None),
+            ("net8", 5, None),
+        ),
+    ),
+    (
+        "P",
+        "3C",
+        6,
+        ("net1", "net2", "net3", "net4"),
+        (16, 80, 264),
+        (
+            ("net1", 6, None),
+            ("net2", 6, None),
+            ("net3", 6, None),
+            ("net4", 6, None),
+        ),
+    ),
+    (
+        "Q",
+        "3C8P",
+        6,
+        ("net5", "net6", "net7", "net8"),
+        (16, 10, 33),
+        (
+            ("net5", 6, None),
+            ("net6", 6, None),
+            ("net7", 6, None),
+            ("net8", 6, None),
+        ),
+    ),
+    (
+        "R",
+        "3C",
+        7,
+        ("net1", "net2", "net3", "net4"),
+        (16, 80, 264),
+        (
+            ("net1", 7, None),
+            ("net2", 7, None),
+            ("net3", 7, None),
+            ("net4", 7, None),
+        ),
+    ),
+    (
+        "S",
+        "30F",
+        7,
+        ("net5", "net6", "net7", "net8"),
+        (30,),
+        (
+            ("net5", 7, None),
+            ("net6", 7, None),
+            ("net7", 7, None),
+            ("net8", 7, None),
+        ),
+    ),
+    (
+        "T",
+        "5280F",
+        8,
+        ("net5", "net6", "net7", "net8"),
+        (5280,),
+        (
+            ("net5", 8, None),
+            ("net6", 8, None),
+            ("net7", 8, None),
+            ("net8", 8, None),
+        ),
+    ),
+    (
+        "U",
+        "3C8P",
+        9,
+        ("net5", "net6", "net7", "net8"),
+        (16, 10, 33),
+        (
+            ("net5", 9, None),
+            ("net6", 9, None),
+            ("net7", 9, None),
+            ("net8", 9, None),
+        ),
+    ),
+    (
+        "V",
+        "3C",
+        10,
+        ("net5", "net6", "net7", "net8"),
+        (16, 80, 264),
+        (
+            ("net5", 10, None),
+            ("net6", 10, None),
+            ("net7", 10, None),
+            ("net8", 10, None),
+        ),
+    ),
     (
         "output",
         "3C",
         11,
         ("net1", "net2", "net3", "net4", "net5", "net6", "net7", "net8"),
         (1, 80, 264),
+        (
+            ("net1", "output", None),
+            ("net2", "output", None),
+            ("net3", "output", None),
+            ("net4", "output", None),
+            ("net5", "output", None),
+            ("net6", "output", None),
+            ("net7", "output", None),
+            ("net8", "output", None),
+        ),
     ),
 )
 EDGES = (
@@ -114,35 +329,68 @@ SPEC = """\
 name: merged
 input: {channels: 1, height: 80, width: 264}
 layers:
-  - {id: A, label: 3C, distance: 1, from: [input], filters: 16, batch_norm: true, activation: relu}
-  - {id: B, label: 3C, distance: 2, from: [A], filters: 16, batch_norm: true, activation: relu}
+  - {id: A, label: 3C, distance: 1, from: [input], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 1}, {network: net2, layer: 1}, {network: net3, layer: 1},
+      {network: net4, layer: 1}, {network: net5, layer: 1}, {network: net6, layer: 1},
+      {network: net7, layer: 1}, {network: net8, layer: 1}]}
+  - {id: B, label: 3C, distance: 2, from: [A], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 2}, {network: net5, layer: 2}]}
   - {id: C, label: 3C2P, distance: 2, from: [{id: A, pool: max}], filters: 16, batch_norm: true,
-      activation: relu}
+      activation: relu, networks: [{network: net2, layer: 2}, {network: net6, layer: 2}]}
   - {id: D, label: 3C4P, distance: 2, from: [{id: A, pool: max}], filters: 16, batch_norm: true,
-      activation: relu}
+      activation: relu, networks: [{network: net3, layer: 2}, {network: net7, layer: 2}]}
   - {id: E, label: 3C8P, distance: 2, from: [{id: A, pool: max}], filters: 16, batch_norm: true,
-      activation: relu}
-  - {id: F, label: 3C, distance: 3, from: [B], filters: 16, batch_norm: true, activation: relu}
-  - {id: G, label: 3C2P, distance: 3, from: [C], filters: 16, batch_norm: true, activation: relu}
-  - {id: H, label: 3C4P, distance: 3, from: [D], filters: 16, batch_norm: true, activation: relu}
-  - {id: I, label: 3C8P, distance: 3, from: [E], filters: 16, batch_norm: true, activation: relu}
-  - {id: J, label: 3C, distance: 4, from: [F], filters: 16, batch_norm: true, activation: relu}
-  - {id: K, label: 3C2P, distance: 4, from: [G], filters: 16, batch_norm: true, activation: relu}
-  - {id: L, label: 3C4P, distance: 4, from: [H], filters: 16, batch_norm: true, activation: relu}
-  - {id: M, label: 3C8P, distance: 4, from: [I], filters: 16, batch_norm: true, activation: relu}
+      activation: relu, networks: [{network: net4, layer: 2}, {network: net8, layer: 2}]}
+  - {id: F, label: 3C, distance: 3, from: [B], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 3}, {network: net5, layer: 3}]}
+  - {id: G, label: 3C2P, distance: 3, from: [C], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net2, layer: 3}, {network: net6, layer: 3}]}
+  - {id: H, label: 3C4P, distance: 3, from: [D], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net3, layer: 3}, {network: net7, layer: 3}]}
+  - {id: I, label: 3C8P, distance: 3, from: [E], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net4, layer: 3}, {network: net8, layer: 3}]}
+  - {id: J, label: 3C, distance: 4, from: [F], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 4}, {network: net5, layer: 4}]}
+  - {id: K, label: 3C2P, distance: 4, from: [G], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net2, layer: 4}, {network: net6, layer: 4}]}
+  - {id: L, label: 3C4P, distance: 4, from: [H], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net3, layer: 4}, {network: net7, layer: 4}]}
+  - {id: M, label: 3C8P, distance: 4, from: [I], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net4, layer: 4}, {network: net8, layer: 4}]}
   - {id: N, label: 3C, distance: 5, from: [J, {id: K, unpool: repeat}, {id: L, unpool: repeat},
-      {id: M, unpool: repeat}], filters: 16, batch_norm: true, activation: relu}
+      {id: M, unpool: repeat}], filters: 16, batch_norm: true, activation: relu, networks: [
+      {network: net1, layer: 5}, {network: net2, layer: 5}, {network: net3, layer: 5},
+      {network: net4, layer: 5}]}
   - {id: O, label: 3C8P, distance: 5, from: [{id: J, pool: max}, {id: K, pool: max}, {id: L,
-      pool: max}, M], filters: 16, batch_norm: true, activation: relu}
-  - {id: P, label: 3C, distance: 6, from: [N], filters: 16, batch_norm: true, activation: relu}
-  - {id: Q, label: 3C8P, distance: 6, from: [O], filters: 16, batch_norm: true, activation: relu}
-  - {id: R, label: 3C, distance: 7, from: [P], filters: 16, batch_norm: true, activation: relu}
-  - {id: S, label: 30F, distance: 7, from: [Q], activation: relu, dropout: 0.5}
-  - {id: T, label: 5280F, distance: 8, from: [S], activation: relu, dropout: 0.5}
-  - {id: U, label: 3C8P, distance: 9, from: [T], filters: 16, batch_norm: true, activation: relu}
+      pool: max}, M], filters: 16, batch_norm: true, activation: relu, networks: [{
+      network: net5, layer: 5}, {network: net6, layer: 5}, {network: net7, layer: 5},
+      {network: net8, layer: 5}]}
+  - {id: P, label: 3C, distance: 6, from: [N], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 6}, {network: net2, layer: 6}, {network: net3, layer: 6},
+      {network: net4, layer: 6}]}
+  - {id: Q, label: 3C8P, distance: 6, from: [O], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net5, layer: 6}, {network: net6, layer: 6}, {network: net7, layer: 6},
+      {network: net8, layer: 6}]}
+  - {id: R, label: 3C, distance: 7, from: [P], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net1, layer: 7}, {network: net2, layer: 7}, {network: net3, layer: 7},
+      {network: net4, layer: 7}]}
+  - {id: S, label: 30F, distance: 7, from: [Q], activation: relu, dropout: 0.5, networks: [
+      {network: net5, layer: 7}, {network: net6, layer: 7}, {network: net7, layer: 7},
+      {network: net8, layer: 7}]}
+  - {id: T, label: 5280F, distance: 8, from: [S], activation: relu, dropout: 0.5, networks: [
+      {network: net5, layer: 8}, {network: net6, layer: 8}, {network: net7, layer: 8},
+      {network: net8, layer: 8}]}
+  - {id: U, label: 3C8P, distance: 9, from: [T], filters: 16, batch_norm: true, activation: relu,
+      networks: [{network: net5, layer: 9}, {network: net6, layer: 9}, {network: net7, layer: 9},
+      {network: net8, layer: 9}]}
   - {id: V, label: 3C, distance: 10, from: [{id: U, unpool: repeat}], filters: 16, batch_norm: true,
-      activation: relu}
-output: {label: 3C, from: [R, V], filters: 1, batch_norm: false, activation: sigmoid}
+      activation: relu, networks: [{network: net5, layer: 10}, {network: net6, layer: 10},
+      {network: net7, layer: 10}, {network: net8, layer: 10}]}
+output: {label: 3C, from: [R, V], filters: 1, batch_norm: false, activation: sigmoid, networks: [
+      {network: net1, layer: output}, {network: net2, layer: output}, {network: net3,
+      layer: output}, {network: net4, layer: output}, {network: net5, layer: output},
+      {network: net6, layer: output}, {network: net7, layer: output}, {network: net8,
+      layer: output}]}
 """
 
 

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import difflib
 import graphlib
+from typing import Literal
 
 from .errors import Location, SpecError
-from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, Role, describe
+from .ir import INPUT, OUTPUT, Edge, EdgeOp, Graph, Node, Provenance, Role, describe
 from .labels import Label
 from .shapes import infer_shapes
 from .spec import BUILTIN, InputRef, LayerSpec, Options, SpecFile
@@ -75,10 +76,14 @@ def build_network(spec_file: SpecFile) -> Graph:
         previous = node_id
     distance = _distances(spec_file, layers, inputs)
     _check_reaches_output(spec_file, layers, inputs)
+    built = [
+        _node(spec_file, node_id, layer, path, distance[node_id]) for node_id, layer, path in layers
+    ]
+    # The input belongs to every network, and every network reaches the output.
+    networks = built[-1].networks
     input_loc = spec_file.locate("input")
-    nodes = [Node(INPUT, "input", "input", 0, "input", networks=(name,), origins=(input_loc,))]
-    for node_id, layer, path in layers:
-        nodes.append(_node(spec_file, node_id, layer, path, distance[node_id]))
+    nodes = [Node(INPUT, "input", "input", 0, "input", networks=networks, origins=(input_loc,))]
+    nodes += built
     index = {n.id: n for n in nodes}
     edges = []
     for node_id, layer, path in layers:
@@ -94,12 +99,83 @@ def build_network(spec_file: SpecFile) -> Graph:
                         spec_file, index[src_id], index[node_id], layer, ref, option, where
                     )
             ops.add(op)
-            edges.append(Edge(src_id, node_id, op, factor, mode, (name,), loc))
+            nets = _edge_networks(spec_file, index[src_id], index[node_id], layer, ref, where)
+            edges.append(Edge(src_id, node_id, op, factor, mode, nets, loc))
         for option in ("pool", "unpool"):
             if getattr(layer, option) is not None and option not in ops:
                 _idle_layer_option(spec_file, node_id, layer, option, (*path, option))
+    _check_networks_connect(spec_file, layers, index, edges)
     shape = (spec.input.channels, spec.input.height, spec.input.width)
     return infer_shapes(Graph(tuple(nodes), tuple(edges), shape))  # infer_shapes lints
+
+
+def _edge_networks(
+    spec_file: SpecFile,
+    src: Node,
+    dst: Node,
+    layer: LayerSpec,
+    ref: InputRef,
+    where: tuple[str | int, ...],
+) -> tuple[str, ...]:
+    """The networks a connection belongs to: its ``networks`` if given (each one both layers
+    must belong to), else every network both layers belong to."""
+    shared = [n for n in dst.networks if n in set(src.networks)]
+    origin = "the input" if src.role == INPUT else describe(src)
+    if ref.networks is not None:
+        for net in ref.networks:
+            if net not in shared:
+                raise SpecError(
+                    f"{_where(dst.id, layer)}: the connection from {origin} lists network "
+                    f"'{net}', but {'this layer' if net in src.networks else origin} does not "
+                    "belong to it",
+                    spec_file.locate(*where, "networks"),
+                    hint="a connection's networks must be networks of both layers it connects",
+                )
+        return tuple(dict.fromkeys(ref.networks))
+    if not shared:
+        raise SpecError(
+            f"{_where(dst.id, layer)}: the connection from {origin} belongs to no network: "
+            f"{origin} is in {', '.join(src.networks)}, this layer in {', '.join(dst.networks)}",
+            spec_file.locate(*where),
+            hint="layers connected by 'from' must share a network; check their 'networks'",
+        )
+    return tuple(shared)
+
+
+def _check_networks_connect(
+    spec_file: SpecFile,
+    layers: list[tuple[str, LayerSpec, tuple[str | int, ...]]],
+    index: dict[str, Node],
+    edges: list[Edge],
+) -> None:
+    """Each network a layer belongs to must reach it from the input and lead on to the output,
+    so that every network is a whole part of the graph (a spec without ``networks`` always is)."""
+    arriving: dict[str, set[str]] = {}
+    leaving: dict[str, set[str]] = {}
+    for e in edges:
+        arriving.setdefault(e.target, set()).update(e.networks)
+        leaving.setdefault(e.source, set()).update(e.networks)
+    for node_id, layer, path in layers:
+        node = index[node_id]
+        where = (*path, "networks") if layer.networks else path
+        for net in node.networks:
+            if net not in arriving.get(node_id, ()):
+                raise SpecError(
+                    f"{_where(node_id, layer)}: it belongs to network '{net}', but none of its "
+                    "inputs does",
+                    spec_file.locate(*where),
+                    hint=f"a network's layers connect its input to its output: add '{net}' to "
+                    "the networks of a layer this one takes, or remove it here",
+                )
+            if node.role != OUTPUT and net not in leaving.get(node_id, ()):
+                raise SpecError(
+                    f"{_where(node_id, layer)}: it belongs to network '{net}', but none of the "
+                    "layers it feeds does",
+                    spec_file.locate(*where),
+                    hint=f"a network's layers connect its input to its output: add '{net}' to "
+                    "the networks of a layer that takes this one (or of the output), or remove "
+                    "it here",
+                )
 
 
 _DOES = {"pool": "pooled", "unpool": "un-pooled"}
@@ -304,6 +380,14 @@ def _node(
     if node_id == OUTPUT:  # the output defaults to a plain layer: no batch norm, no dropout
         batch_norm = bool(layer.batch_norm)
         dropout = layer.dropout or 0.0
+    provenance: tuple[Provenance, ...]
+    if layer.networks:  # a written-back layer: the layers of the networks it came from
+        provenance = tuple(
+            dict.fromkeys(Provenance(o.network, o.layer, o.id) for o in layer.networks)
+        )
+    else:
+        number: int | Literal["output"] = "output" if node_id == OUTPUT else int(path[1]) + 1
+        provenance = (Provenance(spec_file.name, number, layer.id),)
     return Node(
         id=node_id,
         role="output" if node_id == OUTPUT else "layer",
@@ -316,6 +400,7 @@ def _node(
         activation=str(activation),
         batch_norm=batch_norm,
         dropout=dropout,
-        networks=(spec_file.name,),
+        networks=tuple(dict.fromkeys(p.network for p in provenance)),
         origins=(spec_file.locate(*path),),
+        provenance=provenance,
     )

@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from .errors import Location, SpecError
-from .ir import INPUT, OUTPUT, Edge, Graph, Node, describe, edge_tag, letters, lint
+from .ir import INPUT, OUTPUT, Edge, Graph, Node, describe, edge_tag, letters, lint, project
 from .shapes import infer_shapes, shape_text
 
 Policy = Literal["error", "first"]  # what to do when contracted nodes disagree on options
@@ -18,7 +18,8 @@ Policy = Literal["error", "first"]  # what to do when contracted nodes disagree 
 
 @dataclass(frozen=True)
 class Merge:
-    """Every stage of a merge: the separate networks, the parallel graph and the contracted one."""
+    """Every stage of a merge: the separate networks (the original ones, also where a spec was
+    a written-back merge of them), the parallel graph and the contracted one."""
 
     networks: tuple[Graph, ...]
     parallel: Graph
@@ -93,7 +94,9 @@ def contract(graph: Graph, policy: Policy = "error", dropped: list[str] | None =
                     f"dropped {new.networks[0]}'s {_edge_text(new)}"
                 )
         sharing[pair].extend(new.networks)
-    edges = tuple(replace(e, networks=tuple(sharing[pair])) for pair, e in merged.items())
+    edges = tuple(
+        replace(e, networks=tuple(dict.fromkeys(sharing[pair]))) for pair, e in merged.items()
+    )
     return lint(Graph(nodes, edges, graph.input_shape), "contract")
 
 
@@ -119,7 +122,8 @@ def _merge_nodes(name: str, members: list[Node], policy: Policy, dropped: list[s
             )
     networks = tuple(dict.fromkeys(n for m in members for n in m.networks))
     origins = tuple(o for m in members for o in m.origins)
-    return replace(head, id=name, networks=networks, origins=origins)
+    provenance = tuple(dict.fromkeys(p for m in members for p in m.provenance))
+    return replace(head, id=name, networks=networks, origins=origins, provenance=provenance)
 
 
 def _differences(head: Node, other: Node) -> tuple[str, str]:
@@ -167,8 +171,42 @@ def _input_loc(graph: Graph) -> Location:
     return graph.node(INPUT).origins[0]
 
 
-def merge(networks: tuple[Graph, ...], policy: Policy = "error") -> Merge:
-    """Run parallel → contract → infer_shapes; each pass is linted."""
+def separate(graphs: tuple[Graph, ...]) -> tuple[Graph, ...]:
+    """The original networks in built spec graphs, in order: a spec's own graph, or for a
+    written-back merged spec each network its layers name. A network met again (``m1`` and
+    ``net1.yaml``) is taken once, and must be the same network."""
+    parts: dict[str, tuple[Graph, Graph]] = {}
+    for graph in graphs:
+        for name in graph.node(INPUT).networks:
+            part = project(graph, name)
+            seen = parts.get(name)
+            if seen is None:
+                parts[name] = (part, graph)
+            elif _signature(seen[0]) != _signature(part):
+                raise SpecError(
+                    f"two different networks are both named '{name}' (in "
+                    f"{_input_loc(seen[1]).file} and {_input_loc(graph).file})",
+                    _input_loc(graph),
+                    hint="a written-back spec keeps the names of the networks it was merged "
+                    "from; merge it with other versions of them under other names",
+                    related=(_input_loc(seen[1]),),
+                )
+    return tuple(part for part, _ in parts.values())
+
+
+def _signature(graph: Graph) -> tuple[object, ...]:
+    """What makes two network graphs the same network: layers, options and connections."""
+    key = {n.id: str(n.key) for n in graph.nodes}
+    nodes = {(key[n.id], str(n.options()), n.label) for n in graph.nodes}
+    provenance = {str(p) for n in graph.nodes for p in n.provenance}
+    edges = {(key[e.source], key[e.target], e.op, e.factor, str(e.mode)) for e in graph.edges}
+    return tuple(sorted(nodes)), tuple(sorted(provenance)), tuple(sorted(edges))
+
+
+def merge(graphs: tuple[Graph, ...], policy: Policy = "error") -> Merge:
+    """Split the spec graphs into their networks, then parallel → contract → infer_shapes; each
+    pass is linted."""
+    networks = separate(graphs)
     dropped: list[str] = []
     par = parallel(networks, policy, dropped)
     contracted = infer_shapes(contract(par, policy, dropped))

@@ -207,7 +207,17 @@ def emit_model(
     output = graph.node(OUTPUT)
     assert output.shape is not None
     networks = list(graph.node(INPUT).networks)
-    node_rows = tuple((n.name, n.label, n.distance, n.networks, n.shape or ()) for n in graph.nodes)
+    node_rows = tuple(
+        (
+            n.name,
+            n.label,
+            n.distance,
+            n.networks,
+            n.shape or (),
+            tuple((p.network, p.layer, p.id) for p in n.provenance),
+        )
+        for n in graph.nodes
+    )
     edge_rows = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
     layer_count = sum(1 for n in graph.nodes if n.role != INPUT)
     forward = _forward(graph)

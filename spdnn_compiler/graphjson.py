@@ -9,7 +9,9 @@ from .ir import Graph
 
 
 def graph_dict(graph: Graph) -> dict[str, Any]:
-    """Nodes (id, label, distance, networks, shape) and edges (source, target, op, factor, mode)."""
+    """Nodes (id, label, distance, networks, shape, provenance: per network the layer it came
+    from, by number or ``output``, and id) and edges (source, target, op, factor, mode,
+    networks)."""
     nodes = [
         {
             "id": n.name,
@@ -17,6 +19,9 @@ def graph_dict(graph: Graph) -> dict[str, Any]:
             "distance": n.distance,
             "networks": list(n.networks),
             "shape": list(n.shape or ()),
+            "provenance": [
+                {"network": p.network, "layer": p.layer, "id": p.id} for p in n.provenance
+            ],
         }
         for n in graph.nodes
     ]

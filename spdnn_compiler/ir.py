@@ -8,7 +8,7 @@ checked by the shape pass (``shapes.check_shapes``), not here: the IR knows no p
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from .errors import InternalError, Location
@@ -17,6 +17,16 @@ Role = Literal["input", "layer", "output"]
 EdgeOp = Literal["none", "pool", "unpool", "flatten", "view"]
 INPUT = "input"
 OUTPUT = "output"
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """A layer of one network that a node came from: its number in that network's spec
+    (1 = the first layer), ``"output"`` for the output layer, or None where not known."""
+
+    network: str
+    layer: int | Literal["output"] | None = None
+    id: str | None = None  # the layer's id in that spec, if it had one
 
 
 @dataclass(frozen=True)
@@ -36,6 +46,7 @@ class Node:
     dropout: float = 0.0
     networks: tuple[str, ...] = ()
     origins: tuple[Location, ...] = ()
+    provenance: tuple[Provenance, ...] = ()  # per network, the layer(s) it came from
     letter: str | None = None
     shape: tuple[int, ...] | None = None  # output shape without the batch axis
 
@@ -110,6 +121,33 @@ class Graph:
         rank = {n.id: i for i, n in enumerate(nodes)}
         edges = tuple(sorted(self.edges, key=lambda e: (rank[e.target], rank[e.source])))
         return Graph(nodes, edges, self.input_shape)
+
+
+def project(graph: Graph, network: str) -> Graph:
+    """The part of ``graph`` that one network makes: the nodes and edges it belongs to, each
+    with that network only (and its provenance); the graph itself when it is that network's."""
+    if graph.node(INPUT).networks == (network,):
+        return graph
+
+    def rename(node_id: str) -> str:  # unique among the parts of one graph; ends in /<layer>
+        return node_id if node_id in (INPUT, OUTPUT) else f"{network}:{node_id}"
+
+    nodes = tuple(
+        replace(
+            n,
+            id=rename(n.id),
+            networks=(network,),
+            provenance=tuple(p for p in n.provenance if p.network == network),
+        )
+        for n in graph.nodes
+        if network in n.networks
+    )
+    edges = tuple(
+        replace(e, source=rename(e.source), target=rename(e.target), networks=(network,))
+        for e in graph.edges
+        if network in e.networks
+    )
+    return lint(Graph(nodes, edges, graph.input_shape), f"projecting {network}")
 
 
 def lint(graph: Graph, stage: str) -> Graph:

@@ -36,8 +36,17 @@ class Compiled:
 
     @property
     def separate_layers(self) -> int:
-        """Layer count of the separate networks (each one's output layer included)."""
-        return sum(1 for net in self.merge.networks for n in net.nodes if n.role != "input")
+        """Layer count of the separate networks (each one's output layer included): a node
+        counts once for each layer it came from."""
+        return sum(
+            max(1, len(n.provenance)) for net in self.merge.networks for n in net.nodes
+            if n.role != "input"
+        )  # fmt: skip
+
+    @property
+    def network_names(self) -> tuple[str, ...]:
+        """The original networks, in the order they were given."""
+        return tuple(net.node("input").networks[0] for net in self.merge.networks)
 
 
 def with_channels(spec_file: SpecFile, channels: int | None) -> SpecFile:

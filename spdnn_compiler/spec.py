@@ -69,11 +69,32 @@ class InputRef(_Strict):
     id: Identifier
     pool: PoolMode | None = None
     unpool: UnpoolMode | None = None
+    networks: tuple[Identifier, ...] | None = Field(
+        None,
+        min_length=1,
+        description="Networks this connection belongs to (written back by --emit-spec); "
+        "default: the networks both layers belong to.",
+    )
 
     @model_validator(mode="before")
     @classmethod
     def _short_form(cls, value: Any) -> Any:
         return {"id": value} if isinstance(value, str) else value
+
+
+class LayerOrigin(_Strict):
+    """One network a written-back layer came from: the network, and its layer there."""
+
+    network: Identifier
+    layer: Annotated[StrictInt, Field(ge=1, le=MAX_LAYERS)] | Literal["output"] | None = Field(
+        None, description="The layer's number in that network's spec (1 = first), or 'output'."
+    )
+    id: Identifier | None = Field(None, description="The layer's id in that network's spec.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _short_form(cls, value: Any) -> Any:
+        return {"network": value} if isinstance(value, str) else value
 
 
 class LayerSpec(Options):
@@ -87,6 +108,12 @@ class LayerSpec(Options):
         alias="from",
         min_length=1,
         description="Inputs (ids or 'input'); default: the previous layer.",
+    )
+    networks: tuple[LayerOrigin, ...] | None = Field(
+        None,
+        min_length=1,
+        description="The networks this layer came from, each a name or {network, layer, id} "
+        "(written back by --emit-spec, so that merges of merges keep them); default: this spec.",
     )
 
     @model_validator(mode="before")
@@ -303,6 +330,8 @@ _HINTS = {
     "channels": "1 for a gray image, 2 for gray + segmentation",
     "name": "a network name such as net1 or small_depth",
     "id": "an id such as enc1 or skip_a",
+    "networks": "networks lists network names or {network: net1, layer: 3, id: first} entries",
+    "network": "a network name such as net1",
 }
 
 
@@ -331,7 +360,9 @@ def _model_at(loc: tuple[Any, ...]) -> type[BaseModel]:
     if not loc:
         return NetworkSpec
     if loc[0] in ("layers", "output"):
-        return InputRef if "from" in loc else LayerSpec
+        if "from" in loc:
+            return InputRef
+        return LayerOrigin if "networks" in loc else LayerSpec
     owners: dict[str, type[BaseModel]] = {"input": InputShape, "defaults": Options}
     return owners.get(str(loc[0]), NetworkSpec)
 
@@ -362,6 +393,14 @@ def json_schema() -> dict[str, Any]:
             prop["description"] = f"{prop['description']} Default: {_json(value)}" + (
                 "." if model == "Options" else " (the output layer has its own, see 'output')."
             )
+    origin = defs.pop("LayerOrigin")
+    defs["LayerOriginObject"] = origin
+    defs["LayerOrigin"] = {
+        "anyOf": [
+            {"type": "string", "pattern": NAME_PATTERN},
+            {"$ref": "#/$defs/LayerOriginObject"},
+        ]
+    }
     ref = defs.pop("InputRef")
     defs["InputRefObject"] = ref
     defs["InputRef"] = {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/InputRefObject"}]}

@@ -54,7 +54,7 @@ def explain(compiled: Compiled) -> str:
 def merge_summary(compiled: Compiled) -> str:
     """Networks, nodes before/after contraction, params and FLOPs merged vs separate."""
     merged = compiled.merge.contracted
-    names = [s.name for s in compiled.specs]
+    names = list(compiled.network_names)
     after = sum(1 for n in merged.nodes if n.role != INPUT)
     sep = compiled.separate_cost
     cost = graph_cost(merged)

@@ -1,4 +1,5 @@
-"""The contracted graph written back as one DAG spec (``--emit-spec``), so merges compose."""
+"""The contracted graph written back as one DAG spec (``--emit-spec``), so merges compose: each
+layer keeps the networks (and their layers) it came from, so a merge of merges reports them."""
 
 from __future__ import annotations
 
@@ -8,17 +9,34 @@ from typing import Any
 import yaml
 
 from .errors import printable
-from .ir import INPUT, OUTPUT, Edge, Graph, Node
+from .ir import INPUT, OUTPUT, Edge, Graph, Node, Provenance
 
 
-def _ref(graph: Graph, edge: Edge) -> str | dict[str, str]:
-    """A ``from`` entry: the source id, with its pooling quality when the edge has one."""
-    source = graph.node(edge.source).name
+def _ref(graph: Graph, edge: Edge) -> str | dict[str, Any]:
+    """A ``from`` entry: the source id, with its pooling quality when the edge has one, and its
+    networks when they are not all those both ends share (what a reader assumes)."""
+    src = graph.node(edge.source)
+    out: dict[str, Any] = {"id": src.name}
     if edge.op == "pool":
-        return {"id": source, "pool": str(edge.mode)}
+        out["pool"] = str(edge.mode)
     if edge.op == "unpool":
-        return {"id": source, "unpool": str(edge.mode)}
-    return source
+        out["unpool"] = str(edge.mode)
+    shared = set(src.networks)
+    if edge.networks != tuple(n for n in graph.node(edge.target).networks if n in shared):
+        out["networks"] = list(edge.networks)
+    return out if len(out) > 1 else src.name
+
+
+def _origin(p: Provenance) -> str | dict[str, Any]:
+    """A ``networks`` entry: the network, and its layer (number or ``output``, and id)."""
+    if p.layer is None and p.id is None:
+        return p.network
+    out: dict[str, Any] = {"network": p.network}
+    if p.layer is not None:
+        out["layer"] = p.layer
+    if p.id is not None:
+        out["id"] = p.id
+    return out
 
 
 def _layer(graph: Graph, node: Node) -> dict[str, Any]:
@@ -33,6 +51,7 @@ def _layer(graph: Graph, node: Node) -> dict[str, Any]:
     out["activation"] = node.activation
     if node.kind == "F":
         out["dropout"] = node.dropout
+    out["networks"] = [_origin(p) for p in node.provenance] or list(node.networks)
     return out
 
 

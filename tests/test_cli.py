@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import networkx as nx
 import pytest
 import yaml
 from click.testing import CliRunner, Result
@@ -36,6 +37,10 @@ def test_merge_writes_model_graph_and_spec(tmp_path: Path) -> None:
         "distance": 4,
         "networks": ["net2", "net6"],
         "shape": [16, 40, 132],
+        "provenance": [
+            {"network": "net2", "layer": 4, "id": None},
+            {"network": "net6", "layer": 4, "id": None},
+        ],
     }
     assert nodes["S"]["shape"] == [30] and nodes["input"]["distance"] == 0
     edge = next(e for e in data["edges"] if (e["source"], e["target"]) == ("A", "C"))
@@ -325,3 +330,55 @@ def test_the_regenerate_line_writes_the_same_file_again(tmp_path: Path) -> None:
     out.unlink()
     assert _merge(*words[2:]).exit_code == 0
     assert out.read_text() == first
+
+
+def _summary(result: Result) -> str:
+    """The merge summary, without the 'wrote:' line (it names the files)."""
+    assert result.exit_code == 0, result.stderr
+    return result.stdout.split("wrote: ")[0]
+
+
+def _attributes(graph: dict[str, object]) -> nx.DiGraph:
+    """graph.json as a networkx graph with every attribute on its node or edge."""
+    g = nx.DiGraph()
+    for n in graph["nodes"]:  # type: ignore[attr-defined]
+        g.add_node(n["id"], **{k: json.dumps(v) for k, v in n.items()})
+    for e in graph["edges"]:  # type: ignore[attr-defined]
+        g.add_edge(e["source"], e["target"], **{k: json.dumps(v) for k, v in e.items()})
+    return g
+
+
+def test_a_hierarchical_merge_is_the_merge_of_all_eight(tmp_path: Path) -> None:
+    """net1-4 -> m1 and net5-8 -> m2 (written-back specs), then m1 + m2: the same graph,
+    provenance, networks and summary as merging the eight at once."""
+    m1, m2 = tmp_path / "m1.yaml", tmp_path / "m2.yaml"
+    for half, spec in ((PAPER_SPECS[:4], m1), (PAPER_SPECS[4:], m2)):
+        _summary(_merge(*map(str, half), "-o", str(tmp_path / "x.py"), "--emit-spec", str(spec)))
+    assert [n["network"] for n in yaml.safe_load(m1.read_text())["layers"][0]["networks"]] == [
+        "net1",
+        "net2",
+        "net3",
+        "net4",
+    ]
+    two, eight = tmp_path / "two.json", tmp_path / "eight.json"
+    hierarchical = _merge(str(m1), str(m2), "-o", str(tmp_path / "a.py"), "--graph", str(two))
+    at_once = _merge(*map(str, PAPER_SPECS), "-o", str(tmp_path / "b.py"), "--graph", str(eight))
+    assert _summary(hierarchical) == _summary(at_once)
+    assert "networks:   8 (net1, net2, net3, net4, net5, net6, net7, net8)" in _summary(
+        hierarchical
+    )
+    assert "parameters: 380,783 merged vs 1,412,480 separate (×0.27)" in _summary(hierarchical)
+    a, b = json.loads(two.read_text()), json.loads(eight.read_text())
+    assert a == b  # the same letters, networks and provenance
+    assert nx.is_isomorphic(
+        _attributes(a), _attributes(b), node_match=dict.__eq__, edge_match=dict.__eq__
+    )
+    nodes = {n["id"]: n for n in a["nodes"]}
+    assert [(p["network"], p["layer"]) for p in nodes["O"]["provenance"]] == [
+        ("net5", 5),
+        ("net6", 5),
+        ("net7", 5),
+        ("net8", 5),
+    ]
+    model = (tmp_path / "a.py").read_text()
+    assert model.split('"""', 1)[1] == (tmp_path / "b.py").read_text().split('"""', 1)[1]

@@ -15,6 +15,7 @@ from strategies import specs
 from spdnn_compiler.build import build_network
 from spdnn_compiler.contract import contract, merge
 from spdnn_compiler.errors import SpecError
+from spdnn_compiler.graphjson import graph_dict
 from spdnn_compiler.ir import Graph
 from spdnn_compiler.pipeline import compile_paths, compile_specs
 from spdnn_compiler.spec import SpecFile, parse_spec
@@ -199,3 +200,58 @@ def test_written_back_spec_keeps_any_name_on_its_own_line(name: str) -> None:
     assert data["name"] == name
     assert sorted(data) == ["input", "layers", "name", "output"]
     assert len(data["layers"]) == len(list(graph.layers()))
+
+
+@SETTINGS
+@given(specs("a"), specs("b"), specs("c"), specs("d"))
+def test_a_merge_of_written_back_merges_is_the_merge_of_all(
+    a: SpecFile, b: SpecFile, c: SpecFile, d: SpecFile
+) -> None:
+    """Provenance, networks and the separate cost survive --emit-spec: (a+b) + (c+d) = a+b+c+d."""
+    direct = compile_specs([a, b, c, d])
+    halves = [
+        parse_spec(spec_yaml(compile_specs(pair).merge.contracted, name=name), f"{name}.yaml")
+        for name, pair in (("ab", [a, b]), ("cd", [c, d]))
+    ]
+    again = compile_specs(halves)
+    assert graph_dict(again.merge.contracted) == graph_dict(direct.merge.contracted)
+    assert merge_summary(again) == merge_summary(direct)
+    assert (again.separate_cost, again.separate_layers) == (
+        direct.separate_cost,
+        direct.separate_layers,
+    )
+    assert again.network_names == ("a", "b", "c", "d")
+
+
+def test_a_connection_keeps_its_networks_when_both_ends_share_more() -> None:
+    # X = (3C, 1) and Y = (3C, 3) belong to both networks, but only n3 connects X to Y directly.
+    n1 = parse_spec("defaults: {filters: 4}\nlayers: [3C, 3C2P, 3C]\n", "n1.yaml")
+    n3 = parse_spec(
+        "defaults: {filters: 4}\nlayers:\n  - {label: 3C, id: x}\n  - {label: 3C4P, id: w}\n"
+        "  - {label: 3C, from: [x, w]}\n",
+        "n3.yaml",
+    )
+    direct = compile_specs([n1, n3])
+    text = spec_yaml(direct.merge.contracted, name="m")
+    assert "{id: A, networks: [n3]}" in text  # X → Y is n3's only
+    written = compile_specs([parse_spec(text, "m.yaml")])
+    assert written.separate_cost == direct.separate_cost
+    assert merge_summary(written) == merge_summary(direct)
+    y = written.merge.contracted.node("D")
+    assert [(p.network, p.layer) for p in y.provenance] == [("n1", 3), ("n3", 3)]
+
+
+def test_provenance_names_each_networks_layer_and_id() -> None:
+    a = parse_spec(
+        "defaults: {filters: 4}\nlayers: [{label: 3C, id: first}, {label: 3C2P, id: two}]\n",
+        "a.yaml",
+    )
+    b = parse_spec("defaults: {filters: 4}\nlayers: [3C4P, 3C]\n", "b.yaml")
+    graph = compile_specs([a, b]).merge.contracted
+    by_name = {n.name: [(p.network, p.layer, p.id) for p in n.provenance] for n in graph.nodes}
+    assert by_name["A"] == [("a", 1, "first")]  # (3C, 1)
+    assert by_name["B"] == [("b", 1, None)]  # (3C4P, 1)
+    assert by_name["C"] == [("a", 2, "two")]  # (3C2P, 2)
+    assert by_name["D"] == [("b", 2, None)]  # (3C, 2)
+    assert by_name["output"] == [("a", "output", None), ("b", "output", None)]
+    assert by_name["input"] == []

@@ -181,6 +181,20 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
         {"lp": "defaults: {filters: 8}\nlayers:\n  - 3C2P\n  - {label: 3C2P, pool: avg}\n"},
         ["lp.yaml:4:", "layer 2 (3C2P)", "'pool: avg' applies to none", "hint: remove 'pool'"],
     ),
+    "network_does_not_lead_on": (
+        {
+            "nl": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, networks: [net1, net2]}\n"
+            "  - {label: 3C, networks: [net2]}\noutput: {label: 3C, networks: [net1, net2]}\n"
+        },
+        ["nl.yaml:3:", "layer 1 (3C)", "network 'net1'", "none of the layers it feeds does"],
+    ),
+    "connection_with_no_network": (
+        {
+            "cn": "defaults: {filters: 8}\nlayers:\n  - {label: 3C, networks: [net1]}\n"
+            "  - {label: 3C, networks: [net2]}\noutput: {label: 3C, networks: [net1, net2]}\n"
+        },
+        ["cn.yaml:4:", "layer 2 (3C)", "from layer 1 (3C) belongs to no network", "is in net1"],
+    ),
     "yaml_alias": (
         {"al": "defaults: &d {filters: 8}\nlayers:\n  - {label: 3C, <<: *d}\n"},
         ["al.yaml:1:", "YAML anchor '&d' is not allowed", "hint: write the value out"],

@@ -268,3 +268,36 @@ def test_schema_validates_every_shipped_spec_and_rejects_bad_ones() -> None:
         assert list(validator.iter_errors(bad)), bad
         with pytest.raises(SpecError):
             compile_specs([parse_spec(yaml.safe_dump(bad), "bad.yaml")])
+
+
+def test_networks_field_gives_provenance_and_connection_networks() -> None:
+    text = (
+        "defaults: {filters: 4}\nlayers:\n"
+        "  - {label: 3C, id: a, networks: [{network: n1, layer: 1, id: first}, n2]}\n"
+        "  - {label: 3C, id: b, from: [{id: a, networks: [n2]}],\n"
+        "     networks: [{network: n2, layer: 2}]}\n"
+        "output: {label: 3C, from: [a, b], networks: [{network: n1, layer: output}, n2]}\n"
+    )
+    net = build_network(parse_spec(text, "w.yaml"))
+    a = net.node("w/1")
+    assert a.networks == ("n1", "n2") and net.node("input").networks == ("n1", "n2")
+    assert [(p.network, p.layer, p.id) for p in a.provenance] == [
+        ("n1", 1, "first"),
+        ("n2", None, None),
+    ]
+    edges = {(e.source, e.target): e.networks for e in net.edges}
+    assert edges[("w/1", "w/2")] == ("n2",) and edges[("w/1", "output")] == ("n1", "n2")
+    bad = text.replace("networks: [n2]}]", "networks: [n1]}]")
+    with pytest.raises(SpecError, match="lists network 'n1', but this layer does not belong"):
+        build_network(parse_spec(bad, "w.yaml"))
+
+
+def test_schema_describes_networks() -> None:
+    schema = json_schema()
+    layer = schema["$defs"]["LayerObject"]["properties"]["networks"]
+    assert "--emit-spec" in layer["description"]
+    assert schema["$defs"]["LayerOriginObject"]["properties"]["layer"]["anyOf"][1] == {
+        "const": "output",
+        "type": "string",
+    }
+    assert "networks" in schema["$defs"]["InputRefObject"]["properties"]
