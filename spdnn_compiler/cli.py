@@ -6,10 +6,10 @@ from pathlib import Path
 
 import click
 
-from . import __version__
 from .clitools import input_channels_option, on_conflict_option, reports_errors
 from .contract import Policy
 from .errors import Location, OutputError, ToolError
+from .version import __version__
 
 __all__ = ["main", "reports_errors"]
 
@@ -54,7 +54,7 @@ def _refuse_overwriting_specs(specs: list[str], outputs: list[str | None]) -> No
             raise OutputError(
                 "two outputs are given the same path",
                 Location(out),
-                hint="give -o, --graph, --emit-spec and --svg different paths",
+                hint="give -o, --graph, --emit-spec, --svg and --graphml different paths",
             )
         seen.add(where)
 
@@ -95,6 +95,11 @@ def _class_name(ctx: click.Context, param: click.Parameter, value: str) -> str:
     help="Also draw the contracted graph (needs Graphviz 'dot').",
 )
 @click.option(
+    "--graphml",
+    type=click.Path(dir_okay=False),
+    help="Also write the contracted graph as GraphML (Gephi, yEd, Cytoscape; needs networkx).",
+)
+@click.option(
     "--class-name",
     default="SPDNN",
     show_default=True,
@@ -110,6 +115,7 @@ def merge_command(
     graph_path: str | None,
     emit_spec: str | None,
     svg: str | None,
+    graphml: str | None,
     class_name: str,
     input_channels: int | None,
     on_conflict: Policy,
@@ -128,7 +134,7 @@ def merge_command(
     from .summary import merge_summary
 
     paths = _paths(specs)
-    _refuse_overwriting_specs(paths, [output, graph_path, emit_spec, svg])
+    _refuse_overwriting_specs(paths, [output, graph_path, emit_spec, svg, graphml])
     compiled = compile_paths(paths, input_channels, on_conflict)
     made = merge_outputs(
         compiled,
@@ -143,6 +149,10 @@ def merge_command(
         files[graph_path] = made.graph_json
     if emit_spec:
         files[emit_spec] = made.spec_yaml
+    if graphml:  # made before anything is written: without networkx, nothing is
+        from .api import Merged
+
+        files[graphml] = Merged(compiled, input_channels, on_conflict).graphml()
     image = image_file(svg, made.dot) if svg and made.dot is not None else None
     if image is not None:
         files[str(image.path)] = image.data

@@ -13,13 +13,13 @@ from typing import Any
 
 import jinja2
 
-from . import __version__
 from .errors import InternalError
 from .escape import py_comment, py_docstring, py_identifier, py_string
 from .ir import INPUT, OUTPUT, Edge, Graph, Node, edge_tag
 from .pyfmt import WIDTH, call, literal, name_list
 from .shapes import edge_output_shape, graph_cost, node_input_shape, shape_text
 from .spec import SpecFile
+from .version import __version__
 from .writeback import spec_yaml
 
 

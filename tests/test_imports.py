@@ -129,6 +129,29 @@ def test_every_module_imports_in_a_fresh_interpreter_and_the_core_loads_no_runti
         name = f"{PACKAGE}.{core}"
         heavy = {m for m in loaded[name] if m.startswith(FORBIDDEN) or m.split(".")[0] in HEAVY}
         assert not heavy, f"{name} loads {sorted(heavy)}"
-        # What the interpreter loaded from the package is what the source says, and no more.
+        # What the interpreter loaded from the package is what the source says, and no more
+        # (Python runs the package's __init__ first, so what it imports at its top is loaded).
         ours = {m for m in loaded[name] if m.startswith(f"{PACKAGE}.")}
-        assert ours <= _closure(name) | {name}, sorted(ours - _closure(name))
+        allowed = _closure(name) | {name} | PACKAGE_TOP
+        assert ours <= allowed, sorted(ours - allowed)
+
+
+def _top_level_imports(module: str) -> set[str]:
+    """The package modules that ``module`` imports when it is loaded: statements at the top of
+    its source, not those inside functions or under ``if TYPE_CHECKING:``."""
+    tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
+    found: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = _resolve(module, node.level, node.module)
+            found |= {base, *(f"{base}.{a.name}" for a in node.names)} & set(MODULES)
+    found.discard(module)
+    return found | {m for f in found for m in _closure(f)}
+
+
+PACKAGE_TOP = _top_level_imports(PACKAGE)
+
+
+def test_the_package_loads_only_its_version() -> None:
+    """``import spdnn_compiler`` stays light: the API imports the compiler when called."""
+    assert PACKAGE_TOP == {f"{PACKAGE}.version"}
