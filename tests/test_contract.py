@@ -255,3 +255,17 @@ def test_provenance_names_each_networks_layer_and_id() -> None:
     assert by_name["D"] == [("b", 2, None)]  # (3C, 2)
     assert by_name["output"] == [("a", "output", None), ("b", "output", None)]
     assert by_name["input"] == []
+
+
+def test_a_written_back_spec_merged_with_one_of_its_networks_counts_it_once() -> None:
+    a = parse_spec("defaults: {filters: 4}\nlayers: [3C, {label: 3C2P, id: p}]\n", "a.yaml")
+    b = parse_spec("defaults: {filters: 4}\nlayers: [3C, 3C4P, 3C]\n", "b.yaml")
+    ab = compile_specs([a, b])
+    written = parse_spec(spec_yaml(ab.merge.contracted, name="ab"), "ab.yaml")
+    again = compile_specs([written, a])
+    assert merge_summary(again) == merge_summary(ab)
+    assert graph_dict(again.merge.contracted) == graph_dict(ab.merge.contracted)
+    other = parse_spec("defaults: {filters: 8}\nlayers: [3C, {label: 3C2P, id: p}]\n", "a2.yaml")
+    with pytest.raises(SpecError, match="two different networks are both named 'a'") as info:
+        compile_specs([written, replace(other, name="a")])
+    assert "ab.yaml" in info.value.message and "a2.yaml" in info.value.message
