@@ -59,6 +59,7 @@ def train_and_eval(
     folder: Path,
     seed: int,
     echo: Echo,
+    init: str | None = None,
 ) -> dict[str, Any]:
     """One training run (skipped when finished, resumed when interrupted) and its evaluation."""
     from .checkpoint import load
@@ -66,7 +67,10 @@ def train_and_eval(
     done = folder / "eval.json"
     if done.is_file():
         echo(f"{folder}: finished, skipped")
-        return dict(json.loads(done.read_text()))
+        result = dict(json.loads(done.read_text()))
+        if (folder / "last.pt").is_file():  # every epoch's row, whichever epoch was best
+            result["history"] = load(folder / "last.pt")["history"]
+        return result
     settings = study.train
     epochs = opts.epochs or settings.epochs
     cfg = TrainConfig(
@@ -85,6 +89,7 @@ def train_and_eval(
         augment=settings.augment,
         limit=opts.limit or settings.limit,
         threads=opts.threads,
+        init=init,
     )
     resume = (folder / "last.pt").is_file()
     if not resume:
@@ -95,12 +100,13 @@ def train_and_eval(
     )
     train_run(specs, cfg, _channels(run), resume, echo)
     ckpt = load(folder / "best.pt")
+    history = load(folder / "last.pt")["history"]
     model, size = _model(folder / "best.pt")
     result = {
         "dir": str(folder),
-        "history": ckpt["history"],
-        "train_seconds": sum(float(r["seconds"]) for r in load(folder / "last.pt")["history"]),
-        "samples_per_s": statistics.median(float(r["samples_per_s"]) for r in ckpt["history"]),
+        "history": history,
+        "train_seconds": sum(float(r["seconds"]) for r in history),
+        "samples_per_s": statistics.median(float(r["samples_per_s"]) for r in history),
         "parameters": int(ckpt["parameters"]),
         "eval": {
             t: evaluate_model(model, data, inputs=run.input, size=size, truth=t).metrics
@@ -181,8 +187,50 @@ def _ablation(
         networks[name] = {**result, **network_cost([spec], _channels(run))}
     merged_seed = runs[run.name]["seeds"][str(seed)]
     merged = {**merged_seed, **network_cost(specs, _channels(run))}
+    warm = _warm(specs, run, study, opts, data, out, seed, networks, merged, echo)
     timing = step_times(specs, run, data, study.train.batch_size)
-    return {"setting": run.name, "networks": networks, "merged": merged, "step_time": timing}
+    return {
+        "setting": run.name,
+        "networks": networks,
+        "merged": merged,
+        "warm": warm,
+        "step_time": timing,
+    }
+
+
+def _warm(
+    specs: list[str],
+    run: RunSpec,
+    study: Study,
+    opts: Options,
+    data: str,
+    out: Path,
+    seed: int,
+    networks: dict[str, Any],
+    scratch: dict[str, Any],
+    echo: Echo,
+) -> dict[str, Any]:
+    """The merged model warm-started from the trained parts, with the scratch model's budget."""
+    from .baselines import network_cost
+    from .inherit import inherit, write_init
+
+    folder = out / "ablation" / "warm"
+    init = folder / "init.pt"
+    if not init.is_file():
+        parts = {name: str(Path(r["dir"]) / "best.pt") for name, r in networks.items()}
+        folder.mkdir(parents=True, exist_ok=True)
+        write_init(inherit(specs, parts, _channels(run)), parts, str(init))
+    result = train_and_eval(
+        specs, run, study, opts, data, folder / f"seed{seed}", seed, echo, init=str(init)
+    )
+    best = min(float(r["val_loss"]) for r in scratch["history"])
+    reached = [r["epoch"] for r in result["history"] if float(r["val_loss"]) <= best]
+    return {
+        **result,
+        **network_cost(specs, _channels(run)),
+        "scratch_best_val_loss": best,
+        "epochs_to_scratch_best": reached[0] if reached else None,
+    }
 
 
 def versions() -> dict[str, Any]:

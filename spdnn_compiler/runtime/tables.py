@@ -41,6 +41,8 @@ def ablation_table(ablation: dict[str, Any]) -> str:
     """Each network alone against the merged model: metrics, cost, speed."""
     rows = dict(ablation["networks"])
     rows["SPDNN (merged)"] = ablation["merged"]
+    if ablation.get("warm"):
+        rows["SPDNN (warm start)"] = ablation["warm"]
     head = (
         f"{'network':16} {'PSNR':>7} {'RMSE':>7} {'PCC':>7} {'params':>10} {'GFLOPs':>7} "
         f"{'samples/s':>9} {'train s':>8}"
@@ -53,6 +55,14 @@ def ablation_table(ablation: dict[str, Any]) -> str:
             f"{name:16} {m['psnr']:7.2f} {m['rmse']:7.4f} {pcc:>7} "
             f"{row['parameters']:10,} {row['flops'] / 1e9:7.3f} "
             f"{row['samples_per_s']:9.1f} {row['train_seconds']:8.0f}"
+        )
+    warm = ablation.get("warm")
+    if warm:
+        best, reached = warm["scratch_best_val_loss"], warm["epochs_to_scratch_best"]
+        after = f"after {reached} epoch(s)" if reached else "never, within the same epochs"
+        lines.append(
+            f"warm start from the trained parts: reached the scratch model's best "
+            f"validation loss ({best:.5f}) {after}"
         )
     t = ablation["step_time"]
     lines.append(

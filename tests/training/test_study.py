@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from click.testing import CliRunner
 from conftest import spdnnc
 
@@ -101,12 +102,21 @@ def test_results_hold_every_table_input(study_out: Path) -> None:
     assert set(ablation["networks"]) == {"a", "b"} and ablation["setting"] == "exp2"
     assert ablation["merged"]["parameters"] > ablation["networks"]["a"]["parameters"]
     assert ablation["step_time"]["ratio"] > 0
+    warm = ablation["warm"]  # the merged model started from the trained parts (spdnnc inherit)
+    assert len(warm["history"]) == 2 and set(warm["eval"]["exact"]) == set(METRIC_KEYS)
+    assert warm["scratch_best_val_loss"] == min(
+        r["val_loss"] for r in ablation["merged"]["history"]
+    )
+    assert warm["epochs_to_scratch_best"] in (None, 1, 2)
+    init = torch.load(study_out / "ablation" / "warm" / "init.pt", weights_only=True)
+    assert init["format"] == "spdnnc-init" and set(init["parts"]) == {"a", "b"}
     assert len(results["examples"]) == 2
     for example in results["examples"]:
         assert (study_out / example["truth"]).is_file()
         assert set(example["predictions"]) == {"exp1", "exp2"}
     tables = (study_out / "tables.txt").read_text()
     assert "Table 5" in tables and "[paper]" in tables and "Row-mean prior" in tables
+    assert "SPDNN (warm start)" in tables and "warm start from the trained parts" in tables
 
 
 def test_the_row_mean_prior_is_what_its_name_says(study_out: Path, study_data: Path) -> None:
