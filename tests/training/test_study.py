@@ -179,3 +179,26 @@ def test_study_file_errors(
         ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")],
     )
     assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Path) -> None:
+    """The report of the real tiny study: every image loads in headless Chromium, no error."""
+    from test_report import WRAPPER, Page, chromium, console_errors, run_chromium
+
+    from spdnn_compiler.runtime.report import write_report
+
+    binary = chromium()
+    page = tmp_path / "page"
+    page.mkdir()
+    report = write_report(study_out, page / "report.html")
+    text = report.read_text(encoding="utf-8")
+    assert "Table 2" in text and "SPDNN against its parts" in text
+    images = sum(1 for tag, _ in Page(text).tags if tag == "img")
+    assert images >= 8  # graph, loss curves, depth maps, ablation and speed charts
+    (page / "wrapper.html").write_text(WRAPPER)
+    dom = run_chromium(binary, tmp_path / "profile", "--allow-file-access-from-files",
+                       "--virtual-time-budget=10000", "--dump-dom",
+                       (page / "wrapper.html").as_uri())  # fmt: skip
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    assert f"<title>ok {images}</title>" in dom.stdout, dom.stdout[:300]
+    assert console_errors(dom.stderr) == []
