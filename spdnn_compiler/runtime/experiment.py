@@ -142,17 +142,27 @@ def _runs(
     seeds = opts.seeds or tuple(study.seeds)
     runs: dict[str, Any] = {}
     for run in study.runs:
-        per_seed = {
-            str(seed): train_and_eval(
-                specs, run, study, opts, data, out / "runs" / run.name / f"seed{seed}", seed, echo
-            )
-            for seed in seeds
-        }
+        per_seed = {}
+        for seed in seeds:
+            init = None
+            if run.kind == "warm":  # train each spec alone, then start the merged model there
+                home = out / "runs" / run.name
+                parts = {
+                    Path(spec).stem: train_and_eval([spec], run, study, opts, data,
+                                                    home / "parts" / Path(spec).stem /
+                                                    f"seed{seed}", seed, echo)
+                    for spec in specs
+                }  # fmt: skip
+                init = inherit_init(specs, run, parts, home / f"init-seed{seed}.pt")
+            folder = out / "runs" / run.name / f"seed{seed}"
+            per_seed[str(seed)] = train_and_eval(specs, run, study, opts, data, folder, seed, echo,
+                                                 init=init)  # fmt: skip
         means, stds = {}, {}
         for truth in TRUTHS:
             means[truth], stds[truth] = mean_std([s["eval"][truth] for s in per_seed.values()])
         runs[run.name] = {
             "label": run.title,
+            "kind": run.kind,
             "input": run.input,
             "target": run.target,
             "seeds": per_seed,
@@ -198,6 +208,17 @@ def _ablation(
     }
 
 
+def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, Any], init: Path) -> str:
+    """``init.pt`` for the merged model from the parts' best checkpoints (made once)."""
+    from .inherit import inherit, write_init
+
+    if not init.is_file():
+        paths = {name: str(Path(r["dir"]) / "best.pt") for name, r in parts.items()}
+        init.parent.mkdir(parents=True, exist_ok=True)
+        write_init(inherit(specs, paths, _channels(run)), paths, str(init))
+    return str(init)
+
+
 def _warm(
     specs: list[str],
     run: RunSpec,
@@ -212,17 +233,11 @@ def _warm(
 ) -> dict[str, Any]:
     """The merged model warm-started from the trained parts, with the scratch model's budget."""
     from .baselines import network_cost
-    from .inherit import inherit, write_init
 
     folder = out / "ablation" / "warm"
-    init = folder / "init.pt"
-    if not init.is_file():
-        parts = {name: str(Path(r["dir"]) / "best.pt") for name, r in networks.items()}
-        folder.mkdir(parents=True, exist_ok=True)
-        write_init(inherit(specs, parts, _channels(run)), parts, str(init))
-    result = train_and_eval(
-        specs, run, study, opts, data, folder / f"seed{seed}", seed, echo, init=str(init)
-    )
+    init = inherit_init(specs, run, networks, folder / "init.pt")
+    result = train_and_eval(specs, run, study, opts, data, folder / f"seed{seed}", seed, echo,
+                            init=init)  # fmt: skip
     best = min(float(r["val_loss"]) for r in scratch["history"])
     reached = [r["epoch"] for r in result["history"] if float(r["val_loss"]) <= best]
     return {

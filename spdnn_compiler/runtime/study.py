@@ -51,6 +51,7 @@ class RunSpec(_Strict):
     label: Label | None = None
     input: Literal["gray", "gray+seg"] = "gray"
     target: Literal["post", "raw", "exact", "lidar"] = "post"
+    kind: Literal["scratch", "warm"] = "scratch"  # warm: from the specs trained alone first
 
     @property
     def title(self) -> str:

@@ -28,6 +28,7 @@ seeds: [0]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
   - {name: exp2, label: Exp. 2, input: gray, target: raw}
+  - {name: warm, label: Warm, input: gray, target: raw, kind: warm}
 ablation: {run: exp2}
 examples: 2
 """
@@ -87,7 +88,11 @@ def study_out(study_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
 def test_results_hold_every_table_input(study_out: Path) -> None:
     results = json.loads((study_out / "results.json").read_text())
     assert results["format"] == "spdnnc-study" and results["study"] == "tiny"
-    assert list(results["runs"]) == ["exp1", "exp2"]
+    assert list(results["runs"]) == ["exp1", "exp2", "warm"]
+    assert results["runs"]["warm"]["kind"] == "warm"
+    assert (study_out / "runs" / "warm" / "parts" / "a" / "seed0" / "best.pt").is_file()
+    warm_init = torch.load(study_out / "runs" / "warm" / "init-seed0.pt", weights_only=True)
+    assert set(warm_init["parts"]) == {"a", "b"}
     exp1 = results["runs"]["exp1"]
     assert exp1["input"] == "gray+seg" and len(exp1["seeds"]["0"]["history"]) == 2
     for truth in ("exact", "lidar", "stereo"):
@@ -113,7 +118,7 @@ def test_results_hold_every_table_input(study_out: Path) -> None:
     assert len(results["examples"]) == 2
     for example in results["examples"]:
         assert (study_out / example["truth"]).is_file()
-        assert set(example["predictions"]) == {"exp1", "exp2"}
+        assert set(example["predictions"]) == {"exp1", "exp2", "warm"}
     tables = (study_out / "tables.txt").read_text()
     assert "Table 5" in tables and "[paper]" in tables and "Row-mean prior" in tables
     assert "SPDNN (warm start)" in tables and "warm start from the trained parts" in tables
@@ -155,7 +160,7 @@ def test_finished_runs_are_skipped(study_out: Path, study_data: Path) -> None:
         "--threads",
         "1",
     )
-    assert result.stdout.count("finished, skipped") == 2
+    assert result.stdout.count("finished, skipped") == 5  # exp1, exp2, warm's two parts, warm
     assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
 
 
@@ -163,7 +168,7 @@ def test_finished_runs_are_skipped(study_out: Path, study_data: Path) -> None:
     ("change", "message"),
     [
         (("epochs: 2", "epochs: 0"), "study.yaml:3: train.epochs: Input should be greater"),
-        (("examples: 2", "examples: 2\nextra: 1"), "study.yaml:10: unknown key 'extra'"),
+        (("examples: 2", "examples: 2\nextra: 1"), "study.yaml:11: unknown key 'extra'"),
         (("{run: exp2}", "{run: exp9}"), "ablation.run 'exp9' is not one of the runs"),
         (("b.yaml]", "c.yaml]"), "study.yaml:2: spec file not found: c.yaml"),
         (("name: exp2", "name: exp1"), "run names must be unique: exp1 is repeated"),
