@@ -56,9 +56,10 @@ def _layer(graph: Graph, node: Node) -> dict[str, Any]:
 
 
 def _scalar(text: str) -> str:
-    """A name as YAML: plain when it is an identifier, else a double-quoted string in which
-    every character that is not printable ASCII is an escape."""
-    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text):
+    """A name as YAML: plain when it is an identifier that YAML reads back as that text (not
+    ``True``, ``null``, ``off``...), else a double-quoted string in which every character that
+    is not printable ASCII is an escape."""
+    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text) and yaml.safe_load(text) == text:
         return text
     return '"' + "".join(_escape(c) for c in text) + '"'
 

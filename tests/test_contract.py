@@ -8,7 +8,7 @@ import networkx as nx
 import pytest
 import yaml
 from helpers import PAPER_SPECS
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from strategies import specs
 
@@ -192,6 +192,8 @@ def test_node_count_never_above_the_sum(a: SpecFile, b: SpecFile, c: SpecFile) -
 
 @settings(max_examples=50, deadline=None)
 @given(st.text(max_size=30))
+@example("True").via("a name YAML would read as a boolean")
+@example("null").via("a name YAML would read as null")
 def test_written_back_spec_keeps_any_name_on_its_own_line(name: str) -> None:
     """Whatever name a caller gives, the YAML keeps it a name: no extra keys, same layers."""
     graph = compile_paths(PAPER_SPECS[:1]).merge.contracted
