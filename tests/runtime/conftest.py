@@ -27,3 +27,21 @@ def synth_copy(synth_dir: Path, tmp_path: Path) -> Path:
     dst = tmp_path / "ds"
     shutil.copytree(synth_dir, dst)
     return dst
+
+
+TINY_SPEC = """\
+name: tiny
+input: {channels: 1, height: 16, width: 32}
+defaults: {filters: 4}
+layers:
+  - 3C
+  - 3C
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_spec_path(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """A two-conv 1x16x32 spec file (the export and bench tests' model)."""
+    spec = tmp_path_factory.mktemp("tiny") / "tiny.yaml"
+    spec.write_text(TINY_SPEC, encoding="utf-8")
+    return str(spec)

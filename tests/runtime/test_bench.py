@@ -17,21 +17,11 @@ from spdnn_compiler.shapes import graph_cost
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_SPECS = sorted(str(p) for p in (ROOT / "specs" / "paper").glob("net*.yaml"))
-TINY = """\
-name: tiny
-input: {channels: 1, height: 16, width: 32}
-defaults: {filters: 4}
-layers:
-  - 3C
-  - 3C
-"""
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory: pytest.TempPathFactory) -> Loaded:
-    spec = tmp_path_factory.mktemp("tiny") / "tiny.yaml"
-    spec.write_text(TINY, encoding="utf-8")
-    return load_for_inference([str(spec)])
+def tiny(tiny_spec_path: str) -> Loaded:
+    return load_for_inference([tiny_spec_path])
 
 
 @pytest.fixture(scope="module")

@@ -19,21 +19,10 @@ from spdnn_compiler.runtime.model import Loaded, load_for_inference
 
 pytest.importorskip("onnxruntime")
 
-TINY = """\
-name: tiny
-input: {channels: 1, height: 16, width: 32}
-defaults: {filters: 4}
-layers:
-  - 3C
-  - 3C
-"""
-
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory: pytest.TempPathFactory) -> Loaded:
-    spec = tmp_path_factory.mktemp("tiny") / "tiny.yaml"
-    spec.write_text(TINY, encoding="utf-8")
-    loaded = load_for_inference([str(spec)])
+def tiny(tiny_spec_path: str) -> Loaded:
+    loaded = load_for_inference([tiny_spec_path])
     g = torch.Generator().manual_seed(0)
     with torch.no_grad():  # trained-looking batch norms, so that the export must carry them
         for m in loaded.model.modules():
