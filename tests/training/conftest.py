@@ -35,26 +35,18 @@ def spdnnc(*args: str, check: bool = True, **kw: object) -> subprocess.Completed
     return result
 
 
+def make_data(root: Path, count: int, size: str, seed: int, jobs: int = 1) -> Path:
+    """A synth folder with its stereo targets, made through the CLI as a user would."""
+    spdnnc("data", "synth", "--out", str(root), "--count", str(count), "--size", size,
+           "--seed", str(seed), "--jobs", str(jobs))  # fmt: skip
+    spdnnc("data", "targets", str(root), "--jobs", str(jobs))
+    return root
+
+
 @pytest.fixture(scope="session")
 def train_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 12-sample synth folder with stereo targets; tests must not modify it."""
-    root = tmp_path_factory.mktemp("train") / "synth"
-    spdnnc(
-        "data",
-        "synth",
-        "--out",
-        str(root),
-        "--count",
-        str(COUNT),
-        "--size",
-        SIZE,
-        "--seed",
-        str(SEED),
-        "--jobs",
-        "1",
-    )
-    spdnnc("data", "targets", str(root), "--jobs", "1")
-    return root
+    return make_data(tmp_path_factory.mktemp("train") / "synth", COUNT, SIZE, SEED)
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 from click.testing import CliRunner
-from conftest import spdnnc
+from conftest import make_data, spdnnc
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.runtime.metrics import METRIC_KEYS
@@ -37,23 +37,7 @@ examples: 2
 @pytest.fixture(scope="module")
 def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """40 small synthetic scenes with targets (28 train, 8 val, 4 test)."""
-    root = tmp_path_factory.mktemp("study") / "data"
-    spdnnc(
-        "data",
-        "synth",
-        "--out",
-        str(root),
-        "--count",
-        "40",
-        "--size",
-        "48x160",
-        "--seed",
-        "11",
-        "--jobs",
-        "2",
-    )
-    spdnnc("data", "targets", str(root), "--jobs", "2")
-    return root
+    return make_data(tmp_path_factory.mktemp("study") / "data", 40, "48x160", 11, jobs=2)
 
 
 def _study(folder: Path, text: str = STUDY) -> Path:
