@@ -4,7 +4,7 @@ Usage: python benchmarks/bench_backends.py [MODEL...] [--threads 2] [--batch 1,8
                                            [--repeats 20] [--compile] [--train] [--cpu-time]
 
 MODEL defaults to generated/model.py (spec files or a checkpoint work too). Each run is a full
-``spdnn_compiler.runtime.bench.bench`` (matmul rate measured in it, same threads); with several
+``runtime.infer.bench.bench`` (matmul rate measured in it, same threads); with several
 runs the table of the last run is printed, then the range of ``fraction_of_matmul`` over runs,
 since other processes on a shared machine move every figure. ``--cpu-time`` times one thread by
 its CPU time (``time.thread_time``), which such neighbours disturb much less.
@@ -18,8 +18,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from spdnn_compiler.runtime.bench import bench, format_table, model_flops
-from spdnn_compiler.runtime.model import load_for_inference
+from spdnn_compiler.runtime.infer.bench import bench, format_table, model_flops
+from spdnn_compiler.runtime.train.model import load_for_inference
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -136,7 +136,7 @@ def train_command(
     Loss: MSE over the target's valid pixels; SGD with Nesterov momentum; validation on the
     'val' split every epoch. Ctrl-C or a crash keeps RUN/last.pt; continue with --resume.
     """
-    from .train import TrainConfig, train_run
+    from .train.trainer import TrainConfig, train_run
 
     if (
         input_channels is None
@@ -236,7 +236,7 @@ def eval_command(
     Prints the paper's eight metrics on clip(depth / 80 m, 0, 1) and the KITTI metrics on
     metric depth, per image then averaged over images (definitions: docs/metrics.md).
     """
-    from .evaluate import evaluate_folders, evaluate_model, write_json
+    from .infer.evaluate import evaluate_folders, evaluate_model, write_json
 
     _threads(threads)
     if pred_dir or gt_dir:
@@ -253,7 +253,7 @@ def eval_command(
     else:
         if not checkpoint or not data:
             raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
-        from .model import load_for_inference
+        from .train.model import load_for_inference
 
         loaded = load_for_inference([checkpoint], model_file)
         config: dict[str, Any] = loaded.checkpoint["config"] if loaded.checkpoint else {}  # type: ignore[assignment]
@@ -319,8 +319,8 @@ def predict_command(
     threads: int | None,
 ) -> None:
     """Predict depth for IMAGES (any size, 8- or 16-bit) with a trained CHECKPOINT."""
-    from .model import load_for_inference
-    from .predict import predict_image
+    from .infer.predict import predict_image
+    from .train.model import load_for_inference
 
     _threads(threads)
     loaded = load_for_inference([checkpoint], model_file)
@@ -361,8 +361,8 @@ def export_command(checkpoint: str, output: str, model_file: str | None) -> None
 
     The file is written only after ONNX Runtime agrees with torch to 1e-4 on a random batch.
     """
-    from .export import export_onnx
-    from .model import load_for_inference
+    from .infer.export import export_onnx
+    from .train.model import load_for_inference
 
     loaded = load_for_inference([checkpoint], model_file)
     diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size)
@@ -445,8 +445,8 @@ def bench_command(
     import json
 
     from ..fileio import write_atomic
-    from .bench import bench, format_table, model_flops
-    from .model import load_for_inference
+    from .infer.bench import bench, format_table, model_flops
+    from .train.model import load_for_inference
 
     loaded = load_for_inference(list(model), model_file)
     shape = size or loaded.size
@@ -523,7 +523,7 @@ def inherit_command(
     number of parts sharing the node (its pre-activation is the mean of theirs); batch-norm
     parameters and statistics are averaged; nodes no part covers keep random weights.
     """
-    from .inherit import inherit, write_init
+    from .train.inherit import inherit, write_init
 
     result = inherit(list(specs), parts, input_channels)
     for node, sources in result.sources.items():
@@ -593,7 +593,7 @@ def experiment_run_command(
     Finished runs are skipped and an interrupted one resumes, so the same command continues a
     study after a crash. Then: spdnnc report OUT -o report.html
     """
-    from .experiment import Options, run_study
+    from .study.runner import Options, run_study
 
     _threads(threads)
     options = Options(epochs, seeds, limit, ablation, device, threads)
@@ -616,7 +616,7 @@ def experiment_run_command(
 @reports_errors
 def report_command(study_dir: str, output: str) -> None:
     """Write one self-contained HTML page with the results of a study folder."""
-    from .report import write_report
+    from .study.report import write_report
 
     click.echo(f"wrote: {write_report(Path(study_dir), Path(output))}")
 

@@ -15,7 +15,7 @@ from torchmetrics.functional import mean_absolute_error, mean_squared_error, pea
 from torchmetrics.functional.image import peak_signal_noise_ratio
 
 from spdnn_compiler.errors import DataError
-from spdnn_compiler.runtime.metrics import (
+from spdnn_compiler.runtime.infer.metrics import (
     HIGHER_IS_BETTER,
     MAX_DB,
     METRIC_KEYS,

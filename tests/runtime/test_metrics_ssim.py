@@ -15,7 +15,7 @@ from torchmetrics.functional.image import (
     universal_image_quality_index as tm_uqi,
 )
 
-from spdnn_compiler.runtime.metrics import image_metrics, ssim, ssim_uqi, uqi
+from spdnn_compiler.runtime.infer.metrics import image_metrics, ssim, ssim_uqi, uqi
 
 
 def _photo(name: str) -> np.ndarray:

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.runtime.data.io import read_png16, write_png16
-from spdnn_compiler.runtime.metrics import METRIC_KEYS
-from spdnn_compiler.runtime.predict import BAR_WIDTH, colour_map
+from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
+from spdnn_compiler.runtime.infer.predict import BAR_WIDTH, colour_map
 
 KEYS = "psnr mse rmse snr mae ssim uqi pcc abs_rel sq_rel rmse_m rmse_log a1 a2 a3".split()
 
@@ -107,8 +107,8 @@ def test_predict_full_size_images(tiny_run: Path, tmp_path: Path, bits: int) -> 
 def test_predict_bilinear_matches_plain_resize(tiny_run: Path, tmp_path: Path) -> None:
     import torch
 
-    from spdnn_compiler.runtime.model import load_for_inference
-    from spdnn_compiler.runtime.predict import model_input, read_image
+    from spdnn_compiler.runtime.infer.predict import model_input, read_image
+    from spdnn_compiler.runtime.train.model import load_for_inference
 
     path = tmp_path / "img.png"
     cv2.imwrite(str(path), (np.arange(64 * 192) % 251).reshape(64, 192).astype(np.uint8))

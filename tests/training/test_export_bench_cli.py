@@ -11,7 +11,7 @@ import torch
 from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.model import load_for_inference
+from spdnn_compiler.runtime.train.model import load_for_inference
 
 
 def test_export_writes_onnx_that_agrees_with_the_checkpoint(tiny_run: Path, tmp_path: Path) -> None:

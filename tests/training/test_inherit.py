@@ -10,9 +10,9 @@ from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime import checkpoint
-from spdnn_compiler.runtime.inherit import inherit, load_init
-from spdnn_compiler.runtime.model import instantiate, plan_from_specs
+from spdnn_compiler.runtime.train import checkpoint
+from spdnn_compiler.runtime.train.inherit import inherit, load_init
+from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
 
 SPEC = """\
 name: {name}

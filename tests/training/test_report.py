@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 from spdnn_compiler.errors import DataError, OutputError
-from spdnn_compiler.runtime import paper_numbers
-from spdnn_compiler.runtime.metrics import METRIC_KEYS
-from spdnn_compiler.runtime.report import PAPER_NOTE, write_report
+from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
+from spdnn_compiler.runtime.study import paper_numbers
+from spdnn_compiler.runtime.study.report import PAPER_NOTE, write_report
 
 SCRIPT = "<script>alert(1)</script>"
 ATTR = '"><img src=x onerror=alert(1)>'
@@ -309,8 +309,8 @@ def test_depth_maps_share_one_colour_scale(study: Path) -> None:
 
 def test_depth_colours_are_those_of_predict() -> None:
     """The page's colours are ``spdnnc predict``'s (one fixed 0-80 m scale); 0 m is gray."""
-    from spdnn_compiler.runtime.figures import INVALID_RGB, colour_depth
-    from spdnn_compiler.runtime.predict import colour_map
+    from spdnn_compiler.runtime.infer.predict import colour_map
+    from spdnn_compiler.runtime.study.figures import INVALID_RGB, colour_depth
 
     depth = np.linspace(0.5, 95.0, 40 * 60).reshape(40, 60)  # beyond 80 m too: clipped
     assert (colour_depth(depth) == colour_map(depth)[:, :60]).all()
@@ -320,7 +320,7 @@ def test_depth_colours_are_those_of_predict() -> None:
 
 def test_chart_text_disarms_mathtext() -> None:
     """Dollars are escaped, a leading underscore kept visible, control characters dropped."""
-    from spdnn_compiler.runtime.figures import bar_chart, chart_text
+    from spdnn_compiler.runtime.study.figures import bar_chart, chart_text
 
     assert chart_text("a $x$ b") == r"a \$x\$ b"
     assert chart_text("_hidden") == " _hidden"

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from conftest import make_data, spdnnc
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.metrics import METRIC_KEYS
+from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
 
 SPEC = """\
 name: {name}
@@ -112,8 +112,8 @@ def test_the_row_mean_prior_is_what_its_name_says(study_out: Path, study_data: P
     import numpy as np
     import torch
 
-    from spdnn_compiler.runtime.baselines import prior_baselines
     from spdnn_compiler.runtime.data.dataset import DepthDataset
+    from spdnn_compiler.runtime.study.baselines import prior_baselines
 
     train = DepthDataset(study_data, "train", "gray", "post", (32, 96))
     targets = torch.stack([train[i]["target"] for i in range(len(train))]) * 80
@@ -174,7 +174,7 @@ def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Pa
     """The report of the real tiny study: every image loads in headless Chromium, no error."""
     from test_report import WRAPPER, Page, chromium, console_errors, run_chromium
 
-    from spdnn_compiler.runtime.report import write_report
+    from spdnn_compiler.runtime.study.report import write_report
 
     binary = chromium()
     page = tmp_path / "page"

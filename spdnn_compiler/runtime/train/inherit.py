@@ -22,12 +22,12 @@ from typing import Any
 
 import torch
 
-from ..emit import attr_name
-from ..errors import Location, ModelError
-from ..ir import Graph, Node
-from ..pipeline import compile_paths, compile_specs
-from ..shapes import edge_output_shape
-from ..spec import parse_spec
+from ...emit import attr_name
+from ...errors import Location, ModelError
+from ...ir import Graph, Node
+from ...pipeline import compile_paths, compile_specs
+from ...shapes import edge_output_shape
+from ...spec import parse_spec
 from . import checkpoint
 from .model import CANONICAL_FILE, instantiate, plan_from_checkpoint, plan_from_specs
 

@@ -23,10 +23,10 @@ from typing import Any
 import jinja2
 import numpy as np
 
-from ..errors import DataError, Location, OutputError
-from ..fileio import write_atomic
+from ...errors import DataError, Location, OutputError
+from ...fileio import write_atomic
+from ..infer.metrics import HIGHER_IS_BETTER, KITTI_KEYS, LABELS, METRIC_KEYS, PAPER_KEYS, _fmt
 from . import paper_numbers as paper
-from .metrics import HIGHER_IS_BETTER, KITTI_KEYS, LABELS, METRIC_KEYS, PAPER_KEYS, _fmt
 
 RESULTS = "results.json"
 FORMAT, VERSION = "spdnnc-study", 1
@@ -462,8 +462,8 @@ def graph_image(study_dir: Path, results: Mapping[str, Any]) -> Image:
 
 def _depth_image(study_dir: Path, relative: Any, caption: str) -> Image:
     """A 16-bit depth PNG (metres x 256) colour-coded on the page's one scale."""
+    from ..data.io import read_png16
     from . import figures
-    from .data.io import read_png16
 
     found = _inside(study_dir, relative)
     if isinstance(found, str):
@@ -476,8 +476,8 @@ def _depth_image(study_dir: Path, relative: Any, caption: str) -> Image:
 
 def _input_image(study_dir: Path, relative: Any, caption: str) -> Image:
     """The input image (8- or 16-bit) as 8-bit gray."""
+    from ..infer.predict import read_image
     from . import figures
-    from .predict import read_image
 
     found = _inside(study_dir, relative)
     if isinstance(found, str):
@@ -536,8 +536,8 @@ def _history(rows: Any) -> list[dict[str, float]]:
 
 def loss_charts(results: Mapping[str, Any]) -> list[Image]:
     """One loss chart per experiment (a curve pair per seed) and one for the ablation."""
+    from ..plots import loss_curves
     from .figures import chart_text
-    from .plots import loss_curves
 
     charts = []
     for run_id, run in _runs(results).items():
@@ -745,7 +745,7 @@ _ENV = jinja2.Environment(
 
 def render_report(study_dir: Path, results: Mapping[str, Any], now: dt.datetime) -> str:
     """The HTML page of a loaded study."""
-    from .. import __version__
+    from ... import __version__
     from .figures import colour_bar
 
     tables = [

@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..errors import ToolError
-from .data.camera import MAX_DEPTH
-from .data.dataset import DepthDataset
-from .data.io import write_png, write_png16
-from .metrics import MetricAccumulator, Metrics, batch_metrics
-from .study import RunSpec, Study
+from ...errors import ToolError
+from ..data.camera import MAX_DEPTH
+from ..data.dataset import DepthDataset
+from ..data.io import write_png, write_png16
+from ..infer.metrics import MetricAccumulator, Metrics, batch_metrics
+from .studyfile import RunSpec, Study
 
 TRUTHS = ("exact", "lidar", "stereo")
 
@@ -40,7 +40,7 @@ def _loader(
 
 def data_info(data: str, size: tuple[int, int]) -> dict[str, Any]:
     """Sizes of the splits and the model's input size."""
-    from .data.sources import open_source
+    from ..data.sources import open_source
 
     source = open_source(Path(data))
     return {
@@ -52,14 +52,14 @@ def data_info(data: str, size: tuple[int, int]) -> dict[str, Any]:
 
 def model_info(specs: list[str], out: Path) -> dict[str, Any]:
     """Parameters and FLOPs of the merged model, and its contracted graph as SVG when drawable."""
-    from ..pipeline import compile_paths
-    from ..shapes import graph_cost
+    from ...pipeline import compile_paths
+    from ...shapes import graph_cost
 
     compiled = compile_paths(specs)
     cost = graph_cost(compiled.merge.contracted)
     svg: str | None = "contracted.svg"
     try:
-        from ..render import write_contracted_svg
+        from ...render import write_contracted_svg
 
         write_contracted_svg(compiled.merge, out / "contracted.svg")
     except ToolError:
@@ -74,8 +74,8 @@ def model_info(specs: list[str], out: Path) -> dict[str, Any]:
 
 def network_cost(specs: list[str], channels: int) -> dict[str, int]:
     """Parameters and FLOPs per sample of specs merged (one spec: that network alone)."""
-    from ..pipeline import compile_paths
-    from ..shapes import graph_cost
+    from ...pipeline import compile_paths
+    from ...shapes import graph_cost
 
     cost = graph_cost(compile_paths(specs, channels).merge.contracted)
     return {"parameters": cost.params, "flops": cost.flops}
@@ -143,9 +143,9 @@ def stereo_baselines(data: str, size: tuple[int, int]) -> dict[str, Any]:
 
 def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
     """Time of raw + post-processed SGBM on a few test pairs at their own size, per megapixel."""
-    from .data.io import read_gray
-    from .data.sources import open_source
-    from .data.stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
+    from ..data.io import read_gray
+    from ..data.sources import open_source
+    from ..data.stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
 
     source = open_source(Path(data))
     times = []
@@ -162,7 +162,7 @@ def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
 
 def model_speed(specs: list[str], repeats: int = 20) -> dict[str, Any]:
     """Eager inference of the merged model at batch 1: seconds per megapixel and fps."""
-    from .model import instantiate, plan_from_specs
+    from ..train.model import instantiate, plan_from_specs
 
     model = instantiate(plan_from_specs(specs)).eval()
     shape = getattr(model, "spdnn_input_shape", (1, 80, 264))
@@ -194,8 +194,8 @@ def examples(
     study: Study, runs: dict[str, Any], data: str, size: tuple[int, int], root: Path
 ) -> list[dict[str, Any]]:
     """A few test images with the truth, the stereo target and every run's prediction (seed 0)."""
-    from .evaluate import predict_batch
-    from .model import load_for_inference
+    from ..infer.evaluate import predict_batch
+    from ..train.model import load_for_inference
 
     count = study.examples
     if not count:
@@ -240,8 +240,8 @@ def step_times(
     specs: list[str], run: RunSpec, data: str, batch_size: int, repeats: int = 7
 ) -> dict[str, Any]:
     """One training step of the merged model against the parts' steps on the same batch."""
-    from .model import instantiate, plan_from_specs
-    from .train import masked_mse
+    from ..train.model import instantiate, plan_from_specs
+    from ..train.trainer import masked_mse
 
     channels = 2 if run.input == "gray+seg" else 1
     merged = instantiate(plan_from_specs(specs, channels))

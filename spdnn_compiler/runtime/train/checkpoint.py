@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..errors import Location, ModelError, OutputError
+from ...errors import Location, ModelError, OutputError
 
 FORMAT = "spdnnc-checkpoint"
 VERSION = 1

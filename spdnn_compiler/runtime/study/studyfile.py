@@ -20,8 +20,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..errors import Location, SpecError
-from ..source import Source, parse_yaml
+from ...errors import Location, SpecError
+from ...source import Source, parse_yaml
 
 MAX_STUDY_BYTES = 1024 * 1024
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]{0,39}$")]

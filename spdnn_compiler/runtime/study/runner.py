@@ -24,11 +24,11 @@ from typing import Any
 
 import torch
 
-from ..fileio import write_atomic
-from .evaluate import evaluate_model
-from .metrics import METRIC_KEYS, Metrics
-from .study import RunSpec, Study, load_study
-from .train import TrainConfig, train_run
+from ...fileio import write_atomic
+from ..infer.evaluate import evaluate_model
+from ..infer.metrics import METRIC_KEYS, Metrics
+from ..train.trainer import TrainConfig, train_run
+from .studyfile import RunSpec, Study, load_study
 
 Echo = Callable[[str], None]
 TRUTHS = ("exact", "lidar", "stereo")
@@ -62,7 +62,7 @@ def train_and_eval(
     init: str | None = None,
 ) -> dict[str, Any]:
     """One training run (skipped when finished, resumed when interrupted) and its evaluation."""
-    from .checkpoint import load
+    from ..train.checkpoint import load
 
     done = folder / "eval.json"
     if done.is_file():
@@ -118,7 +118,7 @@ def train_and_eval(
 
 
 def _model(ckpt: Path) -> tuple[torch.nn.Module, tuple[int, int]]:
-    from .model import load_for_inference
+    from ..train.model import load_for_inference
 
     loaded = load_for_inference([str(ckpt)])
     return loaded.model, loaded.size
@@ -210,7 +210,7 @@ def _ablation(
 
 def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, Any], init: Path) -> str:
     """``init.pt`` for the merged model from the parts' best checkpoints (made once)."""
-    from .inherit import inherit, write_init
+    from ..train.inherit import inherit, write_init
 
     if not init.is_file():
         paths = {name: str(Path(r["dir"]) / "best.pt") for name, r in parts.items()}
@@ -255,7 +255,7 @@ def versions() -> dict[str, Any]:
     import cv2
     import numpy as np
 
-    from .. import __version__
+    from ... import __version__
 
     return {
         "spdnnc": __version__,

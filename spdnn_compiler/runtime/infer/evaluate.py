@@ -13,9 +13,9 @@ from typing import Any
 
 import torch
 
-from ..errors import DataError, Location
-from ..fileio import write_atomic
-from .data.camera import MAX_DEPTH
+from ...errors import DataError, Location
+from ...fileio import write_atomic
+from ..data.camera import MAX_DEPTH
 from .metrics import MetricAccumulator, Metrics, batch_metrics, format_kitti_table, format_table
 
 TRUTHS = ("exact", "lidar", "stereo")
@@ -68,7 +68,7 @@ def evaluate_model(
     workers: int = 0,
 ) -> Evaluation:
     """A model's metrics on a split of a data folder, at the model's input size."""
-    from .data.dataset import DepthDataset
+    from ..data.dataset import DepthDataset
 
     stereo = truth == "stereo"
     dataset = DepthDataset(data, split, inputs, "post", size, truth="exact" if stereo else truth)  # type: ignore[arg-type]
@@ -118,7 +118,7 @@ def evaluate_folders(
     """16-bit depth PNGs (metres x 256, 0 = invalid) against ground truth, matched by name."""
     import cv2
 
-    from .data.io import read_png16
+    from ..data.io import read_png16
 
     preds, gts = (
         _depth_pngs(Path(pred_dir), "prediction"),

@@ -22,8 +22,8 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Subset
 
-from ..errors import Location, ModelError
-from ..fileio import write_atomic
+from ...errors import Location, ModelError
+from ...fileio import write_atomic
 from . import checkpoint
 from .distributed import Dist, reduce_sum
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
@@ -70,7 +70,7 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) ->
 
 def _datasets(cfg: TrainConfig, size: tuple[int, int]) -> tuple[Any, Any]:
     """Training and validation sets at the model's input size."""
-    from .data.dataset import DepthDataset
+    from ..data.dataset import DepthDataset
 
     common: dict[str, Any] = {"inputs": cfg.input, "target": cfg.target, "size": size}
     train = DepthDataset(cfg.data, "train", seed=cfg.seed, **{**common, "augment": cfg.augment})
@@ -112,7 +112,7 @@ def _loader(dataset: Any, cfg: TrainConfig, dist: Dist, epoch: int, train: bool)
 
 def _tensors(batch: dict[str, Any], device: torch.device) -> Iterator[torch.Tensor]:
     """input, target, target_valid, normalised truth, truth_valid on the device."""
-    from .data.camera import MAX_DEPTH
+    from ..data.camera import MAX_DEPTH
 
     yield batch["input"].to(device, non_blocking=True)
     yield batch["target"].to(device, non_blocking=True)
@@ -154,7 +154,7 @@ def _write_log(run: Path, history: list[dict[str, Any]]) -> None:
     for row in history:
         lines.append(",".join(_cell(row[c]) for c in LOG_COLUMNS))
     write_atomic(run / "log.csv", "\n".join(lines) + "\n")
-    from .plots import loss_curves
+    from ..plots import loss_curves
 
     write_atomic(run / "loss.png", loss_curves({"train": history}))
 

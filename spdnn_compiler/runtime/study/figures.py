@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .data.camera import MAX_DEPTH
-from .data.io import encode_png
+from ..data.camera import MAX_DEPTH
+from ..data.io import encode_png
 
 INVALID_RGB = (128, 128, 128)  # pixels without depth (0 in a KITTI map) are drawn gray
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")

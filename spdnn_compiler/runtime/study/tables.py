@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .metrics import PAPER_KEYS, Metrics, format_kitti_table, format_table
+from ..infer.metrics import PAPER_KEYS, Metrics, format_kitti_table, format_table
 from .paper_numbers import TABLE5
 
 

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
 
-from ..errors import DataError, Location
-from .data.camera import MAX_DEPTH
+from ...errors import DataError, Location
+from ..data.camera import MAX_DEPTH
 
 PAPER_KEYS = ("psnr", "mse", "rmse", "snr", "mae", "ssim", "uqi", "pcc")
 KITTI_KEYS = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "a1", "a2", "a3")

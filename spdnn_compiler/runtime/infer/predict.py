@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..errors import DataError, Location
-from .data.camera import MAX_DEPTH
-from .data.classes import NUM_CLASSES
-from .data.io import write_png, write_png16
+from ...errors import DataError, Location
+from ..data.camera import MAX_DEPTH
+from ..data.classes import NUM_CLASSES
+from ..data.io import write_png, write_png16
 
 BAR_WIDTH = 48  # pixels of the colour bar beside each colour map
 
@@ -26,7 +26,7 @@ def read_image(path: Path) -> np.ndarray:
     """Any 8- or 16-bit image as float32 gray in [0, 1] (H,W)."""
     import cv2
 
-    from .data.io import _read_raw
+    from ..data.io import _read_raw
 
     image = _read_raw(path, cv2.IMREAD_UNCHANGED)
     if image.dtype not in (np.uint8, np.uint16):
@@ -96,7 +96,7 @@ def predict_image(
     method: str,
 ) -> tuple[Path, Path]:
     """Predict one image and write ``<stem>_depth.png`` and ``<stem>_color.png`` into ``out``."""
-    from .data.io import read_labels
+    from ..data.io import read_labels
 
     gray = read_image(image)
     labels = read_labels(seg) if seg is not None else None

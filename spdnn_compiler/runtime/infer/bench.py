@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ..errors import ModelError
+from ...errors import ModelError
 from . import fold
 
 BACKENDS = ("eager", "folded", "onnx", "compile")
@@ -40,10 +40,10 @@ Runner = Callable[[], object]
 
 def spec_flops(spec_yaml: str) -> int:
     """FLOPs per sample of a merged spec, as the compiler counts them (``shapes.graph_cost``)."""
-    from ..pipeline import compile_specs
-    from ..shapes import graph_cost
-    from ..spec import parse_spec
-    from .model import CANONICAL_FILE
+    from ...pipeline import compile_specs
+    from ...shapes import graph_cost
+    from ...spec import parse_spec
+    from ..train.model import CANONICAL_FILE
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
     return graph_cost(compiled.merge.contracted).flops

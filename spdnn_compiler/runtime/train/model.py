@@ -25,9 +25,9 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ..errors import Location, ModelError, SpecError
-from ..pipeline import compile_paths, compile_specs
-from ..spec import parse_spec
+from ...errors import Location, ModelError, SpecError
+from ...pipeline import compile_paths, compile_specs
+from ...spec import parse_spec
 
 CANONICAL_FILE = "<spec in checkpoint>"
 
@@ -75,7 +75,7 @@ def code_sha256(source: str) -> str:
 
 def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
     """The canonical model of a merged spec: the same source for the same text, byte for byte."""
-    from ..emit import emit_model
+    from ...emit import emit_model
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
     source = emit_model(compiled.merge.contracted, list(compiled.specs), output_path="model.py")
@@ -84,7 +84,7 @@ def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
 
 def plan_from_specs(paths: list[str], input_channels: int | None = None) -> ModelPlan:
     """Merge spec files in-process and plan their canonical model."""
-    from ..writeback import spec_yaml as write_spec
+    from ...writeback import spec_yaml as write_spec
 
     compiled = compile_paths(paths, input_channels)
     return plan_from_spec_yaml(

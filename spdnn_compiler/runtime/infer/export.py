@@ -15,8 +15,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..errors import Location, ModelError, OutputError
-from ..fileio import write_atomic
+from ...errors import Location, ModelError, OutputError
+from ...fileio import write_atomic
 
 TOLERANCE = 1e-4  # max abs difference allowed between ONNX Runtime and torch
 INPUT_NAME = "x"
