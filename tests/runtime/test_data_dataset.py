@@ -52,10 +52,12 @@ def test_target_is_normalised_depth_and_inverts(synth_dir: Path) -> None:
 
 
 def test_raw_target_keeps_its_holes(synth_dir: Path) -> None:
-    item = DepthDataset(synth_dir, split="train", target="raw", size=(64, 212))[0]
+    data = DepthDataset(synth_dir, split="train", target="raw", size=(64, 212))
+    item = data[0]
     disp = io.read_png16(synth_dir / "disp_raw" / f"{item['name']}.png")
     np.testing.assert_array_equal(item["target_valid"][0].numpy(), disp > 0)
-    fb = camera.Rig.kitti(64, 212).focal_baseline
+    calib = data.source.calib(item["name"])  # each synth sample has its own rig
+    fb = calib.focal * calib.baseline
     ok = disp > 0
     expected = np.clip(fb / disp[ok] / 80.0, 0, 1)
     np.testing.assert_allclose(item["target"][0].numpy()[ok], expected, rtol=1e-5)
