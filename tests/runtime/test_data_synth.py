@@ -13,7 +13,7 @@ import pytest
 from synth_fixture import COUNT, SEED, SIZE
 
 from spdnn_compiler.errors import DataError
-from spdnn_compiler.runtime.data import camera, classes, io, kitti, layout, synth
+from spdnn_compiler.runtime.data import camera, classes, io, kitti, layout, stats, synth
 
 
 def test_kitti_rig_scaled_to_render_size() -> None:
@@ -47,9 +47,52 @@ def test_layout_and_manifest(synth_dir: Path) -> None:
         assert sorted(p.stem for p in (synth_dir / folder).glob("*.png")) == names
     split = manifest["split"]
     assert sorted(split["train"] + split["val"] + split["test"]) == names
+    assert manifest["version"] == synth.VERSION == 2
     calib = kitti.read_stereo_calib(synth_dir / "calib_cam_to_cam" / "000000.txt")
-    assert calib.focal == pytest.approx(manifest["calib"]["focal"], rel=1e-6)
+    lo, hi = manifest["rig_ranges"]["focal"]
+    nominal = manifest["calib"]["focal"]
+    assert lo == pytest.approx(0.87 * nominal) and hi == pytest.approx(1.13 * nominal)
+    assert lo <= calib.focal <= hi
     assert calib.baseline == pytest.approx(0.54, rel=1e-6)
+    assert manifest["rig_ranges"]["camera_height_m"] == [1.4, 1.9]
+
+
+def _rig_of(root: Path, name: str) -> tuple[kitti.StereoCalib, float, float]:
+    """Per-sample calibration, camera height (m) and pitch (deg) of a synth sample."""
+    path = root / "calib_cam_to_cam" / f"{name.split('_')[0]}.txt"
+    pose = kitti.read_rig_pose(path)
+    assert pose is not None
+    return kitti.read_stereo_calib(path), pose[0], pose[1]
+
+
+def test_rig_varies_within_the_documented_bounds(synth_dir: Path) -> None:
+    """Camera height, pitch and focal are recorded per sample, inside the bounds, and vary."""
+    nominal = camera.Rig.kitti(*SIZE)
+    heights, pitches, focals = [], [], []
+    for i in range(COUNT):
+        calib, height, pitch = _rig_of(synth_dir, layout.sample_name(i))
+        assert camera.CAMERA_HEIGHT_RANGE[0] <= height <= camera.CAMERA_HEIGHT_RANGE[1]
+        assert camera.PITCH_DEG_RANGE[0] <= pitch <= camera.PITCH_DEG_RANGE[1]
+        lo, hi = camera.FOCAL_SCALE_RANGE
+        assert lo * nominal.focal <= calib.focal <= hi * nominal.focal
+        assert (calib.cx, calib.cy) == pytest.approx((nominal.cx, nominal.cy), rel=1e-6)
+        heights.append(height), pitches.append(pitch), focals.append(calib.focal)
+    for values in (heights, pitches, focals):
+        assert len(set(values)) == COUNT  # a fresh draw per sample
+    assert np.ptp(heights) > 0.05 and np.ptp(pitches) > 0.3 and np.ptp(focals) > 2.0
+    assert camera.CAMERA_HEIGHT_RANGE == (1.4, 1.9)  # the bounds docs/data.md states
+    assert camera.PITCH_DEG_RANGE == (-2.5, 2.5) and camera.FOCAL_SCALE_RANGE == (0.87, 1.13)
+
+
+def test_real_kitti_calibration_has_no_rig_pose(tmp_path: Path) -> None:
+    path = tmp_path / "000000.txt"
+    path.write_text(kitti.calib_text(700.0, 0.54, 600.0, 170.0, (375, 1242)))
+    assert kitti.read_rig_pose(path) is None
+    path.write_text(kitti.calib_text(700.0, 0.54, 600.0, 170.0, (375, 1242), 1.7, -1.25))
+    assert kitti.read_rig_pose(path) == pytest.approx((1.7, -1.25))
+    path.write_text(kitti.calib_text(700.0, 0.54, 600.0, 170.0, (375, 1242), -1.0, 0.0))
+    with pytest.raises(DataError, match="camera height must be positive"):
+        kitti.read_rig_pose(path)
 
 
 def test_split_is_70_20_10_and_seeded() -> None:
@@ -61,9 +104,9 @@ def test_split_is_70_20_10_and_seeded() -> None:
 
 
 def test_exact_depth_and_disparity_agree_with_geometry(synth_dir: Path) -> None:
-    rig = camera.Rig.kitti(*SIZE)
     for i in range(COUNT):
         name = layout.sample_name(i)
+        calib, height, pitch_deg = _rig_of(synth_dir, name)
         depth = io.read_png16(synth_dir / "depth" / f"{name}.png")
         disp = io.read_png16(synth_dir / "disp_occ_0" / f"{name}.png")
         labels = io.read_labels(synth_dir / "semantic" / f"{name}.png")
@@ -71,10 +114,14 @@ def test_exact_depth_and_disparity_agree_with_geometry(synth_dir: Path) -> None:
         assert (depth[sky] == 0).all() and (disp[sky] == 0).all() and (depth[~sky] > 0).all()
         # disparity = f·B / z (both quantised to 1/256)
         ok = depth > 1.0
-        np.testing.assert_allclose(disp[ok], rig.focal_baseline / depth[ok], rtol=2e-3, atol=4e-3)
-        # Road pixels lie on the ground plane: z = h·f / (v - cy), row by row.
+        fb = calib.focal * calib.baseline  # this sample's own focal
+        np.testing.assert_allclose(disp[ok], fb / depth[ok], rtol=2e-3, atol=4e-3)
+        # Road pixels lie on the ground plane: the pitched ray (b cos p + sin p) reaches the
+        # road h below the camera at z-depth h / (b cos p + sin p), b = (v - cy) / f.
         v, u = np.nonzero(labels == classes.ROAD)
-        expected = rig.camera_height * rig.focal / (v - rig.cy)
+        p = np.deg2rad(pitch_deg)
+        b = (v - calib.cy) / calib.focal
+        expected = height / (b * np.cos(p) + np.sin(p))
         close = expected < 200
         np.testing.assert_allclose(depth[v, u][close], expected[close], rtol=1e-3, atol=2 / 256)
 
@@ -116,6 +163,35 @@ def test_same_seed_same_bytes_and_resume(synth_dir: Path, tmp_path: Path) -> Non
             continue
         twin = other / path.relative_to(synth_dir)
         assert twin.read_bytes() == path.read_bytes(), path
+
+
+def test_render_is_deterministic_and_the_look_varies() -> None:
+    """Same (seed, index): same bytes. Across samples the brightness, its spread, the colour
+    balance and the sign of the depth-brightness correlation all vary."""
+    rig = camera.Rig.kitti(*SIZE)
+    a = synth.render_sample(3, 11, rig)
+    b = synth.render_sample(3, 11, rig)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    means, spreads, balance, corr = [], [], [], []
+    for i in range(12):
+        sample = synth.render_sample(i, 11, rig)
+        gray = sample["image_2"].astype(np.float32) @ np.array([0.299, 0.587, 0.114])
+        depth = sample["depth"].astype(np.float32) / 256.0
+        means.append(gray.mean()), spreads.append(gray.std())
+        balance.append(sample["image_2"][..., 2].mean() / max(sample["image_2"][..., 0].mean(), 1))
+        corr.append(stats.depth_brightness_correlation(np.minimum(depth, 80), gray, depth > 0)[0])
+    assert np.ptp(means) > 30 and np.ptp(spreads) > 10 and np.ptp(balance) > 0.3
+    assert min(corr) < 0 < max(corr)
+
+
+def test_old_version_folder_is_not_resumed(synth_copy: Path) -> None:
+    path = synth_copy / "manifest.json"
+    old = json.loads(path.read_text())
+    old["version"] = 1
+    path.write_text(json.dumps(old))
+    with pytest.raises(DataError, match="different data set \\(version 1"):
+        synth.generate(synth_copy, COUNT, SEED, SIZE)
 
 
 def test_other_seed_differs_and_mismatch_is_refused(synth_dir: Path, tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -17,6 +17,13 @@ KITTI_BASELINE = 0.54  # metres between the two colour cameras
 KITTI_CAMERA_HEIGHT = 1.65  # metres above the road
 MAX_DEPTH = 80.0  # metres: the normalisation range (docs/data.md)
 
+# Bounds of the per-sample rig of ``spdnnc data synth`` (docs/data.md, "Randomisation"): the
+# camera height above the road (m), the pitch (degrees, + = looking down) and the focal length
+# as a factor of the scaled KITTI focal. Each sample's values are in its calibration file.
+CAMERA_HEIGHT_RANGE = (1.4, 1.9)
+PITCH_DEG_RANGE = (-2.5, 2.5)
+FOCAL_SCALE_RANGE = (0.87, 1.13)
+
 
 @dataclass(frozen=True)
 class Rig:
@@ -29,6 +36,7 @@ class Rig:
     cy: float
     baseline: float = KITTI_BASELINE
     camera_height: float = KITTI_CAMERA_HEIGHT
+    pitch: float = 0.0  # radians about the x axis (the baseline), + = looking down
 
     @classmethod
     def kitti(cls, height: int = 160, width: int = 528) -> Rig:
@@ -41,6 +49,27 @@ class Rig:
             cx=KITTI_CX * scale,
             cy=KITTI_CY * height / KITTI_HEIGHT,
         )
+
+    def jittered(self, rng: np.random.Generator) -> Rig:
+        """This rig with a random camera height, pitch and focal inside the documented bounds
+        (``CAMERA_HEIGHT_RANGE``, ``PITCH_DEG_RANGE``, ``FOCAL_SCALE_RANGE``)."""
+        height = float(rng.uniform(*CAMERA_HEIGHT_RANGE))
+        pitch = float(np.deg2rad(rng.uniform(*PITCH_DEG_RANGE)))
+        focal = self.focal * float(rng.uniform(*FOCAL_SCALE_RANGE))
+        return replace(self, focal=focal, camera_height=height, pitch=pitch)
+
+    def ray_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """World (y, z) components (H,) float64 of the ray through each image row.
+
+        The camera-frame ray (a, b, 1) with b = (v - cy)/f is pitched into the world frame
+        (y down, z forward along the road): y = b·cos p + sin p, z = cos p - b·sin p. Its
+        parameter stays the camera z-depth. With no pitch these are exactly (b, 1).
+        """
+        b = (np.arange(self.height) - self.cy) / self.focal
+        if self.pitch == 0.0:
+            return b, np.ones_like(b)
+        c, s = np.cos(self.pitch), np.sin(self.pitch)
+        return b * c + s, c - b * s
 
     @property
     def focal_baseline(self) -> float:

@@ -169,14 +169,16 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
 )
 @reports_errors
 def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path | None) -> None:
-    """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the ground truth.
+    """Coverage, bad-2.0, D1 and Abs Rel of the raw and post targets against the ground truth,
+    and per split the depth-brightness shortcut: the Pearson correlation of the true depth
+    (clipped to 80 m) and the gray image over valid pixels, and its partial given the row.
 
     The ground truth is the exact disparity (synth) or KITTI's sparse disp_occ_0 (real KITTI
     stereo folders, whose split is a seeded 70/20/10 one of the sorted frame names).
     """
     from .io import atomic_write_json
     from .sources import open_source
-    from .stats import dataset_quality, format_report, report_figures
+    from .stats import dataset_quality, format_report, report_figures, shortcut_figures
 
     report = dataset_quality(open_source(root), split, skip_bad, desc="stats")
     if report.samples == 0:  # a table of zeros would read as perfect targets
@@ -189,7 +191,13 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     if json_out is not None:
         figures = report_figures(report)
         atomic_write_json(
-            json_out, {"samples": report.samples, "skipped": report.skipped, "targets": figures}
+            json_out,
+            {
+                "samples": report.samples,
+                "skipped": report.skipped,
+                "targets": figures,
+                "depth_brightness": shortcut_figures(report.shortcut),
+            },
         )
 
 

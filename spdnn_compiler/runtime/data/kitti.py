@@ -20,6 +20,7 @@ from . import layout as L
 from .io import atomic_write_text, read_png16
 
 MAX_CALIB_BYTES = 1 << 20
+ROAD_HEIGHT_KEY, PITCH_KEY = "camera_height_m", "pitch_deg"  # synth rig pose lines
 
 
 @dataclass(frozen=True)
@@ -92,14 +93,48 @@ def read_stereo_calib(path: Path, cameras: tuple[int, int] = (2, 3)) -> StereoCa
     return StereoCalib(focal=focal, baseline=baseline, cx=float(left[0, 2]), cy=float(left[1, 2]))
 
 
+def read_rig_pose(path: Path) -> tuple[float, float] | None:
+    """(camera height m, pitch degrees) of a synth calibration file; None if it has neither
+    (a real KITTI file). DataError for a malformed one."""
+    values = parse_calib(Path(path))
+    if ROAD_HEIGHT_KEY not in values and PITCH_KEY not in values:
+        return None
+    try:
+        (height,) = values.get(ROAD_HEIGHT_KEY, np.array([np.nan]))
+        (pitch,) = values.get(PITCH_KEY, np.array([0.0]))
+    except ValueError:
+        raise DataError(
+            f"{ROAD_HEIGHT_KEY} and {PITCH_KEY} take one number each", Location(str(path))
+        ) from None
+    if not (np.isfinite(height) and height > 0 and np.isfinite(pitch) and abs(pitch) < 45):
+        raise DataError(
+            f"the camera height must be positive and |pitch| < 45 deg, got {height:g} m and "
+            f"{pitch:g} deg",
+            Location(str(path)),
+        )
+    return float(height), float(pitch)
+
+
 def _p_line(key: str, focal: float, cx: float, cy: float, tx: float) -> str:
     """One ``P_rect_0X`` line in KITTI's number format."""
     numbers = [focal, 0.0, cx, tx, 0.0, focal, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return f"{key}: " + " ".join(f"{n:.6e}" for n in numbers)
 
 
-def calib_text(focal: float, baseline: float, cx: float, cy: float, size: tuple[int, int]) -> str:
-    """A ``calib_cam_to_cam`` file (rectified part) for a rig with the left camera at the origin."""
+def calib_text(
+    focal: float,
+    baseline: float,
+    cx: float,
+    cy: float,
+    size: tuple[int, int],
+    camera_height: float | None = None,
+    pitch_deg: float | None = None,
+) -> str:
+    """A ``calib_cam_to_cam`` file (rectified part) for a rig with the left camera at the origin.
+
+    ``camera_height`` (m above the road) and ``pitch_deg`` (+ = looking down), when given, are
+    written as ``camera_height_m`` / ``pitch_deg`` lines (synth only; KITTI has none).
+    """
     height, width = size
     lines = [
         "calib_time: synthetic",
@@ -111,6 +146,10 @@ def calib_text(focal: float, baseline: float, cx: float, cy: float, size: tuple[
         # P_rect_03[0,3] = -f·B: the right camera sits B metres to the right.
         _p_line("P_rect_03", focal, cx, cy, -focal * baseline),
     ]
+    if camera_height is not None:
+        lines.append(f"{ROAD_HEIGHT_KEY}: {camera_height:.6e}")
+    if pitch_deg is not None:
+        lines.append(f"{PITCH_KEY}: {pitch_deg:.6e}")
     return "\n".join(lines) + "\n"
 
 

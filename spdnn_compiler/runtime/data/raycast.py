@@ -1,12 +1,15 @@
 """Ray casting of a :class:`~scene.Scene` from one camera of the rig (vectorised numpy).
 
 Pixel (u, v) of a camera at (ox, 0, 0) casts the ray o + t·(a, b, 1) with a = (u - cx)/f and
-b = (v - cy)/f, so the ray parameter t *is* the z-depth. Each primitive is only tested inside its
-projected screen rectangle, which keeps a scene of ~150 primitives at a few ms per view.
+b = (v - cy)/f, so the ray parameter t *is* the z-depth. A pitched rig turns (a, b, 1) about the
+x axis into the world frame (:meth:`Rig.ray_rows`); t stays the camera's z-depth. Each
+primitive is only tested inside its projected screen rectangle, which keeps a scene of ~150
+primitives at a few ms per view.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +17,8 @@ import numpy as np
 from . import classes as C
 from . import scene as S
 from .camera import Rig
+from .look import Look
+from .shadows import shadow_masks
 from .textures import sample, textures
 
 SKY_ID, GROUND_ID = -2, -1
@@ -32,7 +37,15 @@ class View:
 def _rect(
     rig: Rig, xs: tuple[float, float], ys: tuple[float, float], zs: tuple[float, float]
 ) -> tuple[int, int, int, int] | None:
-    """Screen rectangle (v0, v1, u0, u1) of a box in front of the camera, or None if off-screen."""
+    """Screen rectangle (v0, v1, u0, u1) of a box in front of the camera, or None if off-screen.
+
+    A pitched camera sees the box's camera-frame bounding box (a conservative rectangle).
+    """
+    if rig.pitch != 0.0:
+        c, s = np.cos(rig.pitch), np.sin(rig.pitch)
+        yc = [c * y - s * z for y in ys for z in zs]
+        zc = [s * y + c * z for y in ys for z in zs]
+        ys, zs = (min(yc), max(yc)), (min(zc), max(zc))
     z_lo, z_hi = max(zs[0], 0.05), zs[1]
     if z_hi <= 0.05:
         return None
@@ -56,7 +69,7 @@ def raycast(
     n = len(origins)
     ox = np.asarray(origins, dtype=np.float64)[:, None, None]  # (V,1,1)
     a = (np.arange(rig.width) - rig.cx) / rig.focal  # (W,)
-    b = (np.arange(rig.height) - rig.cy) / rig.focal  # (H,)
+    b, c = rig.ray_rows()  # (H,) world y and z of each row's rays
     depth = np.full((n, rig.height, rig.width), np.inf)
     ids = np.full((n, rig.height, rig.width), SKY_ID, dtype=np.int32)
     axis = np.ones((n, rig.height, rig.width), dtype=np.int8)  # ground and sky: y axis
@@ -68,24 +81,26 @@ def raycast(
     # products become +-1e12-ish "infinities" with the right signs (no division warnings).
     inv_a = 1.0 / np.where(a == 0, 1e-12, a)  # (W,)
     inv_b = 1.0 / np.where(b == 0, 1e-12, b)  # (H,)
+    inv_c = 1.0 / c  # (H,) > 0: every row looks forward (|pitch| << the vertical field of view)
 
     for k, (x0, x1, y0, y1, z0, z1) in enumerate(scene.boxes):
         rect = _rect(rig, (x0 - hi, x1 - lo), (y0, y1), (z0, z1))
         if rect is None:
             continue
         v0, v1, u0, u1 = rect
-        ia, ib = inv_a[u0:u1], inv_b[v0:v1]
+        ia, ib, ic = inv_a[u0:u1], inv_b[v0:v1], inv_c[v0:v1]
         tx0, tx1 = (x0 - ox) * ia, (x1 - ox) * ia  # (V,1,W')
         xn, xf = np.minimum(tx0, tx1), np.maximum(tx0, tx1)
         ty0, ty1 = y0 * ib, y1 * ib  # (H',)
         yn, yf = np.minimum(ty0, ty1), np.maximum(ty0, ty1)
-        near = np.maximum(np.maximum(xn, yn[None, :, None]), z0)  # (V,H',W')
-        far = np.minimum(np.minimum(xf, yf[None, :, None]), z1)
+        zn = (z0 * ic)[None, :, None]  # (1,H',1); exactly z0 without pitch
+        near = np.maximum(np.maximum(xn, yn[None, :, None]), zn)  # (V,H',W')
+        far = np.minimum(np.minimum(xf, yf[None, :, None]), (z1 * ic)[None, :, None])
         region = depth[:, v0:v1, u0:u1]
         hit = (near <= far) & (near > 0) & (near < region)
         if not hit.any():
             continue
-        face = np.where(near == z0, 2, np.where(yn[None, :, None] >= xn, 1, 0))
+        face = np.where(near == zn, 2, np.where(yn[None, :, None] >= xn, 1, 0))
         region[hit] = near[hit]
         ids[:, v0:v1, u0:u1][hit] = k
         axis[:, v0:v1, u0:u1][hit] = face[hit]
@@ -97,9 +112,10 @@ def raycast(
             continue
         v0, v1, u0, u1 = rect
         da, db = a[u0:u1][None, None, :], b[v0:v1][None, :, None]
-        dd = da * da + db * db + 1.0  # |dir|^2, (1,H',W')
+        dz = c[v0:v1][None, :, None]
+        dd = da * da + db * db + dz * dz  # |dir|^2, (1,H',W')
         ccx = cx - ox  # (V,1,1) centre relative to each camera
-        dc = da * ccx + db * cy + cz  # dir . centre, (V,H',W')
+        dc = da * ccx + db * cy + dz * cz  # dir . centre, (V,H',W')
         cc = ccx**2 + cy**2 + cz**2 - r * r
         disc = dc * dc - dd * cc
         with np.errstate(invalid="ignore"):
@@ -128,16 +144,24 @@ class _Hits:
 
 
 def render(
-    scene: S.Scene, rig: Rig, origins: tuple[float, ...], noise: np.ndarray | None = None
+    scene: S.Scene,
+    rig: Rig,
+    origins: tuple[float, ...],
+    develop: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> list[View]:
-    """Render the cameras at x = ``origins``: colour, exact depth, labels; ``noise`` (V,H,W,1)."""
+    """Render the cameras at x = ``origins``: colour, exact depth, labels.
+
+    ``develop`` turns the (V,H,W,3) radiance into the image (look.Develop: exposure, noise ...);
+    without it the radiance is only clipped to [0,1].
+    """
     depth, ids, axis = raycast(scene, rig, origins)
     n, h, w = depth.shape
     tex = textures()
+    look = scene.look
     rgb = np.zeros((n, h, w, 3), dtype=np.float32)
     labels = np.full((n, h, w), C.SKY, dtype=np.uint8)
     sky = ids == SKY_ID
-    _paint_sky(rgb, sky, rig, tex)
+    _paint_sky(rgb, sky, rig, look, tex)
     hits = _hits(~sky, depth, ids, axis, rig, origins)
     sun = scene.sun.astype(np.float32)
     lambert = np.empty(hits.t.size, dtype=np.float32)
@@ -149,6 +173,9 @@ def render(
         x, z, fp = hits.px[ground], hits.pz[ground], hits.footprint[ground]
         _shade_ground(scene, x, z, fp, colour, lab, ground, tex)
         lambert[ground] = max(-float(sun[1]), 0.0)
+        if look.shadows:
+            shade = shadow_masks(scene, rig, origins).reshape(-1)[hits.flat[ground]]
+            lambert[ground] *= 1 - shade
     obj = np.nonzero(~ground)[0]
     oid = hits.pid[obj]
     lab[obj] = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)[oid]
@@ -156,24 +183,31 @@ def render(
     colour[obj] = _object_colours(scene, hits, obj, tex)
     labels.reshape(-1)[hits.flat] = lab
 
-    clear = np.exp(-hits.t / np.float32(250.0))  # haze: 1 - clear blends to a light gray
-    gain = (0.45 + 0.65 * lambert) * clear
-    haze = (np.float32(0.85) * (1 - clear))[:, None]
-    rgb.reshape(-1, 3)[hits.flat] = colour * gain[:, None] + haze
-    if noise is not None:
-        rgb += noise
-    np.clip(rgb, 0.0, 1.0, out=rgb)
+    # Light: ambient plus the sun's Lambertian share; haze: 1 - clear blends to its colour.
+    clear = np.exp(-hits.t / np.float32(look.haze_distance))[:, None]  # (N,1)
+    light = np.asarray(look.ambient, np.float32) + lambert[:, None] * np.asarray(
+        look.direct, np.float32
+    )
+    haze = np.asarray(look.haze, np.float32) * (1 - clear)
+    rgb.reshape(-1, 3)[hits.flat] = colour * light * clear + haze
+    rgb = develop(rgb) if develop is not None else np.clip(rgb, 0.0, 1.0, out=rgb)
     depth32 = depth.astype(np.float32)
     return [View(rgb=rgb[i], depth=depth32[i], labels=labels[i]) for i in range(n)]
 
 
-def _paint_sky(rgb: np.ndarray, sky: np.ndarray, rig: Rig, tex: dict[str, np.ndarray]) -> None:
-    """Sky: gradient plus clouds fixed to the pixel grid (same in both views: disparity 0)."""
+def _paint_sky(
+    rgb: np.ndarray, sky: np.ndarray, rig: Rig, look: Look, tex: dict[str, np.ndarray]
+) -> None:
+    """Sky: gradient from the horizon (a pitched rig moves it) to the top of the image, plus
+    clouds fixed to the pixel grid (same in both views: disparity 0)."""
     _, vv, uu = np.nonzero(sky)
-    up = np.clip(1.0 - vv / max(rig.cy, 1.0), 0, 1)[:, None]
+    b, c = rig.ray_rows()
+    up_row = np.clip(-(b / c) * rig.focal / max(rig.cy, 1.0), 0, 1)  # (H,) 0 at the horizon
+    up = up_row[vv][:, None]
     cloud = tex["plaster"][3, (vv * 3) % 512, (uu * 2) % 512][:, None]
-    horizon, zenith = np.array([0.85, 0.88, 0.92]), np.array([0.4, 0.55, 0.85])
-    rgb[sky] = ((horizon * (1 - up) + zenith * up) * (0.85 + 0.15 * cloud)).astype(np.float32)
+    horizon, zenith = np.array(look.horizon), np.array(look.zenith)
+    mod = 1.0 - look.clouds + look.clouds * cloud
+    rgb[sky] = ((horizon * (1 - up) + zenith * up) * mod).astype(np.float32)
 
 
 def _hits(
@@ -190,7 +224,8 @@ def _hits(
     ww, vv, uu = np.unravel_index(flat, solid.shape)
     t = depth.reshape(-1)[flat].astype(np.float32)
     a32 = ((np.arange(rig.width) - rig.cx) / rig.focal).astype(np.float32)
-    b32 = ((np.arange(rig.height) - rig.cy) / rig.focal).astype(np.float32)
+    b, c = rig.ray_rows()
+    b32, c32 = b.astype(np.float32), c.astype(np.float32)
     pox = np.asarray(origins, dtype=np.float32)[ww]  # (N,) origin of each pixel's camera
     return _Hits(
         flat=flat,
@@ -198,7 +233,7 @@ def _hits(
         pox=pox,
         px=pox + t * a32[uu],
         py=t * b32[vv],
-        pz=t,
+        pz=t if rig.pitch == 0.0 else t * c32[vv],
         footprint=t / np.float32(rig.focal),
         pid=ids.reshape(-1)[flat],
         axis=axis.reshape(-1)[flat],
@@ -239,10 +274,17 @@ def _object_colours(
     fp = hits.footprint[obj]
     oc = colours[oid]
     val = np.ones(oid.size, dtype=np.float32)
+    # Per-object texture (scene.texture): contrast, scale and offset of the pattern.
+    params = scene.texture.astype(np.float32)
+    if len(params) != len(colours):
+        params = np.tile(np.array([1.0, 1.0, 0.0], np.float32), (len(colours), 1))
+    contrast, scale, offset = params[oid, 0], params[oid, 1], params[oid, 2]
     for m in np.unique(mat):
         sel = np.nonzero(mat == m)[0]
         s, tt = along[sel], height[sel]
-        val[sel] = _texture(int(m), s, tt, fp[sel], tex)
+        k, o = scale[sel], offset[sel]
+        raw = _texture(int(m), s * k + o, tt * k + o, fp[sel] * k, tex)
+        val[sel] = np.maximum(1 + contrast[sel] * (raw - 1), 0.05)
         if m in (S.FACADE_BRICK, S.FACADE_PLASTER):
             _paint_windows(scene, oc, sel, oid[sel], ax[sel], s, tt)
     return oc * val[:, None]
@@ -292,7 +334,8 @@ def _paint_windows(
     wi = np.nonzero(win)[0]
     if wi.size:
         shade = 0.2 + 0.12 * ((np.floor(ls[wi] / ps[wi]) * 7 + np.floor(tt[wi] / ph[wi]) * 3) % 4)
-        oc[sel[wi]] = shade[:, None] * np.array([0.9, 1.0, 1.15], dtype=np.float32)
+        tint = np.array([0.9, 1.0, 1.15], dtype=np.float32) * np.float32(scene.look.window)
+        oc[sel[wi]] = np.minimum(shade[:, None] * tint, 1.0)
 
 
 def _shade_ground(
@@ -305,7 +348,10 @@ def _shade_ground(
     where: np.ndarray,
     tex: dict[str, np.ndarray],
 ) -> None:
-    """Road (asphalt, lane markings), pavement (paving) and verge (grass) on the ground plane."""
+    """Road (asphalt, lane markings), pavement (paving) and verge (grass) on the ground plane,
+    with the albedos and texture contrast of ``scene.look``."""
+    look = scene.look
+    k = np.float32(look.road_contrast)
     road_l, road_r = scene.road
     pave_l, pave_r = scene.pavement
     road = (x >= road_l) & (x <= road_r)
@@ -315,21 +361,23 @@ def _shade_ground(
     lab = np.empty(x.size, dtype=np.uint8)
     r = np.flatnonzero(road)
     xr, zr = x[r], z[r]
-    asphalt = sample(tex["gravel"], xr, zr, footprint[r], 220.0) * np.float32(0.32)
+    asphalt = sample(tex["gravel"], xr, zr, footprint[r], 220.0)
+    asphalt = np.maximum(1 + k * (asphalt - 1), 0.05) * np.float32(look.road)
     dashed = np.zeros(r.size, dtype=bool)
     for lane_x in scene.lanes:
         dashed |= (np.abs(xr - lane_x) < 0.08) & (((zr + scene.lane_phase) % 9.0) < 3.0)
     edge = (np.abs(xr - road_l - 0.25) < 0.08) | (np.abs(xr - road_r + 0.25) < 0.08)
-    asphalt[dashed | edge] = 0.85
+    asphalt[dashed | edge] = look.marking
     out[r] = asphalt[:, None]
     lab[r] = C.ROAD
     p = np.flatnonzero(pave)
-    paving = sample(tex["brick"], x[p] * 0.6, z[p] * 0.6, footprint[p], 128.0) * np.float32(0.55)
-    out[p] = paving[:, None] * np.array([1.0, 0.97, 0.92], dtype=np.float32)
+    paving = sample(tex["brick"], x[p] * 0.6, z[p] * 0.6, footprint[p], 128.0)
+    paving = np.maximum(1 + k * (paving - 1), 0.05)
+    out[p] = paving[:, None] * np.array(look.pavement, dtype=np.float32)
     lab[p] = C.PAVEMENT
     g = np.flatnonzero(verge)
     grass = sample(tex["grass"], x[g], z[g], footprint[g], 150.0)
-    out[g] = grass[:, None] * np.array([0.3, 0.45, 0.18], dtype=np.float32)
+    out[g] = grass[:, None] * np.array(look.verge, dtype=np.float32)
     lab[g] = C.TREE
     colour[where] = out
     labels[where] = lab

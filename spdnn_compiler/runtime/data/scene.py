@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import classes as C
+from .look import Look, random_look
 
 # Materials: how render.py shades a primitive (texture, windows, ...).
 FACADE_BRICK, FACADE_PLASTER, CAR_BODY, GLASS, TYRE, METAL, SIGN_PAINT, BARK, FOLIAGE = range(9)
@@ -54,6 +55,10 @@ class Scene:
     spheres: list[tuple[float, float, float, float]] = field(default_factory=list)  # x,y,z,r
     sphere_colour: list[tuple[float, float, float]] = field(default_factory=list)
     lane_phase: float = 0.0
+    look: Look = field(default_factory=Look)
+    # Per-object texture: (contrast, scale, offset in m) of each box, then of each sphere;
+    # empty = (1, 1, 0) for all (the fixed textures of hand-made scenes).
+    texture: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def add_box(
         self,
@@ -73,14 +78,31 @@ class Scene:
         self.box_param.append(param)
 
 
-def _pick(rng: np.random.Generator, items: list[tuple[float, float, float]]) -> tuple:
-    """A random item, slightly jittered in colour."""
-    base = np.array(items[int(rng.integers(len(items)))])
-    return tuple(np.clip(base * rng.uniform(0.85, 1.15, 3), 0, 1).tolist())
+def _pick(
+    rng: np.random.Generator,
+    items: list[tuple[float, float, float]],
+    albedo: tuple[float, float] = (0.04, 0.85),
+) -> tuple:
+    """A random item's hue at a random albedo (luminance) drawn uniformly from ``albedo``:
+    near objects are as often bright as dark, whatever their class."""
+    base = np.array(items[int(rng.integers(len(items)))]) * rng.uniform(0.85, 1.15, 3)
+    luma = float(base @ np.array([0.299, 0.587, 0.114]))
+    base = base * (rng.uniform(*albedo) / max(luma, 1e-3))
+    return tuple(np.clip(base, 0, 1).tolist())
+
+
+def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
+    """(count, 3) per-object texture contrast (0.3-1.6, log-uniform), scale (0.6-1.6), offset."""
+    contrast = np.exp(rng.uniform(np.log(0.3), np.log(1.6), count))
+    scale = rng.uniform(0.6, 1.6, count)
+    offset = rng.uniform(0.0, 200.0, count)
+    return np.stack([contrast, scale, offset], axis=1)
 
 
 def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene:
-    """Draw a street: road, lanes, pavements, buildings, cars, poles, signs, trees, people."""
+    """Draw a street: road, lanes, pavements, buildings, cars, poles, signs, trees, people,
+    under a random sky and light (look.py) with random albedo and texture per object."""
+    look, sun = random_look(rng)
     ground = camera_height  # y of the road plane
     n_lanes = int(rng.integers(2, 5))
     lane_w = float(rng.uniform(3.0, 3.8))
@@ -89,14 +111,14 @@ def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene
     road_r = road_l + n_lanes * lane_w
     pave_l = road_l - float(rng.uniform(1.5, 4.5))
     pave_r = road_r + float(rng.uniform(1.5, 4.5))
-    sun = np.array([rng.uniform(-0.8, 0.8), -rng.uniform(0.4, 1.0), rng.uniform(-0.6, 0.4)])
     scene = Scene(
         camera_height=camera_height,
         road=(road_l, road_r),
         lanes=[road_l + k * lane_w for k in range(1, n_lanes)],
         pavement=(pave_l, pave_r),
-        sun=sun / np.linalg.norm(sun),
+        sun=sun,
         lane_phase=float(rng.uniform(0, 9)),
+        look=look,
     )
     z_end = float(rng.uniform(45, 110))
 
@@ -166,12 +188,13 @@ def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene
                 (z0, z1),
                 FENCE_WOOD,
                 C.FENCE,
-                _pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)]),
+                _pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)], (0.08, 0.75)),
                 (0.15, 0.0),
             )
 
     _add_cars(scene, rng, n_lanes, lane_w, ego, z_end)
     _add_street_furniture(scene, rng, z_end)
+    scene.texture = _texture_params(rng, len(scene.boxes) + len(scene.spheres))
     return scene
 
 
@@ -213,7 +236,7 @@ def _car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: f
         (z0 + 0.25 * length, z1 - 0.2 * length),
         GLASS,
         C.CAR,
-        (0.2, 0.22, 0.25),
+        _pick(rng, [(0.2, 0.22, 0.25)], (0.05, 0.45)),
     )
     for wx in ((x0 + 0.03, x0 + 0.28), (x1 - 0.28, x1 - 0.03)):
         for wz in (z0 + 0.75, z1 - 0.75):
@@ -242,7 +265,7 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
                 (z - w / 2, z + w / 2),
                 METAL,
                 C.POLE,
-                (0.55, 0.55, 0.58),
+                _pick(rng, [(0.55, 0.55, 0.58), (0.3, 0.35, 0.3)], (0.08, 0.8)),
             )
             if rng.random() < 0.45:
                 s_low = float(rng.uniform(2.0, 3.0))
@@ -253,7 +276,7 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
                     (z - w / 2 - 0.06, z - w / 2),
                     SIGN_PAINT,
                     C.SIGN,
-                    _pick(rng, _SIGN_COLOURS),
+                    _pick(rng, _SIGN_COLOURS, (0.15, 0.8)),
                 )
             z += float(rng.uniform(10, 30))
         if rng.random() < 0.6:  # a row of trees
@@ -268,10 +291,14 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
                     (z - 0.13, z + 0.13),
                     BARK,
                     C.TREE,
-                    (0.35, 0.25, 0.15),
+                    _pick(rng, [(0.35, 0.25, 0.15), (0.4, 0.38, 0.35)], (0.05, 0.5)),
                 )
                 scene.spheres.append((xc, ground - trunk - 0.7 * radius, z, radius))
-                scene.sphere_colour.append(_pick(rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2)]))
+                scene.sphere_colour.append(
+                    _pick(
+                        rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2), (0.5, 0.45, 0.15)], (0.08, 0.7)
+                    )
+                )
                 z += float(rng.uniform(7, 18))
         for _ in range(int(rng.integers(0, 4))):  # pedestrians
             xc = float(rng.uniform(min(kerb, outer) + 0.4, max(kerb, outer) - 0.4))
@@ -294,5 +321,5 @@ def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) 
                 (zc - 0.1, zc + 0.1),
                 CLOTH,
                 C.PEDESTRIAN,
-                (0.8, 0.65, 0.5),
+                _pick(rng, [(0.8, 0.65, 0.5), (0.45, 0.3, 0.2)], (0.15, 0.7)),
             )

@@ -10,6 +10,12 @@ ground-truth disparity, pooled over the samples:
 - Abs Rel: mean |z - z_gt| / z_gt of the depth z = f·B/d on covered pixels, z_gt in (1e-3, 80] m
   and z clamped to [1e-3, 80] m (the monodepth2 convention the evaluation uses); "common" is the
   Abs Rel over the pixels that all targets cover (like for like; raw's holes excluded for all).
+
+The brightness shortcut, per split: the Pearson correlation between the ground-truth depth
+(clipped to 80 m, the training target's range) and the gray left image over the pixels with
+valid depth, pooled over the samples, and the partial correlation given the image row (the
+correlation of what is left of each after a linear regression on the row index). A data set a
+model cannot learn "bright = far" from has both near 0 (docs/data.md, "Randomisation").
 """
 
 from __future__ import annotations
@@ -23,11 +29,73 @@ import numpy as np
 from ...errors import DataError
 from ..workers import imap_progress
 from .camera import MAX_DEPTH, disparity_to_depth
-from .io import read_png16
+from .io import read_gray, read_png16
 from .kitti import StereoCalib
 from .sources import DataSource, open_source
 
 TARGETS = ("raw", "post")
+
+
+@dataclass
+class Moments:
+    """Pooled count, means and co-moments (3,3) of (depth, brightness, row), merged exactly
+    (Chan et al.): float64 throughout, no catastrophic cancellation on millions of pixels."""
+
+    n: int = 0
+    mean: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    scatter: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+
+    def add(self, depth: np.ndarray, gray: np.ndarray, valid: np.ndarray) -> None:
+        """Accumulate the ``valid`` pixels of (..., H, W) depth and brightness maps."""
+        depth, gray, valid = np.asarray(depth), np.asarray(gray), np.asarray(valid, dtype=bool)
+        if not depth.shape == gray.shape == valid.shape or depth.ndim < 2:
+            raise ValueError(
+                f"depth, gray and valid must be equal (..., H, W) arrays, got "
+                f"{depth.shape}, {gray.shape}, {valid.shape}"
+            )
+        rows = np.broadcast_to(np.arange(depth.shape[-2])[:, None], depth.shape)
+        x = np.stack([depth[valid], gray[valid], rows[valid]]).astype(np.float64)  # (3,N)
+        n = x.shape[1]
+        if n == 0:
+            return
+        mean = x.mean(axis=1)
+        centred = x - mean[:, None]
+        scatter = centred @ centred.T
+        total = self.n + n
+        delta = mean - self.mean
+        self.scatter = self.scatter + scatter + np.outer(delta, delta) * (self.n * n / total)
+        self.mean = self.mean + delta * (n / total)
+        self.n = total
+
+    def correlations(self) -> tuple[float, float]:
+        """(Pearson of depth and brightness, partial correlation given the row); NaN where a
+        variance is 0 or there are fewer than 3 pixels."""
+        if self.n < 3:
+            return float("nan"), float("nan")
+        var = np.diag(self.scatter)
+        if var[0] <= 0 or var[1] <= 0:
+            return float("nan"), float("nan")
+        r_xy = self.scatter[0, 1] / np.sqrt(var[0] * var[1])
+        if var[2] <= 0:  # one row only: regressing on it only removes the mean
+            return float(r_xy), float(r_xy)
+        r_xz = self.scatter[0, 2] / np.sqrt(var[0] * var[2])
+        r_yz = self.scatter[1, 2] / np.sqrt(var[1] * var[2])
+        denom = np.sqrt(max(1 - r_xz**2, 0.0) * max(1 - r_yz**2, 0.0))
+        partial = (r_xy - r_xz * r_yz) / denom if denom > 0 else float("nan")
+        return float(r_xy), float(partial)
+
+
+def depth_brightness_correlation(
+    depth: np.ndarray, gray: np.ndarray, valid: np.ndarray
+) -> tuple[float, float]:
+    """(Pearson, partial given the image row) of ``depth`` and ``gray`` over ``valid`` pixels.
+
+    All three are (H,W) or stacked (N,H,W) maps (the row is the second-to-last axis); pass a
+    prediction as ``depth`` to see whether a model learned the brightness shortcut.
+    """
+    moments = Moments()
+    moments.add(depth, gray, valid)
+    return moments.correlations()
 
 
 @dataclass
@@ -80,6 +148,8 @@ class Report:
     common: dict[str, Quality] = field(default_factory=lambda: {t: Quality() for t in TARGETS})
     samples: int = 0
     skipped: list[str] = field(default_factory=list)
+    # Depth-brightness moments per split (the shortcut a model may learn).
+    shortcut: dict[str, Moments] = field(default_factory=dict)
 
 
 def dataset_quality(
@@ -94,13 +164,15 @@ def dataset_quality(
     """
     source = open_source(root)
     names = source.names(split)
+    split_of = _split_of(source)
     report = Report()
     loaded = imap_progress(partial(_load, source, skip_bad), names, 1, desc, len(names))
     for name, sample in zip(names, loaded, strict=True):
         if sample is None:
             report.skipped.append(name)
             continue
-        gt, depth, calib, maps = sample
+        gt, depth, calib, maps, gray = sample
+        add_shortcut(report.shortcut, split_of.get(name, "all"), depth, gray)
         fb = calib.focal * calib.baseline
         both = np.logical_and.reduce([d > 0 for d in maps.values()])
         for target, disp in maps.items():
@@ -110,7 +182,39 @@ def dataset_quality(
     return report
 
 
-Sample = tuple[np.ndarray, np.ndarray, StereoCalib, dict[str, np.ndarray]]
+def _split_of(source: DataSource) -> dict[str, str]:
+    """Sample name -> the split it is in."""
+    return {name: part for part, names in source.split.items() for name in names}
+
+
+def add_shortcut(
+    moments: dict[str, Moments], split: str, depth: np.ndarray, gray: np.ndarray
+) -> None:
+    """Pool one sample's exact depth (clipped to 80 m) and gray image into ``moments[split]``."""
+    moments.setdefault(split, Moments()).add(np.minimum(depth, MAX_DEPTH), gray, depth > 0)
+
+
+def brightness_shortcut(
+    root: Path | DataSource, split: str | None = None, desc: str | None = None
+) -> dict[str, Moments]:
+    """Depth-brightness moments per split from the images and ground truth alone (no targets
+    needed); ``moments[s].correlations()`` gives (Pearson, partial given the row)."""
+    source = open_source(root)
+    names = source.names(split)
+    split_of = _split_of(source)
+    moments: dict[str, Moments] = {}
+    loaded = imap_progress(partial(_load_gray, source), names, 1, desc, len(names))
+    for name, (depth, gray) in zip(names, loaded, strict=True):
+        add_shortcut(moments, split_of.get(name, "all"), depth, gray)
+    return moments
+
+
+def _load_gray(source: DataSource, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Exact depth (m) and gray left image of ``name``."""
+    return source.depth(name, "exact"), read_gray(source.samples[name].left)
+
+
+Sample = tuple[np.ndarray, np.ndarray, StereoCalib, dict[str, np.ndarray], np.ndarray]
 
 
 def _load(source: DataSource, skip_bad: bool, name: str) -> Sample | None:
@@ -121,6 +225,7 @@ def _load(source: DataSource, skip_bad: bool, name: str) -> Sample | None:
         depth = source.depth(name, "exact")
         calib = source.calib(name)
         maps = {t: read_png16(source.map_path(name, t)) for t in TARGETS}
+        gray = read_gray(source.samples[name].left)
     except DataError as exc:
         if skip_bad:
             return None
@@ -131,7 +236,7 @@ def _load(source: DataSource, skip_bad: bool, name: str) -> Sample | None:
         ):
             exc.hint = "run 'spdnnc data targets DIR' first"
         raise
-    return gt, depth, calib, maps
+    return gt, depth, calib, maps, gray
 
 
 def report_figures(report: Report) -> dict[str, dict[str, float]]:
@@ -142,6 +247,37 @@ def report_figures(report: Report) -> dict[str, dict[str, float]]:
         figures["abs_rel_common"] = report.common[target].figures()["abs_rel"]
         out[target] = figures
     return out
+
+
+def shortcut_figures(moments: dict[str, Moments]) -> dict[str, dict[str, float | int | None]]:
+    """split -> pixels, pearson, partial_given_row (None where undefined), as JSON holds them."""
+    out: dict[str, dict[str, float | int | None]] = {}
+    for split in sorted(moments, key=_split_order):
+        pearson, partial = moments[split].correlations()
+        out[split] = {
+            "pixels": moments[split].n,
+            "pearson": None if np.isnan(pearson) else pearson,
+            "partial_given_row": None if np.isnan(partial) else partial,
+        }
+    return out
+
+
+def _split_order(split: str) -> tuple[int, str]:
+    """train, val, test first, then anything else alphabetically."""
+    order = {"train": 0, "val": 1, "test": 2}
+    return order.get(split, 3), split
+
+
+def format_shortcut(moments: dict[str, Moments]) -> str:
+    """The depth-brightness lines of ``spdnnc data stats``."""
+    lines = ["depth vs brightness (exact depth <= 80 m vs gray, valid pixels):"]
+    lines.append(f"{'split':<7}{'pixels':>12}{'Pearson':>10}{'partial|row':>13}")
+    for split, f in shortcut_figures(moments).items():
+        r, p = f["pearson"], f["partial_given_row"]
+        rs = "n/a" if r is None else f"{r:+.4f}"
+        ps = "n/a" if p is None else f"{p:+.4f}"
+        lines.append(f"{split:<7}{f['pixels']:>12,}{rs:>10}{ps:>13}")
+    return "\n".join(lines)
 
 
 def format_report(report: Report) -> str:
@@ -162,4 +298,6 @@ def format_report(report: Report) -> str:
             f"{f['d1_covered_pct']:>10.2f} /{f['d1_all_pct']:>6.2f}{f['abs_rel']:>9.4f}"
             f"{report.common[target].figures()['abs_rel']:>16.4f}"
         )
+    if report.shortcut:
+        lines.append(format_shortcut(report.shortcut))
     return "\n".join(lines)

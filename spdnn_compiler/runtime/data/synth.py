@@ -20,7 +20,13 @@ from ...errors import DataError, Location
 from ..workers import imap_progress
 from . import classes as C
 from . import layout
-from .camera import Rig, depth_to_disparity
+from .camera import (
+    CAMERA_HEIGHT_RANGE,
+    FOCAL_SCALE_RANGE,
+    PITCH_DEG_RANGE,
+    Rig,
+    depth_to_disparity,
+)
 from .io import (
     atomic_write_bytes,
     atomic_write_json,
@@ -31,18 +37,23 @@ from .io import (
 from .kitti import calib_text
 from .layout import MANIFEST, SYNTH_FOLDERS, read_manifest, sample_name
 from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE
+from .look import Develop, random_photo
 from .raycast import render
 from .scene import random_scene
 from .textures import textures
 
-NOISE_SIGMA = 1.5 / 255.0  # sensor noise, independent in the two views
+VERSION = 2  # 2: randomised look, camera processing and rig (docs/data.md, "Randomisation")
 
 
 def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
-    """The manifest of a synthetic data set (deterministic: same arguments, same bytes)."""
+    """The manifest of a synthetic data set (deterministic: same arguments, same bytes).
+
+    ``calib`` is the nominal rig; each sample's own (focal, camera height, pitch) is in its
+    calibration file, drawn within ``rig_ranges``.
+    """
     return {
         "format": "spdnn-synth-kitti2015",
-        "version": 1,
+        "version": VERSION,
         "seed": seed,
         "count": count,
         "size": [rig.height, rig.width],
@@ -53,6 +64,11 @@ def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
             "cy": rig.cy,
             "camera_height": rig.camera_height,
         },
+        "rig_ranges": {
+            "camera_height_m": list(CAMERA_HEIGHT_RANGE),
+            "pitch_deg": list(PITCH_DEG_RANGE),
+            "focal": [rig.focal * FOCAL_SCALE_RANGE[0], rig.focal * FOCAL_SCALE_RANGE[1]],
+        },
         "classes": {str(k): v for k, v in C.CLASSES.items()},
         "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
         "split": layout.synth_split(count, seed),
@@ -61,15 +77,22 @@ def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
 
 def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
     """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
+    return render_sample_rig(index, seed, rig)[0]
+
+
+def render_sample_rig(index: int, seed: int, rig: Rig) -> tuple[dict[str, np.ndarray], Rig]:
+    """:func:`render_sample` plus the sample's own rig (random height, pitch and focal)."""
     rng = np.random.Generator(np.random.PCG64(seed + index))
+    rig = rig.jittered(rng)
     scene = random_scene(rng, rig.camera_height)
+    photo = random_photo(rng)
     # Sensor noise: two windows at random offsets into a fixed Gaussian bank (independent views,
     # deterministic, and ~20x cheaper than drawing 2·H·W normals per sample).
     bank = _noise_bank()
     size = rig.height * rig.width
     offsets = rng.integers(0, bank.size - size, 2)
     noise = np.stack([bank[o : o + size] for o in offsets]).reshape(2, rig.height, rig.width, 1)
-    left, right = render(scene, rig, (0.0, rig.baseline), noise)
+    left, right = render(scene, rig, (0.0, rig.baseline), Develop(photo, noise))
     disp = depth_to_disparity(left.depth, rig.focal, rig.baseline)  # (H,W), 0 = sky
     disp_r = depth_to_disparity(right.depth, rig.focal, rig.baseline)
     # Non-occluded: the point is seen by the right camera at column u - d with the same disparity.
@@ -78,7 +101,7 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
     inside = (ur >= 0) & (disp > 0)
     seen = np.take_along_axis(disp_r, np.clip(ur, 0, rig.width - 1), 1)
     noc = np.where(inside & (np.abs(seen - disp) < 1.0), disp, 0.0)
-    return {
+    arrays = {
         "image_2": (left.rgb * 255.0 + 0.5).astype(np.uint8),
         "image_3": (right.rgb * 255.0 + 0.5).astype(np.uint8),
         "disp_occ_0": to_png16(disp),
@@ -86,13 +109,14 @@ def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
         "depth": to_png16(np.where(np.isfinite(left.depth), left.depth, 0.0)),
         "semantic": left.labels,
     }
+    return arrays, rig
 
 
 @lru_cache(maxsize=1)
 def _noise_bank() -> np.ndarray:
-    """4M float32 N(0, NOISE_SIGMA) samples from a fixed seed (same on every machine)."""
+    """4M float32 standard normal samples from a fixed seed (same on every machine)."""
     rng = np.random.Generator(np.random.PCG64(20240601))
-    return rng.standard_normal(1 << 22, dtype=np.float32) * np.float32(NOISE_SIGMA)
+    return rng.standard_normal(1 << 22, dtype=np.float32)
 
 
 def sample_paths(root: Path, index: int) -> dict[str, Path]:
@@ -109,10 +133,18 @@ def _make(args: tuple[Path, int, int, Rig]) -> bool:
     paths = sample_paths(root, index)
     if all(p.exists() for p in paths.values()):
         return False
-    arrays = render_sample(index, seed, rig)
+    arrays, own = render_sample_rig(index, seed, rig)
     for folder, array in arrays.items():
         atomic_write_bytes(paths[folder], encode_png(array))
-    calib = calib_text(rig.focal, rig.baseline, rig.cx, rig.cy, (rig.height, rig.width))
+    calib = calib_text(
+        own.focal,
+        own.baseline,
+        own.cx,
+        own.cy,
+        (own.height, own.width),
+        own.camera_height,
+        float(np.rad2deg(own.pitch)),
+    )
     atomic_write_bytes(paths["calib"], calib.encode())
     return True
 
@@ -144,12 +176,14 @@ def generate(
         )
     if path.exists():
         old = read_manifest(out)
-        if (old.get("seed"), old.get("count"), old.get("size")) != (seed, count, list(size)):
+        mine = (VERSION, seed, count, list(size))
+        if (old.get("version"), old.get("seed"), old.get("count"), old.get("size")) != mine:
             raise DataError(
-                f"the folder holds a different data set (seed {old.get('seed')}, count "
-                f"{old.get('count')}, size {old.get('size')})",
+                f"the folder holds a different data set (version {old.get('version')}, seed "
+                f"{old.get('seed')}, count {old.get('count')}, size {old.get('size')})",
                 Location(str(path)),
-                hint="use a new --out folder, or the same --seed/--count/--size to resume",
+                hint="use a new --out folder, or the same --seed/--count/--size to resume (a "
+                "folder made by another version of the synthesiser cannot be resumed)",
             )
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -181,4 +215,4 @@ def _check_arguments(count: int, size: tuple[int, int]) -> None:
         raise ValueError(f"size must be from {h_lo}x{w_lo} to {h_hi}x{w_hi}, got {size}")
 
 
-__all__ = ["generate", "manifest", "render_sample", "sample_paths"]
+__all__ = ["generate", "manifest", "render_sample", "render_sample_rig", "sample_paths"]

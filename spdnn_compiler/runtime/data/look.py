@@ -1,0 +1,184 @@
+"""What a synthetic sample looks like, apart from its geometry: sky, light, haze, ground
+albedo (:class:`Look`) and the camera's processing (:class:`Photo`), drawn per sample.
+
+None of it may predict depth: a model trained on the images must read geometry, not brightness
+(docs/data.md, "Randomisation"). So the sky is sometimes darker than the ground, the haze that
+far surfaces fade into takes the sky's colour (dark at dusk: far is then *darker*), the road is
+as often light as dark, and every image gets its own exposure, gamma, white balance, noise and
+blur. ``Look()`` and ``Photo()`` with no arguments are the fixed look of version 1 (tests build
+scenes by hand with them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+SKIES = ("clear", "overcast", "dusk")
+SKY_P = (0.45, 0.3, 0.25)
+
+Colour = tuple[float, float, float]
+_LUMA = np.array([0.299, 0.587, 0.114])  # the weights cv2's RGB -> gray uses
+
+
+@dataclass(frozen=True)
+class Look:
+    """Sky, light and ground of one sample (colours linear RGB, ``sun`` on the scene)."""
+
+    sky: str = "clear"
+    horizon: Colour = (0.85, 0.88, 0.92)  # sky colour at the horizon
+    zenith: Colour = (0.4, 0.55, 0.85)  # sky colour at the top of the image
+    clouds: float = 0.15  # how much the cloud texture modulates the sky
+    ambient: Colour = (0.45, 0.45, 0.45)  # light that reaches every surface
+    direct: Colour = (0.65, 0.65, 0.65)  # sunlight on a surface facing the sun
+    haze: Colour = (0.85, 0.85, 0.85)  # colour far surfaces fade into
+    haze_distance: float = 250.0  # m: a surface keeps exp(-z / haze_distance) of its colour
+    road: float = 0.32  # asphalt albedo
+    pavement: Colour = (0.55, 0.53, 0.51)
+    verge: Colour = (0.3, 0.45, 0.18)  # grass beside the pavements
+    marking: float = 0.85  # lane and edge lines
+    window: float = 1.0  # gain of the window glass (reflections)
+    road_contrast: float = 1.0  # texture contrast of the ground
+    shadows: bool = False  # cast shadows of boxes (raycast.py)
+
+
+@dataclass(frozen=True)
+class Photo:
+    """The camera's processing, the same for both views of a pair (noise aside)."""
+
+    exposure: float = 1.0  # gain on the rendered radiance
+    gamma: float = 1.0  # output = radiance ** gamma (after exposure, white balance, noise)
+    white: Colour = (1.0, 1.0, 1.0)  # per-channel gains
+    noise: float = 1.5 / 255.0  # read noise sigma, in [0,1] units
+    shot: float = 0.0  # signal-dependent noise: variance += shot * value
+    blur: float = 0.0  # Gaussian sigma (px) of the optics; 0 = sharp
+
+
+def _unit(rng: np.random.Generator, lo: float, hi: float) -> float:
+    """A float drawn uniformly from [lo, hi)."""
+    return float(rng.uniform(lo, hi))
+
+
+def _scaled(colour: Colour | np.ndarray, gain: float) -> Colour:
+    """``colour`` times ``gain``, clipped to [0, 1]."""
+    c = np.clip(np.asarray(colour, dtype=np.float64) * gain, 0.0, 1.0)
+    return (float(c[0]), float(c[1]), float(c[2]))
+
+
+def _luma(colour: Colour | np.ndarray) -> float:
+    """Luminance of a linear RGB colour (the gray conversion's weights)."""
+    return float(np.asarray(colour, dtype=np.float64) @ _LUMA)
+
+
+def sun_vector(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
+    """Unit vector towards the sun (3,): y is down, azimuth 0 is straight ahead (+z)."""
+    el, az = np.deg2rad(elevation_deg), np.deg2rad(azimuth_deg)
+    return np.array([np.cos(el) * np.sin(az), -np.sin(el), np.cos(el) * np.cos(az)])
+
+
+def random_look(rng: np.random.Generator) -> tuple[Look, np.ndarray]:
+    """A random sky and light, and the sun direction (3,) they go with."""
+    sky = SKIES[int(rng.choice(len(SKIES), p=SKY_P))]
+    if sky == "clear":
+        elevation = _unit(rng, 12, 70)
+        horizon = _scaled((0.8, 0.86, 0.95), _unit(rng, 0.35, 1.1))
+        zenith = _scaled((0.3, 0.48, 0.9), _unit(rng, 0.4, 1.1))
+        ambient = _scaled((0.9, 0.95, 1.05), _unit(rng, 0.2, 0.5))
+        direct = _scaled((1.0, 0.97, 0.9), _unit(rng, 0.45, 0.95))
+        clouds = _unit(rng, 0.0, 0.3)
+    elif sky == "overcast":
+        elevation = _unit(rng, 20, 70)
+        grey = _unit(rng, 0.25, 1.0)
+        horizon = _scaled((0.9, 0.9, 0.92), grey)
+        zenith = _scaled(horizon, _unit(rng, 0.7, 1.05))
+        ambient = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.5, 0.95))
+        direct = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.0, 0.12))
+        clouds = _unit(rng, 0.2, 0.6)
+    else:  # dusk: a low orange sun, a dark sky
+        elevation = _unit(rng, 2, 12)
+        horizon = _scaled((0.95, 0.55, 0.3), _unit(rng, 0.15, 0.8))
+        zenith = _scaled((0.12, 0.14, 0.32), _unit(rng, 0.4, 1.3))
+        ambient = _scaled((0.7, 0.75, 1.0), _unit(rng, 0.12, 0.35))
+        direct = _scaled((1.0, 0.62, 0.35), _unit(rng, 0.3, 0.8))
+        clouds = _unit(rng, 0.0, 0.4)
+    sun = sun_vector(elevation, _unit(rng, 0, 360))
+    # Haze is light scattered towards the camera; far surfaces fade into it and the sky meets
+    # it at the horizon. Its brightness is drawn relative to a mid-grey surface under this
+    # light (albedo 0.35, half lit), 0.45 to 1.55 times: far surfaces get darker about as
+    # often as lighter. Thickness log-uniform from 120 m to 3 km.
+    typical = 0.35 * (_luma(ambient) + 0.5 * _luma(direct))
+    hue = np.asarray(horizon) / max(_luma(horizon), 1e-3)
+    haze = _scaled(hue, typical * _unit(rng, 0.45, 1.55))
+    horizon = _scaled(hue, typical * _unit(rng, 0.5, 1.7) * 1.3)
+    look = Look(
+        sky=sky,
+        horizon=horizon,
+        zenith=zenith,
+        clouds=clouds,
+        ambient=ambient,
+        direct=direct,
+        haze=haze,
+        haze_distance=float(np.exp(rng.uniform(np.log(120.0), np.log(3000.0)))),
+        road=_unit(rng, 0.12, 0.72),
+        pavement=_scaled((1.0, 0.97, 0.92), _unit(rng, 0.2, 0.75)),
+        verge=_scaled((0.55, 0.8, 0.33), _unit(rng, 0.25, 0.9)),
+        marking=_unit(rng, 0.55, 0.95),
+        window=_unit(rng, 0.4, 2.2),
+        road_contrast=_unit(rng, 0.5, 1.8),
+        shadows=True,
+    )
+    return look, sun
+
+
+def random_photo(rng: np.random.Generator) -> Photo:
+    """Random exposure (±1 stop around auto exposure), gamma, white balance, noise and blur."""
+    red, blue = (float(2.0 ** rng.uniform(-0.2, 0.2)) for _ in range(2))
+    return Photo(
+        exposure=float(2.0 ** rng.uniform(-1.0, 1.0)),
+        gamma=_unit(rng, 0.8, 1.25),
+        white=(red, 1.0, blue),
+        noise=_unit(rng, 0.5, 3.5) / 255.0,
+        shot=_unit(rng, 0.0, 0.003),
+        blur=0.0 if rng.random() < 0.4 else _unit(rng, 0.3, 0.9),
+    )
+
+
+AUTO_TARGET = 0.38  # mean luminance auto exposure aims at (before the ±1 stop of Photo)
+AUTO_GAIN = (0.5, 4.0)  # the range of gains auto exposure may use
+
+
+def auto_exposure(rgb: np.ndarray) -> float:
+    """Gain that brings the mean luminance of ``rgb`` (H,W,3) to ``AUTO_TARGET`` (bounded)."""
+    mean = float(np.mean(rgb.reshape(-1, 3) @ _LUMA.astype(np.float32)))
+    return float(np.clip(AUTO_TARGET / max(mean, 1e-6), *AUTO_GAIN))
+
+
+@dataclass
+class Develop:
+    """Applies a :class:`Photo` to the views of a pair; ``noise`` (V,H,W,1) standard normal.
+
+    With ``auto`` the exposure is relative to auto exposure of the first (left) view: both views
+    of a pair get the same gain, white balance, gamma and blur, so stereo matching still works.
+    """
+
+    photo: Photo
+    noise: np.ndarray | None = None
+    auto: bool = True
+
+    def __call__(self, rgb: np.ndarray) -> np.ndarray:
+        """(V,H,W,3) float32 radiance -> (V,H,W,3) float32 in [0,1], in place where it can."""
+        p = self.photo
+        gain = auto_exposure(rgb[0]) if self.auto else 1.0
+        if p.blur > 0:
+            for view in rgb:
+                cv2.GaussianBlur(view, (0, 0), p.blur, dst=view, borderType=cv2.BORDER_REFLECT)
+        rgb *= np.asarray(p.white, dtype=np.float32) * np.float32(gain * p.exposure)
+        if self.noise is not None:
+            sigma = np.sqrt(np.float32(p.noise**2) + np.float32(p.shot) * np.maximum(rgb, 0))
+            rgb += self.noise * sigma
+        np.clip(rgb, 0.0, 1.0, out=rgb)
+        if p.gamma != 1.0:
+            np.power(rgb, np.float32(p.gamma), out=rgb)
+        return rgb
