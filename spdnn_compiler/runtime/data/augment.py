@@ -86,10 +86,14 @@ def _jitter(gray: np.ndarray, indices: Sequence[int], seed: int, epoch: int) -> 
     )
     np.power(gray, gamma, out=gray)
     gray *= bright
+    # each item's own mean (a batch's means equal its items' one by one), then one batch op
+    means = np.array([gray[b].mean(dtype=np.float64) for b in range(len(params))], np.float32)
+    means = means.reshape(-1, 1, 1)
+    gray -= means
+    gray *= contrast
+    gray += means
+    np.clip(gray, 0.0, 1.0, out=gray)
     for b, (_, _, _, sigma_blur, noise) in enumerate(params):
-        # per item, so that a batch's mean equals its items' one by one
-        mean = np.float32(gray[b].mean(dtype=np.float64))
-        gray[b] = np.clip((gray[b] - mean) * contrast[b] + mean, 0.0, 1.0)
         if sigma_blur > 0:
             gray[b] = cv2.GaussianBlur(gray[b], (0, 0), sigma_blur, borderType=cv2.BORDER_REFLECT)
         if noise is not None:
