@@ -8,7 +8,10 @@ from typing import Any
 
 
 def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = "") -> bytes:
-    """Training (solid) and validation (dashed) loss per epoch for each run, as in the paper."""
+    """Training (solid) and validation (dashed) loss per epoch for each run, as in the paper.
+
+    A run named "" is labelled just "train" / "validation" (a run folder's own loss.png).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -20,14 +23,18 @@ def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = ""
         epochs = [row["epoch"] for row in history]
         colour = f"C{i % 10}"
         ax.plot(
-            epochs, [row["train_loss"] for row in history], "-", color=colour, label=f"{name} train"
+            epochs,
+            [row["train_loss"] for row in history],
+            "-",
+            color=colour,
+            label=f"{name} train".strip(),
         )
         ax.plot(
             epochs,
             [row["val_loss"] for row in history],
             "--",
             color=colour,
-            label=f"{name} validation",
+            label=f"{name} validation".strip(),
         )
     ax.set_xlabel("epoch")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))

@@ -11,6 +11,8 @@ from click.testing import CliRunner
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.train import checkpoint
+from spdnn_compiler.runtime.train.checkpoint import Checkpoint
+from spdnn_compiler.runtime.train.config import TrainConfig
 from spdnn_compiler.runtime.train.inherit import inherit, load_init
 from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
 
@@ -39,8 +41,9 @@ def _part(spec: str, seed: int, out: Path) -> tuple[str, dict[str, torch.Tensor]
             value = torch.rand(value.shape, generator=generator) + (0.5 if "var" in key else 0)
         state[key] = value
     path = out / f"{Path(spec).stem}.pt"
-    checkpoint.save(path, {"model": state, "spec_yaml": plan.spec_yaml,
-                           "source_sha256": plan.source_sha256})  # fmt: skip
+    config = TrainConfig(data="data", out="run", model=[spec])
+    part = Checkpoint(config, state, plan.source_sha256, spec_yaml=plan.spec_yaml)
+    checkpoint.save(path, part)
     return str(path), state
 
 

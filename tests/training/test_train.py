@@ -17,7 +17,18 @@ from conftest import spdnnc
 
 from spdnn_compiler.runtime.train.model import code_sha256, plan_from_spec_yaml
 
-TRAIN = ("--batch-size", "2", "--workers", "0", "--threads", "1", "--seed", "5")
+TRAIN = (
+    "--batch-size",
+    "2",
+    "--workers",
+    "0",
+    "--threads",
+    "1",
+    "--seed",
+    "5",
+    "--recipe",
+    "paper",
+)
 
 
 def _train(model: Path, data: Path, out: Path, *extra: str, check: bool = True):
@@ -55,13 +66,18 @@ def test_run_folder_holds_log_plot_config_and_checkpoints(run2: Path, tiny_spec:
         "val_rmse",
         "lr",
         "seconds",
+        "converged",
     ]
     assert [int(r["step"]) for r in rows] == [4, 8]  # 8 training samples, batch 2
     assert all(0 < float(r["train_loss"]) < 1 and float(r["val_psnr"]) > 0 for r in rows)
     assert (run2 / "loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     config = json.loads((run2 / "config.json").read_text())
-    assert config["lr"] == 0.01 and config["momentum"] == 0.9 and config["seed"] == 5
-    assert config["model"] == str(tiny_spec)
+    resolved = config["resolved"]
+    assert resolved["lr"] == 0.01 and resolved["momentum"] == 0.9 and config["seed"] == 5
+    assert resolved["optimizer"] == "sgd" and resolved["schedule"] == "constant"
+    assert config["model"] == [str(tiny_spec)]
+    assert config["precision_used"] in ("fp32", "bf16") and config["device_used"] == "cpu"
+    assert config["status"]["epochs_trained"] == 2 and config["status"]["converged"] is False
     assert (run2 / "best.pt").is_file()
 
 

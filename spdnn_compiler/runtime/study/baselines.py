@@ -247,7 +247,7 @@ def step_times(
     merged = instantiate(plan_from_specs(specs, channels))
     parts = {Path(s).stem: instantiate(plan_from_specs([s], channels)) for s in specs}
     shape = getattr(merged, "spdnn_input_shape", (channels, 80, 264))
-    dataset = DepthDataset(data, "train", run.input, run.target, (shape[1], shape[2]))
+    dataset = DepthDataset(data, "train", run.input, run.target.value, (shape[1], shape[2]))
     batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=batch_size)))
     x, target, valid = batch["input"], batch["target"], batch["target_valid"]
 

@@ -27,7 +27,9 @@ import torch
 from ...fileio import write_atomic
 from ..infer.evaluate import evaluate_model
 from ..infer.metrics import METRIC_KEYS, Metrics
-from ..train.trainer import TrainConfig, train_run
+from ..train.config import TrainConfig
+from ..train.model import load_for_inference
+from ..train.run import train_run
 from .studyfile import RunSpec, Study, load_study
 
 Echo = Callable[[str], None]
@@ -69,27 +71,23 @@ def train_and_eval(
         echo(f"{folder}: finished, skipped")
         result = dict(json.loads(done.read_text()))
         if (folder / "last.pt").is_file():  # every epoch's row, whichever epoch was best
-            result["history"] = load(folder / "last.pt")["history"]
+            result["history"] = load(folder / "last.pt").history
         return result
-    settings = study.train
-    epochs = opts.epochs or settings.epochs
-    cfg = TrainConfig(
-        data=data,
-        out=str(folder),
-        model=" ".join(specs),
-        input=run.input,
-        target=run.target,
-        epochs=epochs,
-        batch_size=settings.batch_size,
-        lr=settings.lr,
-        momentum=settings.momentum,
-        seed=seed,
-        workers=settings.workers,
-        device=opts.device,
-        augment=settings.augment,
-        limit=opts.limit or settings.limit,
-        threads=opts.threads,
-        init=init,
+    settings = study.train.overridden(epochs=opts.epochs, limit=opts.limit)
+    epochs = settings.epochs
+    cfg = TrainConfig.model_validate(
+        {
+            **settings.model_dump(),
+            "data": data,
+            "out": str(folder),
+            "model": list(specs),
+            "input": run.input,
+            "target": run.target,
+            "seed": seed,
+            "device": opts.device,
+            "threads": opts.threads,
+            "init": init,
+        }
     )
     resume = (folder / "last.pt").is_file()
     if not resume:
@@ -98,16 +96,19 @@ def train_and_eval(
         f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
         f"seed {seed}, {epochs} epochs)"
     )
-    train_run(specs, cfg, _channels(run), resume, echo)
-    ckpt = load(folder / "best.pt")
-    history = load(folder / "last.pt")["history"]
-    model, size = _model(folder / "best.pt")
+    train_run(cfg, _channels(run), resume, echo)
+    loaded = load_for_inference([str(folder / "best.pt")])
+    ckpt = loaded.checkpoint
+    assert ckpt is not None
+    history = load(folder / "last.pt").history
+    model, size = loaded.model, loaded.size
     result = {
         "dir": str(folder),
         "history": history,
         "train_seconds": sum(float(r["seconds"]) for r in history),
         "samples_per_s": statistics.median(float(r["samples_per_s"]) for r in history),
-        "parameters": int(ckpt["parameters"]),
+        "parameters": ckpt.parameters,
+        "converged": load(folder / "last.pt").converged,
         "eval": {
             t: evaluate_model(model, data, inputs=run.input, size=size, truth=t).metrics
             for t in TRUTHS
@@ -115,13 +116,6 @@ def train_and_eval(
     }
     write_atomic(done, json.dumps(result, indent=1, sort_keys=True) + "\n")
     return result
-
-
-def _model(ckpt: Path) -> tuple[torch.nn.Module, tuple[int, int]]:
-    from ..train.model import load_for_inference
-
-    loaded = load_for_inference([str(ckpt)])
-    return loaded.model, loaded.size
 
 
 def mean_std(rows: list[Metrics]) -> tuple[Metrics, Metrics]:
@@ -281,7 +275,7 @@ def run_study(path: str, data: str, out: str, opts: Options, echo: Echo) -> dict
     start = time.perf_counter()
     runs = _runs(study, specs, opts, data, root, echo)
     first = next(iter(runs[study.runs[0].name]["seeds"].values()))
-    size = _model(Path(first["dir"]) / "best.pt")[1]
+    size = load_for_inference([str(Path(first["dir"]) / "best.pt")]).size
     echo("baselines, stereo matching and examples")
     results: dict[str, Any] = {
         "format": "spdnnc-study",

@@ -3,7 +3,7 @@
 ```yaml
 name: paper
 specs: [../specs/paper/net1.yaml, ...]   # relative to this file
-train: {epochs: 8, batch_size: 8, lr: 0.01, momentum: 0.9}
+train: {epochs: 8, batch_size: 8, recipe: paper}   # any spdnnc train setting
 seeds: [0, 1, 2]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
@@ -22,6 +22,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from ...errors import Location, SpecError
 from ...source import Source, parse_yaml
+from ..data.inputs import Inputs
+from ..train.config import Target, TrainSettings
 
 MAX_STUDY_BYTES = 1024 * 1024
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]{0,39}$")]
@@ -32,25 +34,13 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
-class TrainSettings(_Strict):
-    """Optimisation settings shared by every run of the study."""
-
-    epochs: int = Field(10, ge=1, le=100_000)
-    batch_size: int = Field(8, ge=1, le=65_536)
-    lr: float = Field(0.01, gt=0, le=10)
-    momentum: float = Field(0.9, ge=0, lt=1)
-    augment: Literal["none", "random", "expand"] = "none"
-    limit: int | None = Field(None, ge=1)
-    workers: int = Field(1, ge=0, le=64)
-
-
 class RunSpec(_Strict):
     """One experiment: what the network sees and what it learns."""
 
     name: Name
     label: Label | None = None
-    input: Literal["gray", "gray+seg"] = "gray"
-    target: Literal["post", "raw", "exact", "lidar"] = "post"
+    input: Annotated[Inputs, Field(strict=False)] = Inputs.GRAY
+    target: Annotated[Target, Field(strict=False)] = Target.POST
     kind: Literal["scratch", "warm"] = "scratch"  # warm: from the specs trained alone first
 
     @property

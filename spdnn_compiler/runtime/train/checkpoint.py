@@ -1,26 +1,38 @@
-"""Checkpoints are data: tensors, numbers and strings, loaded with ``weights_only=True``.
+"""The checkpoint: one typed :class:`Checkpoint`, written and read only here.
 
-A checkpoint holds the weights, the optimizer state, epoch and step, the Python, NumPy and torch
-RNG states, the run's config, the merged spec (YAML text) and the sha256 of the model source.
-It is written to a temporary file in the destination folder, flushed, fsynced and renamed, so a
-crash at any moment leaves either the old file or the new one, never half of one.
+A checkpoint is data (tensors, numbers, strings), loaded with ``weights_only=True`` after its
+zip directory has been checked against a size cap, and validated field by field before any
+use (:meth:`Checkpoint.from_payload`; a wrong field is named in the error). It holds the
+weights, the optimizer state, epoch and step, every RNG state, the run's :class:`TrainConfig`,
+the merged spec (YAML text), the sha256 of the model's code, the history of every epoch and the
+convergence record. It is written to a temporary file in the destination folder, flushed,
+fsynced and renamed, so a crash at any moment leaves either the old file or the new one.
+
+Version 1 files (before the typed config) are read too: their settings were the paper's SGD.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import tempfile
+import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from pydantic import ValidationError
 
 from ...errors import Location, ModelError, OutputError
+from .config import Recipe, TrainConfig
 
 FORMAT = "spdnnc-checkpoint"
-VERSION = 1
+VERSION = 2
+MAX_UNPACKED = 2 * 1024**3  # bytes the zip entries may inflate to (a paper model: ~6 MB)
+HINT = "checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
 
 
 def rng_state() -> dict[str, Any]:
@@ -50,9 +62,162 @@ def set_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def save(path: Path, payload: dict[str, Any]) -> None:
-    """Write a checkpoint atomically: temporary file, flush, fsync, rename, fsync the folder."""
-    payload = {"format": FORMAT, "version": VERSION, **payload}
+@dataclass
+class Checkpoint:
+    """Everything a run saves at the end of an epoch."""
+
+    config: TrainConfig
+    model: dict[str, torch.Tensor]
+    source_sha256: str
+    spec_yaml: str | None = None  # None for a hand-written model
+    model_file: str | None = None
+    optimizer: dict[str, Any] | None = None
+    epoch: int = 0
+    step: int = 0
+    best_val_loss: float = math.inf
+    best_epoch: int = 0
+    history: list[dict[str, Any]] = field(default_factory=list)
+    rng: dict[str, Any] | None = None
+    parameters: int = 0
+    converged: bool = False
+
+    def to_payload(self) -> dict[str, Any]:
+        """The pickled content: plain data only."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "config": self.config.to_dict(),
+            "model": self.model,
+            "source_sha256": self.source_sha256,
+            "spec_yaml": self.spec_yaml,
+            "model_file": self.model_file,
+            "optimizer": self.optimizer,
+            "epoch": self.epoch,
+            "step": self.step,
+            "best_val_loss": self.best_val_loss,
+            "best_epoch": self.best_epoch,
+            "history": self.history,
+            "rng": self.rng,
+            "parameters": self.parameters,
+            "converged": self.converged,
+        }
+
+    @classmethod
+    def from_payload(cls, data: object, where: str) -> Checkpoint:
+        """Validate an unpickled payload field by field; a ModelError names the bad field."""
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise ModelError("not an spdnnc checkpoint", Location(where), hint=HINT)
+        version = data.get("version")
+        if version not in (1, VERSION):
+            raise ModelError(
+                f"checkpoint version {str(version)[:20]} is not supported (this spdnnc reads "
+                f"versions 1 and {VERSION})",
+                Location(where),
+            )
+        check = _Checker(data, where)
+        return cls(
+            config=_config(data.get("config"), version, where),
+            model=check.weights("model"),
+            source_sha256=check.text("source_sha256"),
+            spec_yaml=check.text("spec_yaml", optional=True),
+            model_file=check.text("model_file", optional=True),
+            optimizer=check.mapping("optimizer", optional=True),
+            epoch=check.count("epoch"),
+            step=check.count("step"),
+            best_val_loss=check.loss("best_val_loss"),
+            best_epoch=check.count("best_epoch", default=0),
+            history=check.rows("history"),
+            rng=check.mapping("rng", optional=True),
+            parameters=check.count("parameters", default=0),
+            converged=bool(data.get("converged", False)),
+        )
+
+
+class _Checker:
+    """Typed reads of a payload's fields, each failure a located ModelError naming the field."""
+
+    def __init__(self, data: dict[Any, Any], where: str) -> None:
+        self.data, self.where = data, where
+
+    def fail(self, key: str, what: str) -> ModelError:
+        return ModelError(
+            f"the checkpoint's '{key}' is {what}", Location(self.where), hint="the file is damaged "
+            "or was not written by spdnnc train; use another checkpoint"
+        )  # fmt: skip
+
+    def text(self, key: str, optional: bool = False) -> Any:
+        value = self.data.get(key)
+        if value is None and optional:
+            return None
+        if not isinstance(value, str) or len(value) > 10_000_000:
+            raise self.fail(key, "missing or not text")
+        return value
+
+    def count(self, key: str, default: int | None = None) -> int:
+        value = self.data.get(key, default)
+        if type(value) is not int or not 0 <= value <= 10**12:
+            raise self.fail(key, "missing or not a count >= 0")
+        return value
+
+    def loss(self, key: str) -> float:
+        value: Any = self.data.get(key)
+        if type(value) not in (int, float) or math.isnan(value) or value < 0:
+            raise self.fail(key, "missing or not a loss >= 0")
+        return float(value)
+
+    def mapping(self, key: str, optional: bool = False) -> Any:
+        value = self.data.get(key)
+        if value is None and optional:
+            return None
+        if not isinstance(value, dict):
+            raise self.fail(key, "missing or not a mapping")
+        return value
+
+    def weights(self, key: str) -> dict[str, torch.Tensor]:
+        value = self.mapping(key)
+        for name, tensor in value.items():
+            if not isinstance(name, str) or not isinstance(tensor, torch.Tensor):
+                raise self.fail(key, "not a mapping of names to tensors")
+            if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+                raise self.fail(key, f"holding NaN or infinite values (in {name[:80]})")
+        return dict(value)
+
+    def rows(self, key: str) -> list[dict[str, Any]]:
+        value = self.data.get(key, [])
+        ok = isinstance(value, list) and all(
+            isinstance(r, dict) and type(r.get("epoch")) is int for r in value
+        )
+        if not ok:
+            raise self.fail(key, "not a list of epoch rows")
+        return list(value)
+
+
+def _config(raw: object, version: object, where: str) -> TrainConfig:
+    """The run's config; version 1 stored the paper's SGD settings as a flat dict."""
+    if not isinstance(raw, dict):
+        raise ModelError(
+            "the checkpoint's 'config' is missing or not a mapping", Location(where), hint=HINT
+        )
+    values = dict(raw)
+    if version == 1:
+        known = set(TrainConfig.model_fields)
+        values = {k: v for k, v in values.items() if k in known and v is not None}
+        if isinstance(values.get("model"), str):
+            values["model"] = values["model"].split(" ") if values["model"] else []
+        values.update(recipe=Recipe.PAPER.value, patience=0, cache=False, workers=0)
+    try:
+        return TrainConfig.model_validate(values)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        name = ".".join(str(p) for p in first["loc"])
+        raise ModelError(
+            f"the checkpoint's 'config.{name}' is invalid: {first['msg']}", Location(where)
+        ) from None
+
+
+def save(path: Path, ckpt: Checkpoint | dict[str, Any]) -> None:
+    """Write a checkpoint (or an init file's payload) atomically: temp, fsync, rename, fsync."""
+    payload = ckpt.to_payload() if isinstance(ckpt, Checkpoint) else ckpt
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
@@ -78,41 +243,64 @@ def save(path: Path, payload: dict[str, Any]) -> None:
         raise
 
 
-def load(path: str | Path) -> dict[str, Any]:
-    """Read a checkpoint without executing anything in it; refuse anything else."""
-    return load_any(path, FORMAT)
+def load(path: str | Path) -> Checkpoint:
+    """Read and validate a training checkpoint without executing anything in it."""
+    return Checkpoint.from_payload(read_payload(path, FORMAT), str(path))
 
 
-def load_any(path: str | Path, kind: str) -> dict[str, Any]:
-    """Read a data file of format ``kind`` (a checkpoint, an init.pt) written by :func:`save`."""
+def is_checkpoint(path: str | Path) -> bool:
+    """True when the file looks like a torch zip checkpoint (by content, not by extension)."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(4)
+        return head == b"PK\x03\x04" and zipfile.is_zipfile(path)
+    except OSError:
+        return False
+
+
+def read_payload(path: str | Path, kind: str) -> dict[str, Any]:
+    """Unpickle a data file of format ``kind`` (a checkpoint, an init.pt) written by :func:`save`.
+
+    The zip's directory is read first: entries that would inflate past :data:`MAX_UNPACKED`
+    are refused before anything is decompressed.
+    """
     file = Path(path)
     if not file.is_file():
-        raise ModelError(
-            "checkpoint not found",
-            Location(str(file)),
-            hint="checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'",
-        )
+        raise ModelError("checkpoint not found", Location(str(file)), hint=HINT)
+    _check_zip(file)
     try:
         data = torch.load(file, map_location="cpu", weights_only=True)
     except Exception as exc:  # any failure to unpickle untrusted bytes means "not a checkpoint"
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "weights_only" in first or "WeightsUnpickler" in first:
+            first = "it holds objects other than tensors and plain data, which spdnnc never loads"
         raise ModelError(
             f"not a readable checkpoint (truncated, or not written by spdnnc train): {first[:200]}",
             Location(str(file)),
+            hint="use a checkpoint written by spdnnc train; never load a file you do not trust",
         ) from None
     if not isinstance(data, dict) or data.get("format") != kind:
         what = "an spdnnc checkpoint" if kind == FORMAT else f"a {kind} file"
-        raise ModelError(
-            f"not {what}",
-            Location(str(file)),
-            hint="checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
-            if kind == FORMAT
-            else "make it with spdnnc inherit",
-        )
-    if data.get("version") != VERSION:
-        raise ModelError(
-            f"checkpoint version {data.get('version')} is not supported "
-            f"(this spdnnc reads version {VERSION})",
-            Location(str(file)),
-        )
+        hint = HINT if kind == FORMAT else "make it with spdnnc inherit"
+        raise ModelError(f"not {what}", Location(str(file)), hint=hint)
     return data
+
+
+def _check_zip(file: Path) -> None:
+    """Refuse a file that is not a zip, or whose entries inflate past the cap."""
+    try:
+        with zipfile.ZipFile(file) as archive:
+            total = sum(info.file_size for info in archive.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        raise ModelError(
+            "not a readable checkpoint (not a zip archive as torch.save writes)",
+            Location(str(file)),
+            hint=HINT,
+        ) from None
+    if total > MAX_UNPACKED:
+        raise ModelError(
+            f"the checkpoint would inflate to {total / 1024**3:.1f} GB (at most "
+            f"{MAX_UNPACKED / 1024**3:.0f} GB are read)",
+            Location(str(file)),
+            hint="a damaged or hostile file; use another checkpoint",
+        )

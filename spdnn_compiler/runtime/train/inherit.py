@@ -25,11 +25,9 @@ import torch
 from ...emit import attr_name
 from ...errors import Location, ModelError
 from ...ir import Graph, Node
-from ...pipeline import compile_paths, compile_specs
 from ...shapes import edge_output_shape
-from ...spec import parse_spec
 from . import checkpoint
-from .model import CANONICAL_FILE, instantiate, plan_from_checkpoint, plan_from_specs
+from .model import instantiate, plan_from_checkpoint, plan_from_specs
 
 Key = tuple[str, int | str]
 
@@ -81,9 +79,8 @@ def _load_part(name: str, path: str) -> _Part:
     """A part's checkpoint, its graph and weights."""
     ckpt = checkpoint.load(path)
     plan = plan_from_checkpoint(ckpt, path, None)
-    assert plan.spec_yaml is not None
-    graph = compile_specs([parse_spec(plan.spec_yaml, CANONICAL_FILE)]).merge.contracted
-    return _Part(name, graph, dict(ckpt["model"]), path)
+    assert plan.graph is not None
+    return _Part(name, plan.graph, ckpt.model, path)
 
 
 def _tensor(part: _Part, key: str) -> torch.Tensor:
@@ -138,9 +135,8 @@ def inherit(
     plan = plan_from_specs(merged_specs, input_channels)
     model = instantiate(plan)
     state = {k: v.clone() for k, v in model.state_dict().items()}
-    original = compile_paths(merged_specs, input_channels).merge.contracted
-    assert plan.spec_yaml is not None
-    graph = compile_specs([parse_spec(plan.spec_yaml, CANONICAL_FILE)]).merge.contracted
+    assert plan.spec_yaml is not None and plan.graph is not None
+    graph = original = plan.graph  # the written-back spec keeps every node's networks
     names = list(original.node("input").networks)
     loaded = []
     for name, path in parts.items():
@@ -196,7 +192,7 @@ def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Pa
 
 def load_init(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
     """The weights of an ``init.pt`` for a model whose code hashes to ``source_sha256``."""
-    data = checkpoint.load_any(path, "spdnnc-init")
+    data = checkpoint.read_payload(path, "spdnnc-init")
     if data["source_sha256"] != source_sha256:
         raise ModelError(
             "this init.pt was built for another merged model",

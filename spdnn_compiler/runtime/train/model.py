@@ -19,8 +19,9 @@ import hashlib
 import sys
 import traceback
 import types
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
@@ -28,6 +29,11 @@ from torch import nn
 from ...errors import Location, ModelError, SpecError
 from ...pipeline import compile_paths, compile_specs
 from ...spec import parse_spec
+from ..data.inputs import Inputs
+
+if TYPE_CHECKING:
+    from ...ir import Graph
+    from .checkpoint import Checkpoint
 
 CANONICAL_FILE = "<spec in checkpoint>"
 
@@ -41,6 +47,14 @@ class ModelPlan:
     spec_yaml: str | None  # the merged spec; None for a hand-written model
     origin: str  # what the user named (spec paths or the model file)
     module_file: str | None = None  # the hand-written model file, if any
+    graph: Graph | None = field(default=None, compare=False)  # the contracted graph built from
+
+    @property
+    def flops(self) -> int | None:
+        """FLOPs per sample at the spec's input size, as the compiler counts them."""
+        from ...shapes import graph_cost
+
+        return graph_cost(self.graph).flops if self.graph is not None else None
 
     @property
     def hand_written(self) -> bool:
@@ -78,8 +92,9 @@ def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
     from ...emit import emit_model
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
-    source = emit_model(compiled.merge.contracted, list(compiled.specs), output_path="model.py")
-    return ModelPlan(source, code_sha256(source), spec_yaml, origin)
+    graph = compiled.merge.contracted
+    source = emit_model(graph, list(compiled.specs), output_path="model.py")
+    return ModelPlan(source, code_sha256(source), spec_yaml, origin, graph=graph)
 
 
 def plan_from_specs(paths: list[str], input_channels: int | None = None) -> ModelPlan:
@@ -87,9 +102,15 @@ def plan_from_specs(paths: list[str], input_channels: int | None = None) -> Mode
     from ...writeback import spec_yaml as write_spec
 
     compiled = compile_paths(paths, input_channels)
-    return plan_from_spec_yaml(
-        write_spec(compiled.merge.contracted, name="merged"), " ".join(paths)
-    )
+    # The canonical source is emitted from the written-back spec, as a checkpoint rebuilds it.
+    return plan_from_spec_yaml(write_spec(compiled.merge.contracted, name="merged"), _short(paths))
+
+
+def _short(paths: list[str]) -> str:
+    """Spec paths as the networks they name: ``8 specs (net1 ... net8)``."""
+    if len(paths) < 3:
+        return ", ".join(paths)
+    return f"{len(paths)} specs ({Path(paths[0]).stem} ... {Path(paths[-1]).stem})"
 
 
 def embedded_spec(path: Path, source: str) -> str | None:
@@ -248,24 +269,23 @@ def parameter_count(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
-def plan_from_checkpoint(ckpt: dict[str, object], where: str, model_file: str | None) -> ModelPlan:
+def plan_from_checkpoint(ckpt: Checkpoint, where: str, model_file: str | None) -> ModelPlan:
     """Rebuild a checkpoint's model plan from the spec it carries (or ``--model FILE``)."""
-    spec = ckpt.get("spec_yaml")
-    stored = ckpt.get("source_sha256")
-    if isinstance(spec, str):
-        plan = plan_from_spec_yaml(spec, where)
+    if ckpt.spec_yaml is not None:
+        plan = plan_from_spec_yaml(ckpt.spec_yaml, where)
     elif model_file is None:
         raise ModelError(
             "this checkpoint is of a hand-written model, which is never stored as code",
             Location(where),
-            hint=f"pass the model file it was trained with: --model {ckpt.get('model_file')}",
+            hint="pass the model file it was trained with: --model "
+            + (ckpt.model_file or "MODEL.py"),
         )
     else:
         plan = plan_from_file(model_file)
-    if plan.source_sha256 != stored:
+    if plan.source_sha256 != ckpt.source_sha256:
         raise ModelError(
             "the model rebuilt for this checkpoint differs from the one it was trained with "
-            f"(source sha256 {plan.source_sha256[:12]} vs {str(stored)[:12]})",
+            f"(source sha256 {plan.source_sha256[:12]} vs {ckpt.source_sha256[:12]})",
             Location(where),
             hint="use the spdnnc version and model file that trained it",
         )
@@ -278,31 +298,57 @@ class Loaded:
 
     model: nn.Module
     plan: ModelPlan
-    checkpoint: dict[str, object] | None  # None when built from specs or a model file
+    checkpoint: Checkpoint | None  # None when built from specs or a model file
     channels: int
     size: tuple[int, int]
+
+    @property
+    def trained(self) -> bool:
+        """True when the weights come from a checkpoint."""
+        return self.checkpoint is not None
+
+    @property
+    def inputs(self) -> Inputs:
+        """What the model sees: the checkpoint's --input, else what its channels say."""
+        if self.checkpoint is not None:
+            return self.checkpoint.config.input
+        return Inputs.GRAY_SEG if self.channels == 2 else Inputs.GRAY
+
+
+def load_weights(net: nn.Module, ckpt: Checkpoint, where: str) -> None:
+    """Load a checkpoint's weights into its model; every tensor's shape and dtype checked."""
+    own = net.state_dict()
+    for key, tensor in ckpt.model.items():
+        mine = own.get(key)
+        if mine is not None and (mine.shape != tensor.shape or mine.dtype != tensor.dtype):
+            raise ModelError(
+                f"the checkpoint's weight {key[:80]} is {tuple(tensor.shape)} {tensor.dtype}, "
+                f"the model's {tuple(mine.shape)} {mine.dtype}",
+                Location(where),
+            )
+    try:
+        net.load_state_dict(ckpt.model)
+    except (RuntimeError, TypeError) as exc:
+        raise ModelError(
+            f"the checkpoint's weights do not fit its model: {exc}"[:400], Location(where)
+        ) from None
 
 
 def load_for_inference(
     model: list[str], model_file: str | None = None, input_channels: int | None = None
 ) -> Loaded:
-    """A checkpoint (``*.pt``, weights loaded), spec files or a model file, in eval mode."""
+    """A checkpoint (recognised by content; weights loaded), spec files or a model file."""
     from . import checkpoint
 
-    ckpt: dict[str, object] | None = None
-    if len(model) == 1 and model[0].endswith((".pt", ".pth")):
+    ckpt: Checkpoint | None = None
+    if len(model) == 1 and checkpoint.is_checkpoint(model[0]):
         ckpt = checkpoint.load(model[0])
         plan = plan_from_checkpoint(ckpt, model[0], model_file)
     else:
         plan = resolve(model, input_channels)
     net = instantiate(plan)
     if ckpt is not None:
-        try:
-            net.load_state_dict(ckpt["model"])  # type: ignore[arg-type]
-        except (RuntimeError, TypeError) as exc:
-            raise ModelError(
-                f"the checkpoint's weights do not fit its model: {exc}"[:400], Location(model[0])
-            ) from None
+        load_weights(net, ckpt, model[0])
     shape = input_shape(net) or (1, 80, 264)
     net.eval()
     return Loaded(net, plan, ckpt, shape[0], (shape[1], shape[2]))

@@ -1,0 +1,150 @@
+"""Click options shared by the runtime's commands, each defined once.
+
+:func:`settings_options` makes the options of :class:`~.train.config.TrainConfig`'s fields from
+the fields themselves (type, bounds, choices, help), so the command line, a study's ``train:``
+block and ``config.json`` cannot disagree. Every generated option defaults to None ("not
+given"): the value then comes from the study file, the recipe or the field's default, in that
+order, and ``--help`` shows the field's default.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import types
+from collections.abc import Callable
+from typing import Annotated, Any, Union, get_args, get_origin
+
+import annotated_types
+import click
+from pydantic import BaseModel
+from pydantic.fields import FieldInfo
+
+F = Callable[..., Any]
+
+
+def echo(text: str) -> None:
+    """A line on stdout that does not break a live progress bar."""
+    from tqdm import tqdm
+
+    tqdm.write(text)
+
+
+def set_threads(threads: int | None) -> None:
+    """Intra-op threads for torch (default: torch's own choice)."""
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+class FiniteFloatRange(click.FloatRange):
+    """A float range that also refuses nan and inf (which compare false with any bound)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
+def _bounds(info: FieldInfo) -> dict[str, Any]:
+    found: dict[str, Any] = {}
+    inner = _base(info.annotation)
+    extra = list(getattr(inner, "__metadata__", ())) if get_origin(inner) is Annotated else []
+    extra = [m for e in extra for m in (e.metadata if isinstance(e, FieldInfo) else [e])]
+    for item in [*info.metadata, *extra]:
+        for attr, key in (("ge", "min"), ("gt", "min"), ("le", "max"), ("lt", "max")):
+            if isinstance(item, getattr(annotated_types, attr.capitalize())):
+                found[key] = getattr(item, attr)
+                if attr in ("gt", "lt"):
+                    found[f"{key}_open"] = True
+    return found
+
+
+def _base(annotation: Any) -> Any:
+    """``int | None`` -> int; ``Annotated[float, ...] | None`` -> ``Annotated[float, ...]``."""
+    if get_origin(annotation) in (Union, types.UnionType):
+        annotation = next(a for a in get_args(annotation) if a is not type(None))
+    return annotation
+
+
+def _plain(annotation: Any) -> Any:
+    """The bare type: ``Annotated[float, ...] | None`` -> float."""
+    base = _base(annotation)
+    return get_args(base)[0] if get_origin(base) is Annotated else base
+
+
+def _click_type(info: FieldInfo) -> Any:
+    base = _plain(info.annotation)
+    bounds = _bounds(info)
+    if isinstance(base, type) and issubclass(base, enum.Enum):
+        return click.Choice([m.value for m in base])
+    if base is int:
+        return click.IntRange(bounds.get("min"), bounds.get("max"))
+    if base is float:
+        return FiniteFloatRange(
+            bounds.get("min"),
+            bounds.get("max"),
+            min_open=bounds.get("min_open", False),
+            max_open=bounds.get("max_open", False),
+        )
+    return click.STRING
+
+
+def _shown(name: str, default: Any) -> str:
+    from .train.config import RECIPES, Recipe
+
+    if isinstance(default, enum.Enum):
+        return str(default.value)
+    if default is None:
+        return "from --recipe" if name in RECIPES[Recipe.DEFAULT] else "none"
+    return str(default)
+
+
+def settings_options(model: type[BaseModel], names: list[str]) -> Callable[[F], F]:
+    """A decorator adding ``--name`` options for the model's fields ``names``."""
+
+    def decorate(func: F) -> F:
+        for name in reversed(names):
+            info = model.model_fields[name]
+            flag = "--" + name.replace("_", "-")
+            help_text = f"{info.description} [default: {_shown(name, info.default)}]"
+            if _plain(info.annotation) is bool:
+                option = click.option(f"{flag}/--no-{flag[2:]}", name, default=None, help=help_text)
+            else:
+                option = click.option(
+                    flag, name, type=_click_type(info), default=None, help=help_text
+                )
+            func = option(func)
+        return func
+
+    return decorate
+
+
+def given(values: dict[str, Any], names: list[str]) -> dict[str, Any]:
+    """The options of ``names`` that were given on the command line."""
+    return {k: values[k] for k in names if values.get(k) is not None}
+
+
+model_file_option = click.option(
+    "--model",
+    "model_file",
+    type=click.Path(dir_okay=False),
+    help="The model file of a checkpoint of a hand-written model.",
+)
+threads_option = click.option(
+    "--threads", type=click.IntRange(1, 1024), help="torch (and engine) intra-op threads."
+)
+device_option = click.option(
+    "--device",
+    type=click.Choice(["cpu", "cuda", "auto"]),
+    default="auto",
+    show_default=True,
+    help="Where to run: cpu, cuda, or auto (CUDA when available).",
+)
+
+
+def json_option(help_text: str) -> Callable[[F], F]:
+    """``--json FILE``."""
+    return click.option("--json", "json_path", type=click.Path(dir_okay=False), help=help_text)

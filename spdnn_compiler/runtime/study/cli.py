@@ -1,0 +1,104 @@
+"""Commands of the study wing: ``spdnnc experiment run`` and ``spdnnc report`` (wiring only)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from ...clitools import reports_errors
+from ..options import device_option, echo, set_threads, threads_option
+
+
+def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[int, ...] | None:
+    """``--seeds 0,1,2``."""
+    if value is None:
+        return None
+    try:
+        seeds = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter("expected seeds such as 0,1,2", ctx, param) from None
+    if not 1 <= len(seeds) <= 16 or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise click.BadParameter("1 to 16 distinct seeds >= 0", ctx, param)
+    return seeds
+
+
+@click.group("experiment")
+def experiment_group() -> None:
+    """Run a study described in a file (the paper's four experiments, an ablation)."""
+
+
+@experiment_group.command("run")
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option(
+    "--data",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Data folder with targets (spdnnc data synth + spdnnc data targets).",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Study folder: runs/, examples/, results.json, tables.txt.",
+)
+@click.option("--epochs", type=click.IntRange(1, 100_000), help="Override the study's epochs.")
+@click.option("--seeds", callback=_seeds, help="Override the study's seeds, e.g. 0,1,2.")
+@click.option("--limit", type=click.IntRange(1), help="Use only the first N training samples.")
+@click.option(
+    "--ablation",
+    is_flag=True,
+    help="Also train each spec alone (the study's "
+    "ablation setting) and time merged against separate training steps.",
+)
+@device_option
+@threads_option
+@reports_errors
+def experiment_run_command(
+    study: str,
+    data: str,
+    out: str,
+    epochs: int | None,
+    seeds: tuple[int, ...] | None,
+    limit: int | None,
+    ablation: bool,
+    device: str,
+    threads: int | None,
+) -> None:
+    """Train and evaluate every run of STUDY, then print and write the paper's tables.
+
+    Finished runs are skipped and an interrupted one resumes, so the same command continues a
+    study after a crash. Then: spdnnc report OUT -o report.html
+    """
+    from .runner import Options, run_study
+
+    set_threads(threads)
+    options = Options(epochs, seeds, limit, ablation, device, threads)
+    try:
+        run_study(study, data, out, options, echo)
+    except KeyboardInterrupt:
+        click.echo("\ninterrupted: finished runs are kept; the same command continues", err=True)
+        sys.exit(130)
+
+
+@click.command("report")
+@click.argument("study_dir", type=click.Path(file_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="HTML file to write (self-contained: images inline).",
+)
+@reports_errors
+def report_command(study_dir: str, output: str) -> None:
+    """Write one self-contained HTML page with the results of a study folder."""
+    from .report import write_report
+
+    click.echo(f"wrote: {write_report(Path(study_dir), Path(output))}")
+
+
+def commands() -> list[click.Command]:
+    """The wing's commands, for the top-level CLI."""
+    return [experiment_group, report_command]

@@ -1,0 +1,151 @@
+"""Commands of the training wing: ``spdnnc train`` and ``spdnnc inherit`` (wiring only).
+
+The options of ``train`` are made from :class:`.config.TrainConfig`'s fields; torch is
+imported inside each command, so loading the CLI stays light.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ...clitools import reports_errors
+from ..options import echo, given, set_threads, settings_options
+from .config import TrainConfig
+
+# The run's own settings (the study's per-run ones and the optimisation recipe).
+TRAIN_FIELDS = [
+    "input", "target", "seed", "device", "threads", "init",
+    *[n for n in TrainConfig.model_fields if n not in ("data", "out", "model", "input", "target",
+                                                        "seed", "device", "threads", "init")],
+]  # fmt: skip
+
+
+@click.command("train")
+@click.argument("model", nargs=-1, required=True)
+@click.option(
+    "--data",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.",
+)
+@settings_options(TrainConfig, TRAIN_FIELDS)
+@click.option(
+    "--input-channels",
+    type=click.IntRange(1, 2),
+    help="Override the specs' input channels (default: those --input gives).",
+)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
+@reports_errors
+def train_command(
+    model: tuple[str, ...],
+    data: str,
+    out: str,
+    input_channels: int | None,
+    resume: bool,
+    **settings: Any,
+) -> None:
+    """Train MODEL (spec files, or an emitted or hand-written model.py) on a data folder.
+
+    \b
+    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp2
+    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp1 --input gray+seg
+    spdnnc train generated/model.py --data data/synth --out runs/p --recipe paper
+    torchrun --nproc_per_node=2 -m spdnn_compiler train ...   (DistributedDataParallel)
+
+    Loss: MSE over the target's valid pixels. The default recipe (AdamW, cosine schedule with
+    warm-up, photometric augmentation, early stopping) is documented in docs/training.md;
+    --recipe paper is the paper's SGD with Nesterov momentum at a constant lr. Validation on
+    the 'val' split every epoch. Ctrl-C or a crash keeps RUN/last.pt; continue with --resume.
+    """
+    from .run import train_run
+
+    cfg = TrainConfig.model_validate(
+        {"data": data, "out": out, "model": list(model), **given(settings, TRAIN_FIELDS)}
+    )
+    set_threads(cfg.threads)
+    try:
+        train_run(cfg, input_channels, resume, echo)
+    except KeyboardInterrupt:
+        last = Path(out) / "last.pt"
+        kept = f"{last} is intact" if last.is_file() else "no epoch had finished"
+        click.echo(f"\ninterrupted: {kept}; continue with the same command and --resume", err=True)
+        sys.exit(130)
+
+
+def _part(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> dict[str, str]:
+    """``--from NAME=CKPT`` (repeated)."""
+    parts: dict[str, str] = {}
+    for item in value:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise click.BadParameter(
+                f"expected NAME=CKPT, e.g. net1=runs/net1/best.pt, got {item!r}", ctx, param
+            )
+        if name in parts:
+            raise click.BadParameter(f"network {name!r} is given twice", ctx, param)
+        parts[name] = path
+    if not parts:
+        raise click.BadParameter("give at least one --from NAME=CKPT", ctx, param)
+    return parts
+
+
+@click.command("inherit")
+@click.argument("specs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "--from",
+    "parts",
+    multiple=True,
+    callback=_part,
+    metavar="NAME=CKPT",
+    help="A part's trained checkpoint, named after its network (repeat per part).",
+)
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The init file to write (for spdnnc train --init).",
+)
+@click.option(
+    "--input-channels",
+    type=click.IntRange(1, 2),
+    help="Override the specs' input channels (2 for gray+seg).",
+)
+@reports_errors
+def inherit_command(
+    specs: tuple[str, ...], parts: dict[str, str], output: str, input_channels: int | None
+) -> None:
+    """Starting weights for the model merged from SPECS, from its parts' checkpoints.
+
+    \b
+    spdnnc inherit specs/paper/*.yaml --from net1=runs/net1/best.pt ... -o init.pt
+    spdnnc train specs/paper/*.yaml --init init.pt --data DIR --out runs/warm
+
+    A node shared by several parts takes the mean of their layers; a node concatenating several
+    inputs takes, for each input's slice, the parts' weights for that input divided by the
+    number of parts sharing the node (its pre-activation is the mean of theirs); batch-norm
+    parameters and statistics are averaged; nodes no part covers keep random weights.
+    """
+    from .inherit import inherit, write_init
+
+    result = inherit(list(specs), parts, input_channels)
+    for node, sources in result.sources.items():
+        click.echo(f"{node}: mean of {', '.join(sources)}")
+    if result.random:
+        click.echo(f"random initialisation (no part given covers them): {', '.join(result.random)}")
+    click.echo(f"wrote: {write_init(result, parts, output)}")
+
+
+def commands() -> list[click.Command]:
+    """The wing's commands, for the top-level CLI."""
+    return [train_command, inherit_command]

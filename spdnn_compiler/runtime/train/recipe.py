@@ -1,0 +1,110 @@
+"""The optimisation recipe as code: optimizer, learning rate per step, precision, convergence.
+
+Every function here is pure or builds one object from a resolved :class:`TrainSettings`, so the
+learning rate of step k is a function of k alone (a resumed run needs no scheduler state).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from .config import Optimizer, Precision, Schedule, TrainSettings
+
+CONVERGED_GAIN = 0.01  # converged: the best validation loss improved < 1 % over the window
+CONVERGENCE_WINDOW = 3  # epochs, when patience is 0 (no early stopping)
+
+
+def make_optimizer(model: nn.Module, s: TrainSettings) -> torch.optim.Optimizer:
+    """SGD (Nesterov when momentum > 0) or AdamW; no weight decay on biases and norms."""
+    assert s.lr is not None and s.momentum is not None and s.weight_decay is not None
+    decay = [p for p in model.parameters() if p.requires_grad and p.ndim > 1]
+    rest = [p for p in model.parameters() if p.requires_grad and p.ndim <= 1]
+    groups = [
+        {"params": decay, "weight_decay": s.weight_decay},
+        {"params": rest, "weight_decay": 0.0},
+    ]
+    if s.optimizer is Optimizer.ADAMW:
+        return torch.optim.AdamW(groups, lr=s.lr, betas=(s.momentum, 0.999))
+    return torch.optim.SGD(groups, lr=s.lr, momentum=s.momentum, nesterov=s.momentum > 0)
+
+
+def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings) -> float:
+    """The learning rate of optimizer step ``step`` (0-based) of ``total``."""
+    assert s.lr is not None and s.warmup_epochs is not None
+    warmup = min(int(round(s.warmup_epochs * steps_per_epoch)), max(total - 1, 0))
+    if s.schedule is Schedule.ONECYCLE:  # linear up over 30 %, cosine down to lr / 1e4
+        peak = max(int(0.3 * total), 1)
+        if step < peak:
+            return s.lr * (0.04 + 0.96 * step / peak)
+        frac = (step - peak) / max(total - peak, 1)
+        return s.lr * (1e-4 + (1 - 1e-4) * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
+    if step < warmup:
+        return s.lr * (step + 1) / (warmup + 1)
+    if s.schedule is Schedule.COSINE:
+        frac = (step - warmup) / max(total - warmup, 1)
+        return s.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
+    return s.lr
+
+
+def bf16_is_fast(device: torch.device) -> bool:
+    """True where bf16 autocast is fast: AMX or AVX-512 BF16 CPUs, bf16-capable GPUs."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
+    probe_avx = getattr(torch.cpu, "_is_avx512_bf16_supported", None)
+    try:
+        return bool((probe and probe()) or (probe_avx and probe_avx()))
+    except RuntimeError:
+        return False
+
+
+def resolve_precision(wanted: Precision, device: torch.device) -> Precision:
+    """fp32 or bf16: ``auto`` picks bf16 only where it is fast; ``bf16`` needs support."""
+    from ...errors import ModelError
+
+    if wanted is Precision.FP32:
+        return Precision.FP32
+    fast = bf16_is_fast(device)
+    if wanted is Precision.BF16 and not fast:
+        raise ModelError(
+            f"--precision bf16 needs a CPU with AMX or AVX-512 BF16 (or a bf16 GPU); this "
+            f"{device.type} has neither",
+            hint="use --precision fp32 or auto",
+        )
+    return Precision.BF16 if fast else Precision.FP32
+
+
+@contextlib.contextmanager
+def autocast(precision: Precision, device: torch.device) -> Iterator[None]:
+    """bf16 autocast around the forward pass, or nothing for fp32."""
+    if precision is Precision.BF16:
+        with torch.autocast(device_type=device.type, dtype=torch.bfloat16):
+            yield
+    else:
+        yield
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Whether the validation loss has stopped improving."""
+
+    converged: bool
+    window: int
+    gain: float  # relative improvement of the best loss over the last ``window`` epochs
+
+
+def convergence(val_losses: Sequence[float], patience: int) -> Convergence:
+    """Converged when the best loss of the last K epochs beats the best before by < 1 %."""
+    window = patience or CONVERGENCE_WINDOW
+    if len(val_losses) <= window:
+        return Convergence(False, window, math.inf)
+    before = min(val_losses[:-window])
+    recent = min(val_losses[-window:])
+    gain = (before - recent) / before if before > 0 else 0.0
+    return Convergence(gain < CONVERGED_GAIN, window, gain)

@@ -1,0 +1,257 @@
+"""``spdnnc train`` as a function: prepare the run folder, train epoch by epoch, write its files.
+
+Files of a run folder RUN: ``config.json`` (the :class:`TrainConfig`, the precision and device
+actually used, the model's origin and hash, and the run's status: epochs, best epoch,
+converged), ``best.pt`` and ``last.pt`` (:mod:`checkpoint`), ``log.csv`` and ``loss.png``
+(rewritten from the checkpoint's history, so a resume never repeats or loses a row) and
+``steps.jsonl`` (one JSON line per logged step).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ...errors import Location, ModelError
+from ...fileio import write_atomic
+from . import checkpoint
+from .config import TrainConfig
+from .model import ModelPlan, parameter_count
+from .trainer import Trainer
+
+Echo = Callable[[str], None]
+LOG_COLUMNS = (
+    "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
+    "converged",
+)  # fmt: skip
+PLAIN_PROGRESS_S = 30.0  # seconds between progress lines when stderr is not a terminal
+
+
+def write_logs(run: Path, history: list[dict[str, Any]]) -> None:
+    """log.csv and loss.png from the whole history."""
+    lines = [",".join(LOG_COLUMNS)]
+    for row in history:
+        lines.append(",".join(_cell(row.get(c, "")) for c in LOG_COLUMNS))
+    write_atomic(run / "log.csv", "\n".join(lines) + "\n")
+    from ..plots import loss_curves
+
+    write_atomic(run / "loss.png", loss_curves({"": history}))
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def write_config(trainer: Trainer) -> None:
+    """config.json: the settings, what was actually used, and the run's status."""
+    plan = trainer.plan
+    body = {
+        **trainer.cfg.to_dict(),
+        "resolved": trainer.settings.model_dump(mode="json"),
+        "precision_used": trainer.precision.value,
+        "device_used": str(trainer.dist.device),
+        "processes": trainer.dist.world,
+        "model_origin": plan.origin,
+        "source_sha256": plan.source_sha256,
+        "spec_yaml": plan.spec_yaml,
+        "parameters": parameter_count(trainer.model),
+        "torch": torch.__version__,
+        "status": {
+            "epochs_trained": trainer.epoch,
+            "best_epoch": trainer.best_epoch,
+            "best_val_loss": trainer.best if trainer.epoch else None,
+            "converged": trainer.converged,
+        },
+    }
+    text = json.dumps(body, indent=2, sort_keys=True) + "\n"
+    write_atomic(Path(trainer.cfg.out) / "config.json", text)
+
+
+def save(trainer: Trainer, improved: bool) -> None:
+    """best.pt (when improved), then last.pt, then the logs: any kill leaves a resumable state."""
+    if not trainer.dist.is_main:
+        return
+    state = trainer.state()
+    run = trainer.run
+    if improved:
+        checkpoint.save(run / "best.pt", state)
+    checkpoint.save(run / "last.pt", state)
+    write_logs(run, trainer.history)
+    write_config(trainer)
+
+
+def epoch_line(row: dict[str, Any], epochs: int) -> str:
+    """The one summary line printed per epoch."""
+    return (
+        f"epoch {row['epoch']}/{epochs}  train {row['train_loss']:.5f}  val {row['val_loss']:.5f}"
+        f"  PSNR {row['val_psnr']:.2f} dB  RMSE {row['val_rmse']:.4f}  lr {row['lr']:.2e}  "
+        f"{row['samples_per_s']:.1f} samples/s  {row['seconds']:.0f} s"
+        + ("  (converged)" if row.get("converged") else "")
+    )
+
+
+class _Progress:
+    """tqdm on a terminal; a plain line every 30 s otherwise (logs, CI, nohup)."""
+
+    def __init__(self, total: int, desc: str, enabled: bool, echo: Echo) -> None:
+        from tqdm import tqdm
+
+        self.plain = enabled and not sys.stderr.isatty()
+        self.bar = tqdm(total=total, desc=desc, unit="sample", leave=False,
+                        disable=True if (self.plain or not enabled) else None)  # fmt: skip
+        self.total, self.done, self.desc, self.echo = total, 0, desc, echo
+        self.start = self.last = time.perf_counter()
+
+    def update(self, n: int) -> None:
+        self.bar.update(n)
+        self.done += n
+        now = time.perf_counter()
+        if self.plain and now - self.last >= PLAIN_PROGRESS_S:
+            rate = self.done / max(now - self.start, 1e-9)
+            eta = (self.total - self.done) / max(rate, 1e-9)
+            self.echo(f"{self.desc}: {self.done}/{self.total} samples, {rate:.1f}/s, "
+                      f"{eta:.0f} s left in the epoch")  # fmt: skip
+            self.last = now
+
+    def set_postfix(self, **values: Any) -> None:
+        self.bar.set_postfix(**values)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def fit(trainer: Trainer, echo: Echo) -> dict[str, Any]:
+    """Train until the last epoch or early stopping; returns the last history row."""
+    dist, epochs = trainer.dist, trainer.settings.epochs
+    run_start, start_epoch = time.perf_counter(), trainer.epoch
+    while not trainer.finished:
+        start = time.perf_counter()
+        bar = _Progress(len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}",
+                        dist.is_main, echo)  # fmt: skip
+        try:
+            train_loss = trainer.train_epoch(bar)
+        finally:
+            bar.close()
+        row = trainer.end_epoch(train_loss, time.perf_counter() - start)
+        save(trainer, row.pop("improved"))
+        if dist.is_main:
+            done = trainer.epoch - start_epoch
+            eta = (time.perf_counter() - run_start) / done * (epochs - trainer.epoch)
+            echo(epoch_line(row, epochs) + (f"  ETA {eta / 60:.1f} min" if eta > 0 else ""))
+            if trainer.finished and trainer.epoch < epochs:
+                echo(f"early stop: validation improved < 1 % over the last "
+                     f"{trainer.settings.patience} epochs")  # fmt: skip
+        dist.barrier()
+    return trainer.history[-1] if trainer.history else {}
+
+
+def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
+    """Refuse to overwrite a run; returns whether to resume.
+
+    A folder with ``config.json`` but no ``last.pt`` is a run that died before its first
+    epoch: it is started again (with or without ``--resume``), nothing to delete by hand.
+    """
+    last, config = run / "last.pt", run / "config.json"
+    if resume and not last.is_file():
+        if config.is_file():
+            echo(f"{run}: the run died before its first epoch; starting it again")
+            return False
+        raise ModelError(
+            "there is no run to resume here (no last.pt)",
+            Location(str(run)),
+            hint="start it without --resume",
+        )
+    if not resume and last.is_file():
+        raise ModelError(
+            "this folder already holds a training run",
+            Location(str(run)),
+            hint="continue it with --resume, or choose another --out",
+        )
+    if not resume and config.is_file():
+        echo(f"{run}: the run died before its first epoch; starting it again")
+    try:
+        run.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        message = f"cannot create the run folder: {exc.strerror}"
+        raise ModelError(message, Location(str(run))) from None
+    return resume
+
+
+def plan_model(cfg: TrainConfig, input_channels: int | None) -> ModelPlan:
+    """The run's model: spec files merged with the channels ``--input`` gives, or a model.py."""
+    from .model import resolve
+
+    specs = all(m.endswith((".yaml", ".yml")) for m in cfg.model)
+    channels = input_channels if input_channels is not None or not specs else cfg.input.channels
+    return resolve(cfg.model, channels)
+
+
+def train_run(
+    cfg: TrainConfig,
+    input_channels: int | None,
+    resume: bool,
+    echo: Echo,
+    plan: ModelPlan | None = None,
+) -> dict[str, Any]:
+    """The whole ``spdnnc train``: plan the model, prepare the run, train, checkpoint."""
+    from .distributed import setup, teardown
+
+    dist = setup(cfg.device.value)
+    try:
+        run = Path(cfg.out)
+        quiet: Echo = lambda _text: None  # noqa: E731 - every rank decides, rank 0 speaks
+        resume = prepare_folder(run, resume, echo if dist.is_main else quiet)
+        dist.barrier()
+        plan = plan or plan_model(cfg, input_channels)
+        trainer = Trainer(cfg, plan, dist)
+        if resume:
+            trainer.restore(checkpoint.load(run / "last.pt"), str(run / "last.pt"))
+            if dist.is_main:
+                write_logs(run, trainer.history)  # a kill after last.pt left them one short
+            if trainer.finished:
+                echo(_finished_line(trainer))
+                return trainer.history[-1] if trainer.history else {}
+        elif dist.is_main:
+            write_config(trainer)
+        if dist.is_main:
+            echo(_start_line(trainer, resume))
+        last = fit(trainer, echo)
+        if dist.is_main:
+            echo(f"done: {run / 'last.pt'}, best validation loss {trainer.best:.5f} (epoch "
+                 f"{trainer.best_epoch}) in {run / 'best.pt'}")  # fmt: skip
+        return last
+    finally:
+        teardown(dist)
+
+
+def _finished_line(trainer: Trainer) -> str:
+    if trainer.converged and trainer.settings.patience:
+        return (f"{trainer.run} converged after {trainer.epoch} epochs already (early stop); "
+                "pass --patience 0 and a larger --epochs to train on")  # fmt: skip
+    return (f"{trainer.run} has trained {trainer.epoch} epochs already; pass a larger "
+            "--epochs to extend it")  # fmt: skip
+
+
+def _start_line(trainer: Trainer, resume: bool) -> str:
+    dist, s = trainer.dist, trainer.settings
+    where = f"{dist.world} processes" if dist.active else str(dist.device)
+    return (
+        f"model {trainer.plan.origin}: {parameter_count(trainer.model):,} parameters, input "
+        f"{trainer.train_set.channels}x{trainer.size[0]}x{trainer.size[1]}; "
+        f"{len(trainer.train_set)} training / {len(trainer.val_set)} validation samples; "
+        f"{where}, {trainer.precision.value}; recipe {s.recipe.value} "
+        f"({_value(s.optimizer)} lr {s.lr:g}, {_value(s.schedule)}, augment {_value(s.augment)})"
+        + (f"; resuming after epoch {trainer.epoch}" if resume else "")
+    )
+
+
+def _value(member: Any) -> str:
+    return str(getattr(member, "value", member))
