@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from spdnn_compiler.errors import DataError
-from spdnn_compiler.runtime.data import cache
+from spdnn_compiler.runtime.data import cache, kitti
 from spdnn_compiler.runtime.data.dataset import DepthDataset
 from spdnn_compiler.runtime.data.io import read_png16, write_png16
 from spdnn_compiler.runtime.data.samples import KEYS
@@ -160,11 +160,33 @@ def test_a_cache_too_large_for_the_disk_is_refused(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_kitti_layout(synth_dir: Path, tmp_path: Path) -> None:
+    """A KITTI folder (sparse GT, per-frame calibration, no manifest): cached == uncached."""
+    root = tmp_path / "training"
+    calib = kitti.StereoCalib(700.0, 0.54, 100.0, 30.0)
+    rng = np.random.default_rng(1)
+    for path in sorted((synth_dir / "image_2").glob("*_10.png")):
+        for folder in ("image_2", "image_3"):
+            (root / folder).mkdir(parents=True, exist_ok=True)
+            (root / folder / path.name).write_bytes((synth_dir / folder / path.name).read_bytes())
+        for folder in ("disp_occ_0", "disp_noc_0"):
+            disp = read_png16(synth_dir / folder / path.name)
+            write_png16(root / folder / path.name, np.where(rng.random(disp.shape) < 0.3, disp, 0))
+        frame = path.stem.split("_")[0]
+        kitti.write_calib(root / "calib_cam_to_cam" / f"{frame}.txt", calib, (64, 212))
+    options: dict[str, Any] = {"target": "exact", "truth": "lidar", "augment": "random"}
+    plain = DepthDataset(root, "train", **options)
+    cached = DepthDataset(root, "train", cache=True, jobs=1, **options)
+    assert cached.cache is not None and cached.cache.path.parent == root / ".cache"
+    _assert_same_items(plain, cached)
+    assert not bool(cached[0]["valid"].all()) and bool(cached[0]["valid"].any())  # sparse
+
+
 _RACER = """
     import os, sys, time
     from pathlib import Path
     import numpy as np
-    from spdnn_compiler.runtime.data import cache
+    from spdnn_compiler.runtime.data import cache, kitti
     from spdnn_compiler.runtime.data.samples import SampleSpec
     from spdnn_compiler.runtime.data.sources import open_source
 
