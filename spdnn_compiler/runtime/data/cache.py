@@ -275,7 +275,7 @@ def _build(
     found = _valid_entry(final, key, names, spec)
     if found is None:
         raise DataError("the data cache just built is incomplete", Location(str(final)))
-    _prune(folder, options, key)
+    _prune(folder, options, key, str(source.root))
     return found
 
 
@@ -328,8 +328,8 @@ def _remove_dead_temporaries(folder: Path) -> None:
             continue
 
 
-def _prune(folder: Path, options: str, key: str) -> None:
-    """Remove the other entries of the same options: their source files have changed since."""
+def _prune(folder: Path, options: str, key: str, root: str) -> None:
+    """Remove the other entries of the same options and data folder: their files have changed."""
     for path in folder.iterdir():
         if path.name == key or path.name.startswith(".") or not (path / META).is_file():
             continue
@@ -337,5 +337,5 @@ def _prune(folder: Path, options: str, key: str) -> None:
             meta = read_json(path / META, "cache metadata", 1 << 16)
         except DataError:
             continue
-        if isinstance(meta, dict) and meta.get("options") == options:
+        if isinstance(meta, dict) and (meta.get("options"), meta.get("root")) == (options, root):
             shutil.rmtree(path, ignore_errors=True)
