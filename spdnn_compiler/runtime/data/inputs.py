@@ -10,21 +10,20 @@ with OpenCV's BT.601 weights, 8 or 16 bits).
 
 :class:`Inputs` and :class:`Augment` are str-valued enums: ``Inputs("gray+seg")`` parses a
 command-line string, and each member compares equal to its string (``Inputs.GRAY == "gray"``),
-so code and configs written with plain strings keep working.
+so code and configs written with plain strings keep working. The enums import nothing heavy
+(configs and command lines load them on start-up); numpy and OpenCV load on first use.
 """
 
 from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import cv2
-import numpy as np
-
-from ...errors import DataError, Location
 from .classes import NUM_CLASSES
-from .io import _check_photo, _read_checked
+
+if TYPE_CHECKING:
+    import numpy as np
 
 InputsName = Literal["gray", "gray+seg"]
 AugmentName = Literal["none", "random", "expand", "photometric"]
@@ -76,6 +75,8 @@ class Augment(StrEnum):
 
 def to_unit(image: np.ndarray) -> np.ndarray:
     """A gray image as float32 in [0, 1]: uint8 / 255, uint16 / 65535, float clipped."""
+    import numpy as np
+
     if image.dtype == np.uint8:
         return image.astype(np.float32) / np.float32(255.0)
     if image.dtype == np.uint16:
@@ -91,6 +92,9 @@ def model_input(gray: np.ndarray, labels: np.ndarray | None, size: tuple[int, in
     ``gray`` (h,w) uint8, uint16 or float in [0, 1]: converted by :func:`to_unit`, then area
     averaged. ``labels`` (h,w) uint8 class ids or None: nearest neighbour, / (NUM_CLASSES - 1).
     """
+    import cv2
+    import numpy as np
+
     if gray.ndim != 2:
         raise ValueError(f"model_input takes a gray (H,W) image, got shape {gray.shape}")
     h, w = size
@@ -104,6 +108,9 @@ def model_input(gray: np.ndarray, labels: np.ndarray | None, size: tuple[int, in
 
 def _area(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Area-averaged resize of a float32 (h,w) image to (H,W), clipped back into [0, 1]."""
+    import cv2
+    import numpy as np
+
     h, w = size
     small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     return np.clip(small, 0.0, 1.0)  # (H,W); averaging never leaves [0,1] beyond rounding
@@ -116,6 +123,12 @@ def read_gray_unit(path: Path, photo_only: bool = False) -> np.ndarray:
     single-channel file is refused (DataError) as a depth or disparity map, which is what such
     a file in a data folder's image folder is.
     """
+    import cv2
+    import numpy as np
+
+    from ...errors import DataError, Location
+    from .io import _check_photo, _read_checked
+
     image, mode = _read_checked(Path(path), cv2.IMREAD_UNCHANGED)
     if photo_only:
         _check_photo(mode, Path(path))
