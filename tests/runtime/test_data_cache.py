@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -158,6 +159,22 @@ def test_a_cache_too_large_for_the_disk_is_refused(
         DepthDataset(synth_dir, "train", cache=True, cache_dir=tmp_path)
     assert "--no-cache" in (info.value.hint or "")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_full_data_disk_falls_back_to_the_user_cache(
+    synth_copy: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    usage = shutil.disk_usage
+
+    def fake(path: Any) -> Any:  # no room beside the data; plenty in the user cache
+        real = usage(path)
+        return real._replace(free=0) if cache.FOLDER in Path(path).parts else real
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setattr(shutil, "disk_usage", fake)
+    data = DepthDataset(synth_copy, "val", cache=True, jobs=1)
+    assert data.cache is not None and data.cache.path.is_relative_to(tmp_path / "xdg")
+    assert not any((synth_copy / ".cache").iterdir())  # made, but left empty
 
 
 def test_kitti_layout(synth_dir: Path, tmp_path: Path) -> None:

@@ -46,6 +46,7 @@ META = "meta.json"
 NAMES = "names.json"
 DISK_SHARE = 0.5  # a cache may take at most this share of the free disk space
 _CODE = ("samples.py", "inputs.py", "camera.py", "sources.py", "io.py")
+_HINT = "pass --no-cache to read the PNGs every epoch, or set XDG_CACHE_HOME to a writable folder"
 _SOURCES: dict[str, DataSource] = {}  # the pool's workers (forked) find the source here
 
 
@@ -198,14 +199,19 @@ def open_cache(
         found = _valid_entry(folder / key, key, names, spec)
         if found is not None:
             return found
-    writable = next((f for f in folders if _writable(f)), None)
-    if writable is None:
-        raise DataError(
-            "no writable folder for the data cache",
-            Location(str(folders[0])),
-            hint="pass --cache-dir DIR, or --no-cache to read the PNGs every epoch",
-        )
-    return _build(writable, source, split, names, spec, options, key, jobs)
+    refused: list[DataError] = []
+    for folder in folders:  # the first writable one with room
+        if not _writable(folder):
+            continue
+        try:
+            _check_space(folder, len(names), spec, split)
+        except DataError as exc:
+            refused.append(exc)
+            continue
+        return _build(folder, source, split, names, spec, options, key, jobs)
+    if refused:
+        raise refused[0]
+    raise DataError("no writable folder for the data cache", Location(str(folders[0])), hint=_HINT)
 
 
 def _check_space(folder: Path, count: int, spec: SampleSpec, split: str) -> None:
@@ -217,8 +223,7 @@ def _check_space(folder: Path, count: int, spec: SampleSpec, split: str) -> None
             f"the cache of split '{split}' would take {need / 1e9:.2f} GB, more than "
             f"{DISK_SHARE:.0%} of the {free / 1e9:.2f} GB free here",
             Location(str(folder)),
-            hint="pass --no-cache to read the PNGs every epoch, or --cache-dir DIR on a "
-            "larger disk",
+            hint=_HINT + " on a larger disk",
         )
 
 
@@ -249,7 +254,6 @@ def _build(
 ) -> SampleCache:
     """Build the entry in a temporary folder, then rename it to ``folder/key`` atomically."""
     _remove_dead_temporaries(folder)
-    _check_space(folder, len(names), spec, split)
     final, tmp = folder / key, folder / _tmp_name(key)
     try:
         if final.exists():  # damaged (open_cache looked), unless a racing builder just won
@@ -268,7 +272,7 @@ def _build(
         raise DataError(
             f"cannot write the data cache ({exc.strerror or exc})",
             Location(str(tmp)),
-            hint="pass --cache-dir DIR, or --no-cache to read the PNGs every epoch",
+            hint=_HINT,
         ) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
