@@ -139,9 +139,9 @@ def random_photo(rng: np.random.Generator) -> Photo:
         exposure=float(2.0 ** rng.uniform(-1.0, 1.0)),
         gamma=_unit(rng, 0.8, 1.25),
         white=(red, 1.0, blue),
-        noise=_unit(rng, 0.5, 3.5) / 255.0,
-        shot=_unit(rng, 0.0, 0.003),
-        blur=0.0 if rng.random() < 0.4 else _unit(rng, 0.3, 0.9),
+        noise=_unit(rng, 0.5, 2.5) / 255.0,
+        shot=_unit(rng, 0.0, 2e-4),
+        blur=0.0 if rng.random() < 0.4 else _unit(rng, 0.3, 0.7),
     )
 
 
@@ -153,6 +153,19 @@ def auto_exposure(rgb: np.ndarray) -> float:
     """Gain that brings the mean luminance of ``rgb`` (H,W,3) to ``AUTO_TARGET`` (bounded)."""
     mean = float(np.mean(rgb.reshape(-1, 3) @ _LUMA.astype(np.float32)))
     return float(np.clip(AUTO_TARGET / max(mean, 1e-6), *AUTO_GAIN))
+
+
+KNEE = 0.8  # above it highlights roll off smoothly towards 1 instead of clipping
+
+
+def _shoulder(rgb: np.ndarray) -> None:
+    """In place: clip below 0, identity up to ``KNEE``, then KNEE + (1-KNEE)·tanh(excess /
+    (1-KNEE)): bright surfaces keep their texture (stereo matching needs it), C1-smooth."""
+    np.maximum(rgb, 0.0, out=rgb)
+    high = rgb > KNEE
+    if high.any():
+        room = np.float32(1.0 - KNEE)
+        rgb[high] = np.float32(KNEE) + room * np.tanh((rgb[high] - np.float32(KNEE)) / room)
 
 
 @dataclass
@@ -178,7 +191,7 @@ class Develop:
         if self.noise is not None:
             sigma = np.sqrt(np.float32(p.noise**2) + np.float32(p.shot) * np.maximum(rgb, 0))
             rgb += self.noise * sigma
-        np.clip(rgb, 0.0, 1.0, out=rgb)
+        _shoulder(rgb)
         if p.gamma != 1.0:
             np.power(rgb, np.float32(p.gamma), out=rgb)
         return rgb

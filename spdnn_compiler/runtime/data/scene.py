@@ -92,8 +92,8 @@ def _pick(
 
 
 def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
-    """(count, 3) per-object texture contrast (0.3-1.6, log-uniform), scale (0.6-1.6), offset."""
-    contrast = np.exp(rng.uniform(np.log(0.3), np.log(1.6), count))
+    """(count, 3) per-object texture contrast (0.5-1.6, log-uniform), scale (0.6-1.6), offset."""
+    contrast = np.exp(rng.uniform(np.log(0.5), np.log(1.6), count))
     scale = rng.uniform(0.6, 1.6, count)
     offset = rng.uniform(0.0, 200.0, count)
     return np.stack([contrast, scale, offset], axis=1)

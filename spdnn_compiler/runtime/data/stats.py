@@ -270,7 +270,7 @@ def _split_order(split: str) -> tuple[int, str]:
 
 def format_shortcut(moments: dict[str, Moments]) -> str:
     """The depth-brightness lines of ``spdnnc data stats``."""
-    lines = ["depth vs brightness (exact depth <= 80 m vs gray, valid pixels):"]
+    lines = ["depth vs brightness (true depth clipped to 80 m vs gray, valid pixels):"]
     lines.append(f"{'split':<7}{'pixels':>12}{'Pearson':>10}{'partial|row':>13}")
     for split, f in shortcut_figures(moments).items():
         r, p = f["pearson"], f["partial_given_row"]
