@@ -129,6 +129,7 @@ class TrainSettings(BaseModel):
     precision: Precision = _field(Precision.AUTO, "fp32, bf16 autocast, or auto.")
     compile: bool = _field(False, "torch.compile the model (slow first step).")
     cache: bool = _field(True, "Use the preprocessed array cache of the data folder.")
+    tensorboard: bool = _field(False, "Also log to RUN/tensorboard (the tensorboard extra).")
 
     @field_validator("lr", "momentum", "weight_decay", "warmup_epochs", "clip_grad")
     @classmethod
@@ -169,7 +170,7 @@ class TrainConfig(TrainSettings):
 
 # What a resumed run may change: how it runs, not what it computes.
 MAY_CHANGE_ON_RESUME = frozenset(
-    {"epochs", "workers", "threads", "device", "patience", "compile", "cache", "out"}
+    {"epochs", "workers", "threads", "device", "patience", "compile", "cache", "tensorboard", "out"}
 )
 
 

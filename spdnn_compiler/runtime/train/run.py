@@ -22,32 +22,12 @@ from ...errors import Location, ModelError
 from ...fileio import write_atomic
 from . import checkpoint
 from .config import TrainConfig
+from .logs import StepLog, write_logs
 from .model import ModelPlan, parameter_count
 from .trainer import Trainer
 
 Echo = Callable[[str], None]
-LOG_COLUMNS = (
-    "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
-    "converged",
-)  # fmt: skip
 PLAIN_PROGRESS_S = 30.0  # seconds between progress lines when stderr is not a terminal
-
-
-def write_logs(run: Path, history: list[dict[str, Any]]) -> None:
-    """log.csv and loss.png from the whole history."""
-    lines = [",".join(LOG_COLUMNS)]
-    for row in history:
-        lines.append(",".join(_cell(row.get(c, "")) for c in LOG_COLUMNS))
-    write_atomic(run / "log.csv", "\n".join(lines) + "\n")
-    from ..plots import loss_curves
-
-    write_atomic(run / "loss.png", loss_curves({"": history}))
-
-
-def _cell(value: object) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    return f"{value:.6g}" if isinstance(value, float) else str(value)
 
 
 def write_config(trainer: Trainer) -> None:
@@ -130,18 +110,30 @@ class _Progress:
 
 def fit(trainer: Trainer, echo: Echo) -> dict[str, Any]:
     """Train until the last epoch or early stopping; returns the last history row."""
-    dist, epochs = trainer.dist, trainer.settings.epochs
+    dist = trainer.dist
     run_start, start_epoch = time.perf_counter(), trainer.epoch
+    log = StepLog(trainer.run, trainer.step, trainer.settings.tensorboard, dist.is_main)
+    try:
+        return _epochs(trainer, log, echo, run_start, start_epoch)
+    finally:
+        log.close()
+
+
+def _epochs(
+    trainer: Trainer, log: StepLog, echo: Echo, run_start: float, start_epoch: int
+) -> dict[str, Any]:
+    dist, epochs = trainer.dist, trainer.settings.epochs
     while not trainer.finished:
         start = time.perf_counter()
         bar = _Progress(len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}",
                         dist.is_main, echo)  # fmt: skip
         try:
-            train_loss = trainer.train_epoch(bar)
+            train_loss = trainer.train_epoch(bar, log)
         finally:
             bar.close()
         row = trainer.end_epoch(train_loss, time.perf_counter() - start)
         save(trainer, row.pop("improved"))
+        log.epoch(row, trainer.examples)
         if dist.is_main:
             done = trainer.epoch - start_epoch
             eta = (time.perf_counter() - run_start) / done * (epochs - trainer.epoch)

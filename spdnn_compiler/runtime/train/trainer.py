@@ -27,6 +27,7 @@ from . import checkpoint
 from .checkpoint import Checkpoint
 from .config import TrainConfig
 from .distributed import Dist, reduce_sum
+from .logs import STEP_EVERY, StepLog
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
 from .recipe import autocast, convergence, lr_at, make_optimizer, resolve_precision
 
@@ -125,11 +126,16 @@ class Trainer:
         self.model.to(dist.device)
         self.model.to(memory_format=CHANNELS_LAST)  # type: ignore[call-overload]
         self.optimizer = make_optimizer(self.model, self.settings)
-        self.train_set, self.val_set = datasets(cfg, self.size)
+        if dist.is_main:  # rank 0 builds the cache; the others then open it
+            self.train_set, self.val_set = datasets(cfg, self.size)
+        dist.barrier()
+        if not dist.is_main:
+            self.train_set, self.val_set = datasets(cfg, self.size)
         per_rank = math.ceil(len(self.train_set) / dist.world)
         self.steps_per_epoch = math.ceil(per_rank / self.settings.batch_size)
         self.epoch, self.step, self.best, self.best_epoch = 0, 0, math.inf, 0
         self.converged = False
+        self.examples: torch.Tensor | None = None  # (B,1,H,2W) of the last validation
         self.history: list[dict[str, Any]] = []
         self.net: nn.Module = dist.wrap(self.model)
         if self.settings.compile:
@@ -213,7 +219,7 @@ class Trainer:
         self.best, self.best_epoch = ckpt.best_val_loss, ckpt.best_epoch
         self.history, self.converged = list(ckpt.history), ckpt.converged
 
-    def train_epoch(self, bar: Any) -> float:
+    def train_epoch(self, bar: Any, log: StepLog | None = None) -> float:
         """One pass over the training set; returns the mean training loss."""
         s, dist = self.settings, self.dist
         self.net.train()
@@ -238,9 +244,12 @@ class Trainer:
             total += loss.detach().double() * len(x)
             count += len(x)
             bar.update(len(x) * dist.world)
-            if self.step % 20 == 0:  # a host sync for the progress bar, not every step
-                self._check_finite(float(total) / count)
+            if self.step % STEP_EVERY == 0:  # a host sync for the progress bar and the log
+                mean = float(total) / count
+                self._check_finite(mean)
                 rate = count * dist.world / max(time.perf_counter() - start, 1e-9)
+                if log is not None:
+                    log.step(self.step, self.epoch + 1, mean, lr, rate)
                 bar.set_postfix(loss=f"{float(total) / count:.4f}", rate=f"{rate:.1f}/s",
                                 refresh=False)  # fmt: skip
         mean = float(reduce_sum(total, dist)) / max(count * dist.world, 1)
@@ -262,12 +271,15 @@ class Trainer:
         batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)
         self.model.eval()
         sums = torch.zeros(5, dtype=torch.float64, device=dist.device)
+        self.examples = None
         with torch.no_grad():
             for batch in loader(self.val_set, batches, 0, self.cfg, dist):
                 x, target, tvalid, truth, valid = tensors(batch, dist.device)
                 with autocast(self.precision, dist.device):
                     pred = self.model(x)
                 pred = pred.float()
+                if self.examples is None:  # the first images: prediction | truth, side by side
+                    self.examples = torch.cat([pred[:4], truth[:4]], dim=3).cpu()
                 w = tvalid.to(pred.dtype)
                 sums[0] += ((pred - target) ** 2 * w).sum().double()
                 sums[1] += w.sum().double()

@@ -1,0 +1,105 @@
+"""What a run writes besides its checkpoints: log.csv, loss.png, steps.jsonl, TensorBoard.
+
+``log.csv`` and ``loss.png`` are rewritten from the checkpoint's history (so a resume never
+repeats or loses a row); ``steps.jsonl`` gets one JSON line per logged step and is cut back to
+the checkpoint's step on resume; with ``--tensorboard`` the same scalars, per epoch the
+validation metrics, and example depth maps go to ``RUN/tensorboard/`` (needs the tensorboard
+extra: pip install 'spdnn_compiler[tensorboard]').
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ...errors import ModelError
+from ...fileio import write_atomic
+
+LOG_COLUMNS = (
+    "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
+    "converged",
+)  # fmt: skip
+STEP_EVERY = 20  # optimizer steps between step-log lines (and progress-bar updates)
+
+
+def write_logs(run: Path, history: list[dict[str, Any]]) -> None:
+    """log.csv and loss.png from the whole history."""
+    lines = [",".join(LOG_COLUMNS)]
+    for row in history:
+        lines.append(",".join(_cell(row.get(c, "")) for c in LOG_COLUMNS))
+    write_atomic(run / "log.csv", "\n".join(lines) + "\n")
+    from ..plots import loss_curves
+
+    write_atomic(run / "loss.png", loss_curves({"": history}))
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+class StepLog:
+    """steps.jsonl (always, rank 0) and TensorBoard scalars and images (when asked)."""
+
+    def __init__(self, run: Path, step: int, tensorboard: bool, enabled: bool) -> None:
+        self.enabled = enabled
+        self.path = run / "steps.jsonl"
+        self.writer: Any = None
+        if not enabled:
+            return
+        _truncate(self.path, step)
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                raise ModelError(
+                    "--tensorboard needs the tensorboard package",
+                    hint="pip install 'spdnn_compiler[tensorboard]' (or pip install tensorboard)",
+                ) from None
+            self.writer = SummaryWriter(str(run / "tensorboard"), purge_step=step or None)
+
+    def step(self, step: int, epoch: int, loss: float, lr: float, rate: float) -> None:
+        """One line of the step log."""
+        if not self.enabled:
+            return
+        row = {"step": step, "epoch": epoch, "train_loss": loss, "lr": lr, "samples_per_s": rate}
+        with self.path.open("a", encoding="utf-8") as handle:
+            handle.write(json.dumps(row) + "\n")
+        if self.writer is not None:
+            self.writer.add_scalar("train/loss", loss, step)
+            self.writer.add_scalar("train/lr", lr, step)
+            self.writer.add_scalar("train/samples_per_s", rate, step)
+
+    def epoch(self, row: dict[str, Any], examples: torch.Tensor | None) -> None:
+        """Per-epoch scalars, and (B,1,H,W) predictions beside their truth as images."""
+        if self.writer is None:
+            return
+        step = int(row["step"])
+        for key in ("train_loss", "val_loss", "val_psnr", "val_rmse"):
+            self.writer.add_scalar(f"epoch/{key}", float(row[key]), step)
+        if examples is not None:
+            self.writer.add_images("val/prediction_and_truth", examples.clamp(0, 1), step)
+        self.writer.flush()
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+def _truncate(path: Path, step: int) -> None:
+    """Drop the lines past ``step`` (written after the checkpoint a run resumes from)."""
+    if not path.is_file():
+        return
+    kept = []
+    with path.open(encoding="utf-8") as handle:
+        for line in handle:
+            try:
+                if int(json.loads(line)["step"]) <= step:
+                    kept.append(line)
+            except (ValueError, KeyError, TypeError):
+                continue
+    write_atomic(path, "".join(kept))
