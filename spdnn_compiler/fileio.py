@@ -1,5 +1,8 @@
-"""Atomic file writes: a temporary name in the same folder, then a rename.
+"""Bounded reads and atomic writes, for every command.
 
+:func:`read_bounded` is the one reader of a file named from outside: only a regular file
+(a FIFO is opened without blocking and refused, like a folder or a device), at most ``limit``
+bytes. :func:`write_atomic` writes to a temporary name in the same folder, then renames;
 :func:`write_all` stages several files before renaming any, so a set of outputs is written
 whole or not at all; every failure is an :class:`OutputError` naming the path.
 """
@@ -7,14 +10,53 @@ whole or not at all; every failure is an :class:`OutputError` naming the path.
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TypeVar
 
-from .errors import Location, OutputError
+from .errors import DataError, Location, OutputError, SpdnnError
 
 P = TypeVar("P", str, Path)
+
+
+def special_kind(mode: int) -> str:
+    """What a file that is not a regular file is, in words."""
+    kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+             (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
+             (stat.S_ISBLK, "a block device"))  # fmt: skip
+    return next((word for test, word in kinds if test(mode)), "not a regular file")
+
+
+def read_bounded(
+    path: str | Path, limit: int, what: str, error: type[SpdnnError] = DataError
+) -> bytes:
+    """The bytes of ``what`` at ``path``: a regular file of at most ``limit`` bytes.
+
+    Never blocks on a FIFO, never reads a device without end; symlinks are followed (a loop
+    is "cannot read"). Every refusal is an ``error`` naming the path.
+    """
+    file = str(path)
+    try:
+        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise error(f"cannot read {what}: {exc.strerror}", Location(file)) from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise error(f"cannot read {what}: it is {special_kind(mode)}", Location(file))
+    with os.fdopen(fd, "rb") as handle:
+        try:
+            data = handle.read(limit + 1)
+        except OSError as exc:
+            raise error(f"cannot read {what}: {exc.strerror}", Location(file)) from None
+    if len(data) > limit:
+        raise error(
+            f"{what} is larger than {limit:,} bytes", Location(file),
+            hint="check that this is the file you meant",
+        )  # fmt: skip
+    return data
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> Path:

@@ -146,6 +146,28 @@ def inherit_command(
     click.echo(f"wrote: {write_init(result, parts, output)}")
 
 
+@click.command("weights")
+@reports_errors
+def weights_command() -> None:
+    """List the shipped trained models, each usable by name where a checkpoint goes.
+
+    \b
+    spdnnc predict paper-gray photo.jpg -o out/
+    spdnnc eval paper-gray --data data/synth
+
+    Each has a model card beside it (weights/NAME.md): data, recipe, epochs, wall time, test
+    metrics against every baseline, photometric invariance.
+    """
+    from .shipped import shipped_models, weights_dir
+
+    models = shipped_models()
+    if not models:
+        click.echo(f"no shipped models in {weights_dir()} (set SPDNNC_WEIGHTS to another folder)")
+    for shipped in models:
+        click.echo(shipped.summary)
+        click.echo(f"  {shipped.checkpoint}  (card: {shipped.checkpoint.with_suffix('.md')})")
+
+
 def commands() -> list[click.Command]:
     """The wing's commands, for the top-level CLI."""
-    return [train_command, inherit_command]
+    return [train_command, inherit_command, weights_command]

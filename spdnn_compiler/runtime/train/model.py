@@ -337,10 +337,15 @@ def load_weights(net: nn.Module, ckpt: Checkpoint, where: str) -> None:
 def load_for_inference(
     model: list[str], model_file: str | None = None, input_channels: int | None = None
 ) -> Loaded:
-    """A checkpoint (recognised by content; weights loaded), spec files or a model file."""
+    """A checkpoint (recognised by content; weights loaded), a shipped model's name
+    (``paper-gray``, :mod:`shipped`), spec files or a model file."""
     from . import checkpoint
+    from .shipped import shipped_path
 
     ckpt: Checkpoint | None = None
+    named = shipped_path(model[0]) if len(model) == 1 else None
+    if named is not None:
+        model = [str(named)]
     if len(model) == 1 and checkpoint.is_checkpoint(model[0]):
         ckpt = checkpoint.load(model[0])
         plan = plan_from_checkpoint(ckpt, model[0], model_file)

@@ -1,0 +1,77 @@
+"""Shipped models: trained checkpoints in ``weights/``, each taken by name (``paper-gray``).
+
+``weights/NAME.pt`` is an ordinary checkpoint (weights, config and spec; no optimizer state),
+``weights/NAME.json`` its record (how it was made, test metrics against every baseline,
+photometric invariance) and ``weights/NAME.md`` the model card written from that record
+(``tools/model_card.py``). The folder is the repository's ``weights/``; ``$SPDNNC_WEIGHTS``
+names another (for an installed wheel, which does not carry the files).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ...errors import Location, ModelError
+from ...fileio import read_bounded
+
+NAME = re.compile(r"^[a-z0-9][a-z0-9\-]{0,39}$")
+MAX_RECORD_BYTES = 1024 * 1024
+
+
+def weights_dir() -> Path:
+    """Where shipped models are looked up."""
+    env = os.environ.get("SPDNNC_WEIGHTS")
+    return Path(env) if env else Path(__file__).resolve().parents[3] / "weights"
+
+
+@dataclass(frozen=True)
+class Shipped:
+    """One shipped model: its checkpoint and its record."""
+
+    name: str
+    checkpoint: Path
+    record: dict[str, Any]
+
+    @property
+    def summary(self) -> str:
+        """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth."""
+        r = self.record
+        test = r.get("test", {}).get("model", {})
+        psnr, d1 = test.get("psnr"), test.get("delta1")
+        figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if psnr and d1 else "no test record"
+        return (f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
+                f"{r.get('epochs', '?')} epochs; {figures}")  # fmt: skip
+
+
+def _record(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(read_bounded(path, MAX_RECORD_BYTES, "a model record"))
+    except (ValueError, RecursionError):
+        raise ModelError("the model record is not valid JSON", Location(str(path))) from None
+    return data if isinstance(data, dict) else {}
+
+
+def shipped_models() -> list[Shipped]:
+    """Every shipped model, by name."""
+    folder = weights_dir()
+    if not folder.is_dir():
+        return []
+    found = []
+    for ckpt in sorted(folder.glob("*.pt")):
+        if NAME.match(ckpt.stem):
+            record = ckpt.with_suffix(".json")
+            found.append(Shipped(ckpt.stem, ckpt, _record(record) if record.is_file() else {}))
+    return found
+
+
+def shipped_path(name: str) -> Path | None:
+    """The checkpoint of the shipped model ``name``, or None when there is none."""
+    if not NAME.match(name) or Path(name).exists():
+        return None
+    path = weights_dir() / f"{name}.pt"
+    return path if path.is_file() else None
