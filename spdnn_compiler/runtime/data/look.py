@@ -18,6 +18,9 @@ import numpy as np
 
 SKIES = ("clear", "overcast", "dusk")
 SKY_P = (0.45, 0.3, 0.25)
+# Haze brightness / that of a mid-grey surface. Dusk is darker: its low sun lights the walls
+# that face it (often far) more than the road (near), which already makes far brighter.
+HAZE_GAIN = {"clear": (0.55, 1.75), "overcast": (0.5, 1.6), "dusk": (0.3, 1.2)}
 
 Colour = tuple[float, float, float]
 _LUMA = np.array([0.299, 0.587, 0.114])  # the weights cv2's RGB -> gray uses
@@ -83,35 +86,35 @@ def random_look(rng: np.random.Generator) -> tuple[Look, np.ndarray]:
     sky = SKIES[int(rng.choice(len(SKIES), p=SKY_P))]
     if sky == "clear":
         elevation = _unit(rng, 12, 70)
-        horizon = _scaled((0.8, 0.86, 0.95), _unit(rng, 0.35, 1.1))
+        horizon = (0.8, 0.86, 0.95)  # hues: the brightness is set below
         zenith = _scaled((0.3, 0.48, 0.9), _unit(rng, 0.4, 1.1))
         ambient = _scaled((0.9, 0.95, 1.05), _unit(rng, 0.2, 0.5))
         direct = _scaled((1.0, 0.97, 0.9), _unit(rng, 0.45, 0.95))
         clouds = _unit(rng, 0.0, 0.3)
     elif sky == "overcast":
         elevation = _unit(rng, 20, 70)
-        grey = _unit(rng, 0.25, 1.0)
-        horizon = _scaled((0.9, 0.9, 0.92), grey)
-        zenith = _scaled(horizon, _unit(rng, 0.7, 1.05))
+        horizon = (0.9, 0.9, 0.92)
+        zenith = _scaled(horizon, _unit(rng, 0.25, 1.0))
         ambient = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.5, 0.95))
         direct = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.0, 0.12))
         clouds = _unit(rng, 0.2, 0.6)
     else:  # dusk: a low orange sun, a dark sky
         elevation = _unit(rng, 2, 12)
-        horizon = _scaled((0.95, 0.55, 0.3), _unit(rng, 0.15, 0.8))
+        horizon = (0.95, 0.55, 0.3)
         zenith = _scaled((0.12, 0.14, 0.32), _unit(rng, 0.4, 1.3))
         ambient = _scaled((0.7, 0.75, 1.0), _unit(rng, 0.12, 0.35))
         direct = _scaled((1.0, 0.62, 0.35), _unit(rng, 0.3, 0.8))
         clouds = _unit(rng, 0.0, 0.4)
     sun = sun_vector(elevation, _unit(rng, 0, 360))
-    # Haze is light scattered towards the camera; far surfaces fade into it and the sky meets
-    # it at the horizon. Its brightness is drawn relative to a mid-grey surface under this
-    # light (albedo 0.35, half lit), 0.45 to 1.55 times: far surfaces get darker about as
-    # often as lighter. Thickness log-uniform from 120 m to 3 km.
+    # Haze is light scattered towards the camera; far surfaces fade into it. Its brightness is
+    # drawn relative to a mid-grey surface under this light (albedo 0.35, half lit), from
+    # HAZE_GAIN: far surfaces get darker about as often as lighter. Thickness log-uniform
+    # from 120 m to 3 km. The sky at the horizon has the same hue at 0.65 to 2.2 times, so it
+    # is sometimes darker than the road.
     typical = 0.35 * (_luma(ambient) + 0.5 * _luma(direct))
     hue = np.asarray(horizon) / max(_luma(horizon), 1e-3)
-    haze = _scaled(hue, typical * _unit(rng, 0.45, 1.55))
-    horizon = _scaled(hue, typical * _unit(rng, 0.5, 1.7) * 1.3)
+    haze = _scaled(hue, typical * _unit(rng, *HAZE_GAIN[sky]))
+    horizon = _scaled(hue, typical * _unit(rng, 0.65, 2.2))
     look = Look(
         sky=sky,
         horizon=horizon,

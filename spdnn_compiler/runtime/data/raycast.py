@@ -185,11 +185,12 @@ def render(
 
     # Light: ambient plus the sun's Lambertian share; haze: 1 - clear blends to its colour.
     clear = np.exp(-hits.t / np.float32(look.haze_distance))[:, None]  # (N,1)
-    light = np.asarray(look.ambient, np.float32) + lambert[:, None] * np.asarray(
+    colour *= np.asarray(look.ambient, np.float32) + lambert[:, None] * np.asarray(
         look.direct, np.float32
     )
-    haze = np.asarray(look.haze, np.float32) * (1 - clear)
-    rgb.reshape(-1, 3)[hits.flat] = colour * light * clear + haze
+    colour *= clear
+    colour += np.asarray(look.haze, np.float32) * (1 - clear)
+    rgb.reshape(-1, 3)[hits.flat] = colour
     rgb = develop(rgb) if develop is not None else np.clip(rgb, 0.0, 1.0, out=rgb)
     depth32 = depth.astype(np.float32)
     return [View(rgb=rgb[i], depth=depth32[i], labels=labels[i]) for i in range(n)]

@@ -29,6 +29,8 @@ def _to_ground(points: np.ndarray, sun: np.ndarray, ground: float) -> np.ndarray
 
 def _clip_near(poly: np.ndarray) -> np.ndarray:
     """Sutherland-Hodgman clip of a (K,2) ground polygon (x, z) to z >= NEAR_Z."""
+    if (poly[:, 1] >= NEAR_Z).all():
+        return poly
     out = []
     for i in range(len(poly)):
         p, q = poly[i], poly[(i + 1) % len(poly)]
@@ -48,9 +50,9 @@ def ground_polygons(scene: S.Scene) -> list[np.ndarray]:
         return []
     ground = scene.camera_height
     shapes = []
-    for x0, x1, y0, y1, z0, z1 in scene.boxes:
-        if y0 >= ground - 1e-3:
-            continue  # flat on the road
+    for (x0, x1, y0, y1, z0, z1), material in zip(scene.boxes, scene.box_material, strict=True):
+        if y0 >= ground - 1e-3 or material == S.TYRE:
+            continue  # flat on the road, or a wheel (inside its car's shadow)
         corners = np.array([(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
         shapes.append(_to_ground(corners, sun, ground))
     if scene.spheres:
