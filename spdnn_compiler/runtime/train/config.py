@@ -31,6 +31,13 @@ class Target(StrEnum):
     LIDAR = "lidar"
 
 
+class Task(StrEnum):
+    """What the network predicts: depth (1 sigmoid output), or class ids (one logit per class)."""
+
+    DEPTH = "depth"
+    SEGMENTATION = "segmentation"
+
+
 class Optimizer(StrEnum):
     """SGD (Nesterov when momentum > 0) or AdamW."""
 
@@ -156,6 +163,7 @@ class TrainConfig(TrainSettings):
     data: str = Field(description="Data folder (spdnnc data synth, or KITTI) with targets.")
     out: str = Field(description="Run folder.")
     model: list[str] = Field(default_factory=list, description="Spec files or a model.py.")
+    task: Task = _field(Task.DEPTH, "depth, or segmentation (the class-id map as target).")
     input: Inputs = _field(Inputs.GRAY, "Network input: gray, or gray + segmentation.")
     target: Target = _field(Target.POST, "Training target: post, raw, exact or lidar depth.")
     seed: int = _field(0, "Seed of weights, data order and augmentation.", ge=0, le=2**31 - 1)

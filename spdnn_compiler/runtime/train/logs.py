@@ -25,11 +25,17 @@ LOG_COLUMNS = (
 STEP_EVERY = 20  # optimizer steps between step-log lines (and progress-bar updates)
 
 
+SEG_COLUMNS = tuple(
+    {"val_psnr": "val_miou", "val_rmse": "val_accuracy"}.get(c, c) for c in LOG_COLUMNS
+)
+
+
 def write_logs(run: Path, history: list[dict[str, Any]]) -> None:
-    """log.csv and loss.png from the whole history."""
-    lines = [",".join(LOG_COLUMNS)]
+    """log.csv and loss.png from the whole history (segmentation: mIoU and accuracy)."""
+    columns = SEG_COLUMNS if history and "val_miou" in history[0] else LOG_COLUMNS
+    lines = [",".join(columns)]
     for row in history:
-        lines.append(",".join(_cell(row.get(c, "")) for c in LOG_COLUMNS))
+        lines.append(",".join(_cell(row.get(c, "")) for c in columns))
     write_atomic(run / "log.csv", "\n".join(lines) + "\n")
     from ..plots import loss_curves
 
@@ -79,7 +85,7 @@ class StepLog:
         if self.writer is None:
             return
         step = int(row["step"])
-        for key in ("train_loss", "val_loss", "val_psnr", "val_rmse"):
+        for key in [k for k in row if k == "train_loss" or k.startswith("val_")]:
             self.writer.add_scalar(f"epoch/{key}", float(row[key]), step)
         if examples is not None:
             self.writer.add_images("val/prediction_and_truth", examples.clamp(0, 1), step)

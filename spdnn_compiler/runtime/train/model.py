@@ -232,8 +232,11 @@ def instantiate(plan: ModelPlan) -> nn.Module:
         sys.modules.pop(module.__name__, None)
 
 
-def check_io(model: nn.Module, channels: int, size: tuple[int, int], where: str) -> None:
-    """Refuse a model that does not map (N, channels, H, W) to (N, 1, H, W) in [0, 1]."""
+def check_io(
+    model: nn.Module, channels: int, size: tuple[int, int], where: str, outputs: int = 1
+) -> None:
+    """Refuse a model that does not map (N, channels, H, W) to (N, 1, H, W) in [0, 1], or,
+    for a segmentation model (``outputs`` classes), to (N, outputs, H, W) logits."""
     h, w = size
     was_training = model.training
     model.eval()
@@ -249,14 +252,18 @@ def check_io(model: nn.Module, channels: int, size: tuple[int, int], where: str)
         ) from None
     finally:
         model.train(was_training)
-    if not isinstance(out, torch.Tensor) or tuple(out.shape) != (2, 1, h, w):
+    if not isinstance(out, torch.Tensor) or tuple(out.shape) != (2, outputs, h, w):
         shape = tuple(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
+        what = "depth in [0, 1]" if outputs == 1 else f"logits of {outputs} classes"
+        hint = ("end the network with a 1-filter conv and a sigmoid (the spec's default output)"
+                if outputs == 1 else f"end the network with a {outputs}-filter conv, "
+                "activation linear (one logit per class)")  # fmt: skip
         raise ModelError(
-            f"the model must output (N, 1, {h}, {w}) depth in [0, 1], got {shape}",
+            f"the model must output (N, {outputs}, {h}, {w}) {what}, got {shape}",
             Location(where),
-            hint="end the network with a 1-filter conv and a sigmoid (the spec's default output)",
+            hint=hint,
         )
-    if out.min() < 0 or out.max() > 1:
+    if outputs == 1 and (out.min() < 0 or out.max() > 1):
         raise ModelError(
             "the model's output is not in [0, 1]",
             Location(where),

@@ -70,9 +70,13 @@ def save(trainer: Trainer, improved: bool) -> None:
 
 def epoch_line(row: dict[str, Any], epochs: int) -> str:
     """The one summary line printed per epoch."""
+    if "val_psnr" in row:
+        scores = f"PSNR {row['val_psnr']:.2f} dB  RMSE {row['val_rmse']:.4f}"
+    else:
+        scores = f"mIoU {row['val_miou']:.3f}  accuracy {row['val_accuracy']:.3f}"
     return (
         f"epoch {row['epoch']}/{epochs}  train {row['train_loss']:.5f}  val {row['val_loss']:.5f}"
-        f"  PSNR {row['val_psnr']:.2f} dB  RMSE {row['val_rmse']:.4f}  lr {row['lr']:.2e}  "
+        f"  {scores}  lr {row['lr']:.2e}  "
         f"{row['samples_per_s']:.1f} samples/s  {row['seconds']:.0f} s"
         + ("  (converged)" if row.get("converged") else "")
     )
@@ -237,7 +241,7 @@ def _start_line(trainer: Trainer, resume: bool) -> str:
     where = f"{dist.world} processes" if dist.active else str(dist.device)
     return (
         f"model {trainer.plan.origin}: {parameter_count(trainer.model):,} parameters, input "
-        f"{trainer.train_set.channels}x{trainer.size[0]}x{trainer.size[1]}; "
+        f"{trainer.cfg.input.channels}x{trainer.size[0]}x{trainer.size[1]}; "
         f"{len(trainer.train_set)} training / {len(trainer.val_set)} validation samples; "
         f"{where}, {trainer.precision.value}; recipe {s.recipe.value} "
         f"({_value(s.optimizer)} lr {s.lr:g}, {_value(s.schedule)}, augment {_value(s.augment)})"

@@ -42,7 +42,7 @@ class Shipped:
         """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth."""
         r = self.record
         test = r.get("test", {}).get("model", {})
-        psnr, d1 = test.get("psnr"), test.get("delta1")
+        psnr, d1 = test.get("psnr"), test.get("a1")
         figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if psnr and d1 else "no test record"
         return (f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
                 f"{r.get('epochs', '?')} epochs; {figures}")  # fmt: skip

@@ -22,10 +22,13 @@ from torch.utils.data import DataLoader, Dataset
 
 from ...errors import Location, ModelError
 from ..data.camera import MAX_DEPTH
+from ..data.classes import NUM_CLASSES
 from ..data.dataset import DepthDataset
+from ..data.inputs import Inputs
 from . import checkpoint
+from . import segmentation as seg
 from .checkpoint import Checkpoint
-from .config import TrainConfig
+from .config import Task, TrainConfig
 from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
@@ -70,8 +73,9 @@ class _Batches(Dataset[dict[str, Any]]):
 def datasets(cfg: TrainConfig, size: tuple[int, int]) -> tuple[DepthDataset, DepthDataset]:
     """Training and validation sets at the model's input size (cached unless --no-cache)."""
     s = cfg.resolved()
+    inputs = Inputs.GRAY_SEG if cfg.task is Task.SEGMENTATION else cfg.input  # ids as channel 2
     common: dict[str, Any] = {
-        "inputs": cfg.input, "target": cfg.target.value, "size": size, "seed": cfg.seed,
+        "inputs": inputs, "target": cfg.target.value, "size": size, "seed": cfg.seed,
         "cache": s.cache,
     }  # fmt: skip
     assert s.augment is not None
@@ -121,7 +125,8 @@ class Trainer:
             from .inherit import load_init
 
             self.model.load_state_dict(load_init(cfg.init, plan.source_sha256))
-        check_io(self.model, cfg.input.channels, self.size, plan.origin)
+        outputs = NUM_CLASSES if cfg.task is Task.SEGMENTATION else 1
+        check_io(self.model, cfg.input.channels, self.size, plan.origin, outputs)
         self.precision = resolve_precision(self.settings.precision, dist.device)
         self.model.to(dist.device)
         self.model.to(memory_format=CHANNELS_LAST)  # type: ignore[call-overload]
@@ -142,6 +147,10 @@ class Trainer:
             self.net = torch.compile(self.net)  # type: ignore[assignment]
 
     def _check_channels(self, channels: int) -> None:
+        if self.cfg.task is Task.SEGMENTATION and self.cfg.input is not Inputs.GRAY:
+            raise ModelError(
+                "a segmentation model sees the gray image only", hint="drop --input gray+seg"
+            )
         want = self.cfg.input.channels
         if channels != want:
             raise ModelError(
@@ -232,9 +241,14 @@ class Trainer:
             lr = lr_at(self.step, self.total_steps, self.steps_per_epoch, s)
             for group in self.optimizer.param_groups:
                 group["lr"] = lr
+            if self.cfg.task is Task.SEGMENTATION:
+                x, target = seg.split_input(x)
             with autocast(self.precision, dist.device):
                 pred = self.net(x)
-            loss = masked_mse(pred.float(), target, tvalid)
+            if self.cfg.task is Task.SEGMENTATION:
+                loss = seg.loss(pred, target)
+            else:
+                loss = masked_mse(pred.float(), target, tvalid)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if s.clip_grad:
@@ -266,6 +280,36 @@ class Trainer:
             )
 
     def validate(self) -> dict[str, float]:
+        """The task's validation metrics (``val_loss`` first)."""
+        if self.cfg.task is Task.SEGMENTATION:
+            return self.validate_segmentation()
+        return self.validate_depth()
+
+    def validate_segmentation(self) -> dict[str, float]:
+        """Validation cross-entropy, mIoU and pixel accuracy."""
+        dist = self.dist
+        batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)
+        self.model.eval()
+        total = torch.zeros(2, dtype=torch.float64, device=dist.device)
+        matrix = torch.zeros(NUM_CLASSES, NUM_CLASSES, dtype=torch.int64, device=dist.device)
+        with torch.no_grad():
+            for batch in loader(self.val_set, batches, 0, self.cfg, dist):
+                x, labels = seg.split_input(tensors(batch, dist.device)[0])
+                with autocast(self.precision, dist.device):
+                    logits = self.model(x).float()
+                total[0] += seg.loss(logits, labels).double() * len(x)
+                total[1] += len(x)
+                matrix += seg.confusion(logits, labels)
+        self.model.train()
+        total, matrix = reduce_sum(total, dist), reduce_sum(matrix, dist)
+        scores = seg.iou(matrix.cpu())
+        return {
+            "val_loss": float(total[0] / total[1].clamp(min=1)),
+            "val_miou": float(scores["miou"] or 0.0),
+            "val_accuracy": float(scores["pixel_accuracy"] or 0.0),
+        }
+
+    def validate_depth(self) -> dict[str, float]:
         """Validation loss (masked MSE on the target), PSNR and RMSE against the truth."""
         dist = self.dist
         batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)

@@ -1,0 +1,102 @@
+"""The measured sweep behind the default training recipe (docs/training.md).
+
+    .venv/bin/python tools/recipe_sweep.py --data build/wdata --out results/sweep [--limit 800]
+
+Trains the merged paper model (gray -> post) once per recipe below with ``spdnnc train`` on the
+first ``--limit`` training samples (the same samples, seed and epochs for every recipe),
+evaluates each best checkpoint on the test split against the exact truth with ``spdnnc eval``,
+and writes ``OUT/sweep.json`` and the Markdown table ``OUT/sweep.md``. A run already finished
+is reused (its folder is kept), so an interrupted sweep continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = sorted(str(p) for p in (ROOT / "specs/paper").glob("*.yaml"))
+RECIPES: dict[str, list[str]] = {
+    "paper (SGD 0.01, constant, no aug.)": ["--recipe", "paper"],
+    "SGD 0.05 nesterov, cosine, photometric": [
+        "--recipe", "paper", "--lr", "0.05", "--schedule", "cosine", "--warmup-epochs", "1",
+        "--augment", "photometric", "--clip-grad", "1",
+    ],
+    "AdamW 1e-3, cosine, photometric": ["--recipe", "default", "--lr", "0.001"],
+    "AdamW 2e-3, cosine, photometric (default)": ["--recipe", "default"],
+    "AdamW 3e-3, one-cycle, photometric": [
+        "--recipe", "default", "--lr", "0.003", "--schedule", "onecycle",
+    ],
+}  # fmt: skip
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in name.split(" (")[0].lower()).strip("-")
+
+
+def run(name: str, extra: list[str], args: argparse.Namespace) -> dict[str, object]:
+    """Train one recipe (or reuse the finished run) and evaluate its best checkpoint."""
+    out = args.out / "runs" / _slug(name)
+    spdnnc = [sys.executable, "-m", "spdnn_compiler"]
+    common = ["--data", str(args.data), "--out", str(out), "--epochs", str(args.epochs),
+              "--limit", str(args.limit), "--seed", "0", "--patience", "0", *extra]  # fmt: skip
+    resume = ["--resume"] if (out / "last.pt").is_file() else []
+    subprocess.run([*spdnnc, "train", *SPECS, *common, *resume], check=True)
+    metrics = out / "test.json"
+    subprocess.run([*spdnnc, "eval", str(out / "best.pt"), "--data", str(args.data),
+                    "--json", str(metrics)], check=True)  # fmt: skip
+    config = json.loads((out / "config.json").read_text())
+    history = [json.loads(line) for line in (out / "steps.jsonl").read_text().splitlines()]
+    rows = [r.split(",") for r in (out / "log.csv").read_text().splitlines()[1:]]
+    return {
+        "recipe": name,
+        "arguments": extra,
+        "best_epoch": config["status"]["best_epoch"],
+        "converged_at": next((int(r[0]) for r in rows if r[-1] == "yes"), None),
+        "seconds": sum(float(r[7]) for r in rows),
+        "test": json.loads(metrics.read_text())["metrics"],
+        "steps_logged": len(history),
+        "precision": config["precision_used"],
+    }
+
+
+def table(results: list[dict[str, object]]) -> str:
+    """The Markdown table of docs/training.md."""
+    lines = [
+        "| recipe | best epoch | converged at | train time (s) | test PSNR | SSIM | δ<1.25 "
+        "| Abs Rel |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        t: dict[str, float] = r["test"]  # type: ignore[assignment]
+        conv = r["converged_at"] if r["converged_at"] is not None else "not yet"
+        lines.append(
+            f"| {r['recipe']} | {r['best_epoch']} | {conv} | {float(r['seconds']):.0f} | "  # type: ignore[arg-type]
+            f"{t['psnr']:.2f} | {t['ssim']:.3f} | {t['a1']:.3f} | {t['abs_rel']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--out", type=Path, default=ROOT / "results/sweep")
+    parser.add_argument("--limit", type=int, default=800)
+    parser.add_argument("--epochs", type=int, default=8)
+    parser.add_argument("--only", help="run just the recipes whose name contains this")
+    args = parser.parse_args()
+    results = [run(n, e, args) for n, e in RECIPES.items() if not args.only or args.only in n]
+    args.out.mkdir(parents=True, exist_ok=True)
+    record = {"data": str(args.data), "limit": args.limit, "epochs": args.epochs,
+              "command": " ".join(["python", "tools/recipe_sweep.py", *sys.argv[1:]]),
+              "results": results}  # fmt: skip
+    (args.out / "sweep.json").write_text(json.dumps(record, indent=1) + "\n")
+    (args.out / "sweep.md").write_text(table(results))
+    print(table(results))
+
+
+if __name__ == "__main__":
+    main()
