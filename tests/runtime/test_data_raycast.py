@@ -116,8 +116,8 @@ def test_ground_shadow_of_a_floating_box_under_a_high_sun() -> None:
         x = (u - rig.cx) / rig.focal * z
     inside = (x > -1.0) & (x < 1.5) & (z > 8.0) & (z < 14.0)
     assert inside.sum() > 50
-    agree = (mask > 0.5) == inside
-    assert agree.mean() > 0.98 and (mask[inside] > 0.5).mean() > 0.9
+    agree = (mask > 127) == inside  # uint8 coverage, 255 = full shadow
+    assert agree.mean() > 0.98 and (mask[inside] > 127).mean() > 0.9
     assert shadows.shadow_masks(sc, rig, (0.0, rig.baseline)).shape == (2, rig.height, rig.width)
 
 

@@ -55,7 +55,7 @@ class Photo:
     gamma: float = 1.0  # output = radiance ** gamma (after exposure, white balance, noise)
     white: Colour = (1.0, 1.0, 1.0)  # per-channel gains
     noise: float = 1.5 / 255.0  # read noise sigma, in [0,1] units
-    shot: float = 0.0  # signal-dependent noise: variance += shot * value
+    shot: float = 0.0  # signal-dependent noise: variance += shot * green value
     blur: float = 0.0  # Gaussian sigma (px) of the optics; 0 = sharp
 
 
@@ -192,8 +192,13 @@ class Develop:
                 cv2.GaussianBlur(view, (0, 0), p.blur, dst=view, borderType=cv2.BORDER_REFLECT)
         rgb *= np.asarray(p.white, dtype=np.float32) * np.float32(gain * p.exposure)
         if self.noise is not None:
-            sigma = np.sqrt(np.float32(p.noise**2) + np.float32(p.shot) * np.maximum(rgb, 0))
-            rgb += self.noise * sigma
+            # Shot noise follows the green channel (one sigma per pixel, not per channel).
+            green = np.maximum(rgb[..., 1:2], 0)  # (V,H,W,1)
+            green *= np.float32(p.shot)
+            green += np.float32(p.noise**2)
+            np.sqrt(green, out=green)
+            green *= self.noise
+            rgb += green
         _shoulder(rgb)
         if p.gamma != 1.0:
             np.power(rgb, np.float32(p.gamma), out=rgb)

@@ -174,8 +174,8 @@ def render(
         _shade_ground(scene, x, z, fp, colour, lab, ground, tex)
         lambert[ground] = max(-float(sun[1]), 0.0)
         if look.shadows:
-            shade = shadow_masks(scene, rig, origins).reshape(-1)[hits.flat[ground]]
-            lambert[ground] *= 1 - shade
+            shade = shadow_masks(scene, rig, origins).reshape(-1)[hits.flat[ground]]  # uint8
+            lambert[ground] *= 1 - shade.astype(np.float32) / np.float32(255)
     obj = np.nonzero(~ground)[0]
     oid = hits.pid[obj]
     lab[obj] = np.array(scene.box_class + [C.TREE] * len(scene.spheres), dtype=np.uint8)[oid]
@@ -185,10 +185,10 @@ def render(
 
     # Light: ambient plus the sun's Lambertian share; haze: 1 - clear blends to its colour.
     clear = np.exp(-hits.t / np.float32(look.haze_distance))[:, None]  # (N,1)
-    colour *= np.asarray(look.ambient, np.float32) + lambert[:, None] * np.asarray(
-        look.direct, np.float32
-    )
-    colour *= clear
+    light = lambert[:, None] * np.asarray(look.direct, np.float32)  # (N,3)
+    light += np.asarray(look.ambient, np.float32)
+    light *= clear
+    colour *= light
     colour += np.asarray(look.haze, np.float32) * (1 - clear)
     rgb.reshape(-1, 3)[hits.flat] = colour
     rgb = develop(rgb) if develop is not None else np.clip(rgb, 0.0, 1.0, out=rgb)
@@ -279,13 +279,15 @@ def _object_colours(
     params = scene.texture.astype(np.float32)
     if len(params) != len(colours):
         params = np.tile(np.array([1.0, 1.0, 0.0], np.float32), (len(colours), 1))
-    contrast, scale, offset = params[oid, 0], params[oid, 1], params[oid, 2]
     for m in np.unique(mat):
         sel = np.nonzero(mat == m)[0]
         s, tt = along[sel], height[sel]
-        k, o = scale[sel], offset[sel]
+        contrast, k, o = params[oid[sel]].T  # (3, n) of this material's pixels
         raw = _texture(int(m), s * k + o, tt * k + o, fp[sel] * k, tex)
-        val[sel] = np.maximum(1 + contrast[sel] * (raw - 1), 0.05)
+        raw -= 1
+        raw *= contrast
+        raw += 1
+        val[sel] = np.maximum(raw, 0.05)
         if m in (S.FACADE_BRICK, S.FACADE_PLASTER):
             _paint_windows(scene, oc, sel, oid[sel], ax[sel], s, tt)
     return oc * val[:, None]

@@ -74,12 +74,12 @@ def ground_polygons(scene: S.Scene) -> list[np.ndarray]:
 
 
 def shadow_masks(scene: S.Scene, rig: Rig, origins: tuple[float, ...]) -> np.ndarray:
-    """(V,H,W) float32 in [0,1]: how much of the ground at each pixel is in shadow, per view."""
+    """(V,H,W) uint8: how much of the ground at each pixel is in shadow per view, 0 to 255."""
     n = len(origins)
     masks = np.zeros((n, rig.height, rig.width), dtype=np.uint8)
     polygons = ground_polygons(scene)
     if not polygons:
-        return masks.astype(np.float32)
+        return masks
     c, s = np.cos(rig.pitch), np.sin(rig.pitch)
     h = scene.camera_height
     scale = float(1 << _SHIFT)
@@ -92,4 +92,4 @@ def shadow_masks(scene: S.Scene, rig: Rig, origins: tuple[float, ...]) -> np.nda
             u = rig.cx + rig.focal * (x - ox) / zc
             pts = np.rint(np.stack([u, v], 1) * scale).astype(np.int32)
             cv2.fillConvexPoly(masks[k], pts, 255, lineType=cv2.LINE_AA, shift=_SHIFT)
-    return masks.astype(np.float32) / np.float32(255.0)
+    return masks
