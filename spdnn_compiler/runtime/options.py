@@ -148,3 +148,25 @@ device_option = click.option(
 def json_option(help_text: str) -> Callable[[F], F]:
     """``--json FILE``."""
     return click.option("--json", "json_path", type=click.Path(dir_okay=False), help=help_text)
+
+
+engine_option = click.option(
+    "--engine",
+    type=click.Choice(["torch", "onnxruntime", "openvino", "auto"]),
+    default="auto",
+    show_default=True,
+    help="Inference engine; auto: the fastest installed (openvino, onnxruntime, torch; "
+    "torch on CUDA).",
+)
+precision_option = click.option(
+    "--precision",
+    type=click.Choice(["fp32", "bf16"]),
+    default="fp32",
+    show_default=True,
+    help="Inference precision; bf16 only on CPUs with AMX or AVX-512 BF16 (or bf16 GPUs).",
+)
+random_weights_option = click.option(
+    "--random-weights",
+    is_flag=True,
+    help="Allow a model without trained weights (spec files or a model.py): its output is noise.",
+)

@@ -1,26 +1,27 @@
 """Inference (and training) speed of a depth model per backend, against the machine's matmul rate.
 
-Every figure is the median of ``repeats`` timed runs after ``warmup`` untimed ones, timed with
-``time.perf_counter``. FLOPs count a multiply-add as 2 and cover convs and dense layers, per
-sample (as the compiler counts them); a training step counts 3 times the forward FLOPs (forward,
-and a backward that costs about twice as much). The matmul rate is a large float32 ``torch.mm``
-measured in the same run with the same threads, before and after the models.
+Honest by construction: every backend (at every batch size and precision) and a large float32
+``torch.mm`` are timed *interleaved in rounds* (one call each per round, ``repeats`` rounds after
+``warmup`` untimed calls), so machine load hits them alike; the denominator is the *best-of*
+matmul rate; each record has its best and median time and the spread of its repeats
+(interquartile range / median); the load average is read before and after, and a warning is
+given when a spread exceeds 20 % or the load exceeds the thread count. ``clock="cpu"`` times one
+thread by the process's CPU time, which neighbours on a shared machine disturb far less.
 
-Backends: "eager" (the model as written, ``torch.inference_mode``); "folded" (a copy with batch
-norm folded into the convs, convs with 1-2 outputs as tap sums, channels-last weights and input);
-"onnx" (that folded model exported to ONNX, run by ONNX Runtime with every graph optimisation,
-sequential execution, ``threads`` intra-op threads); "compile" (``torch.compile`` of the folded
-model: inductor, static shapes, frozen weights). Each rewritten backend is checked against eager
-to 1e-4 on the benchmark's own input.
+Backends: "eager" (the model as written); "folded" (batch norm folded into the convs, 1-2 output
+convs as tap sums, channels-last; :class:`.engines.TorchEngine`); "compile" (``torch.compile``
+of the folded model, frozen weights); "onnxruntime" and "openvino" (:mod:`.engines`). Each is
+checked against eager (1e-4 in fp32; bf16 records carry their difference). A training step
+counts 3 times the forward FLOPs.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
-import statistics
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,70 +30,16 @@ from torch import nn
 from torch.nn import functional as F
 
 from ...errors import ModelError
-from . import fold
+from . import benchinfo, engines
+from .benchinfo import count_flops, spec_flops  # noqa: F401  (re-exported)
 
-BACKENDS = ("eager", "folded", "onnx", "compile")
-TOLERANCE = 1e-4  # a rewritten backend must agree with eager to this (max abs difference)
+BACKENDS = ("eager", "folded", "compile", "onnxruntime", "openvino")
+ALIASES = {"onnx": "onnxruntime"}
+TOLERANCE = engines.TOLERANCE
 MATMUL_SIZE = 2048
-
+SPREAD_WARNING = 0.20
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 Runner = Callable[[], object]
-
-
-def spec_flops(spec_yaml: str) -> int:
-    """FLOPs per sample of a merged spec, as the compiler counts them (``shapes.graph_cost``)."""
-    from ...pipeline import compile_specs
-    from ...shapes import graph_cost
-    from ...spec import parse_spec
-    from ..train.model import CANONICAL_FILE
-
-    compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
-    return graph_cost(compiled.merge.contracted).flops
-
-
-def count_flops(model: nn.Module, channels: int, size: tuple[int, int]) -> int:
-    """FLOPs per sample of one forward pass, counted on the convs and dense layers it runs."""
-    total = 0
-
-    def conv_hook(module: nn.Module, inputs: tuple[Any, ...], output: torch.Tensor) -> None:
-        nonlocal total
-        assert isinstance(module, nn.Conv1d | nn.Conv2d | nn.Conv3d)
-        per_output = module.in_channels // module.groups * int(np.prod(module.kernel_size))
-        total += 2 * per_output * output[0].numel()
-
-    def linear_hook(module: nn.Module, inputs: tuple[Any, ...], output: torch.Tensor) -> None:
-        nonlocal total
-        assert isinstance(module, nn.Linear)
-        total += 2 * module.in_features * output[0].numel()
-
-    handles = []
-    for m in model.modules():
-        if isinstance(m, nn.Conv1d | nn.Conv2d | nn.Conv3d):
-            handles.append(m.register_forward_hook(conv_hook))
-        elif isinstance(m, nn.Linear):
-            handles.append(m.register_forward_hook(linear_hook))
-    was_training = model.training
-    model.eval()
-    try:
-        with torch.inference_mode():
-            model(torch.zeros(1, channels, *size))
-    finally:
-        model.train(was_training)
-        for h in handles:
-            h.remove()
-    return total
-
-
-def model_flops(
-    model: nn.Module,
-    channels: int,
-    size: tuple[int, int],
-    spec_yaml: str | None = None,
-    spec_size: tuple[int, int] | None = None,
-) -> int:
-    """FLOPs per sample: the compiler's figure for a spec at its own size, else counted."""
-    if spec_yaml is not None and (spec_size is None or tuple(spec_size) == tuple(size)):
-        return spec_flops(spec_yaml)
-    return count_flops(model, channels, size)
 
 
 @contextlib.contextmanager
@@ -109,38 +56,27 @@ def torch_threads(threads: int | None) -> Iterator[int]:
         torch.set_num_threads(before)
 
 
-Clock = Callable[[], float]
-
-
-def time_runs(
-    run: Runner, repeats: int, warmup: int, clock: Clock = time.perf_counter
-) -> list[float]:
-    """Seconds of each of ``repeats`` calls of ``run`` after ``warmup`` untimed ones."""
-    for _ in range(warmup):
-        run()
-    times = []
-    for _ in range(repeats):
-        start = clock()
-        run()
-        times.append(clock() - start)
-    return times
-
-
-def matmul_times(
-    repeats: int, n: int = MATMUL_SIZE, clock: Clock = time.perf_counter
-) -> list[float]:
-    """Seconds per ``n × n`` float32 ``torch.mm`` (current torch threads)."""
+def matmul_runner(n: int = MATMUL_SIZE) -> Runner:
+    """One ``n × n`` float32 ``torch.mm`` into a preallocated output."""
     generator = torch.Generator().manual_seed(0)
-    a = torch.rand(n, n, generator=generator)
-    b = torch.rand(n, n, generator=generator)
+    a, b = torch.rand(n, n, generator=generator), torch.rand(n, n, generator=generator)
     out = torch.empty(n, n)
-    return time_runs(lambda: torch.mm(a, b, out=out), repeats, 2, clock)
+    return lambda: torch.mm(a, b, out=out)
 
 
 def matmul_gflops(threads: int | None = None, repeats: int = 10, n: int = MATMUL_SIZE) -> float:
-    """The machine's float32 matmul rate in GFLOP/s with ``threads`` (median of repeats)."""
+    """The machine's float32 matmul rate in GFLOP/s with ``threads`` (best of repeats)."""
+    run = matmul_runner(n)
     with torch_threads(threads):
-        return 2 * n**3 / statistics.median(matmul_times(repeats, n)) / 1e9
+        run()
+        best = min(_timed(run, time.perf_counter) for _ in range(repeats))
+    return 2 * n**3 / best / 1e9
+
+
+def _timed(run: Runner, clock: Callable[[], float]) -> float:
+    start = clock()
+    run()
+    return clock() - start
 
 
 def accepts(model: nn.Module, channels: int, size: tuple[int, int]) -> None:
@@ -159,96 +95,70 @@ def accepts(model: nn.Module, channels: int, size: tuple[int, int]) -> None:
 
 def _inputs(batch: int, channels: int, size: tuple[int, int]) -> torch.Tensor:
     generator = torch.Generator().manual_seed(batch)
-    return torch.rand(batch, channels, *size, generator=generator)
+    return torch.rand(batch, channels, *size, generator=generator)  # (N,C,H,W)
 
 
-def _agree(name: str, got: np.ndarray | torch.Tensor, expected: torch.Tensor) -> float:
-    """Max abs difference of a backend to eager; a ModelError past the tolerance."""
-    diff = float(np.max(np.abs(np.asarray(got, dtype=np.float32) - expected.numpy())))
-    if not diff <= TOLERANCE:
-        raise ModelError(f"the {name} backend disagrees with eager by {diff:.3g}")
-    return diff
+@dataclass
+class _Timed:
+    """One timed thing: its runner, its record's fixed fields and its times."""
+
+    run: Runner
+    record: dict[str, Any]
+    flops: float  # per call
+    times: list[float] = field(default_factory=list)
 
 
-class _Backend:
-    """One way of running the model: ``runner(x)`` returns a no-argument callable."""
+def _engine_runner(
+    name: str, model: nn.Module, channels: int, size: tuple[int, int], precision: str, threads: int
+) -> tuple[Callable[[torch.Tensor], Runner], dict[str, Any]]:
+    """A maker of runners (given the input) for a backend, and its settings."""
+    if name == "eager":
+        if precision != "fp32":
+            raise ModelError("the eager backend runs fp32 only")
 
-    def __init__(self, name: str, prepare: Callable[[torch.Tensor], tuple[Runner, Any]]) -> None:
-        self.name = name
-        self.prepare = prepare
+        def eager(x: torch.Tensor) -> Runner:
+            def run() -> torch.Tensor:
+                with torch.inference_mode():
+                    return model(x)
 
+            return run
 
-def _eager(model: nn.Module) -> _Backend:
-    def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
-        def run() -> torch.Tensor:
-            with torch.inference_mode():
-                return model(x)
+        return eager, {"engine": "torch", "precision": "fp32", "threads": threads}
+    if name == "compile":
+        return _compiled(model, precision), {"engine": "torch.compile", "precision": precision}
+    engine_name = "torch" if name == "folded" else name
+    engine = engines.make_engine(
+        model, channels, size, engine_name, precision, "cpu", threads, streaming=False
+    )
 
-        return run, run()
+    def prepared(x: torch.Tensor) -> Runner:
+        array = np.ascontiguousarray(x.numpy())
+        return lambda: engine(array)
 
-    return _Backend("eager", prepare)
-
-
-def _folded(model: nn.Module) -> _Backend:
-    folded = fold.inference_model(model)
-
-    def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
-        xc = x.contiguous(memory_format=torch.channels_last)
-
-        def run() -> torch.Tensor:
-            with torch.inference_mode():
-                return folded(xc)
-
-        return run, run()
-
-    return _Backend("folded", prepare)
+    return prepared, engine.settings()
 
 
-def _compiled(model: nn.Module) -> _Backend:
+def _compiled(model: nn.Module, precision: str) -> Callable[[torch.Tensor], Runner]:
     """torch.compile (inductor, static shapes, weights frozen) of the folded model."""
     import torch._inductor.config as inductor
 
-    compiled = torch.compile(fold.inference_model(model), dynamic=False)
+    from . import fold
 
-    def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
-        xc = x.contiguous(memory_format=torch.channels_last)
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    compiled = torch.compile(fold.inference_model(model).to(dtype), dynamic=False)
+
+    def prepare(x: torch.Tensor) -> Runner:
+        xc = x.to(dtype).contiguous(memory_format=torch.channels_last)
 
         def run() -> torch.Tensor:
             with torch.no_grad():
                 return compiled(xc)
 
         with inductor.patch(freezing=True):  # the first call compiles: convs fused with ReLU
-            first = run()
-        return run, first
+            run()
+        return run
 
-    return _Backend("compile", prepare)
-
-
-def _onnx(model: nn.Module, channels: int, size: tuple[int, int], threads: int) -> _Backend:
-    from . import export
-
-    rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))  # ORT folds BN itself too
-    session = export.ort_session(export.onnx_bytes(rewritten, channels, size), threads)
-
-    def prepare(x: torch.Tensor) -> tuple[Runner, Any]:
-        array = np.ascontiguousarray(x.numpy())
-        name = session.get_inputs()[0].name
-
-        def run() -> object:
-            return session.run(None, {name: array})[0]
-
-        return run, run()
-
-    return _Backend("onnx", prepare)
-
-
-def onnx_available() -> bool:
-    """Whether ONNX Runtime can be imported."""
-    try:
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return prepare
 
 
 def _train_runner(model: nn.Module, x: torch.Tensor) -> Runner:
@@ -261,35 +171,98 @@ def _train_runner(model: nn.Module, x: torch.Tensor) -> Runner:
 
     def step() -> None:
         opt.zero_grad(set_to_none=True)
-        loss = F.mse_loss(net(x), target)
-        loss.backward()
+        F.mse_loss(net(x), target).backward()
         opt.step()
 
     return step
 
 
-def _record(
-    backend: str,
-    batch: int,
-    times: list[float],
-    flops: float,
+def _difference(name: str, precision: str, got: object, expected: torch.Tensor) -> float:
+    """Max abs difference to eager fp32; a ModelError past the tolerance in fp32."""
+    value = got.float().numpy() if isinstance(got, torch.Tensor) else np.asarray(got)
+    diff = float(np.max(np.abs(value.astype(np.float32) - expected.numpy())))
+    if precision == "fp32" and not diff <= TOLERANCE:
+        raise ModelError(f"the {name} backend disagrees with eager by {diff:.3g}")
+    return diff
+
+
+def _check_arguments(
+    wanted: Sequence[str], batches: Sequence[int], repeats: int, warmup: int
+) -> None:
+    unknown = [b for b in wanted if b not in BACKENDS]
+    if unknown:
+        raise ModelError(f"unknown backend {unknown[0]!r}; choose from {', '.join(BACKENDS)}")
+    if not batches or any(b < 1 for b in batches):
+        raise ModelError("batch sizes must be at least 1")
+    if repeats < 1 or warmup < 0:
+        raise ModelError("repeats must be at least 1 and warm-up runs at least 0")
+
+
+@dataclass
+class BenchRun:
+    """The records of one benchmark, what it ran on, and its warnings."""
+
+    records: list[dict[str, Any]]
+    meta: dict[str, Any]
+    warnings: list[str]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``--json`` document."""
+        return {"meta": self.meta, "records": self.records, "warnings": self.warnings}
+
+
+def _prepare(
+    model: nn.Module,
+    channels: int,
     size: tuple[int, int],
-    threads: int,
-) -> dict[str, Any]:
-    seconds = statistics.median(times)
-    megapixels = batch * size[0] * size[1] / 1e6
-    gflops = flops * batch / seconds / 1e9
+    plan: Sequence[tuple[str, str]],
+    batches: Sequence[int],
+    used: int,
+    per_sample: int,
+    say: Callable[[str], None],
+) -> list[_Timed]:
+    """Every (backend, precision, batch) ready to run, checked against eager."""
+    items: list[_Timed] = []
+    for name, precision in plan:
+        try:
+            maker, settings = _engine_runner(name, model, channels, size, precision, used)
+        except ModelError as exc:
+            if name in ("onnxruntime", "openvino") and not engines.installed(name):
+                say(f"{name}: skipped ({exc.message})")
+                continue
+            raise
+        for batch in batches:
+            x = _inputs(batch, channels, size)
+            run = maker(x)
+            rec = {"backend": name, "precision": precision, "batch": batch, "settings": settings}
+            if name != "eager":
+                with torch.inference_mode():
+                    rec["max_abs_diff"] = _difference(name, precision, run(), model(x))
+            items.append(_Timed(run, rec, per_sample * batch))
+    return items
+
+
+def _finish(item: _Timed, size: tuple[int, int], threads: int, mm_best: float) -> dict[str, Any]:
+    """The record of one timed thing: best, median, spread, rates, fraction of matmul."""
+    best, med = min(item.times), benchinfo.median(item.times)
+    batch = item.record["batch"]
+    gflops = item.flops / best / 1e9
     return {
-        "backend": backend,
-        "batch": batch,
+        **item.record,
         "threads": threads,
         "size": f"{size[0]}x{size[1]}",
-        "seconds": seconds,
-        "seconds_min": min(times),
-        "seconds_max": max(times),
-        "fps": batch / seconds,
-        "seconds_per_megapixel": seconds / megapixels,
+        "seconds": best,
+        "seconds_median": med,
+        "seconds_max": max(item.times),
+        "spread": benchinfo.spread(item.times),
+        "fps": batch / best,
+        "fps_median": batch / med,
+        "seconds_per_megapixel": best / (batch * size[0] * size[1] / 1e6),
         "gflops": gflops,
+        "gflops_median": item.flops / med / 1e9,
+        "matmul_gflops": mm_best,
+        "fraction_of_matmul": gflops / mm_best,
+        "fraction_of_matmul_median": item.flops / med / 1e9 / mm_best,
     }
 
 
@@ -299,7 +272,8 @@ def bench(
     size: tuple[int, int],
     batches: Sequence[int] = (1, 8),
     threads: int | None = None,
-    backends: Sequence[str] = ("eager", "folded", "onnx"),
+    backends: Sequence[str] = ("eager", "folded", "onnxruntime", "openvino"),
+    precisions: Sequence[str] = ("fp32",),
     compile: bool = False,
     train: bool = False,
     repeats: int = 10,
@@ -307,111 +281,118 @@ def bench(
     flops: int | None = None,
     log: Callable[[str], None] | None = None,
     matmul_size: int = MATMUL_SIZE,
-    clock: Clock = time.perf_counter,
-) -> list[dict[str, Any]]:
-    """One record per (backend, batch), plus ("train", batch) records with ``train=True``.
+    clock: str = "wall",
+    own_size: tuple[int, int] | None = None,
+) -> BenchRun:
+    """Time every backend × precision × batch and the matmul, interleaved in rounds.
 
-    Each record has ``backend``, ``batch``, ``threads``, ``size``, ``seconds`` (median, and
-    ``seconds_min``/``seconds_max``), ``fps``, ``seconds_per_megapixel``, ``gflops`` (achieved),
-    ``matmul_gflops`` and ``fraction_of_matmul``; rewritten backends add ``max_abs_diff`` to
-    eager, train records ``train_samples_per_s``. ``flops`` is per sample (counted when None);
-    ``matmul_size`` is the side of the square matmul that measures the machine's rate. ``clock``
-    is wall-clock time; ``time.thread_time`` with one thread measures the work alone, which
-    other processes on a shared machine disturb less.
-    "onnx" is skipped (with a ``log`` line) when ONNX Runtime is not installed.
+    Records: ``backend``, ``precision``, ``batch``, ``threads``, ``size``, ``seconds`` (best),
+    ``seconds_median``, ``seconds_max``, ``spread``, ``fps`` (best), ``fps_median``,
+    ``seconds_per_megapixel``, ``gflops`` (best), ``matmul_gflops`` (best-of), and
+    ``fraction_of_matmul`` (best / best-of matmul; ``_median`` beside it); rewritten backends add
+    ``max_abs_diff`` to eager, train records ``train_samples_per_s``. bf16 runs only where the
+    CPU has fast bf16 (skipped with a log line elsewhere); eager runs fp32 only. ``clock="cpu"``
+    needs one thread. Engines that are not installed are skipped with a log line.
     """
     say = log or (lambda _line: None)
-    wanted = list(backends) + (["compile"] if compile and "compile" not in backends else [])
-    unknown = [b for b in wanted if b not in BACKENDS]
-    if unknown:
-        raise ModelError(f"unknown backend {unknown[0]!r}; choose from {', '.join(BACKENDS)}")
-    if not batches or any(b < 1 for b in batches):
-        raise ModelError("batch sizes must be at least 1")
-    if repeats < 1 or warmup < 0:
-        raise ModelError("repeats must be at least 1 and warm-up runs at least 0")
+    wanted = [ALIASES.get(b, b) for b in backends]
+    wanted += ["compile"] if compile and "compile" not in wanted else []
+    _check_arguments(wanted, batches, repeats, warmup)
+    if clock not in CLOCKS:
+        raise ModelError(f"unknown clock {clock!r}; choose wall or cpu")
+    if clock == "cpu" and threads not in (None, 1):
+        raise ModelError("--clock cpu times one thread: drop --threads or give --threads 1")
+    threads = 1 if clock == "cpu" else threads
     model = model.eval()
+    benchinfo.check_memory(model, channels, own_size or size, size, batches)
     accepts(model, channels, size)
     per_sample = flops if flops is not None else count_flops(model, channels, size)
-    records: list[dict[str, Any]] = []
+    fp32_only = ("eager", "onnxruntime", "train")
+    plan = [(b, p) for p in precisions for b in wanted if p == "fp32" or b not in fp32_only]
+    if "bf16" in precisions:
+        try:
+            engines.check_precision("bf16", torch.device("cpu"))
+        except ModelError as exc:
+            say(f"bf16: skipped ({exc.message})")
+            plan = [(b, p) for b, p in plan if p != "bf16"]
+    load_before, tick = benchinfo.load_average(), CLOCKS[clock]
     with torch_threads(threads) as used:
-        mm = matmul_times(repeats, matmul_size, clock)
-        makers: dict[str, Callable[[], _Backend]] = {
-            "eager": lambda: _eager(model),
-            "folded": lambda: _folded(model),
-            "compile": lambda: _compiled(model),
-            "onnx": lambda: _onnx(model, channels, size, used),
-        }
-        for name in wanted:
-            if name == "onnx" and not onnx_available():
-                say("onnx: skipped (ONNX Runtime is not installed: pip install onnxruntime)")
-                continue
-            backend = makers[name]()
-            for batch in batches:
-                x = _inputs(batch, channels, size)
-                run, first = backend.prepare(x)
-                rec = _record(
-                    name, batch, time_runs(run, repeats, warmup, clock), per_sample, size, used
-                )
-                if name != "eager":
-                    with torch.inference_mode():
-                        rec["max_abs_diff"] = _agree(name, first, model(x))
-                records.append(rec)
-                say(f"{name} batch {batch}: {rec['fps']:.1f} fps")
+        items = _prepare(model, channels, size, plan, batches, used, per_sample, say)
         if train:
             for batch in batches:
                 step = _train_runner(model, _inputs(batch, channels, size))
-                rec = _record(
-                    "train",
-                    batch,
-                    time_runs(step, repeats, warmup, clock),
-                    3 * per_sample,
-                    size,
-                    used,
-                )
-                rec["train_samples_per_s"] = rec["fps"]
-                records.append(rec)
-                say(f"train batch {batch}: {rec['fps']:.1f} samples/s")
-        mm += matmul_times(repeats, matmul_size, clock)
-    rate = 2 * matmul_size**3 / statistics.median(mm) / 1e9
+                rec = {"backend": "train", "precision": "fp32", "batch": batch, "settings": {}}
+                items.append(_Timed(step, rec, 3 * per_sample * batch))
+        mm = _Timed(matmul_runner(matmul_size), {"batch": 1}, 2 * matmul_size**3)
+        for item in [mm, *items]:
+            for _ in range(warmup):
+                item.run()
+        for _ in range(repeats):  # rounds: the matmul, then every item once
+            for item in [mm, *items]:
+                item.times.append(_timed(item.run, tick))
+    mm_best = mm.flops / min(mm.times) / 1e9
+    records = [_finish(item, size, used, mm_best) for item in items]
     for rec in records:
-        rec["matmul_size"] = matmul_size
-        rec["matmul_gflops"] = rate
-        rec["fraction_of_matmul"] = rec["gflops"] / rate
-    return records
+        if rec["backend"] == "train":
+            rec["train_samples_per_s"] = rec["fps"]
+        say(f"{rec['backend']} {rec['precision']} batch {rec['batch']}: {rec['fps']:.1f} fps")
+    meta = {
+        "clock": "process CPU time, 1 thread" if clock == "cpu" else "wall clock",
+        "threads": used,
+        "size": f"{size[0]}x{size[1]}",
+        "flops_per_sample": per_sample,
+        "repeats": repeats,
+        "warmup": warmup,
+        "matmul": {
+            "size": matmul_size,
+            "best_gflops": mm_best,
+            "median_gflops": mm.flops / benchinfo.median(mm.times) / 1e9,
+            "spread": benchinfo.spread(mm.times),
+        },
+        "load_before": load_before,
+        "load_after": benchinfo.load_average(),
+        "cpu": benchinfo.cpu_info(),
+        "versions": benchinfo.versions(),
+    }
+    meta["goals"] = goals(records)
+    return BenchRun(records, meta, warnings(records, meta))
 
 
-COLUMNS = (
-    ("backend", "backend", "{}"),
-    ("batch", "batch", "{}"),
-    ("fps", "fps", "{:.1f}"),
-    ("seconds_per_megapixel", "s/MP", "{:.3f}"),
-    ("gflops", "GFLOP/s", "{:.1f}"),
-    ("fraction_of_matmul", "of matmul", "{:.2f}"),
-)
+def goals(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Issue 17's goals at batch 1: best fp32 engine >= 0.65, best bf16 >= 1.5 of matmul."""
+    found: dict[str, Any] = {}
+    for precision, target in (("fp32", 0.65), ("bf16", 1.5)):
+        rows = [
+            r for r in records
+            if r["precision"] == precision and r["batch"] == 1 and r["backend"] != "train"
+        ]  # fmt: skip
+        if rows:
+            best = max(rows, key=lambda r: r["fraction_of_matmul"])
+            found[precision] = {
+                "backend": best["backend"],
+                "fraction_of_matmul": best["fraction_of_matmul"],
+                "goal": target,
+                "met": best["fraction_of_matmul"] >= target,
+            }
+    return found
 
 
-def format_table(records: Sequence[dict[str, Any]]) -> str:
-    """The records as an aligned text table, with the matmul rate and threads underneath."""
-    rows = [[title for _, title, _ in COLUMNS]]
-    for rec in records:
-        rows.append([fmt.format(rec[key]) for key, _, fmt in COLUMNS])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
-    lines = [
-        "  ".join(
-            cell.ljust(w) if i == 0 else cell.rjust(w)
-            for i, (cell, w) in enumerate(zip(row, widths, strict=True))
-        ).rstrip()
-        for row in rows
-    ]
-    if records:
-        first = records[0]
-        lines.append(
-            f"matmul: {first['matmul_gflops']:.1f} GFLOP/s "
-            f"(float32 torch.mm {first['matmul_size']}², "
-            f"{first['threads']} threads); input {first['size']}"
+def warnings(records: Sequence[dict[str, Any]], meta: dict[str, Any]) -> list[str]:
+    """Spread above 20 % (a record or the matmul) and load above the thread count."""
+    found = []
+    noisy = [f"{r['backend']} {r['precision']} batch {r['batch']}" for r in records
+             if r["spread"] > SPREAD_WARNING]  # fmt: skip
+    if meta["matmul"]["spread"] > SPREAD_WARNING:
+        noisy.insert(0, "matmul")
+    if noisy:
+        found.append(
+            f"spread of repeats above {SPREAD_WARNING:.0%} for {', '.join(noisy)}: "
+            "the machine is busy; compare best figures, or use --clock cpu"
         )
-        if any(r["backend"] == "train" for r in records):
-            lines.append(
-                "train: SGD steps (forward, backward, update), FLOPs counted as 3× forward"
-            )
-    return "\n".join(lines) + "\n"
+    load = max(meta["load_before"], meta["load_after"])
+    if load > meta["threads"]:
+        found.append(
+            f"load average {meta['load_before']:.2f} before, {meta['load_after']:.2f} after, "
+            f"above the {meta['threads']} thread(s) timed: other processes share the cores"
+        )
+    return found

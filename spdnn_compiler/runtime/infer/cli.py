@@ -11,7 +11,17 @@ from typing import Any
 import click
 
 from ...clitools import reports_errors
-from ..options import echo, json_option, model_file_option, set_threads, threads_option
+from ..options import (
+    device_option,
+    echo,
+    engine_option,
+    json_option,
+    model_file_option,
+    precision_option,
+    random_weights_option,
+    set_threads,
+    threads_option,
+)
 
 
 @click.command("eval")
@@ -32,12 +42,13 @@ from ..options import echo, json_option, model_file_option, set_threads, threads
     "--pred",
     "pred_dir",
     type=click.Path(file_okay=False),
-    help="Instead of a checkpoint: a folder of predicted 16-bit depth PNGs.",
+    help="Instead of a checkpoint: a folder of predicted 16-bit depth PNGs "
+    "(NAME.png or predict's NAME_depth.png).",
 )
 @click.option(
     "--gt-dir",
     type=click.Path(file_okay=False),
-    help="With --pred: the ground-truth depth PNGs (matched by file name).",
+    help="With --pred: the ground-truth depth PNGs (NAME.png).",
 )
 @click.option(
     "--median-scaling",
@@ -46,21 +57,21 @@ from ..options import echo, json_option, model_file_option, set_threads, threads
 )
 @model_file_option
 @click.option("--batch-size", type=click.IntRange(1, 65_536), default=8, show_default=True)
+@engine_option
+@precision_option
+@device_option
+@random_weights_option
 @json_option("Also write the metrics as JSON.")
 @threads_option
 @reports_errors
 def eval_command(
     checkpoint: str | None,
     data: str | None,
-    split: str,
-    truth: str,
     pred_dir: str | None,
     gt_dir: str | None,
-    median_scaling: bool,
-    model_file: str | None,
-    batch_size: int,
     json_path: str | None,
     threads: int | None,
+    **opts: Any,
 ) -> None:
     """Evaluate a CHECKPOINT on a data split, or predicted depth PNGs against ground truth.
 
@@ -69,9 +80,10 @@ def eval_command(
     spdnnc eval --pred preds/ --gt-dir gt/          (16-bit PNGs, metres x 256, 0 = invalid)
 
     Prints the paper's eight metrics on clip(depth / 80 m, 0, 1) and the KITTI metrics on
-    metric depth, per image then averaged over images (definitions: docs/metrics.md).
+    metric depth, per image then averaged over images (definitions: docs/metrics.md). With
+    --precision bf16 the run is also made in fp32 and the PSNR change is reported.
     """
-    from .evaluate import evaluate_folders, evaluate_model, write_json
+    from .evaluate import evaluate_folders, write_json
 
     set_threads(threads)
     if pred_dir or gt_dir:
@@ -82,46 +94,68 @@ def eval_command(
         result = evaluate_folders(
             pred_dir,
             gt_dir,
-            median_scaling=median_scaling,
+            median_scaling=opts["median_scaling"],
             name=Path(pred_dir).name or "prediction",
         )
     else:
         if not checkpoint or not data:
             raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
-        from ..train.model import load_for_inference
-
-        loaded = load_for_inference([checkpoint], model_file)
-        result = evaluate_model(
-            loaded.model,
-            data,
-            inputs=loaded.inputs.value,
-            size=loaded.size,
-            split=split,
-            truth=truth,
-            batch_size=batch_size,
-            median_scaling=median_scaling,
-            name=Path(checkpoint).parent.name or "model",
-        )
-        result.info["checkpoint"] = checkpoint
+        result = _evaluate_checkpoint(checkpoint, data, threads, opts)
     click.echo(
         f"{result.images} images; truth: {result.info.get('truth', result.info.get('gt_dir'))}"
     )
     click.echo(result.tables(), nl=False)
+    if "psnr_change_vs_fp32" in result.info:
+        click.echo(
+            f"bf16 vs fp32 ({result.info['engine']['engine']}): PSNR "
+            f"{result.info['psnr_change_vs_fp32']:+.3f} dB"
+        )
     if json_path:
         write_json(result, json_path)
         click.echo(f"wrote: {json_path}")
 
 
+def _evaluate_checkpoint(checkpoint: str, data: str, threads: int | None, opts: Any) -> Any:
+    """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
+    from .evaluate import evaluate_model
+    from .session import engine_for, load
+
+    loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
+    args = {
+        "inputs": loaded.inputs.value,
+        "size": loaded.size,
+        "split": opts["split"],
+        "truth": opts["truth"],
+        "batch_size": opts["batch_size"],
+        "median_scaling": opts["median_scaling"],
+        "name": Path(checkpoint).parent.name or "model",
+    }
+    precision = opts["precision"]
+    engine = engine_for(loaded, opts["engine"], precision, opts["device"], threads)
+    result = evaluate_model(loaded.model, data, engine=engine, **args)
+    if precision == "bf16":
+        same = engine.name if engine.name != "onnxruntime" else "torch"
+        reference = engine_for(loaded, same, "fp32", opts["device"], threads)
+        fp32 = evaluate_model(loaded.model, data, engine=reference, **args)
+        result.info["psnr_fp32"] = fp32.metrics["psnr"]
+        change = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
+        result.info["psnr_change_vs_fp32"] = change
+    result.info["checkpoint"] = checkpoint
+    return result
+
+
 @click.command("predict")
 @click.argument("checkpoint", type=click.Path(dir_okay=False))
-@click.argument("images", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("images", nargs=-1, required=True)
 @click.option(
     "-o",
     "--out",
     required=True,
     type=click.Path(file_okay=False),
-    help="Folder for <name>_depth.png (16-bit, metres x 256) and <name>_color.png.",
+    help="Folder for NAME_depth.png (16-bit, metres x 256; eval --pred reads it) and "
+    "NAME_color.png; videos: NAME_depth.mp4 (and NAME_frames/ with --frames).",
 )
+@click.option("-r", "--recursive", is_flag=True, help="Look into subfolders (and ** in globs).")
 @click.option(
     "--seg",
     multiple=True,
@@ -135,38 +169,68 @@ def eval_command(
     show_default=True,
     help="How depth is brought back to the image's size.",
 )
+@click.option(
+    "--fit",
+    type=click.Choice(["stretch", "crop", "pad"]),
+    default="stretch",
+    show_default=True,
+    help="An image of another aspect ratio: stretch it, crop its centre, or pad it.",
+)
+@click.option("--cmap", default="jet", show_default=True, help="matplotlib colour map (near end "
+              "= its top colour; jet: the paper's red near, blue far).")  # fmt: skip
+@click.option(
+    "--range",
+    "value_range",
+    type=click.Choice(["fixed", "auto"]),
+    default="fixed",
+    show_default=True,
+    help="Colour scale: fixed 0-80 m, or auto (each image's 5th-95th percentile).",
+)
+@click.option("--frames", is_flag=True, help="Videos: also write each frame's 16-bit depth PNG.")
+@click.option("--no-colour", "no_colour", is_flag=True, help="Write the depth PNGs only.")
 @model_file_option
+@engine_option
+@precision_option
+@device_option
+@random_weights_option
 @threads_option
 @reports_errors
-def predict_command(
-    checkpoint: str,
-    images: tuple[str, ...],
-    out: str,
-    seg: tuple[str, ...],
-    upsample: str,
-    model_file: str | None,
-    threads: int | None,
-) -> None:
-    """Predict depth for IMAGES (any size, 8- or 16-bit) with a trained CHECKPOINT."""
-    from ..train.model import load_for_inference
-    from .predict import predict_image
+def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: Any) -> None:
+    """Predict depth for IMAGES (files, folders, globs, videos; any size) with a CHECKPOINT.
 
-    set_threads(threads)
-    loaded = load_for_inference([checkpoint], model_file)
-    if loaded.channels == 2 and len(seg) != len(images):
-        raise click.UsageError(
-            f"this model takes gray + segmentation: give one --seg per image "
-            f"({len(images)} image(s), {len(seg)} --seg)"
-        )
-    if loaded.channels == 1 and seg:
-        raise click.UsageError("this model takes a gray image only; drop --seg")
-    target = Path(out)
-    for i, image in enumerate(images):
-        mask = Path(seg[i]) if seg else None
-        depth, colour = predict_image(
-            loaded.model, Path(image), mask, loaded.size, target, upsample
-        )
-        click.echo(f"{image}: {depth}, {colour}")
+    \b
+    spdnnc predict runs/demo/best.pt photo.jpg photos/ 'shots/*.png' clip.mp4 -o preds
+    spdnnc eval --pred preds --gt-dir truth/      (preds/NAME_depth.png vs truth/NAME.png)
+    """
+    from .colour import lut
+    from .predict import PredictOptions
+    from .session import engine_for, load, run_predict
+    from .sources import expand
+
+    set_threads(opts["threads"])
+    lut(opts["cmap"])  # an unknown colour map or a missing input fails before the model loads
+    sources = expand(images, opts["recursive"])
+    loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
+    engine = engine_for(
+        loaded, opts["engine"], opts["precision"], opts["device"], opts["threads"], True
+    )
+    options = PredictOptions(
+        upsample=opts["upsample"],
+        fit=opts["fit"],
+        cmap=opts["cmap"],
+        range=opts["value_range"],
+        colour=not opts["no_colour"],
+    )
+    run_predict(
+        loaded,
+        engine,
+        sources,
+        opts["seg"],
+        Path(out),
+        options,
+        keep_frames=opts["frames"],
+        echo=echo,
+    )
 
 
 @click.command("export")
@@ -179,20 +243,24 @@ def predict_command(
     help="ONNX file to write (dynamic batch axis).",
 )
 @model_file_option
+@device_option
 @reports_errors
-def export_command(checkpoint: str, output: str, model_file: str | None) -> None:
+def export_command(checkpoint: str, output: str, model_file: str | None, device: str) -> None:
     """Export a trained CHECKPOINT (or spec files / a model.py) to ONNX.
 
-    The file is written only after ONNX Runtime agrees with torch to 1e-4 on a random batch.
+    The file is written only after ONNX Runtime agrees with torch (run on --device) to 1e-4 on
+    a random batch.
     """
     from ..train.model import load_for_inference
+    from .engines import resolve_device
     from .export import export_onnx
 
+    where = resolve_device(device)
     loaded = load_for_inference([checkpoint], model_file)
-    diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size)
+    diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size, where)
     click.echo(
         f"wrote: {output} (input N x {loaded.channels} x {loaded.size[0]} x "
-        f"{loaded.size[1]}, dynamic N); ONNX Runtime agrees with torch to {diff:.2e}"
+        f"{loaded.size[1]}, dynamic N); ONNX Runtime agrees with torch ({where}) to {diff:.2e}"
     )
 
 
@@ -220,6 +288,22 @@ def _batches(ctx: click.Context, param: click.Parameter, value: str) -> tuple[in
     return batches
 
 
+def _precisions(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    """``--precision fp32,bf16``."""
+    found = tuple(v.strip() for v in value.split(",") if v.strip())
+    if not found or any(v not in ("fp32", "bf16") for v in found):
+        raise click.BadParameter("expected fp32, bf16 or fp32,bf16", ctx, param)
+    return found
+
+
+ENGINE_BACKENDS = {
+    "torch": ("eager", "folded"),
+    "onnxruntime": ("onnxruntime",),
+    "openvino": ("openvino",),
+    "all": ("eager", "folded", "onnxruntime", "openvino"),
+}
+
+
 @click.command("bench")
 @click.argument("model", nargs=-1, required=True)
 @click.option("--size", callback=_sizes, help="Input HxW (default: the model's, e.g. 80x264).")
@@ -232,55 +316,87 @@ def _batches(ctx: click.Context, param: click.Parameter, value: str) -> tuple[in
     help="Batch sizes, comma-separated.",
 )
 @threads_option
+@click.option(
+    "--engine",
+    "engine_names",
+    multiple=True,
+    type=click.Choice(["all", "torch", "onnxruntime", "openvino", "auto"]),
+    help="Engines to time (repeatable; default all installed; torch: eager and folded).",
+)
+@click.option(
+    "--precision",
+    "precisions",
+    default="fp32",
+    show_default=True,
+    callback=_precisions,
+    help="fp32, bf16 or fp32,bf16 (bf16 only where the CPU has it).",
+)
+@click.option(
+    "--clock",
+    type=click.Choice(["wall", "cpu"]),
+    default="wall",
+    show_default=True,
+    help="wall clock, or cpu: one thread timed by process CPU time (stable on a busy machine).",
+)
+@device_option
 @click.option("--train", is_flag=True, help="Also time training steps (samples/s).")
 @click.option("--compile", "use_compile", is_flag=True, help="Also time torch.compile.")
 @click.option("--repeats", type=click.IntRange(1, 10_000), default=10, show_default=True)
 @model_file_option
-@json_option("Also write one record per (backend, batch) as JSON.")
+@json_option("Also write the run (meta, records, warnings) as JSON.")
 @reports_errors
-def bench_command(
-    model: tuple[str, ...],
-    size: tuple[int, int] | None,
-    batches: tuple[int, ...],
-    threads: int | None,
-    train: bool,
-    use_compile: bool,
-    repeats: int,
-    model_file: str | None,
-    json_path: str | None,
-) -> None:
+def bench_command(model: tuple[str, ...], **opts: Any) -> None:
     """Benchmark MODEL (spec files, a model.py or a checkpoint) on this machine's CPU.
 
-    Per backend (eager; batch norm folded into the convs, channels-last; ONNX Runtime when
-    installed; torch.compile with --compile) and batch: fps, seconds per megapixel, achieved
-    GFLOP/s and the fraction of the machine's float32 matmul rate, measured in the same run with
-    the same threads. Warm-up excluded, median of repeats.
+    Every engine and batch is timed in rounds interleaved with a float32 matmul, so load hits
+    both alike: best and median fps, the spread of repeats, achieved GFLOP/s and the fraction of
+    the best-of matmul rate, the load average before and after, with warnings when the figures
+    cannot be trusted. The JSON records versions, the CPU, threads and engine settings.
     """
     import json
 
     from ...fileio import write_atomic
-    from ..train.model import load_for_inference
-    from .bench import bench, format_table, model_flops
+    from .bench import bench
+    from .benchinfo import format_table
+    from .engines import pick, resolve_device
 
-    loaded = load_for_inference(list(model), model_file)
-    shape = size or loaded.size
-    flops = model_flops(loaded.model, loaded.channels, shape, loaded.plan.spec_yaml, loaded.size)
-    records = bench(
+    if resolve_device(opts["device"]).type != "cpu":
+        raise click.UsageError("bench times the CPU engines against the CPU's matmul rate; "
+                               "use --device cpu")  # fmt: skip
+    from ..train.model import load_for_inference
+
+    loaded = load_for_inference(list(model), opts["model_file"])
+    shape = opts["size"] or loaded.size
+    names = opts["engine_names"] or ("all",)
+    backends: list[str] = []
+    for name in names:
+        key = (
+            pick("auto", resolve_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
+        )
+        backends += [b for b in ENGINE_BACKENDS[key] if b not in backends]
+    flops = loaded.plan.flops if tuple(shape) == tuple(loaded.size) else None
+    run = bench(
         loaded.model,
         loaded.channels,
         shape,
-        batches,
-        threads,
-        compile=use_compile,
-        train=train,
-        repeats=repeats,
+        opts["batches"],
+        opts["threads"],
+        backends=backends,
+        precisions=opts["precisions"],
+        compile=opts["use_compile"],
+        train=opts["train"],
+        repeats=opts["repeats"],
         flops=flops,
         log=echo,
+        clock=opts["clock"],
+        own_size=loaded.size,
     )
-    click.echo(format_table(records), nl=False)
-    if json_path:
-        write_atomic(json_path, json.dumps(records, indent=2) + "\n")
-        click.echo(f"wrote: {json_path}")
+    click.echo(format_table(run.records, run.meta), nl=False)
+    for line in run.warnings:
+        click.echo(f"warning: {line}")
+    if opts["json_path"]:
+        write_atomic(opts["json_path"], json.dumps(run.to_json(), indent=2) + "\n")
+        click.echo(f"wrote: {opts['json_path']}")
 
 
 def commands() -> list[click.Command]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -18,7 +18,11 @@ from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
 from .metrics import MetricAccumulator, Metrics, batch_metrics, format_kitti_table, format_table
 
+if TYPE_CHECKING:
+    from .engines import Engine
+
 TRUTHS = ("exact", "lidar", "stereo")
+DEPTH_SUFFIX, COLOUR_SUFFIX = "_depth.png", "_color.png"  # what spdnnc predict writes
 
 
 @dataclass
@@ -54,6 +58,14 @@ def predict_batch(model: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
         return model(x).float().clamp(0, 1) * MAX_DEPTH
 
 
+def engine_batch(engine: Engine, x: torch.Tensor) -> torch.Tensor:
+    """Metric depth (B,1,H,W) in metres from an engine; a non-finite output refused."""
+    from .engines import finite
+
+    out = finite(engine(x.numpy()), "an evaluation batch")
+    return torch.from_numpy(out).clamp(0, 1) * MAX_DEPTH
+
+
 def evaluate_model(
     model: torch.nn.Module,
     data: str,
@@ -66,8 +78,12 @@ def evaluate_model(
     median_scaling: bool = False,
     name: str = "model",
     workers: int = 0,
+    engine: Engine | None = None,
 ) -> Evaluation:
-    """A model's metrics on a split of a data folder, at the model's input size."""
+    """A model's metrics on a split of a data folder, at the model's input size.
+
+    ``engine`` (:mod:`.engines`) runs the model when given; otherwise eager torch.
+    """
     from ..data.dataset import DepthDataset
 
     stereo = truth == "stereo"
@@ -82,7 +98,8 @@ def evaluate_model(
     acc, rows = MetricAccumulator(), {}
     model.eval()
     for batch in loader:
-        pred = predict_batch(model, batch["input"])
+        x = batch["input"]  # (B,C,H,W)
+        pred = predict_batch(model, x) if engine is None else engine_batch(engine, x)
         if stereo:  # the post-processed stereo target, in metres
             gt = torch.where(batch["target_valid"], batch["target"] * MAX_DEPTH, 0.0)
         else:
@@ -94,15 +111,36 @@ def evaluate_model(
         ):
             acc.add(row)
             rows[image] = row
-    info = {"split": split, "truth": truth, "data": str(data), "median_scaling": median_scaling}
+    info: dict[str, Any] = {
+        "split": split,
+        "truth": truth,
+        "data": str(data),
+        "median_scaling": median_scaling,
+    }
+    if engine is not None:
+        info["engine"] = engine.settings()
     return Evaluation(name, acc.mean(), acc.images, rows, info)
 
 
-def _depth_pngs(folder: Path, what: str) -> dict[str, Path]:
-    """The ``*.png`` files of a folder by name."""
+def prediction_key(name: str) -> str | None:
+    """The ground-truth name a prediction file answers: ``a_depth.png`` and ``a.png`` -> ``a.png``;
+    None for predict's colour maps (``a_color.png``)."""
+    if name.endswith(COLOUR_SUFFIX):
+        return None
+    if name.endswith(DEPTH_SUFFIX):
+        return name[: -len(DEPTH_SUFFIX)] + ".png"
+    return name
+
+
+def _depth_pngs(folder: Path, what: str, predictions: bool = False) -> dict[str, Path]:
+    """The ``*.png`` files of a folder by (ground-truth) name."""
     if not folder.is_dir():
         raise DataError(f"{what} folder not found", Location(str(folder)))
-    files = {p.name: p for p in sorted(folder.glob("*.png")) if p.is_file()}
+    files: dict[str, Path] = {}
+    for p in sorted(folder.glob("*.png")):
+        key = prediction_key(p.name) if predictions else p.name
+        if key is not None and p.is_file() and (key not in files or p.name == key):
+            files[key] = p
     if not files:
         raise DataError(
             f"no PNG files in the {what} folder",
@@ -115,13 +153,17 @@ def _depth_pngs(folder: Path, what: str) -> dict[str, Path]:
 def evaluate_folders(
     pred_dir: str, gt_dir: str, *, median_scaling: bool = False, name: str = "prediction"
 ) -> Evaluation:
-    """16-bit depth PNGs (metres x 256, 0 = invalid) against ground truth, matched by name."""
+    """16-bit depth PNGs (metres x 256, 0 = invalid) against ground truth, matched by name.
+
+    A prediction ``a.png`` or ``a_depth.png`` (what ``spdnnc predict`` writes) answers the ground
+    truth ``a.png``; ``a_color.png`` is skipped.
+    """
     import cv2
 
     from ..data.io import read_png16
 
     preds, gts = (
-        _depth_pngs(Path(pred_dir), "prediction"),
+        _depth_pngs(Path(pred_dir), "prediction", predictions=True),
         _depth_pngs(Path(gt_dir), "ground truth"),
     )
     common = sorted(set(preds) & set(gts))
@@ -129,7 +171,7 @@ def evaluate_folders(
         raise DataError(
             "no file name is in both folders",
             Location(pred_dir),
-            hint=f"predictions are matched to {gt_dir} by file name",
+            hint=f"a prediction NAME.png or NAME_depth.png is matched to {gt_dir}/NAME.png",
         )
     acc, rows, resized = MetricAccumulator(), {}, 0
     for image in common:

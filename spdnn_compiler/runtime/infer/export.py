@@ -115,18 +115,24 @@ def run_onnx(session: Any, x: np.ndarray) -> np.ndarray:
 
 
 def max_difference(
-    model: nn.Module, session: Any, channels: int, size: tuple[int, int], batch: int = 2
+    model: nn.Module,
+    session: Any,
+    channels: int,
+    size: tuple[int, int],
+    batch: int = 2,
+    device: torch.device | None = None,
 ) -> float:
-    """Max abs difference between torch and ONNX Runtime on a random input (seeded)."""
+    """Max abs difference between torch (on ``device``) and ONNX Runtime on a seeded input."""
     generator = torch.Generator().manual_seed(0)
-    x = torch.rand(batch, channels, *size, generator=generator)
+    x = torch.rand(batch, channels, *size, generator=generator)  # (N,C,H,W)
+    where = device or torch.device("cpu")
     was_training = model.training
     model.eval()
     try:
         with torch.inference_mode():
-            expected = model(x).numpy()
+            expected = model.to(where)(x.to(where)).float().cpu().numpy()
     finally:
-        model.train(was_training)
+        model.to("cpu").train(was_training)
     got = run_onnx(session, x.numpy())
     if got.shape != expected.shape:
         raise ModelError(f"ONNX Runtime gives shape {got.shape}, torch {expected.shape}")
@@ -146,7 +152,13 @@ def check_writable(path: Path) -> None:
         raise OutputError(f"cannot write: the folder {folder} is not writable", Location(str(path)))
 
 
-def export_onnx(model: nn.Module, path: Path, channels: int, size: tuple[int, int]) -> float:
+def export_onnx(
+    model: nn.Module,
+    path: Path,
+    channels: int,
+    size: tuple[int, int],
+    device: torch.device | None = None,
+) -> float:
     """Write ``model`` to ``path`` as ONNX and return ONNX Runtime's max abs difference to torch.
 
     The file is written atomically (a temporary file beside it, then a rename) only after ONNX
@@ -155,7 +167,7 @@ def export_onnx(model: nn.Module, path: Path, channels: int, size: tuple[int, in
     path = Path(path)
     check_writable(path)
     data = onnx_bytes(model, channels, size)
-    diff = max_difference(model, ort_session(data), channels, size)
+    diff = max_difference(model, ort_session(data), channels, size, device=device)
     if not diff <= TOLERANCE:  # also refuses NaN
         raise ModelError(
             f"ONNX Runtime disagrees with torch by {diff:.3g} (more than {TOLERANCE:g})",

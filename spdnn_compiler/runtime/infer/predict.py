@@ -1,55 +1,47 @@
-"""``spdnnc predict``: depth for any image, at the image's own size.
+"""``spdnnc predict``: depth for any image (or video frame), at the image's own size.
 
-The image (8- or 16-bit, gray or colour, any size) is brought to the model's input size, the
+The image (8- or 16-bit, gray or colour, any size) becomes the model's input by the one rule of
+:func:`..data.inputs.model_input`, after ``--fit``: ``stretch`` (the whole image, aspect ratio
+not kept), ``crop`` (the centre crop of the model's aspect ratio; the depth map covers the crop)
+or ``pad`` (edge-replicated to the model's aspect ratio; the padding is cut off the output). The
 predicted depth is brought back to the image's size by joint bilateral upsampling guided by the
-image (``bilinear`` for plain interpolation), and two PNGs are written per image: the 16-bit
-depth (metres x 256, the KITTI encoding) and a colour-coded map (red near, blue far, one fixed
-0-80 m scale for every image) with a colour bar.
+image (diameter capped at :data:`MAX_DIAMETER`, so time grows linearly with the image), or
+``bilinear``. Per image ``<name>_depth.png`` (16-bit, metres x 256, the KITTI encoding) and
+``<name>_color.png`` (:mod:`.colour`) are written; ``spdnnc eval --pred`` reads the depth files
+as they are (``<name>_depth.png`` is matched to the ground truth ``<name>.png``).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from ...errors import DataError, Location
 from ..data.camera import MAX_DEPTH
-from ..data.classes import NUM_CLASSES
+from ..data.inputs import model_input, read_gray_unit
 from ..data.io import write_png, write_png16
+from .colour import BAR_WIDTH, colour_map
+from .engines import Engine, finite
 
-BAR_WIDTH = 48  # pixels of the colour bar beside each colour map
+__all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
+FITS = ("stretch", "crop", "pad")
+UPSAMPLES = ("bilateral", "bilinear")
+MAX_DIAMETER = 9  # pixels of the joint bilateral filter, whatever the upsampling factor
+ASPECT_TOLERANCE = 0.10  # warn when the image's aspect ratio differs from the model's by more
+DEPTH_SUFFIX, COLOUR_SUFFIX = "_depth.png", "_color.png"
 
 
 def read_image(path: Path) -> np.ndarray:
-    """Any 8- or 16-bit image as float32 gray in [0, 1] (H,W)."""
-    import cv2
-
-    from ..data.io import _read_raw
-
-    image = _read_raw(path, cv2.IMREAD_UNCHANGED)
-    if image.dtype not in (np.uint8, np.uint16):
-        raise DataError(
-            f"unsupported image type {image.dtype} (expected 8- or 16-bit)", Location(str(path))
-        )
-    scale = 255.0 if image.dtype == np.uint8 else 65535.0
-    if image.ndim == 3:
-        code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
-        image = cv2.cvtColor(image, code)
-    return image.astype(np.float32) / np.float32(scale)
+    """Any 8- or 16-bit image as float32 gray in [0, 1] (H,W) (the data wing's one reader)."""
+    return read_gray_unit(Path(path))
 
 
-def model_input(gray: np.ndarray, seg: np.ndarray | None, size: tuple[int, int]) -> torch.Tensor:
-    """(1, C, H, W) at the model's size: area-averaged gray, nearest-neighbour class ids."""
-    import cv2
-
-    h, w = size
-    channels = [cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA)]
-    if seg is not None:
-        small = cv2.resize(seg, (w, h), interpolation=cv2.INTER_NEAREST)
-        channels.append(small.astype(np.float32) / (NUM_CLASSES - 1))
-    return torch.from_numpy(np.stack(channels)[None])
+def diameter(scale: float) -> int:
+    """The bilateral filter's diameter for an upsampling factor: 2·scale + 1, capped."""
+    return int(min(2 * round(scale) + 1, MAX_DIAMETER))
 
 
 def upsample(depth: np.ndarray, guide: np.ndarray, method: str) -> np.ndarray:
@@ -63,48 +55,155 @@ def upsample(depth: np.ndarray, guide: np.ndarray, method: str) -> np.ndarray:
     # Edges of the depth follow the image's edges: filter the bilinear depth with range weights
     # from the full-resolution image (Kopf et al.'s joint bilateral upsampling, one pass).
     scale = max(height / depth.shape[0], width / depth.shape[1])
-    diameter = int(2 * round(scale) + 1)
+    d = diameter(scale)
     return cv2.ximgproc.jointBilateralFilter(
-        guide.astype(np.float32), up.astype(np.float32), diameter, 0.1, max(scale, 1.0)
+        guide.astype(np.float32), up.astype(np.float32), d, 0.1, min(max(scale, 1.0), d / 2)
     )
 
 
-def colour_map(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> np.ndarray:
-    """Red near, blue far on a fixed [0, max_depth] scale, plus a labelled colour bar (RGB)."""
+@dataclass(frozen=True)
+class Geometry:
+    """Where the model's input came from: the image region and the padding added to it."""
+
+    region: tuple[int, int, int, int]  # y0, y1, x0, x1 of the image that was used
+    pad: tuple[int, int, int, int] = (0, 0, 0, 0)  # top, bottom, left, right (pixels)
+
+
+def fit_image(gray: np.ndarray, size: tuple[int, int], fit: str) -> tuple[np.ndarray, Geometry]:
+    """The image as the model will see it (before resizing), per ``--fit``."""
+    height, width = gray.shape
+    target = size[1] / size[0]  # the model's width / height
+    if fit == "stretch":
+        return gray, Geometry((0, height, 0, width))
+    if fit == "crop":
+        if width / height > target:  # too wide: keep the centre columns
+            w = max(1, round(height * target))
+            x0 = (width - w) // 2
+            return gray[:, x0 : x0 + w], Geometry((0, height, x0, x0 + w))
+        h = max(1, round(width / target))
+        y0 = (height - h) // 2
+        return gray[y0 : y0 + h], Geometry((y0, y0 + h, 0, width))
     import cv2
 
-    nearness = 1.0 - np.clip(depth / max_depth, 0, 1)  # jet: low = blue, high = red
-    coloured = cv2.applyColorMap((nearness * 255).astype(np.uint8), cv2.COLORMAP_JET)
-    height = depth.shape[0]
-    ramp = np.linspace(1.0, 0.0, height)[:, None].repeat(BAR_WIDTH // 2, axis=1)
-    bar = np.full((height, BAR_WIDTH, 3), 255, np.uint8)
-    bar[:, : BAR_WIDTH // 2] = cv2.applyColorMap((ramp * 255).astype(np.uint8), cv2.COLORMAP_JET)
-    font = cv2.FONT_HERSHEY_PLAIN
-    for metres in (0, max_depth / 2, max_depth):
-        y = int(np.clip(metres / max_depth * (height - 1), 8, height - 2))
-        cv2.putText(bar, f"{metres:g}", (BAR_WIDTH // 2 + 1, y), font, 0.7, (0, 0, 0), 1)
-    rgb = np.concatenate([coloured, bar], axis=1)
-    return cv2.cvtColor(rgb, cv2.COLOR_BGR2RGB)
+    if width / height > target:  # too wide: pad rows
+        extra = max(0, round(width / target) - height)
+        pad = (extra // 2, extra - extra // 2, 0, 0)
+    else:
+        extra = max(0, round(height * target) - width)
+        pad = (0, 0, extra // 2, extra - extra // 2)
+    padded = cv2.copyMakeBorder(gray, *pad, cv2.BORDER_REPLICATE)
+    return padded, Geometry((0, height, 0, width), pad)
 
 
-def predict_image(
-    model: torch.nn.Module,
-    image: Path,
-    seg: Path | None,
-    size: tuple[int, int],
-    out: Path,
-    method: str,
-) -> tuple[Path, Path]:
-    """Predict one image and write ``<stem>_depth.png`` and ``<stem>_color.png`` into ``out``."""
+def unpad(pred: np.ndarray, geometry: Geometry, padded: tuple[int, int]) -> np.ndarray:
+    """Cut the padding off a model-size prediction (h,w), in the model's coordinates."""
+    top, bottom, left, right = geometry.pad
+    if not any(geometry.pad):
+        return pred
+    h, w = pred.shape
+    sy, sx = h / padded[0], w / padded[1]
+    y0, y1 = round(top * sy), h - round(bottom * sy)
+    x0, x1 = round(left * sx), w - round(right * sx)
+    return pred[y0 : max(y1, y0 + 1), x0 : max(x1, x0 + 1)]
+
+
+def aspect_differs(shape: tuple[int, int], size: tuple[int, int]) -> bool:
+    """True when the image's aspect ratio differs from the model's by more than 10 %."""
+    ratio = (shape[1] / shape[0]) / (size[1] / size[0])
+    return bool(abs(ratio - 1.0) > ASPECT_TOLERANCE)
+
+
+def keep_heap() -> None:
+    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
+
+    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
+    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
+    """
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        libc = ctypes.CDLL(name)
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
+        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
+    except (OSError, AttributeError):
+        return
+
+
+@dataclass(frozen=True)
+class PredictOptions:
+    """How predictions are made and drawn."""
+
+    upsample: str = "bilateral"
+    fit: str = "stretch"
+    cmap: str = "jet"
+    range: str = "fixed"
+    colour: bool = True
+
+
+@dataclass
+class Predictor:
+    """An engine and the rules that turn images into depth maps and files."""
+
+    engine: Engine
+    size: tuple[int, int]  # (H, W) of the model's input
+    channels: int
+    options: PredictOptions = field(default_factory=PredictOptions)
+    stretched: list[str] = field(default_factory=list)  # names squashed by --fit stretch
+
+    def __post_init__(self) -> None:
+        keep_heap()
+        self.buffer = np.zeros((1, self.channels, *self.size), np.float32)  # (1,C,H,W)
+        for _ in range(2):  # warm-up: allocator, kernels, the engine's own buffers
+            self.engine(self.buffer)
+
+    def prepare(
+        self, gray: np.ndarray, labels: np.ndarray | None, name: str
+    ) -> tuple[np.ndarray, Geometry, tuple[int, int]]:
+        """The model input (1,C,H,W) of one image, its geometry and the fitted image's shape."""
+        if self.options.fit == "stretch" and aspect_differs(gray.shape, self.size):
+            self.stretched.append(name)
+        fitted, geometry = fit_image(gray, self.size, self.options.fit)
+        if labels is not None:
+            labels, _ = fit_image(labels, self.size, self.options.fit)
+        x = model_input(fitted, labels, self.size)[None]  # (1,C,H,W)
+        return x, geometry, (fitted.shape[0], fitted.shape[1])
+
+    def finish(
+        self, out: np.ndarray, gray: np.ndarray, geometry: Geometry, fitted: tuple[int, int]
+    ) -> np.ndarray:
+        """Metric depth (H,W) at the used region's size from the model output (1,1,h,w)."""
+        pred = unpad(np.clip(out[0, 0], 0.0, 1.0), geometry, fitted)
+        y0, y1, x0, x1 = geometry.region
+        depth = upsample(pred * np.float32(MAX_DEPTH), gray[y0:y1, x0:x1], self.options.upsample)
+        return np.clip(depth, 1.0 / 256, MAX_DEPTH)  # a prediction is never "invalid" (0)
+
+    def depth(self, gray: np.ndarray, labels: np.ndarray | None, name: str) -> np.ndarray:
+        """Metric depth for one gray image (H,W) in [0, 1]."""
+        x, geometry, fitted = self.prepare(gray, labels, name)
+        self.buffer[...] = x  # one input buffer, reused
+        out = finite(self.engine(self.buffer), name)
+        return self.finish(out, gray, geometry, fitted)
+
+    def write(self, depth: np.ndarray, base: Path) -> list[Path]:
+        """``<base>_depth.png`` (16-bit) and, with colour, ``<base>_color.png``."""
+        base.parent.mkdir(parents=True, exist_ok=True)
+        paths = [base.with_name(base.name + DEPTH_SUFFIX)]
+        write_png16(paths[0], depth)
+        if self.options.colour:
+            paths.append(base.with_name(base.name + COLOUR_SUFFIX))
+            write_png(paths[1], self.coloured(depth))
+        return paths
+
+    def coloured(self, depth: np.ndarray) -> np.ndarray:
+        """The colour map of a depth map, with its bar (RGB)."""
+        return colour_map(depth, MAX_DEPTH, self.options.cmap, self.options.range)
+
+
+def predict_image(predictor: Predictor, image: Path, seg: Path | None, base: Path) -> list[Path]:
+    """Predict one image file and write its files at ``base`` (see :meth:`Predictor.write`)."""
     from ..data.io import read_labels
 
     gray = read_image(image)
     labels = read_labels(seg) if seg is not None else None
-    with torch.inference_mode():
-        pred = model(model_input(gray, labels, size))[0, 0].float().clamp(0, 1).numpy()
-    depth = upsample(pred * MAX_DEPTH, gray, method)  # metres at the image's size
-    depth = np.clip(depth, 1.0 / 256, MAX_DEPTH)  # a prediction is never "invalid" (0)
-    depth_path, colour_path = out / f"{image.stem}_depth.png", out / f"{image.stem}_color.png"
-    write_png16(depth_path, depth)
-    write_png(colour_path, colour_map(depth))
-    return depth_path, colour_path
+    return predictor.write(predictor.depth(gray, labels, str(image)), base)

@@ -1,0 +1,238 @@
+"""Inference engines: one interface over torch, ONNX Runtime and OpenVINO.
+
+An :class:`Engine` maps a float32 batch (N,C,H,W) in [0, 1] to the model's output (N,1,H,W),
+depth / 80 m, as a float32 numpy array. ``torch`` runs the model with batch norm folded into the
+convs, in channels-last (on the CPU or a CUDA device); ``onnxruntime`` and ``openvino`` run that
+folded model exported to ONNX (CPU only). ``auto`` picks the fastest installed engine for the
+device and precision: OpenVINO, then ONNX Runtime, then torch (torch on CUDA).
+
+Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
+default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
+(:func:`..train.recipe.bf16_is_fast`) and with torch or OpenVINO (ONNX Runtime's CPU kernels are
+fp32). Every engine built by :func:`make_engine` is checked against eager torch in fp32 (1e-4).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Iterable, Iterator
+from typing import Any, TypeVar
+
+import numpy as np
+import torch
+from torch import nn
+
+from ...errors import ModelError
+
+ENGINES = ("torch", "onnxruntime", "openvino")
+CHOICES = (*ENGINES, "auto")
+PRECISIONS = ("fp32", "bf16")
+TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
+K = TypeVar("K")
+
+
+def installed(name: str) -> bool:
+    """Whether an engine's package can be imported (torch always can)."""
+    if name == "torch":
+        return True
+    return importlib.util.find_spec(name) is not None
+
+
+def resolve_device(name: str) -> torch.device:
+    """``cpu``, ``cuda`` (refused when absent) or ``auto`` (CUDA when available)."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ModelError(
+            "--device cuda: no CUDA device is available (this torch build or machine has none)",
+            hint="use --device cpu or auto",
+        )
+    if name not in ("cpu", "cuda"):
+        raise ModelError(f"unknown device {name!r}; choose cpu, cuda or auto")
+    return torch.device(name)
+
+
+def check_precision(precision: str, device: torch.device) -> None:
+    """Refuse bf16 where the device has no fast bf16 (ModelError with the reason)."""
+    from ..train.recipe import bf16_is_fast
+
+    if precision not in PRECISIONS:
+        raise ModelError(f"unknown precision {precision!r}; choose fp32 or bf16")
+    if precision == "bf16" and not bf16_is_fast(device):
+        what = "CPU has neither AMX nor AVX-512 BF16" if device.type == "cpu" else "GPU has none"
+        raise ModelError(
+            f"--precision bf16 needs fast bf16 hardware; this {what}",
+            hint="use --precision fp32",
+        )
+
+
+def pick(engine: str, device: torch.device, precision: str = "fp32") -> str:
+    """The engine to use: ``auto`` resolved, an uninstalled or impossible choice refused."""
+    if engine == "auto":
+        if device.type != "cpu":
+            return "torch"
+        order = ("openvino", "torch") if precision == "bf16" else ("openvino", "onnxruntime")
+        return next((e for e in order if installed(e)), "torch")
+    if engine not in ENGINES:
+        raise ModelError(f"unknown engine {engine!r}; choose from {', '.join(CHOICES)}")
+    if not installed(engine):
+        extra = "onnx" if engine == "onnxruntime" else "openvino"
+        raise ModelError(
+            f"--engine {engine}: {engine} is not installed",
+            hint=f"pip install 'spdnn-compiler[{extra}]' (or pip install {engine})",
+        )
+    if engine != "torch" and device.type != "cpu":
+        raise ModelError(
+            f"--engine {engine} runs on the CPU only", hint="use --engine torch for --device cuda"
+        )
+    if engine == "onnxruntime" and precision == "bf16":
+        raise ModelError(
+            "ONNX Runtime runs this model in fp32 only",
+            hint="use --engine openvino or torch for --precision bf16",
+        )
+    return engine
+
+
+class Engine:
+    """One way of running a depth model; subclasses define :meth:`run`."""
+
+    name = "engine"
+
+    def __init__(self, precision: str, threads: int | None) -> None:
+        self.precision = precision
+        self.threads = threads
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        """(N,C,H,W) float32 -> (N,1,H,W) float32."""
+        raise NotImplementedError
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.run(np.ascontiguousarray(x, dtype=np.float32))
+
+    def stream(self, items: Iterable[tuple[K, np.ndarray]]) -> Iterator[tuple[K, np.ndarray]]:
+        """Outputs of a stream of (key, batch), in order (engines may overlap them)."""
+        for key, x in items:
+            yield key, self(x)
+
+    def settings(self) -> dict[str, Any]:
+        """What the engine was told (for the bench's JSON)."""
+        return {"engine": self.name, "precision": self.precision, "threads": self.threads}
+
+
+class TorchEngine(Engine):
+    """The folded model (batch norm in the convs, channels-last) in torch; bf16 as bf16 weights."""
+
+    name = "torch"
+
+    def __init__(
+        self, model: nn.Module, device: torch.device, precision: str, threads: int | None
+    ) -> None:
+        from . import fold
+
+        super().__init__(precision, threads)
+        self.device = device
+        self.dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+        self.model = fold.inference_model(model).to(device=device, dtype=self.dtype).eval()
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        xt = torch.from_numpy(x).to(self.device, self.dtype)
+        xt = xt.contiguous(memory_format=torch.channels_last)  # (N,C,H,W)
+        with torch.inference_mode():
+            out = self.model(xt)
+        return np.ascontiguousarray(out.float().cpu().numpy())
+
+    def settings(self) -> dict[str, Any]:
+        return {**super().settings(), "device": str(self.device), "layout": "channels_last"}
+
+
+class OrtEngine(Engine):
+    """ONNX Runtime on the CPU: every graph optimisation, sequential execution."""
+
+    name = "onnxruntime"
+
+    def __init__(self, onnx: bytes, threads: int | None) -> None:
+        from . import export
+
+        super().__init__("fp32", threads)
+        self.session = export.ort_session(onnx, threads)
+        self.input = self.session.get_inputs()[0].name
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(self.session.run(None, {self.input: x})[0])
+
+    def settings(self) -> dict[str, Any]:
+        return {
+            **super().settings(),
+            "graph_optimization_level": "ORT_ENABLE_ALL",
+            "execution_mode": "ORT_SEQUENTIAL",
+        }
+
+
+def onnx_of(model: nn.Module, channels: int, size: tuple[int, int]) -> bytes:
+    """The folded model as ONNX bytes (batch norm folded, 1-2 output convs as tap sums)."""
+    from . import export, fold
+
+    rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))
+    return export.onnx_bytes(rewritten, channels, size)
+
+
+def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[int, int]) -> float:
+    """Max abs difference between an engine and eager torch (fp32, CPU) on a seeded input."""
+    generator = torch.Generator().manual_seed(0)
+    x = torch.rand(1, channels, *size, generator=generator)  # (1,C,H,W)
+    with torch.inference_mode():
+        expected = finite(model.eval()(x).numpy(), "a random input")
+    got = engine(x.numpy())
+    if got.shape != expected.shape:
+        raise ModelError(
+            f"the {engine.name} engine gives shape {got.shape}, torch {expected.shape}"
+        )
+    return float(np.max(np.abs(got - expected)))
+
+
+def make_engine(
+    model: nn.Module,
+    channels: int,
+    size: tuple[int, int],
+    engine: str = "auto",
+    precision: str = "fp32",
+    device: str | torch.device = "cpu",
+    threads: int | None = None,
+    streaming: bool = False,
+) -> Engine:
+    """An engine for ``model`` (checked against eager torch to 1e-4 when fp32).
+
+    ``streaming``: the engine will mostly serve :meth:`Engine.stream` (OpenVINO then also
+    compiles a throughput-tuned model for an async queue).
+    """
+    where = device if isinstance(device, torch.device) else resolve_device(device)
+    check_precision(precision, where)
+    name = pick(engine, where, precision)
+    built: Engine
+    if name == "torch":
+        built = TorchEngine(model, where, precision, threads)
+    elif name == "onnxruntime":
+        built = OrtEngine(onnx_of(model, channels, size), threads)
+    else:
+        from .openvino import OpenVinoEngine
+
+        built = OpenVinoEngine(onnx_of(model, channels, size), precision, threads, streaming)
+    if precision == "fp32" and where.type == "cpu":
+        diff = max_difference(built, model, channels, size)
+        if not diff <= TOLERANCE:  # also refuses NaN (a model with non-finite weights)
+            raise ModelError(
+                f"the {name} engine disagrees with torch by {diff:.3g} (more than {TOLERANCE:g})",
+                hint="use --engine torch",
+            )
+    return built
+
+
+def finite(out: np.ndarray, where: str) -> np.ndarray:
+    """Refuse a non-finite model output (NaN or inf weights or input) with a clear error."""
+    if not np.isfinite(out).all():
+        bad = int((~np.isfinite(out)).sum())
+        raise ModelError(
+            f"the model's output has {bad} non-finite value(s) (NaN or inf) for {where}",
+            hint="the weights or the input hold NaN or inf; retrain or check the checkpoint",
+        )
+    return out

@@ -1,0 +1,97 @@
+"""The commands' shared steps: load a model for inference (trained weights required unless told
+otherwise), build its engine, and run ``spdnnc predict`` over its sources with a progress bar."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ...errors import DataError, ModelError
+from ..train.model import Loaded
+from .engines import Engine, make_engine
+from .predict import PredictOptions, Predictor
+from .sources import Source, predict_images
+
+Echo = Callable[[str], None]
+
+
+def load(model: Sequence[str], model_file: str | None, random_weights: bool) -> Loaded:
+    """A model for inference; one without trained weights refused unless ``random_weights``."""
+    from ..train.model import load_for_inference
+
+    loaded = load_for_inference(list(model), model_file)
+    if not loaded.trained and not random_weights:
+        raise ModelError(
+            f"{' '.join(model)[:200]} has no trained weights (it is not a checkpoint): its "
+            "predictions would be noise",
+            hint="give a checkpoint of 'spdnnc train' (RUN/best.pt), or --random-weights to "
+            "run the untrained model anyway",
+        )
+    return loaded
+
+
+def engine_for(
+    loaded: Loaded,
+    engine: str,
+    precision: str,
+    device: str,
+    threads: int | None,
+    streaming: bool = False,
+) -> Engine:
+    """The engine for a loaded model (checked against torch in fp32)."""
+    return make_engine(
+        loaded.model, loaded.channels, loaded.size, engine, precision, device, threads, streaming
+    )
+
+
+def run_predict(
+    loaded: Loaded,
+    engine: Engine,
+    sources: Sequence[Source],
+    segs: Sequence[str],
+    out: Path,
+    options: PredictOptions,
+    keep_frames: bool = False,
+    echo: Echo = print,
+) -> int:
+    """Predict every source (images as one stream, then each video); returns files written."""
+    from tqdm import tqdm
+
+    from .video import predict_video
+
+    images = [s for s in sources if not s.video]
+    videos = [s for s in sources if s.video]
+    if loaded.channels == 2 and (len(segs) != len(images) or videos):
+        raise DataError(
+            f"this model takes gray + segmentation: give one --seg per image ({len(images)} "
+            f"image(s), {len(segs)} --seg; videos cannot be used)"
+        )
+    if loaded.channels == 1 and segs:
+        raise DataError("this model takes a gray image only; drop --seg")
+    predictor = Predictor(engine, loaded.size, loaded.channels, options)
+    written = 0
+    with tqdm(total=len(images), unit="image", disable=None, leave=False) as bar:
+
+        def done(source: Source, paths: list[Path]) -> None:
+            nonlocal written
+            written += len(paths)
+            bar.update(1)
+            echo(f"{source.path}: {', '.join(str(p) for p in paths)}")
+
+        seg_paths = [Path(s) for s in segs] if segs else [None] * len(images)
+        predict_images(predictor, images, seg_paths, out, done)
+    for source in videos:
+        with tqdm(unit="frame", desc=source.path.name, disable=None, leave=False) as bar:
+            paths = predict_video(
+                predictor, source.path, out / source.name, keep_frames, lambda: bar.update(1)
+            )
+        written += len(paths)
+        echo(f"{source.path}: {', '.join(str(p) for p in paths)}")
+    if predictor.stretched:
+        first = predictor.stretched[0]
+        echo(
+            f"warning: {len(predictor.stretched)} input(s) (first: {first}) differ from the "
+            f"model's aspect ratio {loaded.size[1] / loaded.size[0]:.2f} by more than 10 % and "
+            "were stretched; --fit crop or --fit pad keeps their geometry"
+        )
+    return written
