@@ -122,4 +122,11 @@ def test_dataset_shortcut_per_split(synth_dir: Path) -> None:
     text = stats.format_report(report)
     assert "partial|row" in text and "Pearson" in text
     figures = stats.shortcut_figures(report.shortcut)
-    assert list(figures) == [s for s in ("train", "val", "test") if s in parts]
+    assert list(figures) == [s for s in ("train", "val", "test") if s in parts] + ["all"]
+    pooled = stats.Moments()
+    for name in sorted(n for names in manifest["split"].values() for n in names):
+        depth = io.read_png16(synth_dir / "depth" / f"{name}.png")
+        gray = io.read_gray(synth_dir / "image_2" / f"{name}.png")
+        pooled.add(np.minimum(depth, 80.0), gray, depth > 0)
+    assert figures["all"]["pixels"] == pooled.n
+    assert figures["all"]["pearson"] == pytest.approx(pooled.correlations()[0], abs=1e-12)

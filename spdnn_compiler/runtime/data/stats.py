@@ -55,16 +55,22 @@ class Moments:
             )
         rows = np.broadcast_to(np.arange(depth.shape[-2])[:, None], depth.shape)
         x = np.stack([depth[valid], gray[valid], rows[valid]]).astype(np.float64)  # (3,N)
-        n = x.shape[1]
-        if n == 0:
+        if x.shape[1] == 0:
             return
         mean = x.mean(axis=1)
         centred = x - mean[:, None]
-        scatter = centred @ centred.T
-        total = self.n + n
-        delta = mean - self.mean
-        self.scatter = self.scatter + scatter + np.outer(delta, delta) * (self.n * n / total)
-        self.mean = self.mean + delta * (n / total)
+        self.merge(Moments(x.shape[1], mean, centred @ centred.T))
+
+    def merge(self, other: Moments) -> None:
+        """Pool ``other``'s pixels into these moments (exact, order-independent)."""
+        if other.n == 0:
+            return
+        total = self.n + other.n
+        delta = other.mean - self.mean
+        self.scatter = (
+            self.scatter + other.scatter + np.outer(delta, delta) * (self.n * other.n / total)
+        )
+        self.mean = self.mean + delta * (other.n / total)
         self.n = total
 
     def correlations(self) -> tuple[float, float]:
@@ -250,12 +256,19 @@ def report_figures(report: Report) -> dict[str, dict[str, float]]:
 
 
 def shortcut_figures(moments: dict[str, Moments]) -> dict[str, dict[str, float | int | None]]:
-    """split -> pixels, pearson, partial_given_row (None where undefined), as JSON holds them."""
+    """split -> pixels, pearson, partial_given_row (None where undefined), as JSON holds them;
+    with more than one split also "all" (every pixel pooled)."""
     out: dict[str, dict[str, float | int | None]] = {}
-    for split in sorted(moments, key=_split_order):
-        pearson, partial = moments[split].correlations()
+    parts = {split: moments[split] for split in sorted(moments, key=_split_order)}
+    if len(parts) > 1:
+        pooled = Moments()
+        for m in parts.values():
+            pooled.merge(m)
+        parts["all"] = pooled
+    for split, m in parts.items():
+        pearson, partial = m.correlations()
         out[split] = {
-            "pixels": moments[split].n,
+            "pixels": m.n,
             "pearson": None if np.isnan(pearson) else pearson,
             "partial_given_row": None if np.isnan(partial) else partial,
         }
