@@ -121,20 +121,24 @@ def test_count_flops_counts_dense_layers() -> None:
 
 KEYS = {
     "backend",
+    "precision",
     "batch",
     "fps",
+    "fps_median",
     "seconds_per_megapixel",
     "gflops",
     "fraction_of_matmul",
     "matmul_gflops",
     "threads",
     "seconds",
+    "seconds_median",
+    "spread",
 }
 
 
 def test_bench_records(tiny: Loaded) -> None:
     lines: list[str] = []
-    records = bench.bench(
+    run = bench.bench(
         tiny.model,
         1,
         (16, 32),
@@ -142,11 +146,12 @@ def test_bench_records(tiny: Loaded) -> None:
         threads=1,
         backends=("eager", "folded"),
         train=True,
-        repeats=2,
+        repeats=3,
         warmup=1,
         matmul_size=256,
         log=lines.append,
     )
+    records = run.records
     assert [(r["backend"], r["batch"]) for r in records] == [
         ("eager", 1),
         ("eager", 3),
@@ -155,31 +160,99 @@ def test_bench_records(tiny: Loaded) -> None:
         ("train", 1),
         ("train", 3),
     ]
+    mm = run.meta["matmul"]
     for r in records:
         assert KEYS <= set(r)
-        for key in KEYS - {"backend", "batch"}:
+        for key in KEYS - {"backend", "batch", "precision", "spread"}:
             assert r[key] > 0, key
-        assert r["threads"] == 1
+        assert r["threads"] == 1 and r["precision"] == "fp32"
+        assert r["seconds"] <= r["seconds_median"] <= r["seconds_max"]  # best, median, worst
         assert r["fps"] == pytest.approx(r["batch"] / r["seconds"])
         assert r["seconds_per_megapixel"] == pytest.approx(r["seconds"] / (r["batch"] * 512e-6))
-        assert r["fraction_of_matmul"] == pytest.approx(r["gflops"] / r["matmul_gflops"])
+        # The denominator is the best-of matmul rate, the same for every record.
+        assert r["matmul_gflops"] == mm["best_gflops"] >= mm["median_gflops"]
+        assert r["fraction_of_matmul"] == pytest.approx(r["gflops"] / mm["best_gflops"])
     flops = 2 * 9 * 512 * 24
     assert records[0]["gflops"] == pytest.approx(flops / records[0]["seconds"] / 1e9)
     assert records[4]["train_samples_per_s"] == records[4]["fps"]
     assert records[4]["gflops"] == pytest.approx(3 * flops / records[4]["seconds"] / 1e9)
     assert records[2]["max_abs_diff"] <= 1e-4
-    assert len(lines) == 6 and lines[0].startswith("eager batch 1:")
-    table = bench.format_table(records)
-    assert table.splitlines()[0].split() == [
-        "backend",
-        "batch",
-        "fps",
-        "s/MP",
-        "GFLOP/s",
-        "of",
-        "matmul",
+    assert len(lines) == 6 and lines[0].startswith("eager fp32 batch 1:")
+    meta = run.meta
+    assert meta["repeats"] == 3 and meta["threads"] == 1 and meta["clock"] == "wall clock"
+    assert meta["load_before"] >= 0 and meta["versions"]["torch"] == torch.__version__
+    assert meta["cpu"]["logical_cpus"] >= 1
+    table = bench.format_table(records, meta)
+    assert table.splitlines()[0].split()[:5] == ["backend", "prec", "batch", "fps", "median"]
+    assert "of matmul" in table and "load average:" in table and "1 threads" in table
+
+
+def test_rounds_interleave_the_matmul_and_every_backend(
+    tiny: Loaded, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    order: list[str] = []
+    timed = bench._timed
+
+    def spy(run: bench.Runner, clock: object) -> float:
+        order.append(getattr(run, "__qualname__", "?"))
+        return timed(run, clock)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(bench, "_timed", spy)
+    bench.bench(
+        tiny.model, 1, (16, 32), batches=(1,), threads=1, backends=("eager", "folded"),
+        repeats=3, warmup=0, matmul_size=64,
+    )  # fmt: skip
+    assert len(order) == 9  # 3 rounds of (matmul, eager, folded)
+    rounds = [order[i : i + 3] for i in range(0, 9, 3)]
+    assert rounds[0] == rounds[1] == rounds[2] and "matmul" in rounds[0][0]
+
+
+def test_warnings_for_spread_and_load() -> None:
+    meta = {"matmul": {"spread": 0.05}, "load_before": 3.5, "load_after": 1.0, "threads": 2}
+    records = [{"backend": "eager", "precision": "fp32", "batch": 1, "spread": 0.3}]
+    found = bench.warnings(records, meta)
+    assert len(found) == 2
+    assert "eager fp32 batch 1" in found[0] and "above 20%" in found[0]
+    assert "load average 3.50 before" in found[1]
+    meta["load_before"], records[0]["spread"] = 0.5, 0.1
+    assert bench.warnings(records, meta) == []
+    assert bench.benchinfo.spread([1.0, 1.0, 1.0, 1.0]) == 0.0
+    assert bench.benchinfo.spread([1.0, 2.0, 3.0, 4.0, 5.0]) == pytest.approx(2.0 / 3.0)
+
+
+def test_goals_take_the_best_engine_at_batch_1() -> None:
+    rows = [
+        {"backend": "eager", "precision": "fp32", "batch": 1, "fraction_of_matmul": 0.3},
+        {"backend": "openvino", "precision": "fp32", "batch": 1, "fraction_of_matmul": 0.7},
+        {"backend": "openvino", "precision": "fp32", "batch": 8, "fraction_of_matmul": 0.9},
+        {"backend": "openvino", "precision": "bf16", "batch": 1, "fraction_of_matmul": 1.2},
     ]
-    assert "folded       3" in table and "1 threads" in table and "input 16x32" in table
+    goals = bench.goals(rows)
+    assert goals["fp32"]["backend"] == "openvino" and goals["fp32"]["met"]
+    assert goals["fp32"]["fraction_of_matmul"] == 0.7
+    assert not goals["bf16"]["met"] and goals["bf16"]["goal"] == 1.5
+
+
+def test_cpu_clock_times_one_thread(tiny: Loaded) -> None:
+    run = bench.bench(
+        tiny.model, 1, (16, 32), batches=(1,), backends=("eager",), repeats=2, warmup=0,
+        matmul_size=64, clock="cpu",
+    )  # fmt: skip
+    assert run.meta["threads"] == 1 and run.meta["clock"] == "process CPU time, 1 thread"
+    with pytest.raises(ModelError, match="--clock cpu times one thread"):
+        bench.bench(tiny.model, 1, (16, 32), threads=2, clock="cpu", matmul_size=64)
+
+
+def test_bench_refuses_what_memory_cannot_hold(paper: Loaded) -> None:
+    estimate = bench.benchinfo.estimate_memory(paper.model, 1, (80, 264), (80, 264), 1)
+    # At least the input and the first 16-channel layer's output, float32, per sample.
+    assert estimate > 4 * 80 * 264 * (1 + 16)
+    # The estimate scales with pixels and batch (the weights aside).
+    big = bench.benchinfo.estimate_memory(paper.model, 1, (80, 264), (160, 528), 8)
+    weights = 2 * sum(p.numel() * 4 for p in paper.model.parameters())
+    assert big - weights == pytest.approx(32 * (estimate - weights), rel=1e-6)
+    with pytest.raises(ModelError, match=r"needs about [\d,.]+ GB .* available"):
+        bench.bench(paper.model, 1, (4096, 4096), batches=(1024,), own_size=(80, 264))
 
 
 def test_bench_restores_threads(tiny: Loaded) -> None:
@@ -210,6 +283,7 @@ def test_matmul_rate_is_positive() -> None:
         ({"batches": ()}, "batch sizes must be at least 1"),
         ({"threads": 0}, "--threads must be at least 1"),
         ({"repeats": 0}, "repeats must be at least 1"),
+        ({"clock": "sundial"}, "unknown clock 'sundial'"),
     ],
 )
 def test_bench_refuses_bad_arguments(tiny: Loaded, kwargs: dict[str, object], message: str) -> None:
@@ -233,7 +307,7 @@ def test_a_backend_that_disagrees_is_an_error(
         return wrong
 
     monkeypatch.setattr(fold, "inference_model", broken)
-    with pytest.raises(ModelError, match="the folded backend disagrees with eager by"):
+    with pytest.raises(ModelError, match="the torch engine disagrees with torch by"):
         bench.bench(
             tiny.model,
             1,

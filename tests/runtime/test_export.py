@@ -88,11 +88,11 @@ def test_a_disagreeing_export_is_refused_and_not_written(
 ) -> None:
     monkeypatch.setattr(export, "onnx_bytes", lambda *a: b"")  # the export itself is tested above
     monkeypatch.setattr(export, "ort_session", lambda *a: None)
-    monkeypatch.setattr(export, "max_difference", lambda *a: 0.01)
+    monkeypatch.setattr(export, "max_difference", lambda *a, **k: 0.01)
     path = tmp_path / "bad.onnx"
     with pytest.raises(ModelError, match=r"ONNX Runtime disagrees with torch by 0\.01"):
         export.export_onnx(tiny.model, path, 1, (16, 32))
-    monkeypatch.setattr(export, "max_difference", lambda *a: float("nan"))
+    monkeypatch.setattr(export, "max_difference", lambda *a, **k: float("nan"))
     with pytest.raises(ModelError, match="disagrees"):
         export.export_onnx(tiny.model, path, 1, (16, 32))
     assert list(tmp_path.iterdir()) == []
@@ -135,17 +135,18 @@ def test_bench_runs_onnx_runtime(
 ) -> None:
     data = exported[0].read_bytes()
     monkeypatch.setattr(export, "onnx_bytes", lambda *a: data)  # exported once, above
-    records = bench.bench(
+    run = bench.bench(
         tiny.model,
         1,
         (16, 32),
         batches=(2,),
         threads=1,
-        backends=("onnx",),
+        backends=("onnx",),  # the old name of the onnxruntime backend
         repeats=2,
         warmup=1,
         matmul_size=128,
     )
-    (rec,) = records
-    assert rec["backend"] == "onnx" and rec["batch"] == 2
+    (rec,) = run.records
+    assert rec["backend"] == "onnxruntime" and rec["batch"] == 2
+    assert rec["settings"]["graph_optimization_level"] == "ORT_ENABLE_ALL"
     assert rec["fps"] > 0 and rec["fraction_of_matmul"] > 0 and rec["max_abs_diff"] <= 1e-4

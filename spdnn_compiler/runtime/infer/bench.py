@@ -31,7 +31,7 @@ from torch.nn import functional as F
 
 from ...errors import ModelError
 from . import benchinfo, engines
-from .benchinfo import count_flops, spec_flops  # noqa: F401  (re-exported)
+from .benchinfo import count_flops, format_table, model_flops, spec_flops  # noqa: F401
 
 BACKENDS = ("eager", "folded", "compile", "onnxruntime", "openvino")
 ALIASES = {"onnx": "onnxruntime"}
@@ -304,8 +304,11 @@ def bench(
         raise ModelError("--clock cpu times one thread: drop --threads or give --threads 1")
     threads = 1 if clock == "cpu" else threads
     model = model.eval()
-    benchinfo.check_memory(model, channels, own_size or size, size, batches)
-    accepts(model, channels, size)
+    own = own_size or size  # where the memory estimate is measured (batch 1)
+    accepts(model, channels, own)
+    benchinfo.check_memory(model, channels, own, size, batches)
+    if tuple(own) != tuple(size):
+        accepts(model, channels, size)
     per_sample = flops if flops is not None else count_flops(model, channels, size)
     fp32_only = ("eager", "onnxruntime", "train")
     plan = [(b, p) for p in precisions for b in wanted if p == "fp32" or b not in fp32_only]

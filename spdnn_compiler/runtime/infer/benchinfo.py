@@ -60,6 +60,19 @@ def count_flops(model: nn.Module, channels: int, size: tuple[int, int]) -> int:
     return total
 
 
+def model_flops(
+    model: nn.Module,
+    channels: int,
+    size: tuple[int, int],
+    spec_yaml: str | None = None,
+    spec_size: tuple[int, int] | None = None,
+) -> int:
+    """FLOPs per sample: the compiler's figure for a spec at its own size, else counted."""
+    if spec_yaml is not None and (spec_size is None or tuple(spec_size) == tuple(size)):
+        return spec_flops(spec_yaml)
+    return count_flops(model, channels, size)
+
+
 def activation_bytes(model: nn.Module, channels: int, size: tuple[int, int]) -> int:
     """Bytes of every leaf module's float32 output for one sample at ``size``."""
     total = 0

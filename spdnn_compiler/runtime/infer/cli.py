@@ -100,7 +100,9 @@ def eval_command(
     else:
         if not checkpoint or not data:
             raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
-        result = _evaluate_checkpoint(checkpoint, data, threads, opts)
+        from .session import evaluate_checkpoint
+
+        result = evaluate_checkpoint(checkpoint, data, threads, opts)
     click.echo(
         f"{result.images} images; truth: {result.info.get('truth', result.info.get('gt_dir'))}"
     )
@@ -113,35 +115,6 @@ def eval_command(
     if json_path:
         write_json(result, json_path)
         click.echo(f"wrote: {json_path}")
-
-
-def _evaluate_checkpoint(checkpoint: str, data: str, threads: int | None, opts: Any) -> Any:
-    """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
-    from .evaluate import evaluate_model
-    from .session import engine_for, load
-
-    loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
-    args = {
-        "inputs": loaded.inputs.value,
-        "size": loaded.size,
-        "split": opts["split"],
-        "truth": opts["truth"],
-        "batch_size": opts["batch_size"],
-        "median_scaling": opts["median_scaling"],
-        "name": Path(checkpoint).parent.name or "model",
-    }
-    precision = opts["precision"]
-    engine = engine_for(loaded, opts["engine"], precision, opts["device"], threads)
-    result = evaluate_model(loaded.model, data, engine=engine, **args)
-    if precision == "bf16":
-        same = engine.name if engine.name != "onnxruntime" else "torch"
-        reference = engine_for(loaded, same, "fp32", opts["device"], threads)
-        fp32 = evaluate_model(loaded.model, data, engine=reference, **args)
-        result.info["psnr_fp32"] = fp32.metrics["psnr"]
-        change = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
-        result.info["psnr_change_vs_fp32"] = change
-    result.info["checkpoint"] = checkpoint
-    return result
 
 
 @click.command("predict")

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from ...errors import DataError, ModelError
 from ..train.model import Loaded
 from .engines import Engine, make_engine
+from .evaluate import Evaluation
 from .predict import PredictOptions, Predictor
 from .sources import Source, predict_images
 
@@ -95,3 +97,33 @@ def run_predict(
             "were stretched; --fit crop or --fit pad keeps their geometry"
         )
     return written
+
+
+def evaluate_checkpoint(
+    checkpoint: str, data: str, threads: int | None, opts: dict[str, Any]
+) -> Evaluation:
+    """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
+    from .evaluate import evaluate_model
+
+    loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
+    args = {
+        "inputs": loaded.inputs.value,
+        "size": loaded.size,
+        "split": opts["split"],
+        "truth": opts["truth"],
+        "batch_size": opts["batch_size"],
+        "median_scaling": opts["median_scaling"],
+        "name": Path(checkpoint).parent.name or "model",
+    }
+    precision = opts["precision"]
+    engine = engine_for(loaded, opts["engine"], precision, opts["device"], threads)
+    result = evaluate_model(loaded.model, data, engine=engine, **args)
+    if precision == "bf16":
+        same = engine.name if engine.name != "onnxruntime" else "torch"
+        reference = engine_for(loaded, same, "fp32", opts["device"], threads)
+        fp32 = evaluate_model(loaded.model, data, engine=reference, **args)
+        result.info["psnr_fp32"] = fp32.metrics["psnr"]
+        change = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
+        result.info["psnr_change_vs_fp32"] = change
+    result.info["checkpoint"] = checkpoint
+    return result
