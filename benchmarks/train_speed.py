@@ -19,6 +19,7 @@ quiet the machine was.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -96,6 +97,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path)
     parser.add_argument("--epochs", type=int, default=2, help="timed epochs per path")
     parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--json", type=Path, help="also write the figures as JSON")
     args = parser.parse_args()
     data = args.data or _data(ROOT / "build/bench-train")
     load = os.getloadavg()[0]
@@ -109,6 +111,19 @@ def main() -> None:
     for name, rate in rates.items():
         ratio = rate / rates["before"]
         print(f"{name:7s} {rate:7.1f} samples/s  {ratio:4.2f}x")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        record = {
+            "rates": rates,
+            "threads": torch.get_num_threads(),
+            "load_before": load,
+            "load_after": os.getloadavg()[0],
+            "batch_size": args.batch_size,
+            "epochs": args.epochs,
+            "data": str(data),
+            "command": "python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
+        }
+        args.json.write_text(json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

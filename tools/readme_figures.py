@@ -1,0 +1,123 @@
+"""Write the figures of README.md and docs/ from the committed result files, never by hand.
+
+    .venv/bin/python tools/readme_figures.py          # rewrite the marked sections
+    .venv/bin/python tools/readme_figures.py --check  # exit 1 if any section is stale
+
+A section is the text between ``<!-- figures:NAME -->`` and ``<!-- /figures:NAME -->``; NAME
+picks the function below that renders it from its result file. A section whose file is not
+there yet says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCUMENTS = ("README.md", "docs/training.md", "docs/study.md")
+SECTION = re.compile(r"(<!-- figures:([a-z0-9\-]+) -->\n)(.*?)(<!-- /figures:\2 -->)", re.S)
+
+
+def _load(path: str) -> Any:
+    file = ROOT / path
+    return json.loads(file.read_text()) if file.is_file() else None
+
+
+def sweep() -> str:
+    record = _load("results/sweep/sweep.json")
+    if record is None:
+        return "(not measured yet: run tools/recipe_sweep.py)\n"
+    lines = [
+        f"{record['limit']} training samples, {record['epochs']} epochs each, seed 0; "
+        f"`{record['command']}`",
+        "",
+        "| recipe | best epoch | train time (s) | test PSNR | SSIM | δ<1.25 | Abs Rel |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in record["results"]:
+        t = r["test"]
+        lines.append(
+            f"| {r['recipe']} | {r['best_epoch']} | {r['seconds']:.0f} | {t['psnr']:.2f} | "
+            f"{t['ssim']:.3f} | {t['a1']:.3f} | {t['abs_rel']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def train_speed() -> str:
+    record = _load("results/bench/train_speed.json")
+    if record is None:
+        return "(not measured yet: run benchmarks/train_speed.py --json results/bench/...)\n"
+    lines = [
+        f"{record['threads']} threads, batch {record['batch_size']}, load average "
+        f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
+        f"(`{record['command']}`)",
+        "",
+        "| path | samples/s | × before |",
+        "|---|---|---|",
+    ]
+    for name, rate in record["rates"].items():
+        lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def weights() -> str:
+    rows = []
+    for path in sorted((ROOT / "weights").glob("*.json")):
+        r = json.loads(path.read_text())
+        test = r["test"]
+        for method, metrics in test.items():
+            rows.append(
+                f"| {r['name']} | {method} | {metrics['psnr']:.2f} | {metrics['ssim']:.3f} | "
+                f"{metrics['a1']:.3f} | {metrics['abs_rel']:.3f} | {metrics['rmse_m']:.2f} |"
+            )
+    if not rows:
+        return "(no shipped model yet)\n"
+    head = [
+        "| model | on the test split | PSNR (dB) | SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    return "\n".join(head + rows) + "\n"
+
+
+RENDER: dict[str, Callable[[], str]] = {
+    "sweep": sweep, "train-speed": train_speed, "weights": weights,
+}  # fmt: skip
+
+
+def rewrite(text: str) -> str:
+    def section(match: re.Match[str]) -> str:
+        render = RENDER.get(match.group(2))
+        body = render() if render else match.group(3)
+        return match.group(1) + body + match.group(4)
+
+    return SECTION.sub(section, text)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="exit 1 if a section is stale")
+    args = parser.parse_args()
+    stale = []
+    for name in DOCUMENTS:
+        path = ROOT / name
+        if not path.is_file():
+            continue
+        text = path.read_text()
+        new = rewrite(text)
+        if new != text:
+            stale.append(name)
+            if not args.check:
+                path.write_text(new)
+    if args.check and stale:
+        print("stale figures in: " + ", ".join(stale) + " (run tools/readme_figures.py)")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
