@@ -97,7 +97,8 @@ def test_predict_full_size_images(tiny_run: Path, tmp_path: Path, bits: int) -> 
     image = photo if bits == 8 else photo.astype(np.uint16) * 257
     path = tmp_path / f"cam{bits}.png"
     cv2.imwrite(str(path), image)
-    _ok("predict", str(tiny_run / "last.pt"), str(path), "-o", str(tmp_path / "out"))
+    _ok("predict", str(tiny_run / "last.pt"), str(path), "-o", str(tmp_path / "out"), "--engine",
+        "torch")  # fmt: skip
     depth = read_png16(tmp_path / "out" / f"cam{bits}_depth.png")
     assert depth.shape == (300, 500) and depth.min() > 0 and depth.max() <= 80
     colour = cv2.imread(str(tmp_path / "out" / f"cam{bits}_color.png"))
@@ -107,7 +108,8 @@ def test_predict_full_size_images(tiny_run: Path, tmp_path: Path, bits: int) -> 
 def test_predict_bilinear_matches_plain_resize(tiny_run: Path, tmp_path: Path) -> None:
     import torch
 
-    from spdnn_compiler.runtime.infer.predict import model_input, read_image
+    from spdnn_compiler.runtime.data.inputs import model_input
+    from spdnn_compiler.runtime.infer.predict import read_image
     from spdnn_compiler.runtime.train.model import load_for_inference
 
     path = tmp_path / "img.png"
@@ -120,10 +122,13 @@ def test_predict_bilinear_matches_plain_resize(tiny_run: Path, tmp_path: Path) -
         str(tmp_path / "o"),
         "--upsample",
         "bilinear",
+        "--engine",
+        "torch",
     )
     loaded = load_for_inference([str(tiny_run / "last.pt")])
     with torch.inference_mode():
-        small = loaded.model(model_input(read_image(path), None, loaded.size))[0, 0].numpy() * 80
+        x = torch.from_numpy(model_input(read_image(path), None, loaded.size)[None])
+        small = loaded.model(x)[0, 0].numpy() * 80
     expected = cv2.resize(small, (192, 64), interpolation=cv2.INTER_LINEAR)
     got = read_png16(tmp_path / "o" / "img_depth.png")
     assert np.abs(got - expected).max() <= 1 / 256 + 1e-4  # the PNG's 1/256 m quantisation
