@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 SPECS  := $(sort $(wildcard specs/paper/*.yaml))
 PYTEST_WORKERS ?= 2
 
-.PHONY: install graphviz chromium demo test lint generated clean paper
+.PHONY: install graphviz chromium demo test lint generated clean paper weights
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -63,6 +63,17 @@ paper: install
 	  --ablation
 	$(BIN)/spdnnc report results/paper -o results/paper/report.html
 	@echo "report: results/paper/report.html"
+
+WEIGHTS_DATA := build/wdata2
+
+# The shipped models in weights/ (about 30 minutes each on 2 cores; resumable: run it again to
+# continue): 4400 synthetic scenes, the default recipe, then tools/ship.py writes each model's
+# checkpoint, record and card.
+weights: install
+	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7
+	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
+	BIN=$(BIN) tools/train_shipped.sh paper-gray gray $(WEIGHTS_DATA)
+	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg gray+seg $(WEIGHTS_DATA)
 
 lint: install
 	$(BIN)/ruff check .

@@ -1,0 +1,150 @@
+"""Write weights/NAME.md, the model card, from weights/NAME.json (tools/ship.py's record).
+
+.venv/bin/python tools/model_card.py paper-gray
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+HIGHER = {"psnr", "snr", "ssim", "uqi", "pcc", "a1", "a2", "a3"}
+PAPER = ("psnr", "mse", "rmse", "snr", "mae", "ssim", "uqi", "pcc")
+KITTI = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "a1", "a2", "a3")
+LABEL = {"psnr": "PSNR", "mse": "MSE", "rmse": "RMSE", "snr": "SNR", "mae": "MAE",
+         "ssim": "SSIM", "uqi": "UQI", "pcc": "PCC", "abs_rel": "Abs Rel", "sq_rel": "Sq Rel",
+         "rmse_m": "RMSE (m)", "rmse_log": "RMSE log", "a1": "δ<1.25", "a2": "δ<1.25²",
+         "a3": "δ<1.25³"}  # fmt: skip
+PRIORS = ("Constant mean", "Row-mean prior", "Mean depth map")
+
+
+def _fmt(value: float | None) -> str:
+    return "–" if value is None else f"{value:.4g}"
+
+
+def table(rows: dict[str, dict[str, float | None]], keys: tuple[str, ...]) -> list[str]:
+    """A Markdown table, the best value of each column in bold."""
+    lines = ["| | " + " | ".join(LABEL[k] for k in keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    best = {}
+    for k in keys:
+        values = [v[k] for v in rows.values() if v.get(k) is not None]
+        best[k] = (max if k in HIGHER else min)(values) if values else None  # type: ignore[type-var]
+    for name, metrics in rows.items():
+        cells = [f"**{_fmt(metrics.get(k))}**" if metrics.get(k) == best[k] and metrics.get(k)
+                 is not None else _fmt(metrics.get(k)) for k in keys]  # fmt: skip
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
+    """The model against the strongest prior, metric by metric."""
+    model = test["model"]
+    lines = ["| metric | model | strongest prior | margin |", "|---|---|---|---|"]
+    wins = 0
+    for k in PAPER + KITTI:
+        priors = {p: test[p][k] for p in PRIORS if p in test and test[p].get(k) is not None}
+        if model.get(k) is None or not priors:
+            continue
+        pick = max if k in HIGHER else min
+        name = pick(priors, key=lambda p: priors[p])  # type: ignore[arg-type]
+        diff = float(model[k]) - float(priors[name])  # type: ignore[arg-type]
+        better = diff > 0 if k in HIGHER else diff < 0
+        wins += better
+        lines.append(f"| {LABEL[k]} | {_fmt(model[k])} | {_fmt(priors[name])} ({name}) | "
+                     f"{diff:+.4g} {'✓' if better else '✗'} |")  # fmt: skip
+    lines.append("")
+    lines.append(f"Better than the strongest prior on {wins} of {len(PAPER + KITTI)} metrics.")
+    return lines
+
+
+def goals(r: dict[str, Any]) -> list[str]:
+    """The shipped model's goals (issue: ≥ 3 dB and ≥ 0.05 SSIM over the mean map, ...)."""
+    m, mean_map = r["test"]["model"], r["test"].get("Mean depth map", {})
+    checks = [
+        ("PSNR ≥ mean map + 3 dB", m["psnr"] - mean_map.get("psnr", 0.0), 3.0, True),
+        ("SSIM ≥ mean map + 0.05", m["ssim"] - mean_map.get("ssim", 0.0), 0.05, True),
+        ("δ<1.25 ≥ 0.75", m["a1"], 0.75, True),
+        ("Abs Rel ≤ 0.15", m["abs_rel"], 0.15, False),
+    ]
+    lines = ["| goal | measured | met |", "|---|---|---|"]
+    for label, value, bound, higher in checks:
+        met = value >= bound if higher else value <= bound
+        lines.append(f"| {label} | {value:+.3f} | {'yes' if met else 'no'} |")
+    return lines
+
+
+def card(r: dict[str, Any]) -> str:
+    d, rec = r["data"], r["recipe"]
+    photo = r["photometric"]
+    base = photo["as is"]
+    lines = [
+        f"# {r['name']}: the merged paper model, {r['input']} → {r['target']}",
+        "",
+        f"`spdnnc predict {r['name']} photo.jpg -o out/` · {r['parameters']:,} parameters · "
+        f"trained {r['epochs']} epochs (best {r['best_epoch']}, converged: "
+        f"{'yes' if r['converged'] else 'no'}) in {r['train_seconds'] / 60:.0f} min on the CPU "
+        f"({r['precision']}) · commit {r['commit'][:10]}",
+        "",
+        "![input, prediction, truth](" + r["name"] + "-example.png)",
+        "",
+        "## Data",
+        f"Synthetic road scenes (`spdnnc data synth`): {d['train']} training, {d['val']} "
+        f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
+        f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
+        f"{d['depth_brightness_partial_given_row']:+.3f}.",
+        "",
+        "## Recipe",
+        f"{rec['optimizer']} lr {rec['lr']:g}, {rec['schedule']} schedule, warm-up "
+        f"{rec['warmup_epochs']:g} epoch, weight decay {rec['weight_decay']:g}, clip "
+        f"{rec['clip_grad']:g}, augment {rec['augment']}, batch {rec['batch_size']}, "
+        f"patience {rec['patience']}.",
+        "",
+        "## Test metrics (exact truth), against every baseline",
+        *table(r["test"], PAPER),
+        "",
+        *table(r["test"], KITTI),
+        "",
+        *margins(r["test"]),
+        "",
+        "### Goals",
+        *goals(r),
+        "",
+        "## Photometric invariance (test PSNR)",
+        "| input | PSNR (dB) | change |",
+        "|---|---|---|",
+        *[f"| {k} | {v:.2f} | {v - base:+.2f} |" for k, v in photo.items()],
+        "",
+        "## Brightness shortcut on photos (scikit-image's samples)",
+        "Predicted depth against image brightness: Pearson, and partial correlation given the "
+        "image row (a model reading geometry keeps the partial near 0).",
+        "",
+        "| photo | outdoor | Pearson | partial given row |",
+        "|---|---|---|---|",
+        *[
+            f"| {k} | {'yes' if v['outdoor'] else 'no'} | {v['pearson']:+.2f} | "
+            f"{v['partial_given_row']:+.2f} |"
+            for k, v in r["photos"].items()
+        ],  # fmt: skip
+        "",
+        "## How it was made",
+        "```",
+        *r["commands"],
+        f"python tools/ship.py {r['name']} --run {rec['out']} --data {d['folder']}",
+        "```",
+        f"Check set: {r['check']['count']} scenes of seed {r['check']['seed']}; "
+        "tests/training/test_shipped.py renders them again and compares the metrics.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    for name in sys.argv[1:]:
+        record = json.loads((ROOT / "weights" / f"{name}.json").read_text())
+        (ROOT / "weights" / f"{name}.md").write_text(card(record))
+
+
+if __name__ == "__main__":
+    main()

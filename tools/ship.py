@@ -1,0 +1,193 @@
+"""Ship a trained run as a named model: weights/NAME.pt, its record NAME.json and card NAME.md.
+
+    .venv/bin/python tools/ship.py paper-gray --run build/weights/paper-gray --data build/wdata2
+
+1. ``RUN/best.pt`` without its optimizer and RNG state becomes ``weights/NAME.pt``.
+2. On the data folder's test split (exact truth, and the LIDAR-like truth): the model, the
+   constant, row-mean and per-pixel mean priors of the training targets, and SGBM itself.
+3. Photometric invariance (brightness x0.6/x1.4, gamma 0.7/1.4) and the brightness shortcut:
+   the depth-brightness correlation of the data, and the partial correlation (given the row)
+   of the predicted depth with brightness on scikit-image's photos.
+4. A check set: CHECK_COUNT scenes rendered with CHECK_SEED at this commit, the model's metrics
+   on them recorded, so tests/training/test_shipped.py can regenerate them and compare.
+5. ``NAME.json`` (all of the above, the commands that made it) and ``NAME.md`` (the card).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from spdnn_compiler.runtime.data.camera import MAX_DEPTH
+from spdnn_compiler.runtime.data.inputs import model_input
+from spdnn_compiler.runtime.data.io import encode_png
+from spdnn_compiler.runtime.infer.colour import colour_depth
+from spdnn_compiler.runtime.infer.evaluate import evaluate_model
+from spdnn_compiler.runtime.infer.photometric import (
+    OUTDOOR,
+    brightness_shortcut,
+    photometric_invariance,
+    sample_photos,
+)
+from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
+from spdnn_compiler.runtime.train import checkpoint
+from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECK_COUNT, CHECK_SEED = 24, 99
+
+
+def check_set(folder: Path) -> Path:
+    """The CHECK_COUNT scenes of CHECK_SEED with their targets (rendered if missing)."""
+    if not (folder / "disp_post").is_dir():
+        cli = [sys.executable, "-m", "spdnn_compiler", "data"]
+        subprocess.run([*cli, "synth", "--out", str(folder), "--count", str(CHECK_COUNT),
+                        "--seed", str(CHECK_SEED)], check=True, capture_output=True)  # fmt: skip
+        subprocess.run([*cli, "targets", str(folder)], check=True, capture_output=True)
+    return folder
+
+
+def check_metrics(loaded: Loaded, folder: Path) -> dict[str, Any]:
+    """The model's mean metrics on every split of the check set (exact truth)."""
+    out = {}
+    for split in ("train", "val", "test"):
+        result = evaluate_model(loaded.model, str(folder), inputs=loaded.inputs.value,
+                                size=loaded.size, split=split)  # fmt: skip
+        out[split] = result.metrics
+    return out
+
+
+def _predict(loaded: Loaded) -> Any:
+    def predict(gray: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(model_input(gray, None, loaded.size)[None])
+        with torch.inference_mode():
+            depth = loaded.model(x)[0, 0].float().numpy() * MAX_DEPTH
+        import cv2
+
+        return cv2.resize(depth, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_LINEAR)
+
+    return predict
+
+
+def example(loaded: Loaded, data: str, out: Path) -> None:
+    """input | prediction | truth of the first test image, as a PNG."""
+    from spdnn_compiler.runtime.data.dataset import DepthDataset
+
+    batch = DepthDataset(data, "test", loaded.inputs.value, "post", loaded.size).batch([0])
+    with torch.inference_mode():
+        pred = loaded.model(batch["input"])[0, 0].float().numpy() * MAX_DEPTH
+    gray = (batch["input"][0, 0].numpy() * 255).astype(np.uint8)
+    panels = [np.stack([gray] * 3, -1), colour_depth(pred), colour_depth(batch["depth"][0, 0])]
+    out.write_bytes(encode_png(np.concatenate(panels, axis=0)))
+
+
+def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
+    """Test metrics of the model and of every baseline, against exact and LIDAR-like truth."""
+    test: dict[str, Any] = {}
+    lidar: dict[str, Any] = {}
+    for truth, table in (("exact", test), ("lidar", lidar)):
+        result = evaluate_model(loaded.model, data, inputs=loaded.inputs.value,
+                                size=loaded.size, truth=truth)  # fmt: skip
+        table["model"] = result.metrics
+    methods = {**prior_baselines(data, loaded.size), **stereo_baselines(data, loaded.size)}
+    for method in methods.values():
+        test[method.label] = method.mean("exact")
+        lidar[method.label] = method.mean("lidar")
+    return {"test": test, "test_lidar": lidar}
+
+
+def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[str, Any]:
+    """Everything the card says, as data."""
+    cfg = ckpt.config
+    config = json.loads((run / "config.json").read_text())
+    rows = ckpt.history
+    invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
+    shortcut = brightness_shortcut(_predict(loaded), sample_photos())
+    from spdnn_compiler.runtime.data.dataset import DepthDataset
+    from spdnn_compiler.runtime.data.stats import depth_brightness_correlation
+
+    test = DepthDataset(data, "test", "gray", "post", loaded.size)
+    arrays = test.batch(range(len(test)))
+    data_corr = depth_brightness_correlation(arrays["depth"][:, 0].numpy(),
+                                             arrays["input"][:, 0].numpy(),
+                                             arrays["valid"][:, 0].numpy())  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        check = check_metrics(loaded, check_set(Path(tmp) / "check"))
+    return {
+        "name": name,
+        "input": cfg.input.value,
+        "target": cfg.target.value,
+        "epochs": ckpt.epoch,
+        "best_epoch": ckpt.best_epoch,
+        "converged": ckpt.converged,
+        "train_seconds": sum(float(r["seconds"]) for r in rows),
+        "parameters": ckpt.parameters,
+        "recipe": config["resolved"],
+        "precision": config["precision_used"],
+        "data": {
+            "folder": data,
+            "train": len(test.source.names("train")),
+            "val": len(test.source.names("val")),
+            "test": len(test),
+            "depth_brightness_pearson": data_corr[0],
+            "depth_brightness_partial_given_row": data_corr[1],
+        },  # fmt: skip
+        **evaluate(loaded, data),
+        "photometric": {k: v["psnr"] for k, v in invariance.items()},
+        "photos": {
+            k: {"pearson": p, "partial_given_row": q, "outdoor": k in OUTDOOR}
+            for k, (p, q) in shortcut.items()
+        },  # fmt: skip
+        "check": {"count": CHECK_COUNT, "seed": CHECK_SEED, "metrics": check},
+        "history": [
+            {k: r[k] for k in ("epoch", "train_loss", "val_loss", "val_psnr")} for r in rows
+        ],  # fmt: skip
+        "commands": commands(config, data),
+        "commit": subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
+        ).stdout.strip(),  # fmt: skip
+    }
+
+
+def commands(config: dict[str, Any], data: str) -> list[str]:
+    """The commands that made the data and the run (from the run's own config)."""
+    given = {k: v for k, v in config.items() if k in ("epochs", "patience", "batch_size", "seed")}
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
+    return [
+        f"spdnnc data synth --out {data} --count 4400 --seed 7",
+        f"spdnnc data targets {data}",
+        f"spdnnc train {' '.join(config['model'])} --data {data} --out {config['out']} "
+        f"--input {config['input']} --target {config['target']} --recipe {config['recipe']} "
+        f"{flags}",
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("name")
+    parser.add_argument("--run", type=Path, required=True)
+    parser.add_argument("--data", required=True)
+    args = parser.parse_args()
+    ckpt = checkpoint.load(args.run / "best.pt")
+    target = ROOT / "weights" / f"{args.name}.pt"
+    target.parent.mkdir(exist_ok=True)
+    checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
+    loaded = load_for_inference([str(target)])
+    body = record(args.name, args.run, args.data, loaded, ckpt)
+    example(loaded, args.data, target.with_name(f"{args.name}-example.png"))
+    target.with_suffix(".json").write_text(json.dumps(body, indent=1, sort_keys=True) + "\n")
+    subprocess.run([sys.executable, str(ROOT / "tools/model_card.py"), args.name], check=True)
+    print(f"wrote {target} and its record and card")
+
+
+if __name__ == "__main__":
+    main()
