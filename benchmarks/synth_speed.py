@@ -1,7 +1,9 @@
 """Synth throughput: samples/s of ``spdnnc data synth`` at 160x528 (goal: >= 20 on 2 cores).
 
 Usage: python benchmarks/synth_speed.py [--count 120] [--jobs N] [--size 160x528]
-Renders into a temporary folder (deleted afterwards) and prints one line per setting.
+Renders into a temporary folder (deleted afterwards) and prints one line per setting, then the
+CPU time of one ``render_sample`` (rendering only, no files): on a shared machine that figure
+moves far less than samples/s when other jobs compete for the cores.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from spdnn_compiler.runtime.data.synth import generate
+from spdnn_compiler.runtime.data.camera import Rig
+from spdnn_compiler.runtime.data.synth import generate, render_sample
 from spdnn_compiler.runtime.workers import default_jobs
 
 
@@ -24,6 +27,19 @@ def measure(count: int, jobs: int, size: tuple[int, int]) -> float:
         elapsed = time.perf_counter() - start
     assert written == count
     return count / elapsed
+
+
+def render_cpu_ms(count: int, size: tuple[int, int]) -> float:
+    """Best-of-3 mean CPU milliseconds of ``render_sample`` over ``count`` indices."""
+    rig = Rig.kitti(*size)
+    render_sample(0, 0, rig)  # textures and noise bank built outside the timing
+    best = float("inf")
+    for _ in range(3):
+        start = time.process_time()
+        for index in range(count):
+            render_sample(index, 0, rig)
+        best = min(best, (time.process_time() - start) / count)
+    return 1000.0 * best
 
 
 def main() -> None:
@@ -40,6 +56,7 @@ def main() -> None:
     for jobs in settings:
         rate = measure(args.count, jobs, (h, w))
         print(f"jobs={jobs}: {rate:.1f} samples/s")
+    print(f"render_sample: {render_cpu_ms(min(args.count, 20), (h, w)):.1f} ms CPU")
 
 
 if __name__ == "__main__":
