@@ -85,10 +85,12 @@ def _pick(
 ) -> tuple:
     """A random item's hue at a random albedo (luminance) drawn uniformly from ``albedo``:
     near objects are as often bright as dark, whatever their class."""
-    base = np.array(items[int(rng.integers(len(items)))]) * rng.uniform(0.85, 1.15, 3)
-    luma = float(base @ np.array([0.299, 0.587, 0.114]))
-    base = base * (rng.uniform(*albedo) / max(luma, 1e-3))
-    return tuple(np.clip(base, 0, 1).tolist())
+    item = items[int(rng.integers(len(items)))]
+    jitter = rng.uniform(0.85, 1.15, 3).tolist()  # plain floats: this runs ~70 times a scene
+    base = [c * j for c, j in zip(item, jitter, strict=True)]
+    luma = 0.299 * base[0] + 0.587 * base[1] + 0.114 * base[2]
+    gain = float(rng.uniform(*albedo)) / max(luma, 1e-3)
+    return tuple(min(max(c * gain, 0.0), 1.0) for c in base)
 
 
 def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:

@@ -43,18 +43,26 @@ def _clip_near(poly: np.ndarray) -> np.ndarray:
     return np.array(out).reshape(-1, 2)
 
 
-def ground_polygons(scene: S.Scene) -> list[np.ndarray]:
-    """Ground shadow polygons (K,2) of (x, z), one per primitive that casts one."""
+# The 8 corners of a box (x0, x1, y0, y1, z0, z1) as column indices into its row.
+_CORNERS = np.array([(x, y, z) for x in (0, 1) for y in (2, 3) for z in (4, 5)])
+
+
+def ground_shapes(scene: S.Scene) -> list[np.ndarray]:
+    """(K,P,2) ground (x, z) of the points of each casting primitive moved down along the sun
+    (boxes: 8 corners; spheres: 16 points of the silhouette circle); their convex hulls are
+    the shadows. Empty when the sun is (nearly) at the horizon."""
     sun = np.asarray(scene.sun, dtype=np.float64)
     if -sun[1] < MIN_SUN_ELEVATION:
         return []
     ground = scene.camera_height
+    boxes = np.array(scene.boxes, dtype=np.float64).reshape(-1, 6)
+    material = np.array(scene.box_material, dtype=np.int64)
+    # Flat on the road casts nothing; a wheel's shadow lies inside its car's.
+    keep = (boxes[:, 2] < ground - 1e-3) & (material != S.TYRE)
     shapes = []
-    for (x0, x1, y0, y1, z0, z1), material in zip(scene.boxes, scene.box_material, strict=True):
-        if y0 >= ground - 1e-3 or material == S.TYRE:
-            continue  # flat on the road, or a wheel (inside its car's shadow)
-        corners = np.array([(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
-        shapes.append(_to_ground(corners, sun, ground))
+    if keep.any():
+        corners = boxes[keep][:, _CORNERS]  # (B,8,3)
+        shapes.append(_to_ground(corners.reshape(-1, 3), sun, ground).reshape(-1, 8, 2))
     if scene.spheres:
         # A sphere's shadow: its silhouette circle (perpendicular to the sun), moved down.
         e1 = np.cross(sun, [1.0, 0.0, 0.0] if abs(sun[0]) < 0.9 else [0.0, 0.0, 1.0])
@@ -62,34 +70,44 @@ def ground_polygons(scene: S.Scene) -> list[np.ndarray]:
         e2 = np.cross(sun, e1)
         ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
         ring = np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2  # (16,3)
-        for cx, cy, cz, r in scene.spheres:
-            shapes.append(_to_ground(np.array([cx, cy, cz]) + r * ring, sun, ground))
-    polygons = []
-    for points in shapes:
-        hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-        clipped = _clip_near(hull)
-        if len(clipped) >= 3:
-            polygons.append(clipped)
-    return polygons
+        spheres = np.array(scene.spheres, dtype=np.float64).reshape(-1, 4)
+        points = spheres[:, None, :3] + spheres[:, None, 3:] * ring[None]  # (S,16,3)
+        shapes.append(_to_ground(points.reshape(-1, 3), sun, ground).reshape(-1, 16, 2))
+    return shapes
 
 
 def shadow_masks(scene: S.Scene, rig: Rig, origins: tuple[float, ...]) -> np.ndarray:
-    """(V,H,W) uint8: how much of the ground at each pixel is in shadow per view, 0 to 255."""
-    n = len(origins)
-    masks = np.zeros((n, rig.height, rig.width), dtype=np.uint8)
-    polygons = ground_polygons(scene)
-    if not polygons:
-        return masks
-    c, s = np.cos(rig.pitch), np.sin(rig.pitch)
-    h = scene.camera_height
-    scale = float(1 << _SHIFT)
-    for poly in polygons:
-        x, z = poly[:, 0], poly[:, 1]
-        yc, zc = c * h - s * z, s * h + c * z  # camera frame of the ground points
-        # zc >= 0.2 m (NEAR_Z, |pitch| of a few degrees): vertices stay within ~1e6 px.
-        v = rig.cy + rig.focal * yc / zc
+    """(V,H,W) uint8: how much of the ground at each pixel is in shadow per view, 0 to 255.
+
+    A shape wholly in front of the camera (z >= NEAR_Z) is projected point by point and its
+    hull taken in the image (the ground-to-image map keeps convex sets convex there); one that
+    reaches behind is clipped on the ground first.
+    """
+    masks = np.zeros((len(origins), rig.height, rig.width), dtype=np.uint8)
+    for shape in ground_shapes(scene):
+        front = (shape[:, :, 1] >= NEAR_Z).all(axis=1)
         for k, ox in enumerate(origins):
-            u = rig.cx + rig.focal * (x - ox) / zc
-            pts = np.rint(np.stack([u, v], 1) * scale).astype(np.int32)
-            cv2.fillConvexPoly(masks[k], pts, 255, lineType=cv2.LINE_AA, shift=_SHIFT)
+            pts = _project(rig, scene.camera_height, shape[front], ox)  # (K,P,2) int32
+            for poly in pts:
+                hull = cv2.convexHull(poly)
+                cv2.fillConvexPoly(masks[k], hull, 255, lineType=cv2.LINE_AA, shift=_SHIFT)
+        for points in shape[~front]:
+            hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+            clipped = _clip_near(hull)
+            if len(clipped) < 3:
+                continue
+            for k, ox in enumerate(origins):
+                poly = _project(rig, scene.camera_height, clipped[None], ox)[0]
+                cv2.fillConvexPoly(masks[k], poly, 255, lineType=cv2.LINE_AA, shift=_SHIFT)
     return masks
+
+
+def _project(rig: Rig, height: float, ground: np.ndarray, ox: float) -> np.ndarray:
+    """(..., 2) ground (x, z) in front of a camera at x = ``ox`` -> fixed-point pixels int32."""
+    c, s = np.cos(rig.pitch), np.sin(rig.pitch)
+    x, z = ground[..., 0], ground[..., 1]
+    yc, zc = c * height - s * z, s * height + c * z  # camera frame of the ground points
+    # zc >= 0.2 m (NEAR_Z, |pitch| of a few degrees): vertices stay within ~1e6 px.
+    u = rig.cx + rig.focal * (x - ox) / zc
+    v = rig.cy + rig.focal * yc / zc
+    return np.rint(np.stack([u, v], -1) * float(1 << _SHIFT)).astype(np.int32)
