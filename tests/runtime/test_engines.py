@@ -150,3 +150,19 @@ def test_a_non_finite_output_is_refused() -> None:
         engines.finite(np.array([0.5, np.nan], np.float32), "x.png")
     out = np.array([0.5, 0.25], np.float32)
     assert engines.finite(out, "x.png") is out
+
+
+def test_no_page_fault_tax_per_forward() -> None:
+    import resource
+    from pathlib import Path
+
+    paper = Path(__file__).resolve().parents[2] / "generated" / "model.py"
+    loaded = load_for_inference([str(paper)])  # 1.4 MB activations: glibc would unmap them
+    engine = engines.make_engine(loaded.model, 1, loaded.size, "torch", "fp32", "cpu", 1)
+    x = np.random.default_rng(0).random((1, 1, 80, 264), dtype=np.float32)
+    engine(x), engine(x)  # warm-up
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(3):
+        engine(x)
+    per_forward = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 3
+    assert per_forward < 1000  # without keep_heap: ~6,900 page faults per forward

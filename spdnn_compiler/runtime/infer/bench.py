@@ -318,6 +318,7 @@ def bench(
         except ModelError as exc:
             say(f"bf16: skipped ({exc.message})")
             plan = [(b, p) for b, p in plan if p != "bf16"]
+    engines.keep_heap()  # as predict and eval run: no page-fault tax on each call
     load_before, tick = benchinfo.load_average(), CLOCKS[clock]
     with torch_threads(threads) as used:
         items = _prepare(model, channels, size, plan, batches, used, per_sample, say)
@@ -346,6 +347,7 @@ def bench(
         "flops_per_sample": per_sample,
         "repeats": repeats,
         "warmup": warmup,
+        "malloc": "freed memory kept (glibc M_TRIM_THRESHOLD 1 GiB, M_MMAP_THRESHOLD 32 MiB)",
         "matmul": {
             "size": matmul_size,
             "best_gflops": mm_best,

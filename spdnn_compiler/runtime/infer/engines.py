@@ -14,6 +14,8 @@ fp32). Every engine built by :func:`make_engine` is checked against eager torch 
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import importlib.util
 from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
@@ -168,12 +170,30 @@ class OrtEngine(Engine):
         }
 
 
+_EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process
+
+
+def _digest(model: nn.Module, channels: int, size: tuple[int, int]) -> str:
+    """A digest of a model's class, weights, buffers and input shape."""
+    import hashlib
+
+    h = hashlib.sha256(f"{type(model).__qualname__}:{channels}:{size}".encode())
+    for name, tensor in model.state_dict().items():
+        h.update(name.encode())
+        h.update(tensor.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
 def onnx_of(model: nn.Module, channels: int, size: tuple[int, int]) -> bytes:
     """The folded model as ONNX bytes (batch norm folded, 1-2 output convs as tap sums)."""
     from . import export, fold
 
-    rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))
-    return export.onnx_bytes(rewritten, channels, size)
+    key = _digest(model, channels, size)
+    if key not in _EXPORTED:
+        rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))
+        _EXPORTED.clear()  # keep one model's export only
+        _EXPORTED[key] = export.onnx_bytes(rewritten, channels, size)
+    return _EXPORTED[key]
 
 
 def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[int, int]) -> float:
@@ -190,6 +210,23 @@ def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[
     return float(np.max(np.abs(got - expected)))
 
 
+def keep_heap() -> None:
+    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
+
+    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
+    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
+    """
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        libc = ctypes.CDLL(name)
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
+        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
+    except (OSError, AttributeError):
+        return
+
+
 def make_engine(
     model: nn.Module,
     channels: int,
@@ -203,10 +240,12 @@ def make_engine(
     """An engine for ``model`` (checked against eager torch to 1e-4 when fp32).
 
     ``streaming``: the engine will mostly serve :meth:`Engine.stream` (OpenVINO then also
-    compiles a throughput-tuned model for an async queue).
+    compiles a throughput-tuned model for an async queue). Freed memory is kept in the process
+    from now on (:func:`keep_heap`).
     """
     where = device if isinstance(device, torch.device) else resolve_device(device)
     check_precision(precision, where)
+    keep_heap()
     name = pick(engine, where, precision)
     built: Engine
     if name == "torch":

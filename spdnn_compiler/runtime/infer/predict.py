@@ -13,8 +13,6 @@ as they are (``<name>_depth.png`` is matched to the ground truth ``<name>.png``)
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +22,7 @@ from ..data.camera import MAX_DEPTH
 from ..data.inputs import model_input, read_gray_unit
 from ..data.io import write_png, write_png16
 from .colour import BAR_WIDTH, colour_map
-from .engines import Engine, finite
+from .engines import Engine, finite, keep_heap
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
 FITS = ("stretch", "crop", "pad")
@@ -111,23 +109,6 @@ def aspect_differs(shape: tuple[int, int], size: tuple[int, int]) -> bool:
     """True when the image's aspect ratio differs from the model's by more than 10 %."""
     ratio = (shape[1] / shape[0]) / (size[1] / size[0])
     return bool(abs(ratio - 1.0) > ASPECT_TOLERANCE)
-
-
-def keep_heap() -> None:
-    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
-
-    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
-    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
-    """
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return
-    try:
-        libc = ctypes.CDLL(name)
-        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
-        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
-    except (OSError, AttributeError):
-        return
 
 
 @dataclass(frozen=True)
