@@ -218,8 +218,15 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     help="Post-process: right matcher, left-right check, WLS filter, hole filling (dense output).",
 )
 @max_disp_option
+@click.option(
+    "--colour",
+    is_flag=True,
+    help="Also write OUT_color.png: the disparity colour-coded (red near).",
+)
 @reports_errors
-def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int | None) -> None:
+def stereo_command(
+    left: Path, right: Path, out: Path, post: bool, max_disp: int | None, colour: bool
+) -> None:
     """Disparity of a rectified LEFT/RIGHT pair with OpenCV StereoSGBM.
 
     Without --post: the raw SGBM map, with holes (0) where matching fails, including the left
@@ -235,6 +242,13 @@ def stereo_command(left: Path, right: Path, out: Path, post: bool, max_disp: int
         )
     match = match_files(left, right, post, max_disp)
     write_png16(out, match.disparity)
+    if colour:
+        from ..infer.colour import colour_disparity
+        from .io import write_png
+
+        coloured = out.with_name(out.stem + "_color.png")
+        write_png(coloured, colour_disparity(match.disparity, match.max_disp))
+        click.echo(f"{coloured}: colour-coded disparity (red near, blue far)")
     height, width = match.disparity.shape
     click.echo(
         f"{out}: {width}x{height}, max disparity {match.max_disp}, {match.covered_pct:.1f}% covered"

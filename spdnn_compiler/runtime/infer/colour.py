@@ -99,3 +99,17 @@ def colour_map(
     if not bar:
         return rgb
     return np.concatenate([rgb, colour_bar(depth.shape[0], cmap, value_range)], axis=1)
+
+
+def colour_disparity(
+    disparity: np.ndarray, max_disp: float, cmap: str = DEFAULT_CMAP
+) -> np.ndarray:
+    """A disparity map (H,W) in pixels as RGB with its bar: large disparity (near) red with jet,
+    on the fixed scale 0 to ``max_disp``; gray where the disparity is 0 (invalid)."""
+    disparity = np.asarray(disparity, dtype=np.float32)
+    valid = np.isfinite(disparity) & (disparity > 0)
+    nearness = np.clip(np.where(valid, disparity, 0.0) / max(float(max_disp), 1e-6), 0, 1)
+    rgb = lut(cmap)[np.round(nearness * 255).astype(np.uint8)]
+    rgb[~valid] = INVALID_RGB
+    bar = colour_bar(disparity.shape[0], cmap, (float(max_disp), 0.0))  # labels: px, top = near
+    return np.concatenate([rgb, bar], axis=1)
