@@ -41,9 +41,10 @@ def main() -> None:
     loaded = load_for_inference(args.model)
     threads = None if args.cpu_time else args.threads
     batches = tuple(int(b) for b in args.batch.split(","))
+    how = "1 thread, process CPU time" if args.cpu_time else f"{threads} threads, wall clock"
     print(
         f"{' '.join(args.model)}: {loaded.plan.flops or 0:,} FLOPs per sample at "
-        f"{loaded.size[0]}x{loaded.size[1]}, {'1 thread, process CPU time' if args.cpu_time else f'{threads} threads, wall clock'}"
+        f"{loaded.size[0]}x{loaded.size[1]}, {how}"
     )
     spread: dict[tuple[str, str, int], list[float]] = defaultdict(list)
     run: BenchRun | None = None
