@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..data.camera import MAX_DEPTH
-from ..data.inputs import model_input, read_gray_unit
+from ..data.inputs import model_input as _model_input
+from ..data.inputs import read_gray_unit
 from ..data.io import write_png, write_png16
 from .colour import BAR_WIDTH, colour_map
 from .engines import Engine, finite, keep_heap
@@ -35,6 +37,13 @@ DEPTH_SUFFIX, COLOUR_SUFFIX = "_depth.png", "_color.png"
 def read_image(path: Path) -> np.ndarray:
     """Any 8- or 16-bit image as float32 gray in [0, 1] (H,W) (the data wing's one reader)."""
     return read_gray_unit(Path(path))
+
+
+def model_input(gray: np.ndarray, labels: np.ndarray | None, size: tuple[int, int]) -> Any:
+    """The data wing's one input rule as a torch tensor (1,C,H,W) (for callers that want one)."""
+    import torch
+
+    return torch.from_numpy(_model_input(gray, labels, size)[None])
 
 
 def diameter(scale: float) -> int:
@@ -147,7 +156,7 @@ class Predictor:
         fitted, geometry = fit_image(gray, self.size, self.options.fit)
         if labels is not None:
             labels, _ = fit_image(labels, self.size, self.options.fit)
-        x = model_input(fitted, labels, self.size)[None]  # (1,C,H,W)
+        x = _model_input(fitted, labels, self.size)[None]  # (1,C,H,W)
         return x, geometry, (fitted.shape[0], fitted.shape[1])
 
     def finish(
