@@ -23,6 +23,7 @@ def tiny(tiny_spec_path: str) -> Loaded:
     with torch.no_grad():  # trained-looking batch norms and weights: the output is not flat
         for m in loaded.model.modules():
             if isinstance(m, nn.BatchNorm2d):
+                assert m.running_mean is not None and m.running_var is not None
                 m.running_mean.copy_(torch.randn(m.num_features, generator=g) * 0.3)
                 m.running_var.copy_(torch.rand(m.num_features, generator=g) + 0.5)
                 m.weight.copy_(torch.randn(m.num_features, generator=g))

@@ -20,7 +20,9 @@ def test_stereo_colour_writes_the_coded_map(synth_dir: Path, tmp_path: Path) -> 
     result = CliRunner().invoke(main, ["stereo", str(left), str(right), "-o", str(out), "--colour"])
     assert result.exit_code == 0, result.output
     disparity = read_png16(out)
-    rgb = cv2.cvtColor(cv2.imread(str(tmp_path / "disp_color.png")), cv2.COLOR_BGR2RGB)
+    bgr = cv2.imread(str(tmp_path / "disp_color.png"))
+    assert bgr is not None
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     assert rgb.shape == (disparity.shape[0], disparity.shape[1] + BAR_WIDTH, 3)
     invalid = disparity == 0
     assert invalid.any() and (rgb[:, : disparity.shape[1]][invalid] == INVALID_RGB).all()
