@@ -1,7 +1,8 @@
 # The paper's study (Section 2.3): four experiments on one seeded split, three seeds, and the
-# ablation of the merged model against its eight parts. `make paper` runs it on 600 synthetic
-# scenes (about an hour on 2 CPU cores); pass --data for your own folder (a KITTI stereo folder
-# with `spdnnc data targets` run on it) and --epochs for a longer schedule on a GPU.
+# ablation of the merged model against its eight parts (each part, their voting and the warm
+# start with all three seeds). `make paper` runs it on synthetic scenes; pass --data for your
+# own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and --epochs for a
+# longer schedule on a GPU.
 name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,

@@ -1,4 +1,6 @@
-"""Matplotlib figures as PNG bytes (Agg backend: no display needed)."""
+"""Matplotlib figures as PNG bytes: the one set-up (Agg backend, no display, deterministic bytes)
+shared by every chart of the package, and the loss curves of a run (``loss.png``) and a study.
+"""
 
 from __future__ import annotations
 
@@ -7,45 +9,52 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def png_bytes(fig: Any) -> bytes:
+    """The figure as PNG bytes without a ``Software`` tag (same data, same bytes); closes it."""
+    out = io.BytesIO()
+    fig.savefig(out, format="png", metadata={"Software": None}, bbox_inches="tight")
+    pyplot().close(fig)
+    return out.getvalue()
+
+
+def legend_outside(ax: Any) -> None:
+    """The legend to the right of the axes, so it never covers a curve."""
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
 def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = "") -> bytes:
     """Training (solid) and validation (dashed) loss per epoch for each run, as in the paper.
 
     A run named "" is labelled just "train" / "validation" (a run folder's own loss.png).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     for i, (name, history) in enumerate(sorted(runs.items())):
         epochs = [row["epoch"] for row in history]
         colour = f"C{i % 10}"
-        ax.plot(
-            epochs,
-            [row["train_loss"] for row in history],
-            "-",
-            color=colour,
-            label=f"{name} train".strip(),
-        )
-        ax.plot(
-            epochs,
-            [row["val_loss"] for row in history],
-            "--",
-            color=colour,
-            label=f"{name} validation".strip(),
-        )
+        prefix = f"{name} " if name else ""
+        ax.plot(epochs, [row["train_loss"] for row in history], "-", color=colour,
+                label=f"{prefix}train")  # fmt: skip
+        ax.plot(epochs, [row["val_loss"] for row in history], "--", color=colour,
+                label=f"{prefix}validation")  # fmt: skip
     ax.set_xlabel("epoch")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("MSE loss")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_outside(ax)
     if title:
         ax.set_title(title)
-    fig.tight_layout()
-    out = io.BytesIO()
-    fig.savefig(out, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return out.getvalue()
+    return png_bytes(fig)

@@ -1,7 +1,8 @@
-"""``write_report``: a self-contained, escaped HTML page of a hand-written study folder.
+"""``write_report``: a self-contained, escaped, claims-first HTML page of a hand-written study.
 
-The study's results.json is written here by hand (two seeds, an ablation, two examples with
-16-bit PNGs, hostile names), so every number the page shows is known in advance.
+The study's results.json is written by hand (study_fixture.py: two seeds, four runs, five
+baselines, an ablation, four claims, two examples with 16-bit PNGs, hostile names), so every
+number the page shows is known in advance.
 """
 
 from __future__ import annotations
@@ -15,183 +16,19 @@ import statistics
 import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
-from typing import Any
 
 import cv2
 import markupsafe
 import numpy as np
 import pytest
+from study_fixture import ATTR, EXAMPLE, MATH, SCRIPT, H, W, make_study
 
 from spdnn_compiler.errors import DataError, OutputError
-from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
 from spdnn_compiler.runtime.study import paper_numbers
 from spdnn_compiler.runtime.study.report import PAPER_NOTE, write_report
 
-SCRIPT = "<script>alert(1)</script>"
-ATTR = '"><img src=x onerror=alert(1)>'
-EXAMPLE = "x<img src=y onerror=alert(2)>"  # a folder name too (no slash)
 NOW = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
-RUNS = ("exp1", "exp2", "exp3", "exp4")
-MATH = r"Exp. 4 $\frac{$"  # malformed mathtext: matplotlib raises unless it is escaped
-LABELS = {"exp1": "Exp. 1", "exp2": "Exp. 2", "exp3": f"Exp. 3 {ATTR}", "exp4": MATH}
-# Exact-truth RMSE of each run's two seeds: exp2 is best (mean 0.21), exp3 is worse than the
-# row-mean baseline (0.25).
-RMSE = {"exp1": (0.23, 0.25), "exp2": (0.20, 0.22), "exp3": (0.27, 0.29), "exp4": (0.24, 0.24)}
-H, W = 16, 48
 PNG = b"\x89PNG\r\n\x1a\n"
-
-
-def metrics(rmse: float) -> dict[str, float | None]:
-    """A full metrics dict whose values all follow from the RMSE (better RMSE, better all)."""
-    m: dict[str, float | None] = {
-        "psnr": 20 - 10 * rmse, "mse": rmse**2, "rmse": rmse, "snr": 10 - 10 * rmse,
-        "mae": rmse * 0.8, "ssim": 0.9 - rmse, "uqi": 0.8 - rmse, "pcc": 0.7 - rmse,
-        "abs_rel": rmse, "sq_rel": 2 * rmse, "rmse_m": 20 * rmse, "rmse_log": rmse,
-        "a1": 1 - rmse, "a2": 1 - rmse / 2, "a3": 1 - rmse / 4,
-    }  # fmt: skip
-    assert set(m) == set(METRIC_KEYS)
-    return m
-
-
-def mean_std(values: list[dict[str, float | None]]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Mean and sample std per key, as the runner writes them."""
-    mean = {k: statistics.fmean(v[k] for v in values) for k in METRIC_KEYS}  # type: ignore[misc]
-    std = {k: statistics.stdev([v[k] for v in values]) for k in METRIC_KEYS}  # type: ignore[misc]
-    return mean, std
-
-
-def history(scale: float) -> list[dict[str, Any]]:
-    """Three epochs of decreasing losses."""
-    return [
-        {"epoch": e, "step": 4 * e, "train_loss": scale / e, "val_loss": scale * 1.2 / e,
-         "val_psnr": 10.0 + e, "val_rmse": 0.3, "lr": 0.01, "seconds": 1.0, "samples_per_s": 8.0}
-        for e in (1, 2, 3)
-    ]  # fmt: skip
-
-
-def write_png16(path: Path, depth_m: np.ndarray, root: Path) -> str:
-    """A KITTI 16-bit depth PNG; returns its name relative to the study folder ``root``."""
-    assert cv2.imwrite(str(path), np.round(depth_m * 256).astype(np.uint16))
-    return path.relative_to(root).as_posix()
-
-
-def make_study(root: Path) -> dict[str, Any]:
-    """Write a complete study folder (results.json, graph, examples) and return its results."""
-    runs: dict[str, Any] = {}
-    for run in RUNS:
-        seeds = {}
-        for s, rmse in enumerate(RMSE[run]):
-            ev = {"exact": metrics(rmse), "lidar": metrics(rmse + 0.01), "stereo": metrics(rmse)}
-            seeds[str(s)] = {
-                "dir": f"runs/{run}/seed{s}",
-                "history": history(rmse + s / 10),
-                "eval": ev,
-                "train_seconds": 10.0 + s,
-                "samples_per_s": 8.0,
-            }
-        mean, std = {}, {}
-        for truth in ("exact", "lidar", "stereo"):
-            mean[truth], std[truth] = mean_std([seeds[str(s)]["eval"][truth] for s in (0, 1)])
-        runs[run] = {"label": LABELS[run], "input": "gray", "target": "post", "seeds": seeds,
-                     "mean": mean, "std": std}  # fmt: skip
-    baseline = {"exact": metrics(0.25), "lidar": metrics(0.26), "stereo": metrics(0.25)}
-    baseline["exact"]["ssim"] = 0.99  # the row-mean prior wins SSIM (bold in a baseline column)
-    constant = {"exact": metrics(0.30), "lidar": metrics(0.31), "stereo": metrics(0.30)}
-    examples = []
-    rng = np.random.default_rng(0)
-    for name in ("000001_10", EXAMPLE):
-        folder = root / "examples" / name
-        folder.mkdir(parents=True)
-        gray = rng.integers(0, 255, (H, W), dtype=np.uint8)
-        assert cv2.imwrite(str(folder / "input.png"), gray)
-        depth = np.linspace(2.0, 79.0, H * W).reshape(H, W)
-        truth = depth.copy()
-        truth[:2] = 0.0  # invalid rows: drawn gray
-        entry = {
-            "name": name,
-            "input": f"examples/{name}/input.png",
-            "truth": write_png16(folder / "truth.png", truth, root),
-            "stereo": write_png16(folder / "stereo.png", depth * 1.05, root),
-            "predictions": {
-                r: write_png16(folder / f"{r}.png", depth * (1 + i / 10), root)
-                for i, r in enumerate(RUNS)
-            },  # fmt: skip
-        }
-        examples.append(entry)
-    (root / "contracted.svg").write_text(
-        '<?xml version="1.0"?>\n<svg xmlns="http://www.w3.org/2000/svg" width="40" '
-        'height="20"><rect width="40" height="20" fill="blue"/></svg>\n'
-    )
-    networks = {}
-    for i in range(1, 9):
-        rmse = 0.22 + i / 100
-        networks[f"net{i}"] = {
-            "eval": {"exact": metrics(rmse), "lidar": metrics(rmse), "stereo": metrics(rmse)},
-            "parameters": 1000 * i, "flops": 10**8 * i, "samples_per_s": 30.0 - i,
-            "train_seconds": 5.0 + i, "history": history(rmse), "dir": f"ablation/net{i}/seed0",
-        }  # fmt: skip
-    results = {
-        "format": "spdnnc-study",
-        "version": 1,
-        "study": f"paper {SCRIPT} {ATTR}",
-        "study_file": "experiments/paper.yaml",
-        "study_yaml": f"name: {SCRIPT}\nruns: [{ATTR}]\n",
-        "settings": {
-            "epochs": 3,
-            "batch_size": 4,
-            "lr": 0.01,
-            "momentum": 0.9,
-            "seeds": [0, 1],
-            "limit": None,
-            "augment": "none",
-            "ablation": True,
-        },  # fmt: skip
-        "versions": {"spdnnc": "0.1.0", "python": "3.11", "torch": "2.x", "cpu_count": 2},
-        "data": {"path": "/data", "train": 8, "val": 2, "test": 2, "size": [H, W]},
-        "model": {"parameters": 380783, "flops": 1097015040, "contracted_svg": "contracted.svg"},
-        "runs": runs,
-        "baselines": {
-            "row_mean": {"label": "Row-mean prior", "eval": baseline},
-            "constant": {"label": "Constant mean", "eval": constant},
-        },
-        "stereo": {
-            "raw": {
-                "label": "SGBM raw",
-                "eval": {"exact": metrics(0.18), "lidar": metrics(0.19)},
-                "coverage": 0.84,
-            },  # fmt: skip
-            "post": {
-                "label": "SGBM post",
-                "eval": {"exact": metrics(0.19), "lidar": metrics(0.2)},
-                "coverage": 1.0,
-            },  # fmt: skip
-            "seconds_per_megapixel": 0.35,
-        },
-        "best": "exp2",
-        "speed": {"model_seconds_per_megapixel": 0.02, "model_fps": 50.0, "backend": "onnx"},
-        "examples": examples,
-        "ablation": {
-            "setting": "exp2",
-            "networks": networks,
-            "merged": {
-                "eval": runs["exp2"]["mean"],
-                "parameters": 380783,
-                "flops": 1097015040,
-                "samples_per_s": 12.0,
-                "train_seconds": 20.0,
-            },  # fmt: skip
-            "step_time": {
-                "merged_seconds": 0.25,
-                "separate_seconds": 0.55,
-                "ratio": 0.25 / 0.55,
-                "per_network": {f"net{i}": 0.06 for i in range(1, 9)},
-                "batch": 4,
-                "repeats": 10,
-            },  # fmt: skip
-        },
-    }
-    (root / "results.json").write_text(json.dumps(results, indent=1))
-    return results
 
 
 @pytest.fixture
@@ -210,9 +47,11 @@ class Page(HTMLParser):
         super().__init__(convert_charrefs=True)
         self.tags: list[tuple[str, list[tuple[str, str | None]]]] = []
         self.tables: dict[str, list[list[tuple[str, bool]]]] = {}
+        self.tones: dict[str, list[str]] = {}  # table id -> the classes of its cells, in order
         self._table: str | None = None
         self._cell: list[str] | None = None
         self._bold = False
+        self.text: list[str] = []
         self.feed(text)
 
     def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
@@ -224,6 +63,7 @@ class Page(HTMLParser):
             self.tables[self._table].append([])
         elif tag in ("td", "th") and self._table:
             self._cell, self._bold = [], False
+            self.tones.setdefault(self._table, []).append(dict(attrs).get("class") or "")
         elif tag == "strong":
             self._bold = True
 
@@ -237,6 +77,7 @@ class Page(HTMLParser):
     def handle_data(self, data: str) -> None:
         if self._cell is not None:
             self._cell.append(data)
+        self.text.append(data)
 
     def row(self, table: str, name: str) -> list[tuple[str, bool]]:
         """The cells of the row called ``name`` (its first cell) in table ``table``."""
@@ -268,23 +109,30 @@ def decoded_images(page: Page) -> list[tuple[str, bytes]]:
 
 
 def test_page_is_self_contained(study: Path) -> None:
-    """No script, no handler, no external URL; every image is an inline PNG or SVG."""
+    """No script, no handler, no external URL; every image is an inline PNG or SVG; every link
+    is to an anchor of the page itself (a thumbnail opening at full size)."""
     out, text = render(study)
     assert out == study.parent / "report.html"
     page = Page(text)
     names = {tag for tag, _ in page.tags}
     assert not names & {"script", "link", "iframe", "object", "embed", "base", "form"}
+    ids = {dict(attrs).get("id") for _, attrs in page.tags}
+    links = 0
     for tag, attrs in page.tags:
         for key, value in attrs:
             assert not key.startswith("on"), (tag, key)
-            if key in ("src", "href"):
+            if key == "href" and value and value.startswith("#"):
+                links += 1
+                assert value[1:] in ids, value  # an anchor of this page
+            elif key in ("src", "href"):
                 assert value and value.startswith("data:"), (tag, key, value)
                 head = value.partition(",")[0]  # the rest is base64, checked when decoded
                 assert not any(s in head for s in ("http:", "https:", "//")), (tag, value[:80])
     images = decoded_images(page)
-    # colour bar + 2 examples x (input, truth, stereo, 4 runs) + 4 loss charts + ablation loss
-    # + ablation bars + speed + graph
-    assert len(images) == 1 + 2 * 7 + 4 + 1 + 1 + 1 + 1
+    # colour bar + 2 examples x (input, truth, stereo, 4 runs with an error map each) + 4 loss
+    # charts + ablation loss + ablation bars + speed + graph
+    assert len(images) == 1 + 2 * (3 + 4 * 2) + 4 + 1 + 1 + 1 + 1
+    assert links == 2 * 2 * (3 + 4 * 2)  # each example panel opens, and closes
     for mime, data in images:
         if mime == "image/png":
             assert data.startswith(PNG)
@@ -295,27 +143,69 @@ def test_page_is_self_contained(study: Path) -> None:
     assert "default-src 'none'" in text  # the policy forbids anything but data: images
 
 
+def test_the_claims_come_first_with_coloured_verdicts(study: Path) -> None:
+    """The first section is "What this study found": each claim, the paper's words, the
+    difference with its interval, the verdict as a coloured cell."""
+    _, text = render(study)
+    page = Page(text)
+    body = html.unescape(text.split("<body>", 1)[1])
+    first = body.index("<h2")
+    assert body[first:].startswith("<h2>What this study found</h2>")
+    assert body.index('id="claims"') < min(body.index(f'id="{t}"') for t in page.tables
+                                           if t != "claims")  # fmt: skip
+    held = page.row("claims", "The merged model beats its parts")
+    assert held[0][0] == "“the paper says merged-vs-best-part”"
+    assert held[2][0].startswith("+0.300 dB") and "[+0.100, +0.500]" in held[2][0]
+    assert "p = 0.03, 2 seed(s) × 2 images" in held[2][0]
+    verdicts = [r[-1][0] for r in page.tables["claims"][1:]]
+    assert verdicts == ["held", "not established", "contradicted", "skipped"]
+    tones = page.tones["claims"]
+    for verdict in ("held", "not-established", "contradicted", "skipped"):
+        assert verdict in tones
+    assert (
+        "no segmentation model" in page.row("claims", "Segmentation (predicted labels) helps")[2][0]
+    )
+
+
 def test_depth_maps_share_one_colour_scale(study: Path) -> None:
     """A depth panel has the size of its PNG; 0 m is gray, near red and far blue."""
     _, text = render(study)
     pngs = [d for mime, d in decoded_images(Page(text)) if mime == "image/png"]
     panels = [cv2.imdecode(np.frombuffer(d, np.uint8), cv2.IMREAD_COLOR) for d in pngs]
     truth = [p for p in panels if p.shape[:2] == (H, W) and (p[0] == 128).all()]
-    assert len(truth) == 2  # the two ground truths: their first (invalid) rows are gray
+    assert len(truth) == 2 * (1 + 4)  # two ground truths and 4 error maps each: gray rows
     near, far = truth[0][2, 0], truth[0][-1, -1]  # BGR: 2.x m red, 79 m blue
     assert near[2] > 100 and near[0] < 50, near
     assert far[0] > 100 and far[2] < 50, far
 
 
+def test_error_maps_follow_the_error() -> None:
+    """|pred - truth|: 0 m black, 20 m and more the brightest; gray where there is no truth."""
+    from spdnn_compiler.runtime.infer.colour import INVALID_RGB
+    from spdnn_compiler.runtime.study.figures import error_png
+
+    truth = np.full((4, 6), 10.0)
+    truth[0, 0] = 0.0
+    pred = truth + np.array([0.0, 5.0, 10.0, 20.0, 30.0, 0.0])[None, :]
+    rgb = cv2.imdecode(np.frombuffer(error_png(pred, truth), np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    assert tuple(rgb[0, 0]) == INVALID_RGB
+    brightness = rgb[1].astype(int).sum(axis=1)
+    assert brightness[0] < 20 and brightness[5] < 20  # no error: black
+    assert brightness[0] < brightness[1] < brightness[2] < brightness[3]
+    assert (rgb[1, 3] == rgb[1, 4]).all()  # beyond the scale: clipped
+
+
 def test_depth_colours_are_those_of_predict() -> None:
     """The page's colours are ``spdnnc predict``'s (one fixed 0-80 m scale); 0 m is gray."""
+    from spdnn_compiler.runtime.infer.colour import INVALID_RGB
     from spdnn_compiler.runtime.infer.predict import colour_map
-    from spdnn_compiler.runtime.study.figures import INVALID_RGB, colour_depth
+    from spdnn_compiler.runtime.study.figures import depth_png
 
     depth = np.linspace(0.5, 95.0, 40 * 60).reshape(40, 60)  # beyond 80 m too: clipped
-    assert (colour_depth(depth) == colour_map(depth)[:, :60]).all()
     depth[3, 4] = 0.0
-    assert tuple(colour_depth(depth)[3, 4]) == INVALID_RGB
+    page = cv2.imdecode(np.frombuffer(depth_png(depth), np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    assert (page == colour_map(depth)[:, :60]).all()
+    assert tuple(page[3, 4]) == INVALID_RGB
 
 
 def test_chart_text_disarms_mathtext() -> None:
@@ -327,6 +217,17 @@ def test_chart_text_disarms_mathtext() -> None:
     assert chart_text("a\nb\x00") == "a b "
     assert len(chart_text("x" * 500)) <= 48
     assert bar_chart({MATH: 1.0, "_n": None}, ylabel=MATH, title=MATH).startswith(PNG)
+
+
+def test_legends_sit_outside_the_axes() -> None:
+    """The legend of a loss chart is right of the plot: the image is wider than the axes."""
+    from spdnn_compiler.runtime.plots import loss_curves
+
+    rows = [{"epoch": e, "train_loss": 1.0 / e, "val_loss": 1.2 / e} for e in (1, 2, 3)]
+    alone = cv2.imdecode(np.frombuffer(loss_curves({"": rows}), np.uint8), cv2.IMREAD_COLOR)
+    named = {f"network number {i}": rows for i in range(6)}
+    wide = cv2.imdecode(np.frombuffer(loss_curves(named), np.uint8), cv2.IMREAD_COLOR)
+    assert wide.shape[1] > alone.shape[1] + 60  # the longer labels widen the figure, not cover
 
 
 def test_hostile_names_are_only_escaped(study: Path) -> None:
@@ -342,66 +243,95 @@ def test_hostile_names_are_only_escaped(study: Path) -> None:
 
 
 def test_best_value_of_a_row_is_bold(study: Path) -> None:
-    """RMSE against the exact truth: exp2 has the lowest mean (0.21), bold; SSIM: a baseline."""
+    """RMSE against the exact truth: SGBM post (0.19) is best; among the runs exp2 (0.21) has
+    the lowest mean, with its std over the seeds; SSIM: the row-mean prior."""
     _, text = render(study)
     page = Page(text)
     header = page.header("table2-exact")
-    assert header == [*LABELS.values(), "Row-mean prior", "Constant mean"]
+    baselines = ["Constant mean", "Row-mean prior", "Mean depth map", "SGBM post"]
+    assert header == ["Exp. 1", "Exp. 2", f"Exp. 3 {ATTR}", MATH, *baselines]
     rmse = page.row("table2-exact", "RMSE")
     std = statistics.stdev([0.20, 0.22])
-    assert rmse[1] == (f"0.2100 ± {std:.4f}", True)
-    assert [bold for _, bold in rmse] == [False, True, False, False, False, False]
+    assert rmse[1] == (f"0.2100 ± {std:.4f}", False)
+    assert [bold for _, bold in rmse] == [False] * 7 + [True]
     assert rmse[3] == ("0.2400 ± 0.0000", False)
-    assert rmse[4] == ("0.2500", False)  # a baseline has one value: no ±
+    assert rmse[4] == ("0.3000", False)  # a baseline has one value: no ±
     ssim = page.row("table2-exact", "SSIM")
-    assert [bold for _, bold in ssim] == [False, False, False, False, True, False]
-    psnr = page.row("table2-exact", "PSNR (dB)")  # higher is better: exp2's 17.90 dB
-    assert [bold for _, bold in psnr] == [False, True, False, False, False, False]
-    assert psnr[1][0].startswith("17.90 ± ")
-    # Table 4: SGBM raw (RMSE 0.18) beats the best mono model and the baselines.
+    assert [bold for _, bold in ssim] == [False] * 5 + [True, False, False]
     assert page.header("table4-exact")[:3] == ["SGBM raw", "SGBM post", "Exp. 2 (best mono model)"]
-    assert [b for _, b in page.row("table4-exact", "RMSE")] == [True, False, False, False, False]
+    assert [b for _, b in page.row("table4-exact", "RMSE")] == [True] + [False] * 5
 
 
-def test_baselines_and_notes(study: Path) -> None:
-    """A model that does not beat a baseline is named; the mean ± std note is there."""
+def test_margins_over_the_strongest_baseline_in_one_row(study: Path) -> None:
+    """One row per model: its margin over the strongest prior per metric, named, and one row
+    over stereo matching; no sentence per loss."""
     _, text = render(study)
-    plain = html.unescape(text)
-    assert "Cells are mean ± standard deviation over the seeds." in plain
-    assert f"Exp. 3 {ATTR} does not beat the baseline Row-mean prior against the exact" in plain
-    assert "Exp. 2 does not beat the baseline Row-mean prior against the exact ground truth on " \
-           "SSIM (1 of 8)." in plain  # fmt: skip
-    assert "Exp. 2 does not beat the baseline Constant mean" not in plain
+    page = Page(text)
+    rows = [r for r in page.tables["margins-exact"] if r and r[0][0] == "Exp. 2"]
+    assert len(rows) == 2  # over the priors, over SGBM post
+    over_priors, over_stereo = rows[0][1:], rows[1][1:]
+    assert over_priors[2][0] == "+0.0400Row-mean prior"  # RMSE 0.21 vs the row mean's 0.25
+    assert over_priors[5][0] == "−0.3000Row-mean prior"  # SSIM 0.69 vs its 0.99
+    assert over_stereo[2][0] == "−0.0200SGBM post"
+    tones = page.tones["margins-exact"]
+    assert "good" in tones and "bad" in tones
+    assert "does not beat" not in text
 
 
 def test_kitti_table_and_paper_rows(study: Path) -> None:
     """Table 5: the best model and the baselines per truth, the paper's rows marked apart."""
     _, text = render(study)
     page = Page(text)
-    rows = page.tables["table5"]
-    names = [r[0][0] for r in rows]
+    names = [r[0][0] for r in page.tables["table5"]]
     paper = paper_numbers.TABLE5
-    assert "Exp. 2 (best model)" in names and set(paper) <= set(names)
-    assert names.index("Exp. 2 (best model)") < min(names.index(n) for n in paper)
+    assert "Exp. 2 (best model)" in names and {f"{n} [paper]" for n in paper} <= set(names)
+    assert names.index("Exp. 2 (best model)") < min(names.index(f"{n} [paper]") for n in paper)
     assert any(PAPER_NOTE in n for n in names)
     first = next(iter(paper))
-    assert page.row("table5", first)[0][0] == f"{paper[first]['abs_rel']:.3f}"
-    assert PAPER_NOTE in html.unescape(text)
+    assert page.row("table5", f"{first} [paper]")[0][0] == f"{paper[first]['abs_rel']:.3f}"
 
 
 def test_ablation_and_speed(study: Path) -> None:
-    """The ablation table with the merged row, the step-time line, the speed sentences."""
+    """The ablation table (parts, voting, merged, warm start), step time, full warm cost."""
     _, text = render(study)
     page = Page(text)
+    names = [r[0][0] for r in page.tables["ablation"][1:]]
+    assert names == [*(f"net{i}" for i in range(1, 9)), "Voting (mean of the parts)",
+                     "SPDNN (merged)", "SPDNN (warm start)"]  # fmt: skip
     merged = page.row("ablation", "SPDNN (merged)")
-    assert merged[2] == ("0.2100", True)  # RMSE: merged 0.21 beats net1's 0.23
+    assert merged[2][0].startswith("0.2100 ± ") and not merged[2][1]
+    assert page.row("ablation", "SPDNN (warm start)")[2] == ("0.1950 ± 0.0071", True)
     assert merged[8][0] == "380,783"
     plain = html.unescape(text)
-    assert "lower exact-truth RMSE (0.2100) than 8 of the 8 networks alone" in plain
     assert "merged 0.2500 s, the 8 networks one after another 0.5500 s; ratio 0.455 " \
            "(goal ≤ 0.5: met)" in plain  # fmt: skip
+    assert "full cost per seed (the parts' training included): 120.0 s and 6e+12 FLOPs" in plain
+    assert "seed 0: epoch 2, seed 1: never" in plain
     assert "SPDNN here (onnx, batch 1): 0.02 s/MP, 50.0 images/s." in plain
     assert "SGBM here (matching and post-processing one pair): 0.35 s/MP." in plain
+
+
+def test_tables_txt_and_the_page_show_the_same_tables(study: Path) -> None:
+    """One table model: every row of the page's tables is in tables.txt, the warm start too."""
+    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.tables import render_tables
+
+    _, text = render(study)
+    txt = render_tables(read_results(study))
+    page = Page(text)
+    for table in ("claims", "margins-exact", "table2-exact", "table5", "ablation", "runs"):
+        for row in page.tables[table][1:]:
+            assert row[0][0] in txt, (table, row[0][0])
+    assert "SPDNN (warm start)" in txt and "SPDNN (warm start)" in html.unescape(text)
+
+
+def test_convergence_record(study: Path) -> None:
+    """Every trained (method, seed) has a row: epochs of those asked, best epoch, convergence."""
+    _, text = render(study)
+    rows = Page(text).tables["runs"][1:]
+    assert len(rows) == 4 * 2 + 8 * 2 + 2
+    first = rows[0]
+    assert first[0][0] == "Exp. 1" and first[4][0] == "3 of 3" and first[6][0].startswith("conv")
 
 
 def test_deterministic_apart_from_the_date(study: Path) -> None:
@@ -424,7 +354,8 @@ def test_missing_pieces_are_notes(study: Path) -> None:
     results["ablation"] = None
     results["examples"][0]["truth"] = "examples/nope.png"
     results["examples"][1]["predictions"] = {}
-    results["model"]["contracted_svg"] = "../secret.svg"
+    (study / "examples" / "escape").symlink_to(study.parent)
+    results["model"]["contracted_svg"] = "examples/escape/secret.svg"
     (study.parent / "secret.svg").write_text("<svg>secret</svg>")
     del results["speed"]
     (study / "results.json").write_text(json.dumps(results))
@@ -433,26 +364,52 @@ def test_missing_pieces_are_notes(study: Path) -> None:
     assert "The study ran no ablation" in plain
     assert "examples/nope.png is missing" in plain
     assert "no prediction for this example" in plain
-    assert "../secret.svg is outside the study folder" in plain
+    assert "examples/escape/secret.svg is outside the study folder" in plain
     assert base64.b64encode(b"<svg>secret</svg>").decode() not in text
     assert "The model's speed was not measured." in plain
     results["examples"] = []
-    results["runs"]["exp1"]["seeds"]["0"]["history"] = "garbage"
-    results["baselines"] = 7
     (study / "results.json").write_text(json.dumps(results))
     _, text = render(study)
     assert "The study holds no example images." in text
 
 
-def test_mean_and_std_from_the_seeds_when_absent(study: Path) -> None:
-    """Without the runner's mean and std, the page computes them from the seeds."""
+def test_the_summary_is_derived_never_read(study: Path) -> None:
+    """Mean and std are computed once, from the seeds: a tampered summary changes nothing."""
+    from spdnn_compiler.runtime.study.results import read_results
+
+    _, before = render(study)
     results = json.loads((study / "results.json").read_text())
-    for run in results["runs"].values():
-        del run["mean"], run["std"]
+    written = read_results(study).model_dump(mode="json")
+    assert written["runs"]["exp2"]["summary"]["exact"]["mean"]["rmse"] == pytest.approx(0.21)
+    results["runs"]["exp2"]["summary"] = {"exact": {"mean": {"rmse": 9.0}}}
     (study / "results.json").write_text(json.dumps(results))
-    _, text = render(study)
-    std = statistics.stdev([0.20, 0.22])
-    assert Page(text).row("table2-exact", "RMSE")[1] == (f"0.2100 ± {std:.4f}", True)
+    _, after = render(study)
+    assert after == before
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda r: r.update(baselines=7), "results.json: baselines: Input should be"),
+        (lambda r: r["runs"]["exp1"]["seeds"]["0"]["training"].update(history="x"),
+         "runs.exp1.seeds.0.training.history"),
+        (lambda r: r["examples"][0].update(truth="/etc/passwd"), "examples.0.truth: "),
+        (lambda r: r["examples"][0].update(truth="../../x.png"), "must be a path relative"),
+        (lambda r: r["model"].update(parameters=10**60), "model.parameters"),
+        (lambda r: r.update(best="exp9"), "best: 'exp9' is not one of the runs"),
+        (lambda r: r["runs"]["exp1"]["seeds"]["0"]["eval"]["exact"].update(psnrr=1.0),
+         "unknown metric 'psnrr'"),
+    ],
+)  # fmt: skip
+def test_malformed_results_name_the_field(study: Path, change: object, message: str) -> None:
+    """Validated once, field by field: a wrong field is a DataError naming it."""
+    results = json.loads((study / "results.json").read_text())
+    change(results)  # type: ignore[operator]
+    (study / "results.json").write_text(json.dumps(results))
+    with pytest.raises(DataError) as info:
+        write_report(study, study / "r.html")
+    assert message in info.value.message, info.value.message
+    assert not (study / "r.html").exists()
 
 
 @pytest.mark.parametrize(
@@ -461,9 +418,10 @@ def test_mean_and_std_from_the_seeds_when_absent(study: Path) -> None:
         (None, "holds no results.json of a study"),
         ('{"format": "other"}', "not the results of a study"),
         ("[1, 2]", "not the results of a study"),
-        ('{"format": "spdnnc-study", "version": 9, "runs": {}}', "version 9 of the study"),
-        ('{"format": "spdnnc-study", "version": 1, "runs": []}', "have no runs"),
-        ('{"format": "spdnnc-study",\n "version": 1,', "not valid JSON"),
+        ('{"format": "spdnnc-study", "version": 1, "runs": {}}', "version 1 of the study"),
+        ('{"format": "spdnnc-study", "version": 2, "runs": []}', "results.json: "),
+        ('{"format": "spdnnc-study",\n "version": 2,', "not valid JSON"),
+        ("[" * 100_000 + "]" * 100_000, "nests too deeply"),
     ],
 )
 def test_bad_results_are_data_errors(tmp_path: Path, content: str | None, message: str) -> None:
@@ -473,7 +431,7 @@ def test_bad_results_are_data_errors(tmp_path: Path, content: str | None, messag
     with pytest.raises(DataError) as info:
         write_report(tmp_path, tmp_path / "r.html")
     assert message in info.value.message
-    assert info.value.hint
+    assert info.value.hint or "nests" in message
     assert not (tmp_path / "r.html").exists()
     if "JSON" in message:
         assert info.value.location is not None and info.value.location.line == 2
@@ -498,7 +456,13 @@ document.getElementById("r").addEventListener("load", function () {
   for (var i = 0; i < imgs.length; i++) {
     if (!imgs[i].complete || imgs[i].naturalWidth === 0) bad.push(i);
   }
-  document.title = (bad.length ? "bad " + bad.join(",") : "ok") + " " + imgs.length;
+  var tops = Array.prototype.map.call(doc.querySelectorAll("h2, table"), function (e) {
+    return e.getBoundingClientRect().top; });
+  var first = doc.querySelector("h2").textContent;
+  var claimsFirst = tops.slice(2).every(function (t) {
+    return t > doc.getElementById("claims").getBoundingClientRect().top; });
+  document.title = (bad.length ? "bad " + bad.join(",") : "ok") + " " + imgs.length + " | " +
+    first + " | " + (claimsFirst ? "claims first" : "claims not first");
 });
 </script></body></html>
 """
@@ -535,7 +499,8 @@ def test_chromium_renders_every_image(study: Path, tmp_path: Path) -> None:
                        "--virtual-time-budget=10000", "--dump-dom",
                        (study.parent / "wrapper.html").as_uri())  # fmt: skip
     assert dom.returncode == 0, dom.stderr[-2000:]
-    assert f"<title>ok {count}</title>" in dom.stdout, dom.stdout[:300]
+    title = f"<title>ok {count} | What this study found | claims first</title>"
+    assert title in dom.stdout, dom.stdout[:300]
     assert console_errors(dom.stderr) == []
     shot = tmp_path / "screenshot.png"
     res = run_chromium(binary, tmp_path / "profile2", f"--screenshot={shot}",

@@ -1,10 +1,14 @@
-"""spdnnc experiment run: a tiny study end to end, skipping and resuming, and study-file errors."""
+"""spdnnc experiment run: a tiny study end to end (two seeds, an ablation, a warm run), reuse of
+finished runs only while nothing changed, name checks, and study-file errors."""
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
@@ -13,6 +17,7 @@ from conftest import make_data, spdnnc
 from spdnn_compiler.cli import main
 from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
 
+# The spec names (alpha, beta) differ from the file stems (a, b): the runner keys by name.
 SPEC = """\
 name: {name}
 input: {{channels: 1, height: 32, width: 96}}
@@ -24,14 +29,16 @@ STUDY = """\
 name: tiny
 specs: [a.yaml, b.yaml]
 train: {epochs: 2, batch_size: 4}
-seeds: [0]
+seeds: [0, 1]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
-  - {name: exp2, label: Exp. 2, input: gray, target: raw}
-  - {name: warm, label: Warm, input: gray, target: raw, kind: warm}
+  - {name: exp2, label: Exp. 2, input: gray, target: post}
+  - {name: exp4, label: Exp. 4, input: gray, target: raw}
+  - {name: warm2, label: Warm, input: gray, target: post, kind: warm}
 ablation: {run: exp2}
 examples: 2
 """
+TRUTHS = ("exact", "lidar", "stereo")
 
 
 @pytest.fixture(scope="module")
@@ -40,129 +47,228 @@ def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_data(tmp_path_factory.mktemp("study") / "data", 40, "48x160", 11, jobs=2)
 
 
-def _study(folder: Path, text: str = STUDY) -> Path:
+def _study(folder: Path, text: str = STUDY, names: tuple[str, str] = ("alpha", "beta")) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "a.yaml").write_text(SPEC.format(name="a", pool=2))
-    (folder / "b.yaml").write_text(SPEC.format(name="b", pool=4))
+    (folder / "a.yaml").write_text(SPEC.format(name=names[0], pool=2))
+    (folder / "b.yaml").write_text(SPEC.format(name=names[1], pool=4))
     (folder / "study.yaml").write_text(text)
     return folder / "study.yaml"
+
+
+def _run(study: Path, data: Path, out: Path, *extra: str, check: bool = True) -> Any:
+    return spdnnc("experiment", "run", str(study), "--data", str(data), "--out", str(out),
+                  "--threads", "1", *extra, check=check)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def study_out(study_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The finished tiny study, with its ablation."""
     base = tmp_path_factory.mktemp("tiny_study")
-    out = base / "out"
-    result = spdnnc(
-        "experiment",
-        "run",
-        str(_study(base / "spec")),
-        "--data",
-        str(study_data),
-        "--out",
-        str(out),
-        "--ablation",
-        "--threads",
-        "1",
-    )
-    assert "Table 2" in result.stdout and "Ablation" in result.stdout
-    return out
+    result = _run(_study(base / "spec"), study_data, base / "out", "--ablation")
+    assert "What this study found" in result.stdout and "Ablation" not in result.stderr
+    return base / "out"
 
 
-def test_results_hold_every_table_input(study_out: Path) -> None:
-    results = json.loads((study_out / "results.json").read_text())
-    assert results["format"] == "spdnnc-study" and results["study"] == "tiny"
-    assert list(results["runs"]) == ["exp1", "exp2", "warm"]
-    assert results["runs"]["warm"]["kind"] == "warm"
-    assert (study_out / "runs" / "warm" / "parts" / "a" / "seed0" / "best.pt").is_file()
-    warm_init = torch.load(study_out / "runs" / "warm" / "init-seed0.pt", weights_only=True)
-    assert set(warm_init["parts"]) == {"a", "b"}
-    exp1 = results["runs"]["exp1"]
-    assert exp1["input"] == "gray+seg" and len(exp1["seeds"]["0"]["history"]) == 2
-    for truth in ("exact", "lidar", "stereo"):
-        assert set(exp1["mean"][truth]) == set(METRIC_KEYS)
-        assert exp1["mean"][truth] == exp1["seeds"]["0"]["eval"][truth]  # one seed: the mean
-        assert all(v is None for v in exp1["std"][truth].values())
-    assert set(results["baselines"]) == {"row_mean", "constant"}
-    assert 0 < results["stereo"]["raw"]["coverage"] < 1 == results["stereo"]["post"]["coverage"]
-    assert results["data"]["train"] == 28 and results["data"]["test"] == 4
-    assert results["best"] in results["runs"]
-    ablation = results["ablation"]
-    assert set(ablation["networks"]) == {"a", "b"} and ablation["setting"] == "exp2"
-    assert ablation["merged"]["parameters"] > ablation["networks"]["a"]["parameters"]
-    assert ablation["step_time"]["ratio"] > 0
-    warm = ablation["warm"]  # the merged model started from the trained parts (spdnnc inherit)
-    assert len(warm["history"]) == 2 and set(warm["eval"]["exact"]) == set(METRIC_KEYS)
-    assert warm["scratch_best_val_loss"] == min(
-        r["val_loss"] for r in ablation["merged"]["history"]
-    )
-    assert warm["epochs_to_scratch_best"] in (None, 1, 2)
-    init = torch.load(study_out / "ablation" / "warm" / "init.pt", weights_only=True)
-    assert init["format"] == "spdnnc-init" and set(init["parts"]) == {"a", "b"}
-    assert len(results["examples"]) == 2
-    for example in results["examples"]:
-        assert (study_out / example["truth"]).is_file()
-        assert set(example["predictions"]) == {"exp1", "exp2", "warm"}
+def _results(study_out: Path) -> dict[str, Any]:
+    return json.loads((study_out / "results.json").read_text())
+
+
+def _strings(value: Any) -> list[str]:
+    if isinstance(value, dict):
+        return [s for k, v in value.items() for s in [str(k), *_strings(v)]]
+    if isinstance(value, list):
+        return [s for v in value for s in _strings(v)]
+    return [value] if isinstance(value, str) else []
+
+
+def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: Path) -> None:
+    """results.json validates as StudyResults; no absolute path; per-image metrics for every
+    run, seed and truth, whose mean is the run's metrics."""
+    from spdnn_compiler.runtime.study.results import read_results
+
+    results = read_results(study_out)
+    raw = _results(study_out)
+    assert raw["format"] == "spdnnc-study" and raw["version"] == 2
+    base = str(study_data.parent.parent)  # pytest's temporary folder: no path of this machine
+    assert not [s for s in _strings(raw) if s.startswith("/") or base in s]
+    assert list(results.runs) == ["exp1", "exp2", "exp4", "warm2"]
+    test_images = {e.name for e in results.examples} | set()
+    for name, run in results.runs.items():
+        assert set(run.seeds) == {"0", "1"}, name
+        for seed in run.seeds.values():
+            assert seed.training is not None and (study_out / seed.training.dir).is_dir()
+            for truth in TRUTHS:
+                rows = seed.per_image[truth]
+                assert len(rows) == 4 and test_images <= set(rows)
+                mean = np.mean([r["psnr"] for r in rows.values()])
+                assert seed.eval[truth]["psnr"] == pytest.approx(mean, rel=1e-9)
+    means = {k: np.mean([s.eval["exact"]["psnr"] for s in m.seeds.values()])
+             for k, m in results.runs.items()}  # fmt: skip
+    assert results.best == max(means, key=means.__getitem__)
+    assert set(results.baselines) == {"constant", "row_mean", "mean_map", "sgbm_raw", "sgbm_post"}
+    assert 0 < results.baselines["sgbm_raw"].coverage < 1 == results.baselines["sgbm_post"].coverage  # type: ignore[operator]
+    assert results.data.train == 28 and results.data.test == 4
     tables = (study_out / "tables.txt").read_text()
-    assert "Table 5" in tables and "[paper]" in tables and "Row-mean prior" in tables
-    assert "SPDNN (warm start)" in tables and "warm start from the trained parts" in tables
+    assert tables.index("What this study found") < tables.index("Table 2")
+    assert "Mean depth map" in tables and "SPDNN (warm start)" in tables
 
 
-def test_the_row_mean_prior_is_what_its_name_says(study_out: Path, study_data: Path) -> None:
-    import numpy as np
-    import torch
+def test_the_ablation_is_fair(study_out: Path) -> None:
+    """Parts keyed by their name:, with the merged model's seeds; voting and warm per seed;
+    the warm start's epoch reaching the scratch best, from the histories."""
+    from spdnn_compiler.runtime.study.results import read_results
 
+    results = read_results(study_out)
+    ablation = results.ablation
+    assert ablation is not None and ablation.setting == "exp2"
+    assert set(ablation.networks) == {"alpha", "beta"}
+    for part in ablation.networks.values():
+        assert set(part.seeds) == {"0", "1"} and part.kind == "part"
+    assert (study_out / "ablation" / "parts" / "alpha" / "seed1" / "best.pt").is_file()
+    assert ablation.voting is not None and set(ablation.voting.seeds) == {"0", "1"}
+    assert ablation.warm is not None and set(ablation.warm.seeds) == {"0", "1"}
+    init = torch.load(study_out / "ablation" / "warm" / "init-seed1.pt", weights_only=True)
+    assert init["format"] == "spdnnc-init" and set(init["parts"]) == {"alpha", "beta"}
+    assert results.runs["exp2"].parameters > ablation.networks["alpha"].parameters  # type: ignore[operator]
+    cost = ablation.warm_cost
+    assert cost is not None
+    for seed, warm in ablation.warm.seeds.items():
+        scratch = results.runs["exp2"].seeds[seed].training
+        assert warm.training is not None and scratch is not None
+        best = min(r.val_loss for r in scratch.history)  # type: ignore[type-var]
+        reached = [r.epoch for r in warm.training.history if r.val_loss <= best]  # type: ignore[operator]
+        assert cost.epochs_to_scratch_best[seed] == (reached[0] if reached else None)
+    part_seconds = sum(np.mean([s.training.train_seconds for s in p.seeds.values()])  # type: ignore[union-attr]
+                       for p in ablation.networks.values())  # fmt: skip
+    assert cost.parts_seconds == pytest.approx(part_seconds)
+
+
+def test_voting_is_the_mean_of_the_parts(study_out: Path, study_data: Path) -> None:
+    """Seed 0's voting MSE (exact truth) by hand: the mean of the two parts' depth maps."""
     from spdnn_compiler.runtime.data.dataset import DepthDataset
-    from spdnn_compiler.runtime.study.baselines import prior_baselines
+    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.train.model import load_for_inference
+
+    results = read_results(study_out)
+    parts = [load_for_inference([str(study_out / "ablation" / "parts" / n / "seed0" / "best.pt")])
+             for n in ("alpha", "beta")]  # fmt: skip
+    test = DepthDataset(study_data, "test", "gray", "post", (32, 96))
+    errors = []
+    for i in range(len(test)):
+        x = test[i]["input"][None]
+        with torch.inference_mode():
+            pred = torch.stack([p.model(x).clamp(0, 1) for p in parts]).mean(0)[0, 0]
+        gt, ok = test[i]["depth"][0], test[i]["valid"][0]
+        errors.append(float(((pred - (gt / 80).clamp(0, 1))[ok] ** 2).mean()))
+    voting = results.ablation.voting  # type: ignore[union-attr]
+    assert voting.seeds["0"].eval["exact"]["mse"] == pytest.approx(np.mean(errors), rel=1e-4)  # type: ignore[union-attr]
+
+
+def test_the_priors_are_what_their_names_say(study_out: Path, study_data: Path) -> None:
+    """Row-mean and per-pixel mean priors: MSE against the exact truth computed by hand."""
+    from spdnn_compiler.runtime.data.dataset import DepthDataset
+    from spdnn_compiler.runtime.study.results import read_results
 
     train = DepthDataset(study_data, "train", "gray", "post", (32, 96))
     targets = torch.stack([train[i]["target"] for i in range(len(train))]) * 80
-    valid = torch.stack([train[i]["target_valid"] for i in range(len(train))])
+    valid = torch.stack([train[i]["target_valid"] for i in range(len(train))]).double()
     rows = (targets * valid).sum((0, 1, 3)) / valid.sum((0, 1, 3))
+    pixels = (targets * valid).sum((0, 1)) / valid.sum((0, 1)).clamp(min=1)
+    pixels = torch.where(valid.sum((0, 1)) > 0, pixels, rows[:, None].expand(32, 96))
     test = DepthDataset(study_data, "test", "gray", "post", (32, 96))
-    # MSE on normalised depth of the prior against the exact truth, by hand.
-    errors = []
-    for i in range(len(test)):
-        gt, ok = test[i]["depth"][0], test[i]["valid"][0]
-        pred = rows[:, None].expand(32, 96)
-        diff = (pred / 80).clamp(0, 1) - (gt / 80).clamp(0, 1)  # metrics clip both to [0, 1]
-        errors.append(float((diff[ok] ** 2).mean()))
-    ours = prior_baselines(str(study_data), (32, 96))["row_mean"]["eval"]["exact"]["mse"]
-    assert ours == pytest.approx(np.mean(errors), rel=1e-4)
+    results = read_results(study_out)
+    for key, image in (("row_mean", rows[:, None].expand(32, 96)), ("mean_map", pixels)):
+        errors = []
+        for i in range(len(test)):
+            gt, ok = test[i]["depth"][0], test[i]["valid"][0]
+            diff = (image / 80).clamp(0, 1) - (gt / 80).clamp(0, 1)  # metrics clip to [0, 1]
+            errors.append(float((diff[ok] ** 2).mean()))
+        ours = results.baselines[key].seeds["none"].eval["exact"]["mse"]
+        assert ours == pytest.approx(np.mean(errors), rel=1e-4), key
 
 
-def test_finished_runs_are_skipped(study_out: Path, study_data: Path) -> None:
+def test_claims_are_paired_and_complete(study_out: Path) -> None:
+    """Every claim of the study is there; each tested one has its interval around its mean
+    difference, recomputed here from the per-image values."""
+    from spdnn_compiler.runtime.study.results import read_results
+
+    results = read_results(study_out)
+    ids = {c.id for c in results.claims}
+    assert {"merged-vs-best-part", "merged-vs-voting", "merged-vs-alpha", "merged-vs-beta",
+            "post-vs-raw-gray", "seg-exact-post", "seg-predicted", "mono-vs-stereo",
+            "warm-vs-scratch", "warm-vs-scratch-warm2"} <= ids  # fmt: skip
+    claim = next(c for c in results.claims if c.id == "post-vs-raw-gray")
+    a, b = results.runs["exp2"], results.runs["exp4"]
+    diffs = [a.seeds[s].per_image["exact"][i]["psnr"] - b.seeds[s].per_image["exact"][i]["psnr"]  # type: ignore[operator]
+             for s in ("0", "1") for i in a.seeds[s].per_image["exact"]]  # fmt: skip
+    assert claim.difference == pytest.approx(np.mean(diffs))
+    assert claim.low <= claim.difference <= claim.high  # type: ignore[operator]
+    assert claim.seeds == 2 and claim.images == 4
+    predicted = next(c for c in results.claims if c.id == "seg-predicted")
+    assert predicted.verdict == "skipped" and "segmentation model" in predicted.reason
+
+
+def test_unchanged_runs_are_reused(study_out: Path, study_data: Path) -> None:
     before = (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns
-    result = spdnnc(
-        "experiment",
-        "run",
-        str(study_out.parent / "spec" / "study.yaml"),
-        "--data",
-        str(study_data),
-        "--out",
-        str(study_out),
-        "--threads",
-        "1",
-    )
-    assert result.stdout.count("finished, skipped") == 5  # exp1, exp2, warm's two parts, warm
+    result = _run(study_out.parent / "spec" / "study.yaml", study_data, study_out)
+    assert result.stdout.count("finished, unchanged, reused") == 4 * 2 + 2 * 2  # + warm parts
     assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
 
 
+def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Path) -> None:
+    """After a change of epochs, lr, data or spec a finished run is refused, naming what
+    differs; --rerun-changed trains it again and keeps the old folder as .stale."""
+    one = STUDY.split("runs:")[0].replace("seeds: [0, 1]", "seeds: [0]") + (
+        "runs:\n  - {name: exp2, input: gray, target: post}\nexamples: 0\n"
+    )
+    study, out = _study(tmp_path / "spec", one), tmp_path / "out"
+    _run(study, study_data, out)
+    refused = _run(study, study_data, out, "--epochs", "3", check=False)
+    assert refused.returncode == 2 and "epochs 2 -> 3" in refused.stderr, refused.stderr
+    assert "--rerun-changed" in refused.stderr
+    study.write_text(one.replace("batch_size: 4}", "batch_size: 4, lr: 0.004}"))
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "lr 0.002 -> 0.004" in refused.stderr, refused.stderr
+    study.write_text(one)
+    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2).replace(
+        "3C2P, 3C]", "3C2P, 3C, 3C]"))  # fmt: skip
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "the model (its specs)" in refused.stderr
+    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2))
+    first = sorted((study_data / "image_2").iterdir())[0]
+    stat = first.stat()
+    os.utime(first, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # as if rewritten
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "the data folder's content" in refused.stderr
+    redone = _run(study, study_data, out, "--rerun-changed")
+    assert "training it again" in redone.stdout or "training it again" in redone.stderr
+    assert (out / "runs" / "exp2" / "seed0.stale" / "eval.json").is_file()
+    assert (out / "runs" / "exp2" / "seed0" / "eval.json").is_file()
+
+
 @pytest.mark.parametrize(
-    ("change", "message"),
+    ("change", "names", "message"),
     [
-        (("epochs: 2", "epochs: 0"), "study.yaml:3: train.epochs: Input should be greater"),
-        (("examples: 2", "examples: 2\nextra: 1"), "study.yaml:11: unknown key 'extra'"),
-        (("{run: exp2}", "{run: exp9}"), "ablation.run 'exp9' is not one of the runs"),
-        (("b.yaml]", "c.yaml]"), "study.yaml:2: spec file not found: c.yaml"),
-        (("name: exp2", "name: exp1"), "run names must be unique: exp1 is repeated"),
-        (("input: gray,", "input: rgb,"), "study.yaml:7: runs.1.input: Input should be 'gray'"),
+        (("epochs: 2", "epochs: 0"), None, "study.yaml:3: train.epochs: Input should be greater"),
+        (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:12: unknown key 'extra'"),
+        (("{run: exp2}", "{run: exp9}"), None, "ablation.run 'exp9' is not one of the runs"),
+        (("b.yaml]", "c.yaml]"), None, "study.yaml:2: spec file not found: c.yaml"),
+        (("name: exp2", "name: exp1"), None, "run names must be unique: exp1 is repeated"),
+        (("name: exp2", "name: EXP1"), None, "run names 'exp1' and 'EXP1' differ only in case"),
+        (("name: warm2", "name: Warm"), None, "run name 'Warm' is one of the runner's own"),
+        (("input: gray,", "input: rgb,"), None, "study.yaml:7: runs.1.input: Input should be"),
+        (("examples: 2", "examples: 2\nseg: predicted"), None, "needs a segmentation model"),
+        (None, ("warm", "beta"), "spec name 'warm' is one of the runner's own names"),
+        (None, ("alpha", "ALPHA"), "names 'alpha' and 'ALPHA' differ only in case"),
+        (None, ("exp1", "beta"), "spec and run name 'exp1' is used twice"),
     ],
 )
 def test_study_file_errors(
-    tmp_path: Path, study_data: Path, change: tuple[str, str], message: str
-) -> None:
-    path = _study(tmp_path, STUDY.replace(*change))
+    tmp_path: Path, study_data: Path, change: tuple[str, str] | None,
+    names: tuple[str, str] | None, message: str,
+) -> None:  # fmt: skip
+    text = STUDY.replace(*change) if change else STUDY
+    path = _study(tmp_path, text, names or ("alpha", "beta"))
     result = CliRunner().invoke(
         main,
         ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")],
@@ -171,7 +277,8 @@ def test_study_file_errors(
 
 
 def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Path) -> None:
-    """The report of the real tiny study: every image loads in headless Chromium, no error."""
+    """The report of the real tiny study: every image loads in headless Chromium, no error,
+    the verdicts first."""
     from test_report import WRAPPER, Page, chromium, console_errors, run_chromium
 
     from spdnn_compiler.runtime.study.report import write_report
@@ -181,13 +288,21 @@ def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Pa
     page.mkdir()
     report = write_report(study_out, page / "report.html")
     text = report.read_text(encoding="utf-8")
-    assert "Table 2" in text and "SPDNN against its parts" in text
+    assert "What this study found" in text and "SPDNN against its parts" in text
     images = sum(1 for tag, _ in Page(text).tags if tag == "img")
-    assert images >= 8  # graph, loss curves, depth maps, ablation and speed charts
+    assert images >= 8  # graph, loss curves, depth maps, error maps, ablation and speed charts
     (page / "wrapper.html").write_text(WRAPPER)
     dom = run_chromium(binary, tmp_path / "profile", "--allow-file-access-from-files",
                        "--virtual-time-budget=10000", "--dump-dom",
                        (page / "wrapper.html").as_uri())  # fmt: skip
     assert dom.returncode == 0, dom.stderr[-2000:]
-    assert f"<title>ok {images}</title>" in dom.stdout, dom.stdout[:300]
+    assert f"<title>ok {images} | What this study found | claims first</title>" in dom.stdout
     assert console_errors(dom.stderr) == []
+
+
+def test_results_hold_every_metric(study_out: Path) -> None:
+    results = _results(study_out)
+    for run in results["runs"].values():
+        for seed in run["seeds"].values():
+            for truth in TRUTHS:
+                assert set(seed["eval"][truth]) == set(METRIC_KEYS)

@@ -52,6 +52,12 @@ def experiment_group() -> None:
     help="Also train each spec alone (the study's "
     "ablation setting) and time merged against separate training steps.",
 )
+@click.option(
+    "--rerun-changed",
+    is_flag=True,
+    help="Train again a finished run whose settings, data or model differ from what the study "
+    "asks now (without it, such a run is refused).",
+)
 @device_option
 @threads_option
 @reports_errors
@@ -63,18 +69,20 @@ def experiment_run_command(
     seeds: tuple[int, ...] | None,
     limit: int | None,
     ablation: bool,
+    rerun_changed: bool,
     device: str,
     threads: int | None,
 ) -> None:
     """Train and evaluate every run of STUDY, then print and write the paper's tables.
 
-    Finished runs are skipped and an interrupted one resumes, so the same command continues a
-    study after a crash. Then: spdnnc report OUT -o report.html
+    Finished runs are reused when unchanged and an interrupted one resumes, so the same command
+    continues a study after a crash. Then: spdnnc report OUT -o report.html
     """
-    from .runner import Options, run_study
+    from .runner import run_study
+    from .runs import StudyOptions
 
     set_threads(threads)
-    options = Options(epochs, seeds, limit, ablation, device, threads)
+    options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed)
     try:
         run_study(study, data, out, options, echo)
     except KeyboardInterrupt:

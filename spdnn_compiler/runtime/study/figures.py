@@ -1,23 +1,23 @@
 """The report's pictures as PNG bytes: colour-coded depth, a colour bar, bar and speed charts.
 
-Depth uses the mapping of ``spdnnc predict`` (:func:`.predict.colour_map`): red near, blue far
-on one fixed 0-80 m scale, so every map of a page is on the same scale. Charts are drawn with
-matplotlib's Agg backend without a ``Software`` tag, so the same data give the same bytes.
+Depth uses the runtime's one colour map (:mod:`..infer.colour`, as ``spdnnc predict``): red
+near, blue far on one fixed 0-80 m scale, so every map of a page is on the same scale. Charts
+are drawn with the one matplotlib set-up of :mod:`..plots` (Agg, no ``Software`` tag: same
+data, same bytes).
 """
 
 from __future__ import annotations
 
-import io
 import re
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 
 from ..data.camera import MAX_DEPTH
 from ..data.io import encode_png
+from ..infer.colour import INVALID_RGB, colour_depth, lut
+from ..plots import legend_outside, png_bytes, pyplot
 
-INVALID_RGB = (128, 128, 128)  # pixels without depth (0 in a KITTI map) are drawn gray
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 MAX_LABEL = 48  # characters of a name drawn into a chart
 
@@ -35,27 +35,23 @@ def chart_text(text: str) -> str:
     return (" " + text) if text.startswith("_") else text
 
 
-def nearness_rgb(nearness: np.ndarray) -> np.ndarray:
-    """cv2's JET colours (RGB uint8) of values in [0, 1]: 0 blue, 1 red."""
-    import cv2
-
-    grey = (np.clip(nearness, 0.0, 1.0) * 255).astype(np.uint8)
-    bgr = cv2.applyColorMap(grey, cv2.COLORMAP_JET)
-    return np.ascontiguousarray(bgr[..., ::-1])
-
-
-def colour_depth(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> np.ndarray:
-    """Depth in metres as RGB: :func:`.predict.colour_map`'s colours, gray where depth is 0."""
-    depth = np.asarray(depth, dtype=np.float64)
-    valid = np.isfinite(depth) & (depth > 0)
-    rgb = nearness_rgb(1.0 - np.clip(np.where(valid, depth, 0.0) / max_depth, 0, 1))
-    rgb[~valid] = INVALID_RGB
-    return rgb
-
-
 def depth_png(depth: np.ndarray, max_depth: float = MAX_DEPTH) -> bytes:
     """PNG bytes of :func:`colour_depth`."""
-    return encode_png(colour_depth(depth, max_depth))
+    return encode_png(colour_depth(depth, value_range=(0.0, max_depth)))
+
+
+ERROR_SCALE = 20.0  # metres of absolute error at the top of the error maps' scale
+
+
+def error_png(pred: np.ndarray, truth: np.ndarray, scale: float = ERROR_SCALE) -> bytes:
+    """PNG bytes of |pred - truth| in metres (black 0, bright ``scale`` m or more; inferno
+    colours), gray where the truth has no depth."""
+    truth = np.asarray(truth, dtype=np.float64)
+    valid = np.isfinite(truth) & (truth > 0)
+    error = np.where(valid, np.abs(np.asarray(pred, dtype=np.float64) - truth), 0.0)
+    rgb = lut("inferno")[np.round(np.clip(error / scale, 0.0, 1.0) * 255).astype(np.uint8)]
+    rgb[~valid] = INVALID_RGB
+    return encode_png(rgb)
 
 
 def gray_png(gray: np.ndarray) -> bytes:
@@ -63,36 +59,17 @@ def gray_png(gray: np.ndarray) -> bytes:
     return encode_png(np.ascontiguousarray(gray, dtype=np.uint8))
 
 
-def _pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig: Any) -> bytes:
-    """The figure as deterministic PNG bytes; the figure is closed."""
-    plt = _pyplot()
-    out = io.BytesIO()
-    fig.savefig(out, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return out.getvalue()
-
-
 def colour_bar(max_depth: float = MAX_DEPTH) -> bytes:
     """A horizontal colour bar in metres (near = red on the left, far = blue on the right)."""
-    plt = _pyplot()
-    ramp = nearness_rgb(np.linspace(1.0, 0.0, 256)[None, :].repeat(12, axis=0))
+    plt = pyplot()
+    ramp = lut("jet")[np.round(np.linspace(1.0, 0.0, 256) * 255).astype(np.uint8)]
+    ramp = ramp[None, :].repeat(12, axis=0)  # (12, 256, 3)
     fig, ax = plt.subplots(figsize=(6.0, 0.8), dpi=100)
     ax.imshow(ramp, aspect="auto", extent=(0.0, max_depth, 0.0, 1.0))
     ax.set_yticks([])
     ax.set_xticks(np.linspace(0.0, max_depth, 5))
     ax.set_xlabel("depth (m); gray: no depth")
-    fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def bar_chart(
@@ -105,7 +82,7 @@ def bar_chart(
 ) -> bytes:
     """One bar per name (None is left empty); ``highlight`` in a second colour; each of the
     ``references`` (label, value) is drawn as a horizontal line in the legend."""
-    plt = _pyplot()
+    plt = pyplot()
     names = list(values)
     heights = [v if v is not None else 0.0 for v in values.values()]
     colours = ["C3" if n == highlight else "C0" for n in names]
@@ -117,13 +94,12 @@ def bar_chart(
         style = ("--", ":", "-.")[i % 3]
         ax.axhline(value, color="k", linestyle=style, linewidth=1, label=chart_text(label))
     if references:
-        ax.legend(fontsize=8, loc="lower right")
+        legend_outside(ax)
     ax.set_ylabel(chart_text(ylabel))
     ax.grid(True, axis="y", alpha=0.3)
     if title:
         ax.set_title(chart_text(title))
-    fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 SPEED_COLOURS = {"paper": "0.6", "paper model": "C0", "here": "C3"}
@@ -132,7 +108,7 @@ SPEED_COLOURS = {"paper": "0.6", "paper model": "C0", "here": "C3"}
 def speed_chart(entries: Sequence[tuple[str, float, str]]) -> bytes:
     """Seconds per megapixel on a log scale, one bar per (name, s/MP, kind) as the paper's Fig 12;
     kind is ``paper`` (its Table 1, gray), ``paper model`` (blue) or ``here`` (measured, red)."""
-    plt = _pyplot()
+    plt = pyplot()
     rows = sorted(entries, key=lambda e: e[1])
     fig, ax = plt.subplots(figsize=(7.0, 0.28 * len(rows) + 1.2), dpi=100)
     y = range(len(rows))
@@ -145,5 +121,4 @@ def speed_chart(entries: Sequence[tuple[str, float, str]]) -> bytes:
     for i, (_, seconds, _) in enumerate(rows):
         ax.text(seconds, i, f" {seconds:.3g}", va="center", fontsize=7)
     ax.set_xlim(right=max(r[1] for r in rows) * 8)  # room for the value labels
-    fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)

@@ -67,6 +67,7 @@ class Study(_Strict):
     seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field([0], min_length=1, max_length=16)
     ablation: Ablation | None = None
     examples: int = Field(3, ge=0, le=16)
+    seg: Literal["exact", "predicted"] = "exact"  # the labels gray+seg runs see
 
     @model_validator(mode="after")
     def _names(self) -> Study:
@@ -74,11 +75,59 @@ class Study(_Strict):
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"run names must be unique: {', '.join(repeated)} is repeated")
+        clash = name_clash(names, "run")
+        if clash:
+            raise ValueError(clash)
+        if self.seg == "predicted":
+            raise ValueError(
+                "seg: predicted needs a segmentation model, which this spdnnc does not train "
+                "yet; use seg: exact (the renderer's labels, an upper bound)"
+            )
         if self.ablation and self.ablation.run not in names:
             raise ValueError(f"ablation.run '{self.ablation.run}' is not one of the runs")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError("seeds must be distinct")
         return self
+
+
+# Names the runner gives its own folders and rows: no run or spec may take one (any case).
+RESERVED = frozenset({"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none"})
+
+
+def name_clash(names: list[str], what: str) -> str | None:
+    """Why ``names`` cannot be used as folder names, or None: a reserved name, or two that
+    differ only in case."""
+    for name in names:
+        if name.lower() in RESERVED:
+            reserved = ", ".join(sorted(RESERVED))
+            return f"{what} name '{name}' is one of the runner's own names ({reserved})"
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        first = seen.setdefault(name.lower(), i)
+        if first != i:
+            other = names[first]
+            if other == name:
+                return f"{what} name '{name}' is used twice"
+            return f"{what} names '{other}' and '{name}' differ only in case"
+    return None
+
+
+def spec_names(study: Study, base: Path, source: Source) -> list[str]:
+    """The ``name:`` of each spec file (what the ablation and the warm start are keyed by)."""
+    from ...spec import parse_spec
+
+    names = []
+    for i, spec in enumerate(study.specs):
+        path = base / spec
+        if path.stat().st_size > MAX_STUDY_BYTES:
+            raise SpecError("the spec file is larger than 1 MB", source.locate(("specs", i)))
+        names.append(parse_spec(path.read_text(encoding="utf-8"), str(path)).name)
+    clash = name_clash(names, "spec") or name_clash(
+        names + [r.name for r in study.runs], "spec and run"
+    )
+    if clash:
+        raise SpecError(clash, source.locate(("specs",)), hint="rename the spec's name: key")
+    return names
 
 
 def _error(exc: ValidationError, source: Source) -> SpecError:
@@ -107,8 +156,8 @@ def _allowed(loc: tuple[object, ...]) -> list[str]:
     return sorted(model.model_fields)
 
 
-def load_study(path: str | Path) -> tuple[Study, Path]:
-    """Read and validate a study file; returns it with the folder its paths are relative to."""
+def read_study(path: str | Path) -> tuple[Study, Path, list[str]]:
+    """A validated study file, its folder, and the ``name:`` of each of its specs."""
     file = Path(path)
     if not file.is_file():
         raise SpecError(
@@ -138,4 +187,4 @@ def load_study(path: str | Path) -> tuple[Study, Path]:
                 source.locate(("specs", i)),
                 hint="spec paths are relative to the study file",
             )
-    return study, base
+    return study, base, spec_names(study, base, source)

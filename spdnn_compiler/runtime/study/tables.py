@@ -1,125 +1,209 @@
-"""The paper's tables as text, from a study's results.json (the report draws the same ones)."""
+"""The study's tables, built once from :class:`.results.StudyResults` as neutral :class:`Table`
+objects: ``tables.txt`` prints them (:func:`render_tables`) and the report draws the same ones.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
 
-from ..infer.metrics import PAPER_KEYS, Metrics, format_kitti_table, format_table
-from .paper_numbers import TABLE5
+from ..infer.metrics import HIGHER_IS_BETTER, KITTI_KEYS, LABELS, PAPER_KEYS
+from . import paper_numbers as paper
+from .ablation import ablation_table
+from .convergence import runs_table
+from .results import Metrics, StudyResults
+from .tablemodel import (
+    Cell,
+    Column,
+    Group,
+    Row,
+    Table,
+    column,
+    method_rows,
+    metric_rows,
+    render_text,
+    signed_text,
+)
+
+PRIORS = ("constant", "row_mean", "mean_map")
+TARGETS = {
+    "exact": "exact ground truth",
+    "lidar": "LIDAR-like sparse ground truth",
+    "stereo": "stereo (post-processed) target",
+}
+PAPER_NOTE = "numbers from the paper, on real KITTI; not comparable, for orientation"
 
 
-def columns(results: dict[str, Any], truth: str, stereo: bool = False) -> dict[str, Metrics]:
-    """Experiments (mean over seeds) and the baselines, for one ground truth."""
-    cols = {run["label"]: run["mean"][truth] for run in results["runs"].values()}
-    for base in results["baselines"].values():
-        cols[base["label"]] = base["eval"][truth]
+def run_columns(results: StudyResults, truth: str) -> list[Column]:
+    """The study's runs (experiments), in study order."""
+    return [column(m, truth) for m in results.runs.values()]
+
+
+def margin_baselines(results: StudyResults, truth: str) -> list[Column]:
+    """What a model must beat against ``truth``: the priors and, except against the stereo
+    target itself, SGBM post-processed (SGBM raw is scored on fewer pixels and left out)."""
+    keys = [*PRIORS, *(("sgbm_post",) if truth != "stereo" else ())]
+    return [column(results.baselines[k], truth) for k in keys if k in results.baselines]
+
+
+def experiment_table(results: StudyResults, truth: str, table_id: str, title: str) -> Table:
+    """Tables 2 and 3: the experiments and the baselines against one truth."""
+    columns = run_columns(results, truth) + margin_baselines(results, truth)
+    table = Table(
+        table_id,
+        f"{title}, against the {TARGETS[truth]}",
+        ["Metric", *(c.name for c in columns)],
+        [Group("", metric_rows(columns, PAPER_KEYS))],
+    )
+    if len(results.settings.get("seeds") or []) > 1:  # type: ignore[arg-type]
+        table.notes.append("Cells are mean ± standard deviation over the seeds.")
+    return table
+
+
+def margin(model: Metrics, bases: Sequence[Column], key: str) -> tuple[float | None, str]:
+    """The model's margin over the strongest baseline on ``key`` (positive: the model is
+    better) and that baseline's name."""
+    present = [(b.mean[key], b.name) for b in bases if b.mean.get(key) is not None]
+    value = model.get(key)
+    if value is None or not present:
+        return None, ""
+    pick = max if HIGHER_IS_BETTER[key] else min
+    best, name = pick(present, key=lambda p: p[0])  # type: ignore[arg-type,return-value]
+    sign = 1.0 if HIGHER_IS_BETTER[key] else -1.0
+    return sign * (value - best), name  # type: ignore[operator]
+
+
+def _margin_rows(results: StudyResults, truth: str, bases: list[Column]) -> list[Row]:
+    rows = []
+    for col in run_columns(results, truth):
+        cells = []
+        for key in PAPER_KEYS:
+            value, name = margin(col.mean, bases, key)
+            tone = "" if value is None else ("good" if value > 0 else "bad")
+            cells.append(Cell(signed_text(key, value), tone=tone, note=name))
+        rows.append(Row(col.name, cells))
+    return rows
+
+
+def margins_table(results: StudyResults, truth: str) -> Table:
+    """Each model's margin over the strongest prior of each metric, one row per model, and its
+    margin over stereo matching itself."""
+    bases = margin_baselines(results, truth)
+    priors = [b for b in bases if b.name != _label(results, "sgbm_post")]
+    stereo = [b for b in bases if b.name == _label(results, "sgbm_post")]
+    groups = [Group("Over the strongest prior of each metric (" + ", ".join(b.name for b in priors)
+                    + ")", _margin_rows(results, truth, priors))]  # fmt: skip
     if stereo:
-        for key in ("raw", "post"):
-            cols[results["stereo"][key]["label"]] = results["stereo"][key]["eval"][truth]
-    return cols
-
-
-def beaten(results: dict[str, Any], truth: str = "exact") -> list[str]:
-    """Sentences for the runs that do not beat a baseline on MSE."""
-    notes = []
-    for run in results["runs"].values():
-        mse = run["mean"][truth]["mse"]
-        for base in results["baselines"].values():
-            if (
-                mse is not None
-                and base["eval"][truth]["mse"] is not None
-                and mse >= base["eval"][truth]["mse"]
-            ):
-                notes.append(
-                    f"{run['label']} does not beat the {base['label']} "
-                    f"(MSE {mse:.5f} vs {base['eval'][truth]['mse']:.5f}, {truth} truth)"
-                )
-    return notes
-
-
-def ablation_table(ablation: dict[str, Any]) -> str:
-    """Each network alone against the merged model: metrics, cost, speed."""
-    rows = dict(ablation["networks"])
-    rows["SPDNN (merged)"] = ablation["merged"]
-    if ablation.get("warm"):
-        rows["SPDNN (warm start)"] = ablation["warm"]
-    head = (
-        f"{'network':16} {'PSNR':>7} {'RMSE':>7} {'PCC':>7} {'params':>10} {'GFLOPs':>7} "
-        f"{'samples/s':>9} {'train s':>8}"
+        groups.append(Group(f"Over stereo matching ({stereo[0].name})",
+                            _margin_rows(results, truth, stereo)))  # fmt: skip
+    return Table(
+        f"margins-{truth}",
+        f"Margins over the baselines per metric, against the {TARGETS[truth]}",
+        ["Model", *(LABELS[k] for k in PAPER_KEYS)],
+        groups,
+        ["Positive: the model is better; the name is the baseline it is measured against."],
     )
-    lines = [head, "-" * len(head)]
-    for name, row in rows.items():
-        m = row["eval"]["exact"]
-        pcc = "-" if m["pcc"] is None else f"{m['pcc']:.4f}"
-        lines.append(
-            f"{name:16} {m['psnr']:7.2f} {m['rmse']:7.4f} {pcc:>7} "
-            f"{row['parameters']:10,} {row['flops'] / 1e9:7.3f} "
-            f"{row['samples_per_s']:9.1f} {row['train_seconds']:8.0f}"
-        )
-    warm = ablation.get("warm")
-    if warm:
-        best, reached = warm["scratch_best_val_loss"], warm["epochs_to_scratch_best"]
-        after = f"after {reached} epoch(s)" if reached else "never, within the same epochs"
-        lines.append(
-            f"warm start from the trained parts: reached the scratch model's best "
-            f"validation loss ({best:.5f}) {after}"
-        )
-    t = ablation["step_time"]
-    lines.append(
-        f"training step, batch {t['batch']}: merged {t['merged_seconds'] * 1e3:.1f} ms, "
-        f"the {len(t['per_network'])} networks one after another "
-        f"{t['separate_seconds'] * 1e3:.1f} ms: ratio {t['ratio']:.2f}"
+
+
+def _label(results: StudyResults, key: str) -> str | None:
+    method = results.baselines.get(key)
+    return method.label if method is not None else None
+
+
+def stereo_table(results: StudyResults, truth: str, table_id: str) -> Table:
+    """Table 4: SGBM raw and post against the best mono model and the priors."""
+    stereo = [column(results.baselines[k], truth) for k in ("sgbm_raw", "sgbm_post")
+              if k in results.baselines]  # fmt: skip
+    best = column(results.runs[results.best], truth)
+    best = Column(f"{best.name} (best mono model)", best.mean, best.std)
+    priors = [column(results.baselines[k], truth) for k in PRIORS if k in results.baselines]
+    columns = [*stereo, best, *priors]
+    table = Table(
+        table_id,
+        f"Table 4: stereo matching against the best mono model, against the {TARGETS[truth]}",
+        ["Metric", *(c.name for c in columns)],
+        [Group("", metric_rows(columns, PAPER_KEYS))],
     )
-    return "\n".join(lines)
+    for key in ("sgbm_raw", "sgbm_post"):
+        method = results.baselines.get(key)
+        if method is not None and method.coverage is not None:
+            table.notes.append(
+                f"{method.label} gives depth at {method.coverage:.1%} of the pixels."
+            )
+    return table
 
 
-def render_tables(results: dict[str, Any]) -> str:
-    """Tables 2-5 (and the ablation) in the paper's layout, * marking the best per row."""
-    seeds = len(results["settings"]["seeds"])
-    note = f" (mean over {seeds} seeds; +/- std in results.json)" if seeds > 1 else ""
-    best = results["runs"][results["best"]]
-    parts = [
-        f"Table 2: the experiments against the exact ground truth{note}",
-        format_table(columns(results, "exact")),
-        f"\nTable 2 (LIDAR-like sparse ground truth, the paper's setting){note}",
-        format_table(columns(results, "lidar")),
-        f"\nTable 3: the experiments against the post-processed stereo target{note}",
-        format_table(columns(results, "stereo")),
-        "\nTable 4: stereo matching against the best mono model (exact ground truth)",
-        format_table(
-            {
-                results["stereo"]["raw"]["label"]: results["stereo"]["raw"]["eval"]["exact"],
-                results["stereo"]["post"]["label"]: results["stereo"]["post"]["eval"]["exact"],
-                best["label"]: best["mean"]["exact"],
-            }
-        ),
-        f"SGBM raw covers {results['stereo']['raw']['coverage']:.1%} of the pixels (scored on "
-        "those only); post covers all",
-        "\nTable 5: KITTI metrics of the best model (exact ground truth); the other rows are the "
-        "paper's, on real KITTI: not comparable, for orientation only",
-        format_kitti_table(
-            {
-                f"{best['label']} (this run)": best["mean"]["exact"],
-                **{f"{k} [paper]": v for k, v in TABLE5.items()},
-            }
-        ),
-    ]
-    notes = beaten(results)
-    parts.append(
-        "\n"
-        + (
-            "\n".join(notes)
-            if notes
-            else "every experiment beats both baselines (exact truth, MSE)"
+def kitti_table(results: StudyResults) -> Table:
+    """Table 5: KITTI metrics of the best model and the baselines, the paper's rows below."""
+    groups = []
+    for truth in ("exact", "lidar"):
+        best = column(results.runs[results.best], truth)
+        columns = [Column(f"{best.name} (best model)", best.mean, best.std)]
+        columns += margin_baselines(results, truth)
+        groups.append(
+            Group(f"Here, against the {TARGETS[truth]}", method_rows(columns, KITTI_KEYS))
         )
-    )
-    if results.get("ablation"):
-        parts += [
-            "\nAblation: each network alone in the setting of "
-            f"{results['ablation']['setting']} (exact truth)",
-            ablation_table(results["ablation"]),
-        ]
-    return "\n".join(parts) + "\n"
+    cols = [Column(f"{name} [paper]", dict(values)) for name, values in paper.TABLE5.items()]
+    groups.append(Group(f"The paper's Table 5: {PAPER_NOTE}", method_rows(cols, KITTI_KEYS)))
+    header = ["Method", *(LABELS[k] for k in KITTI_KEYS)]
+    return Table("table5", "Table 5: KITTI metrics (metric depth) of the best model", header,
+                 groups)  # fmt: skip
 
 
-__all__ = ["PAPER_KEYS", "ablation_table", "beaten", "columns", "render_tables"]
+def paper_metric_tables() -> list[Table]:
+    """The paper's Tables 2-4 as printed there (for orientation)."""
+    out = []
+    for name, table_id, title in (
+        ("TABLE2", "paper-table2", "Table 2 (LIDAR truth)"),
+        ("TABLE3", "paper-table3", "Table 3 (stereo target)"),
+        ("TABLE4", "paper-table4", "Table 4 (LIDAR truth)"),
+    ):
+        rows = getattr(paper, name)
+        columns = [Column(str(col), dict(values)) for col, values in rows.items()]
+        out.append(Table(table_id, f"{title} of the paper: {PAPER_NOTE}",
+                         ["Metric", *(c.name for c in columns)],
+                         [Group("", metric_rows(columns, PAPER_KEYS))], paper=True))  # fmt: skip
+    return out
+
+
+def claims_table(results: StudyResults) -> Table:
+    """What this study found: each claim, the paper's wording, the difference, the verdict."""
+    rows = []
+    for c in results.claims:
+        if c.verdict == "skipped" or c.difference is None:
+            found = Cell("-", note=c.reason)
+        else:
+            interval = f"[{c.low:+.3f}, {c.high:+.3f}] dB"
+            found = Cell(f"{c.difference:+.3f} dB", note=f"95 % CI {interval}, p = {c.p_value:.3g}"
+                         f", {c.seeds} seed(s) × {c.images} images")  # fmt: skip
+        compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
+        rows.append(Row(c.title, [Cell(f"“{c.paper}”"), Cell(compared), found,
+                                  Cell(c.verdict, tone=c.verdict.replace(" ", "-"))]))  # fmt: skip
+    return Table(
+        "claims",
+        "What this study found: the paper's claims as paired comparisons",
+        ["Claim", "The paper", "Compared", "Difference (PSNR, exact truth)", "Verdict"],
+        [Group("", rows)],
+        ["Verdict: held when the 95 % interval excludes 0 in the claimed direction, contradicted "
+         "when it excludes 0 the other way, not established when it includes 0; 'comparable': "
+         "held when the interval lies within ± the margin (docs/study.md)."],
+    )  # fmt: skip
+
+
+def all_tables(results: StudyResults) -> list[Table]:
+    """Every table of ``tables.txt`` and of the report, in the report's order."""
+    tables = [claims_table(results), margins_table(results, "exact"),
+              margins_table(results, "lidar"),
+              experiment_table(results, "exact", "table2-exact", "Table 2"),
+              experiment_table(results, "lidar", "table2-lidar", "Table 2"),
+              experiment_table(results, "stereo", "table3", "Table 3"),
+              stereo_table(results, "exact", "table4-exact"),
+              stereo_table(results, "lidar", "table4-lidar"), kitti_table(results)]  # fmt: skip
+    if results.ablation is not None:
+        tables.append(ablation_table(results))
+    tables.append(runs_table(results))
+    return tables
+
+
+def render_tables(results: StudyResults) -> str:
+    """``tables.txt``: every table as text, ``*`` marking the best of a row (or column)."""
+    return "\n\n".join(render_text(t) for t in all_tables(results)) + "\n"

@@ -1,0 +1,90 @@
+"""The ablation, run fairly: each spec alone with the same seeds as the merged model, the parts'
+voting (the mean of their predictions) per seed, the merged model warm-started from each seed's
+parts, the warm start's full cost (the parts' training included) and the step-time comparison.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from .ablation import VOTING, WARM
+from .measures import network_cost, step_times, train_flops
+from .results import Ablation, Method, SeedResult, Training, WarmCost
+from .runs import Job, method_of, parts_of, warm_seed
+
+
+def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
+    """One seed's voting: the mean of that seed's parts' predictions."""
+    from ..train.model import load_for_inference
+    from .baselines import voting
+
+    loaded = [load_for_inference([str(job.root / r.training.dir / "best.pt")])
+              for r in parts.values() if r.training is not None]  # fmt: skip
+    return voting([m.model for m in loaded], job.data, loaded[0].size, inputs)
+
+
+def _reached(warm: Training, scratch: Training | None) -> int | None:
+    """The first epoch at which the warm start reached the scratch run's best validation loss."""
+    losses = [r.val_loss for r in (scratch.history if scratch else []) if r.val_loss is not None]
+    if not losses:
+        return None
+    best = min(losses)
+    return next((r.epoch for r in warm.history if r.val_loss is not None and r.val_loss <= best),
+                None)  # fmt: skip
+
+
+def _mean(values: list[float]) -> float:
+    return statistics.fmean(values) if values else 0.0
+
+
+def warm_cost(networks: dict[str, Method], warm: Method, scratch: Method) -> WarmCost:
+    """The warm start's cost per seed (means over seeds), the parts' training included."""
+
+    def flops(method: Method) -> float:
+        return _mean([train_flops(method.flops, t.samples, len(t.history))
+                      for t in method.trainings()])  # fmt: skip
+
+    def seconds(method: Method) -> float:
+        return _mean([t.train_seconds for t in method.trainings()])
+
+    reached = {seed: _reached(s.training, scratch.seeds[seed].training if seed in scratch.seeds
+                              else None)
+               for seed, s in warm.seeds.items() if s.training is not None}  # fmt: skip
+    return WarmCost(
+        parts_seconds=sum(seconds(m) for m in networks.values()),
+        merged_seconds=seconds(warm),
+        parts_train_flops=sum(flops(m) for m in networks.values()),
+        merged_train_flops=flops(warm),
+        scratch_train_flops=flops(scratch),
+        scratch_seconds=seconds(scratch),
+        epochs_to_scratch_best=reached,
+    )
+
+
+def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method],
+                 seeds: tuple[int, ...]) -> Ablation | None:  # fmt: skip
+    """Each spec alone in the ablation run's setting beside the merged model, every seed."""
+    if job.study.ablation is None:
+        job.echo("the study file has no ablation: block; --ablation ignored")
+        return None
+    run = next(r for r in job.study.runs if r.name == job.study.ablation.run)
+    per_part: dict[str, dict[str, SeedResult]] = {name: {} for name in specs}
+    votes, warms = {}, {}
+    for seed in seeds:
+        parts = parts_of(job, specs, run, job.root / "ablation" / "parts", seed)
+        for name, result in parts.items():
+            per_part[name][str(seed)] = result
+        votes[str(seed)] = _voting(job, parts, run.input.value)
+        warms[str(seed)] = warm_seed(job, specs, run, parts, job.root / "ablation" / "warm", seed)
+    networks = {name: method_of(run, "part", per_part[name], [specs[name]], label=name)
+                for name in specs}  # fmt: skip
+    costs = [network_cost([s], run.input.channels) for s in specs.values()]
+    voting = Method(label=VOTING, kind="voting", input=run.input.value,
+                    target=run.target.value, parameters=sum(c[0] for c in costs),
+                    flops=sum(c[1] for c in costs), seeds=votes)  # fmt: skip
+    warm = method_of(run, "warm", warms, list(specs.values()), label=WARM)
+    return Ablation(
+        setting=run.name, networks=networks, voting=voting, warm=warm,
+        warm_cost=warm_cost(networks, warm, runs[run.name]),
+        step_time=step_times(specs, run, job.data, job.study.train.batch_size),
+    )  # fmt: skip

@@ -1,0 +1,99 @@
+"""The report's charts from the results: loss curves, the ablation's bars, the speed chart."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import paper_numbers as paper
+from .ablation import MERGED, ablation_methods
+from .pictures import Image, data_uri
+from .results import Method, StudyResults
+from .tables import margin_baselines
+
+
+def _curves(method: Method) -> dict[str, list[dict[str, Any]]]:
+    from .figures import chart_text
+
+    out = {}
+    for seed, s in method.seeds.items():
+        if s.training is not None and s.training.history:
+            rows = [{"epoch": r.epoch, "train_loss": _nan(r.train_loss), "val_loss":
+                     _nan(r.val_loss)} for r in s.training.history]  # fmt: skip
+            out[chart_text(f"seed {seed}")] = rows
+    return out
+
+
+def _nan(value: float | None) -> float:
+    return float("nan") if value is None else value
+
+
+def loss_charts(results: StudyResults) -> list[Image]:
+    """One loss chart per experiment (a curve pair per seed) and one for the ablation."""
+    from ..plots import loss_curves
+    from .figures import chart_text
+
+    charts = []
+    for run in results.runs.values():
+        curves = _curves(run)
+        if curves:
+            png = loss_curves(curves, title=chart_text(run.label))
+            caption = f"{run.label}: training (solid) and validation (dashed) loss"
+            charts.append(Image(caption, data_uri(png, "image/png")))
+        else:
+            charts.append(Image(run.label, note=f"{run.label} has no training history."))
+    if results.ablation is not None:
+        curves = {}
+        for key, part in results.ablation.networks.items():
+            first = next(iter(_curves(part).values()), None)
+            if first:
+                curves[chart_text(key)] = first
+        if curves:
+            png = loss_curves(curves, title="Ablation: each network alone (first seed)")
+            caption = "Ablation: each network alone, training (solid) and validation (dashed)"
+            charts.append(Image(caption, data_uri(png, "image/png")))
+    return charts
+
+
+def ablation_chart(results: StudyResults) -> Image:
+    """Exact-truth RMSE of each row of the ablation, the merged model in red, baselines as lines."""
+    from .figures import bar_chart
+
+    values = {name: m.mean("exact")["rmse"] for name, m in ablation_methods(results).items()}
+    caption = "Exact-truth RMSE of each network alone, their voting and the merged model (red)"
+    if all(v is None for v in values.values()):
+        return Image(caption, note="No RMSE to draw.")
+    refs = [(b.name, v) for b in margin_baselines(results, "exact")
+            if (v := b.mean["rmse"]) is not None]  # fmt: skip
+    png = bar_chart(values, ylabel="RMSE (exact truth, lower is better)", highlight=MERGED,
+                    references=refs)  # fmt: skip
+    return Image(caption, data_uri(png, "image/png"))
+
+
+def speed(results: StudyResults) -> tuple[Image, list[str]]:
+    """The speed chart (the paper's Fig 12) and its sentences."""
+    from .figures import speed_chart
+
+    entries = [(f"{name} (paper's Table 1)", float(s), "paper")
+               for name, s in paper.STEREO_SECONDS_PER_MP.items() if s > 0]  # fmt: skip
+    entries.append(("SPDNN, the paper (i7-2600 CPU)", paper.PAPER_MODEL_SECONDS_PER_MP,
+                    "paper model"))  # fmt: skip
+    lines = []
+    model = results.speed
+    if model is not None and model.model_seconds_per_megapixel > 0:
+        seconds = model.model_seconds_per_megapixel
+        entries.append((f"SPDNN here ({model.backend})", seconds, "here"))
+        lines.append(f"SPDNN here ({model.backend}, batch 1): {seconds:.4g} s/MP, "
+                     f"{model.model_fps:.1f} images/s.")  # fmt: skip
+    else:
+        lines.append("The model's speed was not measured.")
+    sgbm = model.sgbm_seconds_per_megapixel if model is not None else None
+    if sgbm is not None and sgbm > 0:
+        entries.append(("SGBM here (raw + post)", sgbm, "here"))
+        lines.append(f"SGBM here (matching and post-processing one pair): {sgbm:.4g} s/MP.")
+    else:
+        lines.append("The stereo matcher's speed was not measured.")
+    caption = (
+        "Seconds per megapixel, log scale (the paper's Fig 12): red measured here, blue the "
+        "paper's model, gray the stereo methods of the paper's Table 1"
+    )
+    return Image(caption, data_uri(speed_chart(entries), "image/png")), lines

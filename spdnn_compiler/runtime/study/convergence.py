@@ -1,0 +1,55 @@
+"""The convergence record of every training run of a study, as one neutral :class:`Table`."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from ..infer.metrics import format_value
+from .results import Method, StudyResults, Training
+from .tablemodel import Cell, Group, Row, Table, count_text
+
+
+def trained_methods(results: StudyResults) -> Iterator[tuple[str, Method]]:
+    """Every trained method: the runs, then the ablation's parts and warm start."""
+    yield from ((m.label, m) for m in results.runs.values())
+    if results.ablation is not None:
+        yield from ((f"{k} (alone)", m) for k, m in results.ablation.networks.items())
+        if results.ablation.warm is not None:
+            yield "SPDNN (warm start)", results.ablation.warm
+
+
+def _cells(method: Method, seed: str, t: Training) -> list[Cell]:
+    last = t.history[-1] if t.history else None
+    stopped = "converged (early stop)" if t.converged else (
+        "ran all epochs" if len(t.history) >= t.epochs else "stopped early")  # fmt: skip
+    return [
+        Cell(method.input or "-"),
+        Cell(method.target or "-"),
+        Cell(seed),
+        Cell(f"{len(t.history)} of {t.epochs}" if t.epochs else str(len(t.history))),
+        Cell(str(t.best_epoch or "-")),
+        Cell(stopped, tone="good" if t.converged else ""),
+        Cell(count_text(t.train_seconds, 1.0, 1)),
+        Cell(count_text(t.samples_per_s, 1.0, 1)),
+        Cell(format_value("mse", last.train_loss if last else None)),
+        Cell(format_value("mse", last.val_loss if last else None)),
+    ]
+
+
+def runs_table(results: StudyResults) -> Table:
+    """One row per (method, seed): epochs run, best epoch, whether it converged, time, losses."""
+    rows = [
+        Row(label, _cells(method, seed, s.training))
+        for label, method in trained_methods(results)
+        for seed, s in method.seeds.items()
+        if s.training is not None
+    ]
+    header = ["Run", "Input", "Target", "Seed", "Epochs", "Best epoch", "Convergence",
+              "Train time (s)", "Samples/s", "Last train loss", "Last val. loss"]  # fmt: skip
+    return Table(
+        "runs",
+        "Convergence record of every training run",
+        header,
+        [Group("", rows)],
+        ["Converged: validation improved < 1 % over the patience window (early stop)."],
+    )

@@ -1,0 +1,54 @@
+"""The study's example images: input, truth, stereo target and each run's prediction (seed 0's
+best checkpoint), as 16-bit depth PNGs under ``OUT/examples/<image>/``, named relatively."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..data.camera import MAX_DEPTH
+from ..data.dataset import DepthDataset
+from ..data.io import write_png, write_png16
+from .results import Example, Method
+from .studyfile import Study
+
+
+def _png_depth(path: Path, depth: torch.Tensor, root: Path) -> str:
+    write_png16(path, depth.squeeze().numpy().astype(np.float32))
+    return path.relative_to(root).as_posix()
+
+
+def examples(study: Study, runs: dict[str, Method], data: str, size: tuple[int, int],
+             root: Path) -> list[Example]:  # fmt: skip
+    """A few test images with the truth, the stereo target and every run's prediction."""
+    from ..infer.evaluate import predict_batch
+    from ..train.model import load_for_inference
+
+    if not study.examples:
+        return []
+    base = DepthDataset(data, "test", "gray", "post", size)
+    entries: list[dict[str, object]] = []
+    for index, name in enumerate(base.names[: study.examples]):
+        item = base[index]
+        folder = root / "examples" / name
+        gray = (item["input"][0].numpy() * 255).round().astype(np.uint8)
+        write_png(folder / "input.png", gray)
+        stereo = torch.where(item["target_valid"], item["target"] * MAX_DEPTH, 0.0)
+        entries.append({
+            "name": name, "input": (folder / "input.png").relative_to(root).as_posix(),
+            "truth": _png_depth(folder / "truth.png", item["depth"], root),
+            "stereo": _png_depth(folder / "stereo.png", stereo, root), "predictions": {},
+        })  # fmt: skip
+    for run in study.runs:
+        trainings = runs[run.name].trainings()
+        if not trainings:
+            continue
+        model = load_for_inference([str(root / trainings[0].dir / "best.pt")])
+        dataset = DepthDataset(data, "test", run.input, "post", size)
+        for index, entry in enumerate(entries):
+            pred = predict_batch(model.model, dataset[index]["input"][None])
+            path = root / "examples" / str(entry["name"]) / f"{run.name}.png"
+            entry["predictions"][run.name] = _png_depth(path, pred, root)  # type: ignore[index]
+    return [Example.model_validate(e) for e in entries]

@@ -1,0 +1,351 @@
+"""The typed results of a study: ``results.json``, written by the runner, read by the tables and the
+report alike, validated once (:func:`read_results`).
+
+Every method compared (a run of the study, a part of the ablation, a baseline) is a
+:class:`Method` whose ``seeds`` hold, per seed, the mean metrics and the per-image metrics
+against each truth; a deterministic method (a prior, stereo matching) has the one key
+:data:`NO_SEED`. Mean and standard deviation over seeds are computed here and only here
+(:func:`mean_std`, :meth:`Method.summary`). Paths are relative to the study folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+from pathlib import Path, PurePosixPath
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    computed_field,
+    model_validator,
+)
+
+from ...errors import DataError, Location
+from ..infer.evaluate import TRUTHS
+from ..infer.metrics import METRIC_KEYS
+
+FORMAT, VERSION = "spdnnc-study", 2
+RESULTS = "results.json"
+MAX_RESULTS_BYTES = 64 << 20
+NO_SEED = "none"  # the one "seed" of a deterministic method
+Truth = Literal["exact", "lidar", "stereo"]
+Verdict = Literal["held", "not established", "contradicted", "skipped"]
+Metrics = dict[str, float | None]
+Count = Annotated[int, Field(ge=0, le=10**15)]
+Seconds = Annotated[float, Field(ge=0, le=10**9)]
+Text = Annotated[str, Field(max_length=10_000)]
+
+
+def _metrics(value: dict[str, float | None]) -> dict[str, float | None]:
+    """Every METRIC_KEY (None where missing); an unknown key is an error."""
+    unknown = sorted(set(value) - set(METRIC_KEYS))
+    if unknown:
+        raise ValueError(f"unknown metric {unknown[0][:40]!r}")
+    return {k: value.get(k) for k in METRIC_KEYS}
+
+
+def _relative(value: str) -> str:
+    """A path inside the study folder: relative, forward slashes, no ``..``."""
+    path = PurePosixPath(value)
+    if not value or path.is_absolute() or ".." in path.parts or "\\" in value or ":" in value:
+        raise ValueError("must be a path relative to the study folder, without '..'")
+    return value
+
+
+MetricValues = Annotated[dict[str, Annotated[float, Field(allow_inf_nan=False)] | None],
+                         AfterValidator(_metrics)]  # fmt: skip
+RelPath = Annotated[str, Field(max_length=1024), AfterValidator(_relative)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def mean_std(rows: list[Metrics]) -> tuple[Metrics, Metrics]:
+    """Per-key mean and sample standard deviation over rows (std None with fewer than two)."""
+    mean: Metrics = {}
+    std: Metrics = {}
+    for key in METRIC_KEYS:
+        values = [float(v) for r in rows if (v := r.get(key)) is not None]
+        mean[key] = statistics.fmean(values) if values else None
+        std[key] = statistics.stdev(values) if len(values) > 1 else None
+    return mean, std
+
+
+class EpochRow(BaseModel):
+    """One epoch of a run's history (the checkpoint's row; more keys are kept as they are)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+    epoch: Count
+    train_loss: float | None = None
+    val_loss: float | None = None
+    seconds: Seconds = 0.0
+    samples_per_s: float = 0.0
+
+
+class Training(_Model):
+    """How one (method, seed) was trained: its folder, history and what it was trained from."""
+
+    dir: RelPath
+    history: list[EpochRow] = Field(max_length=100_000)
+    train_seconds: Seconds
+    samples_per_s: float
+    converged: bool = False
+    best_epoch: Count = 0
+    epochs: Count = 0  # the epochs the run was asked for
+    samples: Count = 0  # training samples per epoch
+    stamp: dict[str, str] = Field(default_factory=dict, max_length=64)  # settings, data, model
+
+
+class SeedResult(_Model):
+    """One seed of a method: mean metrics and per-image metrics against each truth."""
+
+    eval: dict[Truth, MetricValues]
+    per_image: dict[Truth, dict[Annotated[str, Field(max_length=256)], MetricValues]] = Field(
+        default_factory=dict
+    )
+    training: Training | None = None
+
+
+class Method(_Model):
+    """A model or a baseline compared in the tables."""
+
+    label: Annotated[str, Field(max_length=200)]
+    kind: Literal["scratch", "warm", "part", "voting", "prior", "stereo"]
+    input: Literal["gray", "gray+seg"] | None = None
+    target: Literal["post", "raw", "exact", "lidar"] | None = None
+    parameters: Count | None = None
+    flops: Count | None = None  # per sample, forward
+    coverage: Annotated[float, Field(ge=0, le=1)] | None = None  # share of pixels scored
+    seeds: dict[Annotated[str, Field(max_length=20)], SeedResult] = Field(max_length=64)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _derived(cls, data: Any) -> Any:
+        """The summary is derived from the seeds: it is written, never read back."""
+        if isinstance(data, dict):
+            data = {k: v for k, v in data.items() if k != "summary"}
+        return data
+
+    def mean(self, truth: str) -> Metrics:
+        """Mean metrics over the seeds against ``truth``."""
+        return mean_std([s.eval[truth] for s in self.seeds.values() if truth in s.eval])[0]
+
+    def std(self, truth: str) -> Metrics | None:
+        """Standard deviation over the seeds (None for one seed)."""
+        rows = [s.eval[truth] for s in self.seeds.values() if truth in s.eval]
+        return mean_std(rows)[1] if len(rows) > 1 else None
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def summary(self) -> dict[str, dict[str, Metrics | None]]:
+        """Mean and std per truth, for readers of the JSON (derived, not read back)."""
+        return {t: {"mean": self.mean(t), "std": self.std(t)} for t in TRUTHS}
+
+    def trainings(self) -> list[Training]:
+        """The training record of every seed that has one."""
+        return [s.training for s in self.seeds.values() if s.training is not None]
+
+
+class StepTime(_Model):
+    """One training step of the merged model against the parts' steps on the same batch."""
+
+    merged_seconds: Seconds
+    separate_seconds: Seconds
+    ratio: float
+    per_network: dict[str, Seconds]
+    batch: Count
+    repeats: Count
+
+
+class WarmCost(_Model):
+    """What the warm start cost in all, the parts' training included."""
+
+    parts_seconds: Seconds
+    merged_seconds: Seconds
+    parts_train_flops: float
+    merged_train_flops: float
+    scratch_train_flops: float
+    scratch_seconds: Seconds
+    epochs_to_scratch_best: dict[str, int | None]
+
+
+class Ablation(_Model):
+    """Each spec alone in one run's setting, beside the merged model; voting and warm start."""
+
+    setting: str
+    networks: dict[str, Method]
+    voting: Method | None = None
+    warm: Method | None = None
+    warm_cost: WarmCost | None = None
+    step_time: StepTime | None = None
+
+
+class Example(_Model):
+    """One test image drawn in the report: input, truth, stereo, each run's prediction."""
+
+    name: Annotated[str, Field(max_length=256)]
+    input: RelPath
+    truth: RelPath
+    stereo: RelPath
+    predictions: dict[str, RelPath]
+
+
+class Speed(_Model):
+    """Inference of the merged model (eager, batch 1) and SGBM's time."""
+
+    model_seconds_per_megapixel: float
+    model_fps: float
+    backend: str
+    threads: Count
+    sgbm_seconds_per_megapixel: float | None = None
+
+
+class Claim(_Model):
+    """One claim of the paper tested as a paired comparison (see docs/study.md)."""
+
+    id: str
+    title: str
+    paper: Text  # the paper's wording
+    a: str  # the method claimed better (or comparable)
+    b: str
+    metric: str
+    truth: Truth
+    kind: Literal["better", "comparable"]
+    margin: float = 0.0  # "comparable": the band |difference| <= margin
+    verdict: Verdict
+    difference: float | None = None  # mean of a - b, positive in the claimed direction
+    low: float | None = None  # 95 % bootstrap interval
+    high: float | None = None
+    p_value: float | None = None  # paired sign-flip test, two-sided
+    seeds: Count = 0
+    images: Count = 0
+    reason: Text = ""  # why it was skipped, or a note
+
+
+class DataInfo(_Model):
+    """The data folder: its name, fingerprint, split sizes and the model's input size."""
+
+    name: str
+    fingerprint: str
+    size: tuple[int, int]
+    train: Count
+    val: Count
+    test: Count
+
+
+class ModelInfo(_Model):
+    """The merged model's cost and its contracted graph (SVG, when drawable)."""
+
+    parameters: Count
+    flops: Count
+    contracted_svg: RelPath | None
+    specs: list[str]
+    sha256: str = ""
+
+
+Scalar = str | int | float | bool | None
+
+
+class StudyResults(_Model):
+    """The whole ``results.json``."""
+
+    format: Literal["spdnnc-study"]
+    version: Literal[2]
+    study: Annotated[str, Field(max_length=200)]
+    study_file: str
+    study_yaml: Annotated[str, Field(max_length=1 << 20)]
+    settings: dict[str, Scalar | list[int]]
+    versions: dict[str, Scalar]
+    data: DataInfo
+    model: ModelInfo
+    seg: Literal["exact", "predicted"] = "exact"
+    runs: dict[str, Method] = Field(min_length=1)
+    baselines: dict[str, Method]
+    best: str
+    speed: Speed | None = None
+    examples: list[Example] = Field(default_factory=list, max_length=64)
+    ablation: Ablation | None = None
+    claims: list[Claim] = Field(default_factory=list)
+    seconds: Seconds = 0.0
+
+    @model_validator(mode="after")
+    def _best_is_a_run(self) -> StudyResults:
+        if self.best not in self.runs:
+            raise ValueError(f"best: '{self.best[:40]}' is not one of the runs")
+        return self
+
+    def to_json(self) -> str:
+        """The file's text (sorted keys, no NaN)."""
+        return json.dumps(self.model_dump(mode="json"), indent=1, sort_keys=True) + "\n"
+
+
+def _field(loc: tuple[Any, ...]) -> str:
+    return ".".join(str(p) for p in loc) or "(top level)"
+
+
+def read_results(study_dir: str | Path) -> StudyResults:
+    """The validated ``results.json`` of a study folder; DataError naming the bad field."""
+    path = Path(study_dir) / RESULTS
+    where = Location(str(path))
+    hint = "pass the --out folder of `spdnnc experiment run` (it holds results.json)"
+    if not path.is_file():
+        raise DataError("the folder holds no results.json of a study", where, hint=hint)
+    try:
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_RESULTS_BYTES + 1)
+    except OSError as exc:
+        raise DataError(f"cannot read the file ({exc.strerror})", where) from None
+    if len(raw) > MAX_RESULTS_BYTES:
+        raise DataError(f"results.json is larger than {MAX_RESULTS_BYTES:,} bytes", where)
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise DataError("the file is not UTF-8 text", where, hint=hint) from None
+    except json.JSONDecodeError as exc:
+        raise DataError(
+            f"the file is not valid JSON ({exc.msg})",
+            Location(str(path), exc.lineno, exc.colno),
+            hint="rerun `spdnnc experiment run`; it rewrites results.json",
+        ) from None
+    except RecursionError:
+        raise DataError("the file nests too deeply to be the results of a study", where) from None
+    return validate_results(data, where, hint)
+
+
+def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
+    """Check the format and version, then every field."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise DataError(
+            f"the file is not the results of a study (no format {FORMAT!r})", where, hint=hint
+        )
+    version = data.get("version")
+    if version != VERSION:
+        shown = str(version)[:20] if isinstance(version, int | str) else "?"
+        raise DataError(
+            f"the results are in version {shown} of the study format; this spdnnc reads "
+            f"version {VERSION}",
+            where,
+            hint="rerun the study with this spdnnc (finished runs are reused where unchanged)",
+        )
+    try:
+        return StudyResults.model_validate(data)
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        message = str(error["msg"]).removeprefix("Value error, ")[:200]
+        raise DataError(
+            f"results.json: {_field(tuple(error['loc']))}: {message}", where, hint=hint
+        ) from None
+    except RecursionError:
+        raise DataError("the file nests too deeply to be the results of a study", where) from None
+
+
+def finite(value: float | None) -> float | None:
+    """A value if it is a finite number, else None."""
+    return value if value is not None and math.isfinite(value) else None

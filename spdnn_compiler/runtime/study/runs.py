@@ -1,0 +1,263 @@
+"""One training run of a study and its evaluation, reused only when nothing it depends on changed.
+
+A finished run (its ``eval.json`` exists) records a *stamp*: the settings that define what it
+computes, the data folder's fingerprint and the sha256 of the model's code. It is reused only
+when the stamp equals what the study asks now; otherwise the runner names what differs and
+either retrains (``--rerun-changed``: the old folder is moved to ``<folder>.stale``) or refuses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import statistics
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ...errors import DataError, Location, ModelError
+from ...fileio import write_atomic
+from ..infer.evaluate import TRUTHS, evaluate_model
+from ..train.config import TrainConfig
+from .results import Method, SeedResult, Training
+from .studyfile import RunSpec, Study
+
+Echo = Callable[[str], None]
+MAX_EVAL_BYTES = 64 << 20
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    """Command-line overrides of the study file."""
+
+    epochs: int | None = None
+    seeds: tuple[int, ...] | None = None
+    limit: int | None = None
+    ablation: bool = False
+    device: str = "auto"
+    threads: int | None = None
+    rerun_changed: bool = False
+
+
+@dataclass(frozen=True)
+class Job:
+    """What one run needs: the study's setting, the data, the root of the study folder."""
+
+    study: Study
+    opts: StudyOptions
+    data: str
+    root: Path
+    fingerprint: str
+    echo: Echo
+
+
+def data_fingerprint(data: str) -> str:
+    """sha256 of the data folder's split and of every sample file's size and mtime."""
+    from ..data.sources import open_source
+
+    source = open_source(Path(data))
+    digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
+    for name in sorted(source.samples):
+        paths = [source.samples[name].left, source.samples[name].right]
+        paths += [source.map_path(name, key) for key in source.maps]
+        for path in paths:
+            name = os.path.relpath(path, source.root)  # the folder may move
+            try:
+                st = Path(path).stat()
+                digest.update(f"{name}:{st.st_size}:{st.st_mtime_ns};".encode())
+            except OSError:
+                digest.update(f"{name}:-;".encode())
+    return digest.hexdigest()
+
+
+# How a run runs, not what it computes; the data and the model are compared by their
+# fingerprint and code hash, not their paths. (Unlike a resume, epochs and patience count.)
+NOT_STAMPED = frozenset({"out", "workers", "threads", "device", "cache", "compile", "data", "init",
+                         "model"})  # fmt: skip
+
+
+def settings_of(cfg: TrainConfig) -> dict[str, Any]:
+    """The settings that define what a run computes."""
+    data = cfg.resolved().model_dump(mode="json")
+    return {k: v for k, v in data.items() if k not in NOT_STAMPED}
+
+
+def stamp_of(cfg: TrainConfig, model_sha256: str, fingerprint: str) -> dict[str, str]:
+    """The stamp of a run: its settings (canonical JSON), data fingerprint, model hash."""
+    settings = json.dumps(settings_of(cfg), sort_keys=True, separators=(",", ":"))
+    return {"settings": settings, "data": fingerprint, "model": model_sha256}
+
+
+def stamp_changes(old: dict[str, str], new: dict[str, str]) -> list[str]:
+    """What differs between two stamps, in words (empty: the same run)."""
+    changes = []
+    try:
+        a, b = json.loads(old.get("settings", "{}")), json.loads(new["settings"])
+    except (json.JSONDecodeError, TypeError):
+        a, b = {}, {"settings": "?"}
+    for key in sorted(set(a) | set(b)):
+        if a.get(key) != b.get(key):
+            changes.append(f"{key} {a.get(key)!r} -> {b.get(key)!r}")
+    if old.get("data") != new["data"]:
+        changes.append("the data folder's content")
+    if old.get("model") != new["model"]:
+        changes.append("the model (its specs)")
+    return changes
+
+
+def _config(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
+            init: str | None) -> TrainConfig:  # fmt: skip
+    settings = job.study.train.overridden(epochs=job.opts.epochs, limit=job.opts.limit)
+    return TrainConfig.model_validate({
+        **settings.model_dump(), "data": job.data, "out": str(folder), "model": list(specs),
+        "input": run.input, "target": run.target, "seed": seed, "device": job.opts.device,
+        "threads": job.opts.threads, "init": init,
+    })  # fmt: skip
+
+
+def _read_eval(done: Path) -> dict[str, Any]:
+    with done.open("rb") as handle:
+        raw = handle.read(MAX_EVAL_BYTES + 1)
+    try:
+        data = json.loads(raw.decode("utf-8")) if len(raw) <= MAX_EVAL_BYTES else None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        data = None
+    if not isinstance(data, dict):
+        raise DataError("the run's eval.json is damaged", Location(str(done)),
+                        hint="delete it; the run is then evaluated again")  # fmt: skip
+    return data
+
+
+def _recorded_stamp(folder: Path) -> dict[str, str] | None:
+    """The stamp of what the folder holds: from eval.json, else from last.pt's config."""
+    done = folder / "eval.json"
+    if done.is_file():
+        stamp = _read_eval(done).get("training", {}).get("stamp")
+        return stamp if isinstance(stamp, dict) else {}
+    if (folder / "last.pt").is_file():
+        from ..train.checkpoint import load
+
+        ckpt = load(folder / "last.pt")
+        return {**stamp_of(ckpt.config, ckpt.source_sha256, ""), "data": "(unchanged)"}
+    return None
+
+
+def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
+    """Refuse (or, with --rerun-changed, set aside) a folder whose run differs from ``stamp``."""
+    old = _recorded_stamp(folder)
+    if old is None:
+        return
+    if old.get("data") == "(unchanged)":  # an interrupted run: the resume check covers data
+        old = {**old, "data": stamp["data"]}
+    changes = stamp_changes(old, stamp)
+    if not changes:
+        return
+    what = "; ".join(changes)[:600]
+    if not job.opts.rerun_changed:
+        raise ModelError(
+            f"this run was made with other settings than the study asks now: {what}",
+            Location(str(folder)),
+            hint="pass --rerun-changed to train it again (the old folder is kept as .stale), "
+            "or restore the study's settings",
+        )
+    stale = folder.with_name(folder.name + ".stale")
+    shutil.rmtree(stale, ignore_errors=True)
+    folder.rename(stale)
+    job.echo(f"{folder}: changed ({what}); training it again (old run in {stale.name})")
+
+
+def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
+                   init: str | None = None) -> SeedResult:  # fmt: skip
+    """One training run (reused when finished and unchanged, resumed when interrupted) and its
+    evaluation against every truth, per image."""
+    from ..train.model import load_for_inference, plan_from_specs
+    from ..train.run import train_run
+
+    cfg = _config(job, specs, run, folder, seed, init)
+    plan = plan_from_specs(specs, run.input.channels)
+    stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint)
+    check_reuse(job, folder, stamp)
+    done = folder / "eval.json"
+    if done.is_file():
+        job.echo(f"{folder}: finished, unchanged, reused")
+        return SeedResult.model_validate(_read_eval(done))
+    resume = (folder / "last.pt").is_file()
+    job.echo(f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
+             f"seed {seed}, {cfg.epochs} epochs)")  # fmt: skip
+    train_run(cfg, run.input.channels, resume, job.echo, plan=plan)
+    loaded = load_for_inference([str(folder / "best.pt")])
+    from ..train.checkpoint import load
+
+    last = load(folder / "last.pt")
+    history = last.history
+    evals = {t: evaluate_model(loaded.model, job.data, inputs=run.input, size=loaded.size,
+                               truth=t) for t in TRUTHS}  # fmt: skip
+    training = Training(
+        dir=folder.relative_to(job.root).as_posix(),
+        history=history,
+        train_seconds=sum(float(r["seconds"]) for r in history),
+        samples_per_s=statistics.median(float(r["samples_per_s"]) for r in history),
+        converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
+        samples=_samples(job.data, cfg), stamp=stamp,
+    )  # fmt: skip
+    result = SeedResult(
+        eval={t: e.metrics for t, e in evals.items()},
+        per_image={t: e.per_image for t, e in evals.items()},
+        training=training,
+    )
+    write_atomic(done, json.dumps(result.model_dump(mode="json"), sort_keys=True) + "\n")
+    return result
+
+
+def _samples(data: str, cfg: TrainConfig) -> int:
+    """Training samples per epoch."""
+    from ..data.sources import open_source
+
+    count = len(open_source(Path(data)).names("train"))
+    return min(count, cfg.limit) if cfg.limit else count
+
+
+def method_of(run: RunSpec, kind: str, seeds: dict[str, SeedResult], specs: list[str],
+              label: str | None = None) -> Method:  # fmt: skip
+    """A trained method: its seeds and its cost (parameters, FLOPs per sample)."""
+    from .measures import network_cost
+
+    params, flops = network_cost(specs, run.input.channels)
+    return Method(
+        label=label or run.title,
+        kind=kind,
+        input=run.input.value,
+        target=run.target.value,
+        parameters=params,
+        flops=flops,
+        seeds=seeds,
+    )
+
+
+def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Path) -> str:
+    """``init.pt`` for the merged model from the parts' best checkpoints (made once)."""
+    from ..train.inherit import inherit, write_init
+
+    if not init.is_file():
+        init.parent.mkdir(parents=True, exist_ok=True)
+        write_init(inherit(specs, parts, run.input.channels), parts, str(init))
+    return str(init)
+
+
+def parts_of(job: Job, specs: dict[str, str], run: RunSpec, home: Path,
+             seed: int) -> dict[str, SeedResult]:  # fmt: skip
+    """Each spec trained alone (keyed by its ``name:``) in ``run``'s setting."""
+    return {name: train_and_eval(job, [spec], run, home / name / f"seed{seed}", seed)
+            for name, spec in specs.items()}  # fmt: skip
+
+
+def warm_seed(job: Job, specs: dict[str, str], run: RunSpec, parts: dict[str, SeedResult],
+              folder: Path, seed: int) -> SeedResult:  # fmt: skip
+    """The merged model warm-started from one seed's trained parts."""
+    paths = {name: str(job.root / r.training.dir / "best.pt") for name, r in parts.items()
+             if r.training is not None}  # fmt: skip
+    init = inherit_init(list(specs.values()), run, paths, folder / f"init-seed{seed}.pt")
+    return train_and_eval(job, list(specs.values()), run, folder / f"seed{seed}", seed, init)
