@@ -1,0 +1,67 @@
+"""The runner's rules as unit tests: what makes a finished run stale, and which names clash."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from spdnn_compiler.runtime.study.runs import settings_of, stamp_changes, stamp_of
+from spdnn_compiler.runtime.study.studyfile import RESERVED, name_clash
+from spdnn_compiler.runtime.train.config import TrainConfig
+
+
+def _cfg(**values: object) -> TrainConfig:
+    return TrainConfig.model_validate({"data": "d", "out": "o", "model": ["a.yaml"], **values})
+
+
+def test_the_stamp_holds_what_a_run_computes_not_where_it_runs() -> None:
+    base = settings_of(_cfg())
+    assert {"epochs", "patience", "lr", "seed", "input", "target", "batch_size"} <= set(base)
+    assert not {"out", "threads", "workers", "device", "data", "model", "init"} & set(base)
+    assert settings_of(_cfg(threads=3, workers=2, out="elsewhere", model=["b.yaml"])) == base
+    assert base["lr"] == 0.002  # the recipe's value, resolved: an explicit 0.002 is the same
+    assert settings_of(_cfg(lr=0.002)) == base
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        ({"epochs": 3}, ["epochs 30 -> 3"]),
+        ({"lr": 0.004}, ["lr 0.002 -> 0.004"]),
+        ({"recipe": "paper"}, None),  # several fields: each named
+        ({"threads": 2}, []),
+    ],
+)
+def test_stamp_changes_name_each_field(change: dict[str, object], expected: list[str] | None
+                                       ) -> None:  # fmt: skip
+    old, new = stamp_of(_cfg(), "m", "d"), stamp_of(_cfg(**change), "m", "d")
+    changes = stamp_changes(old, new)
+    if expected is None:
+        assert "recipe 'default' -> 'paper'" in changes and "optimizer 'adamw' -> 'sgd'" in changes
+    else:
+        assert changes == expected
+
+
+def test_data_and_model_changes_and_a_damaged_stamp() -> None:
+    old = stamp_of(_cfg(), "m1", "d1")
+    assert stamp_changes(old, stamp_of(_cfg(), "m2", "d1")) == ["the model (its specs)"]
+    assert stamp_changes(old, stamp_of(_cfg(), "m1", "d2")) == ["the data folder's content"]
+    assert stamp_changes({}, old)  # an eval.json of an older spdnnc: everything differs
+    assert stamp_changes({"settings": "not json", "data": "d1", "model": "m1"}, old)
+    assert json.loads(old["settings"])["seed"] == 0
+
+
+@pytest.mark.parametrize(
+    ("names", "message"),
+    [
+        (["exp1", "exp2"], None),
+        (["exp1", "Exp1"], "names 'exp1' and 'Exp1' differ only in case"),
+        (["a", "b", "a"], "name 'a' is used twice"),
+        *[([name.upper()], f"name '{name.upper()}' is one of the runner's own") for name in
+          sorted(RESERVED)],
+    ],
+)  # fmt: skip
+def test_name_clash(names: list[str], message: str | None) -> None:
+    found = name_clash(names, "run")
+    assert (found is None) if message is None else (message in (found or "")), found
