@@ -72,8 +72,8 @@ WEIGHTS_DATA := build/wdata2
 weights: install
 	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
-	BIN=$(BIN) tools/train_shipped.sh paper-gray gray $(WEIGHTS_DATA)
-	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg gray+seg $(WEIGHTS_DATA)
+	BIN=$(BIN) tools/train_shipped.sh paper-gray gray $(WEIGHTS_DATA) 16
+	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg gray+seg $(WEIGHTS_DATA) 10
 
 lint: install
 	$(BIN)/ruff check .

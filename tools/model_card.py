@@ -91,7 +91,8 @@ def card(r: dict[str, Any]) -> str:
         "![input, prediction, truth](" + r["name"] + "-example.png)",
         "",
         "## Data",
-        f"Synthetic road scenes (`spdnnc data synth`): {d['train']} training, {d['val']} "
+        f"Synthetic road scenes (`spdnnc data synth`, rendered at commit "
+        f"{r.get('data_commit', r['commit'])[:10]}): {d['train']} training, {d['val']} "
         f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
         f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
         f"{d['depth_brightness_partial_given_row']:+.3f}.",

@@ -42,7 +42,8 @@ def run(name: str, extra: list[str], args: argparse.Namespace) -> dict[str, obje
     out = args.out / "runs" / _slug(name)
     spdnnc = [sys.executable, "-m", "spdnn_compiler"]
     common = ["--data", str(args.data), "--out", str(out), "--epochs", str(args.epochs),
-              "--limit", str(args.limit), "--seed", "0", "--patience", "0", *extra]  # fmt: skip
+              "--limit", str(args.limit), "--seed", "0", "--patience", "0", "--threads", "1",
+              *extra]  # fmt: skip
     resume = ["--resume"] if (out / "last.pt").is_file() else []
     subprocess.run([*spdnnc, "train", *SPECS, *common, *resume], check=True)
     metrics = out / "test.json"

@@ -109,7 +109,8 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
     """Everything the card says, as data."""
     cfg = ckpt.config
     config = json.loads((run / "config.json").read_text())
-    rows = ckpt.history
+    last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
+    rows = last.history
     invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
     shortcut = brightness_shortcut(_predict(loaded), sample_photos())
     from spdnn_compiler.runtime.data.dataset import DepthDataset
@@ -126,9 +127,9 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
         "name": name,
         "input": cfg.input.value,
         "target": cfg.target.value,
-        "epochs": ckpt.epoch,
+        "epochs": last.epoch,
         "best_epoch": ckpt.best_epoch,
-        "converged": ckpt.converged,
+        "converged": last.converged,
         "train_seconds": sum(float(r["seconds"]) for r in rows),
         "parameters": ckpt.parameters,
         "recipe": config["resolved"],
@@ -152,6 +153,7 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
             {k: r[k] for k in ("epoch", "train_loss", "val_loss", "val_psnr")} for r in rows
         ],  # fmt: skip
         "commands": commands(config, data),
+        "data_commit": _data_commit(data),
         "commit": subprocess.run(
             ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
         ).stdout.strip(),  # fmt: skip
@@ -169,6 +171,15 @@ def commands(config: dict[str, Any], data: str) -> list[str]:
         f"--input {config['input']} --target {config['target']} --recipe {config['recipe']} "
         f"{flags}",
     ]
+
+
+def _data_commit(data: str) -> str:
+    """The commit the data folder was rendered at (DATA.commit beside it), else HEAD's."""
+    stamp = Path(f"{data.rstrip('/')}.commit")
+    if stamp.is_file():
+        return stamp.read_text().strip()
+    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                          cwd=ROOT).stdout.strip()  # fmt: skip
 
 
 def main() -> None:
