@@ -66,22 +66,19 @@ def train_speed() -> str:
 
 
 def weights() -> str:
-    rows = []
-    for path in sorted((ROOT / "weights").glob("*.json")):
-        r = json.loads(path.read_text())
-        test = r["test"]
-        for method, metrics in test.items():
-            rows.append(
-                f"| {r['name']} | {method} | {metrics['psnr']:.2f} | {metrics['ssim']:.3f} | "
-                f"{metrics['a1']:.3f} | {metrics['abs_rel']:.3f} | {metrics['rmse_m']:.2f} |"
-            )
-    if not rows:
+    records = [json.loads(p.read_text()) for p in sorted((ROOT / "weights").glob("*.json"))]
+    if not records:
         return "(no shipped model yet)\n"
-    head = [
-        "| model | on the test split | PSNR (dB) | SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
-        "|---|---|---|---|---|---|---|",
+    rows = {f"**{r['name']}** ({r['input']} → {r['target']})": r["test"]["model"] for r in records}
+    baselines = {k: v for k, v in records[0]["test"].items() if k != "model"}
+    lines = [
+        "| on the test split | PSNR (dB) | SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
+        "|---|---|---|---|---|---|",
     ]
-    return "\n".join(head + rows) + "\n"
+    for name, m in {**rows, **baselines}.items():
+        lines.append(f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
+                     f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 RENDER: dict[str, Callable[[], str]] = {
