@@ -5,6 +5,13 @@
 bytes. :func:`write_atomic` writes to a temporary name in the same folder, then renames;
 :func:`write_all` stages several files before renaming any, so a set of outputs is written
 whole or not at all; every failure is an :class:`OutputError` naming the path.
+
+Where an output may go (:func:`output_target`, checked by every writer, before anything is
+touched): a path that does not exist yet, or an existing regular file, is replaced. An existing
+path that is not a regular file (a folder, a FIFO, a socket, a character or block device) is
+refused. A symlink is written *through*: the file it points to is replaced (the link itself is
+kept), under the same rules for the target; a dangling link creates its target, and a link
+loop is refused.
 """
 
 from __future__ import annotations
@@ -59,6 +66,37 @@ def read_bounded(
     return data
 
 
+def output_target(path: str | Path) -> Path:
+    """Where an output named ``path`` is written: ``path`` itself, or a symlink's final target.
+
+    Raises :class:`OutputError` (nothing touched) when the path, or the file a link points to,
+    exists and is not a regular file, or when the link cannot be resolved (a loop).
+    """
+    target = Path(path)
+    try:
+        if target.is_symlink():
+            target = Path(os.path.realpath(target, strict=False))
+            os.stat(target)  # a loop is ELOOP here; a dangling link is ENOENT (fine)
+    except FileNotFoundError:
+        return target
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise OutputError(f"cannot write: {why}", Location(str(path))) from None
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target
+    except OSError as exc:
+        raise _error(exc, target) from None
+    if not stat.S_ISREG(mode):
+        shown = str(path) if str(path) == str(target) else f"{path} -> {target}"
+        raise OutputError(
+            f"cannot write: it is {special_kind(mode)}", Location(shown),
+            hint="name a regular file (or a new path) for the output",
+        )  # fmt: skip
+    return target
+
+
 def write_atomic(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` so that readers never see a truncated file."""
     return write_all({Path(path): data})[0]
@@ -66,11 +104,14 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
 
 def write_all(files: Mapping[P, str | bytes]) -> list[Path]:
     """Write every file or none: all are staged as temporary files beside their targets, and
-    only when every one is complete are they renamed into place (folders are created)."""
+    only when every one is complete are they renamed into place (folders are created).
+
+    Every path is checked by :func:`output_target` before anything is written."""
+    names = [Path(path) for path in files]
+    targets = [(output_target(path), data) for path, data in files.items()]  # all checked first
     staged: list[tuple[str, Path]] = []
     try:
-        for path, data in files.items():
-            target = Path(path)
+        for target, data in targets:
             staged.append((_stage(target, data), target))
         for tmp, target in staged:
             try:
@@ -80,7 +121,7 @@ def write_all(files: Mapping[P, str | bytes]) -> list[Path]:
     finally:
         for tmp, _ in staged:
             Path(tmp).unlink(missing_ok=True)
-    return [target for _, target in staged]
+    return names  # as asked (a symlink's target is what was replaced)
 
 
 def _stage(target: Path, data: str | bytes) -> str:

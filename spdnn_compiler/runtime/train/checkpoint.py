@@ -217,6 +217,9 @@ def _config(raw: object, version: object, where: str) -> TrainConfig:
 
 def save(path: Path, ckpt: Checkpoint | dict[str, Any]) -> None:
     """Write a checkpoint (or an init file's payload) atomically: temp, fsync, rename, fsync."""
+    from ...fileio import output_target
+
+    path = output_target(path)  # a special file is refused, a symlink written through
     payload = ckpt.to_payload() if isinstance(ckpt, Checkpoint) else ckpt
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
