@@ -300,13 +300,15 @@ def test_bench_refuses_a_size_the_model_cannot_take(paper: Loaded) -> None:
 def test_a_backend_that_disagrees_is_an_error(
     tiny: Loaded, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    def broken(model: nn.Module) -> nn.Module:
+    from spdnn_compiler.runtime.infer import engines
+
+    def broken(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module:
         wrong = fold.fold_batchnorm(model)
         with torch.no_grad():
             wrong.output_3C[0].bias.add_(1.0)
         return wrong
 
-    monkeypatch.setattr(fold, "inference_model", broken)
+    monkeypatch.setattr(engines, "rewrite", broken)
     with pytest.raises(ModelError, match="the torch engine disagrees with torch by"):
         bench.bench(
             tiny.model,
@@ -350,3 +352,40 @@ def test_the_folded_backend_model(tiny: Loaded) -> None:
     assert isinstance(model.output_3C[0], fold.TapSumConv) and fold.batchnorm_count(model) == 0
     x = torch.rand(2, 1, 16, 32)
     assert max_diff(model, tiny.model, x) <= 1e-5
+
+
+def test_split_concat_convs_keeps_the_paper_models_output(paper: Loaded) -> None:
+    from spdnn_compiler.runtime.infer import engines, split
+
+    model = trained_looking(paper.model, seed=5)
+    x = torch.rand(2, 1, 80, 264, generator=torch.Generator().manual_seed(3))
+    rewritten = engines.rewrite(model, 1, (80, 264))
+    kinds = [m for m in rewritten.modules() if isinstance(m, split.SplitConv)]
+    assert [len(m.parts) for m in kinds] == [4, 4]  # N (64 -> 16) and O (64 -> 16); not output
+    assert str(rewritten.code).count("torch.cat(") == 1  # only the output conv's 32 channels
+    assert max_diff(rewritten, model, x) <= 1e-5
+    assert fold.batchnorm_count(rewritten) == 0
+
+
+def test_split_conv_equals_the_conv_over_the_concatenation() -> None:
+    from spdnn_compiler.runtime.infer.split import SplitConv, split_concat_convs
+
+    torch.manual_seed(0)
+    conv = nn.Conv2d(7, 5, 3, padding=1)
+    a, b = torch.randn(2, 3, 6, 9), torch.randn(2, 4, 6, 9)
+    with torch.no_grad():
+        torch.testing.assert_close(SplitConv(conv, [3, 4])(a, b), conv(torch.cat([a, b], 1)))
+
+    class Net(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.a, self.b, self.c = nn.Conv2d(1, 3, 1), nn.Conv2d(1, 4, 1), conv
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return self.c(torch.cat([self.a(x), self.b(x)], dim=1))
+
+    net, x = Net().eval(), torch.randn(1, 1, 6, 9)
+    out = split_concat_convs(net, x)
+    assert any(isinstance(m, SplitConv) for m in out.modules())
+    assert max_diff(out, net, x) <= 1e-5
+    assert split_concat_convs(net, x, min_outputs=6) is net  # 5 outputs: left alone

@@ -8,8 +8,9 @@ matmul rate; each record has its best and median time and the spread of its repe
 given when a spread exceeds 20 % or the load exceeds the thread count. ``clock="cpu"`` times one
 thread by the process's CPU time, which neighbours on a shared machine disturb far less.
 
-Backends: "eager" (the model as written); "folded" (batch norm folded into the convs, 1-2 output
-convs as tap sums, channels-last; :class:`.engines.TorchEngine`); "compile" (``torch.compile``
+Backends: "eager" (the model as written); "folded" (:func:`.engines.rewrite`: batch norm folded
+into the convs, convs over a concatenation split into sums, 1-2 output convs as tap sums,
+channels-last; :class:`.engines.TorchEngine`); "compile" (``torch.compile``
 of the folded model, frozen weights); "onnxruntime" and "openvino" (:mod:`.engines`). Each is
 checked against eager (1e-4 in fp32; bf16 records carry their difference). A training step
 counts 3 times the forward FLOPs.

@@ -2,8 +2,9 @@
 
 An :class:`Engine` maps a float32 batch (N,C,H,W) in [0, 1] to the model's output (N,1,H,W),
 depth / 80 m, as a float32 numpy array. ``torch`` runs the model with batch norm folded into the
-convs, in channels-last (on the CPU or a CUDA device); ``onnxruntime`` and ``openvino`` run that
-folded model exported to ONNX (CPU only). ``auto`` picks the fastest installed engine for the
+convs, convs over a concatenation split into a sum of convs (:func:`rewrite`), in channels-last
+(on the CPU or a CUDA device); ``onnxruntime`` and ``openvino`` run that rewritten model
+exported to ONNX (CPU only). ``auto`` picks the fastest installed engine for the
 device and precision: OpenVINO, then ONNX Runtime, then torch (torch on CUDA).
 
 Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
@@ -127,14 +128,21 @@ class TorchEngine(Engine):
     name = "torch"
 
     def __init__(
-        self, model: nn.Module, device: torch.device, precision: str, threads: int | None
+        self,
+        model: nn.Module,
+        device: torch.device,
+        precision: str,
+        threads: int | None,
+        shape: tuple[int, int, int] | None = None,
     ) -> None:
         from . import fold
 
         super().__init__(precision, threads)
         self.device = device
         self.dtype = torch.bfloat16 if precision == "bf16" else torch.float32
-        self.model = fold.inference_model(model).to(device=device, dtype=self.dtype).eval()
+        folded = rewrite(model, shape[0], (shape[1], shape[2])) if shape else model
+        net = fold.channels_last(folded if shape else fold.inference_model(model))
+        self.model = net.to(device=device, dtype=self.dtype).eval()
 
     def run(self, x: np.ndarray) -> np.ndarray:
         xt = torch.from_numpy(x).to(self.device, self.dtype)
@@ -184,15 +192,26 @@ def _digest(model: nn.Module, channels: int, size: tuple[int, int]) -> str:
     return h.hexdigest()
 
 
+def rewrite(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module:
+    """The model as the engines run it: a copy with batch norm folded into the convs, convs over
+    a channel concatenation split into a sum (:mod:`.split`, for convs with 3 or more outputs),
+    and convs with 1-2 outputs as tap sums (:class:`.fold.TapSumConv`)."""
+    from . import fold
+    from .split import split_concat_convs
+
+    example = torch.zeros(1, channels, *size)  # (1,C,H,W): the pieces' channel counts
+    split = split_concat_convs(fold.fold_batchnorm(model), example, min_outputs=3)
+    return fold.tap_sum_small_convs(split)
+
+
 def onnx_of(model: nn.Module, channels: int, size: tuple[int, int]) -> bytes:
-    """The folded model as ONNX bytes (batch norm folded, 1-2 output convs as tap sums)."""
-    from . import export, fold
+    """:func:`rewrite` of the model as ONNX bytes (exported once per model and process)."""
+    from . import export
 
     key = _digest(model, channels, size)
     if key not in _EXPORTED:
-        rewritten = fold.tap_sum_small_convs(fold.fold_batchnorm(model))
         _EXPORTED.clear()  # keep one model's export only
-        _EXPORTED[key] = export.onnx_bytes(rewritten, channels, size)
+        _EXPORTED[key] = export.onnx_bytes(rewrite(model, channels, size), channels, size)
     return _EXPORTED[key]
 
 
@@ -249,7 +268,7 @@ def make_engine(
     name = pick(engine, where, precision)
     built: Engine
     if name == "torch":
-        built = TorchEngine(model, where, precision, threads)
+        built = TorchEngine(model, where, precision, threads, (channels, *size))
     elif name == "onnxruntime":
         built = OrtEngine(onnx_of(model, channels, size), threads)
     else:
