@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import statistics
 import time
+from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -13,6 +15,17 @@ from ...errors import ToolError
 from ..data.dataset import DepthDataset
 from .results import DataInfo, ModelInfo, Speed, StepTime
 from .studyfile import RunSpec
+
+if TYPE_CHECKING:
+    from ..train.model import ModelPlan
+
+
+@lru_cache(maxsize=64)
+def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
+    """The merged model of ``specs`` for ``channels`` inputs, compiled once per study process."""
+    from ..train.model import plan_from_specs
+
+    return plan_from_specs(list(specs), channels)
 
 
 def data_info(data: str, size: tuple[int, int], fingerprint: str) -> DataInfo:
@@ -24,30 +37,32 @@ def data_info(data: str, size: tuple[int, int], fingerprint: str) -> DataInfo:
     return DataInfo(name=Path(data).resolve().name, fingerprint=fingerprint, size=size, **counts)
 
 
-def model_info(specs: list[str], names: list[str], out: Path, sha256: str) -> ModelInfo:
+def model_info(specs: list[str], names: list[str], out: Path) -> ModelInfo:
     """Parameters and FLOPs of the merged model, and its contracted graph as SVG when drawable."""
     from ...pipeline import compile_paths
     from ...shapes import graph_cost
 
-    compiled = compile_paths(specs)
-    cost = graph_cost(compiled.merge.contracted)
+    plan = plan_for(tuple(specs), 1)
+    assert plan.graph is not None
+    cost = graph_cost(plan.graph)
     svg: str | None = "contracted.svg"
     try:
         from ...render import write_contracted_svg
 
-        write_contracted_svg(compiled.merge, out / "contracted.svg")
+        write_contracted_svg(compile_paths(specs).merge, out / "contracted.svg")  # the drawing
     except ToolError:
         svg = None
     return ModelInfo(parameters=cost.params, flops=cost.flops, contracted_svg=svg, specs=names,
-                     sha256=sha256)  # fmt: skip
+                     sha256=plan.source_sha256)  # fmt: skip
 
 
 def network_cost(specs: list[str], channels: int) -> tuple[int, int]:
     """Parameters and FLOPs per sample of specs merged (one spec: that network alone)."""
-    from ...pipeline import compile_paths
     from ...shapes import graph_cost
 
-    cost = graph_cost(compile_paths(specs, channels).merge.contracted)
+    plan = plan_for(tuple(specs), channels)
+    assert plan.graph is not None
+    cost = graph_cost(plan.graph)
     return cost.params, cost.flops
 
 
@@ -72,9 +87,9 @@ def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
 
 def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
     """Eager inference of the merged model at batch 1 (s/MP, fps), and SGBM's s/MP."""
-    from ..train.model import instantiate, plan_from_specs
+    from ..train.model import instantiate
 
-    model = instantiate(plan_from_specs(specs)).eval()
+    model = instantiate(plan_for(tuple(specs), 1)).eval()
     shape = getattr(model, "spdnn_input_shape", (1, 80, 264))
     x = torch.rand(1, *shape)
     with torch.inference_mode():
@@ -95,12 +110,12 @@ def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
 def step_times(specs: dict[str, str], run: RunSpec, data: str, batch_size: int,
                repeats: int = 7) -> StepTime:  # fmt: skip
     """One training step of the merged model against the parts' steps on the same batch."""
-    from ..train.model import instantiate, plan_from_specs
+    from ..train.model import instantiate
     from ..train.trainer import masked_mse
 
     channels = run.input.channels
-    merged = instantiate(plan_from_specs(list(specs.values()), channels))
-    parts = {name: instantiate(plan_from_specs([s], channels)) for name, s in specs.items()}
+    merged = instantiate(plan_for(tuple(specs.values()), channels))
+    parts = {name: instantiate(plan_for((s,), channels)) for name, s in specs.items()}
     shape = getattr(merged, "spdnn_input_shape", (channels, 80, 264))
     dataset = DepthDataset(data, "train", run.input, run.target.value, (shape[1], shape[2]))
     batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=batch_size)))

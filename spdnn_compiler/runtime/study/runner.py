@@ -98,9 +98,6 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     job = Job(study, opts, data, root, data_fingerprint(data), echo)
     seeds = opts.seeds or tuple(study.seeds)
     runs = study_runs(job, specs, seeds)
-    from ..train.model import plan_from_specs
-
-    plan = plan_from_specs(list(specs.values()))
     size = _size(job, runs)
     echo("baselines, stereo matching and examples")
     results = StudyResults(
@@ -108,7 +105,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
         study_yaml=Path(path).read_text(encoding="utf-8"),
         settings=_settings(study, opts, seeds), versions=versions(),
         data=measures.data_info(data, size, job.fingerprint),
-        model=measures.model_info(list(specs.values()), names, root, plan.source_sha256),
+        model=measures.model_info(list(specs.values()), names, root),
         seg=study.seg, runs=runs,
         baselines={**baselines.prior_baselines(data, size),
                    **baselines.stereo_baselines(data, size)},

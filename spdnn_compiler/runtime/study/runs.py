@@ -173,11 +173,12 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
                    init: str | None = None) -> SeedResult:  # fmt: skip
     """One training run (reused when finished and unchanged, resumed when interrupted) and its
     evaluation against every truth, per image."""
-    from ..train.model import load_for_inference, plan_from_specs
+    from ..train.model import load_for_inference
     from ..train.run import train_run
+    from .measures import plan_for
 
     cfg = _config(job, specs, run, folder, seed, init)
-    plan = plan_from_specs(specs, run.input.channels)
+    plan = plan_for(tuple(specs), run.input.channels)
     stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint)
     check_reuse(job, folder, stamp)
     done = folder / "eval.json"

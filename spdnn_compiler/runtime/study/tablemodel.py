@@ -4,6 +4,7 @@ so the two cannot drift: every table of a study is built once, as a :class:`Tabl
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -85,8 +86,19 @@ def _cell_text(cell: Cell) -> str:
     return f"{text} ({cell.note})" if cell.note else text
 
 
+TEXT_WIDTH = 44  # characters of a text cell before it wraps
+
+
+def _wrapped(cells: list[str]) -> list[list[str]]:
+    """A row as one or more text lines, long cells wrapped."""
+    parts = [textwrap.wrap(c, TEXT_WIDTH) or [""] if len(c) > TEXT_WIDTH else [c] for c in cells]
+    height = max(len(p) for p in parts)
+    return [[p[i] if i < len(p) else "" for p in parts] for i in range(height)]
+
+
 def render_text(table: Table) -> str:
-    """The table as aligned plain text: caption, header, rows (``*`` marks the best), notes."""
+    """The table as aligned plain text: caption, header, rows (``*`` marks the best, long cells
+    wrap), notes."""
     width = len(table.header)
     lines: list[list[str] | str] = [list(table.header)]  # a str: a group's heading
     for group in table.groups:
@@ -94,15 +106,16 @@ def render_text(table: Table) -> str:
             lines.append(f"[{group.title}]")
         for row in group.rows:
             cells = [row.name, *(_cell_text(c) for c in row.cells)]
-            lines.append((cells + [""] * width)[:width])
+            lines += _wrapped((cells + [""] * width)[:width])
     grid = [line for line in lines if isinstance(line, list)]
     widths = [max(len(line[j]) for line in grid) for j in range(width)]
+    prose = {j for j in range(width) if widths[j] >= TEXT_WIDTH - 8}  # wrapped text: flush left
     out = [table.caption]
     for i, line in enumerate(lines):
         if isinstance(line, str):
             out.append(line)
             continue
-        parts = [c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in
+        parts = [c.ljust(w) if j == 0 or j in prose else c.rjust(w) for j, (c, w) in
                  enumerate(zip(line, widths, strict=True))]  # fmt: skip
         out.append("  ".join(parts).rstrip())
         if i == 0:
