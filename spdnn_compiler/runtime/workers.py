@@ -145,6 +145,14 @@ def _run_chunk(fn: Callable[[T], R], chunk: list[T]) -> list[R]:
 def _init_worker(parent: int) -> None:
     """Worker set-up: ignore Ctrl-C, die with the parent (prctl, plus a watchdog thread)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` dies: prctl's SIGKILL, plus a watchdog thread.
+
+    Used by the pool's workers and by every torchrun rank (whose parent is the agent).
+    """
     _die_with_parent()
     if os.getppid() != parent:  # the parent died before the line above took effect
         os._exit(1)

@@ -75,6 +75,13 @@ def train_command(
     set_threads(cfg.threads)
     try:
         train_run(cfg, input_channels, resume, echo)
+    except RuntimeError as exc:  # a collective whose peer died: one line, exit 2
+        from .distributed import peer_failure
+
+        error = peer_failure(exc)
+        if error is None:
+            raise
+        raise error from None
     except KeyboardInterrupt:
         last = Path(out) / "last.pt"
         kept = f"{last} is intact" if last.is_file() else "no epoch had finished"
