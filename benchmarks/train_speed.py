@@ -98,7 +98,10 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=2, help="timed epochs per path")
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--json", type=Path, help="also write the figures as JSON")
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     data = args.data or _data(ROOT / "build/bench-train")
     load = os.getloadavg()[0]
     out = ROOT / "build/bench-train-run"
