@@ -14,5 +14,5 @@ runs:
   - {name: exp2, label: Exp. 2, input: gray, target: post}
   - {name: exp3, label: Exp. 3, input: gray+seg, target: raw}
   - {name: exp4, label: Exp. 4, input: gray, target: raw}
-ablation: {run: exp2}
+ablation: {run: exp2, wide: ../specs/wide/net4_wide.yaml}  # + one network as large as SPDNN
 examples: 3

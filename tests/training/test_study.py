@@ -35,7 +35,7 @@ runs:
   - {name: exp2, label: Exp. 2, input: gray, target: post}
   - {name: exp4, label: Exp. 4, input: gray, target: raw}
   - {name: warm2, label: Warm, input: gray, target: post, kind: warm}
-ablation: {run: exp2}
+ablation: {run: exp2, wide: c.yaml}
 examples: 2
 """
 TRUTHS = ("exact", "lidar", "stereo")
@@ -51,6 +51,9 @@ def _study(folder: Path, text: str = STUDY, names: tuple[str, str] = ("alpha", "
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "a.yaml").write_text(SPEC.format(name=names[0], pool=2))
     (folder / "b.yaml").write_text(SPEC.format(name=names[1], pool=4))
+    (folder / "c.yaml").write_text(
+        SPEC.format(name="gamma", pool=2).replace("filters: 4", "filters: 7")
+    )
     (folder / "study.yaml").write_text(text)
     return folder / "study.yaml"
 
@@ -126,6 +129,8 @@ def test_the_ablation_is_fair(study_out: Path) -> None:
         assert set(part.seeds) == {"0", "1"} and part.kind == "part"
     assert (study_out / "ablation" / "parts" / "alpha" / "seed1" / "best.pt").is_file()
     assert ablation.voting is not None and set(ablation.voting.seeds) == {"0", "1"}
+    assert ablation.wide is not None and set(ablation.wide.seeds) == {"0", "1"}
+    assert (study_out / "ablation" / "wide" / "gamma" / "seed1" / "eval.json").is_file()
     assert ablation.warm is not None and set(ablation.warm.seeds) == {"0", "1"}
     init = torch.load(study_out / "ablation" / "warm" / "init-seed1.pt", weights_only=True)
     assert init["format"] == "spdnnc-init" and set(init["parts"]) == {"alpha", "beta"}
@@ -195,7 +200,8 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
     results = read_results(study_out)
     ids = {c.id for c in results.claims}
     assert {"merged-vs-best-part", "merged-vs-voting", "merged-vs-alpha", "merged-vs-beta",
-            "post-vs-raw-gray", "seg-exact-post", "seg-predicted", "mono-vs-stereo",
+            "merged-vs-wide", "post-vs-raw-gray", "seg-exact-post", "seg-predicted",
+            "mono-vs-stereo",
             "warm-vs-scratch", "warm-vs-scratch-warm2"} <= ids  # fmt: skip
     claim = next(c for c in results.claims if c.id == "post-vs-raw-gray")
     a, b = results.runs["exp2"], results.runs["exp4"]
@@ -251,8 +257,9 @@ def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Pat
     [
         (("epochs: 2", "epochs: 0"), None, "study.yaml:3: train.epochs: Input should be greater"),
         (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:12: unknown key 'extra'"),
-        (("{run: exp2}", "{run: exp9}"), None, "ablation.run 'exp9' is not one of the runs"),
-        (("b.yaml]", "c.yaml]"), None, "study.yaml:2: spec file not found: c.yaml"),
+        (("{run: exp2,", "{run: exp9,"), None, "ablation.run 'exp9' is not one of the runs"),
+        (("wide: c.yaml", "wide: d.yaml"), None, "study.yaml:10: spec file not found: d.yaml"),
+        (("b.yaml]", "z.yaml]"), None, "study.yaml:2: spec file not found: z.yaml"),
         (("name: exp2", "name: exp1"), None, "run names must be unique: exp1 is repeated"),
         (("name: exp2", "name: EXP1"), None, "run names 'exp1' and 'EXP1' differ only in case"),
         (("name: warm2", "name: Warm"), None, "run name 'Warm' is one of the runner's own"),

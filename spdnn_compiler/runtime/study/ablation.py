@@ -25,6 +25,8 @@ def ablation_methods(results: StudyResults) -> dict[str, Method]:
     ablation = results.ablation
     assert ablation is not None
     rows: dict[str, Method] = dict(ablation.networks)
+    if ablation.wide is not None:
+        rows[ablation.wide.label] = ablation.wide
     if ablation.voting is not None:
         rows[VOTING] = ablation.voting
     rows[MERGED] = results.runs[ablation.setting]
@@ -105,7 +107,11 @@ def ablation_lines(results: StudyResults) -> list[str]:
         )
     lines.append(
         "Epoch-matched: every row trained the same epochs. Not run here: a compute-matched "
-        "comparison (parts given the merged model's FLOPs) and a single network widened to the "
-        "merged model's parameter count."
+        "comparison (the parts given the merged model's training FLOPs or wall time)."
+        + (
+            ""
+            if ablation.wide is not None
+            else " No widened single network was given (ablation: wide: in the study file)."
+        )
     )
     return lines

@@ -10,7 +10,7 @@ import statistics
 from .ablation import VOTING, WARM
 from .measures import network_cost, step_times, train_flops
 from .results import Ablation, Method, SeedResult, Training, WarmCost
-from .runs import Job, method_of, parts_of, warm_seed
+from .runs import Job, method_of, parts_of, train_and_eval, warm_seed
 
 
 def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
@@ -61,21 +61,25 @@ def warm_cost(networks: dict[str, Method], warm: Method, scratch: Method) -> War
     )
 
 
-def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method],
-                 seeds: tuple[int, ...]) -> Ablation | None:  # fmt: skip
-    """Each spec alone in the ablation run's setting beside the merged model, every seed."""
+def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds: tuple[int, ...],
+                 wide: tuple[str, str] | None = None) -> Ablation | None:  # fmt: skip
+    """Each spec alone in the ablation run's setting beside the merged model, every seed; with
+    ``wide`` (name, spec path) also one network widened to the merged model's size."""
     if job.study.ablation is None:
         job.echo("the study file has no ablation: block; --ablation ignored")
         return None
     run = next(r for r in job.study.runs if r.name == job.study.ablation.run)
     per_part: dict[str, dict[str, SeedResult]] = {name: {} for name in specs}
-    votes, warms = {}, {}
+    votes, warms, wides = {}, {}, {}
     for seed in seeds:
         parts = parts_of(job, specs, run, job.root / "ablation" / "parts", seed)
         for name, result in parts.items():
             per_part[name][str(seed)] = result
         votes[str(seed)] = _voting(job, parts, run.input.value)
         warms[str(seed)] = warm_seed(job, specs, run, parts, job.root / "ablation" / "warm", seed)
+        if wide is not None:
+            folder = job.root / "ablation" / "wide" / wide[0] / f"seed{seed}"
+            wides[str(seed)] = train_and_eval(job, [wide[1]], run, folder, seed)
     networks = {name: method_of(run, "part", per_part[name], [specs[name]], label=name)
                 for name in specs}  # fmt: skip
     costs = [network_cost([s], run.input.channels) for s in specs.values()]
@@ -83,8 +87,11 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method],
                     target=run.target.value, parameters=sum(c[0] for c in costs),
                     flops=sum(c[1] for c in costs), seeds=votes)  # fmt: skip
     warm = method_of(run, "warm", warms, list(specs.values()), label=WARM)
+    widened = None
+    if wide is not None:
+        widened = method_of(run, "wide", wides, [wide[1]], label=f"{wide[0]} (one wide network)")
     return Ablation(
-        setting=run.name, networks=networks, voting=voting, warm=warm,
+        setting=run.name, networks=networks, wide=widened, voting=voting, warm=warm,
         warm_cost=warm_cost(networks, warm, runs[run.name]),
         step_time=step_times(specs, run, job.data, job.study.train.batch_size),
     )  # fmt: skip

@@ -131,6 +131,16 @@ def merged_claims(results: StudyResults) -> list[Claim]:
             (parts[best].label, parts[best]),
         )
     ]
+    if ablation.wide is not None:
+        claims.append(
+            compare(
+                "merged-vs-wide",
+                "The merged model beats one network of its size",
+                PAPER["merged"],
+                merged,
+                (ablation.wide.label, ablation.wide),
+            )
+        )
     if ablation.voting is not None:
         claims.append(
             compare(

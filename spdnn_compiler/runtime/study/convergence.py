@@ -14,6 +14,8 @@ def trained_methods(results: StudyResults) -> Iterator[tuple[str, Method]]:
     yield from ((m.label, m) for m in results.runs.values())
     if results.ablation is not None:
         yield from ((f"{k} (alone)", m) for k, m in results.ablation.networks.items())
+        if results.ablation.wide is not None:
+            yield results.ablation.wide.label, results.ablation.wide
         if results.ablation.warm is not None:
             yield "SPDNN (warm start)", results.ablation.warm
 

@@ -117,7 +117,7 @@ class Method(_Model):
     """A model or a baseline compared in the tables."""
 
     label: Annotated[str, Field(max_length=200)]
-    kind: Literal["scratch", "warm", "part", "voting", "prior", "stereo"]
+    kind: Literal["scratch", "warm", "part", "wide", "voting", "prior", "stereo"]
     input: Literal["gray", "gray+seg"] | None = None
     target: Literal["post", "raw", "exact", "lidar"] | None = None
     parameters: Count | None = None
@@ -181,6 +181,7 @@ class Ablation(_Model):
 
     setting: str
     networks: dict[str, Method]
+    wide: Method | None = None  # one network widened to the merged model's parameter count
     voting: Method | None = None
     warm: Method | None = None
     warm_cost: WarmCost | None = None

@@ -90,8 +90,10 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     from .examples import examples
     from .tables import render_tables
 
-    study, base, names = read_study(path)
+    study, base, names, wide = read_study(path)
     specs = dict(zip(names, (str(base / s) for s in study.specs), strict=True))
+    wide_file = study.ablation.wide if study.ablation else None
+    wide_spec = (wide, str(base / wide_file)) if wide and wide_file else None
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -112,7 +114,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
         best=max(runs, key=lambda n: runs[n].mean("exact")["psnr"] or -1e9),
         speed=measures.model_speed(list(specs.values()), data),
         examples=examples(study, runs, data, size, root),
-        ablation=run_ablation(job, specs, runs, seeds) if opts.ablation else None,
+        ablation=run_ablation(job, specs, runs, seeds, wide_spec) if opts.ablation else None,
     )  # fmt: skip
     results = results.model_copy(update={"claims": study_claims(results),
                                          "seconds": time.perf_counter() - start})  # fmt: skip

@@ -7,7 +7,8 @@ train: {epochs: 8, batch_size: 8, recipe: paper}   # any spdnnc train setting
 seeds: [0, 1, 2]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
-ablation: {run: exp2}                      # each spec alone, in that run's setting
+ablation: {run: exp2, wide: ../specs/wide/net4_wide.yaml}   # each spec alone, in that run's
+                                           # setting, and one network as large as the merged
 ```
 
 Every mistake is a :class:`SpecError` at ``file:line`` with the line and a caret.
@@ -50,9 +51,11 @@ class RunSpec(_Strict):
 
 
 class Ablation(_Strict):
-    """Train each spec alone in the setting of one run."""
+    """Train each spec alone in the setting of one run (and, with ``wide``, one network widened
+    to the merged model's parameter count)."""
 
     run: Name
+    wide: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
 
 
 class Study(_Strict):
@@ -117,10 +120,17 @@ def spec_names(study: Study, base: Path, source: Source) -> list[str]:
     from ...spec import parse_spec
 
     names = []
-    for i, spec in enumerate(study.specs):
-        path = base / spec
+    files: list[tuple[str, tuple[str | int, ...]]] = [(s, ("specs", i)) for i, s in
+                                                   enumerate(study.specs)]  # fmt: skip
+    if study.ablation is not None and study.ablation.wide is not None:
+        files.append((study.ablation.wide, ("ablation", "wide")))
+    for spec, loc in files:
+        path, where = base / spec, source.locate(loc)
+        if not path.is_file():
+            raise SpecError(f"spec file not found: {spec[:200]}", where,
+                            hint="spec paths are relative to the study file")  # fmt: skip
         if path.stat().st_size > MAX_STUDY_BYTES:
-            raise SpecError("the spec file is larger than 1 MB", source.locate(("specs", i)))
+            raise SpecError("the spec file is larger than 1 MB", where)
         names.append(parse_spec(path.read_text(encoding="utf-8"), str(path)).name)
     clash = name_clash(names, "spec") or name_clash(
         names + [r.name for r in study.runs], "spec and run"
@@ -156,8 +166,9 @@ def _allowed(loc: tuple[object, ...]) -> list[str]:
     return sorted(model.model_fields)
 
 
-def read_study(path: str | Path) -> tuple[Study, Path, list[str]]:
-    """A validated study file, its folder, and the ``name:`` of each of its specs."""
+def read_study(path: str | Path) -> tuple[Study, Path, list[str], str | None]:
+    """A validated study file, its folder, the ``name:`` of each of its specs and that of the
+    ablation's widened network (None without one)."""
     file = Path(path)
     if not file.is_file():
         raise SpecError(
@@ -180,11 +191,6 @@ def read_study(path: str | Path) -> tuple[Study, Path, list[str]]:
     except ValidationError as exc:
         raise _error(exc, source) from None
     base = file.parent
-    for i, spec in enumerate(study.specs):
-        if not (base / spec).is_file():
-            raise SpecError(
-                f"spec file not found: {spec[:200]}",
-                source.locate(("specs", i)),
-                hint="spec paths are relative to the study file",
-            )
-    return study, base, spec_names(study, base, source)
+    names = spec_names(study, base, source)
+    count = len(study.specs)
+    return study, base, names[:count], (names[count] if len(names) > count else None)
