@@ -110,8 +110,16 @@ def predict_images(
     out: Path,
     done: Callable[[Source, list[Path]], None],
 ) -> None:
-    """Predict image sources as one stream (reading and writing overlap an async engine)."""
+    """Predict image sources as one stream (reading and writing overlap an async engine); a
+    single image goes the latency path (:meth:`Predictor.depth`)."""
     from ..data.io import read_labels
+
+    if len(sources) == 1:
+        labels = read_labels(segs[0]) if segs[0] is not None else None
+        gray = read_image(sources[0].path)
+        depth = predictor.depth(gray, labels, str(sources[0].path))
+        done(sources[0], predictor.write(depth, out / sources[0].name))
+        return
 
     def inputs() -> Iterator[tuple[int, np.ndarray]]:
         for i, (source, seg) in enumerate(zip(sources, segs, strict=True)):
