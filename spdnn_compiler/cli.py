@@ -2,20 +2,47 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
 
+from . import limits
 from .clitools import input_channels_option, on_conflict_option, reports_errors
 from .contract import Policy
-from .errors import Location, OutputError, ToolError
+from .errors import Location, OutputError, SpdnnError, ToolError
 from .version import __version__
 
 __all__ = ["main", "reports_errors"]
 
 
+def _max_params(ctx: click.Context, param: click.Parameter, value: str | None) -> None:
+    """``--max-params N``: the parameter ceiling for every command (and its subprocesses)."""
+    if value is None:
+        return
+    before = os.environ.get(limits.ENV)
+    os.environ[limits.ENV] = value
+    try:
+        limits.param_limit()
+    except SpdnnError as exc:
+        if before is None:
+            del os.environ[limits.ENV]
+        else:
+            os.environ[limits.ENV] = before
+        raise click.BadParameter(exc.message) from None
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="spdnnc")
+@click.option(
+    "--max-params",
+    metavar="N",
+    callback=_max_params,
+    expose_value=False,
+    is_eager=True,
+    help="Largest parameter count a spec may have (default: what this machine's memory holds "
+    "as float32, at most 1e11); also skips the memory estimate for a checkpoint's model.",
+)
 def main() -> None:
     """spdnnc: merge candidate networks (SPDNN) and train the merged depth model.
 

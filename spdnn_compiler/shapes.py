@@ -11,13 +11,15 @@ from typing import Protocol
 
 from .errors import InternalError, Location, SpecError
 from .ir import INPUT, Edge, Graph, Node, describe, lint
+from .limits import ABSOLUTE_PARAMS, check_model_memory, memory_warning, param_limit
 
 Shape = tuple[int, ...]
-# What a spec may ask for: above WARN_PARAMS the summary warns; above MAX_PARAMS parameters, or a
-# tensor of more than MAX_ELEMENTS values per sample, the model could not be allocated (float32:
-# 400 GB of weights, 40 GB for one sample's tensor), so the spec is refused.
+# What a spec may ask for: above WARN_PARAMS (or when training it would fill half the memory) the
+# summary warns; above limits.param_limit() (what this machine can hold as float32, at most
+# MAX_PARAMS = 400 GB unless --max-params says otherwise), or a tensor of more than MAX_ELEMENTS
+# values per sample (40 GB), the model could not be allocated, so the spec is refused.
 WARN_PARAMS = 10**9
-MAX_PARAMS = 10**11
+MAX_PARAMS = ABSOLUTE_PARAMS
 MAX_ELEMENTS = 10**10
 
 
@@ -141,23 +143,23 @@ def infer_shapes(graph: Graph) -> Graph:
     refuse a model too large to allocate, then lint the structure and check every shape."""
     graph = graph.sorted()
     partial = _Partial(graph)
-    params = 0
+    params, limit = 0, param_limit()
     for node in graph.nodes:  # sources come first: nodes are sorted by distance
         if node.role == "input":
             partial.nodes[node.id] = replace(node, shape=graph.input_shape)
-            _check_size(node, graph.input_shape, 0)
+            _check_size(node, graph.input_shape, 0, limit)
             continue
         _check_node(node, partial)
         arriving = [edge_output_shape(partial, e) for e in graph.inputs_of(node.id)]
         shape = node_output_shape(node, partial)
         params += _cost(node, node_input_shape(node, arriving)).params
-        _check_size(node, shape, params)
+        _check_size(node, shape, params, limit)
         partial.nodes[node.id] = replace(node, shape=shape)
     shaped = Graph(tuple(partial.nodes.values()), graph.edges, graph.input_shape)
     return check_shapes(lint(shaped, "infer_shapes"), "infer_shapes")
 
 
-def _check_size(node: Node, shape: Shape, params: int) -> None:
+def _check_size(node: Node, shape: Shape, params: int, limit: tuple[int, str]) -> None:
     """Refuse a tensor or a parameter count that no machine could allocate."""
     elements = 1
     for dim in shape:
@@ -172,10 +174,10 @@ def _check_size(node: Node, shape: Shape, params: int) -> None:
             where,
             hint="use a smaller input, fewer filters or more pooling",
         )
-    if params > MAX_PARAMS:
+    if params > limit[0]:
         raise SpecError(
             f"{name}: the network reaches {params:,} parameters here ({_gigabytes(params)} as "
-            f"float32), more than the {MAX_PARAMS:,} that can be allocated",
+            f"float32), more than {limit[1]}",
             where,
             hint="use fewer units or filters, or pool more before a dense layer",
         )
@@ -187,11 +189,13 @@ def _gigabytes(values: int) -> str:
 
 def size_warning(params: int) -> str | None:
     """A warning for a model that is large but can be allocated, or ``None``."""
-    if params <= WARN_PARAMS:
+    memory = memory_warning(params)
+    if params <= WARN_PARAMS and memory is None:
         return None
     return (
         f"the merged model has {params:,} parameters ({_gigabytes(params)} as float32); "
-        "check the filters and dense units"
+        + (f"{memory}; " if memory else "")
+        + "check the filters and dense units"
     )
 
 
@@ -260,3 +264,15 @@ def graph_cost(graph: Graph) -> Cost:
     for node in graph.nodes:
         total = total + node_cost(graph, node)
     return total
+
+
+def check_graph_memory(graph: Graph, origin: str) -> None:
+    """Refuse, before anything is allocated, a shaped graph the available memory cannot build
+    and run on one sample (see :func:`limits.check_model_memory`)."""
+    largest = 0
+    for node in graph.nodes:
+        values = 1
+        for dim in node.shape or ():
+            values *= dim
+        largest = max(largest, values)
+    check_model_memory(graph_cost(graph).params, largest, origin)

@@ -19,6 +19,7 @@ from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import Location, SpecError
+from spdnn_compiler.limits import param_limit
 from spdnn_compiler.pipeline import compile_specs
 from spdnn_compiler.shapes import MAX_ELEMENTS, MAX_PARAMS, WARN_PARAMS
 from spdnn_compiler.source import MAX_DEPTH
@@ -171,14 +172,15 @@ def _dense(units: int, size: int = 80) -> str:
     return f"input: {{height: {size}, width: {size}}}\nlayers: [{units}F, {units}F]\noutput: 1F\n"
 
 
-def test_too_many_parameters_is_refused_where_it_happens() -> None:
+def test_too_many_parameters_is_refused_where_it_happens(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SPDNN_MAX_PARAMS", str(MAX_PARAMS))  # the machine's own cap may be lower
     units = 10**8  # two such dense layers: 10**16 weights
     assert units * units > MAX_PARAMS
     with pytest.raises(SpecError) as info:
         compile_specs([parse_spec(_dense(units, size=8), "big.yaml")])
     message = info.value.message
     assert message.startswith("layer 2 (100000000F): the network reaches 10,000,")
-    assert f"more than the {MAX_PARAMS:,} that can be allocated" in message
+    assert f"more than {param_limit()[1]}" in message  # what this machine holds, at most 1e11
     assert info.value.location is not None and info.value.location.line == 2
 
 

@@ -90,9 +90,11 @@ def code_sha256(source: str) -> str:
 def plan_from_spec_yaml(spec_yaml: str, origin: str) -> ModelPlan:
     """The canonical model of a merged spec: the same source for the same text, byte for byte."""
     from ...emit import emit_model
+    from ...shapes import check_graph_memory
 
     compiled = compile_specs([parse_spec(spec_yaml, CANONICAL_FILE)])
     graph = compiled.merge.contracted
+    check_graph_memory(graph, origin)  # the memory estimate, before anything is allocated
     source = emit_model(graph, list(compiled.specs), output_path="model.py")
     return ModelPlan(source, code_sha256(source), spec_yaml, origin, graph=graph)
 
