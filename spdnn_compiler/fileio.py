@@ -16,6 +16,7 @@ loop is refused.
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import tempfile
@@ -26,6 +27,7 @@ from typing import TypeVar
 from .errors import DataError, Location, OutputError, SpdnnError
 
 P = TypeVar("P", str, Path)
+MAX_JSON_DEPTH = 64  # far above any file the project writes, far below Python's recursion limit
 
 
 def special_kind(mode: int) -> str:
@@ -95,6 +97,53 @@ def output_target(path: str | Path) -> Path:
             hint="name a regular file (or a new path) for the output",
         )  # fmt: skip
     return target
+
+
+def json_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in a JSON text (brackets inside strings not counted)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif char == "\\":
+                escaped = True
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+def parse_json(
+    text: str | bytes,
+    what: str,
+    file: str,
+    error: type[SpdnnError] = DataError,
+    max_depth: int = MAX_JSON_DEPTH,
+) -> object:
+    """Parse ``what`` (the text of ``file``): nesting deeper than ``max_depth`` is refused before
+    parsing (no RecursionError), as are invalid UTF-8 and JSON; every refusal an ``error``."""
+    try:
+        body = text.decode("utf-8") if isinstance(text, bytes) else text
+    except UnicodeDecodeError as exc:
+        raise error(f"malformed {what} (not UTF-8: {exc.reason})", Location(file)) from None
+    depth = json_depth(body)
+    if depth > max_depth:
+        raise error(
+            f"malformed {what}: it nests {depth:,} levels deep, more than the {max_depth} allowed",
+            Location(file),
+        )
+    try:
+        return json.loads(body)
+    except (ValueError, RecursionError) as exc:
+        raise error(f"malformed {what} ({str(exc)[:200]})", Location(file)) from None
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> Path:

@@ -6,8 +6,11 @@ PNG conventions (KITTI): disparity and depth are 16-bit single-channel PNGs hold
 
 from __future__ import annotations
 
+import errno
 import io
 import json
+import os
+import stat
 import warnings
 from pathlib import Path
 from typing import Any
@@ -16,7 +19,7 @@ import cv2
 import numpy as np
 
 from ...errors import DataError, Location, OutputError
-from ...fileio import write_atomic
+from ...fileio import read_bounded, special_kind, write_atomic
 
 PNG16_SCALE = 256.0
 PNG16_MAX = 65535
@@ -105,18 +108,28 @@ def write_png16(path: Path, values: np.ndarray) -> None:
 def _read_bytes(path: Path) -> np.ndarray:
     """The bytes of an image file; DataError naming it if missing, unreadable or too large."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError("file not found", Location(str(path)), hint="check the path")
+    where = Location(str(path))
     try:
-        size = path.stat().st_size
-        if size > MAX_IMAGE_BYTES:
-            raise DataError(
-                f"the file is {size:,} bytes, more than the {MAX_IMAGE_BYTES:,} an image may have",
-                Location(str(path)),
-            )
-        return np.fromfile(str(path), dtype=np.uint8)
+        info = os.stat(path)
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise DataError("a dangling symlink: the file it points to does not exist", where,
+                            hint="check the link's target") from None  # fmt: skip
+        raise DataError("file not found", where, hint="check the path") from None
     except OSError as exc:
-        raise DataError(f"cannot read the file ({exc.strerror})", Location(str(path))) from None
+        why = "a symlink loop" if exc.errno == errno.ELOOP else f"cannot read it ({exc.strerror})"
+        raise DataError(f"not a readable image: {why}", where) from None
+    if not stat.S_ISREG(info.st_mode):
+        link = " (through a symlink)" if path.is_symlink() else ""
+        raise DataError(f"not an image file: it is {special_kind(info.st_mode)}{link}", where)
+    if info.st_size > MAX_IMAGE_BYTES:
+        raise DataError(
+            f"the file is {info.st_size:,} bytes, more than the {MAX_IMAGE_BYTES:,} an image may "
+            "have",
+            where,
+        )
+    # read_bounded opens without blocking and checks again: the file cannot be swapped meanwhile
+    return np.frombuffer(read_bounded(path, MAX_IMAGE_BYTES, "the image"), dtype=np.uint8)
 
 
 def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:

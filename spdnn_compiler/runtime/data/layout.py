@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import DataError, Location
+from ...fileio import parse_json, read_bounded
 
 MANIFEST = "manifest.json"
 TARGET_SETTINGS = "targets.json"  # the matcher settings ``data targets`` used
@@ -90,11 +91,10 @@ def read_json(path: Path, what: str, limit: int) -> Any:
                 f"the {what} is {size:,} bytes, more than the {limit:,} allowed",
                 Location(str(path)),
             )
-        return json.loads(path.read_text(encoding="utf-8"))
+        raw = read_bounded(path, limit, f"the {what}")
     except OSError as exc:
         raise DataError(f"cannot read the {what} ({exc})", Location(str(path))) from None
-    except ValueError as exc:  # not UTF-8, not JSON
-        raise DataError(f"malformed {what} ({exc})", Location(str(path))) from None
+    return parse_json(raw, what, str(path))  # bounded depth: no RecursionError
 
 
 def read_manifest(root: Path) -> dict[str, Any]:
@@ -122,4 +122,22 @@ def read_manifest(root: Path) -> dict[str, Any]:
             f"malformed manifest: sample name {json.dumps(bad)[:80]} is not of the form NNNNNN_10",
             Location(str(path)),
         )
+    _check_disjoint(split, path)
     return data
+
+
+def _check_disjoint(split: dict[str, list[str]], path: Path) -> None:
+    """Refuse a sample listed twice in a split, or in two splits (test data seen in training)."""
+    seen: dict[str, str] = {}
+    for part, names in split.items():
+        for name in names:
+            if name in seen:
+                where = f"twice in '{part}'" if seen[name] == part else (
+                    f"in both '{seen[name]}' and '{part}'")  # fmt: skip
+                raise DataError(
+                    f"malformed manifest: sample {name} is listed {where}",
+                    Location(str(path)),
+                    hint="each sample belongs to one split, once; re-make the data set with "
+                    "'spdnnc data synth'",
+                )
+            seen[name] = part
