@@ -155,3 +155,41 @@ PACKAGE_TOP = _top_level_imports(PACKAGE)
 def test_the_package_loads_only_its_version() -> None:
     """``import spdnn_compiler`` stays light: the API imports the compiler when called."""
     assert PACKAGE_TOP == {f"{PACKAGE}.version"}
+
+
+RUNTIME = f"{PACKAGE}.runtime"
+# Each wing may import only the wings below it: study -> infer/train -> data -> the compiler.
+WINGS_BELOW = {
+    "data": set(),
+    "train": {"data"},
+    "infer": {"train", "data"},
+    "study": {"infer", "train", "data"},
+}
+
+
+def _wing(module: str) -> str | None:
+    parts = module.split(".")
+    return (
+        parts[2] if len(parts) > 3 and parts[1] == "runtime" and parts[2] in WINGS_BELOW else None
+    )
+
+
+@pytest.mark.parametrize("wing", sorted(WINGS_BELOW))
+def test_the_runtime_wings_depend_only_downward(wing: str) -> None:
+    allowed = WINGS_BELOW[wing] | {wing}
+    bad = []
+    for module, imported in GRAPH.items():
+        if _wing(module) != wing:
+            continue
+        for target in imported:
+            other = _wing(target)
+            if other is not None and other not in allowed:
+                bad.append(f"{module} -> {target}")
+    assert not bad, bad
+
+
+def test_the_wing_reader_knows_the_wings() -> None:
+    assert _wing(f"{RUNTIME}.train.trainer") == "train"
+    assert _wing(f"{RUNTIME}.study.runner") == "study"
+    assert _wing(f"{RUNTIME}.options") is None and _wing(f"{PACKAGE}.spec") is None
+    assert any(_wing(m) == "infer" for m in GRAPH)

@@ -28,9 +28,9 @@ import numpy as np
 import torch
 
 from spdnn_compiler.runtime.data.camera import MAX_DEPTH
+from spdnn_compiler.runtime.data.colour import colour_depth
 from spdnn_compiler.runtime.data.inputs import model_input
 from spdnn_compiler.runtime.data.io import encode_png
-from spdnn_compiler.runtime.infer.colour import colour_depth
 from spdnn_compiler.runtime.infer.evaluate import evaluate_model
 from spdnn_compiler.runtime.infer.photometric import (
     OUTDOOR,

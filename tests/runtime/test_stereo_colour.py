@@ -9,8 +9,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
+from spdnn_compiler.runtime.data.colour import BAR_WIDTH, INVALID_RGB, colour_disparity
 from spdnn_compiler.runtime.data.io import read_png16
-from spdnn_compiler.runtime.infer.colour import BAR_WIDTH, INVALID_RGB, colour_disparity
 
 
 def test_stereo_colour_writes_the_coded_map(synth_dir: Path, tmp_path: Path) -> None:

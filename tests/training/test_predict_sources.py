@@ -14,9 +14,9 @@ from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
+from spdnn_compiler.runtime.data.colour import colour_depth, depth_range, lut
 from spdnn_compiler.runtime.data.io import read_png16
 from spdnn_compiler.runtime.infer import predict
-from spdnn_compiler.runtime.infer.colour import colour_depth, depth_range, lut
 from spdnn_compiler.runtime.infer.engines import Engine, make_engine
 from spdnn_compiler.runtime.train.model import load_for_inference
 

@@ -181,7 +181,7 @@ def test_depth_maps_share_one_colour_scale(study: Path) -> None:
 
 def test_error_maps_follow_the_error() -> None:
     """|pred - truth|: 0 m black, 20 m and more the brightest; gray where there is no truth."""
-    from spdnn_compiler.runtime.infer.colour import INVALID_RGB
+    from spdnn_compiler.runtime.data.colour import INVALID_RGB
     from spdnn_compiler.runtime.study.figures import error_png
 
     truth = np.full((4, 6), 10.0)
@@ -197,7 +197,7 @@ def test_error_maps_follow_the_error() -> None:
 
 def test_depth_colours_are_those_of_predict() -> None:
     """The page's colours are ``spdnnc predict``'s (one fixed 0-80 m scale); 0 m is gray."""
-    from spdnn_compiler.runtime.infer.colour import INVALID_RGB
+    from spdnn_compiler.runtime.data.colour import INVALID_RGB
     from spdnn_compiler.runtime.infer.predict import colour_map
     from spdnn_compiler.runtime.study.figures import depth_png
 

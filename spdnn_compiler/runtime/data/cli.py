@@ -243,7 +243,7 @@ def stereo_command(
     match = match_files(left, right, post, max_disp)
     write_png16(out, match.disparity)
     if colour:
-        from ..infer.colour import colour_disparity
+        from .colour import colour_disparity
         from .io import write_png
 
         coloured = out.with_name(out.stem + "_color.png")

@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from ...errors import DataError
-from ..data.camera import MAX_DEPTH
+from .camera import MAX_DEPTH
 
 DEFAULT_CMAP = "jet"
 RANGES = ("fixed", "auto")

@@ -175,7 +175,7 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     spdnnc predict runs/demo/best.pt photo.jpg photos/ 'shots/*.png' clip.mp4 -o preds
     spdnnc eval --pred preds --gt-dir truth/      (preds/NAME_depth.png vs truth/NAME.png)
     """
-    from .colour import lut
+    from ..data.colour import lut
     from .predict import PredictOptions
     from .session import engine_for, load, run_predict
     from .sources import expand

@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from ..data.camera import MAX_DEPTH
+from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import model_input as _model_input
 from ..data.inputs import read_gray_unit
 from ..data.io import write_png, write_png16
-from .colour import BAR_WIDTH, colour_map
 from .engines import Engine, finite, keep_heap
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]

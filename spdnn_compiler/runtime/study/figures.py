@@ -1,6 +1,6 @@
 """The report's pictures as PNG bytes: colour-coded depth, a colour bar, bar and speed charts.
 
-Depth uses the runtime's one colour map (:mod:`..infer.colour`, as ``spdnnc predict``): red
+Depth uses the runtime's one colour map (:mod:`..data.colour`, as ``spdnnc predict``): red
 near, blue far on one fixed 0-80 m scale, so every map of a page is on the same scale. Charts
 are drawn with the one matplotlib set-up of :mod:`..plots` (Agg, no ``Software`` tag: same
 data, same bytes).
@@ -14,8 +14,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..data.camera import MAX_DEPTH
+from ..data.colour import INVALID_RGB, colour_depth, lut
 from ..data.io import encode_png
-from ..infer.colour import INVALID_RGB, colour_depth, lut
 from ..plots import legend_outside, png_bytes, pyplot
 
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
