@@ -61,6 +61,12 @@ from ..options import (
 @precision_option
 @device_option
 @random_weights_option
+@click.option(
+    "--photometric",
+    is_flag=True,
+    help="Also report the test PSNR under brightness x0.6 and x1.4 and gamma 0.7 and 1.4 "
+    "(a model that reads geometry keeps it within 0.5 dB).",
+)
 @json_option("Also write the metrics as JSON.")
 @threads_option
 @reports_errors
@@ -112,9 +118,27 @@ def eval_command(
             f"bf16 vs fp32 ({result.info['engine']['engine']}): PSNR "
             f"{result.info['psnr_change_vs_fp32']:+.3f} dB"
         )
+    if opts.get("photometric"):
+        if not checkpoint or not data:
+            raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
+        result.info["photometric_psnr"] = _photometric(checkpoint, data, opts)
     if json_path:
         write_json(result, json_path)
         click.echo(f"wrote: {json_path}")
+
+
+def _photometric(checkpoint: str, data: str, opts: dict[str, Any]) -> dict[str, float | None]:
+    """Print and return the test PSNR per photometric change of the gray input."""
+    from ..train.model import load_for_inference
+    from .photometric import invariance_lines, photometric_invariance
+
+    loaded = load_for_inference([checkpoint], opts.get("model_file"))
+    results = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size,
+                                     split=opts.get("split") or "test")  # fmt: skip
+    click.echo("photometric invariance (exact truth):")
+    for line in invariance_lines(results):
+        click.echo(f"  {line}")
+    return {name: metrics["psnr"] for name, metrics in results.items()}
 
 
 @click.command("predict")
