@@ -54,6 +54,8 @@ class SpdnnError(Exception):
         hint: str | None = None,
         related: tuple[Location, ...] = (),
     ) -> None:
+        if location is None and hint is None and message.startswith(_WRAPPED):
+            message, hint = _unwrap_worker(type(self), message)
         super().__init__(message)
         self.message = message
         self.location = location
@@ -81,6 +83,24 @@ class SpdnnError(Exception):
         if self.hint:
             parts.append(f"hint: {printable(self.hint)}")
         return "\n".join(parts)
+
+
+_WRAPPED = "Caught "  # torch's DataLoader: "Caught DataError in DataLoader worker process 0.\n…"
+
+
+def _unwrap_worker(cls: type, message: str) -> tuple[str, str | None]:
+    """The worker's own error text out of the message torch re-raises a worker's error with
+    (``Caught X in DataLoader worker process N.\nOriginal Traceback ...\nmodule.X: text``):
+    the text's first line as the message, its ``hint:`` line as the hint."""
+    if "\nOriginal Traceback" not in message:
+        return message, None
+    marker = f"\n{cls.__module__}.{cls.__qualname__}: "
+    cut = message.rfind(marker)
+    if cut < 0:
+        return message, None
+    lines = message[cut + len(marker) :].strip("\n").splitlines()
+    hints = [line[len("hint: ") :] for line in lines if line.startswith("hint: ")]
+    return (lines[0] if lines else message), (hints[-1] if hints else None)
 
 
 def _rebuild(

@@ -226,6 +226,9 @@ CASES: dict[str, tuple[dict[str, str], list[str]]] = {
 def test_error_message(case: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     files, facts = CASES[case]
     monkeypatch.chdir(tmp_path)
+    # the parameter ceiling is the machine's memory: pretend a large one, so messages are stable
+    monkeypatch.setattr("spdnn_compiler.limits.physical_memory", lambda: 10**15)
+    monkeypatch.delenv("SPDNN_MAX_PARAMS", raising=False)
     for stem, text in files.items():
         Path(f"{stem}.yaml").write_text(text, encoding="utf-8")
     result = CliRunner().invoke(main, ["merge", *[f"{s}.yaml" for s in files], "-o", "m.py"])

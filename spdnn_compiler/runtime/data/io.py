@@ -147,14 +147,14 @@ def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
     except (OSError, ValueError, SyntaxError):
         raise _undecodable(path) from None
     if width * height > MAX_PIXELS:
-        raise _too_large(path, f"{width}x{height} pixels,")
+        raise _too_large(path, f"{width}x{height} pixels, more")
     return (height, width), mode
 
 
 def _too_large(path: Path, what: str) -> DataError:
     """The error for a header that declares an absurd size (a corrupt or hostile file)."""
     return DataError(
-        f"the image header declares {what} more than the {MAX_PIXELS:,} pixels allowed "
+        f"the image header declares {what} than the {MAX_PIXELS:,} pixels allowed "
         "(a corrupt or hostile file?)",
         Location(str(path)),
     )
