@@ -3,7 +3,7 @@ name: demo
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,
         ../specs/paper/net7.yaml, ../specs/paper/net8.yaml]
-train: {epochs: 3, batch_size: 4, lr: 0.01, momentum: 0.9}
+train: {epochs: 4, batch_size: 8}   # the default recipe (docs/training.md)
 seeds: [0]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}

@@ -7,7 +7,7 @@ name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,
         ../specs/paper/net7.yaml, ../specs/paper/net8.yaml]
-train: {epochs: 5, batch_size: 4, lr: 0.01, momentum: 0.9, augment: none}
+train: {epochs: 12, batch_size: 8, patience: 3}   # the default recipe (docs/training.md)
 seeds: [0, 1, 2]
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}

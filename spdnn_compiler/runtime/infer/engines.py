@@ -18,20 +18,19 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import importlib.util
-from collections.abc import Iterable, Iterator
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from ...errors import ModelError
+from .engine import Engine
 
 ENGINES = ("torch", "onnxruntime", "openvino")
 CHOICES = (*ENGINES, "auto")
 PRECISIONS = ("fp32", "bf16")
 TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
-K = TypeVar("K")
 
 
 def installed(name: str) -> bool:
@@ -94,32 +93,6 @@ def pick(engine: str, device: torch.device, precision: str = "fp32") -> str:
             hint="use --engine openvino or torch for --precision bf16",
         )
     return engine
-
-
-class Engine:
-    """One way of running a depth model; subclasses define :meth:`run`."""
-
-    name = "engine"
-
-    def __init__(self, precision: str, threads: int | None) -> None:
-        self.precision = precision
-        self.threads = threads
-
-    def run(self, x: np.ndarray) -> np.ndarray:
-        """(N,C,H,W) float32 -> (N,1,H,W) float32."""
-        raise NotImplementedError
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        return self.run(np.ascontiguousarray(x, dtype=np.float32))
-
-    def stream(self, items: Iterable[tuple[K, np.ndarray]]) -> Iterator[tuple[K, np.ndarray]]:
-        """Outputs of a stream of (key, batch), in order (engines may overlap them)."""
-        for key, x in items:
-            yield key, self(x)
-
-    def settings(self) -> dict[str, Any]:
-        """What the engine was told (for the bench's JSON)."""
-        return {"engine": self.name, "precision": self.precision, "threads": self.threads}
 
 
 class TorchEngine(Engine):

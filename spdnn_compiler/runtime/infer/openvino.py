@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import ModelError
-from .engines import Engine, K
+from .engine import Engine, K
 
 
 def _core() -> Any:
