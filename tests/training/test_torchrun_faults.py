@@ -75,10 +75,11 @@ def test_ranks_die_with_their_agent(tiny_spec: Path, train_data: Path, tmp_path:
         ranks = _wait_training(agent, tmp_path / "run")
         os.kill(agent.pid, signal.SIGKILL)
         agent.wait()
-        deadline = time.monotonic() + 5
-        while any(_alive(r) for r in ranks) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        start = time.monotonic()
+        while any(_alive(r) for r in ranks) and time.monotonic() < start + 5:
+            time.sleep(0.05)
         assert not any(_alive(r) for r in ranks), "a rank outlived its agent"
+        print(f"ranks gone {time.monotonic() - start:.2f} s after the agent's kill -9")
     finally:
         for pid in [agent.pid, *_children(agent.pid)]:
             try:
@@ -97,14 +98,16 @@ def test_a_dead_peer_ends_the_other_with_one_line(
         ranks = _wait_training(agent, tmp_path / "run")
         survivor = min(ranks)
         os.kill(max(ranks), signal.SIGKILL)
-        deadline = time.monotonic() + 25
-        while _alive(survivor) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        start = time.monotonic()
+        while _alive(survivor) and time.monotonic() < start + 25:
+            time.sleep(0.05)
         assert not _alive(survivor), "the surviving rank kept waiting"
+        print(f"survivor gone {time.monotonic() - start:.2f} s after its peer's kill -9")
     finally:
         agent.kill()
         _, err = agent.communicate(timeout=30)
     lines = [line for line in err.splitlines() if "another training process died" in line]
     assert lines, err[-3000:]
+    assert "pair.cc" not in lines[0], lines[0]  # gloo's source position is cut off
     assert lines[0].startswith("error") or "error" in lines[0].lower(), lines[0]
     assert "Traceback" not in err.split(lines[0])[0][-2000:]  # no traceback before the line

@@ -14,6 +14,7 @@ writing the run folder. Every collective has a timeout (``SPDNN_DIST_TIMEOUT`` s
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from datetime import timedelta
 
@@ -112,6 +113,7 @@ def peer_failure(exc: BaseException) -> ModelError | None:
     if not isinstance(exc, torch.distributed.DistError) and not any(m in text for m in markers):
         return None
     first = next((line.strip() for line in text.splitlines() if line.strip()), type(exc).__name__)
+    first = re.sub(r"^\[[^\]]*\]\s*", "", first)  # gloo's "[.../pair.cc:553] " source position
     rank = os.environ.get("RANK", "?")
     return ModelError(
         f"rank {rank}: another training process died or stopped answering ({first[:160]})",
