@@ -193,7 +193,11 @@ def test_a_tensor_too_large_is_refused() -> None:
         compile_specs([parse_spec(text, "wide.yaml")])
 
 
-def test_a_large_model_is_merged_with_a_warning(tmp_path: Path) -> None:
+def test_a_large_model_is_merged_with_a_warning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("spdnn_compiler.limits.physical_memory", lambda: 10**15)  # any machine
+    monkeypatch.delenv("SPDNN_MAX_PARAMS", raising=False)
     units = 40_000  # 80×80 → 40,000 → 40,000 → 1: about 1.9e9 parameters
     (tmp_path / "large.yaml").write_text(_dense(units), encoding="utf-8")
     result = CliRunner().invoke(main, ["explain", str(tmp_path / "large.yaml")])

@@ -111,3 +111,19 @@ def test_a_dangling_link_creates_its_target(tmp_path: Path) -> None:
     link = tmp_path / "link"
     link.symlink_to(tmp_path / "new.json")
     assert output_target(link) == (tmp_path / "new.json").resolve()
+
+
+def test_a_checkpoint_is_never_written_over_a_special_file(tmp_path: Path) -> None:
+    from spdnn_compiler.errors import OutputError
+    from spdnn_compiler.runtime.train import checkpoint
+
+    out = tmp_path / "init.pt"
+    still = _special("device", out)
+    with pytest.raises(OutputError, match="cannot write: it is a"):
+        checkpoint.save(out, {"model": {}})
+    assert still() and [p.name for p in tmp_path.iterdir()] == ["init.pt"]
+    target, link = tmp_path / "real.pt", tmp_path / "link.pt"
+    target.write_bytes(b"old")
+    link.symlink_to(target)
+    checkpoint.save(link, {"model": {}})
+    assert link.is_symlink() and target.read_bytes()[:2] == b"PK"  # a zip, as torch.save writes
