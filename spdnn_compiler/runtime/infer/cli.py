@@ -121,24 +121,16 @@ def eval_command(
     if opts.get("photometric"):
         if not checkpoint or not data:
             raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
-        result.info["photometric_psnr"] = _photometric(checkpoint, data, opts)
+        from .photometric import checkpoint_invariance, invariance_lines
+
+        psnr, results = checkpoint_invariance(checkpoint, data, opts.get("model_file"),
+                                              opts.get("split") or "test")  # fmt: skip
+        click.echo("photometric invariance (exact truth):")
+        click.echo("".join(f"  {line}\n" for line in invariance_lines(results)), nl=False)
+        result.info["photometric_psnr"] = psnr
     if json_path:
         write_json(result, json_path)
         click.echo(f"wrote: {json_path}")
-
-
-def _photometric(checkpoint: str, data: str, opts: dict[str, Any]) -> dict[str, float | None]:
-    """Print and return the test PSNR per photometric change of the gray input."""
-    from ..train.model import load_for_inference
-    from .photometric import invariance_lines, photometric_invariance
-
-    loaded = load_for_inference([checkpoint], opts.get("model_file"))
-    results = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size,
-                                     split=opts.get("split") or "test")  # fmt: skip
-    click.echo("photometric invariance (exact truth):")
-    for line in invariance_lines(results):
-        click.echo(f"  {line}")
-    return {name: metrics["psnr"] for name, metrics in results.items()}
 
 
 @click.command("predict")

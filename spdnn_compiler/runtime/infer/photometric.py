@@ -55,6 +55,17 @@ def photometric_invariance(
     return {name: acc.mean() for name, acc in accumulators.items()}
 
 
+def checkpoint_invariance(
+    checkpoint: str, data: str, model_file: str | None, split: str = "test"
+) -> tuple[dict[str, float | None], dict[str, dict[str, float | None]]]:
+    """:func:`photometric_invariance` of a checkpoint: PSNR per variant, and every metric."""
+    from ..train.model import load_for_inference
+
+    loaded = load_for_inference([checkpoint], model_file)
+    results = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size, split)
+    return {name: metrics["psnr"] for name, metrics in results.items()}, results
+
+
 def invariance_lines(results: dict[str, dict[str, float | None]]) -> list[str]:
     """One line per variant: PSNR and its change against the unchanged input."""
     base = results["as is"]["psnr"] or 0.0
