@@ -62,6 +62,12 @@ def train_speed() -> str:
     ]
     for name, rate in record["rates"].items():
         lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |")
+    shipped = _load("weights/paper-gray.json")
+    if shipped is not None:
+        rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
+        lines += ["", f"The shipped paper-gray run (2 threads, {shipped['precision']}, batch "
+                  f"{shipped["recipe"]["batch_size"]}, data loading included) averaged {rate:.1f} "
+                  "samples/s over its epochs (`weights/paper-gray.json`)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -81,8 +87,37 @@ def weights() -> str:
     return "\n".join(lines) + "\n"
 
 
+def bench() -> str:
+    record = _load("results/bench/paper.json")
+    if record is None:
+        return "(not measured yet: spdnnc bench ... --json results/bench/paper.json)\n"
+    meta = record["meta"]
+    mm = meta["matmul"]
+    lines = [
+        f"{meta['clock']}; matmul best {mm['best_gflops']:.1f} GFLOP/s (median "
+        f"{mm['median_gflops']:.1f}); load average {meta['load_before']:.2f} before, "
+        f"{meta['load_after']:.2f} after; best of {meta['repeats']} interleaved rounds "
+        f"(`results/bench/paper.json`)",
+        "",
+        "| backend | precision | batch | fps best | fps median | spread | of matmul |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in record["records"]:
+        lines.append(f"| {r['backend']} | {r['precision']} | {r['batch']} | {r['fps']:.1f} | "
+                     f"{r['fps_median']:.1f} | {r['spread']:.0%} | "
+                     f"{r['fraction_of_matmul']:.2f} |")  # fmt: skip
+    lines.append("")
+    for name, goal in meta["goals"].items():
+        verdict = (
+            "met" if goal["met"] else f"missed by {goal['goal'] - goal['fraction_of_matmul']:.2f}"
+        )
+        lines.append(f"- {name} goal (batch 1 ≥ {goal['goal']} of matmul): {goal['backend']} "
+                     f"{goal['fraction_of_matmul']:.2f}, {verdict}")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 RENDER: dict[str, Callable[[], str]] = {
-    "sweep": sweep, "train-speed": train_speed, "weights": weights,
+    "sweep": sweep, "train-speed": train_speed, "weights": weights, "bench": bench,
 }  # fmt: skip
 
 

@@ -112,7 +112,9 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
     last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
     rows = last.history
     invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
-    shortcut = brightness_shortcut(_predict(loaded), sample_photos())
+    # photos carry no class-id map: the shortcut is measured on gray-input models only
+    gray = loaded.channels == 1
+    shortcut = brightness_shortcut(_predict(loaded), sample_photos()) if gray else {}
     from spdnn_compiler.runtime.data.dataset import DepthDataset
     from spdnn_compiler.runtime.data.stats import depth_brightness_correlation
 
