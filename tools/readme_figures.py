@@ -66,7 +66,7 @@ def train_speed() -> str:
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
         lines += ["", f"The shipped paper-gray run (2 threads, {shipped['precision']}, batch "
-                  f"{shipped["recipe"]["batch_size"]}, data loading included) averaged {rate:.1f} "
+                  f"{shipped['recipe']['batch_size']}, data loading included) averaged {rate:.1f} "
                   "samples/s over its epochs (`weights/paper-gray.json`)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
