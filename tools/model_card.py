@@ -83,7 +83,9 @@ def card(r: dict[str, Any]) -> str:
     lines = [
         f"# {r['name']}: the merged paper model, {r['input']} → {r['target']}",
         "",
-        f"`spdnnc predict {r['name']} photo.jpg -o out/` · {r['parameters']:,} parameters · "
+        f"`spdnnc predict {r['name']} photo.jpg"
+        + (" --seg labels.png" if r["input"] == "gray+seg" else "")
+        + f" -o out/` · {r['parameters']:,} parameters · "
         f"trained {r['epochs']} epochs (best {r['best_epoch']}, converged: "
         f"{'yes' if r['converged'] else 'no'}) in {r['train_seconds'] / 60:.0f} min on the CPU "
         f"({r['precision']}) · commit {r['commit'][:10]}",

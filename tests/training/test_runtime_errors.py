@@ -136,7 +136,9 @@ def test_bad_checkpoints(tmp_path: Path, train_data: Path) -> None:
 
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.zeros(2)}, other)
-    code, out = _run("predict", str(other), "x.png", "-o", str(tmp_path / "p"))
+    photo = tmp_path / "x.png"
+    photo.write_bytes((train_data / "image_2" / "000000_10.png").read_bytes())
+    code, out = _run("predict", str(other), str(photo), "-o", str(tmp_path / "p"))
     assert code == 2 and "not an spdnnc checkpoint" in out
 
 

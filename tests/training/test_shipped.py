@@ -63,12 +63,13 @@ def test_a_shipped_model_reproduces_its_recorded_metrics(path: Path, check_data:
 def test_predict_takes_a_shipped_model_by_name(tmp_path: Path) -> None:
     import cv2
 
-    assert WEIGHTS
+    gray = [p for p in WEIGHTS if json.loads(p.with_suffix(".json").read_text())["input"] == "gray"]
+    assert gray, "no shipped gray-input model"
     photo = tmp_path / "street.png"
     rows = np.linspace(40, 200, 120, dtype=np.float32)[:, None].repeat(200, axis=1)
     cv2.imwrite(str(photo), rows.astype(np.uint8))
-    result = spdnnc("predict", WEIGHTS[0].stem, str(photo), "-o", str(tmp_path / "out"))
+    result = spdnnc("predict", gray[0].stem, str(photo), "-o", str(tmp_path / "out"))
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "out" / "street_depth.png").is_file()
     listing = spdnnc("weights")
-    assert WEIGHTS[0].stem in listing.stdout and "test PSNR" in listing.stdout
+    assert all(p.stem in listing.stdout for p in WEIGHTS) and "test PSNR" in listing.stdout

@@ -343,6 +343,17 @@ def load_weights(net: nn.Module, ckpt: Checkpoint, where: str) -> None:
         ) from None
 
 
+CHECKPOINT_SUFFIXES = (".pt", ".pth", ".ckpt")
+
+
+def _names_checkpoint(arg: str) -> bool:
+    """A checkpoint by content (a zip, whatever its name), or by a checkpoint's suffix (so a
+    missing or damaged one is reported as a checkpoint)."""
+    from .checkpoint import is_checkpoint
+
+    return is_checkpoint(arg) or arg.lower().endswith(CHECKPOINT_SUFFIXES)
+
+
 def load_for_inference(
     model: list[str], model_file: str | None = None, input_channels: int | None = None
 ) -> Loaded:
@@ -355,7 +366,7 @@ def load_for_inference(
     named = shipped_path(model[0]) if len(model) == 1 else None
     if named is not None:
         model = [str(named)]
-    if len(model) == 1 and checkpoint.is_checkpoint(model[0]):
+    if len(model) == 1 and _names_checkpoint(model[0]):
         ckpt = checkpoint.load(model[0])
         plan = plan_from_checkpoint(ckpt, model[0], model_file)
     else:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -258,6 +259,8 @@ class Trainer:
             total += loss.detach().double() * len(x)
             count += len(x)
             bar.update(len(x) * dist.world)
+            if count == len(x) and self.epoch == 0:  # the very first step: a broken model fails now
+                self._check_finite(float(loss), exact=True)
             if self.step % STEP_EVERY == 0:  # a host sync for the progress bar and the log
                 mean = float(total) / count
                 self._check_finite(mean)
@@ -270,10 +273,11 @@ class Trainer:
         self._check_finite(mean)
         return mean
 
-    def _check_finite(self, value: float) -> None:
+    def _check_finite(self, value: float, exact: bool = False) -> None:
         if not math.isfinite(value):
+            when = "at" if exact else "by"
             raise ModelError(
-                f"the training loss became {value} by step {self.step} (epoch {self.epoch + 1})"
+                f"the training loss became {value} {when} step {self.step} (epoch {self.epoch + 1})"
                 "; stopped, the last good checkpoint is kept",
                 Location(str(self.run / "last.pt")),
                 hint="lower --lr, or check the data with spdnnc data stats",
@@ -285,6 +289,17 @@ class Trainer:
             return self.validate_segmentation()
         return self.validate_depth()
 
+    def _val_batches(self, batches: list[list[int]]) -> Iterator[dict[str, Any]]:
+        """The validation batches behind a progress bar (on a terminal, rank 0 only)."""
+        from tqdm import tqdm
+
+        total = sum(len(b) for b in batches) * self.dist.world
+        with tqdm(total=total, desc="validation", unit="sample", leave=False,
+                  disable=None if self.dist.is_main else True) as bar:  # fmt: skip
+            for batch in loader(self.val_set, batches, 0, self.cfg, self.dist):
+                yield batch
+                bar.update(len(batch["name"]) * self.dist.world)
+
     def validate_segmentation(self) -> dict[str, float]:
         """Validation cross-entropy, mIoU and pixel accuracy."""
         dist = self.dist
@@ -293,7 +308,7 @@ class Trainer:
         total = torch.zeros(2, dtype=torch.float64, device=dist.device)
         matrix = torch.zeros(NUM_CLASSES, NUM_CLASSES, dtype=torch.int64, device=dist.device)
         with torch.no_grad():
-            for batch in loader(self.val_set, batches, 0, self.cfg, dist):
+            for batch in self._val_batches(batches):
                 x, labels = seg.split_input(tensors(batch, dist.device)[0])
                 with autocast(self.precision, dist.device):
                     logits = self.model(x).float()
@@ -317,7 +332,7 @@ class Trainer:
         sums = torch.zeros(5, dtype=torch.float64, device=dist.device)
         self.examples = None
         with torch.no_grad():
-            for batch in loader(self.val_set, batches, 0, self.cfg, dist):
+            for batch in self._val_batches(batches):
                 x, target, tvalid, truth, valid = tensors(batch, dist.device)
                 with autocast(self.precision, dist.device):
                     pred = self.model(x)
