@@ -169,7 +169,7 @@ def test_ctrl_c_keeps_the_checkpoint_and_says_how_to_resume(
 ) -> None:
     out = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "spdnn_compiler", "train", str(tiny_spec), "--data",
-           str(train_data), "--out", str(out), *TRAIN, "--epochs", "50",
+           str(train_data), "--out", str(out), *TRAIN, "--epochs", "100000",
            "--patience", "0"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
