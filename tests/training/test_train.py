@@ -171,7 +171,15 @@ def test_ctrl_c_keeps_the_checkpoint_and_says_how_to_resume(
     cmd = [sys.executable, "-m", "spdnn_compiler", "train", str(tiny_spec), "--data",
            str(train_data), "--out", str(out), *TRAIN, "--epochs", "100000",
            "--patience", "0"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as a terminal sends it: the default SIGINT disposition in the child, whatever the
+    # test runner's workers inherited (an ignored SIGINT is inherited across exec).
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 120
     while not (out / "last.pt").exists() and time.monotonic() < deadline:
         time.sleep(0.01)
