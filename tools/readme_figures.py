@@ -66,8 +66,9 @@ def train_speed() -> str:
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
         lines += ["", f"The shipped paper-gray run (2 threads, {shipped['precision']}, batch "
-                  f"{shipped['recipe']['batch_size']}, data loading included) averaged {rate:.1f} "
-                  "samples/s over its epochs (`weights/paper-gray.json`)."]  # fmt: skip
+                  f"{shipped['recipe']['batch_size']}, data loading included, on the shared "
+                  f"machine at load 6-10) averaged {rate:.1f} samples/s over its epochs "
+                  "(`weights/paper-gray.json`)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -109,10 +110,10 @@ def bench() -> str:
     lines.append("")
     for name, goal in meta["goals"].items():
         verdict = (
-            "met" if goal["met"] else f"missed by {goal['goal'] - goal['fraction_of_matmul']:.2f}"
+            "met" if goal["met"] else f"missed by {goal['goal'] - goal['fraction_of_matmul']:.3f}"
         )
         lines.append(f"- {name} goal (batch 1 ≥ {goal['goal']} of matmul): {goal['backend']} "
-                     f"{goal['fraction_of_matmul']:.2f}, {verdict}")  # fmt: skip
+                     f"{goal['fraction_of_matmul']:.3f}, {verdict}")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

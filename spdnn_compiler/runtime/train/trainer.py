@@ -260,7 +260,7 @@ class Trainer:
             count += len(x)
             bar.update(len(x) * dist.world)
             if count == len(x) and self.epoch == 0:  # the very first step: a broken model fails now
-                self._check_finite(float(loss), exact=True)
+                self._check_finite(float(loss.detach()), exact=True)
             if self.step % STEP_EVERY == 0:  # a host sync for the progress bar and the log
                 mean = float(total) / count
                 self._check_finite(mean)
