@@ -88,17 +88,17 @@ def weights() -> str:
     return "\n".join(lines) + "\n"
 
 
-def bench() -> str:
-    record = _load("results/bench/paper.json")
+def bench(path: str = "results/bench/paper.json") -> str:
+    record = _load(path)
     if record is None:
-        return "(not measured yet: spdnnc bench ... --json results/bench/paper.json)\n"
+        return f"(not measured yet: spdnnc bench ... --json {path})\n"
     meta = record["meta"]
     mm = meta["matmul"]
     lines = [
         f"{meta['clock']}; matmul best {mm['best_gflops']:.1f} GFLOP/s (median "
         f"{mm['median_gflops']:.1f}); load average {meta['load_before']:.2f} before, "
         f"{meta['load_after']:.2f} after; best of {meta['repeats']} interleaved rounds "
-        f"(`results/bench/paper.json`)",
+        f"(`{path}`)",
         "",
         "| backend | precision | batch | fps best | fps median | spread | of matmul |",
         "|---|---|---:|---:|---:|---:|---:|",
@@ -119,6 +119,7 @@ def bench() -> str:
 
 RENDER: dict[str, Callable[[], str]] = {
     "sweep": sweep, "train-speed": train_speed, "weights": weights, "bench": bench,
+    "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
 }  # fmt: skip
 
 
