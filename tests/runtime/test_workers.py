@@ -82,10 +82,10 @@ def test_items_are_consumed_lazily() -> None:
 
 def test_check_jobs_caps_with_a_note() -> None:
     notes: list[str] = []
-    assert workers.check_jobs(None) == workers.default_jobs()
+    cpus = len(os.sched_getaffinity(0))  # what this process may run on, independently read
+    assert workers.check_jobs(None) == cpus
     assert workers.check_jobs(1, notes.append) == 1 and notes == []
-    assert workers.check_jobs(10**6, notes.append) == workers.max_jobs()
-    assert workers.max_jobs() == workers.JOBS_PER_CPU * workers.default_jobs()
+    assert workers.check_jobs(10**6, notes.append) == 2 * cpus  # two per CPU at most
     assert notes and "--jobs 1000000" in notes[0] and str(workers.max_jobs()) in notes[0]
 
 

@@ -25,7 +25,13 @@ def _ok(*args: str) -> str:
 
 
 def test_metric_keys_are_the_documented_ones() -> None:
-    assert list(METRIC_KEYS) == KEYS
+    import re
+
+    from helpers import ROOT
+
+    documented = set(re.findall(r"`([a-z][a-z0-9_]*)`", (ROOT / "docs/metrics.md").read_text()))
+    assert set(METRIC_KEYS) <= documented, set(METRIC_KEYS) - documented
+    assert list(METRIC_KEYS) == KEYS  # and in the order of the JSON and the tables
 
 
 def test_eval_checkpoint_prints_tables_and_json(
