@@ -92,6 +92,12 @@ def now(data: Path, epochs: int, batch: int, precision: Precision, out: Path) ->
     return seen / (time.perf_counter() - start)
 
 
+def _shown(path: Path) -> str:
+    """A path as committed results keep it: relative to the repository when inside it."""
+    resolved = path.resolve()
+    return str(resolved.relative_to(ROOT)) if resolved.is_relative_to(ROOT) else str(path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path)
@@ -123,7 +129,7 @@ def main() -> None:
             "load_after": os.getloadavg()[0],
             "batch_size": args.batch_size,
             "epochs": args.epochs,
-            "data": str(data),
+            "data": _shown(data),
             "command": "python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
         }
         args.json.write_text(json.dumps(record, indent=1) + "\n")
