@@ -156,9 +156,7 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
         ],  # fmt: skip
         "commands": commands(config, data),
         "data_commit": _data_commit(data),
-        "commit": subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
-        ).stdout.strip(),  # fmt: skip
+        "commit": _head(),
     }
 
 
@@ -180,8 +178,13 @@ def _data_commit(data: str) -> str:
     stamp = Path(f"{data.rstrip('/')}.commit")
     if stamp.is_file():
         return stamp.read_text().strip()
-    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                          cwd=ROOT).stdout.strip()  # fmt: skip
+    return _head()
+
+
+def _head() -> str:
+    """The commit checked out now."""
+    run = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    return run.stdout.strip()
 
 
 def main() -> None:
