@@ -34,7 +34,8 @@ from spdnn_compiler.runtime.train.config import Precision, TrainConfig
 from spdnn_compiler.runtime.train.distributed import Dist
 from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
 from spdnn_compiler.runtime.train.recipe import bf16_is_fast
-from spdnn_compiler.runtime.train.trainer import Trainer, masked_mse
+from spdnn_compiler.runtime.train.losses import masked_mse
+from spdnn_compiler.runtime.train.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(str(p) for p in (ROOT / "specs/paper").glob("*.yaml"))

@@ -110,8 +110,8 @@ def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
 def step_times(specs: dict[str, str], run: RunSpec, data: str, batch_size: int,
                repeats: int = 7) -> StepTime:  # fmt: skip
     """One training step of the merged model against the parts' steps on the same batch."""
+    from ..train.losses import masked_mse
     from ..train.model import instantiate
-    from ..train.trainer import masked_mse
 
     channels = run.input.channels
     merged = instantiate(plan_for(tuple(specs.values()), channels))

@@ -27,7 +27,7 @@ import torch
 from pydantic import ValidationError
 
 from ...errors import Location, ModelError, OutputError
-from .config import Recipe, TrainConfig
+from .config import Loss, Recipe, TrainConfig
 
 FORMAT = "spdnnc-checkpoint"
 VERSION = 2
@@ -205,6 +205,7 @@ def _config(raw: object, version: object, where: str) -> TrainConfig:
         if isinstance(values.get("model"), str):
             values["model"] = values["model"].split(" ") if values["model"] else []
         values.update(recipe=Recipe.PAPER.value, patience=0, cache=False, workers=0)
+    values.setdefault("loss", Loss.MSE.value)  # written before the loss was a setting
     try:
         return TrainConfig.model_validate(values)
     except ValidationError as exc:

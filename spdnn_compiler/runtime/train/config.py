@@ -69,6 +69,15 @@ class Device(StrEnum):
     AUTO = "auto"
 
 
+class Loss(StrEnum):
+    """Depth loss on the target (train/losses.py): the paper's MSE, or MSE plus relative and
+    structural terms."""
+
+    MSE = "mse"
+    MSE_REL = "mse+rel"
+    MSE_REL_SSIM = "mse+rel+ssim"
+
+
 class Recipe(StrEnum):
     """Presets of the optimisation fields; explicit values override them."""
 
@@ -87,6 +96,7 @@ RECIPES: dict[Recipe, dict[str, Any]] = {
         "warmup_epochs": 0.0,
         "clip_grad": 0.0,
         "augment": Augment.NONE,
+        "loss": Loss.MSE,
     },
     Recipe.DEFAULT: {
         "optimizer": Optimizer.ADAMW,
@@ -97,6 +107,7 @@ RECIPES: dict[Recipe, dict[str, Any]] = {
         "warmup_epochs": 1.0,
         "clip_grad": 1.0,
         "augment": Augment.PHOTOMETRIC,
+        "loss": Loss.MSE,
     },
 }
 
@@ -130,6 +141,7 @@ class TrainSettings(BaseModel):
         None, "none; random flips; expand (the paper's fourfold flips); photometric (h-flip + "
         "brightness, contrast, gamma, noise, blur)."
     )  # fmt: skip
+    loss: Loss | None = _field(None, "Depth loss: mse, mse+rel, mse+rel+ssim (recipe default).")
     limit: int | None = _field(None, "Use only the first N training samples.", ge=1)
     workers: int = _field(0, "DataLoader worker processes (0: load in the main process).", ge=0,
                           le=64)  # fmt: skip

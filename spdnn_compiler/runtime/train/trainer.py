@@ -1,4 +1,4 @@
-"""The training loop: masked MSE, the recipe's optimizer and schedule, validation every epoch.
+"""The training loop: the recipe's loss, optimizer and schedule, validation every epoch.
 
 One process, or several under ``torchrun`` (DistributedDataParallel: gloo on CPU, NCCL on GPUs;
 rank 0 logs and writes checkpoints). Batches come whole from the dataset's cached arrays
@@ -32,16 +32,11 @@ from .checkpoint import Checkpoint
 from .config import Task, TrainConfig
 from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
+from .losses import depth_loss
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
 from .recipe import autocast, convergence, lr_at, make_optimizer, resolve_precision
 
 CHANNELS_LAST = torch.channels_last
-
-
-def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Mean squared error over the target's valid pixels. (B,1,H,W) each."""
-    weight = valid.to(pred.dtype)
-    return ((pred - target) ** 2 * weight).sum() / weight.sum().clamp(min=1.0)
 
 
 def epoch_batches(
@@ -249,7 +244,7 @@ class Trainer:
             if self.cfg.task is Task.SEGMENTATION:
                 loss = seg.loss(pred, target)
             else:
-                loss = masked_mse(pred.float(), target, tvalid)
+                loss = depth_loss(s.loss, pred.float(), target, tvalid)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if s.clip_grad:
@@ -325,7 +320,7 @@ class Trainer:
         }
 
     def validate_depth(self) -> dict[str, float]:
-        """Validation loss (masked MSE on the target), PSNR and RMSE against the truth."""
+        """Validation loss (the training loss on the target), PSNR and RMSE against the truth."""
         dist = self.dist
         batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)
         self.model.eval()
@@ -339,9 +334,8 @@ class Trainer:
                 pred = pred.float()
                 if self.examples is None:  # the first images: prediction | truth, side by side
                     self.examples = torch.cat([pred[:4], truth[:4]], dim=3).cpu()
-                w = tvalid.to(pred.dtype)
-                sums[0] += ((pred - target) ** 2 * w).sum().double()
-                sums[1] += w.sum().double()
+                sums[0] += depth_loss(self.settings.loss, pred, target, tvalid).double() * len(x)
+                sums[1] += len(x)
                 v = valid.to(pred.dtype)
                 per_image = ((pred - truth) ** 2 * v).sum((1, 2, 3)) / v.sum((1, 2, 3)).clamp(1)
                 per_image = per_image.double().clamp(min=1e-12)  # a perfect image: 120 dB
