@@ -164,3 +164,38 @@ def test_cli_inherit_then_train_from_it(parts: dict, tmp_path: Path, train_data:
     assert bad.exit_code == 2 and "built for another merged model" in bad.output
     bad = CliRunner().invoke(main, ["inherit", *parts["specs"], "--from", "a", "-o", "x.pt"])
     assert bad.exit_code == 2 and "NAME=CKPT" in bad.output
+
+
+def _tampered(parts: dict, tmp_path: Path, key: str, value: torch.Tensor) -> str:
+    """Part a's checkpoint with one tensor replaced (still a valid checkpoint otherwise)."""
+    ckpt = checkpoint.load(parts["ckpts"]["a"])
+    ckpt.model[key] = value
+    path = tmp_path / f"tampered-{key}.pt"
+    checkpoint.save(path, ckpt)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "shown"),
+    [
+        ("A_3C.1.running_mean", torch.zeros(5), "(5,) torch.float32, the model's (4,)"),
+        ("A_3C.1.running_var", torch.ones(4, 1), "(4, 1) torch.float32, the model's (4,)"),
+        ("B_3C2P.0.weight", torch.zeros(4, 3, 3, 3), "(4, 3, 3, 3) torch.float32"),
+        ("A_3C.1.num_batches_tracked", torch.tensor(1.5), "() torch.float32, the model's () "),
+        ("output_3C.0.bias", torch.zeros(1, dtype=torch.float64), "(1,) torch.float64"),
+    ],
+)
+def test_cli_refuses_a_part_tensor_that_does_not_fit(
+    parts: dict, tmp_path: Path, key: str, value: torch.Tensor, shown: str
+) -> None:
+    bad = _tampered(parts, tmp_path, key, value)
+    init = tmp_path / "init.pt"
+    for given in ({"a": bad}, {"a": bad, "b": parts["ckpts"]["b"]}):  # alone, and averaged
+        args = ["inherit", *parts["specs"], "-o", str(init)]
+        for name, path in given.items():
+            args += ["--from", f"{name}={path}"]
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 2, result.output
+        assert f"network 'a': the checkpoint's {key} is {shown}" in result.output
+        assert result.output.startswith(f"{bad}: ") and "Traceback" not in result.output
+        assert not init.exists() and not list(tmp_path.glob(".init.pt*"))

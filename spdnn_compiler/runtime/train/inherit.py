@@ -10,6 +10,10 @@ the contraction of the parts' layers with that key, so it inherits from them:
   contributes its slice divided by m, so the node's pre-activation is the mean of the parts'
   pre-activations (an input no part had keeps zero weights there);
 - a node no given part covers keeps its random initialisation, and the command says which.
+
+Every tensor of a part is checked (shape and dtype) against the part's own model before use,
+and every inherited tensor against the merged model's before the init file is written: a
+mismatch is an error naming the part and the tensor, and nothing is written.
 """
 
 from __future__ import annotations
@@ -76,11 +80,27 @@ def _slices(graph: Graph, node: Node) -> list[tuple[Key, int, int]]:
 
 
 def _load_part(name: str, path: str) -> _Part:
-    """A part's checkpoint, its graph and weights."""
+    """A part's checkpoint, its graph and weights (each checked against the part's own model)."""
     ckpt = checkpoint.load(path)
     plan = plan_from_checkpoint(ckpt, path, None)
     assert plan.graph is not None
+    expected = instantiate(plan).state_dict()
+    for key, want in expected.items():
+        if key not in ckpt.model:
+            continue  # reported by _tensor if the merge needs it
+        _check_fits(ckpt.model[key], want, f"network '{name}': the checkpoint's {key[:80]}", path)
     return _Part(name, plan.graph, ckpt.model, path)
+
+
+def _check_fits(tensor: torch.Tensor, want: torch.Tensor, what: str, where: str) -> None:
+    """Refuse a tensor whose shape or dtype differs from the model's ``want``."""
+    if tensor.shape != want.shape or tensor.dtype != want.dtype:
+        raise ModelError(
+            f"{what} is {tuple(tensor.shape)} {tensor.dtype}, the model's "
+            f"{tuple(want.shape)} {want.dtype}",
+            Location(where),
+            hint="the part must be a checkpoint of spdnnc train for that network's spec",
+        )
 
 
 def _tensor(part: _Part, key: str) -> torch.Tensor:
@@ -180,7 +200,24 @@ def inherit(
             stacked = torch.stack([v.double() for v in values])
             mean = stacked.max(0).values if key.endswith("num_batches_tracked") else stacked.mean(0)
             state[f"{attr}.{key}"] = mean.to(state[f"{attr}.{key}"].dtype)
+    _check_merged(state, model.state_dict(), parts)
     return result
+
+
+def _check_merged(
+    state: Mapping[str, torch.Tensor], model: Mapping[str, torch.Tensor], parts: Mapping[str, str]
+) -> None:
+    """Every inherited tensor against the merged model's parameter or buffer, before writing."""
+    where = ", ".join(parts.values())
+    if state.keys() != model.keys():
+        odd = sorted(set(state) ^ set(model))[:3]
+        raise ModelError(f"the inherited weights do not match the merged model ({odd})",
+                         Location(where))  # fmt: skip
+    for key, tensor in state.items():
+        _check_fits(tensor, model[key], f"the inherited {key[:80]}", where)
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise ModelError(f"the inherited {key[:80]} holds NaN or infinite values",
+                             Location(where))  # fmt: skip
 
 
 def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Path:
