@@ -43,6 +43,12 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+def clip(text: str, limit: int = 40) -> str:
+    """User text shortened for a message (an ellipsis past ``limit`` characters), with each
+    control character written as an escape."""
+    return printable(text if len(text) <= limit else text[: limit - 1] + "…")
+
+
 class SpdnnError(Exception):
     """Base of every error the product reports to users (printed as ``file:line: message``)."""
 

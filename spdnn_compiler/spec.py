@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import os
 import re
@@ -22,9 +21,10 @@ from pydantic import (
     model_validator,
 )
 
-from .errors import Location, SpecError
+from .errors import Location, SpecError, clip
 from .labels import Label, parse_label
 from .source import Source, parse_yaml
+from .validation import validation_error
 
 Activation = Literal["relu", "sigmoid", "tanh", "linear"]
 PoolMode = Literal["max", "avg"]
@@ -256,48 +256,44 @@ def _stem_name(file: str, source: Source) -> str:
     if len(stem) <= 100 and re.fullmatch(NAME_PATTERN, stem):
         return stem
     raise SpecError(
-        f"the spec has no 'name:', and its file stem '{_clip(stem)}' is not a valid network "
+        f"the spec has no 'name:', and its file stem '{clip(stem)}' is not a valid network "
         f"name ({NAME_RULE})",
         source.at(1, 1),
         hint="add a line such as 'name: net1' to the spec, or rename the file (e.g. net1.yaml)",
     )
 
 
-def _clip(text: str, limit: int = 40) -> str:
-    """User text shortened for a message, with control characters shown as escapes."""
-    text = text if len(text) <= limit else text[: limit - 1] + "…"
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-
-
 def _spec_error(exc: ValidationError, source: Source) -> SpecError:
     """Turn pydantic's first error into a SpecError that names the line and the layer."""
-    # The first problem in the file; a missing key is reported last (a misspelt key explains it).
-    error = min(
-        exc.errors(),
-        key=lambda e: (e["type"] == "missing", source.locate(tuple(e["loc"])).line or 0),
+    error = validation_error(
+        exc,
+        NetworkSpec,
+        source.locate,
+        word="option",
+        where=lambda loc, kind: _where(loc, kind, source.data),
+        plain=_PLAIN,
+        hint=_hint,
     )
-    loc = tuple(error["loc"])
-    where = _describe(loc, source.data)
-    kind = error["type"]
-    hint = None
-    if kind == "extra_forbidden":
-        key = str(loc[-1])
-        model = _model_at(loc[:-1])
-        allowed = sorted(f.alias or n for n, f in model.model_fields.items())
-        close = difflib.get_close_matches(key[:40], allowed, n=1)
-        message = f"{where}unknown option '{_clip(key)}'"
-        hint = (f"did you mean '{close[0]}'? " if close else "") + "allowed: " + ", ".join(allowed)
-    elif kind == "missing":
-        message = f"{where}missing required key '{loc[-1]}'"
-    else:
-        text = _PLAIN.get(kind, error["msg"].removeprefix("Value error, "))
-        field = str(loc[-1]) if loc and isinstance(loc[-1], str) and kind != "value_error" else ""
-        message = f"{where}{field + ': ' if field else ''}{text}"
-        if kind == "value_error" and "label" in text:
-            hint = "labels are the paper's: 3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×, 30F"
-        else:
-            hint = _HINTS.get(field, "run 'spdnnc schema' for every key and the values it takes")
-    return SpecError(message, source.locate(loc), hint=hint)
+    assert isinstance(error, SpecError)
+    return error
+
+
+def _where(loc: tuple[Any, ...], kind: str, data: Any) -> str:
+    """The place of a problem: the layer (``layer 3 (3C2P): ``) and, for a wrong value, its key."""
+    where = _describe(loc, data)
+    if kind in ("extra_forbidden", "missing", "value_error"):
+        return where
+    return where + (f"{loc[-1]}: " if loc and isinstance(loc[-1], str) else "")
+
+
+def _hint(loc: tuple[Any, ...], kind: str, text: str) -> str | None:
+    """The hint for a wrong or missing value."""
+    if kind == "missing":
+        return None
+    if kind == "value_error" and "label" in text:
+        return "labels are the paper's: 3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×, 30F"
+    field = str(loc[-1]) if loc and isinstance(loc[-1], str) and kind != "value_error" else ""
+    return _HINTS.get(field, "run 'spdnnc schema' for every key and the values it takes")
 
 
 # Pydantic's wording for the common cases, said the way a spec author thinks of them.
@@ -352,19 +348,7 @@ def _label_of(item: Any) -> str:
         item = item[0]
     elif isinstance(item, dict):
         item = item.get("label", "?")
-    return _clip(str(item)) if isinstance(item, str | int | float) else "?"
-
-
-def _model_at(loc: tuple[Any, ...]) -> type[BaseModel]:
-    """The model class that owns the last key of ``loc``."""
-    if not loc:
-        return NetworkSpec
-    if loc[0] in ("layers", "output"):
-        if "from" in loc:
-            return InputRef
-        return LayerOrigin if "networks" in loc else LayerSpec
-    owners: dict[str, type[BaseModel]] = {"input": InputShape, "defaults": Options}
-    return owners.get(str(loc[0]), NetworkSpec)
+    return clip(str(item)) if isinstance(item, str | int | float) else "?"
 
 
 def json_schema() -> dict[str, Any]:

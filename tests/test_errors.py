@@ -12,9 +12,12 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from helpers import check_golden
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.errors import Location, SpecError
+from spdnn_compiler.errors import DataError, Location, SpdnnError, SpecError, clip
+from spdnn_compiler.spec import InputRef, InputShape, LayerOrigin, LayerSpec, NetworkSpec, Options
+from spdnn_compiler.validation import model_at, validation_error
 
 OK = "defaults: {filters: 8}\nlayers:\n  - 3C\n"
 
@@ -275,3 +278,77 @@ def test_errors_keep_location_and_hint_through_pickle() -> None:
     assert type(again) is SpecError
     assert again.format() == error.format()
     assert again.related == error.related
+
+
+class _Inner(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    lr: float = 0.1
+    epochs: int = 1
+
+
+class _Outer(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str
+    train: _Inner = _Inner()
+    runs: list[_Inner] = []
+    by_name: dict[str, _Inner] = {}
+
+
+def _translate(data: dict[str, object], **kw: object) -> SpdnnError:
+    """The translation of validating ``data`` as _Outer; every path is located on line 7."""
+    with pytest.raises(ValidationError) as info:
+        _Outer.model_validate(data)
+    return validation_error(info.value, _Outer, lambda loc: Location("f.yaml", 7), **kw)  # type: ignore[arg-type]
+
+
+def test_unknown_key_suggests_the_closest_allowed_key() -> None:
+    error = _translate({"name": "a", "train": {"lrr": 1}}, word="setting", error=DataError)
+    assert type(error) is DataError
+    assert error.format() == (
+        "f.yaml:7: train: unknown setting 'lrr'\nhint: did you mean 'lr'? allowed: epochs, lr"
+    )
+
+
+def test_unknown_key_without_a_close_match_lists_the_allowed_keys() -> None:
+    error = _translate({"name": "a", "zzzzzz": 1})
+    assert error.message == "unknown key 'zzzzzz'"
+    assert error.hint == "allowed: by_name, name, runs, train"
+
+
+def test_unknown_key_inside_a_list_or_a_mapping_finds_the_items_model() -> None:
+    listed = _translate({"name": "a", "runs": [{}, {"epoch": 2}]})
+    assert listed.message == "runs.1: unknown key 'epoch'"
+    assert listed.hint == "did you mean 'epochs'? allowed: epochs, lr"
+    mapped = _translate({"name": "a", "by_name": {"x": {"lr": 1, "Lr": 2}}})
+    assert mapped.message == "by_name.x: unknown key 'Lr'"
+    assert mapped.hint == "did you mean 'lr'? allowed: epochs, lr"
+
+
+def test_missing_key_and_wrong_value_in_the_callers_words() -> None:
+    missing = _translate({})
+    assert (missing.message, missing.hint) == ("missing required key 'name'", None)
+    wrong = _translate(
+        {"name": "a", "train": {"epochs": "many"}},
+        plain={"int_parsing": "expected a whole number"},
+        hint=lambda loc, kind, text: f"{loc[-1]} is counted",
+    )
+    assert (wrong.message, wrong.hint) == (
+        "train.epochs: expected a whole number",
+        "epochs is counted",
+    )
+
+
+def test_a_long_or_unprintable_unknown_key_is_clipped() -> None:
+    error = _translate({"name": "a", "k" * 60 + "\x1b": 1})
+    assert error.message == f"unknown key '{'k' * 39}…'"
+    assert clip("a\x1bb") == "a\\x1bb"
+
+
+def test_model_at_walks_the_spec_models() -> None:
+    assert model_at(NetworkSpec, ()) is NetworkSpec
+    assert model_at(NetworkSpec, ("layers", 3)) is LayerSpec
+    assert model_at(NetworkSpec, ("layers", 0, "from", 1)) is InputRef
+    assert model_at(NetworkSpec, ("output", "networks", 0)) is LayerOrigin
+    assert model_at(NetworkSpec, ("input",)) is InputShape
+    assert model_at(NetworkSpec, ("defaults",)) is Options
+    assert model_at(NetworkSpec, ("name",)) is None
