@@ -32,9 +32,26 @@ RECIPES: dict[str, list[str]] = {
     ],
 }  # fmt: skip
 
+# The second sweep: the default recipe with each depth loss (train/losses.py).
+LOSSES: dict[str, list[str]] = {
+    "default recipe, loss mse": ["--recipe", "default", "--loss", "mse"],
+    "default recipe, loss mse+rel+ssim": ["--recipe", "default", "--loss", "mse+rel+ssim"],
+}
+SETS = {"recipes": RECIPES, "losses": LOSSES}
+
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in name.split(" (")[0].lower()).strip("-")
+
+
+def _parallel(
+    jobs: list[tuple[str, list[str]]], args: argparse.Namespace
+) -> list[dict[str, object]]:
+    """Run the candidates ``args.jobs`` at a time (each on one thread), in their order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        return list(pool.map(lambda job: run(job[0], job[1], args), jobs))
 
 
 def run(name: str, extra: list[str], args: argparse.Namespace) -> dict[str, object]:
@@ -88,14 +105,19 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=800)
     parser.add_argument("--epochs", type=int, default=8)
     parser.add_argument("--only", help="run just the recipes whose name contains this")
+    parser.add_argument("--set", choices=sorted(SETS), default="recipes",
+                        help="the candidates: recipes (sweep.*) or losses (losses.*)")  # fmt: skip
+    parser.add_argument("--jobs", type=int, default=1, help="candidates trained at once")
     args = parser.parse_args()
-    results = [run(n, e, args) for n, e in RECIPES.items() if not args.only or args.only in n]
+    chosen = [(n, e) for n, e in SETS[args.set].items() if not args.only or args.only in n]
+    results = _parallel(chosen, args)
     args.out.mkdir(parents=True, exist_ok=True)
+    stem = "sweep" if args.set == "recipes" else "losses"
     record = {"data": str(args.data), "limit": args.limit, "epochs": args.epochs,
               "command": " ".join(["python", "tools/recipe_sweep.py", *sys.argv[1:]]),
               "results": results}  # fmt: skip
-    (args.out / "sweep.json").write_text(json.dumps(record, indent=1) + "\n")
-    (args.out / "sweep.md").write_text(table(results))
+    (args.out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
+    (args.out / f"{stem}.md").write_text(table(results))
     print(table(results))
 
 

@@ -181,7 +181,10 @@ class TrainConfig(TrainSettings):
     seed: int = _field(0, "Seed of weights, data order and augmentation.", ge=0, le=2**31 - 1)
     device: Device = _field(Device.AUTO, "cpu, cuda or auto.")
     threads: int | None = _field(None, "torch intra-op threads.", ge=1, le=1024)
-    init: str | None = _field(None, "Starting weights from 'spdnnc inherit'.")
+    init: str | None = _field(
+        None, "Starting weights: an init.pt from 'spdnnc inherit', or a checkpoint of the same "
+        "model (fine-tuning with a new recipe)."
+    )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON data (enums as their values)."""

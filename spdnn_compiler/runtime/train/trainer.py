@@ -35,6 +35,7 @@ from .logs import STEP_EVERY, StepLog
 from .losses import depth_loss
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
 from .recipe import autocast, convergence, lr_at, make_optimizer, resolve_precision
+from .warmstart import initial_weights
 
 CHANNELS_LAST = torch.channels_last
 
@@ -117,10 +118,8 @@ class Trainer:
         shape = input_shape(self.model) or (1, 80, 264)
         self.size = (shape[1], shape[2])
         self._check_channels(shape[0])
-        if cfg.init:  # warm start (spdnnc inherit); a resume overwrites it with the checkpoint
-            from .inherit import load_init
-
-            self.model.load_state_dict(load_init(cfg.init, plan.source_sha256))
+        if cfg.init:  # warm start; a resume overwrites it with the checkpoint
+            self.model.load_state_dict(initial_weights(cfg.init, plan.source_sha256))
         outputs = NUM_CLASSES if cfg.task is Task.SEGMENTATION else 1
         check_io(self.model, cfg.input.channels, self.size, plan.origin, outputs)
         self.precision = resolve_precision(self.settings.precision, dist.device)
