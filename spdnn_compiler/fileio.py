@@ -17,6 +17,7 @@ loop is refused.
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 import tempfile
@@ -28,6 +29,7 @@ from .errors import DataError, Location, OutputError, SpdnnError
 
 P = TypeVar("P", str, Path)
 MAX_JSON_DEPTH = 64  # far above any file the project writes, far below Python's recursion limit
+MAX_JSON_DIGITS = 30  # an integer literal's digits (2**64 has 20); more is refused, not parsed
 
 
 def special_kind(mode: int) -> str:
@@ -129,7 +131,9 @@ def parse_json(
     max_depth: int = MAX_JSON_DEPTH,
 ) -> object:
     """Parse ``what`` (the text of ``file``): nesting deeper than ``max_depth`` is refused before
-    parsing (no RecursionError), as are invalid UTF-8 and JSON; every refusal an ``error``."""
+    parsing (no RecursionError), as are invalid UTF-8 and JSON, an integer of more than
+    :data:`MAX_JSON_DIGITS` digits, a float too large for a double (it would read as inf) and
+    ``NaN``/``Infinity`` (not JSON, though Python writes them); every refusal an ``error``."""
     try:
         body = text.decode("utf-8") if isinstance(text, bytes) else text
     except UnicodeDecodeError as exc:
@@ -140,8 +144,28 @@ def parse_json(
             f"malformed {what}: it nests {depth:,} levels deep, more than the {max_depth} allowed",
             Location(file),
         )
+
+    def refuse(literal: str, why: str) -> SpdnnError:
+        shown = literal if len(literal) <= 40 else f"{literal[:20]}...{literal[-10:]}"
+        return error(f"malformed {what}: the number {shown} {why}", Location(file),
+                     hint="numbers must be finite and of ordinary size")  # fmt: skip
+
+    def integer(literal: str) -> int:
+        if len(literal.lstrip("-")) > MAX_JSON_DIGITS:
+            raise refuse(literal, f"has more than {MAX_JSON_DIGITS} digits")
+        return int(literal)
+
+    def real(literal: str) -> float:
+        value = float(literal)
+        if not math.isfinite(value):
+            raise refuse(literal, "is too large for a double")
+        return value
+
+    def constant(literal: str) -> float:
+        raise refuse(literal, "is not JSON (only finite numbers are)")
+
     try:
-        return json.loads(body)
+        return json.loads(body, parse_int=integer, parse_float=real, parse_constant=constant)
     except (ValueError, RecursionError) as exc:
         raise error(f"malformed {what} ({str(exc)[:200]})", Location(file)) from None
 

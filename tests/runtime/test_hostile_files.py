@@ -32,6 +32,45 @@ def test_json_depth_ignores_brackets_in_strings() -> None:
         parse_json(b"\xff", "x", "x.json")
 
 
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (
+            '{"count": 1' + "0" * 60 + "}",
+            "the number 10000000000000000000...0000000000 has more than 30",
+        ),
+        ("[-" + "9" * 31 + "]", "has more than 30 digits"),
+        ('{"a": 1e999}', "the number 1e999 is too large for a double"),
+        ("[-2.5e400]", "the number -2.5e400 is too large for a double"),
+        ('{"a": NaN}', "the number NaN is not JSON"),
+        ("[Infinity]", "the number Infinity is not JSON"),
+        ("[-Infinity]", "the number -Infinity is not JSON"),
+    ],
+)
+def test_json_numbers_that_overflow_are_refused(text: str, words: str) -> None:
+    with pytest.raises(DataError) as info:
+        parse_json(text, "x", "dir/x.json")
+    assert info.value.message.startswith("malformed x: ") and words in info.value.message
+    assert info.value.location is not None and info.value.location.file == "dir/x.json"
+
+
+def test_ordinary_json_numbers_still_read() -> None:
+    text = "[0, -7, 18446744073709551616, 123456789012345678901234567890, 1.5e308, -0.0, 1e-999]"
+    values = parse_json(text, "x", "x.json")
+    assert values == [0, -7, 2**64, 123456789012345678901234567890, 1.5e308, -0.0, 0.0]
+    assert [type(v) for v in values] == [int, int, int, int, float, float, float]  # type: ignore[union-attr]
+
+
+def test_a_manifest_with_a_huge_number_is_a_clean_error(synth_copy: Path) -> None:
+    manifest = synth_copy / "manifest.json"
+    data = json.loads(manifest.read_text())
+    manifest.write_text(json.dumps(data)[:-1] + ', "count": ' + "9" * 5000 + "}")
+    with pytest.raises(DataError) as info:
+        sources.open_source(synth_copy)
+    assert "malformed manifest: the number 99999999999999999999...9999999999" in info.value.message
+    assert info.value.location is not None and info.value.location.file == str(manifest)
+
+
 def _sample_image(root: Path) -> Path:
     name = layout.read_manifest(root)["split"]["train"][0]
     image = next(p for p in root.rglob(f"{name}*.png") if "depth" not in str(p))
