@@ -64,16 +64,29 @@ def goals(r: dict[str, Any]) -> list[str]:
     """The shipped model's goals (issue: ≥ 3 dB and ≥ 0.05 SSIM over the mean map, ...)."""
     m, mean_map = r["test"]["model"], r["test"].get("Mean depth map", {})
     checks = [
-        ("PSNR ≥ mean map + 3 dB", m["psnr"] - mean_map.get("psnr", 0.0), 3.0, True),
-        ("SSIM ≥ mean map + 0.05", m["ssim"] - mean_map.get("ssim", 0.0), 0.05, True),
-        ("δ<1.25 ≥ 0.75", m["a1"], 0.75, True),
-        ("Abs Rel ≤ 0.15", m["abs_rel"], 0.15, False),
+        ("PSNR ≥ mean map + 3 dB", m["psnr"] - mean_map.get("psnr", 0.0), 3.0, True, "+"),
+        ("SSIM ≥ mean map + 0.05", m["ssim"] - mean_map.get("ssim", 0.0), 0.05, True, "+"),
+        ("δ<1.25 ≥ 0.75", m["a1"], 0.75, True, ""),
+        ("Abs Rel ≤ 0.15", m["abs_rel"], 0.15, False, ""),
     ]
     lines = ["| goal | measured | met |", "|---|---|---|"]
-    for label, value, bound, higher in checks:
+    for label, value, bound, higher, sign in checks:
         met = value >= bound if higher else value <= bound
-        lines.append(f"| {label} | {value:+.3f} | {'yes' if met else 'no'} |")
+        lines.append(f"| {label} | {value:{sign}.3f} | {'yes' if met else 'no'} |")
     return lines
+
+
+def _fine_tuned(r: dict[str, Any]) -> list[str]:
+    """The warm start of a fine-tuned model, or nothing."""
+    init = r.get("init")
+    if not init:
+        return []
+    return [
+        "",
+        f"Fine-tuned: the run started from `{init['from']}` ({init['epochs']} epochs with loss "
+        f"{init['loss']}, the first `spdnnc train` below); the epochs and minutes above are the "
+        "fine-tuning run's alone.",
+    ]
 
 
 def card(r: dict[str, Any]) -> str:
@@ -103,7 +116,8 @@ def card(r: dict[str, Any]) -> str:
         f"{rec['optimizer']} lr {rec['lr']:g}, {rec['schedule']} schedule, warm-up "
         f"{rec['warmup_epochs']:g} epoch, weight decay {rec['weight_decay']:g}, clip "
         f"{rec['clip_grad']:g}, augment {rec['augment']}, batch {rec['batch_size']}, "
-        f"patience {rec['patience']}.",
+        f"patience {rec['patience']}, loss {rec.get('loss') or 'mse'}.",
+        *_fine_tuned(r),
         "",
         "## Test metrics (exact truth), against every baseline",
         *table(r["test"], PAPER),

@@ -28,8 +28,8 @@ def _load(path: str) -> Any:
     return json.loads(file.read_text()) if file.is_file() else None
 
 
-def sweep() -> str:
-    record = _load("results/sweep/sweep.json")
+def sweep(path: str = "results/sweep/sweep.json") -> str:
+    record = _load(path)
     if record is None:
         return "(not measured yet: run tools/recipe_sweep.py)\n"
     lines = [
@@ -118,7 +118,8 @@ def bench(path: str = "results/bench/paper.json") -> str:
 
 
 RENDER: dict[str, Callable[[], str]] = {
-    "sweep": sweep, "train-speed": train_speed, "weights": weights, "bench": bench,
+    "sweep": sweep, "losses": lambda: sweep("results/sweep/losses.json"),
+    "train-speed": train_speed, "weights": weights, "bench": bench,
     "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
 }  # fmt: skip
 

@@ -155,22 +155,55 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
             {k: r[k] for k in ("epoch", "train_loss", "val_loss", "val_psnr")} for r in rows
         ],  # fmt: skip
         "commands": commands(config, data),
+        "init": _init_record(config),
         "data_commit": _data_commit(data),
         "commit": _head(),
     }
 
 
 def commands(config: dict[str, Any], data: str) -> list[str]:
-    """The commands that made the data and the run (from the run's own config)."""
-    given = {k: v for k, v in config.items() if k in ("epochs", "patience", "batch_size", "seed")}
-    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
-    return [
+    """The commands that made the data and the run (from the run's own config), the run its
+    ``--init`` checkpoint came from first."""
+    lines = [
         f"spdnnc data synth --out {data} --count 4400 --seed 7",
         f"spdnnc data targets {data}",
+    ]
+    start = warm_start(config)
+    if start is not None:
+        lines.append(train_command(start.config.to_dict(), data))
+    return [*lines, train_command(config, data)]
+
+
+def warm_start(config: dict[str, Any]) -> Any:
+    """The checkpoint a run was fine-tuned from (its ``--init``), or None."""
+    init = config.get("init")
+    if not init or not checkpoint.is_checkpoint(init):
+        return None
+    try:
+        return checkpoint.load(init)
+    except Exception:  # an init.pt from spdnnc inherit is not a checkpoint
+        return None
+
+
+def train_command(config: dict[str, Any], data: str) -> str:
+    """One ``spdnnc train`` line with the settings the run was given explicitly."""
+    keys = ("epochs", "patience", "batch_size", "seed", "lr", "loss", "init")
+    given = {k: config[k] for k in keys if config.get(k) is not None}
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
+    return (
         f"spdnnc train {' '.join(config['model'])} --data {data} --out {config['out']} "
         f"--input {config['input']} --target {config['target']} --recipe {config['recipe']} "
-        f"{flags}",
-    ]
+        f"{flags}"
+    )
+
+
+def _init_record(config: dict[str, Any]) -> dict[str, Any] | None:
+    """What a fine-tuned model started from: the run, its epochs and its loss."""
+    start = warm_start(config)
+    if start is None:
+        return None
+    loss = start.config.resolved().loss
+    return {"from": config["init"], "epochs": start.epoch, "loss": loss.value if loss else "mse"}
 
 
 def _data_commit(data: str) -> str:

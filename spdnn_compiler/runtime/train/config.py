@@ -107,7 +107,7 @@ RECIPES: dict[Recipe, dict[str, Any]] = {
         "warmup_epochs": 1.0,
         "clip_grad": 1.0,
         "augment": Augment.PHOTOMETRIC,
-        "loss": Loss.MSE,
+        "loss": Loss.MSE_REL_SSIM,
     },
 }
 
