@@ -58,7 +58,7 @@ def test_ordinary_json_numbers_still_read() -> None:
     text = "[0, -7, 18446744073709551616, 123456789012345678901234567890, 1.5e308, -0.0, 1e-999]"
     values = parse_json(text, "x", "x.json")
     assert values == [0, -7, 2**64, 123456789012345678901234567890, 1.5e308, -0.0, 0.0]
-    assert [type(v) for v in values] == [int, int, int, int, float, float, float]  # type: ignore[union-attr]
+    assert [type(v) for v in values] == [int, int, int, int, float, float, float]
 
 
 def test_a_manifest_with_a_huge_number_is_a_clean_error(synth_copy: Path) -> None:
