@@ -32,9 +32,9 @@ from torch.utils.data import DataLoader
 from spdnn_compiler.runtime.data.dataset import DepthDataset
 from spdnn_compiler.runtime.train.config import Precision, TrainConfig
 from spdnn_compiler.runtime.train.distributed import Dist
+from spdnn_compiler.runtime.train.losses import masked_mse
 from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
 from spdnn_compiler.runtime.train.recipe import bf16_is_fast
-from spdnn_compiler.runtime.train.losses import masked_mse
 from spdnn_compiler.runtime.train.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -99,6 +99,18 @@ def _shown(path: Path) -> str:
     return str(resolved.relative_to(ROOT)) if resolved.is_relative_to(ROOT) else str(path)
 
 
+def _cpu() -> str:
+    """The CPU's model name and the vector extension torch uses on it."""
+    name = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            name = next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")),
+                        name)  # fmt: skip
+    except OSError:
+        pass
+    return f"{name}, {torch.backends.cpu.get_cpu_capability()}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path)
@@ -132,6 +144,7 @@ def main() -> None:
             "epochs": args.epochs,
             "data": _shown(data),
             "command": "python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
+            "cpu": _cpu(),
         }
         args.json.write_text(json.dumps(record, indent=1) + "\n")
 

@@ -53,6 +53,7 @@ def train_speed() -> str:
     if record is None:
         return "(not measured yet: run benchmarks/train_speed.py --json results/bench/...)\n"
     lines = [
+        f"{record.get('cpu', 'the CPU was not recorded')}; "
         f"{record['threads']} threads, batch {record['batch_size']}, load average "
         f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
         f"(`{record['command']}`)",
@@ -65,9 +66,9 @@ def train_speed() -> str:
     shipped = _load("weights/paper-gray.json")
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
-        lines += ["", f"The shipped paper-gray run (2 threads, {shipped['precision']}, batch "
-                  f"{shipped['recipe']['batch_size']}, data loading included, on the shared "
-                  f"machine at load 6-10) averaged {rate:.1f} samples/s over its epochs "
+        lines += ["", f"The shipped paper-gray run ({shipped['precision']}, batch "
+                  f"{shipped['recipe']['batch_size']}, data loading included, on a machine "
+                  f"shared with other work) averaged {rate:.1f} samples/s over its epochs "
                   "(`weights/paper-gray.json`)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
