@@ -49,7 +49,7 @@ def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
         if model.get(k) is None or not priors:
             continue
         pick = max if k in HIGHER else min
-        name = pick(priors, key=lambda p: priors[p])  # type: ignore[arg-type]
+        name = pick(priors, key=lambda p: priors[p])  # type: ignore[arg-type,return-value]
         diff = float(model[k]) - float(priors[name])  # type: ignore[arg-type]
         better = diff > 0 if k in HIGHER else diff < 0
         wins += better
@@ -87,6 +87,27 @@ def _fine_tuned(r: dict[str, Any]) -> list[str]:
         f"{init['loss']}, the first `spdnnc train` below); the epochs and minutes above are the "
         "fine-tuning run's alone.",
     ]
+
+
+def _before(r: dict[str, Any]) -> list[str]:
+    """The model this one replaced, beside it: headline metrics and photometric invariance."""
+    old = r.get("previous")
+    if not old:
+        return []
+    now, was = r["test"]["model"], old["test"]
+    keys = ("psnr", "ssim", "a1", "abs_rel", "rmse_m")
+    lines = [
+        f"### Against the model it replaced (commit {old['commit'][:10]}, {old['epochs']} "
+        f"epochs, loss {old['loss']})",
+        "| | " + " | ".join(LABEL[k] for k in keys) + " | photometric: worst change (dB) |",
+        "|---" * (len(keys) + 2) + "|",
+    ]
+    for name, m, photo in (("before", was, old["photometric"]), ("now", now, r["photometric"])):
+        worst = min(v - photo["as is"] for v in photo.values())
+        lines.append(
+            f"| {name} | " + " | ".join(_fmt(m.get(k)) for k in keys) + f" | {worst:+.2f} |"
+        )
+    return [*lines, ""]
 
 
 def card(r: dict[str, Any]) -> str:
@@ -129,6 +150,7 @@ def card(r: dict[str, Any]) -> str:
         "### Goals",
         *goals(r),
         "",
+        *_before(r),
         "## Photometric invariance (test PSNR)",
         "| input | PSNR (dB) | change |",
         "|---|---|---|",

@@ -206,6 +206,21 @@ def _init_record(config: dict[str, Any]) -> dict[str, Any] | None:
     return {"from": config["init"], "epochs": start.epoch, "loss": loss.value if loss else "mse"}
 
 
+def _previous(path: Path) -> dict[str, Any] | None:
+    """The headline figures of the model this one replaces (its record before shipping)."""
+    if not path.is_file():
+        return None
+    old = json.loads(path.read_text())
+    return {
+        "commit": old["commit"],
+        "epochs": old["epochs"],
+        "loss": old["recipe"].get("loss") or "mse",
+        "test": old["test"]["model"],
+        "photometric": old["photometric"],
+        "photos": old["photos"],
+    }
+
+
 def _data_commit(data: str) -> str:
     """The commit the data folder was rendered at (DATA.commit beside it), else HEAD's."""
     stamp = Path(f"{data.rstrip('/')}.commit")
@@ -228,10 +243,11 @@ def main() -> None:
     args = parser.parse_args()
     ckpt = checkpoint.load(args.run / "best.pt")
     target = ROOT / "weights" / f"{args.name}.pt"
+    previous = _previous(target.with_suffix(".json"))
     target.parent.mkdir(exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
-    body = record(args.name, args.run, args.data, loaded, ckpt)
+    body = {**record(args.name, args.run, args.data, loaded, ckpt), "previous": previous}
     example(loaded, args.data, target.with_name(f"{args.name}-example.png"))
     target.with_suffix(".json").write_text(json.dumps(body, indent=1, sort_keys=True) + "\n")
     subprocess.run([sys.executable, str(ROOT / "tools/model_card.py"), args.name], check=True)
