@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from .results import Claim, Method, StudyResults
-from .stats import bootstrap_interval, paired, sign_flip_p, verdict
+from .stats import beyond_p, bootstrap_interval, equivalence_p, paired, sign_flip_p, verdict
 
 METRIC, TRUTH = "psnr", "exact"
 STEREO_MARGIN = 0.5  # dB: "comparable" means the gap is within this
@@ -59,13 +59,19 @@ def compare(
         reason = "the two have no test image (and seed) in common with a value"
         return Claim(**base, verdict="skipped", reason=reason)
     low, high = bootstrap_interval(pair.diff)
+    p = sign_flip_p(pair.diff)
+    band: dict[str, float] = {}
+    if kind == "comparable":
+        band = {"p_within": equivalence_p(pair.diff, margin),
+                "p_beyond": beyond_p(pair.diff, margin)}  # fmt: skip
     return Claim(
         **base,
-        verdict=verdict(low, high, kind, margin),
+        verdict=verdict(low, high, kind, margin, p, **band),
         difference=float(pair.diff.mean()),
         low=low,
         high=high,
-        p_value=sign_flip_p(pair.diff),
+        p_value=p,
+        **band,
         seeds=len(pair.seeds),
         images=len(pair.images),
     )

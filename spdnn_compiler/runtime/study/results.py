@@ -40,6 +40,7 @@ Metrics = dict[str, float | None]
 Count = Annotated[int, Field(ge=0, le=10**15)]
 Seconds = Annotated[float, Field(ge=0, le=10**9)]
 Text = Annotated[str, Field(max_length=10_000)]
+Probability = Annotated[float, Field(ge=0, le=1)]
 
 
 def _metrics(value: dict[str, float | None]) -> dict[str, float | None]:
@@ -224,7 +225,9 @@ class Claim(_Model):
     difference: float | None = None  # mean of a - b, positive in the claimed direction
     low: float | None = None  # 95 % bootstrap interval
     high: float | None = None
-    p_value: float | None = None  # paired sign-flip test, two-sided
+    p_value: Probability | None = None  # paired sign-flip test of a - b = 0, two-sided
+    p_within: Probability | None = None  # "comparable": the equivalence test (TOST) of the band
+    p_beyond: Probability | None = None  # "comparable": the test of a gap beyond the band
     seeds: Count = 0
     images: Count = 0
     reason: Text = ""  # why it was skipped, or a note

@@ -18,6 +18,7 @@ BOOTSTRAP = 4000  # resamples
 PERMUTATIONS = 20000  # sign flips drawn when the exact enumeration is too large
 EXACT_UP_TO = 16  # images: 2**16 sign patterns are enumerated exactly
 LEVEL = 0.95
+ALPHA = 0.05  # the paired test's level (held and contradicted need p below it)
 _CHUNK = 1 << 22  # elements of one bootstrap block
 
 
@@ -89,38 +90,82 @@ def bootstrap_interval(
     return float(low), float(high)
 
 
+def _flip_stats(per_image: np.ndarray, permutations: int, seed: int) -> tuple[np.ndarray, bool]:
+    """The mean of ``per_image`` under every sign pattern (exact up to EXACT_UP_TO images) or
+    under ``permutations`` random ones; True when exact."""
+    n = per_image.size
+    if n <= EXACT_UP_TO:
+        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))  # (2**n, I)
+        return signs @ per_image / n, True
+    rng = np.random.default_rng(seed)
+    out = np.empty(permutations)
+    for start in range(0, permutations, 1024):
+        k = min(1024, permutations - start)
+        out[start : start + k] = rng.choice((-1.0, 1.0), size=(k, n)) @ per_image / n
+    return out, False
+
+
+def _per_image(diff: np.ndarray) -> np.ndarray:
+    d = np.asarray(diff, dtype=np.float64)
+    return d.mean(axis=0) if d.ndim == 2 else d  # (I,): each image averaged over the seeds
+
+
+def _p(hits: int, total: int, exact: bool) -> float:
+    return hits / total if exact else (hits + 1) / (total + 1)
+
+
 def sign_flip_p(diff: np.ndarray, permutations: int = PERMUTATIONS, seed: int = 0) -> float:
     """Two-sided p-value of a paired sign-flip test on the per-image differences (each image's
     difference averaged over seeds): exact for up to EXACT_UP_TO images, else Monte Carlo
     with the (k + 1) / (n + 1) estimate."""
-    d = np.asarray(diff, dtype=np.float64)
-    per_image = d.mean(axis=0) if d.ndim == 2 else d  # (I,)
-    n = per_image.size
-    observed = abs(per_image.mean())
+    per_image = _per_image(diff)
+    observed = abs(per_image.mean()) if per_image.size else 0.0
     tolerance = 1e-12 * max(1.0, float(np.abs(per_image).max(initial=0.0)))
-    if n <= EXACT_UP_TO:
-        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))  # (2**n, I)
-        stats = np.abs(signs @ per_image) / n
-        return float(np.mean(stats >= observed - tolerance))
-    rng = np.random.default_rng(seed)
-    hits = 0
-    for start in range(0, permutations, 1024):
-        k = min(1024, permutations - start)
-        signs = rng.choice((-1.0, 1.0), size=(k, n))
-        hits += int(np.sum(np.abs(signs @ per_image) / n >= observed - tolerance))
-    return (hits + 1) / (permutations + 1)
+    stats, exact = _flip_stats(per_image, permutations, seed)
+    return _p(int(np.sum(np.abs(stats) >= observed - tolerance)), stats.size, exact)
 
 
-def verdict(low: float, high: float, kind: str, margin: float = 0.0) -> Verdict:
-    """The rule of docs/study.md. ``better``: held when the interval lies above 0,
-    contradicted when below, else not established. ``comparable``: held when the interval
-    lies inside [-margin, margin], contradicted when wholly outside it, else not established."""
+def one_sided_p(diff: np.ndarray, shift: float, above: bool, permutations: int = PERMUTATIONS,
+                seed: int = 0) -> float:  # fmt: skip
+    """p-value of the sign-flip test of "the mean difference is above ``shift``" (``above``)
+    or below it: the per-image differences minus ``shift`` are sign-flipped (the null: they
+    are symmetric about ``shift``) and the share of patterns at least as far on that side is
+    the p-value."""
+    centred = _per_image(diff) - shift
+    sign = 1.0 if above else -1.0
+    observed = sign * centred.mean() if centred.size else 0.0
+    tolerance = 1e-12 * max(1.0, float(np.abs(centred).max(initial=0.0)))
+    stats, exact = _flip_stats(centred, permutations, seed)
+    return _p(int(np.sum(sign * stats >= observed - tolerance)), stats.size, exact)
+
+
+def equivalence_p(diff: np.ndarray, margin: float) -> float:
+    """Two one-sided sign-flip tests (TOST) of "the mean difference lies within ± ``margin``":
+    the larger of the p-values of "above -margin" and "below +margin"."""
+    return max(one_sided_p(diff, -margin, True), one_sided_p(diff, margin, False))
+
+
+def beyond_p(diff: np.ndarray, margin: float) -> float:
+    """The test of "the mean difference lies outside ± ``margin``" (either side): twice the
+    smaller of the one-sided p-values of "above +margin" and "below -margin", at most 1."""
+    return min(1.0, 2 * min(one_sided_p(diff, margin, True), one_sided_p(diff, -margin, False)))
+
+
+def verdict(low: float, high: float, kind: str, margin: float = 0.0, p: float = 0.0,
+            p_within: float = 1.0, p_beyond: float = 1.0) -> Verdict:  # fmt: skip
+    """The rule of docs/study.md: an interval and a test must agree.
+
+    ``better``: held when the 95 % interval lies above 0 and the paired test's two-sided ``p``
+    is below ALPHA; contradicted when the interval lies below 0 and p < ALPHA; else not
+    established. ``comparable``: held when the interval lies inside [-margin, margin] and the
+    equivalence test's ``p_within`` < ALPHA; contradicted when the interval lies wholly outside
+    the band and ``p_beyond`` < ALPHA; else not established."""
     if kind == "better":
-        if low > 0:
+        if low > 0 and p < ALPHA:
             return "held"
-        return "contradicted" if high < 0 else "not established"
-    if -margin <= low and high <= margin:
+        return "contradicted" if high < 0 and p < ALPHA else "not established"
+    if -margin <= low and high <= margin and p_within < ALPHA:
         return "held"
-    if low > margin or high < -margin:
+    if (low > margin or high < -margin) and p_beyond < ALPHA:
         return "contradicted"
     return "not established"

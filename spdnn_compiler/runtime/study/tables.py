@@ -10,7 +10,7 @@ from ..infer.metrics import HIGHER_IS_BETTER, KITTI_KEYS, LABELS, PAPER_KEYS
 from . import paper_numbers as paper
 from .ablation import ablation_table
 from .convergence import runs_table
-from .results import Metrics, StudyResults
+from .results import Claim, Metrics, StudyResults
 from .tablemodel import (
     Cell,
     Column,
@@ -165,6 +165,19 @@ def paper_metric_tables() -> list[Table]:
     return out
 
 
+def _evidence(c: Claim) -> str:
+    """The interval, the tests' p-values and the sample of one claim, in words."""
+    text = f"95 % CI [{c.low:+.3f}, {c.high:+.3f}] dB, p = {_p(c.p_value)}"
+    if c.kind == "comparable":
+        text += (f", p(within ± {c.margin:g}) = {_p(c.p_within)}, "
+                 f"p(beyond ± {c.margin:g}) = {_p(c.p_beyond)}")  # fmt: skip
+    return text + f", {c.seeds} seed(s) × {c.images} images"
+
+
+def _p(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"
+
+
 def claims_table(results: StudyResults) -> Table:
     """What this study found: each claim, the paper's wording, the difference, the verdict."""
     rows = []
@@ -172,9 +185,7 @@ def claims_table(results: StudyResults) -> Table:
         if c.verdict == "skipped" or c.difference is None:
             found = Cell("-", note=c.reason)
         else:
-            interval = f"[{c.low:+.3f}, {c.high:+.3f}] dB"
-            found = Cell(f"{c.difference:+.3f} dB", note=f"95 % CI {interval}, p = {c.p_value:.3g}"
-                         f", {c.seeds} seed(s) × {c.images} images")  # fmt: skip
+            found = Cell(f"{c.difference:+.3f} dB", note=_evidence(c))
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
         rows.append(Row(c.title, [Cell(f"“{c.paper}”"), Cell(compared), found,
                                   Cell(c.verdict, tone=c.verdict.replace(" ", "-"))]))  # fmt: skip
@@ -183,9 +194,11 @@ def claims_table(results: StudyResults) -> Table:
         "What this study found: the paper's claims as paired comparisons",
         ["Claim", "The paper", "Compared", "Difference (PSNR, exact truth)", "Verdict"],
         [Group("", rows)],
-        ["Verdict: held when the 95 % interval excludes 0 in the claimed direction, contradicted "
-         "when it excludes 0 the other way, not established when it includes 0; 'comparable': "
-         "held when the interval lies within ± the margin (docs/study.md)."],
+        ["Verdict: held when the 95 % interval excludes 0 in the claimed direction and the "
+         "paired sign-flip test gives p < 0.05; contradicted when both hold the other way; not "
+         "established otherwise. 'comparable': held when the interval lies within ± the margin "
+         "and the equivalence test (TOST) gives p < 0.05; contradicted when the interval lies "
+         "wholly outside the band and the test of a larger gap gives p < 0.05 (docs/study.md)."],
     )  # fmt: skip
 
 
