@@ -1,4 +1,9 @@
-"""Stage 1: network specs. Pydantic models of the YAML language and loading with locations."""
+"""Stage 1: network specs. Reading a spec file into its validated model, with locations.
+
+The language itself (the pydantic models, the name rules, the JSON Schema) is
+:mod:`.spec_model`; its names are re-exported here, so ``spdnn_compiler.spec`` is the one import
+for a spec's reader and its types.
+"""
 
 from __future__ import annotations
 
@@ -8,161 +13,63 @@ import re
 import stat
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    StrictBool,
-    StrictInt,
-    ValidationError,
-    field_validator,
-    model_validator,
-)
+from pydantic import ValidationError
 
 from .errors import Location, SpecError, clip
-from .labels import Label, parse_label
+from .fileio import read_bounded
 from .source import Source, parse_yaml
+from .spec_model import (
+    BUILTIN,
+    DEFAULT_OUTPUT,
+    MAX_LAYERS,
+    NAME_PATTERN,
+    NAME_RULE,
+    Activation,
+    Channels,
+    Distance,
+    Identifier,
+    InputRef,
+    InputShape,
+    LayerOrigin,
+    LayerSpec,
+    NetworkSpec,
+    Options,
+    PoolMode,
+    Size,
+    UnpoolMode,
+    json_schema,
+)
 from .validation import validation_error
 
-Activation = Literal["relu", "sigmoid", "tanh", "linear"]
-PoolMode = Literal["max", "avg"]
-UnpoolMode = Literal["repeat", "bilinear"]
-NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_\-]*$"  # ASCII; a letter or '_' first
-NAME_RULE = (
-    "ASCII letters, digits, '_' or '-', starting with a letter or '_', at most 100 characters"
-)
-Identifier = Annotated[str, Field(pattern=NAME_PATTERN, max_length=100)]
+__all__ = [
+    "Activation",
+    "BUILTIN",
+    "Channels",
+    "DEFAULT_OUTPUT",
+    "Distance",
+    "Identifier",
+    "InputRef",
+    "InputShape",
+    "json_schema",
+    "LayerOrigin",
+    "LayerSpec",
+    "load_spec",
+    "MAX_LAYERS",
+    "MAX_SPEC_BYTES",
+    "NAME_PATTERN",
+    "NAME_RULE",
+    "NetworkSpec",
+    "Options",
+    "parse_spec",
+    "PoolMode",
+    "Size",
+    "SpecFile",
+    "UnpoolMode",
+]
+
 MAX_SPEC_BYTES = 10 * 1024 * 1024  # a spec is a few kB; 10 MB is far beyond any real one
-MAX_LAYERS = 100000  # as many as a stated distance may be
-# Integers are strict (no `true` or "8" for 8) and bounded, so a typo cannot ask for 10**20 filters.
-Channels = Annotated[StrictInt, Field(ge=1, le=65536)]
-Size = Annotated[StrictInt, Field(ge=1, le=16384)]
-Distance = Annotated[StrictInt, Field(ge=1, le=100000)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
-
-
-class Options(_Strict):
-    """Per-layer options; also the shape of a spec's ``defaults``."""
-
-    filters: Channels | None = Field(None, description="Output channels of a conv layer.")
-    activation: Activation | None = Field(None, description="Non-linearity after the layer.")
-    batch_norm: StrictBool | None = Field(None, description="Batch norm after a conv layer.")
-    dropout: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
-        None, description="Dropout probability after a dense layer."
-    )
-    pool: PoolMode | None = Field(None, description="How data is pooled on the way in.")
-    unpool: UnpoolMode | None = Field(None, description="How data is un-pooled on the way in.")
-
-
-# Built-in defaults, below a spec's ``defaults`` (the output layer has its own: see DEFAULT_OUTPUT).
-BUILTIN = Options(activation="relu", batch_norm=True, dropout=0.5, pool="max", unpool="repeat")
-
-
-class InputRef(_Strict):
-    """One input of a layer: the id of a layer (or ``input``), with optional edge qualities."""
-
-    id: Identifier
-    pool: PoolMode | None = None
-    unpool: UnpoolMode | None = None
-    networks: tuple[Identifier, ...] | None = Field(
-        None,
-        min_length=1,
-        description="Networks this connection belongs to (written back by --emit-spec); "
-        "default: the networks both layers belong to.",
-    )
-
-    @model_validator(mode="before")
-    @classmethod
-    def _short_form(cls, value: Any) -> Any:
-        return {"id": value} if isinstance(value, str) else value
-
-
-class LayerOrigin(_Strict):
-    """One network a written-back layer came from: the network, and its layer there."""
-
-    network: Identifier
-    layer: Annotated[StrictInt, Field(ge=1, le=MAX_LAYERS)] | Literal["output"] | None = Field(
-        None, description="The layer's number in that network's spec (1 = first), or 'output'."
-    )
-    id: Identifier | None = Field(None, description="The layer's id in that network's spec.")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _short_form(cls, value: Any) -> Any:
-        return {"network": value} if isinstance(value, str) else value
-
-
-class LayerSpec(Options):
-    """A layer: a label such as ``3C2P`` plus options, an optional stated distance and inputs."""
-
-    label: str = Field(description="The paper's label: kC, kCpP or nF (3C, 3C8P, 30F).")
-    distance: Distance | None = Field(None, description="Stated distance; checked if given.")
-    id: Identifier | None = Field(None, description="Name for use in other layers' 'from'.")
-    from_: tuple[InputRef, ...] | None = Field(
-        None,
-        alias="from",
-        min_length=1,
-        description="Inputs (ids or 'input'); default: the previous layer.",
-    )
-    networks: tuple[LayerOrigin, ...] | None = Field(
-        None,
-        min_length=1,
-        description="The networks this layer came from, each a name or {network, layer, id} "
-        "(written back by --emit-spec, so that merges of merges keep them); default: this spec.",
-    )
-
-    @model_validator(mode="before")
-    @classmethod
-    def _short_form(cls, value: Any) -> Any:
-        if isinstance(value, str):
-            return {"label": value}
-        if isinstance(value, list | tuple):
-            if len(value) != 2:
-                raise ValueError("a layer written as a list must be [label, distance]")
-            return {"label": value[0], "distance": value[1]}
-        if isinstance(value, dict) and isinstance(value.get("from"), str):
-            return {**value, "from": [value["from"]]}
-        return value
-
-    @field_validator("label")
-    @classmethod
-    def _check_label(cls, value: str) -> str:
-        return str(parse_label(value))
-
-    @property
-    def parsed(self) -> Label:
-        """The parsed label."""
-        return parse_label(self.label)
-
-
-class InputShape(_Strict):
-    """The network input: channels × height × width (the paper: 1 × 80 × 264)."""
-
-    channels: Channels = 1
-    height: Size = 80
-    width: Size = 264
-
-
-DEFAULT_OUTPUT = {"label": "3C", "filters": 1, "activation": "sigmoid", "batch_norm": False}
-
-
-class NetworkSpec(_Strict):
-    """A candidate network: its input, defaults, layers (a chain or a DAG) and output layer."""
-
-    name: Identifier | None = Field(None, description="Network name; default: the file stem.")
-    description: str | None = None
-    input: InputShape = InputShape()
-    defaults: Options = Options()
-    layers: list[LayerSpec] = Field(min_length=1, max_length=MAX_LAYERS)
-    output: LayerSpec = Field(
-        default_factory=lambda: LayerSpec.model_validate(DEFAULT_OUTPUT),
-        description="Final layer shared by all networks; default 3C, 1 filter, sigmoid, no BN.",
-    )
 
 
 @dataclass(frozen=True)
@@ -200,31 +107,25 @@ def load_spec(path: str | Path) -> SpecFile:
 
 
 def _read_regular(file: str) -> bytes:
-    """The bytes of a regular file; never blocks on a FIFO nor reads a device without end."""
+    """The bytes of a regular spec file of at most ``MAX_SPEC_BYTES``, read by
+    :func:`fileio.read_bounded`; a folder, a device, a FIFO or a large file is refused first in
+    a spec author's words (the bounded read checks again: the file cannot be swapped meanwhile)."""
     try:
-        # O_NONBLOCK: opening a FIFO would otherwise wait for a writer; fstat then refuses it.
-        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        info = os.stat(file)
     except OSError as exc:
         raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
-        os.close(fd)
-        kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
         raise SpecError(
             f"cannot read spec: {kind}", Location(file), hint="give the path of a .yaml spec file"
         )
-    with os.fdopen(fd, "rb") as handle:
-        try:
-            data = handle.read(MAX_SPEC_BYTES + 1)
-        except OSError as exc:
-            raise SpecError(f"cannot read spec: {exc.strerror}", Location(file)) from None
-    if len(data) > MAX_SPEC_BYTES:
+    if info.st_size > MAX_SPEC_BYTES:
         raise SpecError(
             f"the file is larger than {MAX_SPEC_BYTES // (1024 * 1024)} MB; a spec is a few kB",
             Location(file),
             hint="check that this is the spec you meant",
         )
-    return data
+    return read_bounded(file, MAX_SPEC_BYTES, "spec", SpecError)
 
 
 def parse_spec(text: str, file: str = "<spec>") -> SpecFile:
@@ -349,50 +250,3 @@ def _label_of(item: Any) -> str:
     elif isinstance(item, dict):
         item = item.get("label", "?")
     return clip(str(item)) if isinstance(item, str | int | float) else "?"
-
-
-def json_schema() -> dict[str, Any]:
-    """The JSON Schema of a spec, accepting the short layer forms (``3C2P``, ``[3C2P, 4]``)."""
-    schema = NetworkSpec.model_json_schema(by_alias=True)
-    defs = schema["$defs"]
-    layer = defs.pop("LayerSpec")
-    defs["LayerObject"] = layer
-    defs["LayerSpec"] = {
-        "anyOf": [
-            {"type": "string", "pattern": r"^[1-9][0-9]*(C([1-9][0-9]*P)?|F)$"},
-            {
-                "type": "array",
-                "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 1}],
-                "minItems": 2,
-                "maxItems": 2,
-            },
-            {"$ref": "#/$defs/LayerObject"},
-        ]
-    }
-    # Options say None for "not given here"; what applies then is the built-in default.
-    for model in ("Options", "LayerObject"):
-        for key, value in BUILTIN.model_dump(exclude_none=True).items():
-            prop = defs[model]["properties"][key]
-            prop["default"] = value
-            prop["description"] = f"{prop['description']} Default: {_json(value)}" + (
-                "." if model == "Options" else " (the output layer has its own, see 'output')."
-            )
-    origin = defs.pop("LayerOrigin")
-    defs["LayerOriginObject"] = origin
-    defs["LayerOrigin"] = {
-        "anyOf": [
-            {"type": "string", "pattern": NAME_PATTERN},
-            {"$ref": "#/$defs/LayerOriginObject"},
-        ]
-    }
-    ref = defs.pop("InputRef")
-    defs["InputRefObject"] = ref
-    defs["InputRef"] = {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/InputRefObject"}]}
-    schema["title"] = "SPDNN network spec"
-    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"  # prefixItems needs 2020-12
-    return schema
-
-
-def _json(value: object) -> str:
-    """A default as a spec author writes it: ``true``, ``0.5``, ``max``."""
-    return str(value).lower() if isinstance(value, bool) else str(value)

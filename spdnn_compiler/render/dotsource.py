@@ -2,14 +2,14 @@
 
 Pure and deterministic: nodes and edges are emitted in the IR's order (distance, then letter or
 spec order), names are the IR ids, and nothing depends on time or hashing. Every figure lays out
-left to right with one ``rank=same`` column per distance; a figure of more than ``ROW`` columns
-wraps into rows of ``ROW`` columns, one under the other. Outside text (names, ids, labels) is
+left to right with one ``rank=same`` column per distance, wrapped into rows of ``ROW`` columns
+(columns.py). Outside text (names, ids, labels) is
 written only through ``dot_id``, ``dot_text`` and ``html_text`` (style.py): never as markup.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, cast
 
 import graphviz
@@ -17,9 +17,9 @@ import graphviz
 from ..contract import Merge
 from ..ir import Edge, Graph, Node
 from ..shapes import GraphLike, edge_output_shape, shape_text
+from .columns import ROW, Rows, digraph, ranked
 from .style import (
     CONCAT_FILL,
-    FONT,
     INK,
     STEP_FILL,
     Palette,
@@ -34,111 +34,21 @@ from .style import (
     step_text,
 )
 
+__all__ = [
+    "KINDS",
+    "ROW",
+    "SEGMENTATION_CHANNELS",
+    "contracted_dot",
+    "contracted_figure",
+    "figures_for",
+    "model_figure",
+    "network_figure",
+    "network_name",
+    "parallel_figure",
+]
+
 KINDS: tuple[str, ...] = ("networks", "parallel", "contracted", "model")
 SEGMENTATION_CHANNELS = 2  # the paper's second input: gray image + segmentation map
-ROW = 20  # columns (distances) per row; a longer figure wraps
-NO_CONSTRAINT: dict[str, str] = {"constraint": "false"}
-
-
-def _digraph(name: str, legend: str) -> graphviz.Digraph:
-    """A left-to-right digraph in the figures' common style, captioned by ``legend``."""
-    g = graphviz.Digraph(name=dot_id(name))
-    g.attr(
-        rankdir="LR",
-        newrank="true",
-        fontname=FONT,
-        label=legend,
-        labelloc="b",
-        labeljust="c",
-        nodesep="0.25",
-        ranksep="0.3",
-        pad="0.2",
-        ordering="out",
-    )
-    g.attr("node", fontname=FONT, fontsize="11", margin="0.08,0.04", penwidth="1.2")
-    g.attr("edge", fontname=FONT, fontsize="9", arrowsize="0.7", penwidth="1.1")
-    return g
-
-
-def _columns(nodes: Iterable[Node]) -> list[tuple[int, list[Node]]]:
-    """Nodes grouped by distance, columns in distance order, nodes in IR order within a column."""
-    columns: dict[int, list[Node]] = {}
-    for node in nodes:
-        columns.setdefault(node.distance, []).append(node)
-    return sorted(columns.items())
-
-
-class Rows:
-    """Which row each node is drawn in: 0 for all while a figure has at most ``ROW`` columns."""
-
-    def __init__(self, nodes: Iterable[Node]) -> None:
-        self.columns = _columns(nodes)
-        self.wrapped = len(self.columns) > ROW
-        self.row = {n.id: i // ROW for i, (_, col) in enumerate(self.columns) for n in col}
-
-    def across(self, source: str, target: str) -> dict[str, str]:
-        """Edge attributes for an edge between two nodes' rows: one that goes on to a later
-        row must not pull that row's columns to the right (``constraint=false``)."""
-        return NO_CONSTRAINT if self.row[source] != self.row[target] else {}
-
-    def claim(self, g: graphviz.Digraph, name: str, node_id: str) -> None:
-        """Put a helper node (a concatenation, a step) in the row of the IR node ``node_id``."""
-        if self.wrapped:
-            with g.subgraph(name=f"cluster_row_{self.row[node_id]}") as band:
-                band.node(name)
-
-
-def _ranked(
-    g: graphviz.Digraph,
-    rows: Rows,
-    order: Callable[[list[Node]], list[str]] | None = None,
-) -> Iterator[tuple[Any, list[Node]]]:
-    """One ``rank=same`` subgraph per distance, left to right: the paper's columns.
-
-    ``order`` names a column's DOT nodes top to bottom; they are chained by invisible edges to
-    keep that order. A wrapped figure draws each row of ``ROW`` columns in its own borderless
-    cluster (clusters never overlap, so the rows stack) and puts column ``i`` in rank
-    ``i % ROW``; the ranks are chained left to right. Edges between rows do not constrain the
-    ranks (``Rows.across``), and helper nodes join their node's row (``Rows.claim``).
-    """
-    if not rows.wrapped:
-        for distance, column in rows.columns:
-            with g.subgraph(name=f"distance_{distance}") as sub:
-                sub.attr(rank="same")
-                yield sub, column
-                if order is not None:
-                    _chain(sub, order(column))
-        return
-    columns = [
-        [dot_id(n.id) for n in col] if order is None else order(col) for _, col in rows.columns
-    ]
-    starts = range(0, len(columns), ROW)
-    # Invisible edges from each row's first column to the next row's second, before any other
-    # edge: dot orders the row clusters as it first reaches them, so it meets them in order
-    # (a skip connection to a later row would otherwise pull that row up).
-    heads = [(columns[s][0], columns[min(s + 1, len(columns) - 1)][0]) for s in starts]
-    for (upper, _), (_, lower) in zip(heads, heads[1:], strict=False):
-        g.edge(upper, lower, style="invis", constraint="false")
-    for start in starts:
-        with g.subgraph(name=f"cluster_row_{start // ROW}") as band:
-            band.attr(label="", peripheries="0", margin="4")
-            for i, (_, column) in enumerate(rows.columns[start : start + ROW], start):
-                yield band, column
-                if order is not None:  # in a cluster, dot stacks a flat chain bottom-up
-                    _chain(band, columns[i][::-1])
-    for place in range(min(ROW, len(columns))):
-        with g.subgraph(name=f"place_{place}") as sub:
-            sub.attr(rank="same")
-            for names in columns[place::ROW]:
-                for name in names:
-                    sub.node(name)
-    _chain(g, [columns[place][0] for place in range(min(ROW, len(columns)))])
-
-
-def _chain(g: Any, names: list[str]) -> None:
-    """Invisible edges through ``names`` in order (they fix the order, draw nothing)."""
-    for upper, lower in zip(names, names[1:], strict=False):
-        g.edge(upper, lower, style="invis")
 
 
 def _arriving(graph: Graph, edge: Edge) -> tuple[int, ...]:
@@ -164,7 +74,7 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
     """Figs 13-20: the layer diagram (top row) above the labelled graph (bottom row)."""
     name = network_name(graph)
     colour, fill = palette.colour(name), palette.fill(name)
-    g = _digraph(
+    g = digraph(
         f"network_{name}",
         palette.legend(f"{name}: layers (top) and its graph of (label, distance) (bottom)", [name]),
     )
@@ -173,56 +83,67 @@ def network_figure(graph: Graph, palette: Palette) -> graphviz.Digraph:
     def order(column: list[Node]) -> list[str]:  # the layer row above the graph row
         return [_name("layer", n.id) for n in column] + [_name("graph", n.id) for n in column]
 
-    for s, column in _ranked(g, rows, order):
+    for s, column in ranked(g, rows, order):
         for node in column:
-            layer = node.role == "layer"
-            s.node(
-                _name("layer", node.id),
-                _html(html_lines(_box_lines(graph, node), True)),
-                shape="box",
-                style="rounded,filled",
-                color=colour,
-                fillcolor=fill if layer else "#ffffff",
-                penwidth="1.2" if layer else "2",
-            )
-            s.node(
-                _name("graph", node.id),
-                dot_text(graph_label(node)) if layer else _end_label(node),
-                shape="ellipse",
-                style="filled",
-                color=colour,
-                fillcolor=fill if layer else "#ffffff",
-            )
+            _network_node(s, graph, node, colour, fill)
     for node in graph.nodes:
         if len(graph.inputs_of(node.id)) > 1:
             g.node(_name("concat", node.id), **_concat_attrs(graph, node))
             rows.claim(g, _name("concat", node.id), node.id)
             g.edge(_name("concat", node.id), _name("layer", node.id), color=colour)
     for edge in graph.edges:
-        src, dst = _name("layer", edge.source), _name("layer", edge.target)
-        across = rows.across(edge.source, edge.target)
-        if len(graph.inputs_of(edge.target)) > 1:
-            dst = _name("concat", edge.target)
-        if edge.op == "none":
-            g.edge(src, dst, color=colour, **across)
-        else:
-            step = _name("step", edge.source, edge.target)
-            text = step_text(edge, _arriving(graph, edge))
-            g.node(
-                step,
-                dot_text(text),
-                shape="box",
-                style="filled",
-                fillcolor=STEP_FILL,
-                color="#888888",
-                fontsize="9",
-                height="0.3",
-            )
-            rows.claim(g, step, edge.source)
-            g.edge(src, step, color=colour)
-            g.edge(step, dst, color=colour, **across)
-        g.edge(_name("graph", edge.source), _name("graph", edge.target), color=colour, **across)
+        _network_edge(g, graph, edge, rows, colour)
     return g
+
+
+def _network_node(s: Any, graph: Graph, node: Node, colour: str, fill: str) -> None:
+    """A node's box in the layer row and its ellipse in the graph row."""
+    layer = node.role == "layer"
+    s.node(
+        _name("layer", node.id),
+        _html(html_lines(_box_lines(graph, node), True)),
+        shape="box",
+        style="rounded,filled",
+        color=colour,
+        fillcolor=fill if layer else "#ffffff",
+        penwidth="1.2" if layer else "2",
+    )
+    s.node(
+        _name("graph", node.id),
+        dot_text(graph_label(node)) if layer else _end_label(node),
+        shape="ellipse",
+        style="filled",
+        color=colour,
+        fillcolor=fill if layer else "#ffffff",
+    )
+
+
+def _network_edge(g: graphviz.Digraph, graph: Graph, edge: Edge, rows: Rows, colour: str) -> None:
+    """An edge in both rows: in the layer row through its step (pool, flatten, ...) if it has
+    one and into the concatenation of a target with several inputs."""
+    src, dst = _name("layer", edge.source), _name("layer", edge.target)
+    across = rows.across(edge.source, edge.target)
+    if len(graph.inputs_of(edge.target)) > 1:
+        dst = _name("concat", edge.target)
+    if edge.op == "none":
+        g.edge(src, dst, color=colour, **across)
+    else:
+        step = _name("step", edge.source, edge.target)
+        text = step_text(edge, _arriving(graph, edge))
+        g.node(
+            step,
+            dot_text(text),
+            shape="box",
+            style="filled",
+            fillcolor=STEP_FILL,
+            color="#888888",
+            fontsize="9",
+            height="0.3",
+        )
+        rows.claim(g, step, edge.source)
+        g.edge(src, step, color=colour)
+        g.edge(step, dst, color=colour, **across)
+    g.edge(_name("graph", edge.source), _name("graph", edge.target), color=colour, **across)
 
 
 def _end_label(node: Node) -> str:
@@ -261,12 +182,12 @@ def _lettered(node: Node) -> str:
 def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
     """Fig 21: every network's graph side by side between one input and one output, lettered."""
     graph = merge.parallel
-    g = _digraph(
+    g = digraph(
         "parallel",
         palette.legend("Parallelized graphs between one input and one output (letter, label)"),
     )
     rows = Rows(graph.nodes)
-    for s, column in _ranked(g, rows):
+    for s, column in ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             s.node(
@@ -291,12 +212,12 @@ def parallel_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
 def contracted_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
     """Fig 22: the contracted graph; each node with letter, label, distance and its networks."""
     graph = merge.contracted
-    g = _digraph(
+    g = digraph(
         "contracted",
         palette.legend("Contracted graph: letter, (label, distance), networks sharing the node"),
     )
     rows = Rows(graph.nodes)
-    for s, column in _ranked(g, rows):
+    for s, column in ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             table = _table([_lettered(node)], palette.stripe(node.networks))
@@ -332,12 +253,12 @@ def _table(rows: Sequence[str], extra: str = "") -> str:
 def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
     """Fig 2: the final network; layers with output shapes, steps on edges, concatenations."""
     graph = merge.contracted
-    g = _digraph(
+    g = digraph(
         "model",
         palette.legend("The merged network: layers with output shapes (channels×height×width)"),
     )
     rows = Rows(graph.nodes)
-    for s, column in _ranked(g, rows):
+    for s, column in ranked(g, rows):
         for node in column:
             colour, fill = palette.node_colours(node)
             s.node(

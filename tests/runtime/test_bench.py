@@ -191,13 +191,13 @@ def test_rounds_interleave_the_matmul_and_every_backend(
     tiny: Loaded, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     order: list[str] = []
-    timed = bench._timed
+    timed = bench.timed
 
     def spy(run: bench.Runner, clock: object) -> float:
         order.append(getattr(run, "__qualname__", "?"))
         return timed(run, clock)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(bench, "_timed", spy)
+    monkeypatch.setattr(bench, "timed", spy)
     bench.bench(
         tiny.model, 1, (16, 32), batches=(1,), threads=1, backends=("eager", "folded"),
         repeats=3, warmup=0, matmul_size=64,
