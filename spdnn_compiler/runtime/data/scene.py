@@ -104,8 +104,25 @@ def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
 def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene:
     """Draw a street: road, lanes, pavements, buildings, cars, poles, signs, trees, people,
     under a random sky and light (look.py) with random albedo and texture per object."""
+    scene, n_lanes, lane_w, ego = _street(rng, camera_height)
+    z_end = float(rng.uniform(45, 110))
+    # Buildings along both sides at varying setbacks, with gaps (fences or trees fill some).
+    gaps: list[tuple[int, float, float]] = []
+    for side in (-1, 1):
+        gaps += _building_row(scene, rng, side, z_end)
+    _cross_row(scene, rng, z_end)
+    for side, z0, z1 in gaps:
+        _maybe_fence(scene, rng, side, z0, z1)
+    _add_cars(scene, rng, n_lanes, lane_w, ego, z_end)
+    _add_street_furniture(scene, rng, z_end)
+    scene.texture = _texture_params(rng, len(scene.boxes) + len(scene.spheres))
+    return scene
+
+
+def _street(rng: np.random.Generator, camera_height: float) -> tuple[Scene, int, float, int]:
+    """An empty street under a random look: its lanes (count, width, the ego lane) and the
+    pavements beside the road."""
     look, sun = random_look(rng)
-    ground = camera_height  # y of the road plane
     n_lanes = int(rng.integers(2, 5))
     lane_w = float(rng.uniform(3.0, 3.8))
     ego = int(rng.integers(n_lanes))
@@ -122,48 +139,57 @@ def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene
         lane_phase=float(rng.uniform(0, 9)),
         look=look,
     )
-    z_end = float(rng.uniform(45, 110))
+    return scene, n_lanes, lane_w, ego
 
-    # Buildings along both sides at varying setbacks, with gaps (fences or trees fill some).
+
+def _building_row(
+    scene: Scene, rng: np.random.Generator, side: int, z_end: float
+) -> list[tuple[int, float, float]]:
+    """The buildings along one side (``side`` -1 left, 1 right) up to ``z_end``, and a back row
+    that closes the view through the gaps; returns the gaps (side, z0, z1)."""
+    ground = scene.camera_height
+    edge = scene.pavement[0] if side < 0 else scene.pavement[1]
     gaps: list[tuple[int, float, float]] = []
-    for side in (-1, 1):
-        edge = pave_l if side < 0 else pave_r
-        z = float(rng.uniform(-15, 0))
-        while z < z_end:
-            length = float(rng.uniform(6, 25))
-            if rng.random() < 0.25:
-                gaps.append((side, z, z + length))
-                z += length
-                continue
-            setback = float(rng.uniform(0, 5)) if rng.random() < 0.6 else 0.0
-            depth, height = float(rng.uniform(8, 15)), float(rng.uniform(4, 25))
-            near = edge + side * setback
-            x = (near - depth, near) if side < 0 else (near, near + depth)
-            material = FACADE_BRICK if rng.random() < 0.5 else FACADE_PLASTER
-            windows = (float(rng.uniform(2.0, 4.0)), float(rng.uniform(2.8, 3.6)))
-            scene.add_box(
-                x,
-                (ground - height, ground),
-                (z, z + length),
-                material,
-                C.BUILDING,
-                _pick(rng, _FACADE_COLOURS),
-                windows,
-            )
+    z = float(rng.uniform(-15, 0))
+    while z < z_end:
+        length = float(rng.uniform(6, 25))
+        if rng.random() < 0.25:
+            gaps.append((side, z, z + length))
             z += length
-        # A back row closes the view through the gaps.
-        back = edge + side * 22.0
-        x = (back - 10, back) if side < 0 else (back, back + 10)
+            continue
+        setback = float(rng.uniform(0, 5)) if rng.random() < 0.6 else 0.0
+        depth, height = float(rng.uniform(8, 15)), float(rng.uniform(4, 25))
+        near = edge + side * setback
+        x = (near - depth, near) if side < 0 else (near, near + depth)
+        material = FACADE_BRICK if rng.random() < 0.5 else FACADE_PLASTER
+        windows = (float(rng.uniform(2.0, 4.0)), float(rng.uniform(2.8, 3.6)))
         scene.add_box(
             x,
-            (ground - float(rng.uniform(10, 30)), ground),
-            (-20.0, z_end + 10),
-            FACADE_PLASTER,
+            (ground - height, ground),
+            (z, z + length),
+            material,
             C.BUILDING,
             _pick(rng, _FACADE_COLOURS),
-            (3.0, 3.2),
+            windows,
         )
-    # The street ends at a cross row of buildings.
+        z += length
+    back = edge + side * 22.0
+    x = (back - 10, back) if side < 0 else (back, back + 10)
+    scene.add_box(
+        x,
+        (ground - float(rng.uniform(10, 30)), ground),
+        (-20.0, z_end + 10),
+        FACADE_PLASTER,
+        C.BUILDING,
+        _pick(rng, _FACADE_COLOURS),
+        (3.0, 3.2),
+    )
+    return gaps
+
+
+def _cross_row(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
+    """The cross row of buildings the street ends at."""
+    ground = scene.camera_height
     x0 = -80.0
     while x0 < 80:
         width = float(rng.uniform(8, 25))
@@ -179,25 +205,24 @@ def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene
         )
         x0 += width
 
-    for side, z0, z1 in gaps:
-        edge = pave_l if side < 0 else pave_r
-        if rng.random() < 0.5:  # a fence along the pavement edge
-            fence_h = float(rng.uniform(1.0, 1.6))
-            x = (edge - 0.06, edge) if side < 0 else (edge, edge + 0.06)
-            scene.add_box(
-                x,
-                (ground - fence_h, ground),
-                (z0, z1),
-                FENCE_WOOD,
-                C.FENCE,
-                _pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)], (0.08, 0.75)),
-                (0.15, 0.0),
-            )
 
-    _add_cars(scene, rng, n_lanes, lane_w, ego, z_end)
-    _add_street_furniture(scene, rng, z_end)
-    scene.texture = _texture_params(rng, len(scene.boxes) + len(scene.spheres))
-    return scene
+def _maybe_fence(scene: Scene, rng: np.random.Generator, side: int, z0: float, z1: float) -> None:
+    """Half the gaps between buildings: a fence along the pavement edge."""
+    if rng.random() >= 0.5:
+        return
+    ground = scene.camera_height
+    edge = scene.pavement[0] if side < 0 else scene.pavement[1]
+    fence_h = float(rng.uniform(1.0, 1.6))
+    x = (edge - 0.06, edge) if side < 0 else (edge, edge + 0.06)
+    scene.add_box(
+        x,
+        (ground - fence_h, ground),
+        (z0, z1),
+        FENCE_WOOD,
+        C.FENCE,
+        _pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)], (0.08, 0.75)),
+        (0.15, 0.0),
+    )
 
 
 def _add_cars(
@@ -249,79 +274,96 @@ def _car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: f
 
 def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
     """Poles (some with signs), trees and pedestrians on the pavements."""
-    ground = scene.camera_height
     road_l, road_r = scene.road
     pave_l, pave_r = scene.pavement
     for side in (-1, 1):
         kerb = road_l if side < 0 else road_r
         outer = pave_l if side < 0 else pave_r
-        # Nothing closer than ~4 m: SGBM's 64 px range at 160x528 ends at f·B / 64 = 2.6 m.
-        z = float(rng.uniform(4, 20))
-        while z < z_end - 2:  # poles
-            xc = kerb + side * 0.5
-            w = float(rng.uniform(0.12, 0.25))
-            height = float(rng.uniform(4, 8))
-            scene.add_box(
-                (xc - w / 2, xc + w / 2),
-                (ground - height, ground),
-                (z - w / 2, z + w / 2),
-                METAL,
-                C.POLE,
-                _pick(rng, [(0.55, 0.55, 0.58), (0.3, 0.35, 0.3)], (0.08, 0.8)),
-            )
-            if rng.random() < 0.45:
-                s_low = float(rng.uniform(2.0, 3.0))
-                sx = xc - side * (w / 2 + 0.35)
-                scene.add_box(
-                    (sx - 0.35, sx + 0.35),
-                    (ground - s_low - 0.7, ground - s_low),
-                    (z - w / 2 - 0.06, z - w / 2),
-                    SIGN_PAINT,
-                    C.SIGN,
-                    _pick(rng, _SIGN_COLOURS, (0.15, 0.8)),
-                )
-            z += float(rng.uniform(10, 30))
+        _add_poles(scene, rng, side, kerb, z_end)
         if rng.random() < 0.6:  # a row of trees
-            z = float(rng.uniform(6, 14))
-            while z < z_end - 2:
-                xc = (kerb + outer) / 2 + float(rng.uniform(-0.3, 0.3))
-                trunk = float(rng.uniform(1.8, 3.0))
-                radius = float(rng.uniform(1.2, 2.5))
-                scene.add_box(
-                    (xc - 0.13, xc + 0.13),
-                    (ground - trunk, ground),
-                    (z - 0.13, z + 0.13),
-                    BARK,
-                    C.TREE,
-                    _pick(rng, [(0.35, 0.25, 0.15), (0.4, 0.38, 0.35)], (0.05, 0.5)),
-                )
-                scene.spheres.append((xc, ground - trunk - 0.7 * radius, z, radius))
-                scene.sphere_colour.append(
-                    _pick(
-                        rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2), (0.5, 0.45, 0.15)], (0.08, 0.7)
-                    )
-                )
-                z += float(rng.uniform(7, 18))
-        for _ in range(int(rng.integers(0, 4))):  # pedestrians
-            xc = float(rng.uniform(min(kerb, outer) + 0.4, max(kerb, outer) - 0.4))
-            zc = float(rng.uniform(5, 40))
-            h = float(rng.uniform(1.55, 1.85))
-            colour = _pick(
-                rng, [(0.2, 0.2, 0.4), (0.6, 0.2, 0.2), (0.3, 0.3, 0.3), (0.7, 0.7, 0.6)]
-            )
+            _add_trees(scene, rng, kerb, outer, z_end)
+        for _ in range(int(rng.integers(0, 4))):
+            _add_pedestrian(scene, rng, kerb, outer)
+
+
+def _add_poles(
+    scene: Scene, rng: np.random.Generator, side: int, kerb: float, z_end: float
+) -> None:
+    """Poles along one kerb, some with a sign facing the road."""
+    ground = scene.camera_height
+    # Nothing closer than ~4 m: SGBM's 64 px range at 160x528 ends at f·B / 64 = 2.6 m.
+    z = float(rng.uniform(4, 20))
+    while z < z_end - 2:
+        xc = kerb + side * 0.5
+        w = float(rng.uniform(0.12, 0.25))
+        height = float(rng.uniform(4, 8))
+        scene.add_box(
+            (xc - w / 2, xc + w / 2),
+            (ground - height, ground),
+            (z - w / 2, z + w / 2),
+            METAL,
+            C.POLE,
+            _pick(rng, [(0.55, 0.55, 0.58), (0.3, 0.35, 0.3)], (0.08, 0.8)),
+        )
+        if rng.random() < 0.45:
+            s_low = float(rng.uniform(2.0, 3.0))
+            sx = xc - side * (w / 2 + 0.35)
             scene.add_box(
-                (xc - 0.25, xc + 0.25),
-                (ground - h + 0.25, ground),
-                (zc - 0.15, zc + 0.15),
-                CLOTH,
-                C.PEDESTRIAN,
-                colour,
+                (sx - 0.35, sx + 0.35),
+                (ground - s_low - 0.7, ground - s_low),
+                (z - w / 2 - 0.06, z - w / 2),
+                SIGN_PAINT,
+                C.SIGN,
+                _pick(rng, _SIGN_COLOURS, (0.15, 0.8)),
             )
-            scene.add_box(
-                (xc - 0.1, xc + 0.1),
-                (ground - h, ground - h + 0.25),
-                (zc - 0.1, zc + 0.1),
-                CLOTH,
-                C.PEDESTRIAN,
-                _pick(rng, [(0.8, 0.65, 0.5), (0.45, 0.3, 0.2)], (0.15, 0.7)),
-            )
+        z += float(rng.uniform(10, 30))
+
+
+def _add_trees(
+    scene: Scene, rng: np.random.Generator, kerb: float, outer: float, z_end: float
+) -> None:
+    """A row of trees (a trunk box under a crown sphere) in the middle of one pavement."""
+    ground = scene.camera_height
+    z = float(rng.uniform(6, 14))
+    while z < z_end - 2:
+        xc = (kerb + outer) / 2 + float(rng.uniform(-0.3, 0.3))
+        trunk = float(rng.uniform(1.8, 3.0))
+        radius = float(rng.uniform(1.2, 2.5))
+        scene.add_box(
+            (xc - 0.13, xc + 0.13),
+            (ground - trunk, ground),
+            (z - 0.13, z + 0.13),
+            BARK,
+            C.TREE,
+            _pick(rng, [(0.35, 0.25, 0.15), (0.4, 0.38, 0.35)], (0.05, 0.5)),
+        )
+        scene.spheres.append((xc, ground - trunk - 0.7 * radius, z, radius))
+        scene.sphere_colour.append(
+            _pick(rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2), (0.5, 0.45, 0.15)], (0.08, 0.7))
+        )
+        z += float(rng.uniform(7, 18))
+
+
+def _add_pedestrian(scene: Scene, rng: np.random.Generator, kerb: float, outer: float) -> None:
+    """A pedestrian on one pavement: a body box under a head box."""
+    ground = scene.camera_height
+    xc = float(rng.uniform(min(kerb, outer) + 0.4, max(kerb, outer) - 0.4))
+    zc = float(rng.uniform(5, 40))
+    h = float(rng.uniform(1.55, 1.85))
+    colour = _pick(rng, [(0.2, 0.2, 0.4), (0.6, 0.2, 0.2), (0.3, 0.3, 0.3), (0.7, 0.7, 0.6)])
+    scene.add_box(
+        (xc - 0.25, xc + 0.25),
+        (ground - h + 0.25, ground),
+        (zc - 0.15, zc + 0.15),
+        CLOTH,
+        C.PEDESTRIAN,
+        colour,
+    )
+    scene.add_box(
+        (xc - 0.1, xc + 0.1),
+        (ground - h, ground - h + 0.25),
+        (zc - 0.1, zc + 0.1),
+        CLOTH,
+        C.PEDESTRIAN,
+        _pick(rng, [(0.8, 0.65, 0.5), (0.45, 0.3, 0.2)], (0.15, 0.7)),
+    )
