@@ -16,6 +16,7 @@ import statistics
 import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
+from typing import Any
 
 import cv2
 import markupsafe
@@ -26,6 +27,7 @@ from study_fixture import ATTR, EXAMPLE, MATH, SCRIPT, H, W, make_study
 from spdnn_compiler.errors import DataError, OutputError
 from spdnn_compiler.runtime.study import paper_numbers
 from spdnn_compiler.runtime.study.report import PAPER_NOTE, write_report
+from spdnn_compiler.runtime.study.results import read_results
 
 NOW = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -435,6 +437,47 @@ def test_bad_results_are_data_errors(tmp_path: Path, content: str | None, messag
     assert not (tmp_path / "r.html").exists()
     if "JSON" in message:
         assert info.value.location is not None and info.value.location.line == 2
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "message"),
+    [
+        (("ablation", "warm_cost", "epochs_to_scratch_best", "0"), str(10**60),
+         "ablation.warm_cost.epochs_to_scratch_best.0: an integer of 61 digits is out of range"),
+        (("runs", "exp1", "seeds", "0", "training", "history", 0, "step"), str(-(10**60)),
+         "runs.exp1.seeds.0.training.history.0.step: an integer of 61 digits"),
+        (("settings", "epochs"), str(10**400), "settings.epochs: an integer of 401 digits"),
+        (("runs", "exp1", "seeds", "0", "eval", "exact", "psnr"), str(10**60),
+         "runs.exp1.seeds.0.eval.exact.psnr: an integer of 61 digits"),
+        (("speed", "model_fps"), "1e999", "speed.model_fps: inf is not a finite number"),
+        (("data", "train"), "1" * 5000, "a number in the file is too long to be read"),
+    ],
+)  # fmt: skip
+def test_huge_numbers_are_a_clean_error(study: Path, where: tuple[Any, ...], value: str,
+                                        message: str) -> None:  # fmt: skip
+    """spdnnc report on a results.json holding 10**60 (or 10**400, 1e999, a 5000-digit
+    integer) where any number stands: exit status 2, the file and the field named, no
+    traceback; 2**53 itself is still read."""
+    from click.testing import CliRunner
+
+    from spdnn_compiler.cli import main
+
+    results = json.loads((study / "results.json").read_text())
+    holder = results
+    for key in where[:-1]:
+        holder = holder[key]
+    holder[where[-1]] = "@NUMBER@"
+    (study / "results.json").write_text(json.dumps(results).replace('"@NUMBER@"', value))
+    result = CliRunner().invoke(main, ["report", str(study), "-o", str(study / "r.html")])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output and not isinstance(result.exception, OverflowError)
+    assert f"{study / 'results.json'}: " in result.output and message in result.output
+    assert not (study / "r.html").exists()
+    if where[0] == "ablation":  # the bound itself is a valid integer
+        holder[where[-1]] = 2**53
+        (study / "results.json").write_text(json.dumps(results))
+        cost = read_results(study).ablation.warm_cost  # type: ignore[union-attr]
+        assert cost is not None and cost.epochs_to_scratch_best["0"] == 2**53
 
 
 def test_report_never_overwrites_the_results(study: Path) -> None:

@@ -33,6 +33,7 @@ from ..infer.metrics import METRIC_KEYS
 FORMAT, VERSION = "spdnnc-study", 2
 RESULTS = "results.json"
 MAX_RESULTS_BYTES = 64 << 20
+MAX_INT = 2**53  # JSON integers beyond this are no count of a study (nor exact as a float)
 NO_SEED = "none"  # the one "seed" of a deterministic method
 Truth = Literal["exact", "lidar", "stereo"]
 Verdict = Literal["held", "not established", "contradicted", "skipped"]
@@ -120,6 +121,7 @@ class Method(_Model):
     label: Annotated[str, Field(max_length=200)]
     kind: Literal["scratch", "warm", "part", "wide", "voting", "prior", "stereo"]
     input: Literal["gray", "gray+seg"] | None = None
+    seg: Literal["exact", "predicted"] | None = None  # gray+seg: the labels it was fed
     target: Literal["post", "raw", "exact", "lidar"] | None = None
     parameters: Count | None = None
     flops: Count | None = None  # per sample, forward
@@ -233,6 +235,26 @@ class Claim(_Model):
     reason: Text = ""  # why it was skipped, or a note
 
 
+Score = Annotated[float, Field(ge=0, le=1)]
+Scores = dict[Annotated[str, Field(max_length=40)], Score | None]
+
+
+class SegmenterInfo(_Model):
+    """The segmentation model of ``seg: predicted``: its data (scenes disjoint from the depth
+    data's), cost, training and scores (per-class IoU, mIoU, pixel accuracy)."""
+
+    label: Annotated[str, Field(max_length=200)]
+    data: Annotated[str, Field(max_length=256)]  # the segmenter's data folder (its name)
+    train: Count
+    val: Count
+    test: Count
+    parameters: Count
+    flops: Count
+    training: Training
+    own_test: Scores | None  # on its own data's test split
+    depth_data: dict[Literal["train", "val", "test"], Scores | None]  # its labels, per split
+
+
 class DataInfo(_Model):
     """The data folder: its name, fingerprint, split sizes and the model's input size."""
 
@@ -270,6 +292,7 @@ class StudyResults(_Model):
     data: DataInfo
     model: ModelInfo
     seg: Literal["exact", "predicted"] = "exact"
+    segmenter: SegmenterInfo | None = None  # seg: predicted
     runs: dict[str, Method] = Field(min_length=1)
     baselines: dict[str, Method]
     best: str
@@ -320,11 +343,36 @@ def read_results(study_dir: str | Path) -> StudyResults:
         ) from None
     except RecursionError:
         raise DataError("the file nests too deeply to be the results of a study", where) from None
+    except ValueError:  # an integer of more than sys.get_int_max_str_digits() digits
+        raise DataError("results.json: a number in the file is too long to be read", where,
+                        hint=hint) from None  # fmt: skip
     return validate_results(data, where, hint)
 
 
+def number_problem(data: Any) -> str | None:
+    """Where the document holds a number no study writes, in words, or None: an integer
+    beyond ±2**53 (such as 10**60, which no float holds exactly and 10**400, which none holds
+    at all) or a float that is not finite (NaN, Infinity, 1e999)."""
+    stack: list[tuple[Any, tuple[Any, ...]]] = [(data, ())]
+    while stack:
+        value, loc = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((v, (*loc, k)) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, (*loc, i)) for i, v in enumerate(value))
+        elif isinstance(value, bool):
+            continue
+        elif isinstance(value, int) and abs(value) > MAX_INT:
+            digits = len(str(abs(value))) if abs(value) < 10**4000 else "over 4000"
+            return (f"{_field(loc)}: an integer of {digits} digits is out of range (at most "
+                    f"2**53 = {MAX_INT:,})")  # fmt: skip
+        elif isinstance(value, float) and not math.isfinite(value):
+            return f"{_field(loc)}: {value} is not a finite number"
+    return None
+
+
 def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
-    """Check the format and version, then every field."""
+    """Check the format and version, the range of every number, then every field."""
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise DataError(
             f"the file is not the results of a study (no format {FORMAT!r})", where, hint=hint
@@ -338,6 +386,9 @@ def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
             where,
             hint="rerun the study with this spdnnc (finished runs are reused where unchanged)",
         )
+    problem = number_problem(data)
+    if problem is not None:
+        raise DataError(f"results.json: {problem}"[:300], where, hint=hint)
     try:
         return StudyResults.model_validate(data)
     except ValidationError as exc:
