@@ -127,11 +127,11 @@ def read_gray_unit(path: Path, photo_only: bool = False) -> np.ndarray:
     import numpy as np
 
     from ...errors import DataError, Location
-    from .io import _check_photo, _read_checked
+    from .io import check_photo, read_checked
 
-    image, mode = _read_checked(Path(path), cv2.IMREAD_UNCHANGED)
+    image, mode = read_checked(Path(path), cv2.IMREAD_UNCHANGED)
     if photo_only:
-        _check_photo(mode, Path(path))
+        check_photo(mode, Path(path))
     if image.dtype not in (np.uint8, np.uint16):
         raise DataError(
             f"unsupported image type {image.dtype} (expected 8- or 16-bit)", Location(str(path))

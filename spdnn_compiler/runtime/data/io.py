@@ -176,12 +176,13 @@ def image_size(path: Path) -> tuple[int, int]:
 
 def _read_raw(path: Path, flags: int) -> np.ndarray:
     """Read an image with cv2; DataError naming the file when it is missing or not decodable."""
-    image, _ = _read_checked(path, flags)
+    image, _ = read_checked(path, flags)
     return image
 
 
-def _read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
-    """The decoded image and its PIL mode (``L``, ``RGB``, ``I;16`` ...)."""
+def read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
+    """The decoded image (cv2 ``flags``) and its PIL mode (``L``, ``RGB``, ``I;16`` ...), read
+    bounded and checked against decompression bombs; DataError naming the file otherwise."""
     data = _read_bytes(path)
     if not data.size:
         raise _undecodable(Path(path))
@@ -192,7 +193,7 @@ def _read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
     return image, mode
 
 
-def _check_photo(mode: str, path: Path) -> None:
+def check_photo(mode: str, path: Path) -> None:
     """DataError for a 16-bit single-channel image read as a photo: a depth or disparity map."""
     if mode in ("I;16", "I;16B", "I;16L", "I;16N", "I"):
         raise DataError(
@@ -230,15 +231,15 @@ def read_rgb(path: Path) -> np.ndarray:
 
 def read_photo(path: Path) -> tuple[np.ndarray, str]:
     """:func:`read_rgb` plus the file's PIL mode (``L`` = 8-bit gray, ``P`` = palette ...)."""
-    image, mode = _read_checked(path, cv2.IMREAD_COLOR)
-    _check_photo(mode, path)
+    image, mode = read_checked(path, cv2.IMREAD_COLOR)
+    check_photo(mode, path)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB), mode
 
 
 def read_gray(path: Path) -> np.ndarray:
     """Read a photo as uint8 gray (H,W); DataError for a 16-bit map."""
-    image, mode = _read_checked(path, cv2.IMREAD_GRAYSCALE)
-    _check_photo(mode, path)
+    image, mode = read_checked(path, cv2.IMREAD_GRAYSCALE)
+    check_photo(mode, path)
     return image
 
 
