@@ -7,6 +7,7 @@ traceback, a silent wrong result, or an attempt to allocate gigabytes.
 from __future__ import annotations
 
 import json
+import os
 import struct
 import subprocess
 import sys
@@ -192,6 +193,19 @@ def test_huge_calibration_file_is_refused(tmp_path: Path) -> None:
     path.write_bytes(b"x: 1\n" * (kitti.MAX_CALIB_BYTES // 5 + 1))
     with pytest.raises(DataError, match="calibration file"):
         kitti.read_stereo_calib(path)
+
+
+def test_calibration_path_that_is_no_file_is_refused_by_name(tmp_path: Path) -> None:
+    folder = tmp_path / "000000.txt"
+    folder.mkdir()
+    with pytest.raises(DataError, match="cannot read the calibration file: it is a folder"):
+        kitti.read_stereo_calib(folder)
+    with pytest.raises(DataError, match="calibration file not found"):
+        kitti.read_stereo_calib(tmp_path / "missing.txt")
+    if hasattr(os, "mkfifo"):
+        os.mkfifo(tmp_path / "pipe.txt")  # opened without blocking, then refused
+        with pytest.raises(DataError, match="it is a FIFO"):
+            kitti.read_stereo_calib(tmp_path / "pipe.txt")
 
 
 def test_opening_a_kitti_folder_imports_no_synthesiser(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError, Location
+from ...fileio import read_bounded
 from . import layout as L
 from .io import atomic_write_text, read_png16
 
@@ -36,17 +37,9 @@ class StereoCalib:
 def parse_calib(path: Path) -> dict[str, np.ndarray]:
     """Parse a KITTI ``key: v1 v2 ...`` calibration file; non-numeric values are skipped."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # a dangling symlink too
         raise DataError("calibration file not found", Location(str(path)))
-    try:
-        if path.stat().st_size > MAX_CALIB_BYTES:
-            raise DataError(
-                f"a calibration file is a few kB; this one is over {MAX_CALIB_BYTES:,} bytes",
-                Location(str(path)),
-            )
-        text = path.read_text(errors="replace")
-    except OSError as exc:
-        raise DataError(f"cannot read the file ({exc.strerror})", Location(str(path))) from None
+    text = read_bounded(path, MAX_CALIB_BYTES, "the calibration file").decode(errors="replace")
     out: dict[str, np.ndarray] = {}
     for number, line in enumerate(text.splitlines(), start=1):
         if ":" not in line:
