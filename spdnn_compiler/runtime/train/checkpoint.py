@@ -13,9 +13,11 @@ Version 1 files (before the typed config) are read too: their settings were the 
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import random
+import stat
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -33,6 +35,7 @@ FORMAT = "spdnnc-checkpoint"
 VERSION = 2
 MAX_UNPACKED = 2 * 1024**3  # bytes the zip entries may inflate to (a paper model: ~6 MB)
 HINT = "checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
+LOSS_KEYS = ("train_loss", "val_loss")  # what a resume reads from every history row
 
 
 def rng_state() -> dict[str, Any]:
@@ -183,12 +186,19 @@ class _Checker:
         return dict(value)
 
     def rows(self, key: str) -> list[dict[str, Any]]:
+        """Epoch rows: an epoch 1..10^12 each, and their losses (where given) finite numbers."""
         value = self.data.get(key, [])
-        ok = isinstance(value, list) and all(
-            isinstance(r, dict) and type(r.get("epoch")) is int for r in value
-        )
-        if not ok:
+        if not isinstance(value, list):
             raise self.fail(key, "not a list of epoch rows")
+        for index, row in enumerate(value):
+            epoch = row.get("epoch") if isinstance(row, dict) else None
+            if type(epoch) is not int or not 1 <= epoch <= 10**12:
+                raise self.fail(key, f"not a list of epoch rows (row {index + 1} has no epoch)")
+            for name in LOSS_KEYS:
+                number = row.get(name, 0.0)
+                if type(number) not in (int, float) or not math.isfinite(number):
+                    raise self.fail(key, f"holding a {name} that is not a finite number "
+                                         f"(row {index + 1})")  # fmt: skip
         return list(value)
 
 
@@ -269,17 +279,21 @@ def read_payload(path: str | Path, kind: str) -> dict[str, Any]:
     are refused before anything is decompressed.
     """
     file = Path(path)
-    if not file.is_file():
-        raise ModelError("checkpoint not found", Location(str(file)), hint=HINT)
-    _check_zip(file)
+    _check_regular(file)
+    total = _check_zip(file)
     try:
         data = torch.load(file, map_location="cpu", weights_only=True)
     except Exception as exc:  # any failure to unpickle untrusted bytes means "not a checkpoint"
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        if "weights_only" in first or "WeightsUnpickler" in first:
-            first = "it holds objects other than tensors and plain data, which spdnnc never loads"
+        if isinstance(exc, MemoryError) or "can't allocate memory" in str(exc):
+            raise ModelError(
+                f"the checkpoint inflates to {total / 1024**3:.1f} GB, more memory than this "
+                "process can allocate",
+                Location(str(file)),
+                hint="free memory (or raise the process's memory limit), or use another file",
+            ) from None
         raise ModelError(
-            f"not a readable checkpoint (truncated, or not written by spdnnc train): {first[:200]}",
+            "not a readable checkpoint (truncated, or not written by spdnnc train): "
+            + _unpickle_failure(exc),
             Location(str(file)),
             hint="use a checkpoint written by spdnnc train; never load a file you do not trust",
         ) from None
@@ -290,8 +304,47 @@ def read_payload(path: str | Path, kind: str) -> dict[str, Any]:
     return data
 
 
-def _check_zip(file: Path) -> None:
-    """Refuse a file that is not a zip, or whose entries inflate past the cap."""
+def _check_regular(file: Path) -> None:
+    """A checkpoint is a regular file: a missing one, a link loop, a folder, a FIFO or a device
+    is named as what it is (before anything opens it: a FIFO would block)."""
+    from ...fileio import special_kind
+
+    try:
+        mode = os.stat(file).st_mode
+    except FileNotFoundError:
+        dangling = " (a dangling symlink)" if file.is_symlink() else ""
+        raise ModelError(
+            f"checkpoint not found{dangling}", Location(str(file)), hint=HINT
+        ) from None
+    except OSError as exc:
+        why = "a symlink loop" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
+        raise ModelError(f"cannot read the checkpoint: {why}", Location(str(file))) from None
+    if not stat.S_ISREG(mode):
+        raise ModelError(
+            f"not a checkpoint: it is {special_kind(mode)}", Location(str(file)), hint=HINT
+        )
+
+
+def _unpickle_failure(exc: Exception) -> str:
+    """Why torch's weights-only unpickler refused a file, in a few words (torch's own message
+    ends with advice to load with ``weights_only=False``, which spdnnc never does)."""
+    text = str(exc).strip()
+    if not text:
+        return type(exc).__name__
+    if "weights_only" not in text and "WeightsUnpickler" not in text:
+        return text.splitlines()[0][:200]
+    if "global" in text.lower():  # a class or function to call: what a hostile pickle holds
+        return "it holds objects other than tensors and plain data, which spdnnc never loads"
+    detail = (
+        text.split("WeightsUnpickler error:", 1)[-1] if "WeightsUnpickler error:" in text else ""
+    )
+    lines = [line.strip() for line in detail.splitlines() if line.strip()]
+    return f"its pickle is damaged ({lines[0][:80]})" if lines else "its pickle is damaged"
+
+
+def _check_zip(file: Path) -> int:
+    """Refuse a file that is not a zip, or whose entries inflate past the cap; returns the
+    bytes its entries inflate to (as its directory says)."""
     try:
         with zipfile.ZipFile(file) as archive:
             total = sum(info.file_size for info in archive.infolist())
@@ -308,3 +361,4 @@ def _check_zip(file: Path) -> None:
             Location(str(file)),
             hint="a damaged or hostile file; use another checkpoint",
         )
+    return total

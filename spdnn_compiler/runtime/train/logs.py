@@ -16,13 +16,15 @@ from typing import Any
 import torch
 
 from ...errors import ModelError
-from ...fileio import write_atomic
+from ...fileio import output_target, read_bounded, write_atomic
 
 LOG_COLUMNS = (
     "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
     "converged",
 )  # fmt: skip
 STEP_EVERY = 20  # optimizer steps between step-log lines (and progress-bar updates)
+MAX_STEP_LOG = 1 << 28  # bytes of steps.jsonl read on resume (~2 million lines, 40M steps)
+MAX_STEP_LINE = 1000  # characters of one line (the log's own are ~130)
 
 
 SEG_COLUMNS = tuple(
@@ -57,6 +59,7 @@ class StepLog:
         self.writer: Any = None
         if not enabled:
             return
+        output_target(self.path)  # a FIFO would block the first append, a device never end
         _truncate(self.path, step)
         if tensorboard:
             try:
@@ -97,15 +100,16 @@ class StepLog:
 
 
 def _truncate(path: Path, step: int) -> None:
-    """Drop the lines past ``step`` (written after the checkpoint a run resumes from)."""
+    """Drop the lines past ``step`` (written after the checkpoint a run resumes from), and any
+    line that is not one of the log's (read bounded: at most :data:`MAX_STEP_LOG` bytes)."""
     if not path.is_file():
         return
+    raw = read_bounded(path, MAX_STEP_LOG, "the step log", ModelError)
     kept = []
-    with path.open(encoding="utf-8") as handle:
-        for line in handle:
-            try:
-                if int(json.loads(line)["step"]) <= step:
-                    kept.append(line)
-            except (ValueError, KeyError, TypeError):
-                continue
+    for line in raw.decode("utf-8", errors="replace").splitlines(keepends=True):
+        try:
+            if len(line) <= MAX_STEP_LINE and int(json.loads(line)["step"]) <= step:
+                kept.append(line)
+        except (ValueError, KeyError, TypeError, OverflowError, RecursionError):
+            continue
     write_atomic(path, "".join(kept))

@@ -18,8 +18,8 @@ from typing import Any
 
 import torch
 
-from ...errors import Location, ModelError
-from ...fileio import write_atomic
+from ...errors import Location, ModelError, SpdnnError
+from ...fileio import output_target, parse_json, read_bounded, write_atomic
 from . import checkpoint
 from .config import TrainConfig
 from .logs import StepLog, write_logs
@@ -28,6 +28,7 @@ from .trainer import Trainer
 
 Echo = Callable[[str], None]
 PLAIN_PROGRESS_S = 30.0  # seconds between progress lines when stderr is not a terminal
+RUN_FILES = ("config.json", "best.pt", "last.pt", "log.csv", "loss.png", "steps.jsonl")
 
 
 def write_config(trainer: Trainer) -> None:
@@ -66,6 +67,31 @@ def save(trainer: Trainer, improved: bool) -> None:
     checkpoint.save(run / "last.pt", state)
     write_logs(run, trainer.history)
     write_config(trainer)
+
+
+def _resumable(path: Path) -> checkpoint.Checkpoint:
+    """last.pt, with the losses of every epoch that a resume reads (convergence, the plot)."""
+    ckpt = checkpoint.load(path)
+    for row in ckpt.history:
+        missing = [key for key in checkpoint.LOSS_KEYS if key not in row]
+        if missing:
+            raise ModelError(
+                f"the checkpoint's 'history' row of epoch {row['epoch']} has no {missing[0]}",
+                Location(str(path)),
+                hint="the file is damaged or was not written by spdnnc train",
+            )
+    return ckpt
+
+
+def _stale_status(trainer: Trainer) -> bool:
+    """Whether config.json's status misses epochs of last.pt (or cannot be read)."""
+    path = Path(trainer.cfg.out) / "config.json"
+    try:
+        body = parse_json(read_bounded(path, 10_000_000, "config.json"), "config.json", str(path))
+    except SpdnnError:
+        return True
+    status = body.get("status") if isinstance(body, dict) else None
+    return not isinstance(status, dict) or status.get("epochs_trained") != trainer.epoch
 
 
 def epoch_line(row: dict[str, Any], epochs: int) -> str:
@@ -156,6 +182,9 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
     epoch: it is started again (with or without ``--resume``), nothing to delete by hand.
     """
     last, config = run / "last.pt", run / "config.json"
+    if run.is_dir():  # every output checked now, not after the first epoch's training
+        for name in RUN_FILES:
+            output_target(run / name)
     if resume and not last.is_file():
         if config.is_file():
             echo(f"{run}: the run died before its first epoch; starting it again")
@@ -209,9 +238,11 @@ def train_run(
         plan = plan or plan_model(cfg, input_channels)
         trainer = Trainer(cfg, plan, dist)
         if resume:
-            trainer.restore(checkpoint.load(run / "last.pt"), str(run / "last.pt"))
-            if dist.is_main:
-                write_logs(run, trainer.history)  # a kill after last.pt left them one short
+            trainer.restore(_resumable(run / "last.pt"), str(run / "last.pt"))
+            if dist.is_main:  # a kill after last.pt left them one epoch short
+                write_logs(run, trainer.history)
+                if _stale_status(trainer):
+                    write_config(trainer)
             if trainer.finished:
                 echo(_finished_line(trainer))
                 return trainer.history[-1] if trainer.history else {}
