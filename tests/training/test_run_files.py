@@ -150,3 +150,19 @@ def test_the_step_log_is_read_bounded(tmp_path: Path) -> None:
     (run / "steps.jsonl").write_text(good[0] + "".join(hostile) + good[1])
     StepLog(run, 40, tensorboard=False, enabled=True).close()
     assert (run / "steps.jsonl").read_text() == "".join(good)  # past step 40 or not ours: dropped
+
+
+def test_looking_at_a_fifo_never_blocks(tmp_path: Path) -> None:
+    """``spdnnc eval FIFO.pt`` hung in open() (is_checkpoint read the head of any path)."""
+    import threading
+
+    fifo = _special(tmp_path / "x.pt", "fifo")
+    answers: list[bool] = []
+    looker = threading.Thread(target=lambda: answers.append(checkpoint.is_checkpoint(fifo)))
+    looker.start()
+    looker.join(timeout=20)
+    if looker.is_alive():  # blocked: open the other end so that the test can end
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        looker.join()
+    assert answers == [False] and not looker.is_alive()
+    assert checkpoint.is_checkpoint(_special(tmp_path / "zero.pt", "zero")) is False

@@ -264,12 +264,19 @@ def load(path: str | Path) -> Checkpoint:
 
 def is_checkpoint(path: str | Path) -> bool:
     """True when the file looks like a torch zip checkpoint (by content, not by extension)."""
-    try:
-        with open(path, "rb") as handle:
-            head = handle.read(4)
-        return head == b"PK\x03\x04" and zipfile.is_zipfile(path)
+    try:  # never blocks on a FIFO, never reads a device: only a regular file is looked into
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError:
         return False
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return False
+        head = os.read(fd, 4)
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return head == b"PK\x03\x04" and zipfile.is_zipfile(path)
 
 
 def read_payload(path: str | Path, kind: str) -> dict[str, Any]:
