@@ -199,3 +199,15 @@ def test_cli_refuses_a_part_tensor_that_does_not_fit(
         assert f"network 'a': the checkpoint's {key} is {shown}" in result.output
         assert result.output.startswith(f"{bad}: ") and "Traceback" not in result.output
         assert not init.exists() and not list(tmp_path.glob(".init.pt*"))
+
+
+def test_cli_refuses_to_overwrite_an_input(parts: dict, tmp_path: Path) -> None:
+    link = tmp_path / "link.pt"
+    link.symlink_to(parts["ckpts"]["a"])
+    for output in (parts["ckpts"]["a"], str(link), parts["specs"][1]):
+        before = Path(output).read_bytes()
+        args = ["inherit", *parts["specs"], "--from", f"a={parts['ckpts']['a']}", "-o", output]
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 2, result.output
+        assert f"{output}: refusing to overwrite an input" in result.output
+        assert Path(output).read_bytes() == before

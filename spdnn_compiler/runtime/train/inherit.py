@@ -27,7 +27,7 @@ from typing import Any
 import torch
 
 from ...emit import attr_name
-from ...errors import Location, ModelError
+from ...errors import Location, ModelError, OutputError
 from ...ir import Graph, Node
 from ...shapes import edge_output_shape
 from . import checkpoint
@@ -45,6 +45,7 @@ class Inheritance:
     source_sha256: str
     sources: dict[str, list[str]] = field(default_factory=dict)  # node -> parts
     random: list[str] = field(default_factory=list)  # nodes no part covers
+    inputs: list[str] = field(default_factory=list)  # the spec files read (never overwritten)
 
     def payload(self, parts: Mapping[str, str]) -> dict[str, Any]:
         """The ``init.pt`` content (data only, like a checkpoint)."""
@@ -167,7 +168,7 @@ def inherit(
                 hint="name each checkpoint NAME=CKPT after its spec",
             )
         loaded.append(_load_part(name, path))
-    result = Inheritance(state, plan.spec_yaml, plan.source_sha256)
+    result = Inheritance(state, plan.spec_yaml, plan.source_sha256, inputs=list(merged_specs))
     for node in graph.nodes:
         if node.role == "input":
             continue
@@ -221,10 +222,26 @@ def _check_merged(
 
 
 def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Path:
-    """Write ``init.pt`` atomically."""
+    """Write ``init.pt`` atomically; an output that is one of the inputs (a part's checkpoint,
+    a spec) is refused, not replaced."""
     path = Path(output)
+    for given in [*parts.values(), *result.inputs]:
+        if _same_file(path, Path(given)):
+            raise OutputError(
+                "refusing to overwrite an input (a part's checkpoint or a spec) with the init file",
+                Location(output),
+                hint="choose another output path, e.g. -o init.pt",
+            )
     checkpoint.save(path, result.payload(parts))
     return path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (through links; False when either does not exist)."""
+    try:
+        return a.samefile(b)
+    except OSError:
+        return False
 
 
 def load_init(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
