@@ -166,3 +166,18 @@ def test_looking_at_a_fifo_never_blocks(tmp_path: Path) -> None:
         looker.join()
     assert answers == [False] and not looker.is_alive()
     assert checkpoint.is_checkpoint(_special(tmp_path / "zero.pt", "zero")) is False
+
+
+@pytest.mark.parametrize(
+    ("kind", "words"),
+    [("zero", "it is a character device"), ("loop", "a symlink loop"), ("file", "it is a file")],
+)
+def test_a_run_folder_that_cannot_be_one_is_named(tmp_path: Path, kind: str, words: str) -> None:
+    run = tmp_path / "run"
+    if kind == "file":
+        run.write_text("")
+    else:
+        _special(run, kind)
+    with pytest.raises(ModelError) as info:
+        prepare_folder(run, False, lambda _text: None)
+    assert info.value.message == f"cannot create the run folder: {words}"  # was "File exists"

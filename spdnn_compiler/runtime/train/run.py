@@ -9,7 +9,10 @@ converged), ``best.pt`` and ``last.pt`` (:mod:`checkpoint`), ``log.csv`` and ``l
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import stat
 import sys
 import time
 from collections.abc import Callable
@@ -19,7 +22,7 @@ from typing import Any
 import torch
 
 from ...errors import Location, ModelError, SpdnnError
-from ...fileio import output_target, parse_json, read_bounded, write_atomic
+from ...fileio import output_target, parse_json, read_bounded, special_kind, write_atomic
 from . import checkpoint
 from .config import TrainConfig
 from .logs import StepLog, write_logs
@@ -205,9 +208,21 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
     try:
         run.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        message = f"cannot create the run folder: {exc.strerror}"
-        raise ModelError(message, Location(str(run))) from None
+        raise ModelError(f"cannot create the run folder: {_why(run, exc)}",
+                         Location(str(run))) from None  # fmt: skip
     return resume
+
+
+def _why(run: Path, exc: OSError) -> str:
+    """Why ``run`` cannot be a folder: what is there already (a device, a link loop), or the
+    system's reason."""
+    try:
+        mode = os.stat(run).st_mode
+    except OSError as again:
+        return "a symlink loop" if again.errno == errno.ELOOP else (exc.strerror or str(exc))
+    if stat.S_ISDIR(mode):
+        return exc.strerror or str(exc)
+    return "it is a file" if stat.S_ISREG(mode) else f"it is {special_kind(mode)}"
 
 
 def plan_model(cfg: TrainConfig, input_channels: int | None) -> ModelPlan:
