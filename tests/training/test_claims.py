@@ -229,7 +229,7 @@ def test_every_verdict_path_from_a_study(tmp_path: Path) -> None:
     assert stereo.low >= -0.3 and stereo.high <= 0.3  # type: ignore[operator]
     assert stereo.p_within == pytest.approx(1 / 256) and stereo.p_beyond == pytest.approx(1.0)
     assert claims["seg-predicted"].verdict == "skipped"
-    assert "seg: exact" in claims["seg-predicted"].reason
+    assert "seg: predicted" in claims["seg-predicted"].reason
     assert claims["merged-vs-voting"].verdict in ("held", "not established", "contradicted")
     _with_psnr(root, {"exp1": [21.0, 19.0] * 4, "exp2": [20.0] * 8})  # +1 and -1: includes 0
     claims = {c.id: c for c in study_claims(read_results(root))}

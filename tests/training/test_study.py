@@ -35,8 +35,22 @@ runs:
   - {name: exp2, label: Exp. 2, input: gray, target: post}
   - {name: exp4, label: Exp. 4, input: gray, target: raw}
   - {name: warm2, label: Warm, input: gray, target: post, kind: warm}
-ablation: {run: exp2, wide: c.yaml}
+  - {name: exp1x, label: Exact, input: gray+seg, target: post, seg: exact}
+ablation: {run: exp2, wide: c.yaml, compute_matched: {seeds: [0], max_epochs: 5}}
 examples: 2
+seg: predicted
+segmenter: {spec: s.yaml, epochs: 2}
+"""
+# A tiny segmenter: the gray image in, one linear logit per class (11) out.
+SEGMENTER = """\
+name: segtiny
+input: {channels: 1, height: 32, width: 96}
+defaults: {filters: 6}
+layers:
+  - {label: 3C, id: full}
+  - {label: 3C2P, id: half}
+  - {label: 3C, from: [full, {id: half, unpool: bilinear}]}
+output: {label: 3C, filters: 11, activation: linear, batch_norm: false}
 """
 TRUTHS = ("exact", "lidar", "stereo")
 
@@ -47,8 +61,19 @@ def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_data(tmp_path_factory.mktemp("study") / "data", 40, "48x160", 11, jobs=2)
 
 
+@pytest.fixture(scope="module")
+def seg_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 other scenes for the segmenter (seed 1000: scene i is drawn from seed + i, so they
+    are disjoint from study_data's 11..50); no stereo targets needed."""
+    root = tmp_path_factory.mktemp("seg") / "data"
+    spdnnc("data", "synth", "--out", str(root), "--count", "20", "--size", "48x160", "--seed",
+           "1000", "--jobs", "2")  # fmt: skip
+    return root
+
+
 def _study(folder: Path, text: str = STUDY, names: tuple[str, str] = ("alpha", "beta")) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
+    (folder / "s.yaml").write_text(SEGMENTER)
     (folder / "a.yaml").write_text(SPEC.format(name=names[0], pool=2))
     (folder / "b.yaml").write_text(SPEC.format(name=names[1], pool=4))
     (folder / "c.yaml").write_text(
@@ -64,10 +89,12 @@ def _run(study: Path, data: Path, out: Path, *extra: str, check: bool = True) ->
 
 
 @pytest.fixture(scope="module")
-def study_out(study_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The finished tiny study, with its ablation."""
+def study_out(study_data: Path, seg_data: Path, tmp_path_factory: pytest.TempPathFactory
+              ) -> Path:  # fmt: skip
+    """The finished tiny study, with its ablation and its segmenter."""
     base = tmp_path_factory.mktemp("tiny_study")
-    result = _run(_study(base / "spec"), study_data, base / "out", "--ablation")
+    result = _run(_study(base / "spec"), study_data, base / "out", "--ablation", "--seg-data",
+                  str(seg_data))  # fmt: skip
     assert "What this study found" in result.stdout and "Ablation" not in result.stderr
     return base / "out"
 
@@ -94,7 +121,7 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
     assert raw["format"] == "spdnnc-study" and raw["version"] == 2
     base = str(study_data.parent.parent)  # pytest's temporary folder: no path of this machine
     assert not [s for s in _strings(raw) if s.startswith("/") or base in s]
-    assert list(results.runs) == ["exp1", "exp2", "exp4", "warm2"]
+    assert list(results.runs) == ["exp1", "exp2", "exp4", "warm2", "exp1x"]
     test_images = {e.name for e in results.examples} | set()
     for name, run in results.runs.items():
         assert set(run.seeds) == {"0", "1"}, name
@@ -200,8 +227,8 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
     results = read_results(study_out)
     ids = {c.id for c in results.claims}
     assert {"merged-vs-best-part", "merged-vs-voting", "merged-vs-alpha", "merged-vs-beta",
-            "merged-vs-wide", "post-vs-raw-gray", "seg-exact-post", "seg-predicted",
-            "mono-vs-stereo",
+            "merged-vs-wide", "merged-vs-best-part-compute", "post-vs-raw-gray",
+            "seg-exact-post", "seg-predicted-post", "mono-vs-stereo",
             "warm-vs-scratch", "warm-vs-scratch-warm2"} <= ids  # fmt: skip
     claim = next(c for c in results.claims if c.id == "post-vs-raw-gray")
     a, b = results.runs["exp2"], results.runs["exp4"]
@@ -210,14 +237,22 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
     assert claim.difference == pytest.approx(np.mean(diffs))
     assert claim.low <= claim.difference <= claim.high  # type: ignore[operator]
     assert claim.seeds == 2 and claim.images == 4
-    predicted = next(c for c in results.claims if c.id == "seg-predicted")
-    assert predicted.verdict == "skipped" and "segmentation model" in predicted.reason
+    predicted = next(c for c in results.claims if c.id == "seg-predicted-post")
+    exact = next(c for c in results.claims if c.id == "seg-exact-post")
+    assert (predicted.a, predicted.b, exact.a, exact.b) == ("Exp. 1", "Exp. 2", "Exact", "Exp. 2")
+    assert predicted.verdict != "skipped" and predicted.images == 4
 
 
-def test_unchanged_runs_are_reused(study_out: Path, study_data: Path) -> None:
+def test_unchanged_runs_are_reused(study_out: Path, study_data: Path, seg_data: Path) -> None:
     before = (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns
-    result = _run(study_out.parent / "spec" / "study.yaml", study_data, study_out)
-    assert result.stdout.count("finished, unchanged, reused") == 4 * 2 + 2 * 2  # + warm parts
+    labels = study_out / "runs" / "segmenter" / "data" / "semantic" / "000011_10.png"
+    labels_before = labels.stat().st_mtime_ns
+    result = _run(study_out.parent / "spec" / "study.yaml", study_data, study_out, "--seg-data",
+                  str(seg_data))  # fmt: skip
+    # 5 runs x 2 seeds, the warm run's 2 parts x 2 seeds, the segmenter
+    assert result.stdout.count("finished, unchanged, reused") == 5 * 2 + 2 * 2 + 1
+    assert "writing the segmenter's labels" not in result.stdout
+    assert labels.stat().st_mtime_ns == labels_before
     assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
 
 
@@ -256,15 +291,18 @@ def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Pat
     ("change", "names", "message"),
     [
         (("epochs: 2", "epochs: 0"), None, "study.yaml:3: train.epochs: Input should be greater"),
-        (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:12: unknown key 'extra'"),
+        (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:13: unknown key 'extra'"),
         (("{run: exp2,", "{run: exp9,"), None, "ablation.run 'exp9' is not one of the runs"),
-        (("wide: c.yaml", "wide: d.yaml"), None, "study.yaml:10: spec file not found: d.yaml"),
+        (("wide: c.yaml", "wide: d.yaml"), None, "study.yaml:11: spec file not found: d.yaml"),
         (("b.yaml]", "z.yaml]"), None, "study.yaml:2: spec file not found: z.yaml"),
         (("name: exp2", "name: exp1"), None, "run names must be unique: exp1 is repeated"),
         (("name: exp2", "name: EXP1"), None, "run names 'exp1' and 'EXP1' differ only in case"),
         (("name: warm2", "name: Warm"), None, "run name 'Warm' is one of the runner's own"),
         (("input: gray,", "input: rgb,"), None, "study.yaml:7: runs.1.input: Input should be"),
-        (("examples: 2", "examples: 2\nseg: predicted"), None, "needs a segmentation model"),
+        (("segmenter: {spec: s.yaml, epochs: 2}", ""), None, "needs a segmenter: block"),
+        (("spec: s.yaml", "spec: t.yaml"), None, "study.yaml:14: spec file not found: t.yaml"),
+        (("max_epochs: 5", "max_epoch: 5"), None, "allowed keys: max_epochs, seeds"),
+        (("kind: warm}", "kind: warm, seg: exact}"), None, "run 'warm2': seg: applies to"),
         (None, ("warm", "beta"), "spec name 'warm' is one of the runner's own names"),
         (None, ("alpha", "ALPHA"), "names 'alpha' and 'ALPHA' differ only in case"),
         (None, ("exp1", "beta"), "spec and run name 'exp1' is used twice"),
@@ -313,3 +351,107 @@ def test_results_hold_every_metric(study_out: Path) -> None:
         for seed in run["seeds"].values():
             for truth in TRUTHS:
                 assert set(seed["eval"][truth]) == set(METRIC_KEYS)
+
+
+def _imread(path: Path, flags: int) -> np.ndarray:
+    import cv2
+
+    image = cv2.imread(str(path), flags)
+    assert image is not None, path
+    return image
+
+
+def test_predicted_labels_are_the_segmenters(study_out: Path, study_data: Path) -> None:
+    """seg: predicted: the segmenter's labels for every image of the depth data, each the
+    argmax of its logits (recomputed here with OpenCV and the checkpoint), then nearest to the
+    image's size; its mIoU on the depth data's test split recomputed from those labels."""
+    import cv2
+
+    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.train.model import load_for_inference
+
+    results = read_results(study_out)
+    info = results.segmenter
+    assert info is not None and info.label == "segtiny" and info.train == 14
+    assert results.runs["exp1"].seg == "predicted" and results.runs["exp1x"].seg == "exact"
+    assert results.runs["exp2"].seg is None
+    overlay = study_out / "runs" / "segmenter" / "data"
+    semantic = sorted((overlay / "semantic").glob("*.png"))
+    assert len(semantic) == 40 and (overlay / "image_2").is_symlink()
+    model = load_for_inference([str(study_out / info.training.dir / "best.pt")]).model
+    matrix = np.zeros((11, 11), np.int64)
+    differs = 0
+    for path in semantic:
+        bgr = _imread(study_data / "image_2" / path.name, cv2.IMREAD_COLOR)
+        gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32) / 255
+        small = cv2.resize(gray, (96, 32), interpolation=cv2.INTER_AREA)
+        with torch.inference_mode():
+            ids = model(torch.from_numpy(small)[None, None]).argmax(1)[0].numpy().astype(np.uint8)
+        ours = _imread(path, cv2.IMREAD_UNCHANGED)
+        assert ours.shape == gray.shape
+        assert np.array_equal(ours, cv2.resize(ids, (160, 48), interpolation=cv2.INTER_NEAREST))
+        truth = _imread(study_data / "semantic" / path.name, cv2.IMREAD_UNCHANGED)
+        differs += int(not np.array_equal(ours, truth))
+        if path.stem in json.loads((study_data / "manifest.json").read_text())["split"]["test"]:
+            t = cv2.resize(truth, (96, 32), interpolation=cv2.INTER_NEAREST).astype(np.int64)
+            np.add.at(matrix, (t.ravel(), ids.astype(np.int64).ravel()), 1)
+    assert differs > 0  # the runs did not see the renderer's labels
+    union = matrix.sum(0) + matrix.sum(1) - np.diag(matrix)
+    miou = np.mean([matrix[k, k] / union[k] for k in range(11) if union[k] > 0])
+    assert info.depth_data["test"] is not None
+    assert info.depth_data["test"]["miou"] == pytest.approx(miou)
+    assert info.own_test is not None and 0 <= info.own_test["miou"] <= 1  # type: ignore[operator]
+    tables = (study_out / "tables.txt").read_text()
+    assert "The segmentation model behind seg: predicted" in tables and "mIoU" in tables
+
+
+def test_compute_matched_parts_get_the_merged_flops(study_out: Path) -> None:
+    """Each part of seed 0 trained again for round(merged epochs x merged FLOPs / its FLOPs)
+    epochs, at least the study's 2 and at most max_epochs 5."""
+    from spdnn_compiler.runtime.study.results import read_results
+
+    results = read_results(study_out)
+    ablation = results.ablation
+    assert ablation is not None and set(ablation.compute) == {"alpha", "beta"}
+    merged = results.runs["exp2"]
+    trained = merged.seeds["0"].training
+    assert trained is not None and merged.flops is not None
+    for name, method in ablation.compute.items():
+        part = ablation.networks[name]
+        assert part.flops is not None and method.flops == part.flops
+        want = min(5, max(2, round(len(trained.history) * merged.flops / part.flops)))
+        assert ablation.compute_epochs[name] == {"0": want} and set(method.seeds) == {"0"}
+        training = method.seeds["0"].training
+        assert training is not None and training.epochs == want
+        assert training.dir == f"ablation/compute/{name}/seed0"
+        assert method.kind == "compute" and method.label == f"{name} (compute-matched)"
+    tables = (study_out / "tables.txt").read_text()
+    assert "alpha (compute-matched)" in tables and "Compute-matched (" in tables
+
+
+def test_seg_data_must_be_given_and_disjoint(study_data: Path, tmp_path: Path) -> None:
+    """seg: predicted without --seg-data, with the depth data itself, or with a folder sharing
+    an image: exit status 2 before any training."""
+    path = _study(tmp_path / "spec")
+    base = ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")]
+    missing = CliRunner().invoke(main, base)
+    assert missing.exit_code == 2 and "no --seg-data was given" in missing.output
+    same = CliRunner().invoke(main, [*base, "--seg-data", str(study_data)])
+    assert same.exit_code == 2 and "is the depth data folder itself" in same.output
+    overlap = spdnnc(
+        "data",
+        "synth",
+        "--out",
+        str(tmp_path / "near"),
+        "--count",
+        "4",
+        "--size",
+        "48x160",
+        "--seed",
+        "48",
+        check=False,
+    )  # scenes 48..51: 48..50 shared
+    assert overlap.returncode == 0, overlap.stderr
+    shared = CliRunner().invoke(main, [*base, "--seg-data", str(tmp_path / "near")])
+    assert shared.exit_code == 2 and "shares 3 image(s) with the depth data" in shared.output
+    assert not (tmp_path / "o" / "runs" / "exp1").exists()

@@ -25,6 +25,7 @@ def ablation_methods(results: StudyResults) -> dict[str, Method]:
     ablation = results.ablation
     assert ablation is not None
     rows: dict[str, Method] = dict(ablation.networks)
+    rows.update({m.label: m for m in ablation.compute.values()})
     if ablation.wide is not None:
         rows[ablation.wide.label] = ablation.wide
     if ablation.voting is not None:
@@ -105,13 +106,28 @@ def ablation_lines(results: StudyResults) -> list[str]:
             f"against {cost.scratch_seconds:,.1f} s and {cost.scratch_train_flops:.3g} "
             f"FLOPs from scratch; reached the scratch model's best validation loss: {reached}."
         )
-    lines.append(
-        "Epoch-matched: every row trained the same epochs. Not run here: a compute-matched "
-        "comparison (the parts given the merged model's training FLOPs or wall time)."
-        + (
-            ""
-            if ablation.wide is not None
-            else " No widened single network was given (ablation: wide: in the study file)."
-        )
-    )
+    lines.append(compute_line(results))
+    if ablation.wide is None:
+        lines.append("No widened single network was given (ablation: wide: in the study file).")
     return lines
+
+
+def compute_line(results: StudyResults) -> str:
+    """The two comparisons' rules, and the epochs the compute-matched parts were given."""
+    ablation = results.ablation
+    assert ablation is not None
+    text = ("Epoch-matched: the parts, the voting, the widened network and the merged model "
+            "trained the same epochs (early stopping may end a run sooner).")  # fmt: skip
+    if not ablation.compute:
+        return text + (" Not run: the compute-matched comparison (ablation: compute_matched: "
+                       "in the study file).")  # fmt: skip
+    given = "; ".join(
+        f"{name} " + ", ".join(f"seed {s}: {e}" for s, e in seeds.items())
+        for name, seeds in ablation.compute_epochs.items()
+    )
+    return text + (
+        " Compute-matched ('(compute-matched)' rows): each part trained again with the merged "
+        "model's training FLOPs of the same seed, i.e. round(the epochs the merged run trained "
+        "× its FLOPs per sample / the part's), at least the epoch-matched epochs and at most "
+        f"the cap; the same recipe, samples and patience. Epochs given: {given}."
+    )

@@ -10,7 +10,8 @@ import statistics
 from .ablation import VOTING, WARM
 from .measures import network_cost, step_times, train_flops
 from .results import Ablation, Method, SeedResult, Training, WarmCost
-from .runs import Job, method_of, parts_of, train_and_eval, warm_seed
+from .runs import Job, job_for, method_of, parts_of, train_and_eval, warm_seed
+from .studyfile import RunSpec
 
 
 def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
@@ -61,6 +62,45 @@ def warm_cost(networks: dict[str, Method], warm: Method, scratch: Method) -> War
     )
 
 
+def matched_epochs(merged_flops: int | None, merged_epochs: int, part_flops: int | None,
+                   floor: int, cap: int) -> int:  # fmt: skip
+    """The epochs that give a part the merged model's training FLOPs (the same samples per
+    epoch, 3x the forward FLOPs per sample either way): round(merged epochs x merged FLOPs /
+    part FLOPs), at least ``floor`` (the epoch-matched epochs) and at most ``cap``."""
+    if not merged_flops or not part_flops:
+        return floor
+    return max(floor, min(cap, round(merged_epochs * merged_flops / part_flops)))
+
+
+Epochs = dict[str, dict[str, int]]  # spec name -> seed -> epochs
+
+
+def compute_matched(job: Job, specs: dict[str, str], merged: Method, run: RunSpec,
+                    seeds: tuple[int, ...]) -> tuple[dict[str, Method], Epochs]:  # fmt: skip
+    """Each part trained again with the merged model's training FLOPs of the same seed (the
+    epochs it actually trained, early stopping included), under ``OUT/ablation/compute/``."""
+    settings = job.study.ablation.compute_matched if job.study.ablation else None
+    assert settings is not None
+    floor = job.opts.epochs or job.study.train.epochs
+    results: dict[str, dict[str, SeedResult]] = {name: {} for name in specs}
+    epochs: Epochs = {name: {} for name in specs}
+    for seed in settings.seeds if settings.seeds is not None else seeds:
+        training = merged.seeds[str(seed)].training if str(seed) in merged.seeds else None
+        if training is None:
+            continue
+        for name, spec in specs.items():
+            _, part_flops = network_cost([spec], run.input.channels)
+            n = matched_epochs(merged.flops, len(training.history), part_flops, floor,
+                               settings.max_epochs)  # fmt: skip
+            folder = job.root / "ablation" / "compute" / name / f"seed{seed}"
+            results[name][str(seed)] = train_and_eval(job, [spec], run, folder, seed, epochs=n)
+            epochs[name][str(seed)] = n
+    methods = {name: method_of(job.study, run, "compute", results[name], [specs[name]],
+                               label=f"{name} (compute-matched)")
+               for name in specs if results[name]}  # fmt: skip
+    return methods, {k: v for k, v in epochs.items() if v}
+
+
 def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds: tuple[int, ...],
                  wide: tuple[str, str] | None = None) -> Ablation | None:  # fmt: skip
     """Each spec alone in the ablation run's setting beside the merged model, every seed; with
@@ -75,23 +115,30 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
         parts = parts_of(job, specs, run, job.root / "ablation" / "parts", seed)
         for name, result in parts.items():
             per_part[name][str(seed)] = result
-        votes[str(seed)] = _voting(job, parts, run.input.value)
+        votes[str(seed)] = _voting(job_for(job, run), parts, run.input.value)
         warms[str(seed)] = warm_seed(job, specs, run, parts, job.root / "ablation" / "warm", seed)
         if wide is not None:
             folder = job.root / "ablation" / "wide" / wide[0] / f"seed{seed}"
             wides[str(seed)] = train_and_eval(job, [wide[1]], run, folder, seed)
-    networks = {name: method_of(run, "part", per_part[name], [specs[name]], label=name)
+    networks = {name: method_of(job.study, run, "part", per_part[name], [specs[name]], label=name)
                 for name in specs}  # fmt: skip
     costs = [network_cost([s], run.input.channels) for s in specs.values()]
     voting = Method(label=VOTING, kind="voting", input=run.input.value,
                     target=run.target.value, parameters=sum(c[0] for c in costs),
                     flops=sum(c[1] for c in costs), seeds=votes)  # fmt: skip
-    warm = method_of(run, "warm", warms, list(specs.values()), label=WARM)
+    warm = method_of(job.study, run, "warm", warms, list(specs.values()), label=WARM)
     widened = None
     if wide is not None:
-        widened = method_of(run, "wide", wides, [wide[1]], label=f"{wide[0]} (one wide network)")
+        widened = method_of(
+            job.study, run, "wide", wides, [wide[1]], label=f"{wide[0]} (one wide network)"
+        )
+    compute: dict[str, Method] = {}
+    compute_epochs: Epochs = {}
+    if job.study.ablation.compute_matched is not None:
+        compute, compute_epochs = compute_matched(job, specs, runs[run.name], run, seeds)
     return Ablation(
         setting=run.name, networks=networks, wide=widened, voting=voting, warm=warm,
+        compute=compute, compute_epochs=compute_epochs,
         warm_cost=warm_cost(networks, warm, runs[run.name]),
-        step_time=step_times(specs, run, job.data, job.study.train.batch_size),
+        step_time=step_times(specs, run, job_for(job, run).data, job.study.train.batch_size),
     )  # fmt: skip

@@ -97,13 +97,23 @@ def _scratch(results: StudyResults) -> dict[str, Method]:
     return {k: m for k, m in results.runs.items() if m.kind == "scratch"}
 
 
+def labels_of(results: StudyResults, method: Method) -> str | None:
+    """The labels a gray+seg method was fed (older results: the study's ``seg``); None for gray."""
+    if method.input != "gray+seg":
+        return None
+    return method.seg or results.seg
+
+
 def _pairs(results: StudyResults, field: str, better: str, worse: str) -> Iterator[tuple[str, str]]:
-    """Scratch runs equal in everything but ``field`` (better value, worse value)."""
+    """Scratch runs equal in everything but ``field`` (better value, worse value); for the
+    target, two gray+seg runs must also have been fed the same labels."""
     runs = _scratch(results)
     other = "target" if field == "input" else "input"
     for ka, ma in runs.items():
         for kb, mb in runs.items():
             same = getattr(ma, other) == getattr(mb, other)
+            if field == "target":
+                same = same and labels_of(results, ma) == labels_of(results, mb)
             if same and getattr(ma, field) == better and getattr(mb, field) == worse:
                 yield ka, kb
 
@@ -137,6 +147,18 @@ def merged_claims(results: StudyResults) -> list[Claim]:
             (parts[best].label, parts[best]),
         )
     ]
+    if ablation.compute:
+        matched = ablation.compute
+        top = max(matched, key=lambda k: matched[k].mean(TRUTH)[METRIC] or -1e9)
+        claims.append(
+            compare(
+                "merged-vs-best-part-compute",
+                f"{title}, given its training FLOPs: the best compute-matched part ({top})",
+                PAPER["merged"],
+                merged,
+                (matched[top].label, matched[top]),
+            )
+        )
     if ablation.wide is not None:
         claims.append(
             compare(
@@ -168,16 +190,20 @@ def merged_claims(results: StudyResults) -> list[Claim]:
 
 def target_claims(results: StudyResults) -> list[Claim]:
     """The post-processed target beats the raw one, with and without segmentation."""
-    claims = [
-        compare(
-            f"post-vs-raw-{results.runs[a].input}",
-            f"Post-processed beats raw targets ({results.runs[a].input} input)",
-            PAPER["post"],
-            _named(results, a),
-            _named(results, b),
+    claims = []
+    for a, b in _pairs(results, "target", "post", "raw"):
+        labels = labels_of(results, results.runs[a])
+        what = f"{results.runs[a].input}" + (f", {labels} labels" if labels else "")
+        suffix = "" if labels in (None, results.seg) else f"-{labels}"
+        claims.append(
+            compare(
+                f"post-vs-raw-{results.runs[a].input}{suffix}",
+                f"Post-processed beats raw targets ({what} input)",
+                PAPER["post"],
+                _named(results, a),
+                _named(results, b),
+            )
         )
-        for a, b in _pairs(results, "target", "post", "raw")
-    ]
     if not claims:
         claims.append(
             skipped(
@@ -196,26 +222,20 @@ def segmentation_claims(results: StudyResults) -> list[Claim]:
     claims = []
     for labels in ("exact", "predicted"):
         cid, title = f"seg-{labels}", f"Segmentation ({labels} labels) helps"
-        if results.seg != labels:
+        mine = [(a, b) for a, b in pairs if labels_of(results, results.runs[a]) == labels]
+        if not mine:
             reason = (
-                "the study fed the renderer's exact labels (seg: exact); predicted labels "
-                "need a segmentation model, which this study has none of"
+                "no gray+seg run was fed the segmenter's labels (seg: predicted, with a "
+                "segmenter: block and --seg-data)"
                 if labels == "predicted"
-                else "the study fed predicted labels (seg: predicted); the exact-label upper "
-                "bound was not run"
+                else "no gray+seg run was fed the renderer's exact labels (seg: exact, the "
+                "upper bound)"
             )
+            if not pairs:
+                reason = "no two scratch runs differ only in gray vs gray+seg input"
             claims.append(skipped(cid, title, PAPER["seg"], reason))
             continue
-        if not pairs:
-            claims.append(
-                skipped(
-                    cid,
-                    title,
-                    PAPER["seg"],
-                    "no two scratch runs differ only in gray vs gray+seg input",
-                )
-            )
-        for a, b in pairs:
+        for a, b in mine:
             claims.append(
                 compare(
                     f"{cid}-{results.runs[a].target}",

@@ -53,6 +53,12 @@ def experiment_group() -> None:
     "ablation setting) and time merged against separate training steps.",
 )
 @click.option(
+    "--seg-data",
+    type=click.Path(file_okay=False),
+    help="seg: predicted: the segmenter's data folder (spdnnc data synth with another --seed; "
+    "scenes disjoint from --data).",
+)
+@click.option(
     "--rerun-changed",
     is_flag=True,
     help="Train again a finished run whose settings, data or model differ from what the study "
@@ -69,6 +75,7 @@ def experiment_run_command(
     seeds: tuple[int, ...] | None,
     limit: int | None,
     ablation: bool,
+    seg_data: str | None,
     rerun_changed: bool,
     device: str,
     threads: int | None,
@@ -82,7 +89,8 @@ def experiment_run_command(
     from .runs import StudyOptions
 
     set_threads(threads)
-    options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed)
+    options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed,
+                           seg_data)  # fmt: skip
     try:
         run_study(study, data, out, options, echo)
     except KeyboardInterrupt:

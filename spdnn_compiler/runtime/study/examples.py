@@ -12,7 +12,7 @@ from ..data.camera import MAX_DEPTH
 from ..data.dataset import DepthDataset
 from ..data.io import write_png, write_png16
 from .results import Example, Method
-from .studyfile import Study
+from .runs import Job, job_for
 
 
 def _png_depth(path: Path, depth: torch.Tensor, root: Path) -> str:
@@ -20,12 +20,13 @@ def _png_depth(path: Path, depth: torch.Tensor, root: Path) -> str:
     return path.relative_to(root).as_posix()
 
 
-def examples(study: Study, runs: dict[str, Method], data: str, size: tuple[int, int],
-             root: Path) -> list[Example]:  # fmt: skip
-    """A few test images with the truth, the stereo target and every run's prediction."""
+def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[Example]:
+    """A few test images with the truth, the stereo target and every run's prediction (a
+    gray+seg run on predicted labels sees them here too)."""
     from ..infer.evaluate import predict_batch
     from ..train.model import load_for_inference
 
+    study, data, root = job.study, job.data, job.root
     if not study.examples:
         return []
     base = DepthDataset(data, "test", "gray", "post", size)
@@ -46,7 +47,7 @@ def examples(study: Study, runs: dict[str, Method], data: str, size: tuple[int, 
         if not trainings:
             continue
         model = load_for_inference([str(root / trainings[0].dir / "best.pt")])
-        dataset = DepthDataset(data, "test", run.input, "post", size)
+        dataset = DepthDataset(job_for(job, run).data, "test", run.input, "post", size)
         for index, entry in enumerate(entries):
             pred = predict_batch(model.model, dataset[index]["input"][None])
             path = root / "examples" / str(entry["name"]) / f"{run.name}.png"

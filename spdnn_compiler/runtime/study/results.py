@@ -29,11 +29,11 @@ from pydantic import (
 from ...errors import DataError, Location
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
+from .numbers import number_problem
 
 FORMAT, VERSION = "spdnnc-study", 2
 RESULTS = "results.json"
 MAX_RESULTS_BYTES = 64 << 20
-MAX_INT = 2**53  # JSON integers beyond this are no count of a study (nor exact as a float)
 NO_SEED = "none"  # the one "seed" of a deterministic method
 Truth = Literal["exact", "lidar", "stereo"]
 Verdict = Literal["held", "not established", "contradicted", "skipped"]
@@ -119,7 +119,7 @@ class Method(_Model):
     """A model or a baseline compared in the tables."""
 
     label: Annotated[str, Field(max_length=200)]
-    kind: Literal["scratch", "warm", "part", "wide", "voting", "prior", "stereo"]
+    kind: Literal["scratch", "warm", "part", "compute", "wide", "voting", "prior", "stereo"]
     input: Literal["gray", "gray+seg"] | None = None
     seg: Literal["exact", "predicted"] | None = None  # gray+seg: the labels it was fed
     target: Literal["post", "raw", "exact", "lidar"] | None = None
@@ -189,6 +189,10 @@ class Ablation(_Model):
     warm: Method | None = None
     warm_cost: WarmCost | None = None
     step_time: StepTime | None = None
+    # Each part given the merged model's training FLOPs (kind "compute"), by spec name; the
+    # epochs each was given per seed.
+    compute: dict[str, Method] = Field(default_factory=dict)
+    compute_epochs: dict[str, dict[str, Count]] = Field(default_factory=dict)
 
 
 class Example(_Model):
@@ -347,28 +351,6 @@ def read_results(study_dir: str | Path) -> StudyResults:
         raise DataError("results.json: a number in the file is too long to be read", where,
                         hint=hint) from None  # fmt: skip
     return validate_results(data, where, hint)
-
-
-def number_problem(data: Any) -> str | None:
-    """Where the document holds a number no study writes, in words, or None: an integer
-    beyond ±2**53 (such as 10**60, which no float holds exactly and 10**400, which none holds
-    at all) or a float that is not finite (NaN, Infinity, 1e999)."""
-    stack: list[tuple[Any, tuple[Any, ...]]] = [(data, ())]
-    while stack:
-        value, loc = stack.pop()
-        if isinstance(value, dict):
-            stack.extend((v, (*loc, k)) for k, v in value.items())
-        elif isinstance(value, list):
-            stack.extend((v, (*loc, i)) for i, v in enumerate(value))
-        elif isinstance(value, bool):
-            continue
-        elif isinstance(value, int) and abs(value) > MAX_INT:
-            digits = len(str(abs(value))) if abs(value) < 10**4000 else "over 4000"
-            return (f"{_field(loc)}: an integer of {digits} digits is out of range (at most "
-                    f"2**53 = {MAX_INT:,})")  # fmt: skip
-        elif isinstance(value, float) and not math.isfinite(value):
-            return f"{_field(loc)}: {value} is not a finite number"
-    return None
 
 
 def validate_results(data: Any, where: Location, hint: str) -> StudyResults:

@@ -6,6 +6,9 @@ Layout of the study folder OUT:
     runs/<run>/parts/<spec>/seed<k>/    kind: warm: each spec trained alone first
     ablation/parts/<spec>/seed<k>/      each spec alone in the ablation's setting, every seed
     ablation/warm/seed<k>/              the merged model warm-started from those parts
+    ablation/compute/<spec>/seed<k>/    each spec alone with the merged model's training FLOPs
+    runs/segmenter/run/, data/          seg: predicted: the segmenter and the depth data with
+                                        its labels (links + semantic/)
     examples/<image>/                   input, truth, stereo and each run's prediction
     results.json                        :class:`.results.StudyResults`, read by spdnnc report
     tables.txt                          the same tables as the report, as text
@@ -23,8 +26,9 @@ from typing import Any
 
 import torch
 
+from ...errors import Location, ModelError
 from ...fileio import write_atomic
-from .results import Method, StudyResults
+from .results import Method, SegmenterInfo, StudyResults
 from .runs import (
     Echo,
     Job,
@@ -51,7 +55,7 @@ def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[
             else:
                 per_seed[str(seed)] = train_and_eval(job, list(specs.values()), run,
                                                      home / f"seed{seed}", seed)  # fmt: skip
-        runs[run.name] = method_of(run, run.kind, per_seed, list(specs.values()))
+        runs[run.name] = method_of(job.study, run, run.kind, per_seed, list(specs.values()))
     return runs
 
 
@@ -98,6 +102,9 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     root.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     job = Job(study, opts, data, root, data_fingerprint(data), echo)
+    segmenter = None
+    if study.predicted:
+        job, segmenter = _with_labels(job, base, path)
     seeds = opts.seeds or tuple(study.seeds)
     runs = study_runs(job, specs, seeds)
     size = _size(job, runs)
@@ -108,12 +115,12 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
         settings=_settings(study, opts, seeds), versions=versions(),
         data=measures.data_info(data, size, job.fingerprint),
         model=measures.model_info(list(specs.values()), names, root),
-        seg=study.seg, runs=runs,
+        seg=study.seg, segmenter=segmenter, runs=runs,
         baselines={**baselines.prior_baselines(data, size),
                    **baselines.stereo_baselines(data, size)},
         best=max(runs, key=lambda n: runs[n].mean("exact")["psnr"] or -1e9),
         speed=measures.model_speed(list(specs.values()), data),
-        examples=examples(study, runs, data, size, root),
+        examples=examples(job, runs, size),
         ablation=run_ablation(job, specs, runs, seeds, wide_spec) if opts.ablation else None,
     )  # fmt: skip
     results = results.model_copy(update={"claims": study_claims(results),
@@ -124,6 +131,24 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     echo(tables)
     echo(f"wrote: {root / 'results.json'}, {root / 'tables.txt'}")
     return results
+
+
+def _with_labels(job: Job, base: Path, path: str) -> tuple[Job, SegmenterInfo]:
+    """The job with the segmenter's predicted labels (seg: predicted)."""
+    from dataclasses import replace
+
+    from .segmenter import run_segmenter
+
+    if job.opts.seg_data is None:
+        raise ModelError(
+            "the study feeds predicted labels (seg: predicted) but no --seg-data was given",
+            Location(path),
+            hint="render scenes disjoint from --data (spdnnc data synth --seed <another>) and "
+            "pass them as --seg-data; or use seg: exact",
+        )
+    job.echo(f"segmentation model on {job.opts.seg_data} (seg: predicted)")
+    info, labels = run_segmenter(job, base, job.opts.seg_data)
+    return replace(job, labels=labels), info
 
 
 def _size(job: Job, runs: dict[str, Method]) -> tuple[int, int]:

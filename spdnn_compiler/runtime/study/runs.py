@@ -14,12 +14,13 @@ import os
 import shutil
 import statistics
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from ...errors import DataError, Location, ModelError
 from ...fileio import write_atomic
+from ..data.inputs import Inputs
 from ..infer.evaluate import TRUTHS, evaluate_model
 from ..train.config import TrainConfig
 from .results import Method, SeedResult, Training
@@ -40,6 +41,15 @@ class StudyOptions:
     device: str = "auto"
     threads: int | None = None
     rerun_changed: bool = False
+    seg_data: str | None = None  # seg: predicted: the segmenter's data folder
+
+
+@dataclass(frozen=True)
+class Labels:
+    """The depth data with predicted labels (:mod:`.segmenter`) and its fingerprint."""
+
+    data: str
+    fingerprint: str
 
 
 @dataclass(frozen=True)
@@ -52,6 +62,20 @@ class Job:
     root: Path
     fingerprint: str
     echo: Echo
+    labels: Labels | None = None  # seg: predicted
+
+
+def job_for(job: Job, run: RunSpec) -> Job:
+    """The job as ``run`` sees it: a gray+seg run on predicted labels reads the overlay folder."""
+    if run.input is not Inputs.GRAY_SEG or job.study.seg_of(run) != "predicted":
+        return job
+    if job.labels is None:
+        raise ModelError(
+            f"run '{run.name}' asks for predicted labels, but the study has no segmenter",
+            Location(job.study.name),
+            hint="give the study file a segmenter: block and pass --seg-data",
+        )
+    return replace(job, data=job.labels.data, fingerprint=job.labels.fingerprint)
 
 
 def data_fingerprint(data: str) -> str:
@@ -109,8 +133,8 @@ def stamp_changes(old: dict[str, str], new: dict[str, str]) -> list[str]:
 
 
 def _config(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
-            init: str | None) -> TrainConfig:  # fmt: skip
-    settings = job.study.train.overridden(epochs=job.opts.epochs, limit=job.opts.limit)
+            init: str | None, epochs: int | None = None) -> TrainConfig:  # fmt: skip
+    settings = job.study.train.overridden(epochs=epochs or job.opts.epochs, limit=job.opts.limit)
     return TrainConfig.model_validate({
         **settings.model_dump(), "data": job.data, "out": str(folder), "model": list(specs),
         "input": run.input, "target": run.target, "seed": seed, "device": job.opts.device,
@@ -118,7 +142,7 @@ def _config(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
     })  # fmt: skip
 
 
-def _read_eval(done: Path) -> dict[str, Any]:
+def read_eval(done: Path) -> dict[str, Any]:
     with done.open("rb") as handle:
         raw = handle.read(MAX_EVAL_BYTES + 1)
     try:
@@ -135,7 +159,7 @@ def _recorded_stamp(folder: Path) -> dict[str, str] | None:
     """The stamp of what the folder holds: from eval.json, else from last.pt's config."""
     done = folder / "eval.json"
     if done.is_file():
-        stamp = _read_eval(done).get("training", {}).get("stamp")
+        stamp = read_eval(done).get("training", {}).get("stamp")
         return stamp if isinstance(stamp, dict) else {}
     if (folder / "last.pt").is_file():
         from ..train.checkpoint import load
@@ -170,21 +194,22 @@ def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
 
 
 def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
-                   init: str | None = None) -> SeedResult:  # fmt: skip
+                   init: str | None = None, epochs: int | None = None) -> SeedResult:  # fmt: skip
     """One training run (reused when finished and unchanged, resumed when interrupted) and its
-    evaluation against every truth, per image."""
+    evaluation against every truth, per image; ``epochs`` overrides the study's."""
     from ..train.model import load_for_inference
     from ..train.run import train_run
     from .measures import plan_for
 
-    cfg = _config(job, specs, run, folder, seed, init)
+    job = job_for(job, run)
+    cfg = _config(job, specs, run, folder, seed, init, epochs)
     plan = plan_for(tuple(specs), run.input.channels)
     stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint)
     check_reuse(job, folder, stamp)
     done = folder / "eval.json"
     if done.is_file():
         job.echo(f"{folder}: finished, unchanged, reused")
-        return SeedResult.model_validate(_read_eval(done))
+        return SeedResult.model_validate(read_eval(done))
     resume = (folder / "last.pt").is_file()
     job.echo(f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
              f"seed {seed}, {cfg.epochs} epochs)")  # fmt: skip
@@ -202,7 +227,7 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
         train_seconds=sum(float(r["seconds"]) for r in history),
         samples_per_s=statistics.median(float(r["samples_per_s"]) for r in history),
         converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
-        samples=_samples(job.data, cfg), stamp=stamp,
+        samples=train_samples(job.data, cfg), stamp=stamp,
     )  # fmt: skip
     result = SeedResult(
         eval={t: e.metrics for t, e in evals.items()},
@@ -213,7 +238,7 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
     return result
 
 
-def _samples(data: str, cfg: TrainConfig) -> int:
+def train_samples(data: str, cfg: TrainConfig) -> int:
     """Training samples per epoch."""
     from ..data.sources import open_source
 
@@ -221,8 +246,8 @@ def _samples(data: str, cfg: TrainConfig) -> int:
     return min(count, cfg.limit) if cfg.limit else count
 
 
-def method_of(run: RunSpec, kind: str, seeds: dict[str, SeedResult], specs: list[str],
-              label: str | None = None) -> Method:  # fmt: skip
+def method_of(study: Study, run: RunSpec, kind: str, seeds: dict[str, SeedResult],
+              specs: list[str], label: str | None = None) -> Method:  # fmt: skip
     """A trained method: its seeds and its cost (parameters, FLOPs per sample)."""
     from .measures import network_cost
 
@@ -231,6 +256,7 @@ def method_of(run: RunSpec, kind: str, seeds: dict[str, SeedResult], specs: list
         label=label or run.title,
         kind=kind,
         input=run.input.value,
+        seg=study.seg_of(run) if run.input is Inputs.GRAY_SEG else None,
         target=run.target.value,
         parameters=params,
         flops=flops,

@@ -43,6 +43,7 @@ class RunSpec(_Strict):
     input: Annotated[Inputs, Field(strict=False)] = Inputs.GRAY
     target: Annotated[Target, Field(strict=False)] = Target.POST
     kind: Literal["scratch", "warm"] = "scratch"  # warm: from the specs trained alone first
+    seg: Literal["exact", "predicted"] | None = None  # gray+seg: the labels (default: the study's)
 
     @property
     def title(self) -> str:
@@ -50,12 +51,29 @@ class RunSpec(_Strict):
         return self.label or self.name
 
 
+class ComputeMatched(_Strict):
+    """The parts trained again, each given the merged model's training FLOPs (docs/study.md)."""
+
+    seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] | None = Field(None, max_length=16)
+    max_epochs: int = Field(1000, ge=1, le=100_000)  # the cap of a part's epochs
+
+
 class Ablation(_Strict):
     """Train each spec alone in the setting of one run (and, with ``wide``, one network widened
-    to the merged model's parameter count)."""
+    to the merged model's parameter count; with ``compute_matched``, each part again with the
+    merged model's training FLOPs)."""
 
     run: Name
     wide: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+    compute_matched: ComputeMatched | None = None
+
+
+class Segmenter(_Strict):
+    """The segmentation model of ``seg: predicted``: a spec with one linear output filter per
+    class, trained (``--task segmentation``) on the ``--seg-data`` folder."""
+
+    spec: Annotated[str, Field(min_length=1, max_length=4096)]
+    epochs: int | None = Field(None, ge=1, le=100_000)  # default: the study's
 
 
 class Study(_Strict):
@@ -71,6 +89,7 @@ class Study(_Strict):
     ablation: Ablation | None = None
     examples: int = Field(3, ge=0, le=16)
     seg: Literal["exact", "predicted"] = "exact"  # the labels gray+seg runs see
+    segmenter: Segmenter | None = None
 
     @model_validator(mode="after")
     def _names(self) -> Study:
@@ -81,10 +100,14 @@ class Study(_Strict):
         clash = name_clash(names, "run")
         if clash:
             raise ValueError(clash)
-        if self.seg == "predicted":
+        seg_only = [r.name for r in self.runs if r.seg is not None and r.input != Inputs.GRAY_SEG]
+        if seg_only:
+            raise ValueError(f"run '{seg_only[0]}': seg: applies to gray+seg runs only")
+        if self.segmenter is None and any(self.seg_of(r) == "predicted" for r in self.runs
+                                          if r.input == Inputs.GRAY_SEG):  # fmt: skip
             raise ValueError(
-                "seg: predicted needs a segmentation model, which this spdnnc does not train "
-                "yet; use seg: exact (the renderer's labels, an upper bound)"
+                "seg: predicted needs a segmenter: block (spec: a segmentation spec such as "
+                "../specs/seg/segmenter.yaml), trained on --seg-data"
             )
         if self.ablation and self.ablation.run not in names:
             raise ValueError(f"ablation.run '{self.ablation.run}' is not one of the runs")
@@ -92,9 +115,19 @@ class Study(_Strict):
             raise ValueError("seeds must be distinct")
         return self
 
+    def seg_of(self, run: RunSpec) -> Literal["exact", "predicted"]:
+        """The labels a gray+seg run is fed: its own ``seg:``, else the study's."""
+        return run.seg or self.seg
+
+    @property
+    def predicted(self) -> bool:
+        """True when some gray+seg run is fed the segmenter's labels."""
+        return any(self.seg_of(r) == "predicted" for r in self.runs if r.input == Inputs.GRAY_SEG)
+
 
 # Names the runner gives its own folders and rows: no run or spec may take one (any case).
-RESERVED = frozenset({"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none"})
+RESERVED = frozenset({"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none",
+                      "segmenter"})  # fmt: skip
 
 
 def name_clash(names: list[str], what: str) -> str | None:
@@ -124,6 +157,8 @@ def spec_names(study: Study, base: Path, source: Source) -> list[str]:
                                                    enumerate(study.specs)]  # fmt: skip
     if study.ablation is not None and study.ablation.wide is not None:
         files.append((study.ablation.wide, ("ablation", "wide")))
+    if study.segmenter is not None:  # checked to exist and parse; not a part of the model
+        _check_spec(base, study.segmenter.spec, source.locate(("segmenter", "spec")))
     for spec, loc in files:
         path, where = base / spec, source.locate(loc)
         if not path.is_file():
@@ -138,6 +173,18 @@ def spec_names(study: Study, base: Path, source: Source) -> list[str]:
     if clash:
         raise SpecError(clash, source.locate(("specs",)), hint="rename the spec's name: key")
     return names
+
+
+def _check_spec(base: Path, spec: str, where: Location) -> None:
+    from ...spec import parse_spec
+
+    path = base / spec
+    if not path.is_file():
+        raise SpecError(f"spec file not found: {spec[:200]}", where,
+                        hint="spec paths are relative to the study file")  # fmt: skip
+    if path.stat().st_size > MAX_STUDY_BYTES:
+        raise SpecError("the spec file is larger than 1 MB", where)
+    parse_spec(path.read_text(encoding="utf-8"), str(path))
 
 
 def _error(exc: ValidationError, source: Source) -> SpecError:
@@ -161,8 +208,12 @@ def _allowed(loc: tuple[object, ...]) -> list[str]:
         model = TrainSettings
     elif loc[:1] == ("runs",):
         model = RunSpec
+    elif loc[:2] == ("ablation", "compute_matched"):
+        model = ComputeMatched
     elif loc[:1] == ("ablation",):
         model = Ablation
+    elif loc[:1] == ("segmenter",):
+        model = Segmenter
     return sorted(model.model_fields)
 
 

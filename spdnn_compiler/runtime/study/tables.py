@@ -11,6 +11,7 @@ from . import paper_numbers as paper
 from .ablation import ablation_table
 from .convergence import runs_table
 from .results import Claim, Metrics, StudyResults
+from .segtable import segmenter_table
 from .tablemodel import (
     Cell,
     Column,
@@ -211,6 +212,9 @@ def all_tables(results: StudyResults) -> list[Table]:
               experiment_table(results, "stereo", "table3", "Table 3"),
               stereo_table(results, "exact", "table4-exact"),
               stereo_table(results, "lidar", "table4-lidar"), kitti_table(results)]  # fmt: skip
+    seg = segmenter_table(results)
+    if seg is not None:
+        tables.append(seg)
     if results.ablation is not None:
         tables.append(ablation_table(results))
     tables.append(runs_table(results))

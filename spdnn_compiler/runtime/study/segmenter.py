@@ -1,0 +1,260 @@
+"""``seg: predicted``: the study's segmentation model and the labels it predicts for the depth data.
+
+The segmenter (a spec with one linear output filter per class, ``spdnnc train --task
+segmentation``) is trained on a *second* data folder (``--seg-data``) whose scenes are disjoint
+from the depth data's: no image of one folder is byte-identical to an image of the other
+(:func:`check_disjoint`), and the folders differ. Its ``best.pt`` then predicts a class-id map
+for every image of the depth data (all splits: the gray+seg runs train, validate and test on
+predicted labels alike). The maps are written as 8-bit PNGs at each image's own size (nearest
+neighbour) into ``OUT/runs/segmenter/data/semantic/``; the other entries of that folder are links to
+the depth data folder's, so the data layer reads that folder as the depth data with predicted
+labels in place of the renderer's. Its mIoU is measured on its own test split and, against the
+renderer's labels, on each split of the depth data.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import statistics
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ...errors import DataError, Location
+from ...fileio import write_atomic
+from ..data.classes import NUM_CLASSES
+from ..data.inputs import Inputs
+from ..train.config import TrainConfig
+from .results import SegmenterInfo, Training
+from .runs import Job, Labels, check_reuse, read_eval, stamp_of, train_samples
+from .studyfile import Study
+
+FOLDER = "runs/segmenter"  # the segmenter's run (run/) and the overlay data folder (data/)
+MAX_IMAGE_BYTES = 64 << 20
+BATCH = 16
+SKIPPED = frozenset({"semantic", ".cache"})  # not linked into the overlay
+
+
+def _image_digests(data: str) -> dict[str, str]:
+    """sha256 of every left image of a data folder, by digest -> sample name."""
+    from ..data.sources import open_source
+
+    source = open_source(Path(data))
+    out = {}
+    for name, sample in source.samples.items():
+        with Path(sample.left).open("rb") as handle:
+            out[hashlib.sha256(handle.read(MAX_IMAGE_BYTES)).hexdigest()] = name
+    return out
+
+
+def check_disjoint(data: str, seg_data: str) -> None:
+    """DataError unless the two folders differ and share no left image (byte for byte)."""
+    where = Location(str(seg_data))
+    if Path(seg_data).resolve() == Path(data).resolve():
+        hint = "render other scenes: spdnnc data synth --seed <another seed>"
+        raise DataError("--seg-data is the depth data folder itself", where, hint=hint)
+    shared = set(_image_digests(data)) & set(digests := _image_digests(seg_data))
+    if shared:
+        example = digests[sorted(shared)[0]]
+        raise DataError(
+            f"--seg-data shares {len(shared)} image(s) with the depth data (e.g. {example[:80]})",
+            where,
+            hint="the segmenter must be trained on scenes disjoint from the depth data's; scene "
+            "i of spdnnc data synth is drawn from seed + i, so pick a --seed at least the depth "
+            "data's seed plus its --count",
+        )
+
+
+def _config(job: Job, study: Study, base: Path, seg_data: str) -> TrainConfig:
+    assert study.segmenter is not None
+    settings = study.train.overridden(epochs=study.segmenter.epochs or job.opts.epochs,
+                                      limit=job.opts.limit)  # fmt: skip
+    return TrainConfig.model_validate({
+        **settings.model_dump(), "data": seg_data, "out": str(job.root / FOLDER / "run"),
+        "model": [str(base / study.segmenter.spec)], "task": "segmentation", "input": "gray",
+        "target": "exact", "seed": (job.opts.seeds or study.seeds)[0],
+        "device": job.opts.device, "threads": job.opts.threads,
+    })  # fmt: skip
+
+
+def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Training:
+    """The segmenter's run under ``OUT/runs/segmenter/run/`` (reused when finished and
+    unchanged)."""
+    from ..train.checkpoint import load
+    from ..train.run import train_run
+    from .measures import plan_for
+    from .runs import data_fingerprint
+
+    cfg = _config(job, study, base, seg_data)
+    folder = Path(cfg.out)
+    plan = plan_for(tuple(cfg.model), 1)
+    stamp = stamp_of(cfg, plan.source_sha256, data_fingerprint(seg_data))
+    check_reuse(job, folder, stamp)
+    done = folder / "eval.json"
+    if done.is_file():
+        job.echo(f"{folder}: finished, unchanged, reused")
+        return Training.model_validate(read_eval(done)["training"])
+    resume = (folder / "last.pt").is_file()
+    job.echo(f"{folder}: {'resuming' if resume else 'training'} the segmenter ({cfg.epochs} "
+             "epochs)")  # fmt: skip
+    train_run(cfg, 1, resume, job.echo, plan=plan)
+    last = load(folder / "last.pt")
+    training = Training(
+        dir=folder.relative_to(job.root).as_posix(), history=last.history,
+        train_seconds=sum(float(r["seconds"]) for r in last.history),
+        samples_per_s=statistics.median(float(r["samples_per_s"]) for r in last.history),
+        converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
+        samples=train_samples(seg_data, cfg), stamp=stamp,
+    )  # fmt: skip
+    write_atomic(done, json.dumps({"training": training.model_dump(mode="json")}) + "\n")
+    return training
+
+
+def predictions(model: torch.nn.Module, data: str, names: list[str], size: tuple[int, int]
+                ) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:  # fmt: skip
+    """(name, predicted class ids (h,w) uint8 at the model's size, the image's own (H, W))."""
+    from ..data.inputs import model_input, read_gray_unit
+    from ..data.sources import open_source
+
+    source = open_source(Path(data))
+    for start in range(0, len(names), BATCH):
+        chunk = names[start : start + BATCH]
+        grays = [read_gray_unit(source.samples[n].left, photo_only=True) for n in chunk]
+        x = torch.from_numpy(np.stack([model_input(g, None, size) for g in grays]))
+        with torch.inference_mode():
+            ids = model(x).argmax(1).to(torch.uint8).numpy()
+        for name, gray, pred in zip(chunk, grays, ids, strict=True):
+            yield name, pred, (int(gray.shape[0]), int(gray.shape[1]))
+
+
+def _truth(data: str, name: str, size: tuple[int, int]) -> np.ndarray | None:
+    """The renderer's class ids of ``name`` at ``size`` (nearest), or None without any."""
+    import cv2
+
+    from ..data.io import read_labels
+    from ..data.sources import open_source
+
+    source = open_source(Path(data))
+    if source.seg_folder is None or not source.segmentation_path(name).is_file():
+        return None
+    labels = read_labels(source.segmentation_path(name))
+    return cv2.resize(labels, (size[1], size[0]), interpolation=cv2.INTER_NEAREST)
+
+
+def _add(matrix: np.ndarray, pred: np.ndarray, truth: np.ndarray | None) -> None:
+    if truth is not None:
+        t = np.clip(truth.astype(np.int64), 0, NUM_CLASSES - 1).ravel()
+        cells = np.bincount(t * NUM_CLASSES + pred.astype(np.int64).ravel(),
+                            minlength=NUM_CLASSES**2)  # fmt: skip
+        matrix += cells.reshape(NUM_CLASSES, NUM_CLASSES)
+
+
+def _scores(matrix: np.ndarray) -> dict[str, float | None] | None:
+    from ..train.segmentation import iou
+
+    return iou(torch.from_numpy(matrix)) if matrix.sum() else None
+
+
+def own_test_scores(model: torch.nn.Module, seg_data: str, size: tuple[int, int]
+                    ) -> dict[str, float | None] | None:  # fmt: skip
+    """Per-class IoU, mIoU and pixel accuracy on the segmenter's own test split."""
+    from ..data.sources import open_source
+
+    matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
+    for name, pred, _ in predictions(model, seg_data, open_source(Path(seg_data)).names("test"),
+                                     size):  # fmt: skip
+        _add(matrix, pred, _truth(seg_data, name, size))
+    return _scores(matrix)
+
+
+def _link_overlay(source_root: Path, overlay: Path) -> None:
+    """``overlay`` as links to every entry of ``source_root`` but ``semantic/`` and ``.cache``."""
+    overlay.mkdir(parents=True, exist_ok=True)
+    for entry in sorted(source_root.iterdir()):
+        if entry.name in SKIPPED or entry.name.startswith(".tmp"):
+            continue
+        link = overlay / entry.name
+        if link.is_symlink() and os.readlink(link) == str(entry.resolve()):
+            continue
+        if link.is_symlink() or link.is_file():
+            link.unlink()
+        elif link.exists():
+            shutil.rmtree(link)
+        link.symlink_to(entry.resolve(), target_is_directory=entry.is_dir())
+
+
+def labels_digest(folder: Path) -> str:
+    """sha256 over the names and bytes of the label PNGs of ``folder``."""
+    digest = hashlib.sha256()
+    for path in sorted(folder.glob("*.png")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def write_labels(job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
+                 ) -> tuple[Labels, dict[str, dict[str, float | None] | None]]:  # fmt: skip
+    """The overlay folder with predicted labels for every image of the depth data (reused when
+    ``key``, the segmenter's and data's identity, is unchanged) and the labels' scores against
+    the renderer's per split."""
+    import cv2
+
+    from ..data.io import write_png
+    from ..data.sources import open_source
+
+    source = open_source(Path(job.data))
+    overlay = job.root / FOLDER / "data"
+    record = overlay / "labels.json"
+    semantic = overlay / "semantic"
+    old = json.loads(record.read_text()) if record.is_file() else {}
+    if old.get("key") != key or old.get("digest") != labels_digest(semantic):
+        job.echo(f"{overlay}: writing the segmenter's labels for {len(source.samples)} images")
+        _link_overlay(source.root, overlay)
+        tmp = overlay / ".tmp-semantic"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        scores = {}
+        for split in ("train", "val", "test"):
+            matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
+            for name, pred, (h, w) in predictions(model, job.data, source.names(split), size):
+                full = cv2.resize(pred, (w, h), interpolation=cv2.INTER_NEAREST)
+                write_png(tmp / f"{name}.png", full)
+                _add(matrix, pred, _truth(job.data, name, size))
+            scores[split] = _scores(matrix)
+        shutil.rmtree(semantic, ignore_errors=True)
+        tmp.rename(semantic)
+        old = {"key": key, "digest": labels_digest(semantic), "scores": scores}
+        write_atomic(record, json.dumps(old, sort_keys=True) + "\n")
+    fingerprint = hashlib.sha256(f"{job.fingerprint} {old['digest']}".encode()).hexdigest()
+    return Labels(str(overlay), fingerprint), old["scores"]
+
+
+def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:
+    """Train (or reuse) the segmenter, score it, write the depth data's predicted labels."""
+    from ..train.model import load_for_inference
+    from .measures import data_info, network_cost
+
+    study = job.study
+    assert study.segmenter is not None
+    check_disjoint(job.data, seg_data)
+    training = train_segmenter(job, study, base, seg_data)
+    best = job.root / training.dir / "best.pt"
+    loaded = load_for_inference([str(best)])
+    key = hashlib.sha256(best.read_bytes()).hexdigest() + " " + job.fingerprint
+    labels, scores = write_labels(job, loaded.model, loaded.size, key)
+    from ...spec import parse_spec
+
+    spec = str(base / study.segmenter.spec)
+    params, flops = network_cost([spec], Inputs.GRAY.channels)
+    folder = data_info(seg_data, loaded.size, "")
+    info = SegmenterInfo(
+        label=parse_spec(Path(spec).read_text(encoding="utf-8"), spec).name,
+        data=folder.name, train=folder.train, val=folder.val, test=folder.test,
+        parameters=params, flops=flops, training=training,
+        own_test=own_test_scores(loaded.model, seg_data, loaded.size), depth_data=scores,
+    )  # fmt: skip
+    return info, labels
