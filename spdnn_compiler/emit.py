@@ -185,6 +185,23 @@ def _forward(graph: Graph) -> list[str]:
     return lines
 
 
+def _graph_rows(graph: Graph) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The NODES and EDGES tables the emitted module carries, as plain tuples."""
+    nodes = tuple(
+        (
+            n.name,
+            n.label,
+            n.distance,
+            n.networks,
+            n.shape or (),
+            tuple((p.network, p.layer, p.id) for p in n.provenance),
+        )
+        for n in graph.nodes
+    )
+    edges = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
+    return nodes, edges
+
+
 def emit_model(
     graph: Graph,
     specs: list[SpecFile],
@@ -207,18 +224,7 @@ def emit_model(
     output = graph.node(OUTPUT)
     assert output.shape is not None
     networks = list(graph.node(INPUT).networks)
-    node_rows = tuple(
-        (
-            n.name,
-            n.label,
-            n.distance,
-            n.networks,
-            n.shape or (),
-            tuple((p.network, p.layer, p.id) for p in n.provenance),
-        )
-        for n in graph.nodes
-    )
-    edge_rows = tuple((e.source, e.target, e.op, e.factor, e.mode) for e in graph.edges)
+    node_rows, edge_rows = _graph_rows(graph)
     layer_count = sum(1 for n in graph.nodes if n.role != INPUT)
     forward = _forward(graph)
     nets = "network" if len(networks) == 1 else "networks"

@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from .errors import Location, SpecError
+from .errors import Location, SpecError, clip
 
 # The C loader is several times faster where PyYAML was built with libyaml; behaviour is the same.
 _Loader: type[yaml.SafeLoader] | type[yaml.CSafeLoader] = getattr(
@@ -116,7 +116,7 @@ def _refuse_aliases(text: str, src: Source) -> None:
             kind = "alias" if isinstance(event, yaml.AliasEvent) else "anchor"
             sign = "*" if kind == "alias" else "&"
             raise SpecError(
-                f"YAML {kind} '{sign}{_clip(anchor)}' is not allowed in a spec",
+                f"YAML {kind} '{sign}{clip(anchor)}' is not allowed in a spec",
                 src.at(event.start_mark.line + 1, event.start_mark.column + 1),
                 hint="write the value out in full; use 'defaults:' to share options between "
                 "layers (anchors and aliases can expand a small file into gigabytes)",
@@ -127,11 +127,6 @@ def _code(character: object) -> str:
     """``U+000B`` for a character given as text or as its code."""
     code = ord(character) if isinstance(character, str) else character
     return f"U+{code:04X}" if isinstance(code, int) else "?"
-
-
-def _clip(text: str, limit: int = 40) -> str:
-    """User text shortened for a message."""
-    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def _record(root: yaml.Node, source: Source) -> None:
@@ -154,7 +149,7 @@ def _record(root: yaml.Node, source: Source) -> None:
                 key = str(key_node.value)
                 if key in seen:
                     raise SpecError(
-                        f"duplicate key '{_clip(key)}'",
+                        f"duplicate key '{clip(key)}'",
                         source.at(key_node.start_mark.line + 1, key_node.start_mark.column + 1),
                         hint="YAML would silently keep only the last value; remove one of them",
                     )

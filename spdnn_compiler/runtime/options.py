@@ -170,3 +170,36 @@ random_weights_option = click.option(
     is_flag=True,
     help="Allow a model without trained weights (spec files or a model.py): its output is noise.",
 )
+
+
+# Parsers of the list-valued options (spdnnc bench).
+def parse_size(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    """``--size HxW``."""
+    if value is None:
+        return None
+    try:
+        h, w = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter("expected HxW such as 80x264", ctx, param) from None
+    if not (1 <= h <= 4096 and 1 <= w <= 4096):
+        raise click.BadParameter("height and width must be 1 to 4096", ctx, param)
+    return h, w
+
+
+def parse_batches(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, ...]:
+    """``--batch 1,8``."""
+    try:
+        batches = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter("expected batch sizes such as 1,8", ctx, param) from None
+    if not batches or any(not 1 <= b <= 1024 for b in batches):
+        raise click.BadParameter("batch sizes must be 1 to 1024", ctx, param)
+    return batches
+
+
+def parse_precisions(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    """``--precision fp32,bf16``."""
+    found = tuple(v.strip() for v in value.split(",") if v.strip())
+    if not found or any(v not in ("fp32", "bf16") for v in found):
+        raise click.BadParameter("expected fp32, bf16 or fp32,bf16", ctx, param)
+    return found

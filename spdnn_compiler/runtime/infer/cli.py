@@ -17,6 +17,9 @@ from ..options import (
     engine_option,
     json_option,
     model_file_option,
+    parse_batches,
+    parse_precisions,
+    parse_size,
     precision_option,
     random_weights_option,
     set_threads,
@@ -92,6 +95,8 @@ def eval_command(
     from .evaluate import evaluate_folders, write_json
 
     set_threads(threads)
+    if opts.get("photometric") and not (checkpoint and data):
+        raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
     if pred_dir or gt_dir:
         if checkpoint or not (pred_dir and gt_dir):
             raise click.UsageError(
@@ -109,6 +114,17 @@ def eval_command(
         from .session import evaluate_checkpoint
 
         result = evaluate_checkpoint(checkpoint, data, threads, opts)
+    _echo_result(result)
+    if opts.get("photometric"):
+        assert checkpoint and data  # checked above
+        _echo_photometric(result, checkpoint, data, opts)
+    if json_path:
+        write_json(result, json_path)
+        click.echo(f"wrote: {json_path}")
+
+
+def _echo_result(result: Any) -> None:
+    """The metric tables of an evaluation (and bf16's PSNR change when it was measured)."""
     click.echo(
         f"{result.images} images; truth: {result.info.get('truth', result.info.get('gt_dir'))}"
     )
@@ -118,19 +134,17 @@ def eval_command(
             f"bf16 vs fp32 ({result.info['engine']['engine']}): PSNR "
             f"{result.info['psnr_change_vs_fp32']:+.3f} dB"
         )
-    if opts.get("photometric"):
-        if not checkpoint or not data:
-            raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
-        from .photometric import checkpoint_invariance, invariance_lines
 
-        psnr, results = checkpoint_invariance(checkpoint, data, opts.get("model_file"),
-                                              opts.get("split") or "test")  # fmt: skip
-        click.echo("photometric invariance (exact truth):")
-        click.echo("".join(f"  {line}\n" for line in invariance_lines(results)), nl=False)
-        result.info["photometric_psnr"] = psnr
-    if json_path:
-        write_json(result, json_path)
-        click.echo(f"wrote: {json_path}")
+
+def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, Any]) -> None:
+    """``eval --photometric``: the test PSNR under brightness and gamma changes."""
+    from .photometric import checkpoint_invariance, invariance_lines
+
+    psnr, results = checkpoint_invariance(checkpoint, data, opts.get("model_file"),
+                                          opts.get("split") or "test")  # fmt: skip
+    click.echo("photometric invariance (exact truth):")
+    click.echo("".join(f"  {line}\n" for line in invariance_lines(results)), nl=False)
+    result.info["photometric_psnr"] = psnr
 
 
 @click.command("predict")
@@ -253,38 +267,6 @@ def export_command(checkpoint: str, output: str, model_file: str | None, device:
     )
 
 
-def _sizes(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
-    """``--size HxW``."""
-    if value is None:
-        return None
-    try:
-        h, w = (int(v) for v in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter("expected HxW such as 80x264", ctx, param) from None
-    if not (1 <= h <= 4096 and 1 <= w <= 4096):
-        raise click.BadParameter("height and width must be 1 to 4096", ctx, param)
-    return h, w
-
-
-def _batches(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, ...]:
-    """``--batch 1,8``."""
-    try:
-        batches = tuple(int(v) for v in value.split(","))
-    except ValueError:
-        raise click.BadParameter("expected batch sizes such as 1,8", ctx, param) from None
-    if not batches or any(not 1 <= b <= 1024 for b in batches):
-        raise click.BadParameter("batch sizes must be 1 to 1024", ctx, param)
-    return batches
-
-
-def _precisions(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
-    """``--precision fp32,bf16``."""
-    found = tuple(v.strip() for v in value.split(",") if v.strip())
-    if not found or any(v not in ("fp32", "bf16") for v in found):
-        raise click.BadParameter("expected fp32, bf16 or fp32,bf16", ctx, param)
-    return found
-
-
 ENGINE_BACKENDS = {
     "torch": ("eager", "folded"),
     "onnxruntime": ("onnxruntime",),
@@ -295,13 +277,13 @@ ENGINE_BACKENDS = {
 
 @click.command("bench")
 @click.argument("model", nargs=-1, required=True)
-@click.option("--size", callback=_sizes, help="Input HxW (default: the model's, e.g. 80x264).")
+@click.option("--size", callback=parse_size, help="Input HxW (default: the model's, e.g. 80x264).")
 @click.option(
     "--batch",
     "batches",
     default="1,8",
     show_default=True,
-    callback=_batches,
+    callback=parse_batches,
     help="Batch sizes, comma-separated.",
 )
 @threads_option
@@ -317,7 +299,7 @@ ENGINE_BACKENDS = {
     "precisions",
     default="fp32",
     show_default=True,
-    callback=_precisions,
+    callback=parse_precisions,
     help="fp32, bf16 or fp32,bf16 (bf16 only where the CPU has it).",
 )
 @click.option(
