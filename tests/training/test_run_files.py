@@ -181,3 +181,42 @@ def test_a_run_folder_that_cannot_be_one_is_named(tmp_path: Path, kind: str, wor
     with pytest.raises(ModelError) as info:
         prepare_folder(run, False, lambda _text: None)
     assert info.value.message == f"cannot create the run folder: {words}"  # was "File exists"
+
+
+def _many_entries(path: Path, count: int, zip64: bool) -> Path:
+    """A zip of ``count`` empty stored entries (the end record's count in zip64 form or not)."""
+    body, directory = bytearray(), bytearray()
+    for index in range(count):
+        name, offset = f"b/{index}".encode(), len(body)
+        body += struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 0, 0, 0x21, 0, 0, 0, len(name), 0)
+        directory += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 0, 0, 0x21, 0, 0, 0,
+                                 len(name), 0, 0, 0, 0, 0, offset)  # fmt: skip
+        body += name
+        directory += name
+    sizes = (len(directory), len(body))
+    if zip64:
+        record = struct.pack("<IQHHIIQQQQ", 0x06064B50, 44, 45, 45, 0, 0, count, count, *sizes)
+        locator = struct.pack("<IIQI", 0x07064B50, 0, len(body) + len(directory), 1)
+        end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, 0xFFFF, 0xFFFF, 2**32 - 1, 2**32 - 1, 0)
+        tail = record + locator + end
+    else:
+        tail = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, count, count, *sizes, 0)
+    path.write_bytes(bytes(body + directory + tail))
+    return path
+
+
+@pytest.mark.parametrize("zip64", [False, True])
+def test_a_zip_of_very_many_entries_is_refused_before_it_is_listed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, zip64: bool
+) -> None:
+    """zipfile builds an object per entry (~350 bytes, ~12 us): 3 million entries, a 270 MB
+    file, would take ~1 GB and half a minute before the size cap is even read."""
+    monkeypatch.setattr(checkpoint, "MAX_ENTRIES", 50)
+    path = _many_entries(tmp_path / "many.pt", 51, zip64)
+    assert len(zipfile.ZipFile(path).infolist()) == 51  # a valid zip (independent reader)
+    with pytest.raises(ModelError) as info:
+        checkpoint.load(path)
+    assert info.value.message == "the checkpoint's zip holds 51 entries (at most 50 are read)"
+    few = _many_entries(tmp_path / "few.pt", 50, zip64)
+    with pytest.raises(ModelError, match="not a readable checkpoint"):  # passes the count
+        checkpoint.load(few)

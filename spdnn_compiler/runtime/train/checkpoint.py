@@ -34,6 +34,7 @@ from .config import Loss, Recipe, TrainConfig
 FORMAT = "spdnnc-checkpoint"
 VERSION = 2
 MAX_UNPACKED = 2 * 1024**3  # bytes the zip entries may inflate to (a paper model: ~6 MB)
+MAX_ENTRIES = 100_000  # zip entries (one per tensor storage: a paper model has a few hundred)
 HINT = "checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
 LOSS_KEYS = ("train_loss", "val_loss")  # what a resume reads from every history row
 
@@ -319,10 +320,8 @@ def _check_regular(file: Path) -> None:
     try:
         mode = os.stat(file).st_mode
     except FileNotFoundError:
-        dangling = " (a dangling symlink)" if file.is_symlink() else ""
-        raise ModelError(
-            f"checkpoint not found{dangling}", Location(str(file)), hint=HINT
-        ) from None
+        message = "checkpoint not found" + (" (a dangling symlink)" if file.is_symlink() else "")
+        raise ModelError(message, Location(str(file)), hint=HINT) from None
     except OSError as exc:
         why = "a symlink loop" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
         raise ModelError(f"cannot read the checkpoint: {why}", Location(str(file))) from None
@@ -349,9 +348,38 @@ def _unpickle_failure(exc: Exception) -> str:
     return f"its pickle is damaged ({lines[0][:80]})" if lines else "its pickle is damaged"
 
 
+def _entry_count(file: Path) -> int:
+    """The entries a zip's end record declares (zip64 too), read before zipfile builds one
+    object per entry; 0 when there is no readable end record (zipfile then says why)."""
+    try:
+        with open(file, "rb") as handle:
+            handle.seek(max(0, handle.seek(0, os.SEEK_END) - 22 - 0xFFFF))  # + a comment
+            tail = handle.read()
+            end = tail.rfind(b"PK\x05\x06")
+            if end < 0 or len(tail) < end + 22:
+                return 0
+            count = int.from_bytes(tail[end + 10 : end + 12], "little")
+            if count != 0xFFFF or end < 20 or tail[end - 20 : end - 16] != b"PK\x06\x07":
+                return count
+            handle.seek(int.from_bytes(tail[end - 12 : end - 4], "little"))  # the zip64 record
+            record = handle.read(56)
+            if record[:4] != b"PK\x06\x06" or len(record) < 40:
+                return count
+            return int.from_bytes(record[32:40], "little")
+    except OSError:
+        return 0
+
+
 def _check_zip(file: Path) -> int:
-    """Refuse a file that is not a zip, or whose entries inflate past the cap; returns the
-    bytes its entries inflate to (as its directory says)."""
+    """Refuse a file that is not a zip, has more entries than any checkpoint, or whose entries
+    inflate past the cap; returns the bytes its entries inflate to (as its directory says)."""
+    entries = _entry_count(file)
+    if entries > MAX_ENTRIES:
+        raise ModelError(
+            f"the checkpoint's zip holds {entries:,} entries (at most {MAX_ENTRIES:,} are read)",
+            Location(str(file)),
+            hint="a damaged or hostile file; use another checkpoint",
+        )
     try:
         with zipfile.ZipFile(file) as archive:
             total = sum(info.file_size for info in archive.infolist())
