@@ -220,3 +220,12 @@ def test_a_zip_of_very_many_entries_is_refused_before_it_is_listed(
     few = _many_entries(tmp_path / "few.pt", 50, zip64)
     with pytest.raises(ModelError, match="not a readable checkpoint"):  # passes the count
         checkpoint.load(few)
+
+
+def test_a_run_path_with_a_newline_is_printed_escaped(tmp_path: Path) -> None:
+    run = tmp_path / "run\nx ü"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    said: list[str] = []
+    assert prepare_folder(run, True, said.append) is False  # died before its first epoch
+    assert said == [f"{tmp_path}/run\\nx ü: the run died before its first epoch; starting it again"]

@@ -21,7 +21,7 @@ from typing import Any
 
 import torch
 
-from ...errors import Location, ModelError, SpdnnError
+from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import output_target, parse_json, read_bounded, special_kind, write_atomic
 from . import checkpoint
 from .config import TrainConfig
@@ -190,7 +190,7 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
             output_target(run / name)
     if resume and not last.is_file():
         if config.is_file():
-            echo(f"{run}: the run died before its first epoch; starting it again")
+            echo(f"{printable(str(run))}: the run died before its first epoch; starting it again")
             return False
         raise ModelError(
             "there is no run to resume here (no last.pt)",
@@ -204,7 +204,7 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
             hint="continue it with --resume, or choose another --out",
         )
     if not resume and config.is_file():
-        echo(f"{run}: the run died before its first epoch; starting it again")
+        echo(f"{printable(str(run))}: the run died before its first epoch; starting it again")
     try:
         run.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -267,18 +267,20 @@ def train_run(
             echo(_start_line(trainer, resume))
         last = fit(trainer, echo)
         if dist.is_main:
-            echo(f"done: {run / 'last.pt'}, best validation loss {trainer.best:.5f} (epoch "
-                 f"{trainer.best_epoch}) in {run / 'best.pt'}")  # fmt: skip
+            shown = printable(str(run))  # a newline in --out stays on the line
+            echo(f"done: {shown}/last.pt, best validation loss {trainer.best:.5f} (epoch "
+                 f"{trainer.best_epoch}) in {shown}/best.pt")  # fmt: skip
         return last
     finally:
         teardown(dist)
 
 
 def _finished_line(trainer: Trainer) -> str:
+    run = printable(str(trainer.run))
     if trainer.converged and trainer.settings.patience:
-        return (f"{trainer.run} converged after {trainer.epoch} epochs already (early stop); "
+        return (f"{run} converged after {trainer.epoch} epochs already (early stop); "
                 "pass --patience 0 and a larger --epochs to train on")  # fmt: skip
-    return (f"{trainer.run} has trained {trainer.epoch} epochs already; pass a larger "
+    return (f"{run} has trained {trainer.epoch} epochs already; pass a larger "
             "--epochs to extend it")  # fmt: skip
 
 
