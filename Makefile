@@ -54,11 +54,11 @@ demo: install
 
 PAPER_DATA := build/paper/data
 
-# The full study of the paper (estimated 80-90 minutes on 2 quiet cores, docs/study.md): 400
+# The full study of the paper (estimated 85-95 minutes on 2 quiet cores, docs/study.md): 300
 # scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
 # Finished runs are skipped, so running it again continues an interrupted study.
 paper: install
-	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 400 --seed 1
+	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1
 	$(BIN)/spdnnc data targets $(PAPER_DATA)
 	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000
 	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) --out results/paper \

@@ -3,7 +3,7 @@
 # their voting, one network as large as SPDNN and the warm start, all with the same seeds).
 # The gray+seg experiments see a segmentation model's labels (seg: predicted), as the paper's
 # saw SegNet's; Exp. 1x feeds the renderer's exact labels, the upper bound. `make paper` runs
-# it on 400 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
+# it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
 # for your own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and
 # --epochs for a longer schedule on a GPU. Sized for about 1.5 hours on 2 cores (docs/study.md).
 name: paper
