@@ -63,14 +63,24 @@ def _paths(specs: tuple[str, ...]) -> list[str]:
     return list(specs)
 
 
+def _resolved(path: str) -> Path:
+    """The path with links followed; a link loop is the user's error, not a traceback."""
+    try:
+        return Path(path).resolve()
+    except (RuntimeError, OSError):  # RuntimeError: a symlink loop (Python 3.11)
+        raise OutputError(
+            "the path is a symbolic link loop", Location(path), hint="give a real file's path"
+        ) from None
+
+
 def _refuse_overwriting_specs(specs: list[str], outputs: list[str | None]) -> None:
     """An output path that names one of the input specs (or another output) would destroy it."""
-    inputs = {Path(p).resolve(): p for p in specs}
+    inputs = {_resolved(p): p for p in specs}
     seen: set[Path] = set()
     for out in outputs:
         if not out:
             continue
-        where = Path(out).resolve()
+        where = _resolved(out)
         if where in inputs:
             raise OutputError(
                 "refusing to overwrite an input spec with an output",

@@ -382,3 +382,12 @@ def test_a_hierarchical_merge_is_the_merge_of_all_eight(tmp_path: Path) -> None:
     ]
     model = (tmp_path / "a.py").read_text()
     assert model.split('"""', 1)[1] == (tmp_path / "b.py").read_text().split('"""', 1)[1]
+
+
+def test_merge_on_a_symlink_loop_is_a_clean_error(tmp_path: Path) -> None:
+    loop = tmp_path / "loop.yaml"
+    loop.symlink_to(loop)
+    result = CliRunner().invoke(main, ["merge", str(loop), "-o", str(tmp_path / "m.py")])
+    assert result.exit_code == 2
+    assert "symbolic link loop" in result.output
+    assert not (tmp_path / "m.py").exists()

@@ -180,6 +180,10 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     from .sources import open_source
     from .stats import dataset_quality, format_report, report_figures, shortcut_figures
 
+    if json_out is not None:  # a device, FIFO or folder is refused before the work
+        from ...fileio import output_target
+
+        output_target(json_out)
     report = dataset_quality(open_source(root), split, skip_bad, desc="stats")
     if report.samples == 0:  # a table of zeros would read as perfect targets
         raise DataError(

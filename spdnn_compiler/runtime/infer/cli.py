@@ -11,6 +11,7 @@ from typing import Any
 import click
 
 from ...clitools import reports_errors
+from ...errors import printable
 from ..options import (
     device_option,
     echo,
@@ -120,7 +121,7 @@ def eval_command(
         _echo_photometric(result, checkpoint, data, opts)
     if json_path:
         write_json(result, json_path)
-        click.echo(f"wrote: {json_path}")
+        click.echo(f"wrote: {printable(json_path)}")
 
 
 def _echo_result(result: Any) -> None:
@@ -367,7 +368,7 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
         click.echo(f"warning: {line}")
     if opts["json_path"]:
         write_atomic(opts["json_path"], json.dumps(run.to_json(), indent=2) + "\n")
-        click.echo(f"wrote: {opts['json_path']}")
+        click.echo(f"wrote: {printable(opts['json_path'])}")
 
 
 def commands() -> list[click.Command]:

@@ -382,4 +382,9 @@ class Trainer:
 
 
 def _shown(value: object) -> str:
-    return str(getattr(value, "value", value))
+    """A setting as a user types it: an enum's value, a list space-separated, escaped."""
+    from ...errors import clip
+
+    if isinstance(value, (list, tuple)):
+        return " ".join(_shown(v) for v in value)
+    return clip(str(getattr(value, "value", value)), 200)
