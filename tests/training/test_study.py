@@ -121,7 +121,7 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
     assert raw["format"] == "spdnnc-study" and raw["version"] == 2
     base = str(study_data.parent.parent)  # pytest's temporary folder: no path of this machine
     assert not [s for s in _strings(raw) if s.startswith("/") or base in s]
-    assert list(results.runs) == ["exp1", "exp2", "exp4", "warm2", "exp1x"]
+    assert list(results.runs) == ["exp1", "exp1x", "exp2", "exp4", "warm2"]  # sorted keys
     test_images = {e.name for e in results.examples} | set()
     for name, run in results.runs.items():
         assert set(run.seeds) == {"0", "1"}, name
@@ -243,116 +243,6 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
     assert predicted.verdict != "skipped" and predicted.images == 4
 
 
-def test_unchanged_runs_are_reused(study_out: Path, study_data: Path, seg_data: Path) -> None:
-    before = (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns
-    labels = study_out / "runs" / "segmenter" / "data" / "semantic" / "000011_10.png"
-    labels_before = labels.stat().st_mtime_ns
-    result = _run(study_out.parent / "spec" / "study.yaml", study_data, study_out, "--seg-data",
-                  str(seg_data))  # fmt: skip
-    # 5 runs x 2 seeds, the warm run's 2 parts x 2 seeds, the segmenter
-    assert result.stdout.count("finished, unchanged, reused") == 5 * 2 + 2 * 2 + 1
-    assert "writing the segmenter's labels" not in result.stdout
-    assert labels.stat().st_mtime_ns == labels_before
-    assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
-
-
-def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Path) -> None:
-    """After a change of epochs, lr, data or spec a finished run is refused, naming what
-    differs; --rerun-changed trains it again and keeps the old folder as .stale."""
-    one = STUDY.split("runs:")[0].replace("seeds: [0, 1]", "seeds: [0]") + (
-        "runs:\n  - {name: exp2, input: gray, target: post}\nexamples: 0\n"
-    )
-    study, out = _study(tmp_path / "spec", one), tmp_path / "out"
-    _run(study, study_data, out)
-    refused = _run(study, study_data, out, "--epochs", "3", check=False)
-    assert refused.returncode == 2 and "epochs 2 -> 3" in refused.stderr, refused.stderr
-    assert "--rerun-changed" in refused.stderr
-    study.write_text(one.replace("batch_size: 4}", "batch_size: 4, lr: 0.004}"))
-    refused = _run(study, study_data, out, check=False)
-    assert refused.returncode == 2 and "lr 0.002 -> 0.004" in refused.stderr, refused.stderr
-    study.write_text(one)
-    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2).replace(
-        "3C2P, 3C]", "3C2P, 3C, 3C]"))  # fmt: skip
-    refused = _run(study, study_data, out, check=False)
-    assert refused.returncode == 2 and "the model (its specs)" in refused.stderr
-    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2))
-    first = sorted((study_data / "image_2").iterdir())[0]
-    stat = first.stat()
-    os.utime(first, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # as if rewritten
-    refused = _run(study, study_data, out, check=False)
-    assert refused.returncode == 2 and "the data folder's content" in refused.stderr
-    redone = _run(study, study_data, out, "--rerun-changed")
-    assert "training it again" in redone.stdout or "training it again" in redone.stderr
-    assert (out / "runs" / "exp2" / "seed0.stale" / "eval.json").is_file()
-    assert (out / "runs" / "exp2" / "seed0" / "eval.json").is_file()
-
-
-@pytest.mark.parametrize(
-    ("change", "names", "message"),
-    [
-        (("epochs: 2", "epochs: 0"), None, "study.yaml:3: train.epochs: Input should be greater"),
-        (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:13: unknown key 'extra'"),
-        (("{run: exp2,", "{run: exp9,"), None, "ablation.run 'exp9' is not one of the runs"),
-        (("wide: c.yaml", "wide: d.yaml"), None, "study.yaml:11: spec file not found: d.yaml"),
-        (("b.yaml]", "z.yaml]"), None, "study.yaml:2: spec file not found: z.yaml"),
-        (("name: exp2", "name: exp1"), None, "run names must be unique: exp1 is repeated"),
-        (("name: exp2", "name: EXP1"), None, "run names 'exp1' and 'EXP1' differ only in case"),
-        (("name: warm2", "name: Warm"), None, "run name 'Warm' is one of the runner's own"),
-        (("input: gray,", "input: rgb,"), None, "study.yaml:7: runs.1.input: Input should be"),
-        (("segmenter: {spec: s.yaml, epochs: 2}", ""), None, "needs a segmenter: block"),
-        (("spec: s.yaml", "spec: t.yaml"), None, "study.yaml:14: spec file not found: t.yaml"),
-        (("max_epochs: 5", "max_epoch: 5"), None, "allowed keys: max_epochs, seeds"),
-        (("kind: warm}", "kind: warm, seg: exact}"), None, "run 'warm2': seg: applies to"),
-        (None, ("warm", "beta"), "spec name 'warm' is one of the runner's own names"),
-        (None, ("alpha", "ALPHA"), "names 'alpha' and 'ALPHA' differ only in case"),
-        (None, ("exp1", "beta"), "spec and run name 'exp1' is used twice"),
-    ],
-)
-def test_study_file_errors(
-    tmp_path: Path, study_data: Path, change: tuple[str, str] | None,
-    names: tuple[str, str] | None, message: str,
-) -> None:  # fmt: skip
-    text = STUDY.replace(*change) if change else STUDY
-    path = _study(tmp_path, text, names or ("alpha", "beta"))
-    result = CliRunner().invoke(
-        main,
-        ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")],
-    )
-    assert result.exit_code == 2 and message in result.output, result.output
-
-
-def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Path) -> None:
-    """The report of the real tiny study: every image loads in headless Chromium, no error,
-    the verdicts first."""
-    from test_report import WRAPPER, Page, chromium, console_errors, run_chromium
-
-    from spdnn_compiler.runtime.study.report import write_report
-
-    binary = chromium()
-    page = tmp_path / "page"
-    page.mkdir()
-    report = write_report(study_out, page / "report.html")
-    text = report.read_text(encoding="utf-8")
-    assert "What this study found" in text and "SPDNN against its parts" in text
-    images = sum(1 for tag, _ in Page(text).tags if tag == "img")
-    assert images >= 8  # graph, loss curves, depth maps, error maps, ablation and speed charts
-    (page / "wrapper.html").write_text(WRAPPER)
-    dom = run_chromium(binary, tmp_path / "profile", "--allow-file-access-from-files",
-                       "--virtual-time-budget=10000", "--dump-dom",
-                       (page / "wrapper.html").as_uri())  # fmt: skip
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    assert f"<title>ok {images} | What this study found | claims first</title>" in dom.stdout
-    assert console_errors(dom.stderr) == []
-
-
-def test_results_hold_every_metric(study_out: Path) -> None:
-    results = _results(study_out)
-    for run in results["runs"].values():
-        for seed in run["seeds"].values():
-            for truth in TRUTHS:
-                assert set(seed["eval"][truth]) == set(METRIC_KEYS)
-
-
 def _imread(path: Path, flags: int) -> np.ndarray:
     import cv2
 
@@ -461,3 +351,113 @@ def test_seg_data_must_be_given_and_disjoint(study_data: Path, tmp_path: Path) -
     shared = CliRunner().invoke(main, [*base, "--seg-data", str(tmp_path / "near")])
     assert shared.exit_code == 2 and "shares 3 image(s) with the depth data" in shared.output
     assert not (tmp_path / "o" / "runs" / "exp1").exists()
+
+
+def test_unchanged_runs_are_reused(study_out: Path, study_data: Path, seg_data: Path) -> None:
+    before = (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns
+    labels = study_out / "runs" / "segmenter" / "data" / "semantic" / "000011_10.png"
+    labels_before = labels.stat().st_mtime_ns
+    result = _run(study_out.parent / "spec" / "study.yaml", study_data, study_out, "--seg-data",
+                  str(seg_data))  # fmt: skip
+    # 5 runs x 2 seeds, the warm run's 2 parts x 2 seeds, the segmenter
+    assert result.stdout.count("finished, unchanged, reused") == 5 * 2 + 2 * 2 + 1
+    assert "writing the segmenter's labels" not in result.stdout
+    assert labels.stat().st_mtime_ns == labels_before
+    assert (study_out / "runs" / "exp1" / "seed0" / "last.pt").stat().st_mtime_ns == before
+
+
+def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Path) -> None:
+    """After a change of epochs, lr, data or spec a finished run is refused, naming what
+    differs; --rerun-changed trains it again and keeps the old folder as .stale."""
+    one = STUDY.split("runs:")[0].replace("seeds: [0, 1]", "seeds: [0]") + (
+        "runs:\n  - {name: exp2, input: gray, target: post}\nexamples: 0\n"
+    )
+    study, out = _study(tmp_path / "spec", one), tmp_path / "out"
+    _run(study, study_data, out)
+    refused = _run(study, study_data, out, "--epochs", "3", check=False)
+    assert refused.returncode == 2 and "epochs 2 -> 3" in refused.stderr, refused.stderr
+    assert "--rerun-changed" in refused.stderr
+    study.write_text(one.replace("batch_size: 4}", "batch_size: 4, lr: 0.004}"))
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "lr 0.002 -> 0.004" in refused.stderr, refused.stderr
+    study.write_text(one)
+    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2).replace(
+        "3C2P, 3C]", "3C2P, 3C, 3C]"))  # fmt: skip
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "the model (its specs)" in refused.stderr
+    (tmp_path / "spec" / "a.yaml").write_text(SPEC.format(name="alpha", pool=2))
+    first = sorted((study_data / "image_2").iterdir())[0]
+    stat = first.stat()
+    os.utime(first, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # as if rewritten
+    refused = _run(study, study_data, out, check=False)
+    assert refused.returncode == 2 and "the data folder's content" in refused.stderr
+    redone = _run(study, study_data, out, "--rerun-changed")
+    assert "training it again" in redone.stdout or "training it again" in redone.stderr
+    assert (out / "runs" / "exp2" / "seed0.stale" / "eval.json").is_file()
+    assert (out / "runs" / "exp2" / "seed0" / "eval.json").is_file()
+
+
+@pytest.mark.parametrize(
+    ("change", "names", "message"),
+    [
+        (("epochs: 2", "epochs: 0"), None, "study.yaml:3: train.epochs: Input should be greater"),
+        (("examples: 2", "examples: 2\nextra: 1"), None, "study.yaml:13: unknown key 'extra'"),
+        (("{run: exp2,", "{run: exp9,"), None, "ablation.run 'exp9' is not one of the runs"),
+        (("wide: c.yaml", "wide: d.yaml"), None, "study.yaml:11: spec file not found: d.yaml"),
+        (("b.yaml]", "z.yaml]"), None, "study.yaml:2: spec file not found: z.yaml"),
+        (("name: exp2", "name: exp1"), None, "run names must be unique: exp1 is repeated"),
+        (("name: exp2", "name: EXP1"), None, "run names 'exp1' and 'EXP1' differ only in case"),
+        (("name: warm2", "name: Warm"), None, "run name 'Warm' is one of the runner's own"),
+        (("input: gray,", "input: rgb,"), None, "study.yaml:7: runs.1.input: Input should be"),
+        (("segmenter: {spec: s.yaml, epochs: 2}", ""), None, "needs a segmenter: block"),
+        (("spec: s.yaml", "spec: t.yaml"), None, "study.yaml:14: spec file not found: t.yaml"),
+        (("max_epochs: 5", "max_epoch: 5"), None, "allowed keys: max_epochs, seeds"),
+        (("kind: warm}", "kind: warm, seg: exact}"), None, "run 'warm2': seg: applies to"),
+        (None, ("warm", "beta"), "spec name 'warm' is one of the runner's own names"),
+        (None, ("alpha", "ALPHA"), "names 'alpha' and 'ALPHA' differ only in case"),
+        (None, ("exp1", "beta"), "spec and run name 'exp1' is used twice"),
+    ],
+)
+def test_study_file_errors(
+    tmp_path: Path, study_data: Path, change: tuple[str, str] | None,
+    names: tuple[str, str] | None, message: str,
+) -> None:  # fmt: skip
+    text = STUDY.replace(*change) if change else STUDY
+    path = _study(tmp_path, text, names or ("alpha", "beta"))
+    result = CliRunner().invoke(
+        main,
+        ["experiment", "run", str(path), "--data", str(study_data), "--out", str(tmp_path / "o")],
+    )
+    assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_the_tiny_study_report_renders_in_chromium(study_out: Path, tmp_path: Path) -> None:
+    """The report of the real tiny study: every image loads in headless Chromium, no error,
+    the verdicts first."""
+    from test_report import WRAPPER, Page, chromium, console_errors, run_chromium
+
+    from spdnn_compiler.runtime.study.report import write_report
+
+    binary = chromium()
+    page = tmp_path / "page"
+    page.mkdir()
+    report = write_report(study_out, page / "report.html")
+    text = report.read_text(encoding="utf-8")
+    assert "What this study found" in text and "SPDNN against its parts" in text
+    images = sum(1 for tag, _ in Page(text).tags if tag == "img")
+    assert images >= 8  # graph, loss curves, depth maps, error maps, ablation and speed charts
+    (page / "wrapper.html").write_text(WRAPPER)
+    dom = run_chromium(binary, tmp_path / "profile", "--allow-file-access-from-files",
+                       "--virtual-time-budget=10000", "--dump-dom",
+                       (page / "wrapper.html").as_uri())  # fmt: skip
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    assert f"<title>ok {images} | What this study found | claims first</title>" in dom.stdout
+    assert console_errors(dom.stderr) == []
+
+
+def test_results_hold_every_metric(study_out: Path) -> None:
+    results = _results(study_out)
+    for run in results["runs"].values():
+        for seed in run["seeds"].values():
+            for truth in TRUTHS:
+                assert set(seed["eval"][truth]) == set(METRIC_KEYS)
