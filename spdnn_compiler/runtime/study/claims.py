@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from .results import Claim, Method, StudyResults
+from .results import Ablation, Claim, Method, StudyResults
 from .stats import beyond_p, bootstrap_interval, equivalence_p, paired, sign_flip_p, verdict
 
 METRIC, TRUTH = "psnr", "exact"
@@ -147,6 +147,19 @@ def merged_claims(results: StudyResults) -> list[Claim]:
             (parts[best].label, parts[best]),
         )
     ]
+    claims += _ablation_extras(ablation, merged, title)
+    for key, part in parts.items():
+        claims.append(
+            compare(
+                f"merged-vs-{key}", f"{title}: {key}", PAPER["merged"], merged, (part.label, part)
+            )
+        )
+    return claims
+
+
+def _ablation_extras(ablation: Ablation, merged: tuple[str, Method], title: str) -> list[Claim]:
+    """Merged vs the best compute-matched part, vs the widened network, vs the voting."""
+    claims: list[Claim] = []
     if ablation.compute:
         matched = ablation.compute
         top = max(matched, key=lambda k: matched[k].mean(TRUTH)[METRIC] or -1e9)
@@ -179,18 +192,12 @@ def merged_claims(results: StudyResults) -> list[Claim]:
                 (ablation.voting.label, ablation.voting),
             )
         )
-    for key, part in parts.items():
-        claims.append(
-            compare(
-                f"merged-vs-{key}", f"{title}: {key}", PAPER["merged"], merged, (part.label, part)
-            )
-        )
     return claims
 
 
 def target_claims(results: StudyResults) -> list[Claim]:
     """The post-processed target beats the raw one, with and without segmentation."""
-    claims = []
+    claims: list[Claim] = []
     for a, b in _pairs(results, "target", "post", "raw"):
         labels = labels_of(results, results.runs[a])
         what = f"{results.runs[a].input}" + (f", {labels} labels" if labels else "")
@@ -219,7 +226,7 @@ def target_claims(results: StudyResults) -> list[Claim]:
 def segmentation_claims(results: StudyResults) -> list[Claim]:
     """Segmentation helps, with the exact labels (an upper bound) and with predicted ones."""
     pairs = list(_pairs(results, "input", "gray+seg", "gray"))
-    claims = []
+    claims: list[Claim] = []
     for labels in ("exact", "predicted"):
         cid, title = f"seg-{labels}", f"Segmentation ({labels} labels) helps"
         mine = [(a, b) for a, b in pairs if labels_of(results, results.runs[a]) == labels]
@@ -270,7 +277,7 @@ def stereo_claim(results: StudyResults) -> list[Claim]:
 def warm_claims(results: StudyResults) -> list[Claim]:
     """The merged model warm-started from its parts beats the one trained from scratch."""
     title = "Warm start from the parts beats training from scratch"
-    claims = []
+    claims: list[Claim] = []
     ablation = results.ablation
     if ablation is not None and ablation.warm is not None:
         claims.append(
