@@ -27,6 +27,7 @@ from ..data.inputs import Inputs
 from ..train.config import Target, TrainSettings
 
 MAX_STUDY_BYTES = 1024 * 1024
+HINT = "see docs/study.md for the study file keys"
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]{0,39}$")]
 Label = Annotated[str, Field(min_length=1, max_length=40)]
 
@@ -188,33 +189,13 @@ def _check_spec(base: Path, spec: str, where: Location) -> None:
 
 
 def _error(exc: ValidationError, source: Source) -> SpecError:
-    """pydantic's first error as a located SpecError."""
-    error = exc.errors()[0]
-    loc = tuple(error["loc"])
-    hint = "see docs/study.md for the study file keys"
-    if error["type"] == "extra_forbidden":
-        field, message = ".".join(str(p) for p in loc[:-1]), f"unknown key '{str(loc[-1])[:40]}'"
-        hint = "allowed keys: " + ", ".join(_allowed(loc[:-1]))
-    else:
-        field, message = ".".join(str(p) for p in loc), error["msg"].removeprefix("Value error, ")
-    text = f"{field}: {message}" if field else message
-    return SpecError(text, source.locate(loc), hint=hint)
+    """pydantic's first error as a located SpecError (the one translation, with a close-match
+    suggestion for an unknown key)."""
+    from ...validation import validation_error
 
-
-def _allowed(loc: tuple[object, ...]) -> list[str]:
-    """The keys of the model at a data path."""
-    model: type[BaseModel] = Study
-    if loc[:1] == ("train",):
-        model = TrainSettings
-    elif loc[:1] == ("runs",):
-        model = RunSpec
-    elif loc[:2] == ("ablation", "compute_matched"):
-        model = ComputeMatched
-    elif loc[:1] == ("ablation",):
-        model = Ablation
-    elif loc[:1] == ("segmenter",):
-        model = Segmenter
-    return sorted(model.model_fields)
+    error = validation_error(exc, Study, source.locate, hint=lambda *_: HINT)
+    assert isinstance(error, SpecError)
+    return error
 
 
 def read_study(path: str | Path) -> tuple[Study, Path, list[str], str | None]:
