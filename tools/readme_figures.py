@@ -48,8 +48,8 @@ def sweep(path: str = "results/sweep/sweep.json") -> str:
     return "\n".join(lines) + "\n"
 
 
-def train_speed() -> str:
-    record = _load("results/bench/train_speed.json")
+def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool = True) -> str:
+    record = _load(path)
     if record is None:
         return "(not measured yet: run benchmarks/train_speed.py --json results/bench/...)\n"
     lines = [
@@ -63,7 +63,7 @@ def train_speed() -> str:
     ]
     for name, rate in record["rates"].items():
         lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |")
-    shipped = _load("weights/paper-gray.json")
+    shipped = _load("weights/paper-gray.json") if shipped_line else None
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
         lines += ["", f"The shipped paper-gray run ({shipped['precision']}, batch "
@@ -120,7 +120,9 @@ def bench(path: str = "results/bench/paper.json") -> str:
 
 RENDER: dict[str, Callable[[], str]] = {
     "sweep": sweep, "losses": lambda: sweep("results/sweep/losses.json"),
-    "train-speed": train_speed, "weights": weights, "bench": bench,
+    "train-speed": train_speed,
+    "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
+    "weights": weights, "bench": bench,
     "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
 }  # fmt: skip
 
