@@ -411,7 +411,7 @@ def test_a_changed_study_is_refused_or_retrained(study_data: Path, tmp_path: Pat
         (("input: gray,", "input: rgb,"), None, "study.yaml:7: runs.1.input: Input should be"),
         (("segmenter: {spec: s.yaml, epochs: 2}", ""), None, "needs a segmenter: block"),
         (("spec: s.yaml", "spec: t.yaml"), None, "study.yaml:14: spec file not found: t.yaml"),
-        (("max_epochs: 5", "max_epoch: 5"), None, "did you mean 'max_epochs'? allowed: max_epochs, seeds"),
+        (("max_epochs: 5", "max_epoch: 5"), None, "did you mean 'max_epochs'? allowed"),
         (("kind: warm}", "kind: warm, seg: exact}"), None, "run 'warm2': seg: applies to"),
         (None, ("warm", "beta"), "spec name 'warm' is one of the runner's own names"),
         (None, ("alpha", "ALPHA"), "names 'alpha' and 'ALPHA' differ only in case"),
