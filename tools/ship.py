@@ -109,6 +109,7 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
     """Everything the card says, as data."""
     cfg = ckpt.config
     config = json.loads((run / "config.json").read_text())
+    start = warm_start(config)  # the checkpoint --init named, read once
     last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
     rows = last.history
     invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
@@ -154,21 +155,20 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
         "history": [
             {k: r[k] for k in ("epoch", "train_loss", "val_loss", "val_psnr")} for r in rows
         ],  # fmt: skip
-        "commands": commands(config, data),
-        "init": _init_record(config),
+        "commands": commands(config, data, start),
+        "init": _init_record(config, start),
         "data_commit": _data_commit(data),
         "commit": _head(),
     }
 
 
-def commands(config: dict[str, Any], data: str) -> list[str]:
+def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
     """The commands that made the data and the run (from the run's own config), the run its
-    ``--init`` checkpoint came from first."""
+    ``--init`` checkpoint ``start`` came from first."""
     lines = [
         f"spdnnc data synth --out {data} --count 4400 --seed 7",
         f"spdnnc data targets {data}",
     ]
-    start = warm_start(config)
     if start is not None:
         lines.append(train_command(start.config.to_dict(), data))
     return [*lines, train_command(config, data)]
@@ -197,9 +197,8 @@ def train_command(config: dict[str, Any], data: str) -> str:
     )
 
 
-def _init_record(config: dict[str, Any]) -> dict[str, Any] | None:
+def _init_record(config: dict[str, Any], start: Any) -> dict[str, Any] | None:
     """What a fine-tuned model started from: the run, its epochs and its loss."""
-    start = warm_start(config)
     if start is None:
         return None
     loss = start.config.resolved().loss
