@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 SPECS  := $(sort $(wildcard specs/paper/*.yaml))
 PYTEST_WORKERS ?= 2
 
-.PHONY: install graphviz chromium demo test lint generated clean paper weights
+.PHONY: install graphviz chromium demo test lint generated clean paper paper-quick paper-data weights
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -57,14 +57,23 @@ PAPER_DATA := build/paper/data
 # The full study of the paper (estimated 85-95 minutes on 2 quiet cores, docs/study.md): 300
 # scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
 # Finished runs are skipped, so running it again continues an interrupted study.
-paper: install
-	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1
-	$(BIN)/spdnnc data targets $(PAPER_DATA)
-	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000
+paper: paper-data
 	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) --out results/paper \
 	  --ablation --seg-data build/paper/segdata
 	$(BIN)/spdnnc report results/paper -o results/paper/report.html
 	@echo "report: results/paper/report.html"
+
+# The same study sized to minutes (--quick: one seed, 2 epochs, 64 training samples), to try it.
+paper-quick: paper-data
+	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) \
+	  --out build/paper-quick --ablation --seg-data build/paper/segdata --quick
+	$(BIN)/spdnnc report build/paper-quick -o build/paper-quick/report.html
+	@echo "report: build/paper-quick/report.html"
+
+paper-data: install
+	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1
+	$(BIN)/spdnnc data targets $(PAPER_DATA)
+	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000
 
 WEIGHTS_DATA := build/wdata2
 WFT := --loss mse+rel+ssim --lr 0.001

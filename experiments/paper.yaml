@@ -23,5 +23,6 @@ runs:
 ablation:
   run: exp2
   wide: ../specs/wide/net4_wide.yaml   # + one network as large as SPDNN
+  wide_seeds: [0]                       # (6.4x the merged model's FLOPs: one seed)
   compute_matched: {seeds: [0]}         # + the parts given SPDNN's training FLOPs (seed 0)
 examples: 3

@@ -118,11 +118,58 @@ def bench(path: str = "results/bench/paper.json") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _evidence(claim: Any) -> str:
+    if claim.verdict == "skipped" or claim.difference is None:
+        return f"- ({claim.reason})"
+    return (f"{claim.difference:+.2f} dB [{claim.low:+.2f}, {claim.high:+.2f}], "
+            f"p = {claim.p_value:.2g}")  # fmt: skip
+
+
+def paper(path: str = "results/paper") -> str:
+    """The study's claims with their intervals and verdicts, as the report states them."""
+    from spdnn_compiler.errors import SpdnnError
+    from spdnn_compiler.runtime.study.convergence import trained_methods
+    from spdnn_compiler.runtime.study.results import read_results
+
+    try:
+        results = read_results(ROOT / path)
+    except SpdnnError as error:
+        return f"(no study of this version in `{path}`: {error.message}; run `make paper`)\n"
+    d = results.data
+    lines = [
+        f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
+        f"scenes, seeds {results.settings.get('seeds')}; differences in test PSNR on exact "
+        "truth, a − b, with the 95 % bootstrap interval and the paired sign-flip p:",
+        "",
+        "| claim | the paper | compared | difference [95 % CI], p | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for c in results.claims:
+        compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
+        lines.append(f"| {c.title} | “{c.paper}” | {compared} | {_evidence(c)} | "
+                     f"**{c.verdict}** |")  # fmt: skip
+    trained = [s.training for _, m in trained_methods(results) for s in m.seeds.values()]
+    trained = [t for t in trained if t is not None]
+    converged = sum(t.converged for t in trained)
+    total = sum(t.train_seconds for t in trained)
+    lines += ["", f"{converged} of {len(trained)} training runs converged by the early-stop "
+              f"rule; training {total / 60:.0f} min summed over the runs, the study's last "
+              f"invocation {results.seconds / 60:.0f} min in all."]  # fmt: skip
+    seg = results.segmenter
+    if seg is not None:
+        own, test = seg.own_test or {}, seg.depth_data.get("test") or {}
+        nan = float("nan")
+        lines.append(f"The segmenter ({seg.parameters:,} parameters, {seg.train} scenes): mIoU "
+                     f"{own.get('miou', nan):.3f} on its own test split, "
+                     f"{test.get('miou', nan):.3f} on the depth data's test split.")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 RENDER: dict[str, Callable[[], str]] = {
     "sweep": sweep, "losses": lambda: sweep("results/sweep/losses.json"),
     "train-speed": train_speed,
     "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
-    "weights": weights, "bench": bench,
+    "weights": weights, "bench": bench, "paper": paper,
     "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
 }  # fmt: skip
 

@@ -36,7 +36,7 @@ runs:
   - {name: exp4, label: Exp. 4, input: gray, target: raw}
   - {name: warm2, label: Warm, input: gray, target: post, kind: warm}
   - {name: exp1x, label: Exact, input: gray+seg, target: post, seg: exact}
-ablation: {run: exp2, wide: c.yaml, compute_matched: {seeds: [0], max_epochs: 5}}
+ablation: {run: exp2, wide: c.yaml, wide_seeds: [1], compute_matched: {seeds: [0], max_epochs: 5}}
 examples: 2
 seg: predicted
 segmenter: {spec: s.yaml, epochs: 2}
@@ -156,8 +156,11 @@ def test_the_ablation_is_fair(study_out: Path) -> None:
         assert set(part.seeds) == {"0", "1"} and part.kind == "part"
     assert (study_out / "ablation" / "parts" / "alpha" / "seed1" / "best.pt").is_file()
     assert ablation.voting is not None and set(ablation.voting.seeds) == {"0", "1"}
-    assert ablation.wide is not None and set(ablation.wide.seeds) == {"0", "1"}
+    assert ablation.wide is not None and set(ablation.wide.seeds) == {"1"}  # wide_seeds: [1]
     assert (study_out / "ablation" / "wide" / "gamma" / "seed1" / "eval.json").is_file()
+    assert not (study_out / "ablation" / "wide" / "gamma" / "seed0").exists()
+    wide = next(c for c in results.claims if c.id == "merged-vs-wide")
+    assert wide.seeds == 1 and wide.verdict != "skipped"  # paired on the seed both have
     assert ablation.warm is not None and set(ablation.warm.seeds) == {"0", "1"}
     init = torch.load(study_out / "ablation" / "warm" / "init-seed1.pt", weights_only=True)
     assert init["format"] == "spdnnc-init" and set(init["parts"]) == {"alpha", "beta"}

@@ -6,8 +6,9 @@ import json
 
 import pytest
 
-from spdnn_compiler.runtime.study.runs import settings_of, stamp_changes, stamp_of
-from spdnn_compiler.runtime.study.studyfile import RESERVED, name_clash
+from spdnn_compiler.runtime.study.runner import sized
+from spdnn_compiler.runtime.study.runs import StudyOptions, settings_of, stamp_changes, stamp_of
+from spdnn_compiler.runtime.study.studyfile import RESERVED, Study, name_clash
 from spdnn_compiler.runtime.train.config import TrainConfig
 
 
@@ -65,3 +66,26 @@ def test_data_and_model_changes_and_a_damaged_stamp() -> None:
 def test_name_clash(names: list[str], message: str | None) -> None:
     found = name_clash(names, "run")
     assert (found is None) if message is None else (message in (found or "")), found
+
+
+PAPERISH = {
+    "name": "p", "specs": ["a.yaml"], "seeds": [3, 1, 2], "train": {"epochs": 10},
+    "runs": [{"name": "exp1", "input": "gray+seg"}, {"name": "exp2"}], "seg": "predicted",
+    "segmenter": {"spec": "s.yaml", "epochs": 10},
+    "ablation": {"run": "exp2", "compute_matched": {"seeds": [0, 1], "max_epochs": 50}},
+}  # fmt: skip
+
+
+def test_quick_shrinks_the_study_and_explicit_options_win() -> None:
+    study = Study.model_validate(PAPERISH)
+    quick, opts = sized(study, StudyOptions(quick=True))
+    assert quick.seeds == [3] and quick.train.epochs == 2 and opts.limit == 64
+    assert quick.segmenter is not None and quick.segmenter.epochs == 2
+    assert quick.ablation is not None and quick.ablation.compute_matched is not None
+    assert quick.ablation.compute_matched.seeds is None  # the one seed left
+    assert quick.ablation.compute_matched.max_epochs == 4
+    assert [r.name for r in quick.runs] == ["exp1", "exp2"] and quick.seg == "predicted"
+    assert study.seeds == [3, 1, 2] and study.train.epochs == 10  # the original is untouched
+    _, given = sized(study, StudyOptions(quick=True, limit=8, seeds=(1, 2)))
+    assert given.limit == 8 and given.seeds == (1, 2)
+    assert sized(study, StudyOptions()) == (study, StudyOptions())

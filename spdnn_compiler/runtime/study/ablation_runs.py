@@ -117,7 +117,8 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
             per_part[name][str(seed)] = result
         votes[str(seed)] = _voting(job_for(job, run), parts, run.input.value)
         warms[str(seed)] = warm_seed(job, specs, run, parts, job.root / "ablation" / "warm", seed)
-        if wide is not None:
+        wide_seeds = job.study.ablation.wide_seeds
+        if wide is not None and (wide_seeds is None or seed in wide_seeds):
             folder = job.root / "ablation" / "wide" / wide[0] / f"seed{seed}"
             wides[str(seed)] = train_and_eval(job, [wide[1]], run, folder, seed)
     networks = {name: method_of(job.study, run, "part", per_part[name], [specs[name]], label=name)
@@ -128,7 +129,7 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
                     flops=sum(c[1] for c in costs), seeds=votes)  # fmt: skip
     warm = method_of(job.study, run, "warm", warms, list(specs.values()), label=WARM)
     widened = None
-    if wide is not None:
+    if wide is not None and wides:
         widened = method_of(
             job.study, run, "wide", wides, [wide[1]], label=f"{wide[0]} (one wide network)"
         )

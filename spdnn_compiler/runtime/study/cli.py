@@ -64,6 +64,12 @@ def experiment_group() -> None:
     help="Train again a finished run whose settings, data or model differ from what the study "
     "asks now (without it, such a run is refused).",
 )
+@click.option(
+    "--quick",
+    is_flag=True,
+    help="The same study sized to minutes, to try it out: its first seed, at most 2 epochs "
+    "per run and 64 training samples (--limit, --seeds and --epochs still apply).",
+)
 @device_option
 @threads_option
 @reports_errors
@@ -77,6 +83,7 @@ def experiment_run_command(
     ablation: bool,
     seg_data: str | None,
     rerun_changed: bool,
+    quick: bool,
     device: str,
     threads: int | None,
 ) -> None:
@@ -90,7 +97,7 @@ def experiment_run_command(
 
     set_threads(threads)
     options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed,
-                           seg_data)  # fmt: skip
+                           seg_data, quick)  # fmt: skip
     try:
         run_study(study, data, out, options, echo)
     except KeyboardInterrupt:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +40,7 @@ from .runs import (
     train_and_eval,
     warm_seed,
 )
-from .studyfile import Study, read_study
+from .studyfile import QUICK_LIMIT, Study, read_study
 
 
 def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[str, Method]:
@@ -77,7 +78,15 @@ def versions() -> dict[str, Any]:
 
 def _settings(study: Study, opts: StudyOptions, seeds: tuple[int, ...]) -> dict[str, Any]:
     dumped = study.train.overridden(epochs=opts.epochs, limit=opts.limit).model_dump(mode="json")
-    return {**dumped, "seeds": list(seeds), "ablation": opts.ablation}
+    return {**dumped, "seeds": list(seeds), "ablation": opts.ablation, "quick": opts.quick}
+
+
+def sized(study: Study, opts: StudyOptions) -> tuple[Study, StudyOptions]:
+    """The study and options as run: ``--quick`` shrinks both (:meth:`Study.quick`, at most
+    :data:`QUICK_LIMIT` training samples); explicit ``--epochs``/``--seeds``/``--limit`` win."""
+    if not opts.quick:
+        return study, opts
+    return study.quick(), replace(opts, limit=opts.limit or QUICK_LIMIT)
 
 
 def _relative_name(path: str) -> str:
@@ -95,6 +104,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     from .tables import render_tables
 
     study, base, names, wide = read_study(path)
+    study, opts = sized(study, opts)
     specs = dict(zip(names, (str(base / s) for s in study.specs), strict=True))
     wide_file = study.ablation.wide if study.ablation else None
     wide_spec = (wide, str(base / wide_file)) if wide and wide_file else None

@@ -42,6 +42,7 @@ class StudyOptions:
     threads: int | None = None
     rerun_changed: bool = False
     seg_data: str | None = None  # seg: predicted: the segmenter's data folder
+    quick: bool = False  # the study sized to minutes (Study.quick, QUICK_LIMIT samples)
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,8 @@ class Ablation(_Strict):
 
     run: Name
     wide: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+    # the widened network's seeds (default: the study's); it costs several merged runs a seed
+    wide_seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] | None = Field(None, max_length=16)
     compute_matched: ComputeMatched | None = None
 
 
@@ -120,11 +122,31 @@ class Study(_Strict):
         """The labels a gray+seg run is fed: its own ``seg:``, else the study's."""
         return run.seg or self.seg
 
+    def quick(self) -> Study:
+        """The same study sized to finish in minutes (``--quick``): its first seed, at most
+        :data:`QUICK_EPOCHS` epochs for every run, the segmenter and a compute-matched part."""
+        train = self.train.model_copy(update={"epochs": min(self.train.epochs, QUICK_EPOCHS)})
+        update: dict[str, object] = {"seeds": self.seeds[:1], "train": train}
+        if self.segmenter is not None:
+            epochs = min(self.segmenter.epochs or QUICK_EPOCHS, QUICK_EPOCHS)
+            update["segmenter"] = self.segmenter.model_copy(update={"epochs": epochs})
+        if self.ablation is not None:
+            matched = self.ablation.compute_matched and self.ablation.compute_matched.model_copy(
+                update={"seeds": None, "max_epochs": 2 * QUICK_EPOCHS}
+            )
+            update["ablation"] = self.ablation.model_copy(
+                update={"compute_matched": matched, "wide_seeds": None}
+            )
+        return self.model_copy(update=update)
+
     @property
     def predicted(self) -> bool:
         """True when some gray+seg run is fed the segmenter's labels."""
         return any(self.seg_of(r) == "predicted" for r in self.runs if r.input == Inputs.GRAY_SEG)
 
+
+QUICK_EPOCHS = 2  # --quick: the epochs of every run
+QUICK_LIMIT = 64  # --quick: the training samples per epoch (unless --limit says otherwise)
 
 # Names the runner gives its own folders and rows: no run or spec may take one (any case).
 RESERVED = frozenset({"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none",
