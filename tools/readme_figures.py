@@ -165,11 +165,52 @@ def paper(path: str = "results/paper") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
+    """(what, its training records) for every trained kind of a study."""
+
+    def records(methods: Any) -> list[Any]:
+        return [s.training for m in methods for s in m.seeds.values() if s.training is not None]
+
+    a = results.ablation
+    rows = [("the experiments (runs)", records(results.runs.values()))]
+    if a is not None:
+        rows += [("the parts alone, epoch-matched", records(a.networks.values())),
+                 ("the parts, compute-matched", records(a.compute.values())),
+                 ("the widened network", records([a.wide] if a.wide else [])),
+                 ("the warm start", records([a.warm] if a.warm else []))]  # fmt: skip
+    if results.segmenter is not None:
+        rows.append(("the segmenter", [results.segmenter.training]))
+    return [(name, recs) for name, recs in rows if recs]
+
+
+def paper_cost(path: str = "results/paper") -> str:
+    """Where the study's training time went, from its results.json."""
+    from spdnn_compiler.errors import SpdnnError
+    from spdnn_compiler.runtime.study.results import read_results
+
+    try:
+        results = read_results(ROOT / path)
+    except SpdnnError:
+        return "(no study of this version yet: run `make paper`)\n"
+    lines = [f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
+             f"{results.versions.get('threads')} threads):", "",
+             "| trained | runs | converged | epochs run | training (min) |",
+             "|---|---:|---:|---:|---:|"]  # fmt: skip
+    total = 0.0
+    for name, recs in _cost_rows(results):
+        seconds = sum(t.train_seconds for t in recs)
+        total += seconds
+        lines.append(f"| {name} | {len(recs)} | {sum(t.converged for t in recs)} | "
+                     f"{sum(len(t.history) for t in recs)} | {seconds / 60:.1f} |")  # fmt: skip
+    lines.append(f"| all | | | | {total / 60:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 RENDER: dict[str, Callable[[], str]] = {
     "sweep": sweep, "losses": lambda: sweep("results/sweep/losses.json"),
     "train-speed": train_speed,
     "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
-    "weights": weights, "bench": bench, "paper": paper,
+    "weights": weights, "bench": bench, "paper": paper, "paper-cost": paper_cost,
     "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
 }  # fmt: skip
 
