@@ -5,7 +5,7 @@
 # saw SegNet's; Exp. 1x feeds the renderer's exact labels, the upper bound. `make paper` runs
 # it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
 # for your own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and
-# --epochs for a longer schedule on a GPU. About 2.5 hours on 2 cores in fp32 (docs/study.md).
+# --epochs for a longer schedule on a GPU. About 2 hours on 2 cores in fp32 (docs/study.md).
 name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,

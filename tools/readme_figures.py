@@ -128,7 +128,6 @@ def _evidence(claim: Any) -> str:
 def paper(path: str = "results/paper") -> str:
     """The study's claims with their intervals and verdicts, as the report states them."""
     from spdnn_compiler.errors import SpdnnError
-    from spdnn_compiler.runtime.study.convergence import trained_methods
     from spdnn_compiler.runtime.study.results import read_results
 
     try:
@@ -144,17 +143,31 @@ def paper(path: str = "results/paper") -> str:
         "| claim | the paper | compared | difference [95 % CI], p | verdict |",
         "|---|---|---|---|---|",
     ]
+    quoted = None
     for c in results.claims:
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
-        lines.append(f"| {c.title} | “{c.paper}” | {compared} | {_evidence(c)} | "
+        paper = "(the same)" if c.paper == quoted else f"“{c.paper}”"
+        quoted = c.paper
+        lines.append(f"| {c.title} | {paper} | {compared} | {_evidence(c)} | "
                      f"**{c.verdict}** |")  # fmt: skip
-    trained = [s.training for _, m in trained_methods(results) for s in m.seeds.values()]
-    trained = [t for t in trained if t is not None]
+    trained = [t for _, records in _cost_rows(results) for t in records]
     converged = sum(t.converged for t in trained)
     total = sum(t.train_seconds for t in trained)
+    last = results.seconds / 60
     lines += ["", f"{converged} of {len(trained)} training runs converged by the early-stop "
-              f"rule; training {total / 60:.0f} min summed over the runs, the study's last "
-              f"invocation {results.seconds / 60:.0f} min in all."]  # fmt: skip
+              f"rule (docs/study.md has them by kind); training {total / 60:.0f} min summed "
+              f"over the runs, the study's last invocation {last:.0f} min."]  # fmt: skip
+    priors = [m for m in results.baselines.values() if m.kind == "prior"]
+    keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
+    tops = {k: max(priors, key=lambda m: m.mean("exact")[k] or -1e9) for k, _ in keys}
+    named = ", ".join(f"{n}: {tops[k].label}" for k, n in keys)
+    header = "| run | " + " | ".join(n for _, n in keys) + " |"
+    lines += ["", "Each run's margin over the strongest prior baseline of each metric (exact "
+              f"truth; {named}):", "", header, "|---|---:|---:|---:|"]  # fmt: skip
+    for run in results.runs.values():
+        gaps = [(run.mean("exact")[k] or 0.0) - (tops[k].mean("exact")[k] or 0.0) for k, _ in keys]
+        lines.append(f"| {run.label} | " + " | ".join(f"{g:+.3f}" for g in gaps) + " |")
+    lines.append("")
     seg = results.segmenter
     if seg is not None:
         own, test = seg.own_test or {}, seg.depth_data.get("test") or {}
