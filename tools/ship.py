@@ -162,16 +162,23 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
     }
 
 
+MAX_STAGES = 8  # the --init chain followed back at most this far
+
+
 def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
-    """The commands that made the data and the run (from the run's own config), the run its
-    ``--init`` checkpoint ``start`` came from first."""
-    lines = [
+    """The commands that made the data and the run (from the run's own config), preceded by
+    those of the runs its ``--init`` checkpoint ``start`` came from, the first stage first."""
+    stages: list[str] = []
+    while start is not None and len(stages) < MAX_STAGES:
+        earlier = start.config.to_dict()
+        stages.append(train_command(earlier, data))
+        start = warm_start(earlier)
+    return [
         f"spdnnc data synth --out {data} --count 4400 --seed 7",
         f"spdnnc data targets {data}",
+        *reversed(stages),
+        train_command(config, data),
     ]
-    if start is not None:
-        lines.append(train_command(start.config.to_dict(), data))
-    return [*lines, train_command(config, data)]
 
 
 def warm_start(config: dict[str, Any]) -> Any:
