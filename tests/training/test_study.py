@@ -326,6 +326,13 @@ def test_compute_matched_parts_get_the_merged_flops(study_out: Path) -> None:
         assert method.kind == "compute" and method.label == f"{name} (compute-matched)"
     tables = (study_out / "tables.txt").read_text()
     assert "alpha (compute-matched)" in tables and "Compute-matched (" in tables
+    from spdnn_compiler.runtime.study.convergence import runs_table
+
+    record = {(r.name, r.cells[2].text): r.cells for r in runs_table(results).groups[0].rows}
+    for name in ablation.compute:  # each in the convergence record too
+        cells = record[(f"{name} (compute-matched)", "0")]
+        epochs = ablation.compute_epochs[name]["0"]
+        assert cells[3].text.endswith(f" of {epochs}") and cells[0].text == "gray"
 
 
 def test_seg_data_must_be_given_and_disjoint(study_data: Path, tmp_path: Path) -> None:

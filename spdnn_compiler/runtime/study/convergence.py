@@ -10,10 +10,12 @@ from .tablemodel import Cell, Group, Row, Table, count_text
 
 
 def trained_methods(results: StudyResults) -> Iterator[tuple[str, Method]]:
-    """Every trained method: the runs, then the ablation's parts and warm start."""
+    """Every trained method: the runs, then the ablation's parts (epoch-, then compute-matched),
+    the widened network and the warm start."""
     yield from ((m.label, m) for m in results.runs.values())
     if results.ablation is not None:
         yield from ((f"{k} (alone)", m) for k, m in results.ablation.networks.items())
+        yield from ((f"{k} (compute-matched)", m) for k, m in results.ablation.compute.items())
         if results.ablation.wide is not None:
             yield results.ablation.wide.label, results.ablation.wide
         if results.ablation.warm is not None:
