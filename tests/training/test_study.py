@@ -121,7 +121,8 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
     assert raw["format"] == "spdnnc-study" and raw["version"] == 2
     base = str(study_data.parent.parent)  # pytest's temporary folder: no path of this machine
     assert not [s for s in _strings(raw) if s.startswith("/") or base in s]
-    assert list(results.runs) == ["exp1", "exp1x", "exp2", "exp4", "warm2"]  # sorted keys
+    order = ["exp1", "exp2", "exp4", "warm2", "exp1x"]  # the study file's, not the sorted keys
+    assert raw["run_order"] == order and list(results.runs) == order
     test_images = {e.name for e in results.examples} | set()
     for name, run in results.runs.items():
         assert set(run.seeds) == {"0", "1"}, name
@@ -471,3 +472,14 @@ def test_results_hold_every_metric(study_out: Path) -> None:
         for seed in run["seeds"].values():
             for truth in TRUTHS:
                 assert set(seed["eval"][truth]) == set(METRIC_KEYS)
+
+
+@pytest.mark.parametrize("order", [["exp1"], ["exp1", "exp2", "exp4", "warm2", "nope"], [{"a": 1}]])
+def test_a_bad_run_order_is_refused(study_out: Path, tmp_path: Path, order: list[Any]) -> None:
+    from spdnn_compiler.errors import DataError
+    from spdnn_compiler.runtime.study.results import read_results
+
+    raw = _results(study_out)
+    (tmp_path / "results.json").write_text(json.dumps({**raw, "run_order": order}))
+    with pytest.raises(DataError, match="run_order"):
+        read_results(tmp_path)

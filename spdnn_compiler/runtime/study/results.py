@@ -298,6 +298,7 @@ class StudyResults(_Model):
     seg: Literal["exact", "predicted"] = "exact"
     segmenter: SegmenterInfo | None = None  # seg: predicted
     runs: dict[str, Method] = Field(min_length=1)
+    run_order: list[Annotated[str, Field(max_length=200)]] = Field([], max_length=32)  # as studied
     baselines: dict[str, Method]
     best: str
     speed: Speed | None = None
@@ -306,10 +307,25 @@ class StudyResults(_Model):
     claims: list[Claim] = Field(default_factory=list)
     seconds: Seconds = 0.0
 
+    @model_validator(mode="before")
+    @classmethod
+    def _in_run_order(cls, data: Any) -> Any:
+        """``runs`` in the study file's order (the file itself sorts its keys)."""
+        if not isinstance(data, dict):
+            return data
+        runs, order = data.get("runs"), data.get("run_order")
+        if not (isinstance(runs, dict) and isinstance(order, list)):
+            return data
+        if all(isinstance(k, str) for k in order) and set(order) == set(runs):
+            data = {**data, "runs": {k: runs[k] for k in order}}
+        return data
+
     @model_validator(mode="after")
     def _best_is_a_run(self) -> StudyResults:
         if self.best not in self.runs:
             raise ValueError(f"best: '{self.best[:40]}' is not one of the runs")
+        if self.run_order and set(self.run_order) != set(self.runs):
+            raise ValueError("run_order: not the names of the runs")
         return self
 
     def to_json(self) -> str:

@@ -125,7 +125,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
         settings=_settings(study, opts, seeds), versions=versions(),
         data=measures.data_info(data, size, job.fingerprint),
         model=measures.model_info(list(specs.values()), names, root),
-        seg=study.seg, segmenter=segmenter, runs=runs,
+        seg=study.seg, segmenter=segmenter, runs=runs, run_order=list(runs),
         baselines={**baselines.prior_baselines(data, size),
                    **baselines.stereo_baselines(data, size)},
         best=max(runs, key=lambda n: runs[n].mean("exact")["psnr"] or -1e9),
