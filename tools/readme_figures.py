@@ -128,7 +128,7 @@ def _evidence(claim: Any) -> str:
 def paper(path: str = "results/paper") -> str:
     """The study's claims with their intervals and verdicts, as the report states them."""
     from spdnn_compiler.errors import SpdnnError
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     try:
         results = read_results(ROOT / path)
@@ -199,7 +199,7 @@ def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
 def paper_cost(path: str = "results/paper") -> str:
     """Where the study's training time went, from its results.json."""
     from spdnn_compiler.errors import SpdnnError
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     try:
         results = read_results(ROOT / path)

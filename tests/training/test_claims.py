@@ -14,7 +14,8 @@ import scipy.stats
 from study_fixture import make_study
 
 from spdnn_compiler.runtime.study.claims import study_claims
-from spdnn_compiler.runtime.study.results import Method, read_results
+from spdnn_compiler.runtime.study.results import Method
+from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.stats import (
     beyond_p,
     bootstrap_interval,

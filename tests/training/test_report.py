@@ -27,7 +27,7 @@ from study_fixture import ATTR, EXAMPLE, MATH, SCRIPT, H, W, make_study
 from spdnn_compiler.errors import DataError, OutputError
 from spdnn_compiler.runtime.study import paper_numbers
 from spdnn_compiler.runtime.study.report import PAPER_NOTE, write_report
-from spdnn_compiler.runtime.study.results import read_results
+from spdnn_compiler.runtime.study.resultsfile import read_results
 
 NOW = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -315,7 +315,7 @@ def test_ablation_and_speed(study: Path) -> None:
 
 def test_tables_txt_and_the_page_show_the_same_tables(study: Path) -> None:
     """One table model: every row of the page's tables is in tables.txt, the warm start too."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
     from spdnn_compiler.runtime.study.tables import render_tables
 
     _, text = render(study)
@@ -377,7 +377,7 @@ def test_missing_pieces_are_notes(study: Path) -> None:
 
 def test_the_summary_is_derived_never_read(study: Path) -> None:
     """Mean and std are computed once, from the seeds: a tampered summary changes nothing."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     _, before = render(study)
     results = json.loads((study / "results.json").read_text())

@@ -114,7 +114,7 @@ def _strings(value: Any) -> list[str]:
 def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: Path) -> None:
     """results.json validates as StudyResults; no absolute path; per-image metrics for every
     run, seed and truth, whose mean is the run's metrics."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     results = read_results(study_out)
     raw = _results(study_out)
@@ -147,7 +147,7 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
 def test_the_ablation_is_fair(study_out: Path) -> None:
     """Parts keyed by their name:, with the merged model's seeds; voting and warm per seed;
     the warm start's epoch reaching the scratch best, from the histories."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     results = read_results(study_out)
     ablation = results.ablation
@@ -182,7 +182,7 @@ def test_the_ablation_is_fair(study_out: Path) -> None:
 def test_voting_is_the_mean_of_the_parts(study_out: Path, study_data: Path) -> None:
     """Seed 0's voting MSE (exact truth) by hand: the mean of the two parts' depth maps."""
     from spdnn_compiler.runtime.data.dataset import DepthDataset
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
     from spdnn_compiler.runtime.train.model import load_for_inference
 
     results = read_results(study_out)
@@ -203,7 +203,7 @@ def test_voting_is_the_mean_of_the_parts(study_out: Path, study_data: Path) -> N
 def test_the_priors_are_what_their_names_say(study_out: Path, study_data: Path) -> None:
     """Row-mean and per-pixel mean priors: MSE against the exact truth computed by hand."""
     from spdnn_compiler.runtime.data.dataset import DepthDataset
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     train = DepthDataset(study_data, "train", "gray", "post", (32, 96))
     targets = torch.stack([train[i]["target"] for i in range(len(train))]) * 80
@@ -226,7 +226,7 @@ def test_the_priors_are_what_their_names_say(study_out: Path, study_data: Path) 
 def test_claims_are_paired_and_complete(study_out: Path) -> None:
     """Every claim of the study is there; each tested one has its interval around its mean
     difference, recomputed here from the per-image values."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     results = read_results(study_out)
     ids = {c.id for c in results.claims}
@@ -261,7 +261,7 @@ def test_predicted_labels_are_the_segmenters(study_out: Path, study_data: Path) 
     image's size; its mIoU on the depth data's test split recomputed from those labels."""
     import cv2
 
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
     from spdnn_compiler.runtime.train.model import load_for_inference
 
     results = read_results(study_out)
@@ -308,7 +308,7 @@ def test_predicted_labels_are_the_segmenters(study_out: Path, study_data: Path) 
 def test_compute_matched_parts_get_the_merged_flops(study_out: Path) -> None:
     """Each part of seed 0 trained again for round(merged epochs x merged FLOPs / its FLOPs)
     epochs, at least the study's 2 and at most max_epochs 5."""
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     results = read_results(study_out)
     ablation = results.ablation
@@ -477,7 +477,7 @@ def test_results_hold_every_metric(study_out: Path) -> None:
 @pytest.mark.parametrize("order", [["exp1"], ["exp1", "exp2", "exp4", "warm2", "nope"], [{"a": 1}]])
 def test_a_bad_run_order_is_refused(study_out: Path, tmp_path: Path, order: list[Any]) -> None:
     from spdnn_compiler.errors import DataError
-    from spdnn_compiler.runtime.study.results import read_results
+    from spdnn_compiler.runtime.study.resultsfile import read_results
 
     raw = _results(study_out)
     (tmp_path / "results.json").write_text(json.dumps({**raw, "run_order": order}))

@@ -21,7 +21,8 @@ import jinja2
 
 from ...errors import Location, OutputError
 from ...fileio import write_atomic
-from .results import RESULTS, StudyResults, read_results
+from .results import RESULTS, StudyResults
+from .resultsfile import read_results
 from .tables import PAPER_NOTE, all_tables, paper_metric_tables
 
 __all__ = ["PAPER_NOTE", "render_report", "write_report"]

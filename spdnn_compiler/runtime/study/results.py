@@ -1,5 +1,5 @@
 """The typed results of a study: ``results.json``, written by the runner, read by the tables and the
-report alike, validated once (:func:`read_results`).
+report alike, validated once (:func:`.resultsfile.read_results`).
 
 Every method compared (a run of the study, a part of the ablation, a baseline) is a
 :class:`Method` whose ``seeds`` hold, per seed, the mean metrics and the per-image metrics
@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import statistics
-from pathlib import Path, PurePosixPath
+from pathlib import PurePosixPath
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -21,15 +21,12 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationError,
     computed_field,
     model_validator,
 )
 
-from ...errors import DataError, Location
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
-from .numbers import number_problem
 
 FORMAT, VERSION = "spdnnc-study", 2
 RESULTS = "results.json"
@@ -331,72 +328,6 @@ class StudyResults(_Model):
     def to_json(self) -> str:
         """The file's text (sorted keys, no NaN)."""
         return json.dumps(self.model_dump(mode="json"), indent=1, sort_keys=True) + "\n"
-
-
-def _field(loc: tuple[Any, ...]) -> str:
-    return ".".join(str(p) for p in loc) or "(top level)"
-
-
-def read_results(study_dir: str | Path) -> StudyResults:
-    """The validated ``results.json`` of a study folder; DataError naming the bad field."""
-    path = Path(study_dir) / RESULTS
-    where = Location(str(path))
-    hint = "pass the --out folder of `spdnnc experiment run` (it holds results.json)"
-    if not path.is_file():
-        raise DataError("the folder holds no results.json of a study", where, hint=hint)
-    try:
-        with path.open("rb") as handle:
-            raw = handle.read(MAX_RESULTS_BYTES + 1)
-    except OSError as exc:
-        raise DataError(f"cannot read the file ({exc.strerror})", where) from None
-    if len(raw) > MAX_RESULTS_BYTES:
-        raise DataError(f"results.json is larger than {MAX_RESULTS_BYTES:,} bytes", where)
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise DataError("the file is not UTF-8 text", where, hint=hint) from None
-    except json.JSONDecodeError as exc:
-        raise DataError(
-            f"the file is not valid JSON ({exc.msg})",
-            Location(str(path), exc.lineno, exc.colno),
-            hint="rerun `spdnnc experiment run`; it rewrites results.json",
-        ) from None
-    except RecursionError:
-        raise DataError("the file nests too deeply to be the results of a study", where) from None
-    except ValueError:  # an integer of more than sys.get_int_max_str_digits() digits
-        raise DataError("results.json: a number in the file is too long to be read", where,
-                        hint=hint) from None  # fmt: skip
-    return validate_results(data, where, hint)
-
-
-def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
-    """Check the format and version, the range of every number, then every field."""
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise DataError(
-            f"the file is not the results of a study (no format {FORMAT!r})", where, hint=hint
-        )
-    version = data.get("version")
-    if version != VERSION:
-        shown = str(version)[:20] if isinstance(version, int | str) else "?"
-        raise DataError(
-            f"the results are in version {shown} of the study format; this spdnnc reads "
-            f"version {VERSION}",
-            where,
-            hint="rerun the study with this spdnnc (finished runs are reused where unchanged)",
-        )
-    problem = number_problem(data)
-    if problem is not None:
-        raise DataError(f"results.json: {problem}"[:300], where, hint=hint)
-    try:
-        return StudyResults.model_validate(data)
-    except ValidationError as exc:
-        error = exc.errors()[0]
-        message = str(error["msg"]).removeprefix("Value error, ")[:200]
-        raise DataError(
-            f"results.json: {_field(tuple(error['loc']))}: {message}", where, hint=hint
-        ) from None
-    except RecursionError:
-        raise DataError("the file nests too deeply to be the results of a study", where) from None
 
 
 def finite(value: float | None) -> float | None:
