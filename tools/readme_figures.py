@@ -11,6 +11,7 @@ there yet says so.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import sys
@@ -125,15 +126,23 @@ def _evidence(claim: Any) -> str:
             f"p = {claim.p_value:.2g}")  # fmt: skip
 
 
-def paper(path: str = "results/paper") -> str:
-    """The study's claims with their intervals and verdicts, as the report states them."""
+@functools.cache
+def _study(path: str) -> tuple[Any, str]:
+    """A study folder's results (read once for all its sections), or None and why not."""
     from spdnn_compiler.errors import SpdnnError
     from spdnn_compiler.runtime.study.resultsfile import read_results
 
     try:
-        results = read_results(ROOT / path)
+        return read_results(ROOT / path), ""
     except SpdnnError as error:
-        return f"(no study of this version in `{path}`: {error.message}; run `make paper`)\n"
+        return None, error.message
+
+
+def paper(path: str = "results/paper") -> str:
+    """The study's claims with their intervals and verdicts, as the report states them."""
+    results, problem = _study(path)
+    if results is None:
+        return f"(no study of this version in `{path}`: {problem}; run `make paper`)\n"
     d = results.data
     lines = [
         f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
@@ -178,19 +187,23 @@ def paper(path: str = "results/paper") -> str:
     return "\n".join(lines) + "\n"
 
 
+KINDS = {"part": "the parts alone, epoch-matched", "compute": "the parts, compute-matched",
+         "wide": "the widened network", "warm": "the warm start"}  # fmt: skip
+
+
 def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
     """(what, its training records) for every trained kind of a study."""
+    from spdnn_compiler.runtime.study.convergence import trained_methods
 
     def records(methods: Any) -> list[Any]:
         return [s.training for m in methods for s in m.seeds.values() if s.training is not None]
 
-    a = results.ablation
-    rows = [("the experiments (runs)", records(results.runs.values()))]
-    if a is not None:
-        rows += [("the parts alone, epoch-matched", records(a.networks.values())),
-                 ("the parts, compute-matched", records(a.compute.values())),
-                 ("the widened network", records([a.wide] if a.wide else [])),
-                 ("the warm start", records([a.warm] if a.warm else []))]  # fmt: skip
+    runs = list(results.runs.values())
+    ablation = [m for _, m in trained_methods(results) if all(m is not r for r in runs)]
+    rows = [("the experiments (runs)", records(runs))]
+    rows += [
+        (name, records([m for m in ablation if m.kind == kind])) for kind, name in KINDS.items()
+    ]
     if results.segmenter is not None:
         rows.append(("the segmenter", [results.segmenter.training]))
     return [(name, recs) for name, recs in rows if recs]
@@ -198,12 +211,8 @@ def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
 
 def paper_cost(path: str = "results/paper") -> str:
     """Where the study's training time went, from its results.json."""
-    from spdnn_compiler.errors import SpdnnError
-    from spdnn_compiler.runtime.study.resultsfile import read_results
-
-    try:
-        results = read_results(ROOT / path)
-    except SpdnnError:
+    results, _ = _study(path)
+    if results is None:
         return "(no study of this version yet: run `make paper`)\n"
     lines = [f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
              f"{results.versions.get('threads')} threads):", "",
