@@ -9,7 +9,9 @@ loading, forward, backward, optimizer step):
   trainer before the cache and the fast step);
 - ``fp32``: the trainer now (the split's memory-mapped cache, whole batches, channels-last),
   fp32;
-- ``bf16``: the same with bf16 autocast (only where the CPU is fast at it).
+- ``bf16``: the same with bf16 autocast (only where the CPU is fast at it);
+- ``fp32+compile`` (with ``--compile``): the fp32 path with ``torch.compile``; its warm-up
+  epoch, which compiles, is timed apart and printed as the compile cost.
 
 Without ``--data`` it renders the demo's 240 synthetic scenes into build/bench-train/.
 Prints one line per path and the speed-ups; the load average before and after says how
@@ -78,19 +80,25 @@ def before(data: Path, epochs: int, batch: int) -> float:
     return seen / (time.perf_counter() - start)
 
 
-def now(data: Path, epochs: int, batch: int, precision: Precision, out: Path) -> float:
-    """The trainer as it is: cache, whole batches, channels-last, the given precision."""
+def now(data: Path, epochs: int, batch: int, precision: Precision, out: Path,
+        compiled: bool = False) -> tuple[float, float]:  # fmt: skip
+    """The trainer as it is: cache, whole batches, channels-last, the given precision.
+
+    Returns (samples/s over the timed epochs, seconds of the warm-up epoch)."""
     cfg = TrainConfig(data=str(data), out=str(out), model=SPECS, batch_size=batch,
-                      precision=precision, recipe="paper", epochs=epochs + 1)  # fmt: skip
+                      precision=precision, recipe="paper", epochs=epochs + 1,
+                      compile=compiled)  # fmt: skip
     trainer = Trainer(cfg, plan_from_specs(SPECS), Dist())
-    seen, start = 0, 0.0
+    seen, start = 0, time.perf_counter()
+    warmup = 0.0
     for epoch in range(epochs + 1):
         if epoch == 1:
+            warmup = time.perf_counter() - start
             seen, start = 0, time.perf_counter()
         trainer.epoch = epoch
         trainer.train_epoch(_NoBar())
         seen += len(trainer.train_set)
-    return seen / (time.perf_counter() - start)
+    return seen / (time.perf_counter() - start), warmup
 
 
 def _shown(path: Path) -> str:
@@ -118,6 +126,7 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--json", type=Path, help="also write the figures as JSON")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile (fp32)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -125,18 +134,26 @@ def main() -> None:
     load = os.getloadavg()[0]
     out = ROOT / "build/bench-train-run"
     rates = {"before": before(data, args.epochs, args.batch_size)}
-    rates["fp32"] = now(data, args.epochs, args.batch_size, Precision.FP32, out)
+    warmups: dict[str, float] = {}
+    rates["fp32"], warmups["fp32"] = now(data, args.epochs, args.batch_size, Precision.FP32, out)
     if bf16_is_fast(torch.device("cpu")):
-        rates["bf16"] = now(data, args.epochs, args.batch_size, Precision.BF16, out)
+        rates["bf16"], warmups["bf16"] = now(data, args.epochs, args.batch_size,
+                                             Precision.BF16, out)  # fmt: skip
+    if args.compile:
+        rates["fp32+compile"], warmups["fp32+compile"] = now(
+            data, args.epochs, args.batch_size, Precision.FP32, out, compiled=True
+        )
     print(f"{torch.get_num_threads()} threads, batch {args.batch_size}, {args.epochs} timed "
           f"epochs; load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")  # fmt: skip
     for name, rate in rates.items():
         ratio = rate / rates["before"]
-        print(f"{name:7s} {rate:7.1f} samples/s  {ratio:4.2f}x")
+        warm = f"  (warm-up epoch {warmups[name]:.0f} s)" if name in warmups else ""
+        print(f"{name:12s} {rate:7.1f} samples/s  {ratio:4.2f}x{warm}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         record = {
             "rates": rates,
+            "warmup_seconds": warmups,
             "threads": torch.get_num_threads(),
             "load_before": load,
             "load_after": os.getloadavg()[0],

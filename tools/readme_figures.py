@@ -53,17 +53,19 @@ def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool
     record = _load(path)
     if record is None:
         return "(not measured yet: run benchmarks/train_speed.py --json results/bench/...)\n"
+    warmups = record.get("warmup_seconds", {})
     lines = [
         f"{record.get('cpu', 'the CPU was not recorded')}; "
         f"{record['threads']} threads, batch {record['batch_size']}, load average "
         f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
         f"(`{record['command']}`)",
         "",
-        "| path | samples/s | × before |",
-        "|---|---|---|",
+        "| path | samples/s | × before |" + (" warm-up epoch (s) |" if warmups else ""),
+        "|---|---|---|" + ("---|" if warmups else ""),
     ]
     for name, rate in record["rates"].items():
-        lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |")
+        warm = (f" {warmups[name]:.0f} |" if name in warmups else " — |") if warmups else ""
+        lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |{warm}")
     shipped = _load("weights/paper-gray.json") if shipped_line else None
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
