@@ -5,15 +5,18 @@
 # saw SegNet's; Exp. 1x feeds the renderer's exact labels, the upper bound. `make paper` runs
 # it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
 # for your own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and
-# --epochs for a longer schedule on a GPU. About 2 hours on 2 cores in fp32 (docs/study.md).
+# --epochs for a longer schedule on a GPU. At most 30 epochs, early-stopped by the convergence
+# rule: a 30-epoch probe of Exp. 2 (seed 0) converged at epoch 22. About 3 hours on 2 AVX2 cores
+# in fp32 (an estimate from the 10-epoch run's costs; docs/study.md).
 name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,
         ../specs/paper/net7.yaml, ../specs/paper/net8.yaml]
-train: {epochs: 10, batch_size: 8, patience: 3}   # the default recipe (docs/training.md)
+train: {epochs: 30, batch_size: 8, patience: 3}   # the default recipe (docs/training.md),
+                                                  # early-stopped when converged
 seeds: [0, 1, 2]
 seg: predicted
-segmenter: {spec: ../specs/seg/segmenter.yaml, epochs: 10}
+segmenter: {spec: ../specs/seg/segmenter.yaml, epochs: 30}
 runs:
   - {name: exp1, label: Exp. 1, input: gray+seg, target: post}
   - {name: exp2, label: Exp. 2, input: gray, target: post}
