@@ -54,8 +54,8 @@ demo: install
 
 PAPER_DATA := build/paper/data
 
-# The full study of the paper (about 2 hours on 2 AVX2 cores in fp32, docs/study.md): 300
-# scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
+# The full study of the paper (an estimated 3 to 4 hours on 2 AVX2 cores in fp32, docs/study.md):
+# 300 scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
 # Finished runs are skipped, so running it again continues an interrupted study.
 paper: paper-data
 	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) --out results/paper \
@@ -105,7 +105,7 @@ lint: install
 test: lint chromium
 	$(BIN)/pytest -n $(PYTEST_WORKERS)
 
-# Regenerate generated/ (and the golden files under tests/golden) from specs/paper.
+# Regenerate generated/ from specs/paper (golden files: SPDNN_UPDATE_GOLDEN=1 pytest).
 generated: install
 	$(PY) tools/regenerate.py
 

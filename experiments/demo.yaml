@@ -10,5 +10,5 @@ runs:
   - {name: exp2, label: Exp. 2, input: gray, target: post}
   - {name: exp3, label: Exp. 3, input: gray+seg, target: raw}
   - {name: exp4, label: Exp. 4, input: gray, target: raw}
-ablation: {run: exp2}
+ablation: {run: exp2}   # used with --ablation only (make demo does not pass it)
 examples: 3

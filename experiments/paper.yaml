@@ -6,8 +6,8 @@
 # it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
 # for your own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and
 # --epochs for a longer schedule on a GPU. At most 30 epochs, early-stopped by the convergence
-# rule: a 30-epoch probe of Exp. 2 (seed 0) converged at epoch 22. About 3 hours on 2 AVX2 cores
-# in fp32 (an estimate from the 10-epoch run's costs; docs/study.md).
+# rule: a 30-epoch probe of Exp. 2 (seed 0) converged at epoch 22. An estimated 3 to 4 hours on
+# 2 AVX2 cores in fp32 (docs/study.md, "The cost of make paper").
 name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,
         ../specs/paper/net4.yaml, ../specs/paper/net5.yaml, ../specs/paper/net6.yaml,
@@ -26,6 +26,6 @@ runs:
 ablation:
   run: exp2
   wide: ../specs/wide/net4_wide.yaml   # + one network as large as SPDNN
-  wide_seeds: [0]                       # (6.4x the merged model's FLOPs: one seed)
+  wide_seeds: [0]                       # (7.5x the merged model's FLOPs: one seed)
   compute_matched: {seeds: [0]}         # + the parts given SPDNN's training FLOPs (seed 0)
 examples: 3

@@ -81,11 +81,28 @@ def _fine_tuned(r: dict[str, Any]) -> list[str]:
     init = r.get("init")
     if not init:
         return []
+    folder = str(Path(init["from"]).parent)
     return [
         "",
-        f"Fine-tuned: the run started from `{init['from']}` ({init['epochs']} epochs with loss "
-        f"{init['loss']}, the first `spdnnc train` below); the epochs and minutes above are the "
-        "fine-tuning run's alone.",
+        f"Fine-tuned: the run started from `{init['from']}` (its best epoch, {init['epochs']}, "
+        f"loss {init['loss']}; made by the `spdnnc train --out {folder}` below); the epochs and "
+        "minutes above are the fine-tuning run's alone.",
+    ]
+
+
+def _photos(photos: dict[str, Any]) -> list[str]:
+    """The brightness-shortcut table, or why there is none."""
+    if not photos:
+        return ["Not measured: a gray+seg model needs a label map for each photo, which "
+                "scikit-image's samples do not have."]  # fmt: skip
+    return [
+        "| photo | outdoor | Pearson | partial given row |",
+        "|---|---|---|---|",
+        *[
+            f"| {k} | {'yes' if v['outdoor'] else 'no'} | {v['pearson']:+.2f} | "
+            f"{v['partial_given_row']:+.2f} |"
+            for k, v in photos.items()
+        ],
     ]
 
 
@@ -131,7 +148,13 @@ def card(r: dict[str, Any]) -> str:
         f"{r.get('data_commit', r['commit'])[:10]}): {d['train']} training, {d['val']} "
         f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
         f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
-        f"{d['depth_brightness_partial_given_row']:+.3f}.",
+        f"{d['depth_brightness_partial_given_row']:+.3f}."
+        + (
+            " The second input channel, in training and test alike, is the renderer's exact "
+            "class-id map: an upper bound on what a segmenter's predicted labels give."
+            if r["input"] == "gray+seg"
+            else ""
+        ),
         "",
         "## Recipe",
         f"{rec['optimizer']} lr {rec['lr']:g}, {rec['schedule']} schedule, warm-up "
@@ -160,13 +183,7 @@ def card(r: dict[str, Any]) -> str:
         "Predicted depth against image brightness: Pearson, and partial correlation given the "
         "image row (a model reading geometry keeps the partial near 0).",
         "",
-        "| photo | outdoor | Pearson | partial given row |",
-        "|---|---|---|---|",
-        *[
-            f"| {k} | {'yes' if v['outdoor'] else 'no'} | {v['pearson']:+.2f} | "
-            f"{v['partial_given_row']:+.2f} |"
-            for k, v in r["photos"].items()
-        ],  # fmt: skip
+        *_photos(r["photos"]),
         "",
         "## How it was made",
         "```",

@@ -62,9 +62,10 @@ def train_command(
     spdnnc train generated/model.py --data data/synth --out runs/p --recipe paper
     torchrun --nproc_per_node=2 -m spdnn_compiler train ...   (DistributedDataParallel)
 
-    Loss: MSE over the target's valid pixels. The default recipe (AdamW, cosine schedule with
-    warm-up, photometric augmentation, early stopping) is documented in docs/training.md;
-    --recipe paper is the paper's SGD with Nesterov momentum at a constant lr. Validation on
+    The loss is taken over the target's valid pixels. The default recipe (AdamW, cosine
+    schedule with warm-up, photometric augmentation, the mse+rel+ssim loss, early stopping) is
+    documented in docs/training.md; --recipe paper is the paper's SGD with Nesterov momentum at
+    a constant lr and the MSE loss. Validation on
     the 'val' split every epoch. Ctrl-C or a crash keeps RUN/last.pt; continue with --resume.
     """
     from .run import train_run
