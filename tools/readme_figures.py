@@ -165,9 +165,14 @@ def paper(path: str = "results/paper") -> str:
     converged = sum(t.converged for t in trained)
     total = sum(t.train_seconds for t in trained)
     last = results.seconds / 60
-    lines += ["", f"{converged} of {len(trained)} training runs converged by the early-stop "
-              f"rule (docs/study.md has them by kind); training {total / 60:.0f} min summed "
-              f"over the runs, the study's last invocation {last:.0f} min."]  # fmt: skip
+    settings = results.settings
+    runs = [s.training for m in results.runs.values() for s in m.seeds.values() if s.training]
+    lines += ["", f"Schedule: at most {settings.get('epochs')} epochs, early-stopped with "
+              f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
+              f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
+              "experiment runs; docs/study.md has them by kind); training "
+              f"{total / 60:.0f} min summed over the runs, the study's last invocation "
+              f"{last:.0f} min."]  # fmt: skip
     priors = [m for m in results.baselines.values() if m.kind == "prior"]
     keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
     tops = {k: max(priors, key=lambda m: m.mean("exact")[k] or -1e9) for k, _ in keys}
