@@ -1,9 +1,11 @@
-"""The figures of README.md and docs/ are the committed result files' (never typed by hand)."""
+"""The figures of README.md, docs/ and the model cards are the committed result files'
+(never typed by hand)."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 from helpers import ROOT
 
@@ -15,3 +17,31 @@ def test_figure_sections_match_the_result_files() -> None:
         text=True,
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_model_cards_match_their_records() -> None:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "tools/model_card.py"), "--check"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_a_stale_model_card_is_reported(tmp_path: Path) -> None:
+    """The check fails, naming the card, when a card differs from its record's rendering."""
+    tools = tmp_path / "tools"
+    tools.mkdir()
+    (tools / "model_card.py").write_text((ROOT / "tools/model_card.py").read_text())
+    weights = tmp_path / "weights"
+    weights.mkdir()
+    for suffix in (".json", ".md"):
+        text = (ROOT / "weights" / f"paper-gray{suffix}").read_text()
+        (weights / f"paper-gray{suffix}").write_text(text)
+    card = weights / "paper-gray.md"
+    card.write_text(card.read_text() + "\nedited by hand\n")
+    result = subprocess.run(
+        [sys.executable, str(tools / "model_card.py"), "--check"], capture_output=True, text=True
+    )
+    assert result.returncode == 1
+    assert "weights/paper-gray.json: its card is stale" in result.stdout

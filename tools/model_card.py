@@ -1,6 +1,7 @@
 """Write weights/NAME.md, the model card, from weights/NAME.json (tools/ship.py's record).
 
 .venv/bin/python tools/model_card.py paper-gray
+.venv/bin/python tools/model_card.py --check     # exit 1 if a committed card is not its record's
 """
 
 from __future__ import annotations
@@ -196,11 +197,22 @@ def card(r: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
+def main() -> int:
+    if sys.argv[1:] == ["--check"]:
+        stale = [
+            path.name
+            for path in sorted((ROOT / "weights").glob("*.json"))
+            if not path.with_suffix(".md").is_file()
+            or path.with_suffix(".md").read_text() != card(json.loads(path.read_text()))
+        ]
+        for name in stale:
+            print(f"weights/{name}: its card is stale; run tools/model_card.py {name[:-5]}")
+        return 1 if stale else 0
     for name in sys.argv[1:]:
         record = json.loads((ROOT / "weights" / f"{name}.json").read_text())
         (ROOT / "weights" / f"{name}.md").write_text(card(record))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
