@@ -10,21 +10,17 @@ from pathlib import Path
 from helpers import ROOT
 
 
+def _check(tool: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
+
+
 def test_figure_sections_match_the_result_files() -> None:
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "tools/readme_figures.py"), "--check"],
-        capture_output=True,
-        text=True,
-    )
+    result = _check(ROOT / "tools/readme_figures.py")
     assert result.returncode == 0, result.stdout + result.stderr
 
 
 def test_model_cards_match_their_records() -> None:
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "tools/model_card.py"), "--check"],
-        capture_output=True,
-        text=True,
-    )
+    result = _check(ROOT / "tools/model_card.py")
     assert result.returncode == 0, result.stdout + result.stderr
 
 
@@ -40,8 +36,6 @@ def test_a_stale_model_card_is_reported(tmp_path: Path) -> None:
         (weights / f"paper-gray{suffix}").write_text(text)
     card = weights / "paper-gray.md"
     card.write_text(card.read_text() + "\nedited by hand\n")
-    result = subprocess.run(
-        [sys.executable, str(tools / "model_card.py"), "--check"], capture_output=True, text=True
-    )
+    result = _check(tools / "model_card.py")
     assert result.returncode == 1
     assert "weights/paper-gray.json: its card is stale" in result.stdout
