@@ -128,15 +128,14 @@ def _before(r: dict[str, Any]) -> list[str]:
     return [*lines, ""]
 
 
-def card(r: dict[str, Any]) -> str:
-    d, rec = r["data"], r["recipe"]
-    photo = r["photometric"]
-    base = photo["as is"]
-    lines = [
+def _head(r: dict[str, Any]) -> list[str]:
+    """The title, the one-line summary, the example and the data."""
+    d = r["data"]
+    seg = r["input"] == "gray+seg"
+    return [
         f"# {r['name']}: the merged paper model, {r['input']} → {r['target']}",
         "",
-        f"`spdnnc predict {r['name']} photo.jpg"
-        + (" --seg labels.png" if r["input"] == "gray+seg" else "")
+        f"`spdnnc predict {r['name']} photo.jpg" + (" --seg labels.png" if seg else "")
         + f" -o out/` · {r['parameters']:,} parameters · "
         f"trained {r['epochs']} epochs (best {r['best_epoch']}, converged: "
         f"{'yes' if r['converged'] else 'no'}) in {r['train_seconds'] / 60:.0f} min on the CPU "
@@ -150,13 +149,19 @@ def card(r: dict[str, Any]) -> str:
         f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
         f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
         f"{d['depth_brightness_partial_given_row']:+.3f}."
-        + (
-            " The second input channel, in training and test alike, is the renderer's exact "
-            "class-id map: an upper bound on what a segmenter's predicted labels give."
-            if r["input"] == "gray+seg"
-            else ""
-        ),
+        + (" The second input channel, in training and test alike, is the renderer's exact "
+           "class-id map: an upper bound on what a segmenter's predicted labels give."
+           if seg else ""),
         "",
+    ]  # fmt: skip
+
+
+def card(r: dict[str, Any]) -> str:
+    d, rec = r["data"], r["recipe"]
+    photo = r["photometric"]
+    base = photo["as is"]
+    lines = [
+        *_head(r),
         "## Recipe",
         f"{rec['optimizer']} lr {rec['lr']:g}, {rec['schedule']} schedule, warm-up "
         f"{rec['warmup_epochs']:g} epoch, weight decay {rec['weight_decay']:g}, clip "
