@@ -140,6 +140,20 @@ def _study(path: str) -> tuple[Any, str]:
         return None, error.message
 
 
+def _earlier(results: Any) -> list[str]:
+    """A line when the study file has changed (beyond comments) since the results were made."""
+    import yaml
+
+    current = ROOT / results.study_file
+    if not current.is_file():
+        return []
+    if yaml.safe_load(current.read_text()) == yaml.safe_load(results.study_yaml):
+        return []
+    return [f"These results come from an earlier version of `{results.study_file}` (the "
+            "results.json keeps that file's text); `make paper` makes them anew for this "
+            "one.", ""]  # fmt: skip
+
+
 def paper(path: str = "results/paper") -> str:
     """The study's claims with their intervals and verdicts, as the report states them."""
     results, problem = _study(path)
@@ -147,6 +161,7 @@ def paper(path: str = "results/paper") -> str:
         return f"(no study of this version in `{path}`: {problem}; run `make paper`)\n"
     d = results.data
     lines = [
+        *_earlier(results),
         f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
         f"scenes, seeds {results.settings.get('seeds')}; differences in test PSNR on exact "
         "truth, a − b, with the 95 % bootstrap interval and the paired sign-flip p:",
@@ -221,7 +236,8 @@ def paper_cost(path: str = "results/paper") -> str:
     results, _ = _study(path)
     if results is None:
         return "(no study of this version yet: run `make paper`)\n"
-    lines = [f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
+    lines = [*_earlier(results),
+             f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
              f"{results.versions.get('threads')} threads):", "",
              "| trained | runs | converged | epochs run | training (min) |",
              "|---|---:|---:|---:|---:|"]  # fmt: skip
