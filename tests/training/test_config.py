@@ -69,6 +69,8 @@ def test_resume_may_change_how_a_run_runs_but_not_what_it_computes() -> None:
     # under a schedule that spans the run, its length is part of what it computes
     cosine = _cfg(epochs=5)
     assert resume_conflicts(cosine, _cfg(epochs=9)) == ["epochs"]
+    # the plateau schedule follows the validation losses, not the run's length
+    assert resume_conflicts(_cfg(schedule="plateau", epochs=5), _cfg(schedule="plateau")) == []
     fixed = set(TrainConfig.model_fields) - MAY_CHANGE_ON_RESUME - {"data"}
     assert {"lr", "seed", "input", "batch_size", "augment", "task", "init"} <= fixed
 

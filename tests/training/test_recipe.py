@@ -12,7 +12,13 @@ from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.train import checkpoint, segmentation
 from spdnn_compiler.runtime.train.checkpoint import Checkpoint
 from spdnn_compiler.runtime.train.config import Precision, TrainConfig, TrainSettings
-from spdnn_compiler.runtime.train.recipe import convergence, lr_at, resolve_precision
+from spdnn_compiler.runtime.train.recipe import (
+    convergence,
+    lr_at,
+    plateau,
+    resolve_precision,
+    run_convergence,
+)
 
 
 def _settings(**values: object) -> TrainSettings:
@@ -43,6 +49,27 @@ def test_convergence_is_under_one_percent_over_the_window() -> None:
     assert convergence([1.0, 0.5, 0.499, 0.4995, 0.498], 3).converged  # 0.4 % better
     assert not convergence([1.0, 0.5, 0.499, 0.4995, 0.49], 3).converged  # 2 % better
     assert convergence([1.0, 0.5, 0.6, 0.7, 0.8], 3).converged  # worse is no gain
+
+
+def test_plateau_divides_the_lr_at_each_plateau_then_converges() -> None:
+    losses = [1.0, 0.8, 0.6, 0.5, 0.4999, 0.4998]  # window 2: flat over epochs 5-6
+    assert plateau(losses[:5], 2)[0] == 0
+    level, state = plateau(losses, 2)
+    assert level == 1 and not state.converged
+    s = _settings(lr=1.0, warmup_epochs=0.0, schedule="plateau", patience=2)
+    assert [lr_at(0, 100, 10, s, n) for n in (0, 1, 2)] == pytest.approx([1.0, 0.1, 0.01])
+    assert plateau(losses + [0.4998], 2)[0] == 1  # a level trains the whole window first
+    flat = losses + [0.4998, 0.4998]
+    assert plateau(flat, 2)[0] == 2 and not plateau(flat, 2)[1].converged
+    level, state = plateau(flat + [0.4998, 0.4998], 2)
+    assert level == 2 and state.converged  # a plateau at lr / 100: converged
+    assert plateau([1 / (k + 1) for k in range(20)], 2)[0] == 0  # falling: never divided
+
+
+def test_the_plateau_schedule_converges_only_at_its_last_level() -> None:
+    losses = [1.0, 0.8, 0.6, 0.5, 0.4999, 0.4998]
+    assert run_convergence(losses, _settings(schedule="cosine", patience=2)).converged
+    assert not run_convergence(losses, _settings(schedule="plateau", patience=2)).converged
 
 
 def test_fp32_is_always_possible_and_bf16_is_asked_only_where_fast() -> None:

@@ -81,6 +81,21 @@ def test_run_folder_holds_log_plot_config_and_checkpoints(run2: Path, tiny_spec:
     assert (run2 / "best.pt").is_file()
 
 
+def test_plateau_schedule_divides_the_lr_and_stops_converged(
+    tiny_spec: Path, train_data: Path, tmp_path: Path
+) -> None:
+    """At a tiny lr every epoch is a plateau (window 1): lr / 10 after epoch 2, lr / 100 after
+    epoch 3, and the plateau at that level ends the run as converged."""
+    out = tmp_path / "plateau"
+    _train(tiny_spec, train_data, out, "--epochs", "10", "--schedule", "plateau",
+           "--patience", "1", "--lr", "1e-7")  # fmt: skip
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert [float(r["lr"]) for r in rows] == pytest.approx([1e-7, 1e-7, 1e-8, 1e-9])
+    assert [r["converged"] for r in rows] == ["no", "no", "no", "yes"]
+    config = json.loads((out / "config.json").read_text())
+    assert config["status"]["converged"] is True and config["resolved"]["schedule"] == "plateau"
+
+
 def test_checkpoint_is_data_with_spec_hash_and_rng_states(run2: Path) -> None:
     ckpt = torch.load(run2 / "last.pt", weights_only=True)  # never unpickles code
     assert ckpt["epoch"] == 2 and ckpt["step"] == 8

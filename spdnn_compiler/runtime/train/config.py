@@ -46,11 +46,14 @@ class Optimizer(StrEnum):
 
 
 class Schedule(StrEnum):
-    """Learning rate over the run: constant, cosine decay, or one-cycle; each after warm-up."""
+    """Learning rate over the run: constant, cosine decay, one-cycle, or divided by 10 at each
+    plateau of the validation loss (twice; the plateau after that is convergence); each after
+    warm-up."""
 
     CONSTANT = "constant"
     COSINE = "cosine"
     ONECYCLE = "onecycle"
+    PLATEAU = "plateau"
 
 
 class Precision(StrEnum):
@@ -201,11 +204,11 @@ def resume_conflicts(old: TrainConfig, new: TrainConfig) -> list[str]:
     """The settings that differ between a checkpoint's config and the resuming one.
 
     Everything but :data:`MAY_CHANGE_ON_RESUME` is fixed; ``epochs`` is fixed too under a
-    schedule that depends on the run's length (cosine, one-cycle). ``data`` is compared by the
-    caller (as resolved paths).
+    schedule that depends on the run's length (cosine, one-cycle; not constant or plateau).
+    ``data`` is compared by the caller (as resolved paths).
     """
     a, b = old.resolved(), new.resolved()
     fixed = set(TrainConfig.model_fields) - MAY_CHANGE_ON_RESUME - {"data"}
-    if b.schedule is not Schedule.CONSTANT:
+    if b.schedule not in (Schedule.CONSTANT, Schedule.PLATEAU):
         fixed.add("epochs")
     return sorted(k for k in fixed if getattr(a, k) != getattr(b, k))

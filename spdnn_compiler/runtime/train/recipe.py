@@ -1,7 +1,8 @@
 """The optimisation recipe as code: optimizer, learning rate per step, precision, convergence.
 
 Every function here is pure or builds one object from a resolved :class:`TrainSettings`, so the
-learning rate of step k is a function of k alone (a resumed run needs no scheduler state).
+learning rate of step k is a function of k (and, under the plateau schedule, of the validation
+losses so far, which the checkpoint's history keeps): a resumed run needs no scheduler state.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from .config import Optimizer, Precision, Schedule, TrainSettings
 
 CONVERGED_GAIN = 0.01  # converged: the best validation loss improved < 1 % over the window
 CONVERGENCE_WINDOW = 3  # epochs, when patience is 0 (no early stopping)
+PLATEAU_FACTOR = 0.1  # the plateau schedule divides the lr by 10 at a plateau ...
+PLATEAU_LEVELS = 2  # ... twice; a plateau at lr / 100 is convergence
 
 
 def make_optimizer(model: nn.Module, s: TrainSettings) -> torch.optim.Optimizer:
@@ -34,8 +37,9 @@ def make_optimizer(model: nn.Module, s: TrainSettings) -> torch.optim.Optimizer:
     return torch.optim.SGD(groups, lr=s.lr, momentum=s.momentum, nesterov=s.momentum > 0)
 
 
-def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings) -> float:
-    """The learning rate of optimizer step ``step`` (0-based) of ``total``."""
+def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings, level: int = 0) -> float:
+    """The learning rate of optimizer step ``step`` (0-based) of ``total``; ``level``: the
+    plateau schedule's divisions so far (:func:`plateau`)."""
     assert s.lr is not None and s.warmup_epochs is not None
     warmup = min(int(round(s.warmup_epochs * steps_per_epoch)), max(total - 1, 0))
     if s.schedule is Schedule.ONECYCLE:  # linear up over 30 %, cosine down to lr / 1e4
@@ -49,6 +53,8 @@ def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings) -> floa
     if s.schedule is Schedule.COSINE:
         frac = (step - warmup) / max(total - warmup, 1)
         return s.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
+    if s.schedule is Schedule.PLATEAU:
+        return s.lr * PLATEAU_FACTOR**level
     return s.lr
 
 
@@ -108,3 +114,28 @@ def convergence(val_losses: Sequence[float], patience: int) -> Convergence:
     recent = min(val_losses[-window:])
     gain = (before - recent) / before if before > 0 else 0.0
     return Convergence(gain < CONVERGED_GAIN, window, gain)
+
+
+def plateau(val_losses: Sequence[float], patience: int) -> tuple[int, Convergence]:
+    """The plateau schedule after these epochs: its level (lr divisions, at most
+    :data:`PLATEAU_LEVELS`) and whether it has converged (a plateau at the last level).
+
+    A plateau is the convergence rule over the window, with every epoch of the window trained
+    at the current level (so each level gets at least ``window`` epochs)."""
+    window = patience or CONVERGENCE_WINDOW
+    level, start = 0, 0
+    for end in range(1, len(val_losses) + 1):
+        if level == PLATEAU_LEVELS:
+            break
+        if end - start >= window and convergence(val_losses[:end], patience).converged:
+            level, start = level + 1, end
+    state = convergence(val_losses, patience)
+    done = level == PLATEAU_LEVELS and len(val_losses) - start >= window and state.converged
+    return level, Convergence(done, window, state.gain)
+
+
+def run_convergence(val_losses: Sequence[float], s: TrainSettings) -> Convergence:
+    """The convergence state of a run: the rule itself, or the plateau schedule's last level."""
+    if s.schedule is Schedule.PLATEAU:
+        return plateau(val_losses, s.patience)[1]
+    return convergence(val_losses, s.patience)

@@ -34,7 +34,7 @@ from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
 from .losses import depth_loss
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
-from .recipe import autocast, convergence, lr_at, make_optimizer, resolve_precision
+from .recipe import autocast, lr_at, make_optimizer, plateau, resolve_precision, run_convergence
 from .warmstart import initial_weights
 
 CHANNELS_LAST = torch.channels_last
@@ -203,8 +203,9 @@ class Trainer:
             raise ModelError(
                 f"the run was started with {was}",
                 Location(where),
-                hint="resume with the same settings (only --epochs under a constant schedule, "
-                "--patience, --workers, --threads, --device, --compile and --cache may change)",
+                hint="resume with the same settings (only --epochs under a constant or plateau "
+                "schedule, --patience, --workers, --threads, --device, --compile and --cache may "
+                "change)",
             )
         from .model import load_weights
 
@@ -230,10 +231,10 @@ class Trainer:
         batches = epoch_batches(len(self.train_set), s.batch_size, self.cfg.seed, self.epoch,
                                 dist, shuffle=True)  # fmt: skip
         total = torch.zeros((), dtype=torch.float64, device=dist.device)
-        count, start = 0, time.perf_counter()
+        count, start, level = 0, time.perf_counter(), self.plateau_level
         for batch in loader(self.train_set, batches, self.epoch, self.cfg, dist):
             x, target, tvalid, _, _ = tensors(batch, dist.device)
-            lr = lr_at(self.step, self.total_steps, self.steps_per_epoch, s)
+            lr = lr_at(self.step, self.total_steps, self.steps_per_epoch, s, level)
             for group in self.optimizer.param_groups:
                 group["lr"] = lr
             if self.cfg.task is Task.SEGMENTATION:
@@ -358,7 +359,8 @@ class Trainer:
         if improved:
             self.best, self.best_epoch = val["val_loss"], self.epoch
         losses = [float(r["val_loss"]) for r in self.history] + [val["val_loss"]]
-        state = convergence(losses, self.settings.patience)
+        level = self.plateau_level  # the level this epoch trained at
+        state = run_convergence(losses, self.settings)
         self.converged = state.converged
         row = {
             "epoch": self.epoch,
@@ -366,13 +368,19 @@ class Trainer:
             "train_loss": train_loss,
             **val,
             "lr": lr_at(max(self.step - 1, 0), self.total_steps, self.steps_per_epoch,
-                        self.settings),
+                        self.settings, level),
             "seconds": seconds,
             "samples_per_s": len(self.train_set) / max(seconds, 1e-9),
             "converged": state.converged,
         }  # fmt: skip
         self.history.append(row)
         return row | {"improved": improved}
+
+    @property
+    def plateau_level(self) -> int:
+        """The plateau schedule's lr divisions after the epochs in the history (0 otherwise)."""
+        losses = [float(r["val_loss"]) for r in self.history]
+        return plateau(losses, self.settings.patience)[0]
 
     @property
     def finished(self) -> bool:
