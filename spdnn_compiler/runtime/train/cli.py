@@ -65,8 +65,8 @@ def train_command(
     The loss is taken over the target's valid pixels. The default recipe (AdamW, cosine
     schedule with warm-up, photometric augmentation, the mse+rel+ssim loss, early stopping) is
     documented in docs/training.md; --recipe paper is the paper's SGD with Nesterov momentum at
-    a constant lr and the MSE loss. Validation on
-    the 'val' split every epoch. Ctrl-C or a crash keeps RUN/last.pt; continue with --resume.
+    a constant lr and the MSE loss. Validation on the 'val' split every epoch. Ctrl-C or a
+    crash keeps RUN/last.pt; continue with --resume.
     """
     from .run import train_run
 

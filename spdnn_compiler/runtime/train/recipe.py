@@ -134,6 +134,11 @@ def plateau(val_losses: Sequence[float], patience: int) -> tuple[int, Convergenc
     return level, Convergence(done, window, state.gain)
 
 
+def lr_level(val_losses: Sequence[float], s: TrainSettings) -> int:
+    """The ``level`` of :func:`lr_at` after these epochs: the plateau schedule's, else 0."""
+    return plateau(val_losses, s.patience)[0] if s.schedule is Schedule.PLATEAU else 0
+
+
 def run_convergence(val_losses: Sequence[float], s: TrainSettings) -> Convergence:
     """The convergence state of a run: the rule itself, or the plateau schedule's last level."""
     if s.schedule is Schedule.PLATEAU:

@@ -34,7 +34,7 @@ from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
 from .losses import depth_loss
 from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
-from .recipe import autocast, lr_at, make_optimizer, plateau, resolve_precision, run_convergence
+from .recipe import autocast, lr_at, lr_level, make_optimizer, resolve_precision, run_convergence
 from .warmstart import initial_weights
 
 CHANNELS_LAST = torch.channels_last
@@ -379,8 +379,7 @@ class Trainer:
     @property
     def plateau_level(self) -> int:
         """The plateau schedule's lr divisions after the epochs in the history (0 otherwise)."""
-        losses = [float(r["val_loss"]) for r in self.history]
-        return plateau(losses, self.settings.patience)[0]
+        return lr_level([float(r["val_loss"]) for r in self.history], self.settings)
 
     @property
     def finished(self) -> bool:
