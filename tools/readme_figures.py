@@ -176,29 +176,20 @@ def paper(path: str = "results/paper") -> str:
         quoted = c.paper
         lines.append(f"| {c.title} | {paper} | {compared} | {_evidence(c)} | "
                      f"**{c.verdict}** |")  # fmt: skip
-    trained = [t for _, records in _cost_rows(results) for t in records]
+    rows = dict(_cost_rows(results))
+    trained = [t for records in rows.values() for t in records]
     converged = sum(t.converged for t in trained)
     total = sum(t.train_seconds for t in trained)
     last = results.seconds / 60
     settings = results.settings
-    runs = [s.training for m in results.runs.values() for s in m.seeds.values() if s.training]
+    runs = rows.get(EXPERIMENTS, [])
     lines += ["", f"Schedule: at most {settings.get('epochs')} epochs, early-stopped with "
               f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
               f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
               "experiment runs; docs/study.md has them by kind); training "
               f"{total / 60:.0f} min summed over the runs, the study's last invocation "
               f"{last:.0f} min."]  # fmt: skip
-    priors = [m for m in results.baselines.values() if m.kind == "prior"]
-    keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
-    tops = {k: max(priors, key=lambda m: m.mean("exact")[k] or -1e9) for k, _ in keys}
-    named = ", ".join(f"{n}: {tops[k].label}" for k, n in keys)
-    header = "| run | " + " | ".join(n for _, n in keys) + " |"
-    lines += ["", "Each run's margin over the strongest prior baseline of each metric (exact "
-              f"truth; {named}):", "", header, "|---|---:|---:|---:|"]  # fmt: skip
-    for run in results.runs.values():
-        gaps = [(run.mean("exact")[k] or 0.0) - (tops[k].mean("exact")[k] or 0.0) for k, _ in keys]
-        lines.append(f"| {run.label} | " + " | ".join(f"{g:+.3f}" for g in gaps) + " |")
-    lines.append("")
+    lines += [*_margins(results), ""]
     seg = results.segmenter
     if seg is not None:
         own, test = seg.own_test or {}, seg.depth_data.get("test") or {}
@@ -209,6 +200,26 @@ def paper(path: str = "results/paper") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _margins(results: Any) -> list[str]:
+    """Each run's margin over the strongest prior of PSNR, SSIM and δ (the report's rule)."""
+    from spdnn_compiler.runtime.study.tables import margin, margin_baselines, run_columns
+
+    labels = {m.label for m in results.baselines.values() if m.kind == "prior"}
+    priors = [b for b in margin_baselines(results, "exact") if b.name in labels]
+    columns = run_columns(results, "exact")
+    keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
+    named = ", ".join(f"{n}: {margin(columns[0].mean, priors, k)[1]}" for k, n in keys)
+    lines = ["", "Each run's margin over the strongest prior baseline of each metric (exact "
+             f"truth; {named}):", "", "| run | " + " | ".join(n for _, n in keys) + " |",
+             "|---|---:|---:|---:|"]  # fmt: skip
+    for col in columns:
+        gaps = [margin(col.mean, priors, k)[0] for k, _ in keys]
+        shown = ("–" if g is None else f"{g:+.3f}" for g in gaps)
+        lines.append(f"| {col.name} | " + " | ".join(shown) + " |")
+    return lines
+
+
+EXPERIMENTS = "the experiments (runs)"
 KINDS = {"part": "the parts alone, epoch-matched", "compute": "the parts, compute-matched",
          "wide": "the widened network", "warm": "the warm start"}  # fmt: skip
 
@@ -222,7 +233,7 @@ def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
 
     runs = list(results.runs.values())
     ablation = [m for _, m in trained_methods(results) if all(m is not r for r in runs)]
-    rows = [("the experiments (runs)", records(runs))]
+    rows = [(EXPERIMENTS, records(runs))]
     rows += [
         (name, records([m for m in ablation if m.kind == kind])) for kind, name in KINDS.items()
     ]
