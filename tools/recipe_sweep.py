@@ -36,6 +36,7 @@ RECIPES: dict[str, list[str]] = {
 LOSSES: dict[str, list[str]] = {
     "default recipe, loss mse": ["--recipe", "default", "--loss", "mse"],
     "default recipe, loss mse+rel+ssim": ["--recipe", "default", "--loss", "mse+rel+ssim"],
+    "default recipe, loss mse+log+ssim": ["--recipe", "default", "--loss", "mse+log+ssim"],
 }
 SETS = {"recipes": RECIPES, "losses": LOSSES}
 

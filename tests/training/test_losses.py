@@ -10,11 +10,13 @@ from scipy.ndimage import uniform_filter
 from spdnn_compiler.runtime.train.checkpoint import Checkpoint
 from spdnn_compiler.runtime.train.config import Loss, Recipe, TrainConfig
 from spdnn_compiler.runtime.train.losses import (
+    LOG_WEIGHT,
     NEAR,
     REL_WEIGHT,
     SSIM_WEIGHT,
     depth_loss,
     masked_dssim,
+    masked_log_ratio,
     masked_mse,
     masked_relative,
 )
@@ -67,6 +69,33 @@ def test_the_combined_losses_add_their_weighted_terms() -> None:
     assert depth_loss(Loss.MSE_REL, pred, target, valid).item() == pytest.approx(both, 1e-6)
     full = both + SSIM_WEIGHT * dssim.item()
     assert depth_loss(Loss.MSE_REL_SSIM, pred, target, valid).item() == pytest.approx(full, 1e-6)
+    logs = (mse + LOG_WEIGHT * masked_log_ratio(pred, target, valid) + SSIM_WEIGHT * dssim).item()
+    assert depth_loss(Loss.MSE_LOG_SSIM, pred, target, valid).item() == pytest.approx(logs, 1e-6)
+
+
+def test_the_log_ratio_is_a_mean_over_valid_pixels_with_both_sides_floored() -> None:
+    pred, target, valid = _pair(3)
+    pred[0, 0, 0, 0], target[0, 0, 1, 1] = 0.001, 0.0  # below NEAR: floored, not -inf
+    valid[0, 0, 0, 0] = valid[0, 0, 1, 1] = True
+    p, t, v = pred.double().numpy(), target.double().numpy(), valid.numpy()
+    expected = np.abs(np.log(np.maximum(p, NEAR)) - np.log(np.maximum(t, NEAR)))[v].mean()
+    assert masked_log_ratio(pred, target, valid).item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_the_log_ratio_costs_halving_like_doubling_where_the_relative_error_does_not() -> None:
+    target = torch.full((1, 1, 2, 2), 0.2)
+    valid = torch.ones_like(target, dtype=torch.bool)
+    low, high = (
+        masked_log_ratio(target / 2, target, valid),
+        masked_log_ratio(target * 2, target, valid),
+    )
+    assert low.item() == pytest.approx(high.item(), rel=1e-6)
+    assert low.item() == pytest.approx(np.log(2), rel=1e-6)
+    rel_low, rel_high = (
+        masked_relative(target / 2, target, valid),
+        masked_relative(target * 2, target, valid),
+    )
+    assert rel_low.item() == pytest.approx(0.5) and rel_high.item() == pytest.approx(1.0)
 
 
 def test_the_relative_term_weighs_a_near_error_more_than_the_same_far_error() -> None:

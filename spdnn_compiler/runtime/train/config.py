@@ -73,12 +73,13 @@ class Device(StrEnum):
 
 
 class Loss(StrEnum):
-    """Depth loss on the target (train/losses.py): the paper's MSE, or MSE plus relative and
-    structural terms."""
+    """Depth loss on the target (train/losses.py): the paper's MSE, or MSE plus relative (or
+    log-ratio) and structural terms."""
 
     MSE = "mse"
     MSE_REL = "mse+rel"
     MSE_REL_SSIM = "mse+rel+ssim"
+    MSE_LOG_SSIM = "mse+log+ssim"
 
 
 class Recipe(StrEnum):
@@ -144,7 +145,9 @@ class TrainSettings(BaseModel):
         None, "none; random flips; expand (the paper's fourfold flips); photometric (h-flip + "
         "brightness, contrast, gamma, noise, blur)."
     )  # fmt: skip
-    loss: Loss | None = _field(None, "Depth loss: mse, mse+rel, mse+rel+ssim (recipe default).")
+    loss: Loss | None = _field(
+        None, "Depth loss: mse, mse+rel, mse+rel+ssim, mse+log+ssim (recipe default)."
+    )
     limit: int | None = _field(None, "Use only the first N training samples.", ge=1)
     workers: int = _field(0, "DataLoader worker processes (0: load in the main process).", ge=0,
                           le=64)  # fmt: skip

@@ -8,6 +8,11 @@ All take ``pred``, ``target`` (normalised depth, depth / 80 m) and ``valid`` as 
   (Abs Rel itself, with ``t`` clamped at :data:`NEAR`).
 * ``mse+rel+ssim`` -- that plus :data:`SSIM_WEIGHT` × ``(1 - SSIM) / 2`` over 3×3 windows
   (monodepth2's form), which rewards the depth map's local structure.
+* ``mse+log+ssim`` -- MSE plus :data:`LOG_WEIGHT` × the mean log ratio ``|log pred - log t|``
+  (both floored at :data:`NEAR`) plus the SSIM term. The log ratio is symmetric in the ratio,
+  as δ<1.25 is, where the relative error caps an underestimate's cost at 1 and so pulls
+  predictions low; its weight puts it at about three times the MSE on a trained model, a loss
+  leaning harder toward the relative metrics than ``mse+rel+ssim``.
 
 The weights put each term near the MSE's size on a trained model (MSE ≈ 0.007, Abs Rel ≈ 0.2,
 (1 - SSIM) / 2 ≈ 0.1); docs/training.md has the sweep that chose the default.
@@ -22,6 +27,7 @@ from .config import Loss
 
 REL_WEIGHT = 0.03
 SSIM_WEIGHT = 0.05
+LOG_WEIGHT = 0.1
 NEAR = 0.02  # normalised depth (1.6 m): the relative error's denominator floor
 _C1, _C2 = 0.01**2, 0.03**2
 
@@ -37,6 +43,13 @@ def masked_relative(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tenso
     weight = valid.to(pred.dtype)
     rel = (pred - target).abs() / target.clamp(min=NEAR)
     return (rel * weight).sum() / weight.sum().clamp(min=1.0)
+
+
+def masked_log_ratio(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean of |log pred - log target| over valid pixels (both floored at NEAR)."""
+    weight = valid.to(pred.dtype)
+    ratio = (pred.clamp(min=NEAR).log() - target.clamp(min=NEAR).log()).abs()
+    return (ratio * weight).sum() / weight.sum().clamp(min=1.0)
 
 
 def ssim_map(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -66,6 +79,8 @@ def depth_loss(
     loss = masked_mse(pred, target, valid)
     if kind in (Loss.MSE_REL, Loss.MSE_REL_SSIM):
         loss = loss + REL_WEIGHT * masked_relative(pred, target, valid)
-    if kind is Loss.MSE_REL_SSIM:
+    if kind is Loss.MSE_LOG_SSIM:
+        loss = loss + LOG_WEIGHT * masked_log_ratio(pred, target, valid)
+    if kind in (Loss.MSE_REL_SSIM, Loss.MSE_LOG_SSIM):
         loss = loss + SSIM_WEIGHT * masked_dssim(pred, target, valid)
     return loss
