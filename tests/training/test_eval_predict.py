@@ -145,3 +145,50 @@ def test_colour_map_is_red_near_blue_far() -> None:
     rgb = colour_map(depth)
     near, far = rgb[10, 0].astype(int), rgb[10, 1].astype(int)
     assert near[0] > near[2] and far[2] > far[0]
+
+
+def test_flip_averaged_is_the_mean_with_the_mirrored_run() -> None:
+    import torch
+
+    from spdnn_compiler.runtime.infer.evaluate import flip_averaged
+
+    x = torch.arange(2 * 1 * 3 * 4, dtype=torch.float32).reshape(2, 1, 3, 4)
+    ramp = torch.linspace(0, 1, 4)  # a position-dependent "model": mirroring changes its output
+
+    def run(t: torch.Tensor) -> torch.Tensor:
+        return t * ramp
+
+    expected = 0.5 * (x * ramp + x * ramp.flip(0))
+    assert torch.allclose(flip_averaged(run, x), expected)
+    assert torch.equal(flip_averaged(lambda t: t * 2, x), x * 2)  # equivariant: unchanged
+
+
+def test_eval_flip_average_equals_evaluating_the_mirror_averaged_model(
+    tiny_run: Path, train_data: Path, tmp_path: Path
+) -> None:
+    import torch
+
+    from spdnn_compiler.runtime.infer.evaluate import evaluate_model
+    from spdnn_compiler.runtime.train.model import load_for_inference
+
+    out = tmp_path / "f.json"
+    _ok("eval", str(tiny_run / "last.pt"), "--data", str(train_data), "--flip-average",
+        "--json", str(out))  # fmt: skip
+    body = json.loads(out.read_text())
+    assert body["flip_average"] is True
+    loaded = load_for_inference([str(tiny_run / "last.pt")], None)
+
+    class Mirrored(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return 0.5 * (loaded.model(x) + loaded.model(x.flip(-1)).flip(-1))
+
+    ref = evaluate_model(Mirrored(), str(train_data), inputs=loaded.inputs.value,
+                         size=loaded.size)  # fmt: skip
+    for key in ("mse", "ssim", "abs_rel", "a1"):
+        assert body["metrics"][key] == pytest.approx(ref.metrics[key], rel=1e-5)
+    plain = evaluate_model(loaded.model, str(train_data), inputs=loaded.inputs.value,
+                           size=loaded.size)  # fmt: skip
+    assert plain.metrics["mse"] != pytest.approx(body["metrics"]["mse"], rel=1e-6)
+    refused = CliRunner().invoke(main, ["eval", "--pred", str(tmp_path), "--gt-dir",
+                                        str(tmp_path), "--flip-average"])  # fmt: skip
+    assert refused.exit_code == 2 and "--flip-average needs a CHECKPOINT" in refused.output

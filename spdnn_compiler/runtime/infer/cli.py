@@ -59,6 +59,12 @@ from ..options import (
     is_flag=True,
     help="Scale each prediction by median(gt) / median(pred) before the KITTI metrics.",
 )
+@click.option(
+    "--flip-average",
+    is_flag=True,
+    help="Average each prediction with the mirrored prediction of the mirrored image "
+    "(monodepth2's post-processing; twice the cost).",
+)
 @model_file_option
 @click.option("--batch-size", type=click.IntRange(1, 65_536), default=8, show_default=True)
 @engine_option
@@ -103,6 +109,8 @@ def eval_command(
             raise click.UsageError(
                 "give --pred DIR and --gt-dir DIR together, without a checkpoint"
             )
+        if opts["flip_average"]:
+            raise click.UsageError("--flip-average needs a CHECKPOINT (it runs the model)")
         result = evaluate_folders(
             pred_dir,
             gt_dir,

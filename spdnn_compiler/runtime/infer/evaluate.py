@@ -7,6 +7,7 @@ Metrics are those of :mod:`metrics` (docs/metrics.md): the paper's eight on clip
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -66,6 +67,12 @@ def engine_batch(engine: Engine, x: torch.Tensor) -> torch.Tensor:
     return torch.from_numpy(out).clamp(0, 1) * MAX_DEPTH
 
 
+def flip_averaged(run: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """The mean of ``run(x)`` and the mirrored ``run`` of the mirrored ``x`` (monodepth2's
+    post-processing, without its border ramps): (B,C,H,W) -> (B,1,H,W)."""
+    return 0.5 * (run(x) + run(x.flip(-1)).flip(-1))
+
+
 def evaluate_model(
     model: torch.nn.Module,
     data: str,
@@ -79,10 +86,12 @@ def evaluate_model(
     name: str = "model",
     workers: int = 0,
     engine: Engine | None = None,
+    flip_average: bool = False,
 ) -> Evaluation:
     """A model's metrics on a split of a data folder, at the model's input size.
 
     ``engine`` (:mod:`.engines`) runs the model when given; otherwise eager torch.
+    ``flip_average``: each prediction averaged with that of the mirrored image (twice the cost).
     """
     from ..data.dataset import DepthDataset
 
@@ -97,9 +106,13 @@ def evaluate_model(
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, num_workers=workers)
     acc, rows = MetricAccumulator(), {}
     model.eval()
+
+    def run(x: torch.Tensor) -> torch.Tensor:  # (B,C,H,W) -> metres (B,1,H,W)
+        return predict_batch(model, x) if engine is None else engine_batch(engine, x)
+
     for batch in loader:
         x = batch["input"]  # (B,C,H,W)
-        pred = predict_batch(model, x) if engine is None else engine_batch(engine, x)
+        pred = flip_averaged(run, x) if flip_average else run(x)
         if stereo:  # the post-processed stereo target, in metres
             gt = torch.where(batch["target_valid"], batch["target"] * MAX_DEPTH, 0.0)
         else:
@@ -116,6 +129,7 @@ def evaluate_model(
         "truth": truth,
         "data": str(data),
         "median_scaling": median_scaling,
+        "flip_average": flip_average,
     }
     if engine is not None:
         info["engine"] = engine.settings()

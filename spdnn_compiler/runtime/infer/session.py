@@ -113,6 +113,7 @@ def evaluate_checkpoint(
         "truth": opts["truth"],
         "batch_size": opts["batch_size"],
         "median_scaling": opts["median_scaling"],
+        "flip_average": opts.get("flip_average", False),
         "name": Path(checkpoint).parent.name or "model",
     }
     precision = opts["precision"]
