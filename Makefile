@@ -81,9 +81,9 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # The shipped models in weights/ (resumable: run it again to continue): 4400 synthetic scenes;
 # stage 1 trains with the MSE loss (16 / 10 epochs, ~30 min each on 2 cores with bf16), stage 2
 # fine-tunes it with the default loss (10 / 8 epochs, ~1 h each on 2 AVX2 cores in fp32), the gray
-# model a third stage at the default lr (10 epochs, ~40 min) and a fourth under the plateau
-# schedule until converged (14 epochs, ~50 min), then tools/ship.py writes each model's
-# checkpoint, record and card.
+# model a third stage at the default lr (10 epochs, ~40 min), a fourth under the plateau
+# schedule until converged (14 epochs, ~50 min) and a fifth, as the fourth, with the log-ratio
+# loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card.
 weights: install
 	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
@@ -94,7 +94,9 @@ weights: install
 	  --init build/weights/paper-gray-ft/best.pt
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-ft3 gray $(WEIGHTS_DATA) 30 --loss mse+rel+ssim \
 	  --schedule plateau --lr 0.0005 --patience 3 --init build/weights/paper-gray-ft2/best.pt
-	$(PY) tools/ship.py paper-gray --run build/weights/paper-gray-ft3 --data $(WEIGHTS_DATA)
+	BIN=$(BIN) tools/train_shipped.sh paper-gray-ft4 gray $(WEIGHTS_DATA) 30 --loss mse+log+ssim \
+	  --schedule plateau --lr 0.0005 --patience 3 --init build/weights/paper-gray-ft3/best.pt
+	$(PY) tools/ship.py paper-gray --run build/weights/paper-gray-ft4 --data $(WEIGHTS_DATA)
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg gray+seg $(WEIGHTS_DATA) 10 --loss mse
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg-ft gray+seg $(WEIGHTS_DATA) 8 $(WFT) \
 	  --init build/weights/paper-gray-seg/best.pt

@@ -39,3 +39,27 @@ def test_a_stale_model_card_is_reported(tmp_path: Path) -> None:
     result = _check(tools / "model_card.py")
     assert result.returncode == 1
     assert "weights/paper-gray.json: its card is stale" in result.stdout
+
+
+def test_a_cards_goals_judge_the_single_and_the_flip_averaged_prediction() -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("model_card", ROOT / "tools/model_card.py")
+    assert spec is not None and spec.loader is not None
+    card = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(card)
+    single = {"psnr": 20.5, "ssim": 0.80, "a1": 0.74, "abs_rel": 0.16}
+    record = {"test": {"model": single, "Mean depth map": {"psnr": 17.0, "ssim": 0.76}}}
+    assert card.goals(record)[2:] == [
+        "| PSNR ≥ mean map + 3 dB | +3.500 | yes |",
+        "| SSIM ≥ mean map + 0.05 | +0.040 | no |",
+        "| δ<1.25 ≥ 0.75 | 0.740 | no |",
+        "| Abs Rel ≤ 0.15 | 0.160 | no |",
+    ]
+    record["test_flip_average"] = {"psnr": 20.9, "ssim": 0.82, "a1": 0.76, "abs_rel": 0.15}
+    lines = card.goals(record)
+    assert lines[0] == "| goal | measured | met | flip-averaged | met |"
+    assert lines[3] == "| SSIM ≥ mean map + 0.05 | +0.040 | no | +0.060 | yes |"
+    assert lines[4] == "| δ<1.25 ≥ 0.75 | 0.740 | no | 0.760 | yes |"
+    assert lines[5] == "| Abs Rel ≤ 0.15 | 0.160 | no | 0.150 | yes |"
+    assert "--flip-average" in lines[-1]

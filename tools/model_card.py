@@ -62,18 +62,29 @@ def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
 
 
 def goals(r: dict[str, Any]) -> list[str]:
-    """The shipped model's goals (issue: ≥ 3 dB and ≥ 0.05 SSIM over the mean map, ...)."""
-    m, mean_map = r["test"]["model"], r["test"].get("Mean depth map", {})
+    """The shipped model's goals (issue: ≥ 3 dB and ≥ 0.05 SSIM over the mean map, ...), for the
+    single prediction and, where the record has it, with eval --flip-average."""
+    mean_map = r["test"].get("Mean depth map", {})
     checks = [
-        ("PSNR ≥ mean map + 3 dB", m["psnr"] - mean_map.get("psnr", 0.0), 3.0, True, "+"),
-        ("SSIM ≥ mean map + 0.05", m["ssim"] - mean_map.get("ssim", 0.0), 0.05, True, "+"),
-        ("δ<1.25 ≥ 0.75", m["a1"], 0.75, True, ""),
-        ("Abs Rel ≤ 0.15", m["abs_rel"], 0.15, False, ""),
+        ("PSNR ≥ mean map + 3 dB", "psnr", 3.0, True, "+"),
+        ("SSIM ≥ mean map + 0.05", "ssim", 0.05, True, "+"),
+        ("δ<1.25 ≥ 0.75", "a1", 0.75, True, ""),
+        ("Abs Rel ≤ 0.15", "abs_rel", 0.15, False, ""),
     ]
-    lines = ["| goal | measured | met |", "|---|---|---|"]
-    for label, value, bound, higher, sign in checks:
-        met = value >= bound if higher else value <= bound
-        lines.append(f"| {label} | {value:{sign}.3f} | {'yes' if met else 'no'} |")
+    runs = [r["test"]["model"]] + ([r["test_flip_average"]] if "test_flip_average" in r else [])
+    head = " | measured | met" + " | flip-averaged | met" * (len(runs) - 1)
+    lines = [f"| goal{head} |", "|---" + "|---|---" * len(runs) + "|"]
+    for label, key, bound, higher, sign in checks:
+        cells = []
+        for m in runs:
+            value = m[key] - mean_map.get(key, 0.0) if sign else m[key]
+            met = value >= bound if higher else value <= bound
+            cells.append(f"{value:{sign}.3f} | {'yes' if met else 'no'}")
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    if len(runs) > 1:
+        lines += ["", "Flip-averaged: each prediction averaged with the mirrored "
+                  "prediction of the mirrored image (`spdnnc eval --flip-average`, twice the "
+                  "cost); every other table is of the single prediction."]  # fmt: skip
     return lines
 
 

@@ -91,18 +91,21 @@ def example(loaded: Loaded, data: str, out: Path) -> None:
 
 
 def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
-    """Test metrics of the model and of every baseline, against exact and LIDAR-like truth."""
+    """Test metrics of the model and of every baseline, against exact and LIDAR-like truth, and
+    the model's with eval --flip-average (exact truth)."""
     test: dict[str, Any] = {}
     lidar: dict[str, Any] = {}
     for truth, table in (("exact", test), ("lidar", lidar)):
         result = evaluate_model(loaded.model, data, inputs=loaded.inputs.value,
                                 size=loaded.size, truth=truth)  # fmt: skip
         table["model"] = result.metrics
+    flip = evaluate_model(loaded.model, data, inputs=loaded.inputs.value, size=loaded.size,
+                          flip_average=True)  # fmt: skip
     methods = {**prior_baselines(data, loaded.size), **stereo_baselines(data, loaded.size)}
     for method in methods.values():
         test[method.label] = method.mean("exact")
         lidar[method.label] = method.mean("lidar")
-    return {"test": test, "test_lidar": lidar}
+    return {"test": test, "test_lidar": lidar, "test_flip_average": flip.metrics}
 
 
 def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[str, Any]:
@@ -194,7 +197,8 @@ def warm_start(config: dict[str, Any]) -> Any:
 
 def train_command(config: dict[str, Any], data: str) -> str:
     """One ``spdnnc train`` line with the settings the run was given explicitly."""
-    keys = ("epochs", "patience", "batch_size", "seed", "lr", "loss", "init")
+    keys = ("epochs", "patience", "batch_size", "seed", "init", "optimizer", "lr", "momentum")
+    keys += ("weight_decay", "schedule", "warmup_epochs", "clip_grad", "augment", "loss")
     given = {k: config[k] for k in keys if config.get(k) is not None}
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
     return (
