@@ -68,6 +68,7 @@ def train_command(
     a constant lr and the MSE loss. Validation on the 'val' split every epoch. Ctrl-C or a
     crash keeps RUN/last.pt; continue with --resume.
     """
+    from . import interrupt
     from .run import train_run
 
     cfg = TrainConfig.model_validate(
@@ -75,7 +76,8 @@ def train_command(
     )
     set_threads(cfg.threads)
     try:
-        train_run(cfg, input_channels, resume, echo)
+        with interrupt.catching():
+            train_run(cfg, input_channels, resume, echo)
     except RuntimeError as exc:  # a collective whose peer died: one line, exit 2
         from .distributed import peer_failure
 

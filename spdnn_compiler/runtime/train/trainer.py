@@ -26,7 +26,7 @@ from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
 from ..data.dataset import DepthDataset
 from ..data.inputs import Inputs
-from . import checkpoint
+from . import checkpoint, interrupt
 from . import segmentation as seg
 from .checkpoint import Checkpoint
 from .config import Task, TrainConfig
@@ -233,6 +233,7 @@ class Trainer:
         total = torch.zeros((), dtype=torch.float64, device=dist.device)
         count, start, level = 0, time.perf_counter(), self.plateau_level
         for batch in loader(self.train_set, batches, self.epoch, self.cfg, dist):
+            interrupt.check()
             x, target, tvalid, _, _ = tensors(batch, dist.device)
             lr = lr_at(self.step, self.total_steps, self.steps_per_epoch, s, level)
             for group in self.optimizer.param_groups:
@@ -292,6 +293,7 @@ class Trainer:
         with tqdm(total=total, desc="validation", unit="sample", leave=False,
                   disable=None if self.dist.is_main else True) as bar:  # fmt: skip
             for batch in loader(self.val_set, batches, 0, self.cfg, self.dist):
+                interrupt.check()
                 yield batch
                 bar.update(len(batch["name"]) * self.dist.world)
 
