@@ -84,7 +84,8 @@ def goals(r: dict[str, Any]) -> list[str]:
     if len(runs) > 1:
         lines += ["", "Flip-averaged: each prediction averaged with the mirrored "
                   "prediction of the mirrored image (`spdnnc eval --flip-average`, twice the "
-                  "cost); every other table is of the single prediction."]  # fmt: skip
+                  "cost); every other table, and `spdnnc predict`, gives the single "
+                  "prediction."]  # fmt: skip
     return lines
 
 

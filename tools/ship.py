@@ -198,8 +198,10 @@ def warm_start(config: dict[str, Any]) -> Any:
 def train_command(config: dict[str, Any], data: str) -> str:
     """One ``spdnnc train`` line with the settings the run was given explicitly."""
     keys = ("epochs", "patience", "batch_size", "seed", "init", "optimizer", "lr", "momentum")
-    keys += ("weight_decay", "schedule", "warmup_epochs", "clip_grad", "augment", "loss")
+    keys += ("weight_decay", "schedule", "warmup_epochs", "clip_grad", "augment", "loss", "limit")
     given = {k: config[k] for k in keys if config.get(k) is not None}
+    if config.get("precision") not in (None, "auto"):
+        given["precision"] = config["precision"]
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
     return (
         f"spdnnc train {' '.join(config['model'])} --data {data} --out {config['out']} "

@@ -192,3 +192,6 @@ def test_eval_flip_average_equals_evaluating_the_mirror_averaged_model(
     refused = CliRunner().invoke(main, ["eval", "--pred", str(tmp_path), "--gt-dir",
                                         str(tmp_path), "--flip-average"])  # fmt: skip
     assert refused.exit_code == 2 and "--flip-average needs a CHECKPOINT" in refused.output
+    both = CliRunner().invoke(main, ["eval", str(tiny_run / "last.pt"), "--data", str(train_data),
+                                     "--flip-average", "--photometric"])  # fmt: skip
+    assert both.exit_code == 2 and "drop --flip-average" in both.output

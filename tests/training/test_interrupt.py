@@ -36,3 +36,12 @@ def test_an_ignored_sigint_stays_ignored(default_sigint: None) -> None:
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         os.kill(os.getpid(), signal.SIGINT)  # ignored: no exception, nothing requested
         interrupt.check()
+
+
+def test_a_nested_block_keeps_the_outer_request(default_sigint: None) -> None:
+    with interrupt.catching():
+        with interrupt.catching():  # the handler is already ours: nothing reinstalled
+            with pytest.raises(KeyboardInterrupt):
+                os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):  # still requested after the inner block
+            interrupt.check()

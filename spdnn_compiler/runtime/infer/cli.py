@@ -104,6 +104,8 @@ def eval_command(
     set_threads(threads)
     if opts.get("photometric") and not (checkpoint and data):
         raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
+    if opts.get("photometric") and opts["flip_average"]:
+        raise click.UsageError("--photometric measures the single prediction: drop --flip-average")
     if pred_dir or gt_dir:
         if checkpoint or not (pred_dir and gt_dir):
             raise click.UsageError(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -67,6 +68,13 @@ def engine_batch(engine: Engine, x: torch.Tensor) -> torch.Tensor:
     return torch.from_numpy(out).clamp(0, 1) * MAX_DEPTH
 
 
+def runner(model: torch.nn.Module, engine: Engine | None) -> Callable[[torch.Tensor], torch.Tensor]:
+    """Metric depth of an input batch, by the engine when given, else eager torch."""
+    if engine is not None:
+        return partial(engine_batch, engine)
+    return partial(predict_batch, model)
+
+
 def flip_averaged(run: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
     """The mean of ``run(x)`` and the mirrored ``run`` of the mirrored ``x`` (monodepth2's
     post-processing, without its border ramps): (B,C,H,W) -> (B,1,H,W)."""
@@ -107,9 +115,7 @@ def evaluate_model(
     acc, rows = MetricAccumulator(), {}
     model.eval()
 
-    def run(x: torch.Tensor) -> torch.Tensor:  # (B,C,H,W) -> metres (B,1,H,W)
-        return predict_batch(model, x) if engine is None else engine_batch(engine, x)
-
+    run = runner(model, engine)  # (B,C,H,W) -> metres (B,1,H,W)
     for batch in loader:
         x = batch["input"]  # (B,C,H,W)
         pred = flip_averaged(run, x) if flip_average else run(x)

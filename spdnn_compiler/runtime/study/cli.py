@@ -92,6 +92,7 @@ def experiment_run_command(
     Finished runs are reused when unchanged and an interrupted one resumes, so the same command
     continues a study after a crash. Then: spdnnc report OUT -o report.html
     """
+    from ..train import interrupt
     from .runner import run_study
     from .runs import StudyOptions
 
@@ -99,7 +100,8 @@ def experiment_run_command(
     options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed,
                            seg_data, quick)  # fmt: skip
     try:
-        run_study(study, data, out, options, echo)
+        with interrupt.catching():
+            run_study(study, data, out, options, echo)
     except KeyboardInterrupt:
         click.echo("\ninterrupted: finished runs are kept; the same command continues", err=True)
         sys.exit(130)

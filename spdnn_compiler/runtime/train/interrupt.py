@@ -3,8 +3,8 @@
 Python raises a signal's KeyboardInterrupt in whatever frame is running; when that is a
 garbage-collection or import-lock callback, the exception is printed as "ignored" and the run
 goes on. :func:`catching` records the request as well, and :func:`check`, called between steps,
-raises it again there. A SIGINT that was ignored when the run started (a job started with ``&``
-or nohup) stays ignored.
+raises it again there. A SIGINT that was ignored when the run started (a background job of a
+shell without job control, e.g. ``cmd &`` in a script) stays ignored.
 """
 
 from __future__ import annotations
@@ -30,16 +30,16 @@ def catching() -> Iterator[None]:
     """Within the block, SIGINT raises KeyboardInterrupt and is remembered for :func:`check`."""
     main = threading.current_thread() is threading.main_thread()
     previous = signal.getsignal(signal.SIGINT) if main else None
-    install = previous is signal.default_int_handler
-    _State.requested = False
+    install = previous is signal.default_int_handler  # not ours already, nor ignored
     if install:
+        _State.requested = False
         signal.signal(signal.SIGINT, _handle)
     try:
         yield
     finally:
         if install:
             signal.signal(signal.SIGINT, previous)
-        _State.requested = False
+            _State.requested = False
 
 
 def check() -> None:

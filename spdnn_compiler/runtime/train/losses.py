@@ -14,8 +14,9 @@ All take ``pred``, ``target`` (normalised depth, depth / 80 m) and ``valid`` as 
   predictions low; its weight puts it at about three times the MSE on a trained model, a loss
   leaning harder toward the relative metrics than ``mse+rel+ssim``.
 
-The weights put each term near the MSE's size on a trained model (MSE ≈ 0.007, Abs Rel ≈ 0.2,
-(1 - SSIM) / 2 ≈ 0.1); docs/training.md has the sweep that chose the default.
+The relative and SSIM weights put each of those terms near the MSE's size on a trained model
+(MSE ≈ 0.007, Abs Rel ≈ 0.2, (1 - SSIM) / 2 ≈ 0.1; the log term is about three times it);
+docs/training.md has the sweep that chose the default.
 """
 
 from __future__ import annotations
