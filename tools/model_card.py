@@ -23,7 +23,7 @@ PRIORS = ("Constant mean", "Row-mean prior", "Mean depth map")
 
 
 def _fmt(value: float | None) -> str:
-    return "–" if value is None else f"{value:.4g}"
+    return "–" if value is None else f"{value:#.4g}"  # 22.60, not 22.6
 
 
 def table(rows: dict[str, dict[str, float | None]], keys: tuple[str, ...]) -> list[str]:
