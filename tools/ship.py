@@ -40,6 +40,7 @@ from spdnn_compiler.runtime.infer.photometric import (
 )
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
 from spdnn_compiler.runtime.train import checkpoint
+from spdnn_compiler.runtime.train.config import RECIPES, Recipe
 from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -197,8 +198,7 @@ def warm_start(config: dict[str, Any]) -> Any:
 
 def train_command(config: dict[str, Any], data: str) -> str:
     """One ``spdnnc train`` line with the settings the run was given explicitly."""
-    keys = ("epochs", "patience", "batch_size", "seed", "init", "optimizer", "lr", "momentum")
-    keys += ("weight_decay", "schedule", "warmup_epochs", "clip_grad", "augment", "loss", "limit")
+    keys = ("epochs", "patience", "batch_size", "seed", "init", "limit", *RECIPES[Recipe.DEFAULT])
     given = {k: config[k] for k in keys if config.get(k) is not None}
     if config.get("precision") not in (None, "auto"):
         given["precision"] = config["precision"]
