@@ -54,7 +54,7 @@ demo: install
 
 PAPER_DATA := build/paper/data
 
-# The full study of the paper (an estimated 3 to 4 hours on 2 AVX2 cores in fp32, docs/study.md):
+# The full study of the paper (about 2 h 40 min on 2 AVX2 cores in fp32, docs/study.md):
 # 300 scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
 # Finished runs are skipped, so running it again continues an interrupted study.
 paper: paper-data

@@ -6,7 +6,7 @@
 # it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
 # for your own folder (a KITTI stereo folder with `spdnnc data targets` run on it) and
 # --epochs for a longer schedule on a GPU. At most 30 epochs, early-stopped by the convergence
-# rule: a 30-epoch probe of Exp. 2 (seed 0) converged at epoch 22. An estimated 3 to 4 hours on
+# rule: a 30-epoch probe of Exp. 2 (seed 0) converged at epoch 22. About 2 h 40 min on
 # 2 AVX2 cores in fp32 (docs/study.md, "The cost of make paper").
 name: paper
 specs: [../specs/paper/net1.yaml, ../specs/paper/net2.yaml, ../specs/paper/net3.yaml,

@@ -187,8 +187,9 @@ def paper(path: str = "results/paper") -> str:
               f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
               f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
               "experiment runs; docs/study.md has them by kind); training "
-              f"{total / 60:.0f} min summed over the runs, the study's last invocation "
-              f"{last:.0f} min."]  # fmt: skip
+              f"{total / 60:.0f} min summed over the runs; the study's last invocation took "
+              f"{last:.0f} min (less than the whole when it reused runs an earlier one "
+              "finished)."]  # fmt: skip
     lines += [*_margins(results), ""]
     seg = results.segmenter
     if seg is not None:
