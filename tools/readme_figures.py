@@ -124,8 +124,12 @@ def bench(path: str = "results/bench/paper.json") -> str:
 def _evidence(claim: Any) -> str:
     if claim.verdict == "skipped" or claim.difference is None:
         return f"- ({claim.reason})"
-    return (f"{claim.difference:+.2f} dB [{claim.low:+.2f}, {claim.high:+.2f}], "
+    text = (f"{claim.difference:+.2f} dB [{claim.low:+.2f}, {claim.high:+.2f}], "
             f"p = {claim.p_value:.2g}")  # fmt: skip
+    if claim.kind == "comparable":  # the verdict rests on the equivalence tests
+        text += (f", p(within ± {claim.margin:g}) = {claim.p_within:.2g}, "
+                 f"p(beyond ± {claim.margin:g}) = {claim.p_beyond:.2g}")  # fmt: skip
+    return text
 
 
 @functools.cache
@@ -202,19 +206,26 @@ def paper(path: str = "results/paper") -> str:
 
 
 def _margins(results: Any) -> list[str]:
-    """Each run's margin over the strongest prior of PSNR, SSIM and δ (the report's rule)."""
+    """Each run's margin over the strongest prior of PSNR, SSIM and δ (the report's rule), and
+    its PSNR margin over the stronger stereo baseline."""
     from spdnn_compiler.runtime.study.tables import margin, margin_baselines, run_columns
 
-    labels = {m.label for m in results.baselines.values() if m.kind == "prior"}
-    priors = [b for b in margin_baselines(results, "exact") if b.name in labels]
+    def of_kind(kind: str) -> list[Any]:
+        labels = {m.label for m in results.baselines.values() if m.kind == kind}
+        return [b for b in margin_baselines(results, "exact") if b.name in labels]
+
+    priors, stereo = of_kind("prior"), of_kind("stereo")
     columns = run_columns(results, "exact")
     keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
     named = ", ".join(f"{n}: {margin(columns[0].mean, priors, k)[1]}" for k, n in keys)
+    over = margin(columns[0].mean, stereo, "psnr")[1] if stereo else "none"
     lines = ["", "Each run's margin over the strongest prior baseline of each metric (exact "
-             f"truth; {named}):", "", "| run | " + " | ".join(n for _, n in keys) + " |",
-             "|---|---:|---:|---:|"]  # fmt: skip
+             f"truth; {named}) and, in PSNR, over stereo matching ({over}):", "",
+             "| run | " + " | ".join(n for _, n in keys) + " | PSNR over stereo (dB) |",
+             "|---|---:|---:|---:|---:|"]  # fmt: skip
     for col in columns:
         gaps = [margin(col.mean, priors, k)[0] for k, _ in keys]
+        gaps.append(margin(col.mean, stereo, "psnr")[0] if stereo else None)
         shown = ("–" if g is None else f"{g:+.3f}" for g in gaps)
         lines.append(f"| {col.name} | " + " | ".join(shown) + " |")
     return lines

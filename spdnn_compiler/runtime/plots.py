@@ -32,8 +32,12 @@ def legend_outside(ax: Any) -> None:
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
-def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = "") -> bytes:
+def loss_curves(
+    runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = "", loss: str = ""
+) -> bytes:
     """Training (solid) and validation (dashed) loss per epoch for each run, as in the paper.
+
+    ``loss`` names the loss on the y axis (e.g. "mse+rel+ssim"); "" labels it just "loss".
 
     A run named "" is labelled just "train" / "validation" (a run folder's own loss.png).
     """
@@ -51,7 +55,7 @@ def loss_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = ""
                 label=f"{prefix}validation")  # fmt: skip
     ax.set_xlabel("epoch")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("MSE loss")
+    ax.set_ylabel(f"{loss} loss" if loss else "loss")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
     legend_outside(ax)

@@ -23,6 +23,15 @@ def _curves(method: Method) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+def _loss(method: Method) -> str:
+    """The loss its seeds trained with, from their stamps ("" when not recorded or not one)."""
+    from .figures import chart_text
+
+    found = {s.training.setting("loss") for s in method.seeds.values() if s.training is not None}
+    loss = found.pop() if len(found) == 1 else None
+    return chart_text(loss) if loss else ""
+
+
 def _nan(value: float | None) -> float:
     return float("nan") if value is None else value
 
@@ -36,19 +45,21 @@ def loss_charts(results: StudyResults) -> list[Image]:
     for run in results.runs.values():
         curves = _curves(run)
         if curves:
-            png = loss_curves(curves, title=chart_text(run.label))
+            png = loss_curves(curves, title=chart_text(run.label), loss=_loss(run))
             caption = f"{run.label}: training (solid) and validation (dashed) loss"
             charts.append(Image(caption, data_uri(png, "image/png")))
         else:
             charts.append(Image(run.label, note=f"{run.label} has no training history."))
     if results.ablation is not None:
         curves = {}
-        for key, part in results.ablation.networks.items():
+        parts = results.ablation.networks
+        for key, part in parts.items():
             first = next(iter(_curves(part).values()), None)
             if first:
                 curves[chart_text(key)] = first
         if curves:
-            png = loss_curves(curves, title="Ablation: each network alone (first seed)")
+            loss = next((_loss(p) for p in parts.values() if _loss(p)), "")
+            png = loss_curves(curves, title="Ablation: each network alone (first seed)", loss=loss)
             caption = "Ablation: each network alone, training (solid) and validation (dashed)"
             charts.append(Image(caption, data_uri(png, "image/png")))
     return charts

@@ -24,8 +24,9 @@ def trained_methods(results: StudyResults) -> Iterator[tuple[str, Method]]:
 
 def _cells(method: Method, seed: str, t: Training) -> list[Cell]:
     last = t.history[-1] if t.history else None
-    stopped = "converged (early stop)" if t.converged else (
-        "ran all epochs" if len(t.history) >= t.epochs else "stopped early")  # fmt: skip
+    ran_all = len(t.history) >= t.epochs
+    stopped = ("converged at the last epoch" if ran_all else "converged (early stop)") if (
+        t.converged) else "ran all epochs" if ran_all else "stopped early"  # fmt: skip
     return [
         Cell(method.input or "-"),
         Cell(method.target or "-"),
@@ -55,5 +56,9 @@ def runs_table(results: StudyResults) -> Table:
         "Convergence record of every training run",
         header,
         [Group("", rows)],
-        ["Converged: validation improved < 1 % over the patience window (early stop)."],
+        [
+            "Converged: validation improved < 1 % over the patience window (early stop); "
+            "'at the last epoch' when that was only so at the epoch cap, where the schedule's lr "
+            "had come down."
+        ],  # fmt: skip
     )

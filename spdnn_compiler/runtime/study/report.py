@@ -72,7 +72,7 @@ def render_report(study_dir: Path, results: StudyResults, now: dt.datetime) -> s
         "study_file": results.study_file,
         "study_yaml": results.study_yaml,
         "date": now.astimezone(dt.UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
-        "settings": _pairs(dict(results.settings)),
+        "settings": _pairs(results.resolved_settings()),
         "versions": _pairs(dict(results.versions)),
         "data": _pairs(results.data.model_dump(mode="json")),
         "model": _pairs(results.model.model_dump(mode="json")),

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import statistics
+from enum import Enum
 from pathlib import PurePosixPath
 from typing import Annotated, Any, Literal
 
@@ -100,6 +101,15 @@ class Training(_Model):
     epochs: Count = 0  # the epochs the run was asked for
     samples: Count = 0  # training samples per epoch
     stamp: dict[str, str] = Field(default_factory=dict, max_length=64)  # settings, data, model
+
+    def setting(self, key: str) -> str | None:
+        """One text field of the settings the run trained with (its stamp), else None."""
+        try:
+            settings = json.loads(self.stamp.get("settings", "{}"))
+        except (ValueError, RecursionError):  # not JSON, or nested past Python's limit
+            return None
+        value = settings.get(key) if isinstance(settings, dict) else None
+        return value if isinstance(value, str) else None
 
 
 class SeedResult(_Model):
@@ -324,6 +334,23 @@ class StudyResults(_Model):
         if self.run_order and set(self.run_order) != set(self.runs):
             raise ValueError("run_order: not the names of the runs")
         return self
+
+    def resolved_settings(self) -> dict[str, Scalar | list[int]]:
+        """``settings`` with each field the study left unset (None) shown as its recipe's value."""
+        from ..train.config import RECIPES, Recipe
+
+        try:
+            preset = RECIPES[Recipe(str(self.settings.get("recipe")))]
+        except ValueError:  # an unknown recipe: leave the fields as stored
+            preset = {}
+
+        def shown(key: str, value: Scalar | list[int]) -> Scalar | list[int]:
+            if value is not None or key not in preset:
+                return value
+            given = preset[key]
+            return given.value if isinstance(given, Enum) else given
+
+        return {k: shown(k, v) for k, v in self.settings.items()}
 
     def to_json(self) -> str:
         """The file's text (sorted keys, no NaN)."""
