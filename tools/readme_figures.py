@@ -218,14 +218,14 @@ def _margins(results: Any) -> list[str]:
     columns = run_columns(results, "exact")
     keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
     named = ", ".join(f"{n}: {margin(columns[0].mean, priors, k)[1]}" for k, n in keys)
-    over = margin(columns[0].mean, stereo, "psnr")[1] if stereo else "none"
+    over = margin(columns[0].mean, stereo, "psnr")[1] or "none"
     lines = ["", "Each run's margin over the strongest prior baseline of each metric (exact "
              f"truth; {named}) and, in PSNR, over stereo matching ({over}):", "",
              "| run | " + " | ".join(n for _, n in keys) + " | PSNR over stereo (dB) |",
              "|---|---:|---:|---:|---:|"]  # fmt: skip
     for col in columns:
         gaps = [margin(col.mean, priors, k)[0] for k, _ in keys]
-        gaps.append(margin(col.mean, stereo, "psnr")[0] if stereo else None)
+        gaps.append(margin(col.mean, stereo, "psnr")[0])
         shown = ("–" if g is None else f"{g:+.3f}" for g in gaps)
         lines.append(f"| {col.name} | " + " | ".join(shown) + " |")
     return lines

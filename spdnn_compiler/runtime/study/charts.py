@@ -58,7 +58,7 @@ def loss_charts(results: StudyResults) -> list[Image]:
             if first:
                 curves[chart_text(key)] = first
         if curves:
-            loss = next((_loss(p) for p in parts.values() if _loss(p)), "")
+            loss = next(filter(None, map(_loss, parts.values())), "")  # the first recorded
             png = loss_curves(curves, title="Ablation: each network alone (first seed)", loss=loss)
             caption = "Ablation: each network alone, training (solid) and validation (dashed)"
             charts.append(Image(caption, data_uri(png, "image/png")))

@@ -25,8 +25,10 @@ def trained_methods(results: StudyResults) -> Iterator[tuple[str, Method]]:
 def _cells(method: Method, seed: str, t: Training) -> list[Cell]:
     last = t.history[-1] if t.history else None
     ran_all = len(t.history) >= t.epochs
-    stopped = ("converged at the last epoch" if ran_all else "converged (early stop)") if (
-        t.converged) else "ran all epochs" if ran_all else "stopped early"  # fmt: skip
+    if t.converged:
+        stopped = "converged at the last epoch" if ran_all else "converged (early stop)"
+    else:
+        stopped = "ran all epochs" if ran_all else "stopped early"
     return [
         Cell(method.input or "-"),
         Cell(method.target or "-"),
