@@ -75,6 +75,7 @@ def data_group() -> None:
     spdnnc data targets data/synth                    SGBM raw + post targets, LIDAR-like GT
     spdnnc data stats data/synth                      target quality against the exact depth
     spdnnc data targets data_scene_flow/training      the same on a real KITTI stereo folder
+    spdnnc data lidar kitti_raw -o depth              Velodyne scans to sparse depth PNGs
     """
 
 
@@ -109,10 +110,16 @@ def data_group() -> None:
     help=f"Render size HxW, from {MIN_SIZE[0]}x{MIN_SIZE[1]} to {MAX_SIZE[0]}x{MAX_SIZE[1]}; the "
     "KITTI rig (f = 721.5 px at 1242 px) is scaled to it.",
 )
+@click.option(
+    "--velodyne",
+    is_flag=True,
+    help="Also write a simulated 64-beam Velodyne scan and its calibration per sample "
+    "(velodyne/, calib/: the KITTI object layout) for 'spdnnc data lidar'.",
+)
 @jobs_option
 @reports_errors
 def synth_command(
-    out: Path, count: int, seed: int, size: tuple[int, int], jobs: int | None
+    out: Path, count: int, seed: int, size: tuple[int, int], velodyne: bool, jobs: int | None
 ) -> None:
     """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
     import time
@@ -121,11 +128,39 @@ def synth_command(
 
     workers = _jobs(jobs)
     start = time.perf_counter()
-    written = generate(out, count, seed, size, workers, desc="synth")
+    written = generate(out, count, seed, size, workers, desc="synth", velodyne=velodyne)
     rate = count / max(time.perf_counter() - start, 1e-9)
     click.echo(
         f"{out}: {written} samples written, {count - written} already there ({rate:.1f} samples/s)"
     )
+
+
+@data_group.command("lidar")
+@click.argument("root", metavar="ROOT", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Output folder: OUT/<the image's path below ROOT>.png, 16-bit, metres x 256, 0 = none.",
+)
+@jobs_option
+@reports_errors
+def lidar_command(root: Path, out: Path, jobs: int | None) -> None:
+    """Project KITTI Velodyne scans into camera 2: the depth benchmark's sparse 16-bit PNGs.
+
+    \b
+    ROOT is KITTI raw (<date>/<drive>_sync/velodyne_points/data/*.bin with the date folder's
+    calib_cam_to_cam.txt and calib_velo_to_cam.txt) or the object layout (training/velodyne,
+    training/calib, training/image_2; also 'data synth --velodyne' folders). The nearest point
+    wins each pixel; points behind the camera are dropped. Score predictions against it with
+    'spdnnc eval --pred PRED --gt-dir OUT'.
+    """
+    from .lidar import write_ground_truth
+
+    frames, pixels = write_ground_truth(root, out, _jobs(jobs), desc="lidar")
+    click.echo(f"{out}: {frames} depth maps written, {pixels / frames:.0f} points per map")
 
 
 @data_group.command("targets")

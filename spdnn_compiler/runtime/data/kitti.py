@@ -34,13 +34,42 @@ class StereoCalib:
     cy: float
 
 
-def parse_calib(path: Path) -> dict[str, np.ndarray]:
-    """Parse a KITTI ``key: v1 v2 ...`` calibration file; non-numeric values are skipped."""
+@dataclass(frozen=True)
+class CalibFile:
+    """A parsed KITTI ``key: v1 v2 ...`` calibration file, with the line of every key."""
+
+    path: Path
+    values: dict[str, np.ndarray]  # the keys whose values are all numbers
+    lines: dict[str, tuple[int, str]]  # every key: (1-based line number, the line's text)
+
+    def matrix(self, keys: tuple[str, ...], shape: tuple[int, int]) -> np.ndarray:
+        """The first of ``keys`` present, as a finite float64 matrix of ``shape``; DataError at
+        its ``file:line`` when it is not numbers, has another size or is not finite."""
+        for key in keys:
+            if key not in self.lines:
+                continue
+            number, text = self.lines[key]
+            where = Location(str(self.path), number, text=text)
+            count = shape[0] * shape[1]
+            values = self.values.get(key)
+            if values is None or values.size != count:
+                raise DataError(f"{key} must be {count} numbers", where)
+            if not np.isfinite(values).all():
+                raise DataError(f"{key} must be finite numbers", where)
+            return values.reshape(shape)
+        raise DataError(f"calibration lacks {' or '.join(keys)}", Location(str(self.path)))
+
+
+def read_calib(path: Path) -> CalibFile:
+    """Parse a KITTI calibration file (bounded to ``MAX_CALIB_BYTES``); a line without ``:`` is a
+    DataError at its ``file:line``; a key whose values are not numbers (``calib_time``) is kept
+    in ``lines`` only."""
     path = Path(path)
     if not path.exists():  # a dangling symlink too
         raise DataError("calibration file not found", Location(str(path)))
     text = read_bounded(path, MAX_CALIB_BYTES, "the calibration file").decode(errors="replace")
-    out: dict[str, np.ndarray] = {}
+    values: dict[str, np.ndarray] = {}
+    lines: dict[str, tuple[int, str]] = {}
     for number, line in enumerate(text.splitlines(), start=1):
         if ":" not in line:
             if line.strip():
@@ -50,11 +79,19 @@ def parse_calib(path: Path) -> dict[str, np.ndarray]:
                 )
             continue
         key, _, value = line.partition(":")
+        key = key.strip()
+        lines[key] = (number, line)
+        values.pop(key, None)
         try:
-            out[key.strip()] = np.array([float(v) for v in value.split()], dtype=np.float64)
+            values[key] = np.array([float(v) for v in value.split()], dtype=np.float64)
         except ValueError:
             continue  # calib_time and other text fields
-    return out
+    return CalibFile(path, values, lines)
+
+
+def parse_calib(path: Path) -> dict[str, np.ndarray]:
+    """Parse a KITTI ``key: v1 v2 ...`` calibration file; non-numeric values are skipped."""
+    return read_calib(path).values
 
 
 def _projection(values: dict[str, np.ndarray], keys: tuple[str, ...], path: Path) -> np.ndarray:

@@ -40,6 +40,9 @@ LEFT_IMAGE_FOLDERS = (LEFT, LEFT_2012_COLOUR, LEFT_2012_GRAY)
 # Synth only: exact depth and class ids.
 DEPTH, SEMANTIC = "depth", "semantic"
 SYNTH_FOLDERS = (LEFT, RIGHT, DISP_OCC, DISP_NOC, DEPTH, SEMANTIC)  # one PNG per sample each
+# Synth with ``--velodyne`` (the KITTI object layout's names): one scan and calibration per
+# sample, named by the sample (``velodyne/000000_10.bin``, ``calib/000000_10.txt``).
+VELODYNE, VELO_CALIB = "velodyne", "calib"
 # Written by ``data targets``.
 DISP_RAW, DISP_POST, LIDAR = "disp_raw", "disp_post", "lidar"
 

@@ -28,6 +28,7 @@ from .camera import (
     depth_to_disparity,
 )
 from .io import (
+    PNG16_SCALE,
     atomic_write_bytes,
     atomic_write_json,
     encode_png,
@@ -41,16 +42,19 @@ from .look import Develop, random_photo
 from .raycast import render
 from .scene import random_scene
 from .textures import textures
+from .velodyne import object_calib_text, simulated_scan
 
 VERSION = 2  # 2: randomised look, camera processing and rig (docs/data.md, "Randomisation")
 
 
-def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
+def manifest(count: int, seed: int, rig: Rig, velodyne: bool = False) -> dict[str, Any]:
     """The manifest of a synthetic data set (deterministic: same arguments, same bytes).
 
     ``calib`` is the nominal rig; each sample's own (focal, camera height, pitch) is in its
-    calibration file, drawn within ``rig_ranges``.
+    calibration file, drawn within ``rig_ranges``. ``velodyne``: the samples also have a
+    simulated scan (the key is absent otherwise, so older folders keep their bytes).
     """
+    extra = {"velodyne": True} if velodyne else {}
     return {
         "format": "spdnn-synth-kitti2015",
         "version": VERSION,
@@ -72,6 +76,7 @@ def manifest(count: int, seed: int, rig: Rig) -> dict[str, Any]:
         "classes": {str(k): v for k, v in C.CLASSES.items()},
         "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
         "split": layout.synth_split(count, seed),
+        **extra,
     }
 
 
@@ -119,18 +124,22 @@ def _noise_bank() -> np.ndarray:
     return rng.standard_normal(1 << 22, dtype=np.float32)
 
 
-def sample_paths(root: Path, index: int) -> dict[str, Path]:
-    """Every file sample ``index`` owns (images, maps, calibration)."""
+def sample_paths(root: Path, index: int, velodyne: bool = False) -> dict[str, Path]:
+    """Every file sample ``index`` owns (images, maps, calibration; the scan and its
+    object-layout calibration with ``velodyne``)."""
     name = sample_name(index)
     paths = {folder: root / folder / f"{name}.png" for folder in SYNTH_FOLDERS}
     paths["calib"] = root / layout.CALIB / layout.calib_name(name)
+    if velodyne:
+        paths["velodyne"] = root / layout.VELODYNE / f"{name}.bin"
+        paths["velo_calib"] = root / layout.VELO_CALIB / f"{name}.txt"
     return paths
 
 
-def _make(args: tuple[Path, int, int, Rig]) -> bool:
+def _make(args: tuple[Path, int, int, Rig, bool]) -> bool:
     """Render and write sample ``index`` unless all its files exist; True if it was written."""
-    root, index, seed, rig = args
-    paths = sample_paths(root, index)
+    root, index, seed, rig, velodyne = args
+    paths = sample_paths(root, index, velodyne)
     if all(p.exists() for p in paths.values()):
         return False
     arrays, own = render_sample_rig(index, seed, rig)
@@ -146,6 +155,12 @@ def _make(args: tuple[Path, int, int, Rig]) -> bool:
         float(np.rad2deg(own.pitch)),
     )
     atomic_write_bytes(paths["calib"], calib.encode())
+    if velodyne:
+        depth = np.where(arrays["depth"] > 0, arrays["depth"] / PNG16_SCALE, 0.0)  # as stored
+        scan = simulated_scan(depth, own.focal, own.cx, own.cy)
+        atomic_write_bytes(paths["velodyne"], scan.tobytes())
+        text = object_calib_text(own.focal, own.cx, own.cy, own.baseline)
+        atomic_write_bytes(paths["velo_calib"], text.encode())
     return True
 
 
@@ -156,16 +171,20 @@ def generate(
     size: tuple[int, int] = (160, 528),
     jobs: int = 1,
     desc: str | None = None,
+    velodyne: bool = False,
 ) -> int:
     """Write ``count`` samples into ``out``; returns how many were (re-)written.
 
     ``jobs`` worker processes (capped, see workers.py); ``desc`` labels a progress bar.
+    ``velodyne``: also a simulated scan per sample (kept on when the folder already has them).
     """
     out = Path(out)
     _check_arguments(count, size)
     rig = Rig.kitti(*size)
-    wanted = manifest(count, seed, rig)
     path = out / MANIFEST
+    if path.exists() and read_manifest(out).get("velodyne") is True:
+        velodyne = True
+    wanted = manifest(count, seed, rig, velodyne)
     if not path.exists() and out.is_dir() and any(out.iterdir()):
         # Without our manifest the folder is someone else's (a real KITTI set, say): never
         # write into it, or its images would be silently replaced.
@@ -185,25 +204,29 @@ def generate(
                 hint="use a new --out folder, or the same --seed/--count/--size to resume (a "
                 "folder made by another version of the synthesiser cannot be resumed)",
             )
+    folders = (".", *SYNTH_FOLDERS, layout.CALIB, layout.VELODYNE, layout.VELO_CALIB)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise DataError(f"cannot create the folder ({exc.strerror})", Location(str(out))) from None
-    remove_stale_temporaries(out, (".", *SYNTH_FOLDERS, layout.CALIB))
+    remove_stale_temporaries(out, folders)
     atomic_write_json(path, wanted)
     if jobs > 1:
         # Build the textures and the noise bank once here: forked workers inherit them instead
         # of rebuilding them each.
         textures()
         _noise_bank()
-    results = imap_progress(_make, _tasks(out, count, seed, rig), jobs, desc, count, chunksize=4)
+    tasks = _tasks(out, count, seed, rig, velodyne)
+    results = imap_progress(_make, tasks, jobs, desc, count, chunksize=4)
     return sum(results)
 
 
-def _tasks(out: Path, count: int, seed: int, rig: Rig) -> Iterator[tuple[Path, int, int, Rig]]:
+def _tasks(
+    out: Path, count: int, seed: int, rig: Rig, velodyne: bool
+) -> Iterator[tuple[Path, int, int, Rig, bool]]:
     """The work items of :func:`generate`, made as they are consumed (never all at once)."""
     for index in range(count):
-        yield out, index, seed, rig
+        yield out, index, seed, rig, velodyne
 
 
 def _check_arguments(count: int, size: tuple[int, int]) -> None:
