@@ -29,11 +29,7 @@ from .kitti import read_stereo_calib
 from .layout import MAX_SETTINGS_BYTES, TARGET_SETTINGS, read_json
 from .sources import DataSource, open_source
 from .stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
-
-# HDL-64E: 64 lasers from +2.0 deg to -24.8 deg elevation; KITTI's returns end near 120 m.
-LIDAR_ELEVATION_DEG = (2.0, -24.8)
-LIDAR_LINES = 64
-LIDAR_RANGE = 120.0
+from .velodyne import LIDAR_ELEVATION_DEG, LIDAR_LINES, LIDAR_RANGE
 
 
 def lidar_scan(
