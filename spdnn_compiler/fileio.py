@@ -21,11 +21,11 @@ import math
 import os
 import stat
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TypeVar
 
-from .errors import DataError, Location, OutputError, SpdnnError
+from .errors import DataError, Location, OutputError, SpdnnError, clip
 
 P = TypeVar("P", str, Path)
 MAX_JSON_DEPTH = 64  # far above any file the project writes, far below Python's recursion limit
@@ -99,6 +99,26 @@ def output_target(path: str | Path) -> Path:
             hint="name a regular file (or a new path) for the output",
         )  # fmt: skip
     return target
+
+
+def resolved(path: str | Path) -> Path:
+    """``path`` absolute with every link followed (as far as they resolve; never raises)."""
+    return Path(os.path.realpath(os.path.abspath(path)))
+
+
+def refuse_aliases(output: str | Path, inputs: Sequence[str | Path], what: str = "output") -> None:
+    """Raise :class:`OutputError` when ``output`` (links followed) is one of ``inputs``, or lies
+    inside one of them that is a folder: a command never writes over, or into, what it reads."""
+    target = resolved(output)
+    for given in inputs:
+        source = resolved(given)
+        if target == source or (source.is_dir() and target.is_relative_to(source)):
+            inside = "is" if target == source else "lies inside"
+            raise OutputError(
+                f"the {what} {inside} one of the command's inputs ({clip(str(given), 200)})",
+                Location(str(output)),
+                hint="write the outputs somewhere else",
+            )
 
 
 def json_depth(text: str) -> int:

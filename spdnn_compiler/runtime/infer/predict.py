@@ -8,7 +8,11 @@ predicted depth is brought back to the image's size by joint bilateral upsamplin
 image (diameter capped at :data:`MAX_DIAMETER`, so time grows linearly with the image), or
 ``bilinear``. Per image ``<name>_depth.png`` (16-bit, metres x 256, the KITTI encoding) and
 ``<name>_color.png`` (:mod:`.colour`) are written; ``spdnnc eval --pred`` reads the depth files
-as they are (``<name>_depth.png`` is matched to the ground truth ``<name>.png``).
+as they are (``<name>_depth.png`` is matched to the ground truth ``<name>.png``). ``--format npy``
+writes ``<name>_depth.npy`` instead (float32 metres, full precision), ``both`` writes both.
+
+A gray + segmentation model's map must be the image's size and hold only the model's class ids
+(0 to ``NUM_CLASSES - 1``): another map would silently change the depth.
 """
 
 from __future__ import annotations
@@ -19,7 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from ...errors import DataError, Location
+from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
+from ..data.classes import NUM_CLASSES
 from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import model_input as _model_input
 from ..data.inputs import read_gray_unit
@@ -31,7 +38,34 @@ FITS = ("stretch", "crop", "pad")
 UPSAMPLES = ("bilateral", "bilinear")
 MAX_DIAMETER = 9  # pixels of the joint bilateral filter, whatever the upsampling factor
 ASPECT_TOLERANCE = 0.10  # warn when the image's aspect ratio differs from the model's by more
-DEPTH_SUFFIX, COLOUR_SUFFIX = "_depth.png", "_color.png"
+DEPTH_SUFFIX, COLOUR_SUFFIX, NPY_SUFFIX = "_depth.png", "_color.png", "_depth.npy"
+FORMATS = ("png16", "npy", "both")
+OWN_SUFFIXES = (DEPTH_SUFFIX, COLOUR_SUFFIX, NPY_SUFFIX, "_depth.mp4")  # what predict writes
+
+
+def is_own_output(path: Path) -> bool:
+    """Whether ``path`` is named as a file predict writes (never read back as an input)."""
+    return path.name.lower().endswith(OWN_SUFFIXES)
+
+
+def check_labels(labels: np.ndarray, shape: tuple[int, ...], name: str) -> None:
+    """DataError unless ``labels`` is ``shape`` and holds only the model's class ids."""
+    if labels.shape != shape:
+        raise DataError(
+            f"the segmentation map is {labels.shape[1]}x{labels.shape[0]}, the image "
+            f"{shape[1]}x{shape[0]}: a map must be the image's size",
+            Location(name),
+        )
+    top = int(labels.max()) if labels.size else 0
+    if top >= NUM_CLASSES:
+        count = int(np.count_nonzero(labels >= NUM_CLASSES))
+        raise DataError(
+            f"the segmentation map holds class id {top} ({count:,} pixels), outside the "
+            f"model's {NUM_CLASSES} classes (0-{NUM_CLASSES - 1})",
+            Location(name),
+            hint="give the class-id maps of spdnnc data synth (semantic/NAME.png) or of the "
+            "segmenter; 255 'void' pixels must be mapped to a class first",
+        )
 
 
 def read_image(path: Path) -> np.ndarray:
@@ -129,6 +163,16 @@ class PredictOptions:
     cmap: str = "jet"
     range: str = "fixed"
     colour: bool = True
+    format: str = "png16"  # png16 | npy | both (FORMATS)
+    strict: bool = False  # undecodable video frames are an error, not a warning
+
+    def names(self, base: Path) -> list[Path]:
+        """The files written for one image at ``base`` (in the order :meth:`Predictor.write`
+        writes them)."""
+        suffixes = [DEPTH_SUFFIX] if self.format != "npy" else []
+        suffixes += [NPY_SUFFIX] if self.format != "png16" else []
+        suffixes += [COLOUR_SUFFIX] if self.colour else []
+        return [base.with_name(base.name + suffix) for suffix in suffixes]
 
 
 @dataclass
@@ -155,6 +199,7 @@ class Predictor:
             self.stretched.append(name)
         fitted, geometry = fit_image(gray, self.size, self.options.fit)
         if labels is not None:
+            check_labels(labels, gray.shape, name)
             labels, _ = fit_image(labels, self.size, self.options.fit)
         x = _model_input(fitted, labels, self.size)[None]  # (1,C,H,W)
         return x, geometry, (fitted.shape[0], fitted.shape[1])
@@ -176,13 +221,20 @@ class Predictor:
         return self.finish(out, gray, geometry, fitted)
 
     def write(self, depth: np.ndarray, base: Path) -> list[Path]:
-        """``<base>_depth.png`` (16-bit) and, with colour, ``<base>_color.png``."""
-        base.parent.mkdir(parents=True, exist_ok=True)
-        paths = [base.with_name(base.name + DEPTH_SUFFIX)]
-        write_png16(paths[0], depth)
-        if self.options.colour:
-            paths.append(base.with_name(base.name + COLOUR_SUFFIX))
-            write_png(paths[1], self.coloured(depth))
+        """``<base>_depth.png`` (16-bit) and/or ``<base>_depth.npy`` (float32 metres, per
+        ``format``) and, with colour, ``<base>_color.png``; each written atomically."""
+        import io
+
+        paths = self.options.names(base)
+        for path in paths:
+            if path.name.endswith(DEPTH_SUFFIX):
+                write_png16(path, depth)
+            elif path.name.endswith(NPY_SUFFIX):
+                buffer = io.BytesIO()
+                np.save(buffer, depth.astype(np.float32), allow_pickle=False)
+                write_atomic(path, buffer.getvalue())
+            else:
+                write_png(path, self.coloured(depth))
         return paths
 
     def coloured(self, depth: np.ndarray) -> np.ndarray:

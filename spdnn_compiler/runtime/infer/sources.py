@@ -4,19 +4,29 @@ Each source gets an output *name*: the file's stem, or its path below the folder
 (without the suffix) for files found in a folder, so ``predict photos/ -o out --recursive``
 writes ``out/trip1/img_depth.png`` for ``photos/trip1/img.jpg``. Videos are recognised by their
 suffix. Two sources with the same output name are refused before anything runs.
+
+predict never reads what it writes: folders and globs skip files named as its outputs
+(``*_depth.png``, ``*_color.png``, ``*_depth.npy``, ``*_depth.mp4``) and the output folder
+when it lies inside a folder being read, so ``predict m photos -o photos`` run twice predicts the
+same photos. :func:`check_outputs` then refuses, before anything runs, an output that would
+replace an input, that cannot be written (a folder, a FIFO, a device, a link loop: the one gate
+:func:`fileio.output_target`), or whose name is longer than the file system allows.
 """
 
 from __future__ import annotations
 
 import glob
+import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ...errors import DataError, Location
-from .predict import Geometry, Predictor, read_image
+from ...errors import DataError, Location, OutputError, clip, printable
+from ...fileio import output_target, resolved
+from .predict import Geometry, PredictOptions, Predictor, is_own_output, read_image
+from .video import check_video_outputs, video_outputs
 
 IMAGE_SUFFIXES = frozenset(
     ".png .jpg .jpeg .bmp .tif .tiff .webp .pgm .ppm .pbm .pnm .jp2 .exr .hdr".split()
@@ -43,12 +53,19 @@ def _kind(path: Path) -> bool | None:
     return False if suffix in IMAGE_SUFFIXES else None
 
 
-def _folder(root: Path, recursive: bool) -> list[Source]:
+def _skipped(path: Path, out: Path | None) -> bool:
+    """A file predict wrote (by its name), or one inside the output folder ``out``."""
+    return is_own_output(path) or (out is not None and resolved(path).is_relative_to(out))
+
+
+def _folder(root: Path, recursive: bool, out: Path | None = None) -> list[Source]:
     found = sorted(root.rglob("*") if recursive else root.iterdir())
+    # the output folder is skipped when it is inside the folder read, not when it is that folder
+    inner = out if out is not None and out != resolved(root) else None
     sources = []
     for path in found:
         kind = _kind(path)
-        if kind is not None and path.is_file():
+        if kind is not None and path.is_file() and not _skipped(path, inner):
             relative = path.relative_to(root).with_suffix("")
             sources.append(Source(path, relative.as_posix(), kind))
     if not sources:
@@ -59,19 +76,23 @@ def _folder(root: Path, recursive: bool) -> list[Source]:
 
 def _pattern(pattern: str, recursive: bool) -> list[Source]:
     matches = sorted(glob.glob(pattern, recursive=recursive))
-    files = [Path(m) for m in matches if Path(m).is_file()]
+    files = [Path(m) for m in matches if Path(m).is_file() and not is_own_output(Path(m))]
     if not files:
         raise DataError("no file matches the pattern", Location(pattern))
     return [Source(p, p.stem, bool(_kind(p))) for p in files]
 
 
-def expand(arguments: Sequence[str], recursive: bool = False) -> list[Source]:
-    """The sources named by files, folders and glob patterns, in order; duplicates refused."""
+def expand(
+    arguments: Sequence[str], recursive: bool = False, out: Path | None = None
+) -> list[Source]:
+    """The sources named by files, folders and glob patterns, in order; duplicates refused;
+    predict's own outputs (and the output folder ``out``) skipped in folders and globs."""
     sources: list[Source] = []
+    inner = resolved(out) if out is not None else None
     for argument in arguments:
         path = Path(argument)
         if path.is_dir():
-            sources += _folder(path, recursive)
+            sources += _folder(path, recursive, inner)
         elif not path.exists() and GLOB_CHARS & set(argument):
             sources += _pattern(argument, recursive)
         elif path.exists() and not path.is_file():
@@ -136,3 +157,102 @@ def predict_images(
         _, geometry, fitted, gray = pending.pop(i)
         depth = predictor.finish(finite(output, str(sources[i].path)), gray, geometry, fitted)
         done(sources[i], predictor.write(depth, out / sources[i].name))
+
+
+def check_outputs(
+    sources: Sequence[Source],
+    segs: Sequence[str],
+    out: Path,
+    options: PredictOptions,
+    keep_frames: bool,
+) -> None:
+    """Refuse, before anything runs, an output that is one of the inputs (links followed), that
+    cannot be written, or whose name the file system cannot hold."""
+    inputs = {resolved(s.path): s.path for s in sources}
+    inputs.update({resolved(seg): Path(seg) for seg in segs})
+    limit = _name_max(out)
+    for source in sources:
+        base = out / source.name
+        paths = video_outputs(base, keep_frames) if source.video else options.names(base)
+        for path in paths:
+            if len(path.name.encode("utf-8", "surrogateescape")) > limit:
+                raise OutputError(
+                    f"the output name is longer than the file system allows ({limit} bytes)",
+                    Location(clip(str(path), 200)),
+                    hint=f"rename the input {clip(str(source.path), 120)}",
+                )
+            if resolved(path) in inputs:
+                raise OutputError(
+                    f"the output would replace the input {clip(str(inputs[resolved(path)]), 200)}",
+                    Location(str(path)),
+                    hint="predict into another -o folder",
+                )
+        if source.video:
+            check_video_outputs(base, keep_frames)
+        else:
+            for path in paths:
+                output_target(path)
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name (bytes) the file system of ``folder`` (or its nearest existing
+    parent) takes; 255 when it does not say."""
+    probe = resolved(folder)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        return int(os.pathconf(probe, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+def _shown(source: Source, paths: Sequence[Path]) -> str:
+    """``input: output, output`` with control characters in the names escaped."""
+    return printable(f"{source.path}: {', '.join(str(p) for p in paths)}")
+
+
+def predict_all(
+    predictor: Predictor,
+    sources: Sequence[Source],
+    segs: Sequence[str],
+    out: Path,
+    keep_frames: bool,
+    echo: Callable[[str], None],
+) -> int:
+    """Predict every source (images as one stream, then each video) with progress bars, naming
+    each input and its outputs; returns the files written. A video's undecodable frames are
+    a warning with their count (``--strict``: an error)."""
+    from tqdm import tqdm
+
+    from .video import predict_video
+
+    images = [s for s in sources if not s.video]
+    written = 0
+    with tqdm(total=len(images), unit="image", disable=None, leave=False) as bar:
+
+        def done(source: Source, paths: list[Path]) -> None:
+            nonlocal written
+            written += len(paths)
+            bar.update(1)
+            echo(_shown(source, paths))
+
+        seg_paths = [Path(s) for s in segs] if segs else [None] * len(images)
+        predict_images(predictor, images, seg_paths, out, done)
+    for source in (s for s in sources if s.video):
+        with tqdm(unit="frame", desc=source.path.name, disable=None, leave=False) as bar:
+            paths, lost = predict_video(
+                predictor, source.path, out / source.name, keep_frames, lambda: bar.update(1)
+            )
+        written += len(paths)
+        echo(_shown(source, paths))
+        if lost:
+            echo(printable(f"warning: {source.path}: {lost}"))
+    if predictor.stretched:
+        first = printable(predictor.stretched[0])
+        size = predictor.size
+        echo(
+            f"warning: {len(predictor.stretched)} input(s) (first: {first}) differ from the "
+            f"model's aspect ratio {size[1] / size[0]:.2f} by more than 10 % and "
+            "were stretched; --fit crop or --fit pad keeps their geometry"
+        )
+    return written

@@ -119,11 +119,34 @@ def experiment_run_command(
 @reports_errors
 def report_command(study_dir: str, output: str) -> None:
     """Write one self-contained HTML page with the results of a study folder."""
+    from ...errors import printable
     from .report import write_report
+    from .runner import check_report_output
 
-    click.echo(f"wrote: {write_report(Path(study_dir), Path(output))}")
+    check_report_output(Path(study_dir), Path(output))
+    click.echo(f"wrote: {printable(str(write_report(Path(study_dir), Path(output))))}")
 
 
 def commands() -> list[click.Command]:
     """The wing's commands, for the top-level CLI."""
     return [experiment_group, report_command]
+
+
+@experiment_group.command("analyse")
+@click.argument("study_dir", type=click.Path(file_okay=False))
+@click.option(
+    "--study",
+    "study_file",
+    type=click.Path(dir_okay=False),
+    help="Take the pre-registered family of claims from this study file (default: the one "
+    "results.json holds).",
+)
+@reports_errors
+def experiment_analyse_command(study_dir: str, study_file: str | None) -> None:
+    """Decide the claims of a finished study again from its results.json (no training);
+    rewrites results.json and tables.txt."""
+    from .analyse import reanalyse
+
+    results = reanalyse(study_dir, study_file)
+    for claim in results.claims:
+        click.echo(f"{claim.verdict:>16}  {claim.id}")

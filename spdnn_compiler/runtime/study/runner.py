@@ -27,9 +27,10 @@ from typing import Any
 
 import torch
 
-from ...errors import Location, ModelError
-from ...fileio import write_atomic
-from .results import Method, SegmenterInfo, StudyResults
+from ...errors import Location, ModelError, OutputError, clip
+from ...fileio import output_target, refuse_aliases, resolved, write_atomic
+from ..lock import folder_lock
+from .results import VERSION, Method, SegmenterInfo, StudyResults
 from .runs import (
     Echo,
     Job,
@@ -96,7 +97,44 @@ def _relative_name(path: str) -> str:
 
 def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) -> StudyResults:
     """The whole study: runs, baselines, stereo, ablation, examples, claims; writes results.json
-    and tables.txt."""
+    and tables.txt. One writer per study folder (:func:`..lock.folder_lock`); the study's
+    inputs (its file, specs, data) may not lie inside it, nor it inside them."""
+    study, base, names, _ = read_study(path)
+    specs = [base / s for s in study.specs]
+    refuse_aliases(Path(out), [Path(path), Path(data), *specs], "study folder")
+    if opts.seg_data:
+        refuse_aliases(Path(out), [Path(opts.seg_data)], "study folder")
+    with folder_lock(out, "study folder"):
+        return _run_study(path, data, out, opts, echo)
+
+
+REPORT_SUFFIXES = (".html", ".htm")
+STUDY_RECORDS = ("results.json", "tables.txt")
+
+
+def check_report_output(study_dir: Path, output: Path) -> None:
+    """OutputError unless ``output`` may take the report of ``study_dir``: through the one gate
+    (:func:`fileio.output_target`; a link loop, a folder, a FIFO refused) and, inside the study
+    folder, only an HTML file at its top (``OUT/report.html``), never one of its records or a
+    file of its runs, examples or ablation."""
+    target = resolved(output_target(output))
+    root = resolved(study_dir)
+    if not target.is_relative_to(root):
+        return
+    if (
+        target.parent != root
+        or target.name in STUDY_RECORDS
+        or target.suffix.lower() not in REPORT_SUFFIXES
+    ):
+        raise OutputError(
+            "the report would replace a file of the study "
+            f"({clip(target.relative_to(root).as_posix(), 120)})",
+            Location(str(output)),
+            hint="write it beside the study's records (OUT/report.html) or outside the folder",
+        )
+
+
+def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) -> StudyResults:
     from . import baselines, measures
     from .ablation_runs import run_ablation
     from .claims import study_claims
@@ -120,7 +158,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     size = _size(job, runs)
     echo("baselines, stereo matching and examples")
     results = StudyResults(
-        format="spdnnc-study", version=2, study=study.name, study_file=_relative_name(path),
+        format="spdnnc-study", version=VERSION, study=study.name, study_file=_relative_name(path),
         study_yaml=Path(path).read_text(encoding="utf-8"),
         settings=_settings(study, opts, seeds), versions=versions(),
         data=measures.data_info(data, size, job.fingerprint),
@@ -163,7 +201,7 @@ def _with_labels(job: Job, base: Path, path: str) -> tuple[Job, SegmenterInfo]:
 
 def _size(job: Job, runs: dict[str, Method]) -> tuple[int, int]:
     """The model's input size (height, width), from the first run's checkpoint."""
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
 
     first = next(iter(runs.values())).trainings()[0]
     return load_for_inference([str(job.root / first.dir / "best.pt")]).size

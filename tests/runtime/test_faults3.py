@@ -1,0 +1,368 @@
+"""Faults and hostile files, round three (issue 30): one writer per folder, outputs that are
+inputs, every output through one gate, honest counts. Each test reproduces one attack."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from spdnn_compiler.cli import main
+from spdnn_compiler.errors import OutputError
+from spdnn_compiler.runtime.data.io import read_png16
+from spdnn_compiler.runtime.lock import LOCK_NAME, folder_lock
+
+GRAY_SEG_SPEC = """\
+name: tinyseg
+input: {channels: 2, height: 16, width: 32}
+defaults: {filters: 4}
+layers:
+  - 3C
+  - 3C
+"""
+HOLDER = """
+import sys, time
+sys.argv = ["spdnnc", "train", "--out", sys.argv[1], "(the first writer)"]
+from spdnn_compiler.runtime.lock import folder_lock
+with folder_lock(sys.argv[3]):
+    print("locked", flush=True)
+    time.sleep(120)
+"""
+
+
+def _run(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(main, list(args))
+    assert "Traceback" not in result.output, result.output
+    return result.exit_code, result.output
+
+
+@contextmanager
+def _held(folder: Path) -> Iterator[subprocess.Popen[str]]:
+    """Another process holding ``folder``'s lock (as a first ``spdnnc train`` would)."""
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(folder)], text=True, stdout=subprocess.PIPE
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
+        yield holder
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def _photo(path: Path, shape: tuple[int, ...], seed: int = 0) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    cv2.imwrite(str(path), (rng.random(shape) * 255).astype(np.uint8))
+    return path
+
+
+def _predict(spec: str, *args: str) -> tuple[int, str]:
+    return _run("predict", spec, *args, "--random-weights", "--engine", "torch")
+
+
+# -- one writer per folder ---------------------------------------------------------------------
+
+
+def test_a_second_train_into_a_held_run_folder_is_refused(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    run = tmp_path / "R"
+    with _held(run) as first:
+        code, out = _run(
+            "train", tiny_spec_path, "--data", str(tmp_path), "--out", str(run), "--epochs", "1"
+        )
+    assert code == 2, out  # was: both trained; the second claimed the first's best.pt
+    assert f"another spdnnc is writing this run folder (PID {first.pid}: spdnnc train" in out
+    assert not (run / "config.json").exists()
+
+
+def test_the_lock_dies_with_its_holder(tmp_path: Path) -> None:
+    folder = tmp_path / "R"
+    with _held(folder) as first:
+        with pytest.raises(OutputError, match=f"PID {first.pid}"):
+            with folder_lock(folder):
+                pass
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+        assert (folder / LOCK_NAME).is_file()  # left behind by kill -9, and not stale:
+        with folder_lock(folder, "run folder"):
+            assert (folder / LOCK_NAME).read_text().startswith('{"pid": ' + str(os.getpid()))
+    assert not (folder / LOCK_NAME).exists()
+
+
+def test_a_second_study_into_a_held_study_folder_is_refused(tmp_path: Path) -> None:
+    study = Path("experiments/demo.yaml")
+    if not study.is_file():
+        pytest.skip("the demo study is not in this checkout")
+    out = tmp_path / "O"
+    with _held(out) as first:
+        code, text = _run(
+            "experiment", "run", str(study), "--data", str(tmp_path / "none"), "--out", str(out)
+        )
+    assert code == 2 and f"this study folder (PID {first.pid}" in text, text
+
+
+def test_a_second_predict_into_a_held_folder_is_refused(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    photo = _photo(tmp_path / "a.png", (20, 40))
+    with _held(tmp_path / "out") as first:
+        code, text = _predict(tiny_spec_path, str(photo), "-o", str(tmp_path / "out"))
+    assert code == 2 and f"output folder (PID {first.pid}" in text, text
+    assert not (tmp_path / "out" / "a_depth.png").exists()
+
+
+# -- outputs never alias inputs ------------------------------------------------------------------
+
+
+def test_predict_into_its_input_folder_never_reads_or_replaces_what_it_wrote(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    folder = tmp_path / "kc"
+    photo = _photo(folder / "000000.png", (20, 40))
+    before = photo.read_bytes()
+    for _ in range(2):  # was: the second run read 000000_depth.png as a photo
+        code, text = _predict(tiny_spec_path, str(folder), "-o", str(folder))
+        assert code == 0, text
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ["000000.png", "000000_color.png", "000000_depth.png"]
+    assert photo.read_bytes() == before
+
+
+def test_predict_skips_its_output_folder_inside_a_folder_it_reads(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    photos = tmp_path / "photos"
+    _photo(photos / "a.png", (20, 40))
+    for _ in range(2):
+        code, text = _predict(tiny_spec_path, str(photos), "-o", str(photos / "preds"), "-r")
+        assert code == 0, text
+    assert sorted(p.name for p in (photos / "preds").iterdir()) == ["a_color.png", "a_depth.png"]
+
+
+def test_an_output_that_is_an_input_is_refused_before_anything_runs(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    a = _photo(tmp_path / "d" / "a.png", (20, 40))
+    b = _photo(tmp_path / "d" / "a_depth.png", (20, 40), seed=1)  # named explicitly: an input
+    before = b.read_bytes()
+    code, text = _predict(tiny_spec_path, str(a), str(b), "-o", str(tmp_path / "d"))
+    assert code == 2 and "the output would replace the input" in text, text
+    assert b.read_bytes() == before  # was: replaced before it was read
+
+
+def test_an_over_long_output_name_is_found_before_the_batch_starts(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    first = _photo(tmp_path / "in" / "a.png", (20, 40))
+    long = _photo(tmp_path / "in" / ("x" * 250 + ".png"), (20, 40))  # + _depth.png: 260 bytes
+    code, text = _predict(tiny_spec_path, str(first), str(long), "-o", str(tmp_path / "out"))
+    assert code == 2 and "longer than the file system allows (255 bytes)" in text, text
+    assert not (tmp_path / "out").exists()  # was: a.png's files written, then the abort
+
+
+def test_control_characters_in_file_names_are_escaped_in_every_echo(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    photo = _photo(tmp_path / "a\x1b]0;pwned\x07.png", (20, 40))
+    code, text = _predict(tiny_spec_path, str(photo), "-o", str(tmp_path / "out"))
+    assert code == 0, text
+    assert "\x1b" not in text and "\x07" not in text and "\\x1b]0;pwned\\x07" in text
+
+
+# -- video outputs through the gate, honest frame counts -------------------------------------------
+
+
+def _video(path: Path, count: int = 60, corrupt: bool = False) -> Path:
+    rng = np.random.default_rng(0)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), 10, (64, 32))
+    for _ in range(count):
+        writer.write((rng.random((32, 64, 3)) * 255).astype(np.uint8))
+    writer.release()
+    if corrupt:  # random bytes over a stretch a third of the way in: a few frames undecodable
+        data = bytearray(path.read_bytes())
+        cut = len(data) // 3
+        data[cut : cut + 3000] = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
+        path.write_bytes(bytes(data))
+    return path
+
+
+def _predict_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """predict in a child process, bounded: the FIFO attack hung the old predict for ever."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "spdnn_compiler",
+        "predict",
+        *args,
+        "--random-weights",
+        "--engine",
+        "torch",
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+def test_a_fifo_or_a_device_at_the_video_output_is_refused(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    clip = _video(tmp_path / "clip.mp4", count=4)
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "clip_depth.mp4")
+    result = _predict_cli(tiny_spec_path, str(clip), "-o", str(out))
+    assert result.returncode == 2, result.stderr  # was: hung for ever opening the FIFO
+    assert "cannot write: it is a FIFO (named pipe)" in result.stderr
+    (out / "clip_depth.mp4").unlink()
+    (out / "clip_depth.mp4").symlink_to("/dev/null")  # was: written to
+    code, text = _predict(tiny_spec_path, str(clip), "-o", str(out))
+    assert code == 2 and "it is a character device" in text, text
+
+
+def test_a_file_at_the_frames_folder_is_a_clear_error_and_no_video_is_left(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    clip = _video(tmp_path / "clip.mp4", count=4)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "clip_frames").write_text("mine")
+    code, text = _predict(tiny_spec_path, str(clip), "-o", str(tmp_path / "out"), "--frames")
+    assert code == 2 and "cannot write the depth frames here" in text, text
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["clip_frames"]
+
+
+def test_corrupt_video_frames_are_counted_and_strict_makes_them_an_error(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    clip = _video(tmp_path / "clip.mp4", corrupt=True)
+    out = tmp_path / "out"
+    code, text = _predict(tiny_spec_path, str(clip), "-o", str(out), "--frames")
+    assert code == 0, text
+    written = len(list((out / "clip_frames").iterdir()))
+    assert 0 < written < 60  # OpenCV decodes past the corrupt stretch (the old loop stopped)
+    assert f"{60 - written} of the 60 frames the container declares could not be decoded" in text
+    assert int(cv2.VideoCapture(str(out / "clip_depth.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == (
+        written
+    )
+    code, text = _predict(tiny_spec_path, str(clip), "-o", str(tmp_path / "strict"), "--strict")
+    assert code == 2 and "could not be decoded" in text, text
+    assert not (tmp_path / "strict" / "clip_depth.mp4").exists()
+    assert not list(out.glob(".*tmp*"))
+
+
+# -- segmentation maps checked -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("shape", "value", "words"),
+    [
+        ((20, 40), 255, "class id 255 (800 pixels), outside the model's"),
+        ((10, 40), 3, "the segmentation map is 40x10, the image 40x20"),
+    ],
+)
+def test_a_segmentation_map_outside_the_classes_or_size_is_refused(
+    tmp_path: Path, shape: tuple[int, int], value: int, words: str
+) -> None:
+    spec = tmp_path / "seg.yaml"
+    spec.write_text(GRAY_SEG_SPEC, encoding="utf-8")
+    photo = _photo(tmp_path / "a.png", (20, 40))
+    seg = tmp_path / "a_seg.png"
+    cv2.imwrite(str(seg), np.full(shape, value, np.uint8))
+    code, text = _predict(str(spec), str(photo), "--seg", str(seg), "-o", str(tmp_path / "out"))
+    assert code == 2 and words in text, text  # was: accepted, the depth silently changed
+
+
+# -- --format ------------------------------------------------------------------------------------
+
+
+def test_format_npy_writes_float32_metres_and_both_writes_both(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    photo = _photo(tmp_path / "a.png", (20, 40))
+    code, text = _predict(tiny_spec_path, str(photo), "-o", str(tmp_path / "b"), "--format", "both")
+    assert code == 0, text
+    depth = np.load(tmp_path / "b" / "a_depth.npy")
+    assert depth.dtype == np.float32 and depth.shape == (20, 40)
+    png = read_png16(tmp_path / "b" / "a_depth.png")
+    assert np.abs(png - depth).max() <= 0.5 / 256 + 1e-6  # the PNG is the npy rounded to 1/256
+    code, text = _predict(
+        tiny_spec_path, str(photo), "-o", str(tmp_path / "n"), "--format", "npy", "--no-colour"
+    )
+    assert code == 0, text
+    assert sorted(p.name for p in (tmp_path / "n").iterdir()) == ["a_depth.npy"]
+    assert np.load(tmp_path / "n" / "a_depth.npy").dtype == np.float32
+
+
+# -- eval --pred counts, report -o --------------------------------------------------------------
+
+
+def test_eval_pred_warns_of_missing_predictions_and_strict_refuses(tmp_path: Path) -> None:
+    from spdnn_compiler.runtime.data.io import write_png16
+
+    rng = np.random.default_rng(0)
+    for name in "abcd":
+        write_png16(tmp_path / "gt" / f"{name}.png", rng.uniform(2, 60, (8, 12)))
+    write_png16(tmp_path / "pred" / "b_depth.png", rng.uniform(2, 60, (8, 12)))
+    code, text = _run("eval", "--pred", str(tmp_path / "pred"), "--gt-dir", str(tmp_path / "gt"))
+    assert code == 0 and "1 images" in text, text
+    assert "warning: 3 of 4 ground-truth images have no prediction (first: a.png)" in text
+    code, text = _run(
+        "eval", "--pred", str(tmp_path / "pred"), "--gt-dir", str(tmp_path / "gt"), "--strict"
+    )
+    assert code == 2 and "3 of 4 ground-truth images have no prediction" in text, text
+
+
+def _study_folder(tmp_path: Path) -> Path:
+    study = tmp_path / "O"
+    (study / "runs" / "a" / "seed0").mkdir(parents=True)
+    (study / "results.json").write_bytes(Path("results/paper/results.json").read_bytes())
+    (study / "runs" / "a" / "seed0" / "best.pt").write_bytes(b"weights")
+    return study
+
+
+@pytest.mark.parametrize("name", ["runs/a/seed0/best.pt", "tables.txt", "results.json"])
+def test_report_may_not_replace_a_file_of_the_study(tmp_path: Path, name: str) -> None:
+    study = _study_folder(tmp_path)
+    (study / "tables.txt").write_text("tables")
+    before = (study / name).read_bytes()
+    code, text = _run("report", str(study), "-o", str(study / name))
+    assert code == 2 and "the report would replace a file of the study" in text, text
+    assert (study / name).read_bytes() == before  # was: the checkpoint replaced by HTML
+
+
+def test_report_and_study_outputs_that_are_symlink_loops_are_named(tmp_path: Path) -> None:
+    study = _study_folder(tmp_path)
+    loop = tmp_path / "loop.html"
+    loop.symlink_to(loop)
+    code, text = _run("report", str(study), "-o", str(loop))
+    assert code == 2 and "loop.html: cannot write: Too many levels of symbolic links" in text, text
+    out = tmp_path / "loop"
+    out.symlink_to(out)
+    code, text = _run(
+        "experiment",
+        "run",
+        "experiments/demo.yaml",
+        "--data",
+        str(tmp_path / "d"),
+        "--out",
+        str(out),
+    )
+    assert code == 2 and "cannot create the study folder: a symlink loop" in text, text
+    code, text = _run(
+        "experiment",
+        "run",
+        "experiments/demo.yaml",
+        "--data",
+        str(tmp_path),
+        "--out",
+        str(tmp_path / "inside"),
+    )
+    assert code == 2 and "the study folder lies inside one of the command's inputs" in text
