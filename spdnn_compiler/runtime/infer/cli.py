@@ -52,7 +52,28 @@ from ..options import (
 @click.option(
     "--gt-dir",
     type=click.Path(file_okay=False),
-    help="With --pred: the ground-truth depth PNGs (NAME.png).",
+    help="With --pred: the ground-truth depth PNGs (NAME.png, read recursively; 'spdnnc data "
+    "lidar' writes KITTI's sparse LIDAR maps).",
+)
+@click.option(
+    "--max-depth",
+    type=click.FloatRange(1.0, 255.0),
+    default=None,
+    help="With --pred: cap of the ground truth counted and of the prediction (metres) [80].",
+)
+@click.option(
+    "--crop",
+    type=click.Choice(["garg", "eigen"]),
+    default=None,
+    help="With --pred: score only the Garg or Eigen crop of each map (monodepth2's fractions).",
+)
+@click.option(
+    "--files",
+    "file_list",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="With --pred: score only these frames: lines 'FOLDER FRAME l|r' (the Eigen split's "
+    "test_files.txt) or one name per line.",
 )
 @click.option(
     "--median-scaling",
@@ -94,12 +115,13 @@ def eval_command(
     \b
     spdnnc eval runs/demo/best.pt --data data/synth [--split test] [--truth exact|lidar|stereo]
     spdnnc eval --pred preds/ --gt-dir gt/          (16-bit PNGs, metres x 256, 0 = invalid)
+    spdnnc eval --pred preds/ --gt-dir depth/ --crop garg --files test_files.txt --median-scaling
 
     Prints the paper's eight metrics on clip(depth / 80 m, 0, 1) and the KITTI metrics on
     metric depth, per image then averaged over images (definitions: docs/metrics.md). With
     --precision bf16 the run is also made in fp32 and the PSNR change is reported.
     """
-    from .evaluate import evaluate_folders, write_json
+    from .evaluate import write_json
 
     set_threads(threads)
     if opts.get("photometric") and not (checkpoint and data):
@@ -113,13 +135,24 @@ def eval_command(
             )
         if opts["flip_average"]:
             raise click.UsageError("--flip-average needs a CHECKPOINT (it runs the model)")
-        result = evaluate_folders(
-            pred_dir,
-            gt_dir,
+        from ..data.camera import MAX_DEPTH
+        from .lidar_eval import SparseEval, evaluate_folders
+
+        sparse = SparseEval(
             median_scaling=opts["median_scaling"],
-            name=Path(pred_dir).name or "prediction",
+            max_depth=opts["max_depth"] or MAX_DEPTH,
+            crop=opts["crop"],
+            files=None if opts["file_list"] is None else Path(opts["file_list"]),
+            strict=opts.get("strict", False),
+        )
+        result = evaluate_folders(
+            pred_dir, gt_dir, sparse, name=Path(pred_dir).name or "prediction"
         )
     else:
+        if opts["max_depth"] or opts["crop"] or opts["file_list"]:
+            raise click.UsageError(
+                "--max-depth, --crop and --files apply to --pred DIR --gt-dir DIR"
+            )
         if not checkpoint or not data:
             raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
         from .session import evaluate_checkpoint

@@ -1,4 +1,5 @@
-"""``spdnnc eval``: a checkpoint on a data split, or predicted depth PNGs against ground truth.
+"""``spdnnc eval``: a checkpoint on a data split (predicted depth files against ground truth:
+:mod:`.lidar_eval`).
 
 Metrics are those of :mod:`metrics` (docs/metrics.md): the paper's eight on clip(depth / 80 m,
 0, 1) and the KITTI ones on metric depth, per image, then averaged over images.
@@ -10,7 +11,6 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -24,7 +24,6 @@ if TYPE_CHECKING:
     from .engines import Engine
 
 TRUTHS = ("exact", "lidar", "stereo")
-DEPTH_SUFFIX, COLOUR_SUFFIX = "_depth.png", "_color.png"  # what spdnnc predict writes
 
 
 @dataclass
@@ -139,81 +138,6 @@ def evaluate_model(
     }
     if engine is not None:
         info["engine"] = engine.settings()
-    return Evaluation(name, acc.mean(), acc.images, rows, info)
-
-
-def prediction_key(name: str) -> str | None:
-    """The ground-truth name a prediction file answers: ``a_depth.png`` and ``a.png`` -> ``a.png``;
-    None for predict's colour maps (``a_color.png``)."""
-    if name.endswith(COLOUR_SUFFIX):
-        return None
-    if name.endswith(DEPTH_SUFFIX):
-        return name[: -len(DEPTH_SUFFIX)] + ".png"
-    return name
-
-
-def _depth_pngs(folder: Path, what: str, predictions: bool = False) -> dict[str, Path]:
-    """The ``*.png`` files of a folder by (ground-truth) name."""
-    if not folder.is_dir():
-        raise DataError(f"{what} folder not found", Location(str(folder)))
-    files: dict[str, Path] = {}
-    for p in sorted(folder.glob("*.png")):
-        key = prediction_key(p.name) if predictions else p.name
-        if key is not None and p.is_file() and (key not in files or p.name == key):
-            files[key] = p
-    if not files:
-        raise DataError(
-            f"no PNG files in the {what} folder",
-            Location(str(folder)),
-            hint="depth maps are 16-bit PNGs of metres x 256 (0 = invalid)",
-        )
-    return files
-
-
-def evaluate_folders(
-    pred_dir: str, gt_dir: str, *, median_scaling: bool = False, name: str = "prediction"
-) -> Evaluation:
-    """16-bit depth PNGs (metres x 256, 0 = invalid) against ground truth, matched by name.
-
-    A prediction ``a.png`` or ``a_depth.png`` (what ``spdnnc predict`` writes) answers the ground
-    truth ``a.png``; ``a_color.png`` is skipped.
-    """
-    import cv2
-
-    from ..data.io import read_png16
-
-    preds, gts = (
-        _depth_pngs(Path(pred_dir), "prediction", predictions=True),
-        _depth_pngs(Path(gt_dir), "ground truth"),
-    )
-    common = sorted(set(preds) & set(gts))
-    if not common:
-        raise DataError(
-            "no file name is in both folders",
-            Location(pred_dir),
-            hint=f"a prediction NAME.png or NAME_depth.png is matched to {gt_dir}/NAME.png",
-        )
-    acc, rows, resized = MetricAccumulator(), {}, 0
-    for image in common:
-        pred, gt = read_png16(preds[image]), read_png16(gts[image])
-        if pred.shape != gt.shape:  # bring the prediction to the ground truth's grid
-            pred = cv2.resize(pred, (gt.shape[1], gt.shape[0]), interpolation=cv2.INTER_LINEAR)
-            resized += 1
-        row = batch_metrics(
-            torch.from_numpy(pred)[None, None],
-            torch.from_numpy(gt)[None, None],
-            names=[str(gts[image])],
-            median_scaling=median_scaling,
-        )[0]
-        acc.add(row)
-        rows[image] = row
-    info = {
-        "pred_dir": pred_dir,
-        "gt_dir": gt_dir,
-        "median_scaling": median_scaling,
-        "resized": resized,
-        "missing_predictions": sorted(set(gts) - set(preds)),
-    }
     return Evaluation(name, acc.mean(), acc.images, rows, info)
 
 
