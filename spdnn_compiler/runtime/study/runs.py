@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import statistics
 from collections.abc import Callable
@@ -18,11 +17,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ...errors import DataError, Location, ModelError
-from ...fileio import write_atomic
+from ...errors import DataError, Location, ModelError, SpdnnError
+from ...fileio import parse_json, read_bounded, write_atomic
+from ..data.fingerprint import data_fingerprint, recorded
 from ..data.inputs import Inputs
 from ..infer.evaluate import TRUTHS, evaluate_model
-from ..train.config import TrainConfig
+from ..model.config import TrainConfig
 from .results import Method, SeedResult, Training
 from .studyfile import RunSpec, Study
 
@@ -43,6 +43,7 @@ class StudyOptions:
     rerun_changed: bool = False
     seg_data: str | None = None  # seg: predicted: the segmenter's data folder
     quick: bool = False  # the study sized to minutes (Study.quick, QUICK_LIMIT samples)
+    cluster: str | None = None  # --cluster (cluster.py); wins over the study file's
 
 
 @dataclass(frozen=True)
@@ -79,25 +80,6 @@ def job_for(job: Job, run: RunSpec) -> Job:
     return replace(job, data=job.labels.data, fingerprint=job.labels.fingerprint)
 
 
-def data_fingerprint(data: str) -> str:
-    """sha256 of the data folder's split and of every sample file's size and mtime."""
-    from ..data.sources import open_source
-
-    source = open_source(Path(data))
-    digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
-    for name in sorted(source.samples):
-        paths = [source.samples[name].left, source.samples[name].right]
-        paths += [source.map_path(name, key) for key in source.maps]
-        for path in paths:
-            name = os.path.relpath(path, source.root)  # the folder may move
-            try:
-                st = Path(path).stat()
-                digest.update(f"{name}:{st.st_size}:{st.st_mtime_ns};".encode())
-            except OSError:
-                digest.update(f"{name}:-;".encode())
-    return digest.hexdigest()
-
-
 # How a run runs, not what it computes; the data and the model are compared by their
 # fingerprint and code hash, not their paths. (Unlike a resume, epochs and patience count.)
 NOT_STAMPED = frozenset({"out", "workers", "threads", "device", "cache", "compile", "data", "init",
@@ -130,6 +112,8 @@ def stamp_changes(old: dict[str, str], new: dict[str, str]) -> list[str]:
         changes.append("the data folder's content")
     if old.get("model") != new["model"]:
         changes.append("the model (its specs)")
+    if "init" in old and old.get("init") != new.get("init"):  # older stamps have none
+        changes.append("the warm start's parts (its init file)")
     return changes
 
 
@@ -163,7 +147,7 @@ def _recorded_stamp(folder: Path) -> dict[str, str] | None:
         stamp = read_eval(done).get("training", {}).get("stamp")
         return stamp if isinstance(stamp, dict) else {}
     if (folder / "last.pt").is_file():
-        from ..train.checkpoint import load
+        from ..model.checkpoint import load
 
         ckpt = load(folder / "last.pt")
         return {**stamp_of(ckpt.config, ckpt.source_sha256, ""), "data": "(unchanged)"}
@@ -175,8 +159,10 @@ def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
     old = _recorded_stamp(folder)
     if old is None:
         return
-    if old.get("data") == "(unchanged)":  # an interrupted run: the resume check covers data
-        old = {**old, "data": stamp["data"]}
+    if old.get("data") == "(unchanged)":  # an interrupted run: the data it started on
+        started = recorded(folder)
+        same = started is None or started == data_fingerprint(job.data)
+        old = {**old, "data": stamp["data"] if same else "(changed while interrupted)"}
     changes = stamp_changes(old, stamp)
     if not changes:
         return
@@ -198,7 +184,7 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
                    init: str | None = None, epochs: int | None = None) -> SeedResult:  # fmt: skip
     """One training run (reused when finished and unchanged, resumed when interrupted) and its
     evaluation against every truth, per image; ``epochs`` overrides the study's."""
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
     from ..train.run import train_run
     from .measures import plan_for
 
@@ -206,6 +192,9 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
     cfg = _config(job, specs, run, folder, seed, init, epochs)
     plan = plan_for(tuple(specs), run.input.channels)
     stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint)
+    if init is not None:  # a warm start computes from its parts: their hashes are in the stamp
+        key = json.dumps(_read_key(Path(init).with_suffix(".json")), sort_keys=True)
+        stamp["init"] = hashlib.sha256(key.encode()).hexdigest()
     check_reuse(job, folder, stamp)
     done = folder / "eval.json"
     if done.is_file():
@@ -216,7 +205,7 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
              f"seed {seed}, {cfg.epochs} epochs)")  # fmt: skip
     train_run(cfg, run.input.channels, resume, job.echo, plan=plan)
     loaded = load_for_inference([str(folder / "best.pt")])
-    from ..train.checkpoint import load
+    from ..model.checkpoint import load
 
     last = load(folder / "last.pt")
     history = last.history
@@ -265,14 +254,43 @@ def method_of(study: Study, run: RunSpec, kind: str, seeds: dict[str, SeedResult
     )
 
 
+def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> dict[str, Any]:
+    """What a warm start's ``init.pt`` derives from: the sha256 of every spec file and of every
+    part's checkpoint, and the input channels."""
+
+    def sha(path: str) -> str:
+        digest = hashlib.sha256()
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+
+    hashes = {name: sha(path) for name, path in sorted(parts.items())}
+    return {"specs": [sha(s) for s in specs], "channels": channels, "parts": hashes}
+
+
 def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Path) -> str:
-    """``init.pt`` for the merged model from the parts' best checkpoints (made once)."""
+    """``init.pt`` for the merged model from the parts' best checkpoints, made again whenever
+    what it derives from (:func:`init_key`, kept in ``init-*.json`` beside it) changed."""
     from ..train.inherit import inherit, write_init
 
-    if not init.is_file():
+    key = init_key(specs, run.input.channels, parts)
+    record = init.with_suffix(".json")
+    if not init.is_file() or _read_key(record) != key:
         init.parent.mkdir(parents=True, exist_ok=True)
         write_init(inherit(specs, parts, run.input.channels), parts, str(init))
+        write_atomic(record, json.dumps({"derived_from": key}, sort_keys=True) + "\n")
     return str(init)
+
+
+def _read_key(record: Path) -> object:
+    """The key an init file's record holds (None when it has none or cannot be read)."""
+    try:
+        raw = read_bounded(record, 1 << 20, "init record")
+        body = parse_json(raw, "init record", str(record))
+    except SpdnnError:
+        return None
+    return body.get("derived_from") if isinstance(body, dict) else None
 
 
 def parts_of(job: Job, specs: dict[str, str], run: RunSpec, home: Path,

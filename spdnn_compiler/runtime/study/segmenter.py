@@ -8,7 +8,9 @@ for every image of the depth data (all splits: the gray+seg runs train, validate
 predicted labels alike). The maps are written as 8-bit PNGs at each image's own size (nearest
 neighbour) into ``OUT/runs/segmenter/data/semantic/``; the other entries of that folder are links to
 the depth data folder's, so the data layer reads that folder as the depth data with predicted
-labels in place of the renderer's. Its mIoU is measured on its own test split and, against the
+labels in place of the renderer's. Nothing is written through those links: the labels' record is
+``OUT/runs/segmenter/labels.json``, beside the folder (a ``labels.json`` of the user's data stays
+theirs). Its mIoU is measured on its own test split and, against the
 renderer's labels, on each split of the depth data.
 """
 
@@ -21,21 +23,23 @@ import shutil
 import statistics
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
-from ...errors import DataError, Location
-from ...fileio import write_atomic
+from ...errors import DataError, Location, SpdnnError
+from ...fileio import parse_json, read_bounded, write_atomic
 from ..data.classes import NUM_CLASSES
 from ..data.inputs import Inputs
-from ..train.config import TrainConfig
+from ..model.config import TrainConfig
 from .results import SegmenterInfo, Training
 from .runs import Job, Labels, check_reuse, read_eval, stamp_of, train_samples
 from .studyfile import Study
 
 FOLDER = "runs/segmenter"  # the segmenter's run (run/) and the overlay data folder (data/)
 MAX_IMAGE_BYTES = 64 << 20
+MAX_RECORD_BYTES = 1 << 20  # the labels' record (a key, a digest, the scores)
 BATCH = 16
 SKIPPED = frozenset({"semantic", ".cache"})  # not linked into the overlay
 
@@ -85,7 +89,7 @@ def _config(job: Job, study: Study, base: Path, seg_data: str) -> TrainConfig:
 def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Training:
     """The segmenter's run under ``OUT/runs/segmenter/run/`` (reused when finished and
     unchanged)."""
-    from ..train.checkpoint import load
+    from ..model.checkpoint import load
     from ..train.run import train_run
     from .measures import plan_for
     from .runs import data_fingerprint
@@ -196,6 +200,16 @@ def labels_digest(folder: Path) -> str:
     return digest.hexdigest()
 
 
+def _read_record(record: Path) -> dict[str, Any]:
+    """The labels' record (empty when missing or unreadable: the labels are made again)."""
+    try:
+        raw = read_bounded(record, MAX_RECORD_BYTES, "labels record")
+        body = parse_json(raw, "labels record", str(record))
+    except SpdnnError:
+        return {}
+    return body if isinstance(body, dict) else {}
+
+
 def write_labels(job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
                  ) -> tuple[Labels, dict[str, dict[str, float | None] | None]]:  # fmt: skip
     """The overlay folder with predicted labels for every image of the depth data (reused when
@@ -208,9 +222,9 @@ def write_labels(job: Job, model: torch.nn.Module, size: tuple[int, int], key: s
 
     source = open_source(Path(job.data))
     overlay = job.root / FOLDER / "data"
-    record = overlay / "labels.json"
+    record = job.root / FOLDER / "labels.json"  # beside the overlay: never through its links
     semantic = overlay / "semantic"
-    old = json.loads(record.read_text()) if record.is_file() else {}
+    old = _read_record(record)
     if old.get("key") != key or old.get("digest") != labels_digest(semantic):
         job.echo(f"{overlay}: writing the segmenter's labels for {len(source.samples)} images")
         _link_overlay(source.root, overlay)
@@ -235,7 +249,7 @@ def write_labels(job: Job, model: torch.nn.Module, size: tuple[int, int], key: s
 
 def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:
     """Train (or reuse) the segmenter, score it, write the depth data's predicted labels."""
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
     from .measures import data_info, network_cost
 
     study = job.study

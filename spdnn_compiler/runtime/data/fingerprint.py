@@ -1,0 +1,75 @@
+"""What a data folder holds, as one hash, and the record a training run keeps of it.
+
+:func:`data_fingerprint` is the sha256 of the folder's split and of every sample file's name
+(relative, so the folder may move), size and modification time. A run folder records it when
+its training starts (``RUN/data.json``, :func:`record_data`); a resume compares the data it is
+given with that record (:func:`check_data`) by content, not by the path's spelling: another
+folder reached by the same relative path from another directory, or the same folder changed
+while the run was interrupted, is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from ...errors import DataError, Location, SpdnnError
+from ...fileio import parse_json, read_bounded, write_atomic
+
+RECORD = "data.json"
+MAX_RECORD_BYTES = 1 << 16
+
+
+def data_fingerprint(data: str | Path) -> str:
+    """sha256 of the data folder's split and of every sample file's size and mtime."""
+    from .sources import open_source
+
+    source = open_source(Path(data))
+    digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
+    for name in sorted(source.samples):
+        paths = [source.samples[name].left, source.samples[name].right]
+        paths += [source.map_path(name, key) for key in source.maps]
+        for path in paths:
+            shown = os.path.relpath(path, source.root)  # the folder may move
+            try:
+                st = Path(path).stat()
+                digest.update(f"{shown}:{st.st_size}:{st.st_mtime_ns};".encode())
+            except OSError:
+                digest.update(f"{shown}:-;".encode())
+    return digest.hexdigest()
+
+
+def recorded(run: Path) -> str | None:
+    """The fingerprint ``run`` recorded when its training started (None: no readable record,
+    e.g. a run of an older version)."""
+    path = run / RECORD
+    if not path.is_file():
+        return None
+    try:
+        body = parse_json(read_bounded(path, MAX_RECORD_BYTES, RECORD), RECORD, str(path))
+    except SpdnnError:
+        return None
+    value = body.get("fingerprint") if isinstance(body, dict) else None
+    return value if isinstance(value, str) else None
+
+
+def record_data(run: Path, data: str | Path, fingerprint: str | None = None) -> str:
+    """Write ``RUN/data.json`` for a run that starts on ``data``; returns the fingerprint."""
+    value = fingerprint or data_fingerprint(data)
+    write_atomic(run / RECORD, json.dumps({"fingerprint": value}) + "\n")
+    return value
+
+
+def check_data(run: Path, data: str | Path) -> None:
+    """DataError when ``data`` is not what ``run`` started on (by content; no record: no check)."""
+    old = recorded(run)
+    if old is not None and old != data_fingerprint(data):
+        raise DataError(
+            "the data folder is not the one this run started on (its files differ: another "
+            "folder, or this one changed since)",
+            Location(str(data)),
+            hint=f"resume with the data the run started on, or start a new --out (the record: "
+            f"{run / RECORD})",
+        )
