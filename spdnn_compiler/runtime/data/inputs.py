@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 InputsName = Literal["gray", "gray+seg"]
+MAX_UPSCALE = 4.0  # an input enlarged more than this (in either direction) is warned about
 AugmentName = Literal["none", "random", "expand", "photometric"]
 
 
@@ -86,6 +87,12 @@ def to_unit(image: np.ndarray) -> np.ndarray:
     raise ValueError(f"unsupported image type {image.dtype} (expected 8- or 16-bit or float)")
 
 
+def upscale_factor(shape: tuple[int, int], size: tuple[int, int]) -> float:
+    """How much an image of ``shape`` (h, w) is enlarged to become an input of ``size`` (H, W):
+    the larger of H/h and W/w (below 1: it is shrunk)."""
+    return max(size[0] / shape[0], size[1] / shape[1])
+
+
 def model_input(gray: np.ndarray, labels: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
     """The network's input (C,H,W) float32 in [0, 1] at ``size`` = (H, W).
 
@@ -117,7 +124,8 @@ def _area(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 def read_gray_unit(path: Path, photo_only: bool = False) -> np.ndarray:
-    """Any 8- or 16-bit gray or colour image as float32 gray in [0, 1] (H,W).
+    """Any 8- or 16-bit gray or colour image as float32 gray in [0, 1] (H,W); a float32 one (a
+    Radiance ``.hdr``) is taken as it is, clipped to [0, 1] (:func:`to_unit`).
 
     Colour (BGR or BGRA) becomes gray with ``cv2.cvtColor``. ``photo_only``: a 16-bit
     single-channel file is refused (DataError) as a depth or disparity map, which is what such
@@ -132,9 +140,10 @@ def read_gray_unit(path: Path, photo_only: bool = False) -> np.ndarray:
     image, mode = read_checked(Path(path), cv2.IMREAD_UNCHANGED)
     if photo_only:
         check_photo(mode, Path(path))
-    if image.dtype not in (np.uint8, np.uint16):
+    if image.dtype not in (np.uint8, np.uint16, np.float32):
         raise DataError(
-            f"unsupported image type {image.dtype} (expected 8- or 16-bit)", Location(str(path))
+            f"unsupported image type {image.dtype} (expected 8- or 16-bit, or a float .hdr)",
+            Location(str(path)),
         )
     if image.ndim == 3:
         code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY

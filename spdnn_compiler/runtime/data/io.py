@@ -10,21 +10,31 @@ import errno
 import io
 import json
 import os
+import re
 import stat
+import sys
+import tempfile
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from ...errors import DataError, Location, OutputError
+from ...errors import DataError, Location, OutputError, printable
 from ...fileio import read_bounded, special_kind, write_atomic
 
 PNG16_SCALE = 256.0
 PNG16_MAX = 65535
 MAX_IMAGE_BYTES = 256 << 20  # KITTI's PNGs are ~1 MB
 MAX_PIXELS = 1 << 26  # 67 megapixels: far above KITTI's 0.47, far below a decompression bomb
+JPEG_MAGIC = b"\xff\xd8"
+RADIANCE_MAGIC = (b"#?RADIANCE", b"#?RGBE")
+MAX_HEADER_BYTES = 1 << 16  # of a Radiance .hdr header
+_RADIANCE_SIZE = re.compile(rb"^([-+])([XY]) ([0-9]{1,9}) ([-+])([XY]) ([0-9]{1,9})$")
+_LIBJPEG = ("Corrupt JPEG data", "Premature end of JPEG file", "Invalid JPEG file", "Warning:")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -134,7 +144,9 @@ def _read_bytes(path: Path) -> np.ndarray:
 
 def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
     """((H, W), PIL mode) from the image header alone; DataError if it is no image or its size
-    is above ``MAX_PIXELS`` (a decompression bomb: a small file that decodes to gigabytes)."""
+    is above ``MAX_PIXELS`` (a decompression bomb: a small file that decodes to gigabytes).
+
+    A Radiance ``.hdr`` (which PIL does not read) has mode ``HDR`` (float RGB)."""
     from PIL import Image
 
     try:
@@ -145,10 +157,45 @@ def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
     except Image.DecompressionBombError:
         raise _too_large(path, "far more") from None
     except (OSError, ValueError, SyntaxError):
-        raise _undecodable(path) from None
-    if width * height > MAX_PIXELS:
-        raise _too_large(path, f"{width}x{height} pixels, more")
+        size = radiance_size(data[:MAX_HEADER_BYTES].tobytes())
+        if size is None:
+            raise _undecodable(path) from None
+        (height, width), mode = size, "HDR"
+    check_pixels((height, width), path)
     return (height, width), mode
+
+
+def check_pixels(
+    shape: tuple[int, int], path: Path | str, what: str | None = None, hint: str | None = None
+) -> None:
+    """DataError when an image of ``shape`` (H, W) would have more than ``MAX_PIXELS``; called
+    before anything of that size is allocated (headers, padding). ``what`` says what would make
+    it (default: the file's header)."""
+    height, width = shape
+    if height * width <= MAX_PIXELS:
+        return
+    if what is None:
+        raise _too_large(Path(path), f"{width}x{height} pixels, more")
+    raise DataError(
+        f"{what} {width}x{height} pixels, more than the {MAX_PIXELS:,} allowed",
+        Location(str(path)),
+        hint=hint,
+    )
+
+
+def radiance_size(head: bytes) -> tuple[int, int] | None:
+    """(H, W) of a Radiance RGBE (``.hdr``) file from its text header; None if it is none."""
+    if not head.startswith(RADIANCE_MAGIC):
+        return None
+    lines = head.split(b"\n")
+    for i, line in enumerate(lines[:-1]):
+        if line.strip() == b"":  # the header ends with an empty line; the size line follows
+            match = _RADIANCE_SIZE.match(lines[i + 1].strip())
+            if match is None:
+                return None
+            first, second = int(match.group(3)), int(match.group(6))
+            return (first, second) if match.group(2) == b"Y" else (second, first)
+    return None
 
 
 def _too_large(path: Path, what: str) -> DataError:
@@ -187,10 +234,46 @@ def read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
     if not data.size:
         raise _undecodable(Path(path))
     _, mode = _header(data, Path(path))
-    image = cv2.imdecode(data, flags)
+    if data[:2].tobytes() == JPEG_MAGIC:
+        with _stderr_lines() as lines:  # libjpeg prints its warnings on the C stderr
+            image = cv2.imdecode(data, flags)
+        _report_decoder(lines, Path(path))
+    else:
+        image = cv2.imdecode(data, flags)
     if image is None:
         raise _undecodable(Path(path))
     return image, mode
+
+
+@contextmanager
+def _stderr_lines() -> Iterator[list[str]]:
+    """Collect what C code writes on file descriptor 2 meanwhile (lines, in the list given)."""
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines += sink.read(MAX_HEADER_BYTES).decode(errors="replace").splitlines()
+
+
+def _report_decoder(lines: list[str], path: Path) -> None:
+    """One warning line of ours for libjpeg's warnings on ``path``; anything else written on
+    stderr meanwhile (another thread's) goes back to stderr as it was."""
+    jpeg = [line for line in lines if line.startswith(_LIBJPEG)]
+    for line in lines:
+        if line not in jpeg:
+            print(line, file=sys.stderr)
+    if jpeg:
+        more = f" and {len(jpeg) - 1} more" if len(jpeg) > 1 else ""
+        first = jpeg[0].strip()[:120]
+        text = f"warning: {path}: damaged JPEG, decoded as far as it goes (libjpeg: {first}{more})"
+        print(printable(text), file=sys.stderr)
 
 
 def check_photo(mode: str, path: Path) -> None:

@@ -27,8 +27,8 @@ class Budget:
     """What one listing may still look at: entries and time; DataError naming ``what`` past it."""
 
     what: str
-    entries: int = MAX_ENTRIES
-    seconds: float = MAX_SECONDS
+    entries: int = field(default_factory=lambda: MAX_ENTRIES)  # read when made (tests patch)
+    seconds: float = field(default_factory=lambda: MAX_SECONDS)
     start: float = field(default_factory=time.monotonic)
     count: int = 0
 

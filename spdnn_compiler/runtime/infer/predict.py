@@ -28,9 +28,9 @@ from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
 from ..data.colour import BAR_WIDTH, colour_map
+from ..data.inputs import MAX_UPSCALE, read_gray_unit, upscale_factor
 from ..data.inputs import model_input as _model_input
-from ..data.inputs import read_gray_unit
-from ..data.io import write_png, write_png16
+from ..data.io import check_pixels, write_png, write_png16
 from .engines import Engine, finite, keep_heap
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
@@ -110,8 +110,11 @@ class Geometry:
     pad: tuple[int, int, int, int] = (0, 0, 0, 0)  # top, bottom, left, right (pixels)
 
 
-def fit_image(gray: np.ndarray, size: tuple[int, int], fit: str) -> tuple[np.ndarray, Geometry]:
-    """The image as the model will see it (before resizing), per ``--fit``."""
+def fit_image(
+    gray: np.ndarray, size: tuple[int, int], fit: str, name: str = "the image"
+) -> tuple[np.ndarray, Geometry]:
+    """The image as the model will see it (before resizing), per ``--fit``; DataError naming
+    ``name`` when the padding would pass the pixel cap (checked before it is allocated)."""
     height, width = gray.shape
     target = size[1] / size[0]  # the model's width / height
     if fit == "stretch":
@@ -132,6 +135,8 @@ def fit_image(gray: np.ndarray, size: tuple[int, int], fit: str) -> tuple[np.nda
     else:
         extra = max(0, round(height * target) - width)
         pad = (0, 0, extra // 2, extra - extra // 2)
+    padded_shape = (height + pad[0] + pad[1], width + pad[2] + pad[3])
+    check_pixels(padded_shape, name, "--fit pad would make", "use --fit crop or --fit stretch")
     padded = cv2.copyMakeBorder(gray, *pad, cv2.BORDER_REPLICATE)
     return padded, Geometry((0, height, 0, width), pad)
 
@@ -184,6 +189,7 @@ class Predictor:
     channels: int
     options: PredictOptions = field(default_factory=PredictOptions)
     stretched: list[str] = field(default_factory=list)  # names squashed by --fit stretch
+    upscaled: list[str] = field(default_factory=list)  # names enlarged more than MAX_UPSCALE
 
     def __post_init__(self) -> None:
         keep_heap()
@@ -197,7 +203,9 @@ class Predictor:
         """The model input (1,C,H,W) of one image, its geometry and the fitted image's shape."""
         if self.options.fit == "stretch" and aspect_differs(gray.shape, self.size):
             self.stretched.append(name)
-        fitted, geometry = fit_image(gray, self.size, self.options.fit)
+        fitted, geometry = fit_image(gray, self.size, self.options.fit, name)
+        if upscale_factor(fitted.shape, self.size) > MAX_UPSCALE:
+            self.upscaled.append(name)
         if labels is not None:
             check_labels(labels, gray.shape, name)
             labels, _ = fit_image(labels, self.size, self.options.fit)

@@ -15,7 +15,6 @@ replace an input, that cannot be written (a folder, a FIFO, a device, a link loo
 
 from __future__ import annotations
 
-import glob
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -25,6 +24,8 @@ import numpy as np
 
 from ...errors import DataError, Location, OutputError, clip, printable
 from ...fileio import output_target, resolved
+from ..data.inputs import MAX_UPSCALE
+from ..data.walk import glob_paths, walk_files
 from .predict import Geometry, PredictOptions, Predictor, is_own_output, read_image
 from .video import check_video_outputs, video_outputs
 
@@ -59,7 +60,7 @@ def _skipped(path: Path, out: Path | None) -> bool:
 
 
 def _folder(root: Path, recursive: bool, out: Path | None = None) -> list[Source]:
-    found = sorted(root.rglob("*") if recursive else root.iterdir())
+    found = walk_files(root, recursive)  # links followed, each real folder once, bounded
     # the output folder is skipped when it is inside the folder read, not when it is that folder
     inner = out if out is not None and out != resolved(root) else None
     sources = []
@@ -75,7 +76,7 @@ def _folder(root: Path, recursive: bool, out: Path | None = None) -> list[Source
 
 
 def _pattern(pattern: str, recursive: bool) -> list[Source]:
-    matches = sorted(glob.glob(pattern, recursive=recursive))
+    matches = glob_paths(pattern, recursive)  # glob.glob with a visited set and caps
     files = [Path(m) for m in matches if Path(m).is_file() and not is_own_output(Path(m))]
     if not files:
         raise DataError("no file matches the pattern", Location(pattern))
@@ -254,5 +255,12 @@ def predict_all(
             f"warning: {len(predictor.stretched)} input(s) (first: {first}) differ from the "
             f"model's aspect ratio {size[1] / size[0]:.2f} by more than 10 % and "
             "were stretched; --fit crop or --fit pad keeps their geometry"
+        )
+    if predictor.upscaled:
+        first = printable(predictor.upscaled[0])
+        echo(
+            f"warning: {len(predictor.upscaled)} input(s) (first: {first}) are smaller than a "
+            f"quarter of the model's input {predictor.size[1]}x{predictor.size[0]} and were "
+            f"enlarged more than {MAX_UPSCALE:g}x: their depth rests on few pixels"
         )
     return written
