@@ -53,9 +53,8 @@ def test_glob_and_folder_with_symlink_loops_end(
     assert len(expand(["L"], recursive=True)) == 3
     assert time.monotonic() - start < 5
     # without loops the pattern means what glob.glob says
-    monkeypatch.chdir(tmp_path / "L" / "a" / "b")
-    os.unlink("up"), os.unlink("top")
-    monkeypatch.chdir(tmp_path)
+    for link in ("up", "top"):
+        (tmp_path / "L" / "a" / "b" / link).unlink()
     assert walk.glob_paths("L/**/*.png", True) == sorted(glob.glob("L/**/*.png", recursive=True))
     assert walk.glob_paths("L/*/b/*.jpg") == glob.glob("L/*/b/*.jpg")
 

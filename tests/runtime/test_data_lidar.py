@@ -49,9 +49,10 @@ def _write_raw_calib(date: Path, s_rect: str = "1.242000e+03 3.750000e+02") -> N
 
 def _velo_of_pixels(pixels: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """Velodyne points (N,4) that project onto (u, v) at projected depth ``depth``."""
-    m = np.vstack([P_RECT_02 @ np.block([[R_RECT_00, np.zeros((3, 1))], [np.zeros((1, 3)), 1]])
-                   @ np.vstack([np.hstack([VELO_R, VELO_T[:, None]]), [0, 0, 0, 1]]),
-                   [0, 0, 0, 1]])  # fmt: skip
+    rect = np.eye(4)
+    rect[:3, :3] = R_RECT_00
+    velo_to_cam = np.vstack([np.hstack([VELO_R, VELO_T[:, None]]), [0, 0, 0, 1]])
+    m = np.vstack([P_RECT_02 @ rect @ velo_to_cam, [0, 0, 0, 1]])
     image = np.stack([pixels[:, 0] * depth, pixels[:, 1] * depth, depth, np.ones_like(depth)])
     velo = np.linalg.solve(m, image).T
     return np.hstack([velo[:, :3], np.full((len(depth), 1), 0.5)]).astype(np.float32)
@@ -73,8 +74,8 @@ def _reference(points: np.ndarray, matrix: np.ndarray, size: tuple[int, int]) ->
 def test_project_matches_a_point_by_point_reference() -> None:
     rng = np.random.default_rng(0)
     # A 360-degree cloud: points behind the camera, off the image and many on one pixel.
-    points = np.hstack([rng.uniform(-60, 60, (4000, 2)), rng.uniform(-3, 1, (4000, 1)),
-                        rng.uniform(0, 1, (4000, 1))]).astype(np.float32)  # fmt: skip
+    xy, z = rng.uniform(-60, 60, (4000, 2)), rng.uniform(-3, 1, (4000, 1))
+    points = np.hstack([xy, z, rng.uniform(0, 1, (4000, 1))]).astype(np.float32)
     points = np.vstack([points, points[:500] * np.float32(1.2)])
     matrix = V.VeloCalib(P_RECT_02, R_RECT_00, np.hstack([VELO_R, VELO_T[:, None]]), None).matrix()
     got = V.project(points, matrix, SIZE)
@@ -153,8 +154,8 @@ def test_synth_scans_give_the_rendered_depth(tmp_path: Path) -> None:
 
 def test_synth_without_velodyne_writes_no_scan(tmp_path: Path) -> None:
     ds = tmp_path / "ds"
-    assert CliRunner().invoke(data_group, ["synth", "--out", str(ds), "--count", "1", "--size",
-                                           "32x64", "--jobs", "1"]).exit_code == 0  # fmt: skip
+    args = ["synth", "--out", str(ds), "--count", "1", "--size", "32x64", "--jobs", "1"]
+    assert CliRunner().invoke(data_group, args).exit_code == 0
     assert not (ds / "velodyne").exists()
     assert "velodyne" not in (ds / "manifest.json").read_text()
 

@@ -82,8 +82,11 @@ def test_folder_metrics_match_monodepth2(
 
 def test_crop_bounds_are_monodepth2s() -> None:
     h, w = 375, 1242
-    for name, fractions in (("garg", (0.40810811, 0.99189189, 0.03594771, 0.96405229)),
-                            ("eigen", (0.3324324, 0.91351351, 0.0359477, 0.96405229))):  # fmt: skip
+    crops = {
+        "garg": (0.40810811, 0.99189189, 0.03594771, 0.96405229),
+        "eigen": (0.3324324, 0.91351351, 0.0359477, 0.96405229),
+    }
+    for name, fractions in crops.items():
         t, b, left, r = (np.array(fractions) * [h, h, w, w]).astype(np.int32)
         mask = crop_mask((h, w), name)  # type: ignore[arg-type]
         rows, cols = np.nonzero(mask)
