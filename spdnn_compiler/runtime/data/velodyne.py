@@ -31,7 +31,7 @@ from ...fileio import read_bounded, special_kind
 from .io import PNG16_MAX, PNG16_SCALE
 from .kitti import read_calib
 
-MAX_SCAN_BYTES = 64 << 20  # a KITTI HDL-64E scan is ~1.9 MB (120,000 points)
+MAX_SCAN_BYTES = 32 << 20  # 2M points; a KITTI HDL-64E scan is ~1.9 MB (120,000 points)
 POINT_BYTES = 16  # float32 x, y, z, reflectance
 MAX_GT_DEPTH = PNG16_MAX / PNG16_SCALE  # 255.996 m: the deepest value a 16-bit PNG holds
 # HDL-64E: 64 lasers from +2.0 deg to -24.8 deg elevation; KITTI's returns end near 120 m.
