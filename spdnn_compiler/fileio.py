@@ -101,6 +101,32 @@ def output_target(path: str | Path) -> Path:
     return target
 
 
+def output_folder(path: str | Path, what: str = "folder") -> Path:
+    """A folder that outputs go into: created when missing; :class:`OutputError` (nothing
+    touched) when the path, links followed, is something else (a file, a FIFO, a device), a
+    link loop, or a folder this process cannot write."""
+    target = Path(path)
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _error(exc, target) from None
+        return target
+    except OSError as exc:
+        raise OutputError(f"cannot write: {exc.strerror or exc}", Location(str(path))) from None
+    if not stat.S_ISDIR(mode):
+        kind = "a file" if stat.S_ISREG(mode) else special_kind(mode)
+        hint = "move it away, or choose another output"
+        raise OutputError(
+            f"cannot write the {what} here: it is {kind}", Location(str(path)), hint=hint
+        )
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write into the {what}: permission denied", Location(str(path)))
+    return target
+
+
 def resolved(path: str | Path) -> Path:
     """``path`` absolute with every link followed (as far as they resolve; never raises)."""
     return Path(os.path.realpath(os.path.abspath(path)))

@@ -1,5 +1,6 @@
 """Where a run's starting weights come from (``--init``): an ``init.pt`` made by ``spdnnc
-inherit`` from trained parts, or a checkpoint of the same model (fine-tuning with a new recipe).
+inherit`` from trained parts, or a checkpoint of the same model (fine-tuning with a new recipe),
+given as a path or a shipped model's name.
 """
 
 from __future__ import annotations
@@ -7,17 +8,20 @@ from __future__ import annotations
 import torch
 
 from ...errors import Location, ModelError
+from ..model import checkpoint
+from ..model.initfile import load_init
+from ..model.safefile import is_checkpoint
+from ..model.shipped import checkpoint_path
 
 
 def initial_weights(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
-    """``--init``: an ``init.pt`` from spdnnc inherit, or a checkpoint of the same model."""
-    from . import checkpoint
-    from .inherit import load_init
-
+    """``--init``: an ``init.pt`` from spdnnc inherit, or a checkpoint of the same model (a
+    shipped model's name, e.g. ``paper-gray``, is its checkpoint)."""
+    path = checkpoint_path(path)
     try:
         return load_init(path, source_sha256)
     except ModelError as not_init:
-        if not checkpoint.is_checkpoint(path):
+        if not is_checkpoint(path):
             raise
         try:
             ckpt = checkpoint.load(path)
