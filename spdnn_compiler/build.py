@@ -34,9 +34,9 @@ def transition(
     src: Node, dst: Node, pool: str, unpool: str, where: Location | None
 ) -> tuple[EdgeOp, int, str | None]:
     """The operation on an edge: bring ``src``'s data to ``dst``'s pooling or form."""
-    if dst.kind == "F":
-        return ("none", 1, None) if src.kind == "F" else ("flatten", 1, None)
-    if src.kind == "F":
+    if not dst.maps:
+        return ("flatten", 1, None) if src.maps else ("none", 1, None)
+    if not src.maps:
         return "view", 1, None
     if dst.pool == src.pool:
         return "none", 1, None
@@ -143,6 +143,7 @@ def _node(
     """A node with options resolved: layer, spec defaults (not for the output), built-in."""
     defaults = spec_file.spec.defaults if node_id != OUTPUT else Options()
     label: Label = layer.parsed
+    kind = label.layer_kind
 
     def pick(key: str) -> object:
         for source in (layer, defaults, BUILTIN):
@@ -152,9 +153,9 @@ def _node(
         return None
 
     filters = (layer.filters or 1) if node_id == OUTPUT else pick("filters")
-    if label.is_conv and filters is None:
+    if "filters" in kind.options and filters is None:
         raise SpecError(
-            f"{place(node_id, layer)}: a conv layer needs 'filters'",
+            f"{place(node_id, layer)}: a {kind.noun} layer needs 'filters'",
             spec_file.locate(*path),
             hint="give the layer 'filters: 16', or set 'defaults: {filters: 16}' in the spec",
         )
@@ -162,8 +163,8 @@ def _node(
     activation = pick("activation")
     if node_id == OUTPUT and layer.activation is None:
         activation = "sigmoid"
-    batch_norm = bool(pick("batch_norm")) if label.is_conv else False
-    dropout = float(pick("dropout")) if not label.is_conv else 0.0  # type: ignore[arg-type]
+    batch_norm = bool(pick("batch_norm")) if "batch_norm" in kind.options else False
+    dropout = float(pick("dropout")) if "dropout" in kind.options else 0.0  # type: ignore[arg-type]
     if node_id == OUTPUT:  # the output defaults to a plain layer: no batch norm, no dropout
         batch_norm = bool(layer.batch_norm)
         dropout = layer.dropout or 0.0
@@ -176,7 +177,7 @@ def _node(
         kind=label.kind,
         size=label.size,
         pool=label.pool,
-        outputs=int(filters) if label.is_conv else label.size,  # type: ignore[call-overload]
+        outputs=int(filters) if "filters" in kind.options else label.size,  # type: ignore[call-overload]
         activation=str(activation),
         batch_norm=batch_norm,
         dropout=dropout,

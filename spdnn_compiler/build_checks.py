@@ -10,6 +10,7 @@ import graphlib
 
 from .errors import SpecError
 from .ir import INPUT, OUTPUT, Edge, Node, Role, describe
+from .layer_kinds import having
 from .spec import InputRef, LayerSpec, SpecFile
 
 Layers = list[tuple[str, LayerSpec, tuple[str | int, ...]]]
@@ -105,7 +106,7 @@ def refuse_idle_edge_option(
 ) -> None:
     """Refuse a ``pool``/``unpool`` on a ``from`` entry whose data is not pooled/un-pooled."""
     origin = "the input" if src.role == "input" else f"'{ref.id}'"
-    if src.kind == "F":
+    if not src.maps:
         what = "it is viewed as a map"
     elif src.pool == dst.pool:
         what = f"it arrives unchanged (both work at pooling {src.pool})"
@@ -226,13 +227,13 @@ def distances(
     return distance
 
 
-# Options that only one kind of layer has, and why.
-_ONLY_FOR: dict[str, tuple[str, str | None]] = {
-    "filters": ("C", "a dense layer's units are in its label, e.g. 30F"),
-    "batch_norm": ("C", "dense layers have no batch norm"),
-    "dropout": ("F", None),
-    "pool": ("C", "an F layer flattens its input instead of pooling it"),
-    "unpool": ("C", "an F layer flattens its input instead of un-pooling it"),
+# Why a layer kind lacks an option that others have (the kinds having it: layer_kinds.having).
+_WHY_NOT: dict[str, str | None] = {
+    "filters": "a dense layer's units are in its label, e.g. 30F",
+    "batch_norm": "dense layers have no batch norm",
+    "dropout": None,
+    "pool": "an F layer flattens its input instead of pooling it",
+    "unpool": "an F layer flattens its input instead of un-pooling it",
 }
 
 
@@ -240,11 +241,11 @@ def _not_for(
     spec_file: SpecFile, node_id: str, layer: LayerSpec, option: str, where: tuple[str | int, ...]
 ) -> None:
     """Refuse an option that the layer's kind does not have (it would be silently dropped)."""
-    kind, why = _ONLY_FOR[option]
+    why = _WHY_NOT[option]
     raise SpecError(
         f"{place(node_id, layer)}: '{option}' does not apply to a {layer.label} layer",
         spec_file.locate(*where),
-        hint=f"'{option}' is an option of {kind} layers" + (f" ({why})" if why else ""),
+        hint=f"'{option}' is an option of {having(option)} layers" + (f" ({why})" if why else ""),
     )
 
 
@@ -253,12 +254,11 @@ def check_kind_options(
 ) -> None:
     """Refuse an option the layer's kind does not have, on the layer or (an F layer, whose
     input is flattened, never pooled) on one of its ``from`` entries."""
-    kind = layer.parsed.kind
-    for option in _ONLY_FOR:
-        if getattr(layer, option) is not None and kind != _ONLY_FOR[option][0]:
+    takes = layer.parsed.layer_kind.options
+    for option in _WHY_NOT:
+        if getattr(layer, option) is not None and option not in takes:
             _not_for(spec_file, node_id, layer, option, (*path, option))
-    if kind == "F":
-        for j, ref in enumerate(layer.from_ or ()):
-            for option in ("pool", "unpool"):
-                if getattr(ref, option) is not None:
-                    _not_for(spec_file, node_id, layer, option, (*path, "from", j, option))
+    for j, ref in enumerate(layer.from_ or ()):
+        for option in ("pool", "unpool"):
+            if getattr(ref, option) is not None and option not in takes:
+                _not_for(spec_file, node_id, layer, option, (*path, "from", j, option))

@@ -129,8 +129,13 @@ def _merge_nodes(name: str, members: list[Node], policy: Policy, dropped: list[s
 def _differences(head: Node, other: Node) -> tuple[str, str]:
     """The options in which two nodes differ, as ``key=value`` text for each."""
     # The spec's word for each option, and the Node field that holds it.
-    keys = {"label": "label", "filters": "outputs", "activation": "activation",
-            "batch_norm": "batch_norm", "dropout": "dropout"}  # fmt: skip
+    keys = {
+        "label": "label",
+        "filters": "outputs",
+        "activation": "activation",
+        "batch_norm": "batch_norm",
+        "dropout": "dropout",
+    }
     pairs = [(k, getattr(head, f), getattr(other, f)) for k, f in keys.items()]
     differ = [(k, a, b) for k, a, b in pairs if a != b]
     return " ".join(f"{k}={a}" for k, a, _ in differ), " ".join(f"{k}={b}" for k, _, b in differ)
@@ -145,7 +150,7 @@ def _options(node: Node) -> str:
     text = f"filters={node.outputs} activation={node.activation} batch_norm={node.batch_norm}"
     if node.role == "output":  # outputs share one node whatever their labels
         text = f"label={node.label} {text}"
-    return text + (f" dropout={node.dropout}" if node.kind == "F" else "")
+    return text + (f" dropout={node.dropout}" if "dropout" in node.layer_kind.options else "")
 
 
 def _check_same_input(networks: tuple[Graph, ...]) -> None:

@@ -108,24 +108,22 @@ def _shape_text(shape: tuple[int, ...] | None) -> str:
 
 
 def _module(graph: Graph, node: Node) -> Module:
-    """The layers of one node: conv/linear, batch norm, activation, dropout."""
+    """The layers of one node, from its kind's template (``templates/layers/``): conv or linear,
+    batch norm, activation, dropout, each an ``nn`` module on its own line."""
     arriving = [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
     in_shape = node_input_shape(node, arriving)
     assert node.shape is not None
-    parts: list[str] = []
-    if node.kind == "C":
-        pad = node.size // 2
-        bias = "" if not node.batch_norm else ", bias=False"
-        conv = f"nn.Conv2d({in_shape[0]}, {node.outputs}, kernel_size={node.size}"
-        parts.append(f"{conv}, padding={pad}{bias})")
-        if node.batch_norm:
-            parts.append(f"nn.BatchNorm2d({node.outputs})")
-    else:
-        parts.append(f"nn.Linear({in_shape[0]}, {node.outputs})")
-    if _ACTIVATION[node.activation]:
-        parts.append(str(_ACTIVATION[node.activation]))
-    if node.kind == "F" and node.dropout > 0:
-        parts.append(f"nn.Dropout(p={node.dropout})")
+    activation = _ACTIVATION[node.activation]
+    text = _ENV.get_template(f"layers/{node.layer_kind.template}").render(
+        inputs=in_shape[0],
+        outputs=node.outputs,
+        size=node.size,
+        pad=node.size // 2,
+        batch_norm=node.batch_norm,
+        activation=Code(activation) if activation else None,
+        dropout=Code(str(node.dropout)) if node.dropout > 0 else None,
+    )
+    parts = [line for line in text.splitlines() if line]
     where = "output layer" if node.role == OUTPUT else f"({node.label}, {node.distance})"
     nets = ", ".join(node.networks) if len(node.networks) <= 8 else f"{len(node.networks)} nets"
     comment = f"{where}: {nets} -> {_shape_text(node.shape)}"

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from .errors import InternalError, Location
+from .layer_kinds import LAYER_KINDS, LayerKind
 
 Role = Literal["input", "layer", "output"]
 EdgeOp = Literal["none", "pool", "unpool", "flatten", "view"]
@@ -37,7 +38,7 @@ class Node:
     role: Role
     label: str  # "3C2P", "30F"; "input" for the input node
     distance: int
-    kind: Literal["C", "F", "input"]
+    kind: str  # the label's letter (a key of layer_kinds.LAYER_KINDS), or "input"
     size: int = 0  # conv kernel or dense units
     pool: int = 1  # pooling factor of the data this node works on (F: 1)
     outputs: int = 0  # output channels of a conv, units of a dense layer
@@ -59,6 +60,16 @@ class Node:
     def name(self) -> str:
         """Stable display name: letter (or id) for layers, ``input``/``output`` otherwise."""
         return self.letter or self.id
+
+    @property
+    def layer_kind(self) -> LayerKind:
+        """What the node's label letter means (not for the input node)."""
+        return LAYER_KINDS[self.kind]
+
+    @property
+    def maps(self) -> bool:
+        """Whether the node makes (C, H, W) maps (the input does), not flat vectors."""
+        return self.role == "input" or self.layer_kind.maps
 
     def options(self) -> tuple[object, ...]:
         """The options that must agree when nodes are contracted."""

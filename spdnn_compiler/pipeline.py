@@ -14,7 +14,8 @@ from .contract import Merge, Policy, merge
 from .emit import emit_model
 from .errors import SpecError
 from .graphjson import graph_json
-from .shapes import Cost, graph_cost
+from .layer_kinds import Cost
+from .shapes import graph_cost
 from .spec import InputShape, SpecFile, load_spec
 from .writeback import spec_yaml
 
@@ -38,10 +39,8 @@ class Compiled:
     def separate_layers(self) -> int:
         """Layer count of the separate networks (each one's output layer included): a node
         counts once for each layer it came from."""
-        return sum(
-            max(1, len(n.provenance)) for net in self.merge.networks for n in net.nodes
-            if n.role != "input"
-        )  # fmt: skip
+        layers = (n for net in self.merge.networks for n in net.nodes if n.role != "input")
+        return sum(max(1, len(n.provenance)) for n in layers)
 
     @property
     def network_names(self) -> tuple[str, ...]:

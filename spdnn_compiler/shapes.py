@@ -6,11 +6,12 @@ FLOPs count a multiply-add as two operations, per sample, for convs and dense la
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Protocol
 
 from .errors import InternalError, Location, SpecError
 from .ir import INPUT, Edge, Graph, Node, describe, lint
+from .layer_kinds import Cost
 from .limits import ABSOLUTE_PARAMS, check_model_memory, memory_warning, param_limit
 
 Shape = tuple[int, ...]
@@ -73,7 +74,7 @@ def node_input_shape(node: Node, arriving: list[Shape]) -> Shape:
     """Concatenate what arrives (channel axis for maps, feature axis for vectors)."""
     if not arriving:
         raise ValueError("no inputs")
-    rank = 3 if node.kind == "C" else 1
+    rank = 3 if node.maps else 1
     if any(len(s) != rank for s in arriving):
         raise ValueError(f"inputs {arriving} do not all have rank {rank}")
     if rank == 3 and len({s[1:] for s in arriving}) != 1:
@@ -83,14 +84,14 @@ def node_input_shape(node: Node, arriving: list[Shape]) -> Shape:
 
 def node_output_shape(node: Node, graph: GraphLike) -> Shape:
     """The shape a node produces."""
-    if node.kind == "C":
+    if node.maps:
         return (node.outputs, *map_size(graph, node.pool))
     return (node.outputs,)
 
 
 def _check_node(node: Node, graph: GraphLike) -> None:
     """User-facing checks that depend on the input size: divisibility, kernel size, F views."""
-    if node.kind != "C":
+    if not node.maps:
         return
     _, height, width = graph.input_shape
     where = node.origins[0] if node.origins else None
@@ -152,7 +153,7 @@ def infer_shapes(graph: Graph) -> Graph:
         _check_node(node, partial)
         arriving = [edge_output_shape(partial, e) for e in graph.inputs_of(node.id)]
         shape = node_output_shape(node, partial)
-        params += _cost(node, node_input_shape(node, arriving)).params
+        params += node.layer_kind.cost(node, node_input_shape(node, arriving)).params
         _check_size(node, shape, params, limit)
         partial.nodes[node.id] = replace(node, shape=shape)
     shaped = Graph(tuple(partial.nodes.values()), graph.edges, graph.input_shape)
@@ -220,22 +221,11 @@ def check_shapes(graph: Graph, stage: str) -> Graph:
         except ValueError as exc:
             fail(f"shapes at {n.name}: {exc}")
             continue
-        if n.kind == "C" and arriving[1:] != map_size(graph, n.pool):
+        if n.maps and arriving[1:] != map_size(graph, n.pool):
             fail(f"shapes at {n.name}: inputs arrive as {arriving[1:]}, not at pooling {n.pool}")
         if n.shape != node_output_shape(n, graph):
             fail(f"shapes at {n.name}: recorded {n.shape}, but the layer makes a different shape")
     return graph
-
-
-@dataclass(frozen=True)
-class Cost:
-    """Parameters and FLOPs (per sample) of a node or a whole graph."""
-
-    params: int = 0
-    flops: int = 0
-
-    def __add__(self, other: Cost) -> Cost:
-        return Cost(self.params + other.params, self.flops + other.flops)
 
 
 def node_cost(graph: GraphLike, node: Node) -> Cost:
@@ -245,17 +235,7 @@ def node_cost(graph: GraphLike, node: Node) -> Cost:
     in_shape = node_input_shape(
         node, [edge_output_shape(graph, e) for e in graph.inputs_of(node.id)]
     )
-    return _cost(node, in_shape)
-
-
-def _cost(node: Node, in_shape: Shape) -> Cost:
-    """Parameters and FLOPs of a layer given the shape it takes."""
-    if node.kind == "C":
-        k2cin = node.size * node.size * in_shape[0]
-        extra = 2 * node.outputs if node.batch_norm else node.outputs  # BN affine, or conv bias
-        _, h, w = in_shape
-        return Cost(k2cin * node.outputs + extra, 2 * k2cin * node.outputs * h * w)
-    return Cost(in_shape[0] * node.outputs + node.outputs, 2 * in_shape[0] * node.outputs)
+    return node.layer_kind.cost(node, in_shape)
 
 
 def graph_cost(graph: Graph) -> Cost:

@@ -19,6 +19,8 @@ from pydantic import ValidationError
 
 from .errors import Location, SpecError, clip
 from .fileio import read_bounded
+from .labels import suggest_label
+from .layer_kinds import glossary_text
 from .source import Source, parse_yaml
 from .spec_model import (
     BUILTIN,
@@ -173,7 +175,7 @@ def _spec_error(exc: ValidationError, source: Source) -> SpecError:
         word="option",
         where=lambda loc, kind: _where(loc, kind, source.data),
         plain=_PLAIN,
-        hint=_hint,
+        hint=lambda loc, kind, text: _hint(loc, kind, text, source.data),
     )
     assert isinstance(error, SpecError)
     return error
@@ -187,12 +189,14 @@ def _where(loc: tuple[Any, ...], kind: str, data: Any) -> str:
     return where + (f"{loc[-1]}: " if loc and isinstance(loc[-1], str) else "")
 
 
-def _hint(loc: tuple[Any, ...], kind: str, text: str) -> str | None:
-    """The hint for a wrong or missing value."""
+def _hint(loc: tuple[Any, ...], kind: str, text: str, data: Any) -> str | None:
+    """The hint for a wrong or missing value; for a label written in the wrong case (``3c2p``)
+    the label meant."""
     if kind == "missing":
         return None
     if kind == "value_error" and "label" in text:
-        return "labels are the paper's: 3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×, 30F"
+        meant = suggest_label(_raw_label(loc, data))
+        return (f"did you mean {meant}? " if meant else "") + glossary_text()
     field = str(loc[-1]) if loc and isinstance(loc[-1], str) and kind != "value_error" else ""
     return _HINTS.get(field, "run 'spdnnc schema' for every key and the values it takes")
 
@@ -241,6 +245,20 @@ def _describe(loc: tuple[Any, ...], data: Any) -> str:
     if loc and loc[0] == "output":
         return "the output layer: "
     return ""
+
+
+def _raw_label(loc: tuple[Any, ...], data: Any) -> str:
+    """The label text of the layer an error path points into, as the YAML gives it; '' if none."""
+    item: Any = None
+    if len(loc) >= 2 and loc[0] == "layers" and isinstance(loc[1], int) and isinstance(data, dict):
+        item = data["layers"][loc[1]]
+    elif loc and loc[0] == "output" and isinstance(data, dict):
+        item = data["output"]
+    if isinstance(item, list) and item:
+        item = item[0]
+    elif isinstance(item, dict):
+        item = item.get("label")
+    return item if isinstance(item, str) else ""
 
 
 def _label_of(item: Any) -> str:

@@ -19,6 +19,7 @@ from pydantic import (
 )
 
 from .labels import Label, parse_label
+from .layer_kinds import LAYER_KINDS, grammar_text
 
 Activation = Literal["relu", "sigmoid", "tanh", "linear"]
 PoolMode = Literal["max", "avg"]
@@ -28,6 +29,7 @@ NAME_RULE = (
     "ASCII letters, digits, '_' or '-', starting with a letter or '_', at most 100 characters"
 )
 Identifier = Annotated[str, Field(pattern=NAME_PATTERN, max_length=100)]
+LABEL_PATTERN = "^[1-9][0-9]*(" + "|".join(k.pattern for k in LAYER_KINDS.values()) + ")$"
 MAX_LAYERS = 100000  # as many as a stated distance may be
 # Integers are strict (no `true` or "8" for 8) and bounded, so a typo cannot ask for 10**20 filters.
 Channels = Annotated[StrictInt, Field(ge=1, le=65536)]
@@ -93,7 +95,7 @@ class LayerOrigin(_Strict):
 class LayerSpec(Options):
     """A layer: a label such as ``3C2P`` plus options, an optional stated distance and inputs."""
 
-    label: str = Field(description="The paper's label: kC, kCpP or nF (3C, 3C8P, 30F).")
+    label: str = Field(description=f"The layer's label: {grammar_text()}.")
     distance: Distance | None = Field(None, description="Stated distance; checked if given.")
     id: Identifier | None = Field(None, description="Name for use in other layers' 'from'.")
     from_: tuple[InputRef, ...] | None = Field(
@@ -166,7 +168,7 @@ def json_schema() -> dict[str, Any]:
     defs["LayerObject"] = layer
     defs["LayerSpec"] = {
         "anyOf": [
-            {"type": "string", "pattern": r"^[1-9][0-9]*(C([1-9][0-9]*P)?|F)$"},
+            {"type": "string", "pattern": LABEL_PATTERN},
             {
                 "type": "array",
                 "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 1}],

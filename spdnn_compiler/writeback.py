@@ -45,11 +45,13 @@ def _layer(graph: Graph, node: Node) -> dict[str, Any]:
     if node.role != OUTPUT:
         out = {"id": node.name, "label": node.label, "distance": node.distance}
     out["from"] = [_ref(graph, e) for e in graph.inputs_of(node.id)]
-    if node.kind == "C":
+    takes = node.layer_kind.options
+    if "filters" in takes:
         out["filters"] = node.outputs
+    if "batch_norm" in takes:
         out["batch_norm"] = node.batch_norm
     out["activation"] = node.activation
-    if node.kind == "F":
+    if "dropout" in takes:
         out["dropout"] = node.dropout
     out["networks"] = [_origin(p) for p in node.provenance] or list(node.networks)
     return out

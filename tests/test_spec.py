@@ -54,6 +54,24 @@ def test_bad_labels(text: str, words: str) -> None:
         parse_label(text)
 
 
+@pytest.mark.parametrize(
+    ("written", "meant"),
+    [("3c2p", "3C2P"), ("30f", "30F"), ("{label: 5c, filters: 2}", "5C"), ("[3c4P, 2]", "3C4P")],
+)
+def test_a_label_in_the_wrong_case_gets_did_you_mean(written: str, meant: str) -> None:
+    with pytest.raises(SpecError) as info:
+        parse_spec(f"layers:\n  - 3C\n  - {written}\n", "case.yaml")
+    assert f"unknown label '{meant.lower()}" in info.value.message.lower()
+    assert info.value.hint is not None and info.value.hint.startswith(f"did you mean {meant}? ")
+
+
+@pytest.mark.parametrize("written", ["3X2P", "4c", "3f2p"])
+def test_no_did_you_mean_where_no_case_fixes_the_label(written: str) -> None:
+    with pytest.raises(SpecError) as info:
+        parse_spec(f"layers:\n  - 3C\n  - {written}\n", "case.yaml")
+    assert info.value.hint is not None and "did you mean" not in info.value.hint
+
+
 def test_short_forms_defaults_and_stated_distances() -> None:
     spec = parse_spec(
         "input: {height: 8, width: 16}\n"

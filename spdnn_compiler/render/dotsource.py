@@ -295,7 +295,7 @@ def model_figure(merge: Merge, palette: Palette) -> graphviz.Digraph:
 
 def _concat_attrs(graph: Graph, node: Node) -> dict[str, str]:
     """The concatenation in front of a node with several inputs: axis and resulting shape."""
-    axis = "features" if node.kind == "F" else "channels"
+    axis = "channels" if node.maps else "features"
     shape = shape_text(_concat_shape(graph, node, graph.inputs_of(node.id)))
     return {
         "label": _html(html_lines([f"concat ({axis})", shape], True)),

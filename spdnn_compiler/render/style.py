@@ -16,6 +16,7 @@ import graphviz
 
 from ..escape import visible
 from ..ir import Edge, Graph, Node
+from ..layer_kinds import plural
 from ..shapes import shape_text
 
 FONT = "Helvetica"
@@ -154,7 +155,7 @@ class Palette:
         return (
             '<<table border="0" cellborder="0" cellspacing="2" cellpadding="1">'
             f'<tr><td><font point-size="14">{html_text(title)}</font></td></tr>'
-            f'<tr><td><font point-size="12">{_plural(len(shown), "network")}:&nbsp;&nbsp;'
+            f'<tr><td><font point-size="12">{plural(len(shown), "network")}:&nbsp;&nbsp;'
             f"{keys}</font></td></tr>"
             "</table>>"
         )
@@ -166,18 +167,9 @@ def graph_label(node: Node) -> str:
 
 
 def layer_text(node: Node) -> list[str]:
-    """Lines describing a layer: kernel and filters, or units; then the non-default options."""
-    if node.kind == "C":
-        lines = [
-            f"{node.size}×{node.size} conv",
-            f"{node.outputs} {_plural(node.outputs, 'filter')}",
-        ]
-        extras = (["BN"] if node.batch_norm else []) + [node.activation]
-    else:
-        lines = ["dense", f"{node.outputs} {_plural(node.outputs, 'unit')}"]
-        extras = [node.activation] + ([f"dropout {node.dropout:g}"] if node.dropout else [])
-    lines.append(", ".join(extras))
-    return lines
+    """Lines describing a layer: kernel and filters, or units; then the non-default options
+    (the layer kind's words: :meth:`.layer_kinds.LayerKind.figure_lines`)."""
+    return node.layer_kind.figure_lines(node)
 
 
 def step_text(edge: Edge, arriving: tuple[int, ...] | None = None) -> str:
@@ -206,8 +198,3 @@ def html_lines(lines: Iterable[str], bold_first: bool = False) -> str:
     if bold_first and out:
         out[0] = f"<b>{out[0]}</b>"
     return "<br/>".join(out)
-
-
-def _plural(count: int, word: str) -> str:
-    """``word`` for one, ``words`` otherwise (the count is written by the caller)."""
-    return word if count == 1 else f"{word}s"

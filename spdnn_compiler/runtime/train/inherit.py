@@ -18,9 +18,9 @@ mismatch is an error naming the part and the tensor, and nothing is written.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from math import prod
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ import torch
 from ...emit import attr_name
 from ...errors import Location, ModelError, OutputError
 from ...ir import Graph, Node
+from ...layer_kinds import InputSlice
 from ...shapes import edge_output_shape
 from . import checkpoint
 from .model import instantiate, plan_from_checkpoint, plan_from_specs
@@ -74,9 +75,8 @@ def _slices(graph: Graph, node: Node) -> list[tuple[Key, int, int]]:
     out, start = [], 0
     for edge in graph.inputs_of(node.id):
         shape = edge_output_shape(graph, edge)
-        width = shape[0] if node.kind == "C" else prod(shape)
-        out.append((graph.node(edge.source).key, start, start + width))
-        start += width
+        out.append((graph.node(edge.source).key, start, start + shape[0]))  # channels or features
+        start += shape[0]
     return out
 
 
@@ -115,15 +115,21 @@ def _tensor(part: _Part, key: str) -> torch.Tensor:
 
 
 def _merge_weight(
-    merged: torch.Tensor, node: Node, graph: Graph, covering: list[tuple[_Part, Node]], suffix: str
+    merged: torch.Tensor,
+    node: Node,
+    graph: Graph,
+    covering: list[tuple[_Part, Node]],
+    cut: InputSlice,
 ) -> torch.Tensor:
-    """A conv/linear weight (out, in, ...) from the parts' weights, slice by input."""
+    """A weight whose axis ``cut.axis`` runs over the node's inputs, from the parts' weights
+    slice by input (shared as the layer kind's table entry says: ``InputSlice``)."""
     out = torch.zeros_like(merged)
-    m = len(covering)
+    having = Counter(key for part, pnode in covering for key, _, _ in _slices(part.graph, pnode))
     targets = {key: (a, b) for key, a, b in _slices(graph, node)}
+    into = out.movedim(cut.axis, 0)  # a view: writing it writes out
     for part, pnode in covering:
-        weight = _tensor(part, f"{attr_name(pnode)}.{suffix}")
-        if weight.shape[0] != merged.shape[0] or weight.shape[2:] != merged.shape[2:]:
+        weight = _tensor(part, f"{attr_name(pnode)}.{cut.tensor}")
+        if weight.movedim(cut.axis, 0).shape[1:] != into.shape[1:]:
             raise ModelError(
                 f"network '{part.name}', layer {pnode.label} at distance {pnode.distance}: weight "
                 f"of shape {tuple(weight.shape)} does not fit the merged {tuple(merged.shape)}",
@@ -145,7 +151,8 @@ def _merge_weight(
                     f"merged node {tb - ta}",
                     Location(part.where),
                 )
-            out[:, ta:tb] += weight[:, a:b] / m
+            share = len(covering) if cut.share == "parts" else having[key]
+            into[ta:tb] += weight.movedim(cut.axis, 0)[a:b] / share
     return out
 
 
@@ -190,12 +197,13 @@ def inherit(
             result.random.append(node.name)
             continue
         result.sources[node.name] = [p.name for p, _ in covering]
-        state[f"{attr}.0.weight"] = _merge_weight(
-            state[f"{attr}.0.weight"], node, graph, covering, "0.weight"
-        )
+        cuts = node.layer_kind.slices
+        for cut in cuts:
+            key = f"{attr}.{cut.tensor}"
+            state[key] = _merge_weight(state[key], node, graph, covering, cut)
         keys = [k.removeprefix(f"{attr}.") for k in state if k.startswith(f"{attr}.")]
         for key in keys:
-            if key == "0.weight":
+            if key in {cut.tensor for cut in cuts}:
                 continue
             values = [_tensor(p, f"{attr_name(pn)}.{key}") for p, pn in covering]
             stacked = torch.stack([v.double() for v in values])
@@ -212,13 +220,13 @@ def _check_merged(
     where = ", ".join(parts.values())
     if state.keys() != model.keys():
         odd = sorted(set(state) ^ set(model))[:3]
-        raise ModelError(f"the inherited weights do not match the merged model ({odd})",
-                         Location(where))  # fmt: skip
+        what = f"the inherited weights do not match the merged model ({odd})"
+        raise ModelError(what, Location(where))
     for key, tensor in state.items():
         _check_fits(tensor, model[key], f"the inherited {key[:80]}", where)
         if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
-            raise ModelError(f"the inherited {key[:80]} holds NaN or infinite values",
-                             Location(where))  # fmt: skip
+            what = f"the inherited {key[:80]} holds NaN or infinite values"
+            raise ModelError(what, Location(where))
 
 
 def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Path:
