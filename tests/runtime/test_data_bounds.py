@@ -102,6 +102,10 @@ def test_valid_hdr_is_read(tmp_path: Path) -> None:
     broken.write_bytes(path.read_bytes().replace(b"-Y 24 +X 40", b"-Y 24 +Q 40"))
     with pytest.raises(DataError, match="cannot decode"):
         read_gray_unit(broken)
+    exr = tmp_path / "x.exr"  # OpenEXR's magic and version: not "corrupt", but not readable here
+    exr.write_bytes(b"\x76\x2f\x31\x01\x02\x00\x00\x00" + bytes(64))
+    with pytest.raises(DataError, match="OpenEXR image, which this OpenCV build cannot"):
+        read_gray_unit(exr)
 
 
 def _corrupt_jpeg(path: Path) -> Path:

@@ -32,6 +32,7 @@ MAX_IMAGE_BYTES = 256 << 20  # KITTI's PNGs are ~1 MB
 MAX_PIXELS = 1 << 26  # 67 megapixels: far above KITTI's 0.47, far below a decompression bomb
 JPEG_MAGIC = b"\xff\xd8"
 RADIANCE_MAGIC = (b"#?RADIANCE", b"#?RGBE")
+EXR_MAGIC = b"\x76\x2f\x31\x01"
 MAX_HEADER_BYTES = 1 << 16  # of a Radiance .hdr header
 _RADIANCE_SIZE = re.compile(rb"^([-+])([XY]) ([0-9]{1,9}) ([-+])([XY]) ([0-9]{1,9})$")
 _LIBJPEG = ("Corrupt JPEG data", "Premature end of JPEG file", "Invalid JPEG file", "Warning:")
@@ -157,7 +158,14 @@ def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
     except Image.DecompressionBombError:
         raise _too_large(path, "far more") from None
     except (OSError, ValueError, SyntaxError):
-        size = radiance_size(data[:MAX_HEADER_BYTES].tobytes())
+        head = data[:MAX_HEADER_BYTES].tobytes()
+        if head.startswith(EXR_MAGIC):
+            raise DataError(
+                "an OpenEXR image, which this OpenCV build cannot decode",
+                Location(str(path)),
+                hint="convert it to a 16-bit PNG or a Radiance .hdr",
+            ) from None
+        size = radiance_size(head)
         if size is None:
             raise _undecodable(path) from None
         (height, width), mode = size, "HDR"
