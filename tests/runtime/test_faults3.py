@@ -77,9 +77,17 @@ def test_a_second_train_into_a_held_run_folder_is_refused(
     tiny_spec_path: str, tmp_path: Path
 ) -> None:
     run = tmp_path / "R"
+    (tmp_path / "data").mkdir()
     with _held(run) as first:
         code, out = _run(
-            "train", tiny_spec_path, "--data", str(tmp_path), "--out", str(run), "--epochs", "1"
+            "train",
+            tiny_spec_path,
+            "--data",
+            str(tmp_path / "data"),
+            "--out",
+            str(run),
+            "--epochs",
+            "1",
         )
     assert code == 2, out  # was: both trained; the second claimed the first's best.pt
     assert f"another spdnnc is writing this run folder (PID {first.pid}: spdnnc train" in out
@@ -159,6 +167,26 @@ def test_an_output_that_is_an_input_is_refused_before_anything_runs(
     code, text = _predict(tiny_spec_path, str(a), str(b), "-o", str(tmp_path / "d"))
     assert code == 2 and "the output would replace the input" in text, text
     assert b.read_bytes() == before  # was: replaced before it was read
+
+
+def test_a_run_folder_inside_the_data_folder_is_refused(
+    tiny_spec_path: str, tmp_path: Path
+) -> None:
+    data = tmp_path / "data"
+    data.mkdir()
+    (tmp_path / "link").symlink_to(data)
+    code, out = _run(
+        "train",
+        tiny_spec_path,
+        "--data",
+        str(data),
+        "--out",
+        str(tmp_path / "link" / "run"),
+        "--epochs",
+        "1",
+    )
+    assert code == 2 and "the run folder lies inside one of the command's inputs" in out, out
+    assert list(data.iterdir()) == []  # was: the run's files written into the data folder
 
 
 def test_an_over_long_output_name_is_found_before_the_batch_starts(
