@@ -12,6 +12,7 @@ from __future__ import annotations
 import glob
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -128,6 +129,11 @@ def test_libjpeg_warnings_become_one_line(
     cv2.imwrite(str(tmp_path / "fine.jpg"), data.camera())
     read_gray_unit(tmp_path / "fine.jpg")
     assert capfd.readouterr().err == ""
+    with ThreadPoolExecutor(4) as pool:  # descriptor 2 is shared: the threads take turns
+        list(pool.map(read_gray_unit, [path] * 8))
+    os.write(2, b"still stderr\n")
+    lines = capfd.readouterr().err.splitlines()
+    assert lines.count(lines[0]) == 8 and lines[-1] == "still stderr" and len(lines) == 9
 
 
 class _Flat(Engine):

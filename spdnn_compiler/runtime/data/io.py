@@ -14,6 +14,7 @@ import re
 import stat
 import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,6 +36,7 @@ RADIANCE_MAGIC = (b"#?RADIANCE", b"#?RGBE")
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 MAX_HEADER_BYTES = 1 << 16  # of a Radiance .hdr header
 _RADIANCE_SIZE = re.compile(rb"^([-+])([XY]) ([0-9]{1,9}) ([-+])([XY]) ([0-9]{1,9})$")
+_STDERR_LOCK = threading.Lock()
 _LIBJPEG = ("Corrupt JPEG data", "Premature end of JPEG file", "Invalid JPEG file", "Warning:")
 
 
@@ -255,11 +257,12 @@ def read_checked(path: Path, flags: int) -> tuple[np.ndarray, str]:
 
 @contextmanager
 def _stderr_lines() -> Iterator[list[str]]:
-    """Collect what C code writes on file descriptor 2 meanwhile (lines, in the list given)."""
+    """Collect what C code writes on file descriptor 2 meanwhile (lines, in the list given).
+    One thread at a time: descriptor 2 is the process's."""
     lines: list[str] = []
     sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as sink:
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        saved = os.dup(2)
         os.dup2(sink.fileno(), 2)
         try:
             yield lines
@@ -274,14 +277,14 @@ def _report_decoder(lines: list[str], path: Path) -> None:
     """One warning line of ours for libjpeg's warnings on ``path``; anything else written on
     stderr meanwhile (another thread's) goes back to stderr as it was."""
     jpeg = [line for line in lines if line.startswith(_LIBJPEG)]
-    for line in lines:
-        if line not in jpeg:
-            print(line, file=sys.stderr)
+    others = "".join(f"{line}\n" for line in lines if line not in jpeg)
     if jpeg:
         more = f" and {len(jpeg) - 1} more" if len(jpeg) > 1 else ""
         first = jpeg[0].strip()[:120]
         text = f"warning: {path}: damaged JPEG, decoded as far as it goes (libjpeg: {first}{more})"
-        print(printable(text), file=sys.stderr)
+        others += printable(text) + "\n"
+    if others:
+        sys.stderr.write(others)  # one write: lines of threads do not interleave
 
 
 def check_photo(mode: str, path: Path) -> None:
