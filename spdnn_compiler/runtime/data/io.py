@@ -260,9 +260,14 @@ def _stderr_lines() -> Iterator[list[str]]:
     """Collect what C code writes on file descriptor 2 meanwhile (lines, in the list given).
     One thread at a time: descriptor 2 is the process's."""
     lines: list[str] = []
-    sys.stderr.flush()
+    if sys.stderr is not None:
+        sys.stderr.flush()
     with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
-        saved = os.dup(2)
+        try:
+            saved = os.dup(2)
+        except OSError:  # no descriptor 2 (a daemon): nothing to protect
+            yield lines
+            return
         os.dup2(sink.fileno(), 2)
         try:
             yield lines
@@ -283,7 +288,7 @@ def _report_decoder(lines: list[str], path: Path) -> None:
         first = jpeg[0].strip()[:120]
         text = f"warning: {path}: damaged JPEG, decoded as far as it goes (libjpeg: {first}{more})"
         others += printable(text) + "\n"
-    if others:
+    if others and sys.stderr is not None:
         sys.stderr.write(others)  # one write: lines of threads do not interleave
 
 
