@@ -109,6 +109,7 @@ def _raw_folder(root: Path, with_image: bool) -> Path:
     pixels = np.array([[600.0, 300.0], [10.0, 370.0]])
     scan = _velo_of_pixels(pixels, np.array([7.25, 40.0]))
     (drive / "velodyne_points" / "data" / "0000000069.bin").write_bytes(scan.tobytes())
+    (drive / "loop").symlink_to("..")  # a symlink loop: each real folder is walked once
     if with_image:
         (drive / "image_02" / "data").mkdir(parents=True)
         cv2.imwrite(
