@@ -158,12 +158,14 @@ def test_the_package_loads_only_its_version() -> None:
 
 
 RUNTIME = f"{PACKAGE}.runtime"
-# Each wing may import only the wings below it: study -> infer/train -> data -> the compiler.
+# Each wing may import only the wings below it: study -> {train, infer} -> model -> data -> the
+# compiler; infer imports nothing from train.
 WINGS_BELOW = {
     "data": set(),
-    "train": {"data"},
-    "infer": {"train", "data"},
-    "study": {"infer", "train", "data"},
+    "model": {"data"},
+    "train": {"model", "data"},
+    "infer": {"model", "data"},
+    "study": {"infer", "train", "model", "data"},
 }
 
 
@@ -191,5 +193,6 @@ def test_the_runtime_wings_depend_only_downward(wing: str) -> None:
 def test_the_wing_reader_knows_the_wings() -> None:
     assert _wing(f"{RUNTIME}.train.trainer") == "train"
     assert _wing(f"{RUNTIME}.study.runner") == "study"
+    assert _wing(f"{RUNTIME}.model.load") == "model"
     assert _wing(f"{RUNTIME}.options") is None and _wing(f"{PACKAGE}.spec") is None
     assert any(_wing(m) == "infer" for m in GRAPH)

@@ -54,7 +54,7 @@ def test_a_share_of_memory_warns_and_a_small_model_does_not(tmp_path: Path) -> N
 @pytest.mark.usefixtures("small_machine")
 def test_a_checkpoints_spec_gets_a_memory_estimate_before_allocation() -> None:
     pytest.importorskip("torch")
-    from spdnn_compiler.runtime.train.model import plan_from_spec_yaml
+    from spdnn_compiler.runtime.model.plan import plan_from_spec_yaml
 
     wide = (
         "name: wide\ninput: {channels: 3, height: 16384, width: 16384}\n"

@@ -38,10 +38,10 @@ from spdnn_compiler.runtime.infer.photometric import (
     photometric_invariance,
     sample_photos,
 )
+from spdnn_compiler.runtime.model import checkpoint, safefile
+from spdnn_compiler.runtime.model.config import RECIPES, Recipe
+from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
-from spdnn_compiler.runtime.train import checkpoint
-from spdnn_compiler.runtime.train.config import RECIPES, Recipe
-from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_COUNT, CHECK_SEED = 24, 99
@@ -188,7 +188,7 @@ def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
 def warm_start(config: dict[str, Any]) -> Any:
     """The checkpoint a run was fine-tuned from (its ``--init``), or None."""
     init = config.get("init")
-    if not init or not checkpoint.is_checkpoint(init):
+    if not init or not safefile.is_checkpoint(init):
         return None
     try:
         return checkpoint.load(init)

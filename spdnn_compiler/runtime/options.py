@@ -1,6 +1,6 @@
 """Click options shared by the runtime's commands, each defined once.
 
-:func:`settings_options` makes the options of :class:`~.train.config.TrainConfig`'s fields from
+:func:`settings_options` makes the options of :class:`~.model.config.TrainConfig`'s fields from
 the fields themselves (type, bounds, choices, help), so the command line, a study's ``train:``
 block and ``config.json`` cannot disagree. Every generated option defaults to None ("not
 given"): the value then comes from the study file, the recipe or the field's default, in that
@@ -93,7 +93,7 @@ def _click_type(info: FieldInfo) -> Any:
 
 
 def _shown(name: str, default: Any) -> str:
-    from .train.config import RECIPES, Recipe
+    from .model.config import RECIPES, Recipe
 
     if isinstance(default, enum.Enum):
         return str(default.value)

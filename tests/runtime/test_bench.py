@@ -12,7 +12,7 @@ from torch.nn import functional as F
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.pipeline import compile_paths
 from spdnn_compiler.runtime.infer import bench, fold
-from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
+from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 from spdnn_compiler.shapes import graph_cost
 
 ROOT = Path(__file__).resolve().parents[2]

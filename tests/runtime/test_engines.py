@@ -10,8 +10,8 @@ from torch import nn
 
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.infer import engines
-from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
-from spdnn_compiler.runtime.train.recipe import bf16_is_fast
+from spdnn_compiler.runtime.model.device import bf16_is_fast, pick_device
+from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 
 BF16 = bf16_is_fast(torch.device("cpu"))
 
@@ -107,9 +107,9 @@ def test_bf16_is_refused_where_the_cpu_lacks_it(tiny: Loaded) -> None:
 
 
 def test_bf16_refusal_message(monkeypatch: pytest.MonkeyPatch, tiny: Loaded) -> None:
-    import spdnn_compiler.runtime.train.recipe as recipe
+    import spdnn_compiler.runtime.model.device as device
 
-    monkeypatch.setattr(recipe, "bf16_is_fast", lambda device: False)
+    monkeypatch.setattr(device, "bf16_is_fast", lambda device: False)
     with pytest.raises(ModelError, match="this CPU has neither AMX nor AVX-512 BF16"):
         engines.make_engine(tiny.model, 1, tiny.size, "torch", "bf16")
 
@@ -142,8 +142,8 @@ def test_impossible_choices_are_refused(monkeypatch: pytest.MonkeyPatch) -> None
 @pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is present")
 def test_cuda_without_a_device_is_refused() -> None:
     with pytest.raises(ModelError, match="no CUDA device is available"):
-        engines.resolve_device("cuda")
-    assert engines.resolve_device("auto").type == "cpu"
+        pick_device("cuda")
+    assert pick_device("auto").type == "cpu"
 
 
 def test_a_non_finite_output_is_refused() -> None:

@@ -15,7 +15,7 @@ from torch import nn
 
 from spdnn_compiler.errors import ModelError, OutputError
 from spdnn_compiler.runtime.infer import bench, export
-from spdnn_compiler.runtime.train.model import Loaded, load_for_inference
+from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 
 pytest.importorskip("onnxruntime")
 

@@ -10,7 +10,7 @@ from pydantic import ValidationError
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.runtime.data.inputs import Inputs
-from spdnn_compiler.runtime.train.config import (
+from spdnn_compiler.runtime.model.config import (
     MAY_CHANGE_ON_RESUME,
     RECIPES,
     Optimizer,

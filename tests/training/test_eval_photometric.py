@@ -10,7 +10,7 @@ import torch
 from conftest import spdnnc
 
 from spdnn_compiler.runtime.infer.photometric import VARIANTS, photometric_invariance
-from spdnn_compiler.runtime.train.model import load_for_inference
+from spdnn_compiler.runtime.model.load import load_for_inference
 
 
 def test_eval_reports_each_variant_beside_the_unchanged_set(

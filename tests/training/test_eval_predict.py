@@ -116,7 +116,7 @@ def test_predict_bilinear_matches_plain_resize(tiny_run: Path, tmp_path: Path) -
 
     from spdnn_compiler.runtime.data.inputs import model_input
     from spdnn_compiler.runtime.infer.predict import read_image
-    from spdnn_compiler.runtime.train.model import load_for_inference
+    from spdnn_compiler.runtime.model.load import load_for_inference
 
     path = tmp_path / "img.png"
     cv2.imwrite(str(path), (np.arange(64 * 192) % 251).reshape(64, 192).astype(np.uint8))
@@ -169,7 +169,7 @@ def test_eval_flip_average_equals_evaluating_the_mirror_averaged_model(
     import torch
 
     from spdnn_compiler.runtime.infer.evaluate import evaluate_model
-    from spdnn_compiler.runtime.train.model import load_for_inference
+    from spdnn_compiler.runtime.model.load import load_for_inference
 
     out = tmp_path / "f.json"
     _ok("eval", str(tiny_run / "last.pt"), "--data", str(train_data), "--flip-average",

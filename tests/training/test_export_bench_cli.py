@@ -12,7 +12,7 @@ import torch
 from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.train.model import load_for_inference
+from spdnn_compiler.runtime.model.load import load_for_inference
 
 
 def test_export_writes_onnx_that_agrees_with_the_checkpoint(tiny_run: Path, tmp_path: Path) -> None:
@@ -59,7 +59,7 @@ def test_bench_refuses_a_size_memory_cannot_hold(tiny_spec: Path) -> None:
 
 
 def test_eval_engine_and_bf16_psnr_change(tiny_run: Path, train_data: Path, tmp_path: Path) -> None:
-    from spdnn_compiler.runtime.train.recipe import bf16_is_fast
+    from spdnn_compiler.runtime.model.device import bf16_is_fast
 
     base = ["eval", str(tiny_run / "last.pt"), "--data", str(train_data)]
     torch_json, ort_json = tmp_path / "t.json", tmp_path / "o.json"

@@ -10,11 +10,13 @@ from click.testing import CliRunner
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime.train import checkpoint
-from spdnn_compiler.runtime.train.checkpoint import Checkpoint
-from spdnn_compiler.runtime.train.config import TrainConfig
-from spdnn_compiler.runtime.train.inherit import inherit, load_init
-from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
+from spdnn_compiler.runtime.model import checkpoint
+from spdnn_compiler.runtime.model.build import instantiate
+from spdnn_compiler.runtime.model.checkpoint import Checkpoint
+from spdnn_compiler.runtime.model.config import TrainConfig
+from spdnn_compiler.runtime.model.initfile import load_init
+from spdnn_compiler.runtime.model.plan import plan_from_specs
+from spdnn_compiler.runtime.train.inherit import inherit
 
 SPEC = """\
 name: {name}

@@ -28,7 +28,8 @@ import sys
 from pathlib import Path
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.train import checkpoint, logs, run
+from spdnn_compiler.runtime.model import checkpoint
+from spdnn_compiler.runtime.train import logs, run
 
 NAME, KILL_AT = sys.argv[1], int(sys.argv[2])
 seen = 0

@@ -7,8 +7,8 @@ import pytest
 import torch
 from scipy.ndimage import uniform_filter
 
-from spdnn_compiler.runtime.train.checkpoint import Checkpoint
-from spdnn_compiler.runtime.train.config import Loss, Recipe, TrainConfig
+from spdnn_compiler.runtime.model.checkpoint import Checkpoint
+from spdnn_compiler.runtime.model.config import Loss, Recipe, TrainConfig
 from spdnn_compiler.runtime.train.losses import (
     LOG_WEIGHT,
     NEAR,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import torch
 
-from spdnn_compiler.runtime.train.model import plan_from_file, plan_from_specs, resolve
+from spdnn_compiler.runtime.model.plan import plan_from_file, plan_from_specs, resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "generated" / "model.py"
@@ -25,7 +25,7 @@ def _emitted_module() -> torch.nn.Module:
 def test_emitted_model_is_rebuilt_from_its_spec_with_the_same_weights_layout() -> None:
     plan = plan_from_file(MODEL)
     assert not plan.hand_written and "name: merged" in (plan.spec_yaml or "")
-    from spdnn_compiler.runtime.train.model import instantiate
+    from spdnn_compiler.runtime.model.build import instantiate
 
     canonical, emitted = instantiate(plan).eval(), _emitted_module().eval()
     shapes = {k: v.shape for k, v in emitted.state_dict().items()}

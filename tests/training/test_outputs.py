@@ -115,7 +115,7 @@ def test_a_dangling_link_creates_its_target(tmp_path: Path) -> None:
 
 def test_a_checkpoint_is_never_written_over_a_special_file(tmp_path: Path) -> None:
     from spdnn_compiler.errors import OutputError
-    from spdnn_compiler.runtime.train import checkpoint
+    from spdnn_compiler.runtime.model import checkpoint
 
     out = tmp_path / "init.pt"
     still = _special("device", out)

@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from spdnn_compiler.runtime.train.config import Precision, TrainConfig
+from spdnn_compiler.runtime.model.config import Precision, TrainConfig
+from spdnn_compiler.runtime.model.device import bf16_is_fast
+from spdnn_compiler.runtime.model.plan import plan_from_specs
 from spdnn_compiler.runtime.train.distributed import Dist
-from spdnn_compiler.runtime.train.model import plan_from_specs
-from spdnn_compiler.runtime.train.recipe import bf16_is_fast
 from spdnn_compiler.runtime.train.trainer import Trainer
 
 STEPS_PER_EPOCH, EPOCHS = 4, 60  # 8 training samples, batch 2: 240 optimizer steps

@@ -18,7 +18,7 @@ from spdnn_compiler.runtime.data.colour import colour_depth, depth_range, lut
 from spdnn_compiler.runtime.data.io import read_png16
 from spdnn_compiler.runtime.infer import predict
 from spdnn_compiler.runtime.infer.engines import Engine, make_engine
-from spdnn_compiler.runtime.train.model import load_for_inference
+from spdnn_compiler.runtime.model.load import load_for_inference
 
 
 def _run(*args: str) -> tuple[int, str]:

@@ -9,14 +9,15 @@ import pytest
 import torch
 
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime.train import checkpoint, segmentation
-from spdnn_compiler.runtime.train.checkpoint import Checkpoint
-from spdnn_compiler.runtime.train.config import Precision, TrainConfig, TrainSettings
+from spdnn_compiler.runtime.model import checkpoint, safefile
+from spdnn_compiler.runtime.model.checkpoint import Checkpoint
+from spdnn_compiler.runtime.model.config import Precision, TrainConfig, TrainSettings
+from spdnn_compiler.runtime.model.device import resolve_precision
+from spdnn_compiler.runtime.train import segmentation
 from spdnn_compiler.runtime.train.recipe import (
     convergence,
     lr_at,
     plateau,
-    resolve_precision,
     run_convergence,
 )
 
@@ -110,7 +111,7 @@ def test_a_zip_that_inflates_past_the_cap_is_refused_unread(
 ) -> None:
     path = tmp_path / "big.pt"
     checkpoint.save(path, _ckpt())
-    monkeypatch.setattr(checkpoint, "MAX_UNPACKED", 100)
+    monkeypatch.setattr(safefile, "MAX_UNPACKED", 100)
     with pytest.raises(ModelError, match="would inflate"):
         checkpoint.load(path)
 

@@ -10,10 +10,10 @@ from typing import Any
 import pytest
 from study_fixture import make_study
 
+from spdnn_compiler.runtime.model.config import RECIPES, Recipe
 from spdnn_compiler.runtime.study.charts import loss_charts
 from spdnn_compiler.runtime.study.convergence import runs_table
 from spdnn_compiler.runtime.study.results import StudyResults, Training
-from spdnn_compiler.runtime.train.config import RECIPES, Recipe
 
 
 def _results(root: Path, **settings: Any) -> StudyResults:

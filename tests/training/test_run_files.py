@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from spdnn_compiler.errors import ModelError, OutputError
-from spdnn_compiler.runtime.train import checkpoint
-from spdnn_compiler.runtime.train.checkpoint import Checkpoint
-from spdnn_compiler.runtime.train.config import TrainConfig
+from spdnn_compiler.runtime.model import checkpoint, safefile
+from spdnn_compiler.runtime.model.checkpoint import Checkpoint
+from spdnn_compiler.runtime.model.config import TrainConfig
 from spdnn_compiler.runtime.train.logs import StepLog
 from spdnn_compiler.runtime.train.run import RUN_FILES, prepare_folder
 
@@ -158,14 +158,14 @@ def test_looking_at_a_fifo_never_blocks(tmp_path: Path) -> None:
 
     fifo = _special(tmp_path / "x.pt", "fifo")
     answers: list[bool] = []
-    looker = threading.Thread(target=lambda: answers.append(checkpoint.is_checkpoint(fifo)))
+    looker = threading.Thread(target=lambda: answers.append(safefile.is_checkpoint(fifo)))
     looker.start()
     looker.join(timeout=20)
     if looker.is_alive():  # blocked: open the other end so that the test can end
         os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
         looker.join()
     assert answers == [False] and not looker.is_alive()
-    assert checkpoint.is_checkpoint(_special(tmp_path / "zero.pt", "zero")) is False
+    assert safefile.is_checkpoint(_special(tmp_path / "zero.pt", "zero")) is False
 
 
 @pytest.mark.parametrize(
@@ -211,7 +211,7 @@ def test_a_zip_of_very_many_entries_is_refused_before_it_is_listed(
 ) -> None:
     """zipfile builds an object per entry (~350 bytes, ~12 us): 3 million entries, a 270 MB
     file, would take ~1 GB and half a minute before the size cap is even read."""
-    monkeypatch.setattr(checkpoint, "MAX_ENTRIES", 50)
+    monkeypatch.setattr(safefile, "MAX_ENTRIES", 50)
     path = _many_entries(tmp_path / "many.pt", 51, zip64)
     assert len(zipfile.ZipFile(path).infolist()) == 51  # a valid zip (independent reader)
     with pytest.raises(ModelError) as info:

@@ -16,8 +16,8 @@ import pytest
 from conftest import spdnnc
 from helpers import ROOT
 
-from spdnn_compiler.runtime.train.model import load_for_inference
-from spdnn_compiler.runtime.train.shipped import shipped_models
+from spdnn_compiler.runtime.model.load import load_for_inference
+from spdnn_compiler.runtime.model.shipped import shipped_models
 
 WEIGHTS = sorted((ROOT / "weights").glob("*.pt"))
 

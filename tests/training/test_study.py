@@ -182,8 +182,8 @@ def test_the_ablation_is_fair(study_out: Path) -> None:
 def test_voting_is_the_mean_of_the_parts(study_out: Path, study_data: Path) -> None:
     """Seed 0's voting MSE (exact truth) by hand: the mean of the two parts' depth maps."""
     from spdnn_compiler.runtime.data.dataset import DepthDataset
+    from spdnn_compiler.runtime.model.load import load_for_inference
     from spdnn_compiler.runtime.study.resultsfile import read_results
-    from spdnn_compiler.runtime.train.model import load_for_inference
 
     results = read_results(study_out)
     parts = [load_for_inference([str(study_out / "ablation" / "parts" / n / "seed0" / "best.pt")])
@@ -261,8 +261,8 @@ def test_predicted_labels_are_the_segmenters(study_out: Path, study_data: Path) 
     image's size; its mIoU on the depth data's test split recomputed from those labels."""
     import cv2
 
+    from spdnn_compiler.runtime.model.load import load_for_inference
     from spdnn_compiler.runtime.study.resultsfile import read_results
-    from spdnn_compiler.runtime.train.model import load_for_inference
 
     results = read_results(study_out)
     info = results.segmenter

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
+from spdnn_compiler.runtime.model.config import TrainConfig
 from spdnn_compiler.runtime.study.runner import sized
 from spdnn_compiler.runtime.study.runs import StudyOptions, settings_of, stamp_changes, stamp_of
 from spdnn_compiler.runtime.study.studyfile import RESERVED, Study, name_clash
-from spdnn_compiler.runtime.train.config import TrainConfig
 
 
 def _cfg(**values: object) -> TrainConfig:

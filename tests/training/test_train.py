@@ -15,7 +15,7 @@ import pytest
 import torch
 from conftest import spdnnc
 
-from spdnn_compiler.runtime.train.model import code_sha256, plan_from_spec_yaml
+from spdnn_compiler.runtime.model.plan import code_sha256, plan_from_spec_yaml
 
 TRAIN = (
     "--batch-size",

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime.train import checkpoint
+from spdnn_compiler.runtime.model import checkpoint
 from spdnn_compiler.runtime.train.warmstart import initial_weights
 
 

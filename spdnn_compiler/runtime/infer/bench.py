@@ -28,6 +28,7 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
+from ..model.device import resolve_precision
 from . import benchinfo, engines
 from .bench_runners import (
     MATMUL_SIZE,
@@ -239,7 +240,7 @@ def _plan(
     plan = [(b, p) for p in precisions for b in wanted if p == "fp32" or b not in fp32_only]
     if "bf16" in precisions:
         try:
-            engines.check_precision("bf16", torch.device("cpu"))
+            resolve_precision("bf16", torch.device("cpu"))
         except ModelError as exc:
             say(f"bf16: skipped ({exc.message})")
             plan = [(b, p) for b, p in plan if p != "bf16"]

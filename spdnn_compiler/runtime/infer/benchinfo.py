@@ -26,7 +26,7 @@ MEMORY_SHARE = 0.8  # of the available memory a bench may plan to use
 
 def spec_flops(spec_yaml: str) -> int:
     """FLOPs per sample of a merged spec, as the compiler counts them (``shapes.graph_cost``)."""
-    from ..train.model import plan_from_spec_yaml
+    from ..model.plan import plan_from_spec_yaml
 
     flops = plan_from_spec_yaml(spec_yaml, "<spec>").flops
     if flops is None:

@@ -298,11 +298,11 @@ def export_command(checkpoint: str, output: str, model_file: str | None, device:
     The file is written only after ONNX Runtime agrees with torch (run on --device) to 1e-4 on
     a random batch.
     """
-    from ..train.model import load_for_inference
-    from .engines import resolve_device
+    from ..model.device import pick_device
+    from ..model.load import load_for_inference
     from .export import export_onnx
 
-    where = resolve_device(device)
+    where = pick_device(device)
     loaded = load_for_inference([checkpoint], model_file)
     diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size, where)
     click.echo(
@@ -371,14 +371,15 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
     import json
 
     from ...fileio import write_atomic
+    from ..model.device import pick_device
     from .bench import bench
     from .benchinfo import format_table
-    from .engines import pick, resolve_device
+    from .engines import pick
 
-    if resolve_device(opts["device"]).type != "cpu":
+    if pick_device(opts["device"]).type != "cpu":
         raise click.UsageError("bench times the CPU engines against the CPU's matmul rate; "
                                "use --device cpu")  # fmt: skip
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
 
     loaded = load_for_inference(list(model), opts["model_file"])
     shape = opts["size"] or loaded.size
@@ -386,7 +387,7 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
     backends: list[str] = []
     for name in names:
         key = (
-            pick("auto", resolve_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
+            pick("auto", pick_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
         )
         backends += [b for b in ENGINE_BACKENDS[key] if b not in backends]
     flops = loaded.plan.flops if tuple(shape) == tuple(loaded.size) else None

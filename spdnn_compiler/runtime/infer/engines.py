@@ -9,7 +9,7 @@ device and precision: OpenVINO, then ONNX Runtime, then torch (torch on CUDA).
 
 Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
 default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
-(:func:`..train.recipe.bf16_is_fast`) and with torch or OpenVINO (ONNX Runtime's CPU kernels are
+(:func:`..model.device.bf16_is_fast`) and with torch or OpenVINO (ONNX Runtime's CPU kernels are
 fp32). Every engine built by :func:`make_engine` is checked against eager torch in fp32 (1e-4).
 """
 
@@ -25,11 +25,11 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
+from ..model.device import pick_device, resolve_precision
 from .engine import Engine
 
 ENGINES = ("torch", "onnxruntime", "openvino")
 CHOICES = (*ENGINES, "auto")
-PRECISIONS = ("fp32", "bf16")
 TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
 
 
@@ -38,34 +38,6 @@ def installed(name: str) -> bool:
     if name == "torch":
         return True
     return importlib.util.find_spec(name) is not None
-
-
-def resolve_device(name: str) -> torch.device:
-    """``cpu``, ``cuda`` (refused when absent) or ``auto`` (CUDA when available)."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ModelError(
-            "--device cuda: no CUDA device is available (this torch build or machine has none)",
-            hint="use --device cpu or auto",
-        )
-    if name not in ("cpu", "cuda"):
-        raise ModelError(f"unknown device {name!r}; choose cpu, cuda or auto")
-    return torch.device(name)
-
-
-def check_precision(precision: str, device: torch.device) -> None:
-    """Refuse bf16 where the device has no fast bf16 (ModelError with the reason)."""
-    from ..train.recipe import bf16_is_fast
-
-    if precision not in PRECISIONS:
-        raise ModelError(f"unknown precision {precision!r}; choose fp32 or bf16")
-    if precision == "bf16" and not bf16_is_fast(device):
-        what = "CPU has neither AMX nor AVX-512 BF16" if device.type == "cpu" else "GPU has none"
-        raise ModelError(
-            f"--precision bf16 needs fast bf16 hardware; this {what}",
-            hint="use --precision fp32",
-        )
 
 
 def pick(engine: str, device: torch.device, precision: str = "fp32") -> str:
@@ -235,8 +207,8 @@ def make_engine(
     compiles a throughput-tuned model for an async queue). Freed memory is kept in the process
     from now on (:func:`keep_heap`).
     """
-    where = device if isinstance(device, torch.device) else resolve_device(device)
-    check_precision(precision, where)
+    where = device if isinstance(device, torch.device) else pick_device(device)
+    precision = resolve_precision(precision, where).value
     keep_heap()
     name = pick(engine, where, precision)
     built: Engine

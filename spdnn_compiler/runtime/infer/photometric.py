@@ -59,7 +59,7 @@ def checkpoint_invariance(
     checkpoint: str, data: str, model_file: str | None, split: str = "test"
 ) -> tuple[dict[str, float | None], dict[str, dict[str, float | None]]]:
     """:func:`photometric_invariance` of a checkpoint: PSNR per variant, and every metric."""
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
 
     loaded = load_for_inference([checkpoint], model_file)
     results = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size, split)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import DataError, ModelError
-from ..train.model import Loaded
+from ..model.load import Loaded, load_for_inference
 from .engines import Engine, make_engine
 from .evaluate import Evaluation
 from .predict import PredictOptions, Predictor
@@ -19,8 +19,6 @@ Echo = Callable[[str], None]
 
 def load(model: Sequence[str], model_file: str | None, random_weights: bool) -> Loaded:
     """A model for inference; one without trained weights refused unless ``random_weights``."""
-    from ..train.model import load_for_inference
-
     loaded = load_for_inference(list(model), model_file)
     if not loaded.trained and not random_weights:
         raise ModelError(

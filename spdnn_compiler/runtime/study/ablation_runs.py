@@ -16,7 +16,7 @@ from .studyfile import RunSpec
 
 def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
     """One seed's voting: the mean of that seed's parts' predictions."""
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
     from .baselines import voting
 
     loaded = [load_for_inference([str(job.root / r.training.dir / "best.pt")])

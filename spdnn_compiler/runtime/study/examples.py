@@ -24,7 +24,7 @@ def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[E
     """A few test images with the truth, the stereo target and every run's prediction (a
     gray+seg run on predicted labels sees them here too)."""
     from ..infer.evaluate import predict_batch
-    from ..train.model import load_for_inference
+    from ..model.load import load_for_inference
 
     study, data, root = job.study, job.data, job.root
     if not study.examples:

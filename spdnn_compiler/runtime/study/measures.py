@@ -17,13 +17,13 @@ from .results import DataInfo, ModelInfo, Speed, StepTime
 from .studyfile import RunSpec
 
 if TYPE_CHECKING:
-    from ..train.model import ModelPlan
+    from ..model.plan import ModelPlan
 
 
 @lru_cache(maxsize=64)
 def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
     """The merged model of ``specs`` for ``channels`` inputs, compiled once per study process."""
-    from ..train.model import plan_from_specs
+    from ..model.plan import plan_from_specs
 
     return plan_from_specs(list(specs), channels)
 
@@ -87,10 +87,10 @@ def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
 
 def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
     """Eager inference of the merged model at batch 1 (s/MP, fps), and SGBM's s/MP."""
-    from ..train.model import instantiate
+    from ..model.build import instantiate, model_input_shape
 
     model = instantiate(plan_for(tuple(specs), 1)).eval()
-    shape = getattr(model, "spdnn_input_shape", (1, 80, 264))
+    shape = model_input_shape(model)
     x = torch.rand(1, *shape)
     with torch.inference_mode():
         for _ in range(3):
@@ -110,13 +110,13 @@ def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
 def step_times(specs: dict[str, str], run: RunSpec, data: str, batch_size: int,
                repeats: int = 7) -> StepTime:  # fmt: skip
     """One training step of the merged model against the parts' steps on the same batch."""
+    from ..model.build import instantiate, model_input_shape
     from ..train.losses import masked_mse
-    from ..train.model import instantiate
 
     channels = run.input.channels
     merged = instantiate(plan_for(tuple(specs.values()), channels))
     parts = {name: instantiate(plan_for((s,), channels)) for name, s in specs.items()}
-    shape = getattr(merged, "spdnn_input_shape", (channels, 80, 264))
+    shape = model_input_shape(merged)
     dataset = DepthDataset(data, "train", run.input, run.target.value, (shape[1], shape[2]))
     batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=batch_size)))
     x, target, valid = batch["input"], batch["target"], batch["target_valid"]

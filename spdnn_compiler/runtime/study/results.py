@@ -337,7 +337,7 @@ class StudyResults(_Model):
 
     def resolved_settings(self) -> dict[str, Scalar | list[int]]:
         """``settings`` with each field the study left unset (None) shown as its recipe's value."""
-        from ..train.config import RECIPES, Recipe
+        from ..model.config import RECIPES, Recipe
 
         try:
             preset = RECIPES[Recipe(str(self.settings.get("recipe")))]

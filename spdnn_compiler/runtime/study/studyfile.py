@@ -24,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ...errors import Location, SpecError
 from ...source import Source, parse_yaml
 from ..data.inputs import Inputs
-from ..train.config import Target, TrainSettings
+from ..model.config import Target, TrainSettings
 
 MAX_STUDY_BYTES = 1024 * 1024
 HINT = "see docs/study.md for the study file keys"

@@ -1,3 +1,3 @@
-"""Training: the model plan (which model, compiled once), the run config, the checkpoint, the
-trainer (single process or DDP under torchrun), and warm starts from trained parts (inherit).
-Depends on ``data/`` and the compiler only."""
+"""Training: the recipe as code, the losses, the trainer (single process or DDP under torchrun),
+the run folder's files, and warm starts from trained parts (inherit). Depends on ``model/``
+(plan, checkpoint, settings), ``data/`` and the compiler only."""

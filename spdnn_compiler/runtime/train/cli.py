@@ -13,8 +13,8 @@ from typing import Any
 import click
 
 from ...clitools import reports_errors
+from ..model.config import TrainConfig
 from ..options import echo, given, set_threads, settings_options
-from .config import TrainConfig
 
 # The run's own settings (the study's per-run ones and the optimisation recipe).
 TRAIN_FIELDS = [
@@ -168,7 +168,7 @@ def weights_command() -> None:
     Each has a model card beside it (weights/NAME.md): data, recipe, epochs, wall time, test
     metrics against every baseline, photometric invariance.
     """
-    from .shipped import shipped_models, weights_dir
+    from ..model.shipped import shipped_models, weights_dir
 
     models = shipped_models()
     if not models:

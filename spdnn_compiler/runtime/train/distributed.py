@@ -22,6 +22,7 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
+from ..model.device import pick_device
 from ..workers import die_with_parent
 
 DEFAULT_TIMEOUT_S = 600.0
@@ -59,20 +60,6 @@ class Dist:
         """Wait for every rank (no-op alone)."""
         if self.active:
             torch.distributed.barrier()
-
-
-def pick_device(name: str, local_rank: int = 0) -> torch.device:
-    """``cpu``, ``cuda`` or ``auto`` (CUDA when available); one GPU per local rank."""
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda":
-        if not torch.cuda.is_available():
-            raise ModelError(
-                "--device cuda was asked for, but no CUDA GPU is available",
-                hint="use --device cpu (or auto)",
-            )
-        return torch.device("cuda", local_rank % torch.cuda.device_count())
-    return torch.device("cpu")
 
 
 def setup(device: str) -> Dist:

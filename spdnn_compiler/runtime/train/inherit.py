@@ -31,8 +31,10 @@ from ...errors import Location, ModelError, OutputError
 from ...ir import Graph, Node
 from ...layer_kinds import InputSlice
 from ...shapes import edge_output_shape
-from . import checkpoint
-from .model import instantiate, plan_from_checkpoint, plan_from_specs
+from ..model import checkpoint, initfile
+from ..model.build import instantiate
+from ..model.load import plan_from_checkpoint
+from ..model.plan import plan_from_specs
 
 Key = tuple[str, int | str]
 
@@ -51,8 +53,8 @@ class Inheritance:
     def payload(self, parts: Mapping[str, str]) -> dict[str, Any]:
         """The ``init.pt`` content (data only, like a checkpoint)."""
         return {
-            "format": "spdnnc-init",
-            "version": 1,
+            "format": initfile.FORMAT,
+            "version": initfile.VERSION,
             "model": self.state,
             "spec_yaml": self.spec_yaml,
             "source_sha256": self.source_sha256,
@@ -252,16 +254,4 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def load_init(path: str, source_sha256: str) -> dict[str, torch.Tensor]:
-    """The weights of an ``init.pt`` for a model whose code hashes to ``source_sha256``."""
-    data = checkpoint.read_payload(path, "spdnnc-init")
-    if data["source_sha256"] != source_sha256:
-        raise ModelError(
-            "this init.pt was built for another merged model",
-            Location(path),
-            hint="build it with spdnnc inherit for the MODEL you train",
-        )
-    return dict(data["model"])
-
-
-__all__ = ["Inheritance", "inherit", "load_init", "write_init"]
+__all__ = ["Inheritance", "inherit", "write_init"]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from .config import Loss
+from ..model.config import Loss
 
 REL_WEIGHT = 0.03
 SSIM_WEIGHT = 0.05

@@ -1,4 +1,4 @@
-"""The optimisation recipe as code: optimizer, learning rate per step, precision, convergence.
+"""The optimisation recipe as code: optimizer, learning rate per step, autocast, convergence.
 
 Every function here is pure or builds one object from a resolved :class:`TrainSettings`, so the
 learning rate of step k is a function of k (and, under the plateau schedule, of the validation
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from .config import Optimizer, Precision, Schedule, TrainSettings
+from ..model.config import Optimizer, Precision, Schedule, TrainSettings
 
 CONVERGED_GAIN = 0.01  # converged: the best validation loss improved < 1 % over the window
 CONVERGENCE_WINDOW = 3  # epochs, when patience is 0 (no early stopping)
@@ -56,34 +56,6 @@ def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings, level: 
     if s.schedule is Schedule.PLATEAU:
         return s.lr * PLATEAU_FACTOR**level
     return s.lr
-
-
-def bf16_is_fast(device: torch.device) -> bool:
-    """True where bf16 autocast is fast: AMX or AVX-512 BF16 CPUs, bf16-capable GPUs."""
-    if device.type == "cuda":
-        return bool(torch.cuda.is_bf16_supported())
-    probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
-    probe_avx = getattr(torch.cpu, "_is_avx512_bf16_supported", None)
-    try:
-        return bool((probe and probe()) or (probe_avx and probe_avx()))
-    except RuntimeError:
-        return False
-
-
-def resolve_precision(wanted: Precision, device: torch.device) -> Precision:
-    """fp32 or bf16: ``auto`` picks bf16 only where it is fast; ``bf16`` needs support."""
-    from ...errors import ModelError
-
-    if wanted is Precision.FP32:
-        return Precision.FP32
-    fast = bf16_is_fast(device)
-    if wanted is Precision.BF16 and not fast:
-        raise ModelError(
-            f"--precision bf16 needs a CPU with AMX or AVX-512 BF16 (or a bf16 GPU); this "
-            f"{device.type} has neither",
-            hint="use --precision fp32 or auto",
-        )
-    return Precision.BF16 if fast else Precision.FP32
 
 
 @contextlib.contextmanager

@@ -23,10 +23,12 @@ import torch
 
 from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import output_target, parse_json, read_bounded, special_kind, write_atomic
-from . import checkpoint
-from .config import TrainConfig
+from ..model import checkpoint
+from ..model.build import parameter_count
+from ..model.config import TrainConfig
+from ..model.plan import ModelPlan, resolve
+from .distributed import setup, teardown
 from .logs import StepLog, write_logs
-from .model import ModelPlan, parameter_count
 from .trainer import Trainer
 
 Echo = Callable[[str], None]
@@ -227,8 +229,6 @@ def _why(run: Path, exc: OSError) -> str:
 
 def plan_model(cfg: TrainConfig, input_channels: int | None) -> ModelPlan:
     """The run's model: spec files merged with the channels ``--input`` gives, or a model.py."""
-    from .model import resolve
-
     specs = all(m.endswith((".yaml", ".yml")) for m in cfg.model)
     channels = input_channels if input_channels is not None or not specs else cfg.input.channels
     return resolve(cfg.model, channels)
@@ -242,8 +242,6 @@ def train_run(
     plan: ModelPlan | None = None,
 ) -> dict[str, Any]:
     """The whole ``spdnnc train``: plan the model, prepare the run, train, checkpoint."""
-    from .distributed import setup, teardown
-
     dist = setup(cfg.device.value)
     try:
         run = Path(cfg.out)

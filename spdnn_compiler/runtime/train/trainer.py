@@ -21,20 +21,24 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from ...errors import Location, ModelError
+from ...errors import Location, ModelError, clip
 from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
 from ..data.dataset import DepthDataset
 from ..data.inputs import Inputs
-from . import checkpoint, interrupt
+from ..model import checkpoint
+from ..model.build import check_io, instantiate, model_input_shape, parameter_count
+from ..model.checkpoint import Checkpoint
+from ..model.config import Task, TrainConfig, resume_conflicts
+from ..model.device import resolve_precision
+from ..model.load import load_weights
+from ..model.plan import ModelPlan
+from . import interrupt
 from . import segmentation as seg
-from .checkpoint import Checkpoint
-from .config import Task, TrainConfig
 from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
 from .losses import depth_loss
-from .model import ModelPlan, check_io, input_shape, instantiate, parameter_count
-from .recipe import autocast, lr_at, lr_level, make_optimizer, resolve_precision, run_convergence
+from .recipe import autocast, lr_at, lr_level, make_optimizer, run_convergence
 from .warmstart import initial_weights
 
 CHANNELS_LAST = torch.channels_last
@@ -115,7 +119,7 @@ class Trainer:
         self.run = Path(cfg.out)
         torch.manual_seed(cfg.seed)  # the same initial weights on every rank
         self.model = instantiate(plan)
-        shape = input_shape(self.model) or (1, 80, 264)
+        shape = model_input_shape(self.model)
         self.size = (shape[1], shape[2])
         self._check_channels(shape[0])
         if cfg.init:  # warm start; a resume overwrites it with the checkpoint
@@ -182,8 +186,6 @@ class Trainer:
 
     def restore(self, ckpt: Checkpoint, where: str) -> None:
         """Continue from a checkpoint of the same run."""
-        from .config import resume_conflicts
-
         if ckpt.source_sha256 != self.plan.source_sha256:
             raise ModelError(
                 "the checkpoint is of another model than the one given",
@@ -207,8 +209,6 @@ class Trainer:
                 "schedule, --patience, --workers, --threads, --device, --compile and --cache may "
                 "change)",
             )
-        from .model import load_weights
-
         load_weights(self.model, ckpt, where)
         if ckpt.optimizer is None or ckpt.rng is None:
             raise ModelError("the checkpoint has no optimizer or RNG state", Location(where))
@@ -392,8 +392,6 @@ class Trainer:
 
 def _shown(value: object) -> str:
     """A setting as a user types it: an enum's value, a list space-separated, escaped."""
-    from ...errors import clip
-
     if isinstance(value, (list, tuple)):
         return " ".join(_shown(v) for v in value)
     return clip(str(getattr(value, "value", value)), 200)

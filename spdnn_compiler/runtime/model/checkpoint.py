@@ -1,41 +1,39 @@
 """The checkpoint: one typed :class:`Checkpoint`, written and read only here.
 
-A checkpoint is data (tensors, numbers, strings), loaded with ``weights_only=True`` after its
-zip directory has been checked against a size cap, and validated field by field before any
-use (:meth:`Checkpoint.from_payload`; a wrong field is named in the error). It holds the
-weights, the optimizer state, epoch and step, every RNG state, the run's :class:`TrainConfig`,
-the merged spec (YAML text), the sha256 of the model's code, the history of every epoch and the
-convergence record. It is written to a temporary file in the destination folder, flushed,
-fsynced and renamed, so a crash at any moment leaves either the old file or the new one.
+A checkpoint is data (tensors, numbers, strings), read by the safe reader (:mod:`.safefile`:
+``weights_only=True``, the zip's directory checked against size caps first) and validated field
+by field before any use (:meth:`Checkpoint.from_payload`; a wrong field is named in the error).
+It holds the weights, the optimizer state, epoch and step, every RNG state, the run's
+:class:`TrainConfig`, the merged spec (YAML text), the sha256 of the model's code, the history
+of every epoch and the convergence record. It is written to a temporary file in the destination
+folder, flushed, fsynced and renamed, so a crash at any moment leaves either the old file or the
+new one.
 
 Version 1 files (before the typed config) are read too: their settings were the paper's SGD.
 """
 
 from __future__ import annotations
 
-import errno
 import math
 import os
 import random
-import stat
 import tempfile
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import torch
 from pydantic import ValidationError
 
 from ...errors import Location, ModelError, OutputError
+from ...fileio import output_target
 from .config import Loss, Recipe, TrainConfig
+from .safefile import HINT, payload, read_payload
 
 FORMAT = "spdnnc-checkpoint"
 VERSION = 2
-MAX_UNPACKED = 2 * 1024**3  # bytes the zip entries may inflate to (a paper model: ~6 MB)
-MAX_ENTRIES = 100_000  # zip entries (one per tensor storage: a paper model has a few hundred)
-HINT = "checkpoints are RUN/last.pt and RUN/best.pt of 'spdnnc train'"
+WHAT = "an spdnnc checkpoint"
 LOSS_KEYS = ("train_loss", "val_loss")  # what a resume reads from every history row
 
 
@@ -228,9 +226,8 @@ def _config(raw: object, version: object, where: str) -> TrainConfig:
 
 
 def save(path: Path, ckpt: Checkpoint | dict[str, Any]) -> None:
-    """Write a checkpoint (or an init file's payload) atomically: temp, fsync, rename, fsync."""
-    from ...fileio import output_target
-
+    """Write a checkpoint (or an init file's payload, :mod:`.initfile`) atomically: temp,
+    fsync, rename, fsync."""
     path = output_target(path)  # a special file is refused, a symlink written through
     payload = ckpt.to_payload() if isinstance(ckpt, Checkpoint) else ckpt
     try:
@@ -260,140 +257,9 @@ def save(path: Path, ckpt: Checkpoint | dict[str, Any]) -> None:
 
 def load(path: str | Path) -> Checkpoint:
     """Read and validate a training checkpoint without executing anything in it."""
-    return Checkpoint.from_payload(read_payload(path, FORMAT), str(path))
+    return Checkpoint.from_payload(read_payload(path, FORMAT, WHAT, HINT), str(path))
 
 
-def is_checkpoint(path: str | Path) -> bool:
-    """True when the file looks like a torch zip checkpoint (by content, not by extension)."""
-    try:  # never blocks on a FIFO, never reads a device: only a regular file is looked into
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
-        return False
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return False
-        head = os.read(fd, 4)
-    except OSError:
-        return False
-    finally:
-        os.close(fd)
-    return head == b"PK\x03\x04" and zipfile.is_zipfile(path)
-
-
-def read_payload(path: str | Path, kind: str) -> dict[str, Any]:
-    """Unpickle a data file of format ``kind`` (a checkpoint, an init.pt) written by :func:`save`.
-
-    The zip's directory is read first: entries that would inflate past :data:`MAX_UNPACKED`
-    are refused before anything is decompressed.
-    """
-    file = Path(path)
-    _check_regular(file)
-    total = _check_zip(file)
-    try:
-        data = torch.load(file, map_location="cpu", weights_only=True)
-    except Exception as exc:  # any failure to unpickle untrusted bytes means "not a checkpoint"
-        if isinstance(exc, MemoryError) or "can't allocate memory" in str(exc):
-            raise ModelError(
-                f"the checkpoint inflates to {total / 1024**3:.1f} GB, more memory than this "
-                "process can allocate",
-                Location(str(file)),
-                hint="free memory (or raise the process's memory limit), or use another file",
-            ) from None
-        raise ModelError(
-            "not a readable checkpoint (truncated, or not written by spdnnc train): "
-            + _unpickle_failure(exc),
-            Location(str(file)),
-            hint="use a checkpoint written by spdnnc train; never load a file you do not trust",
-        ) from None
-    if not isinstance(data, dict) or data.get("format") != kind:
-        what = "an spdnnc checkpoint" if kind == FORMAT else f"a {kind} file"
-        hint = HINT if kind == FORMAT else "make it with spdnnc inherit"
-        raise ModelError(f"not {what}", Location(str(file)), hint=hint)
-    return data
-
-
-def _check_regular(file: Path) -> None:
-    """A checkpoint is a regular file: a missing one, a link loop, a folder, a FIFO or a device
-    is named as what it is (before anything opens it: a FIFO would block)."""
-    from ...fileio import special_kind
-
-    try:
-        mode = os.stat(file).st_mode
-    except FileNotFoundError:
-        message = "checkpoint not found" + (" (a dangling symlink)" if file.is_symlink() else "")
-        raise ModelError(message, Location(str(file)), hint=HINT) from None
-    except OSError as exc:
-        why = "a symlink loop" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
-        raise ModelError(f"cannot read the checkpoint: {why}", Location(str(file))) from None
-    if not stat.S_ISREG(mode):
-        raise ModelError(
-            f"not a checkpoint: it is {special_kind(mode)}", Location(str(file)), hint=HINT
-        )
-
-
-def _unpickle_failure(exc: Exception) -> str:
-    """Why torch's weights-only unpickler refused a file, in a few words (torch's own message
-    ends with advice to load with ``weights_only=False``, which spdnnc never does)."""
-    text = str(exc).strip()
-    if not text:
-        return type(exc).__name__
-    if "weights_only" not in text and "WeightsUnpickler" not in text:
-        return text.splitlines()[0][:200]
-    if "global" in text.lower():  # a class or function to call: what a hostile pickle holds
-        return "it holds objects other than tensors and plain data, which spdnnc never loads"
-    detail = (
-        text.split("WeightsUnpickler error:", 1)[-1] if "WeightsUnpickler error:" in text else ""
-    )
-    lines = [line.strip() for line in detail.splitlines() if line.strip()]
-    return f"its pickle is damaged ({lines[0][:80]})" if lines else "its pickle is damaged"
-
-
-def _entry_count(file: Path) -> int:
-    """The entries a zip's end record declares (zip64 too), read before zipfile builds one
-    object per entry; 0 when there is no readable end record (zipfile then says why)."""
-    try:
-        with open(file, "rb") as handle:
-            handle.seek(max(0, handle.seek(0, os.SEEK_END) - 22 - 0xFFFF))  # + a comment
-            tail = handle.read()
-            end = tail.rfind(b"PK\x05\x06")
-            if end < 0 or len(tail) < end + 22:
-                return 0
-            count = int.from_bytes(tail[end + 10 : end + 12], "little")
-            if count != 0xFFFF or end < 20 or tail[end - 20 : end - 16] != b"PK\x06\x07":
-                return count
-            handle.seek(int.from_bytes(tail[end - 12 : end - 4], "little"))  # the zip64 record
-            record = handle.read(56)
-            if record[:4] != b"PK\x06\x06" or len(record) < 40:
-                return count
-            return int.from_bytes(record[32:40], "little")
-    except OSError:
-        return 0
-
-
-def _check_zip(file: Path) -> int:
-    """Refuse a file that is not a zip, has more entries than any checkpoint, or whose entries
-    inflate past the cap; returns the bytes its entries inflate to (as its directory says)."""
-    entries = _entry_count(file)
-    if entries > MAX_ENTRIES:
-        raise ModelError(
-            f"the checkpoint's zip holds {entries:,} entries (at most {MAX_ENTRIES:,} are read)",
-            Location(str(file)),
-            hint="a damaged or hostile file; use another checkpoint",
-        )
-    try:
-        with zipfile.ZipFile(file) as archive:
-            total = sum(info.file_size for info in archive.infolist())
-    except (zipfile.BadZipFile, OSError, ValueError):
-        raise ModelError(
-            "not a readable checkpoint (not a zip archive as torch.save writes)",
-            Location(str(file)),
-            hint=HINT,
-        ) from None
-    if total > MAX_UNPACKED:
-        raise ModelError(
-            f"the checkpoint would inflate to {total / 1024**3:.1f} GB (at most "
-            f"{MAX_UNPACKED / 1024**3:.0f} GB are read)",
-            Location(str(file)),
-            hint="a damaged or hostile file; use another checkpoint",
-        )
-    return total
+def from_handle(handle: BinaryIO, where: str) -> Checkpoint:
+    """:func:`load` of a file already open (:func:`.safefile.opened`)."""
+    return Checkpoint.from_payload(payload(handle, Path(where), FORMAT, WHAT, HINT), where)
