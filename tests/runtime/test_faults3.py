@@ -145,6 +145,8 @@ def test_predict_into_its_input_folder_never_reads_or_replaces_what_it_wrote(
     names = sorted(p.name for p in folder.iterdir())
     assert names == ["000000.png", "000000_color.png", "000000_depth.png"]
     assert photo.read_bytes() == before
+    code, text = _predict(tiny_spec_path, str(folder / "*_depth.png"), "-o", str(tmp_path / "o"))
+    assert code == 2 and "1 file(s) named as predict's own outputs" in text, text
 
 
 def test_predict_skips_its_output_folder_inside_a_folder_it_reads(

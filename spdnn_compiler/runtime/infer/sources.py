@@ -71,15 +71,27 @@ def _folder(root: Path, recursive: bool, out: Path | None = None) -> list[Source
             sources.append(Source(path, relative.as_posix(), kind))
     if not sources:
         how = " (recursively)" if recursive else " (add --recursive for subfolders)"
-        raise DataError(f"no images or videos in the folder{how}", Location(str(root)))
+        hint = _own_hint(sum(_kind(p) is not None and _skipped(p, inner) for p in found))
+        raise DataError(f"no images or videos in the folder{how}", Location(str(root)), hint=hint)
     return sources
+
+
+def _own_hint(skipped: int) -> str | None:
+    """Why files that are there were not read (None when none were skipped)."""
+    if not skipped:
+        return None
+    return (
+        f"{skipped} file(s) named as predict's own outputs (*_depth.png, *_color.png, "
+        "*_depth.npy, *_depth.mp4) or inside the -o folder are never read as inputs"
+    )
 
 
 def _pattern(pattern: str, recursive: bool) -> list[Source]:
     matches = glob_paths(pattern, recursive)  # glob.glob with a visited set and caps
     files = [Path(m) for m in matches if Path(m).is_file() and not is_own_output(Path(m))]
     if not files:
-        raise DataError("no file matches the pattern", Location(pattern))
+        hint = _own_hint(sum(is_own_output(Path(m)) for m in matches))
+        raise DataError("no file matches the pattern", Location(pattern), hint=hint)
     return [Source(p, p.stem, bool(_kind(p))) for p in files]
 
 
