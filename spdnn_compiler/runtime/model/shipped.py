@@ -41,11 +41,18 @@ class Shipped:
     def summary(self) -> str:
         """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth."""
         r = self.record
-        test = r.get("test", {}).get("model", {})
+        test = _field(_field(r, "test"), "model")  # a malformed record reads as "no test record"
         psnr, d1 = test.get("psnr"), test.get("a1")
-        figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if psnr and d1 else "no test record"
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (psnr, d1))
+        figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if numbers else "no test record"
         return (f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
                 f"{r.get('epochs', '?')} epochs; {figures}")  # fmt: skip
+
+
+def _field(record: dict[str, Any], key: str) -> dict[str, Any]:
+    """``record[key]`` when it is a mapping, else an empty one."""
+    value = record.get(key)
+    return value if isinstance(value, dict) else {}
 
 
 def _record(path: Path) -> dict[str, Any]:
@@ -71,7 +78,14 @@ def shipped_models() -> list[Shipped]:
 
 def shipped_path(name: str) -> Path | None:
     """The checkpoint of the shipped model ``name``, or None when there is none."""
-    if not NAME.match(name) or Path(name).exists():
-        return None
+    if not NAME.match(name) or Path(name).is_file():  # a file of that name is a path; a folder
+        return None  # (e.g. the output of predict -o paper-gray) does not hide the model
     path = weights_dir() / f"{name}.pt"
     return path if path.is_file() else None
+
+
+def checkpoint_path(name: str) -> str:
+    """A checkpoint argument as a path: a shipped model's name gives its file (so a name works
+    wherever a checkpoint does: --init, inherit --from); anything else is returned as given."""
+    named = shipped_path(name)
+    return str(named) if named is not None else name
