@@ -68,8 +68,11 @@ def _window_stats(x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> tuple[to
     else:  # too small to reflect: pixels outside the image are simply invalid
         stack = F.pad(stack, (pad, pad, pad, pad))
     g = gaussian_1d(dtype=x.dtype, device=x.device)
-    out = F.conv2d(stack, g.view(1, 1, -1, 1).expand(6, 1, WINDOW, 1), groups=6)
-    out = F.conv2d(out, g.view(1, 1, 1, -1).expand(6, 1, 1, WINDOW), groups=6)  # separable
+    if stack.device.type == "cpu":  # scipy's C loop: ~20x faster than a float64 grouped conv
+        out = torch.from_numpy(_valid_filter(stack.detach().numpy(), g.numpy()))
+    else:
+        out = F.conv2d(stack, g.view(1, 1, -1, 1).expand(6, 1, WINDOW, 1), groups=6)
+        out = F.conv2d(out, g.view(1, 1, 1, -1).expand(6, 1, 1, WINDOW), groups=6)  # separable
     weight = out[:, :1]
     mean = torch.where(weight > 0, out[:, 1:] / weight.clamp_min(1e-300), 0.0)
     mu_x, mu_y, xx, yy, xy = mean.split(1, dim=1)
@@ -79,6 +82,16 @@ def _window_stats(x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> tuple[to
     var_y = torch.where(var_y < _TINY_VAR, 0.0, var_y)
     cov = torch.where((var_x == 0) | (var_y == 0), 0.0, xy - mu_x * mu_y)
     return mu_x, mu_y, var_x, var_y, cov
+
+
+def _valid_filter(stack: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The separable window ``g`` over the last two axes, 'valid' part only (as an unpadded
+    conv2d): (N,C,H,W) -> (N,C,H-10,W-10)."""
+    from scipy.ndimage import correlate1d
+
+    p = WINDOW // 2
+    rows = correlate1d(stack, g, axis=2, mode="constant")[:, :, p:-p]
+    return np.asarray(correlate1d(rows, g, axis=3, mode="constant")[..., p:-p])
 
 
 def _masked_mean(values: torch.Tensor, m: torch.Tensor) -> list[float | None]:
