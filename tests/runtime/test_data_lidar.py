@@ -234,3 +234,12 @@ def test_resized_image_against_s_rect_is_refused(tmp_path: Path) -> None:
     cv2.imwrite(str(image), np.zeros((188, 621), np.uint8))
     with pytest.raises(DataError, match="S_rect_02 says 1242x375"):
         frame_depth(find_frames(root)[0])
+
+
+@pytest.mark.parametrize("s_rect", ["-1242 -375", "1242.5 375", "1e9 1e9", "1242"])
+def test_hostile_s_rect_names_its_line(tmp_path: Path, s_rect: str) -> None:
+    root = _raw_folder(tmp_path / "raw", with_image=False)
+    _write_raw_calib(root / "2011_09_26", s_rect)
+    with pytest.raises(DataError, match="S_rect_02 must be") as error:
+        frame_depth(find_frames(root)[0])
+    assert error.value.location is not None and error.value.location.line == 3

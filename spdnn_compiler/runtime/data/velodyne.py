@@ -28,7 +28,7 @@ import numpy as np
 
 from ...errors import DataError, Location
 from ...fileio import read_bounded, special_kind
-from .io import PNG16_MAX, PNG16_SCALE
+from .io import MAX_PIXELS, PNG16_MAX, PNG16_SCALE
 from .kitti import read_calib
 
 MAX_SCAN_BYTES = 32 << 20  # 2M points; a KITTI HDL-64E scan is ~1.9 MB (120,000 points)
@@ -77,7 +77,8 @@ def read_raw_calib(cam_to_cam: Path, velo_to_cam: Path, camera: int = 2) -> Velo
     image_size = None
     if size is not None:
         width, height = size
-        if not (width == int(width) and height == int(height) and 1 <= width * height <= 1 << 26):
+        whole = width == int(width) and height == int(height)
+        if not (whole and width >= 1 and height >= 1 and width * height <= MAX_PIXELS):
             number, text = cams.lines[f"S_rect_0{camera}"]
             raise DataError(
                 f"S_rect_0{camera} must be a width and height in pixels, got {width:g} {height:g}",
