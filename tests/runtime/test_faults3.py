@@ -396,3 +396,26 @@ def test_report_and_study_outputs_that_are_symlink_loops_are_named(tmp_path: Pat
         str(tmp_path / "inside"),
     )
     assert code == 2 and "the study folder lies inside one of the command's inputs" in text
+
+
+def test_eval_json_and_export_never_replace_an_input(tiny_spec_path: str, tmp_path: Path) -> None:
+    from spdnn_compiler.runtime.data.io import write_png16
+
+    write_png16(tmp_path / "gt" / "a.png", np.full((8, 12), 10.0))
+    write_png16(tmp_path / "pred" / "a_depth.png", np.full((8, 12), 11.0))
+    before = (tmp_path / "gt" / "a.png").read_bytes()
+    code, text = _run(
+        "eval",
+        "--pred",
+        str(tmp_path / "pred"),
+        "--gt-dir",
+        str(tmp_path / "gt"),
+        "--json",
+        str(tmp_path / "gt" / "a.png"),
+    )
+    assert code == 2 and "the --json file lies inside one of the command's inputs" in text, text
+    assert (tmp_path / "gt" / "a.png").read_bytes() == before
+    spec = Path(tiny_spec_path).read_bytes()
+    code, text = _run("export", tiny_spec_path, "-o", tiny_spec_path)
+    assert code == 2 and "the ONNX file is one of the command's inputs" in text, text
+    assert Path(tiny_spec_path).read_bytes() == spec
