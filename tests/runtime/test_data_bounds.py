@@ -24,8 +24,7 @@ from spdnn_compiler.errors import DataError
 from spdnn_compiler.runtime.data import walk
 from spdnn_compiler.runtime.data.inputs import read_gray_unit, upscale_factor
 from spdnn_compiler.runtime.data.io import image_size
-from spdnn_compiler.runtime.infer.engine import Engine
-from spdnn_compiler.runtime.infer.predict import Predictor, fit_image
+from spdnn_compiler.runtime.infer.predict import Engine, Predictor, fit_image
 from spdnn_compiler.runtime.infer.sources import expand, predict_all
 
 
