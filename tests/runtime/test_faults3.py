@@ -419,3 +419,17 @@ def test_eval_json_and_export_never_replace_an_input(tiny_spec_path: str, tmp_pa
     code, text = _run("export", tiny_spec_path, "-o", tiny_spec_path)
     assert code == 2 and "the ONNX file is one of the command's inputs" in text, text
     assert Path(tiny_spec_path).read_bytes() == spec
+
+
+def test_predicts_first_line_comes_before_torch_is_imported(tmp_path: Path) -> None:
+    """The first progress line is printed after the inputs are listed, before the ~4 s import of
+    torch that loading a model needs (issue 29: one photo printed nothing for 9 s)."""
+    _photo(tmp_path / "a.png", (20, 40))
+    code = (
+        "import sys\n"
+        "from spdnn_compiler.runtime.infer.sources import expand\n"
+        "from spdnn_compiler.runtime.infer import video\n"
+        f"assert len(expand([{str(tmp_path)!r}])) == 1\n"
+        "assert 'torch' not in sys.modules, 'torch imported before the first line'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

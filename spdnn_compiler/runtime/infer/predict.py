@@ -31,15 +31,16 @@ from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import MAX_UPSCALE, read_gray_unit, upscale_factor
 from ..data.inputs import model_input as _model_input
 from ..data.io import check_pixels, write_png, write_png16
-from .engines import Engine, finite, keep_heap
+from .engines.base import Engine  # no torch (engines.common imports it: ~4 s, used lazily)
+from .options import DepthFormat, Fit, Upsample
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
-FITS = ("stretch", "crop", "pad")
-UPSAMPLES = ("bilateral", "bilinear")
+FITS = tuple(f.value for f in Fit)
+UPSAMPLES = tuple(u.value for u in Upsample)
 MAX_DIAMETER = 9  # pixels of the joint bilateral filter, whatever the upsampling factor
 ASPECT_TOLERANCE = 0.10  # warn when the image's aspect ratio differs from the model's by more
 DEPTH_SUFFIX, COLOUR_SUFFIX, NPY_SUFFIX = "_depth.png", "_color.png", "_depth.npy"
-FORMATS = ("png16", "npy", "both")
+FORMATS = tuple(f.value for f in DepthFormat)
 OWN_SUFFIXES = (DEPTH_SUFFIX, COLOUR_SUFFIX, NPY_SUFFIX, "_depth.mp4")  # what predict writes
 
 
@@ -192,6 +193,8 @@ class Predictor:
     upscaled: list[str] = field(default_factory=list)  # names enlarged more than MAX_UPSCALE
 
     def __post_init__(self) -> None:
+        from .engines.common import keep_heap
+
         keep_heap()
         self.buffer = np.zeros((1, self.channels, *self.size), np.float32)  # (1,C,H,W)
         for _ in range(2):  # warm-up: allocator, kernels, the engine's own buffers
@@ -225,6 +228,8 @@ class Predictor:
         """Metric depth for one gray image (H,W) in [0, 1]."""
         x, geometry, fitted = self.prepare(gray, labels, name)
         self.buffer[...] = x  # one input buffer, reused
+        from .engines.common import finite
+
         out = finite(self.engine(self.buffer), name)
         return self.finish(out, gray, geometry, fitted)
 

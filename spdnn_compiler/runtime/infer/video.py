@@ -19,7 +19,6 @@ from ...errors import DataError, Location, OutputError
 from ...fileio import output_target
 from ..data.inputs import to_unit
 from ..data.io import write_png16
-from .engines import finite
 from .predict import DEPTH_SUFFIX, Predictor
 
 MAX_FRAMES = 1_000_000
@@ -186,6 +185,8 @@ def predict_video(
             x, geometry, fitted = predictor.prepare(gray, None, f"{path} frame {i}")
             pending[i] = (gray, geometry, fitted)
             yield i, x
+
+    from .engines.common import finite  # torch: imported when frames are predicted
 
     count, complete = 0, False
     try:
