@@ -164,7 +164,7 @@ def predict_images(
             yield i, x
 
     pending: dict[int, Prepared] = {}
-    from .engines import finite
+    from .engines.common import finite
 
     for i, output in predictor.engine.stream(inputs()):
         _, geometry, fitted, gray = pending.pop(i)
@@ -237,7 +237,7 @@ def predict_all(
     a warning with their count (``--strict``: an error)."""
     from tqdm import tqdm
 
-    from .video import predict_video
+    from .video import frame_count, predict_video
 
     images = [s for s in sources if not s.video]
     written = 0
@@ -252,7 +252,10 @@ def predict_all(
         seg_paths = [Path(s) for s in segs] if segs else [None] * len(images)
         predict_images(predictor, images, seg_paths, out, done)
     for source in (s for s in sources if s.video):
-        with tqdm(unit="frame", desc=source.path.name, disable=None, leave=False) as bar:
+        total = frame_count(source.path)  # the bar's total: the frames the container declares
+        with tqdm(
+            total=total, unit="frame", desc=source.path.name, disable=None, leave=False
+        ) as bar:
             paths, lost = predict_video(
                 predictor, source.path, out / source.name, keep_frames, lambda: bar.update(1)
             )

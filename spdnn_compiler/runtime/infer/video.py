@@ -86,6 +86,16 @@ def frames(path: Path) -> Iterator[np.ndarray]:
     return iter(Frames(path))
 
 
+def frame_count(path: Path) -> int | None:
+    """How many frames the container declares (None when it says nothing usable)."""
+    import cv2
+
+    capture = _open(path)
+    count = float(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+    capture.release()
+    return int(count) if np.isfinite(count) and 0 < count <= MAX_FRAMES else None
+
+
 def frame_rate(path: Path) -> float:
     """Frames per second as the container says (25 when it says nothing usable)."""
     import cv2
