@@ -433,3 +433,13 @@ def test_predicts_first_line_comes_before_torch_is_imported(tmp_path: Path) -> N
         "assert 'torch' not in sys.modules, 'torch imported before the first line'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_the_study_and_train_echo_escapes_control_characters(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from spdnn_compiler.runtime.options import echo
+
+    echo("runs/a\x1b]0;pwned\x07/seed0: training\ntable line\tcell")
+    out = capsys.readouterr().out
+    assert out == "runs/a\\x1b]0;pwned\\x07/seed0: training\ntable line\\tcell\n"
