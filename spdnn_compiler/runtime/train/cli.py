@@ -44,6 +44,12 @@ TRAIN_FIELDS = [
     type=click.IntRange(1, 2),
     help="Override the specs' input channels (default: those --input gives).",
 )
+@click.option(
+    "--seeds",
+    metavar="LIST",
+    help="Train one model per seed in this process (0-9, 0,3,7), each in --out/seed<k> "
+    "exactly as --seed k alone would; --resume continues each.",
+)
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
 @reports_errors
 def train_command(
@@ -51,6 +57,7 @@ def train_command(
     data: str,
     out: str,
     input_channels: int | None,
+    seeds: str | None,
     resume: bool,
     **settings: Any,
 ) -> None:
@@ -60,6 +67,7 @@ def train_command(
     spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp2
     spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp1 --input gray+seg
     spdnnc train generated/model.py --data data/synth --out runs/p --recipe paper
+    spdnnc train specs/paper/*.yaml --data data/synth --out runs/exp2 --seeds 0-9
     torchrun --nproc_per_node=2 -m spdnn_compiler train ...   (DistributedDataParallel)
 
     The loss is taken over the target's valid pixels. The default recipe (AdamW, cosine
@@ -70,14 +78,23 @@ def train_command(
     """
     from . import interrupt
     from .run import train_run
+    from .seeds import check_out, parse_seeds, train_seeds
 
     cfg = TrainConfig.model_validate(
         {"data": data, "out": out, "model": list(model), **given(settings, TRAIN_FIELDS)}
     )
+    members = None if seeds is None else parse_seeds(seeds)
+    if members is not None:
+        if settings.get("seed") is not None:
+            raise click.UsageError("give --seed or --seeds, not both")
+        check_out(out)
     set_threads(cfg.threads)
     try:
         with interrupt.catching():
-            train_run(cfg, input_channels, resume, echo)
+            if members is None:
+                train_run(cfg, input_channels, resume, echo)
+            else:
+                train_seeds(cfg, members, input_channels, resume, echo)
     except RuntimeError as exc:  # a collective whose peer died: one line, exit 2
         from .distributed import peer_failure
 
@@ -88,6 +105,8 @@ def train_command(
     except KeyboardInterrupt:
         last = Path(out) / "last.pt"
         kept = f"{last} is intact" if last.is_file() else "no epoch had finished"
+        if members is not None:
+            kept = "each seed's last.pt is intact (or its run starts again)"
         click.echo(f"\ninterrupted: {kept}; continue with the same command and --resume", err=True)
         sys.exit(130)
 

@@ -4,7 +4,8 @@ Files of a run folder RUN: ``config.json`` (the :class:`TrainConfig`, the precis
 actually used, the model's origin and hash, and the run's status: epochs, best epoch,
 converged), ``best.pt`` and ``last.pt`` (:mod:`checkpoint`), ``log.csv`` and ``loss.png``
 (rewritten from the checkpoint's history, so a resume never repeats or loses a row) and
-``steps.jsonl`` (one JSON line per logged step).
+``steps.jsonl`` (one JSON line per logged step), ``data.json`` (the data folder's fingerprint
+when the run started; a resume on other data is refused).
 """
 
 from __future__ import annotations
@@ -16,24 +17,34 @@ import stat
 import sys
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from ...errors import Location, ModelError, SpdnnError, printable
-from ...fileio import output_target, parse_json, read_bounded, special_kind, write_atomic
+from ...fileio import (
+    output_target,
+    parse_json,
+    read_bounded,
+    refuse_aliases,
+    special_kind,
+    write_atomic,
+)
+from ..data.fingerprint import check_data, record_data
+from ..lock import folder_lock
 from ..model import checkpoint
 from ..model.build import parameter_count
 from ..model.config import TrainConfig
 from ..model.plan import ModelPlan, resolve
-from .distributed import setup, teardown
+from .distributed import Dist, setup, teardown
 from .logs import StepLog, write_logs
 from .trainer import Trainer
 
 Echo = Callable[[str], None]
 PLAIN_PROGRESS_S = 30.0  # seconds between progress lines when stderr is not a terminal
-RUN_FILES = ("config.json", "best.pt", "last.pt", "log.csv", "loss.png", "steps.jsonl")
+RUN_FILES = ("config.json", "best.pt", "last.pt", "log.csv", "loss.png", "steps.jsonl", "data.json")
 
 
 def write_config(trainer: Trainer) -> None:
@@ -74,7 +85,7 @@ def save(trainer: Trainer, improved: bool) -> None:
     write_config(trainer)
 
 
-def _resumable(path: Path) -> checkpoint.Checkpoint:
+def resumable(path: Path) -> checkpoint.Checkpoint:
     """last.pt, with the losses of every epoch that a resume reads (convergence, the plot)."""
     ckpt = checkpoint.load(path)
     for row in ckpt.history:
@@ -113,7 +124,7 @@ def epoch_line(row: dict[str, Any], epochs: int) -> str:
     )
 
 
-class _Progress:
+class Progress:
     """tqdm on a terminal; a plain line every 30 s otherwise (logs, CI, nohup)."""
 
     def __init__(self, total: int, desc: str, enabled: bool, echo: Echo) -> None:
@@ -157,27 +168,41 @@ def fit(trainer: Trainer, echo: Echo) -> dict[str, Any]:
 def _epochs(
     trainer: Trainer, log: StepLog, echo: Echo, run_start: float, start_epoch: int
 ) -> dict[str, Any]:
-    dist, epochs = trainer.dist, trainer.settings.epochs
+    epochs = trainer.settings.epochs
+
+    def eta() -> float:
+        elapsed = time.perf_counter() - run_start
+        return elapsed / max(trainer.epoch - start_epoch, 1) * (epochs - trainer.epoch)
+
     while not trainer.finished:
-        start = time.perf_counter()
-        bar = _Progress(len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}",
-                        dist.is_main, echo)  # fmt: skip
-        try:
-            train_loss = trainer.train_epoch(bar, log)
-        finally:
-            bar.close()
-        row = trainer.end_epoch(train_loss, time.perf_counter() - start)
-        save(trainer, row.pop("improved"))
-        log.epoch(row, trainer.examples)
-        if dist.is_main:
-            done = trainer.epoch - start_epoch
-            eta = (time.perf_counter() - run_start) / done * (epochs - trainer.epoch)
-            echo(epoch_line(row, epochs) + (f"  ETA {eta / 60:.1f} min" if eta > 0 else ""))
-            if trainer.finished and trainer.epoch < epochs:
-                echo(f"early stop: validation improved < 1 % over the last "
-                     f"{trainer.settings.patience} epochs")  # fmt: skip
-        dist.barrier()
+        run_epoch(trainer, log, echo, eta)
+        trainer.dist.barrier()
     return trainer.history[-1] if trainer.history else {}
+
+
+def run_epoch(
+    trainer: Trainer, log: StepLog, echo: Echo, eta: Callable[[], float]
+) -> dict[str, Any]:
+    """Train one epoch, validate, checkpoint and log it, print its line (with ``eta()``, the
+    seconds left, asked after the epoch); returns its row."""
+    dist, epochs = trainer.dist, trainer.settings.epochs
+    start = time.perf_counter()
+    bar = Progress(len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}",
+                   dist.is_main, echo)  # fmt: skip
+    try:
+        train_loss = trainer.train_epoch(bar, log)
+    finally:
+        bar.close()
+    row = trainer.end_epoch(train_loss, time.perf_counter() - start)
+    save(trainer, row.pop("improved"))
+    log.epoch(row, trainer.examples)
+    if dist.is_main:
+        left = eta()
+        echo(epoch_line(row, epochs) + (f"  ETA {left / 60:.1f} min" if left > 0 else ""))
+        if trainer.finished and trainer.epoch < epochs:
+            echo(f"early stop: validation improved < 1 % over the last "
+                 f"{trainer.settings.patience} epochs")  # fmt: skip
+    return row
 
 
 def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
@@ -243,34 +268,67 @@ def train_run(
 ) -> dict[str, Any]:
     """The whole ``spdnnc train``: plan the model, prepare the run, train, checkpoint."""
     dist = setup(cfg.device.value)
+    held = ExitStack()  # one writer per run folder (rank 0 holds it for every rank)
     try:
-        run = Path(cfg.out)
-        quiet: Echo = lambda _text: None  # noqa: E731 - every rank decides, rank 0 speaks
-        resume = prepare_folder(run, resume, echo if dist.is_main else quiet)
-        dist.barrier()
-        plan = plan or plan_model(cfg, input_channels)
-        trainer = Trainer(cfg, plan, dist)
-        if resume:
-            trainer.restore(_resumable(run / "last.pt"), str(run / "last.pt"))
-            if dist.is_main:  # a kill after last.pt left them one epoch short
-                write_logs(run, trainer.history)
-                if _stale_status(trainer):
-                    write_config(trainer)
-            if trainer.finished:
-                echo(_finished_line(trainer))
-                return trainer.history[-1] if trainer.history else {}
-        elif dist.is_main:
-            write_config(trainer)
-        if dist.is_main:
-            echo(_start_line(trainer, resume))
+        trainer = open_run(cfg, input_channels, plan, dist, resume, echo, held)
+        if trainer.finished:
+            return trainer.history[-1] if trainer.history else {}
         last = fit(trainer, echo)
         if dist.is_main:
-            shown = printable(str(run))  # a newline in --out stays on the line
-            echo(f"done: {shown}/last.pt, best validation loss {trainer.best:.5f} (epoch "
-                 f"{trainer.best_epoch}) in {shown}/best.pt")  # fmt: skip
+            echo(done_line(trainer))
         return last
     finally:
+        held.close()
         teardown(dist)
+
+
+def open_run(
+    cfg: TrainConfig,
+    input_channels: int | None,
+    plan: ModelPlan | None,
+    dist: Dist,
+    resume: bool,
+    echo: Echo,
+    held: ExitStack,
+) -> Trainer:
+    """The run folder prepared (never one of its inputs; its lock joins ``held``), then the
+    model planned (unless ``plan`` is given) and its trainer made, restored from ``last.pt``
+    when resuming, the folder's files brought up to date and the run's first line printed (a
+    finished run: the line that says so)."""
+    run = Path(cfg.out)
+    if dist.is_main:  # never into (or over) what it reads; one writer at a time
+        refuse_aliases(run, [cfg.data, *cfg.model], "run folder")
+        held.enter_context(folder_lock(run, "run folder"))
+    quiet: Echo = lambda _text: None  # noqa: E731 - every rank decides, rank 0 speaks
+    resume = prepare_folder(run, resume, echo if dist.is_main else quiet)
+    if resume:  # by content: another folder of the same path, or one changed, is refused
+        check_data(run, cfg.data)
+    dist.barrier()
+    trainer = Trainer(cfg, plan or plan_model(cfg, input_channels), dist)
+    if resume:
+        trainer.restore(resumable(run / "last.pt"), str(run / "last.pt"))
+        if dist.is_main:  # a kill after last.pt left them one epoch short
+            write_logs(run, trainer.history)
+            if _stale_status(trainer):
+                write_config(trainer)
+        if trainer.finished:
+            echo(_finished_line(trainer))
+            return trainer
+    elif dist.is_main:
+        write_config(trainer)
+        record_data(run, cfg.data)
+    if dist.is_main:
+        echo(_start_line(trainer, resume))
+    return trainer
+
+
+def done_line(trainer: Trainer) -> str:
+    """The line that ends a run."""
+    shown = printable(str(trainer.run))  # a newline in --out stays on the line
+    return (
+        f"done: {shown}/last.pt, best validation loss {trainer.best:.5f} (epoch "
+        f"{trainer.best_epoch}) in {shown}/best.pt"
+    )
 
 
 def _finished_line(trainer: Trainer) -> str:

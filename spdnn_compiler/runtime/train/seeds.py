@@ -1,0 +1,173 @@
+"""``spdnnc train --seeds 0-9``: one process trains one model per seed, in turn, epoch by epoch.
+
+Each member is the run ``--seed k`` alone would be, in the run folder ``OUT/seed<k>``: the same
+initial weights, data order, augmentation draws and dropout masks (each member's Python, NumPy
+and torch RNG states are swapped in while it trains, so no member draws from another's stream),
+the same checkpoints, logs and ``config.json``. So every other command (eval, predict, export,
+``--resume``, inherit) reads a member's folder as any run folder, and a member's first steps
+equal a solo run's exactly.
+
+Members share the process (one import, one model plan, one thread pool) and the data: the
+split's cache is built once and memory-mapped by every member, so K members cost the page
+cache once. Their steps run one after another: on CPUs, K models' convolutions fused into one
+grouped convolution or stacked with ``torch.func`` measured slower than K separate ones
+(docs/training.md), so the members' compute is not combined.
+
+Resume, Ctrl-C and ``kill -9`` work per member: each member's ``last.pt`` is written at the end
+of each of its epochs, and ``--resume`` continues every member from its own (a member that had
+not finished its first epoch starts again).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ...errors import Location, ModelError, printable
+from ..model import checkpoint
+from ..model.config import TrainConfig
+from ..model.plan import ModelPlan
+from .distributed import Dist, setup, teardown
+from .logs import StepLog
+from .run import Echo, done_line, open_run, run_epoch
+from .trainer import Trainer
+
+MAX_MEMBERS = 64  # members of one process (each holds a model, its optimizer and gradients)
+MAX_SEED = 2**31 - 1
+_PART = re.compile(r"\s*(\d{1,10})\s*(?:-\s*(\d{1,10})\s*)?")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,7"`` or ``"0-3,8"`` as the seeds in the order given, each once."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        match = _PART.fullmatch(part)
+        if match is None:
+            raise ModelError(
+                f"--seeds {printable(text[:60])!s}: {printable(part[:30])!r} is not a seed or a "
+                "range of seeds",
+                hint="write e.g. --seeds 0-9 or --seeds 0,3,7",
+            )
+        first = int(match.group(1))
+        last = int(match.group(2)) if match.group(2) is not None else first
+        if last < first or last > MAX_SEED:
+            raise ModelError(
+                f"--seeds: {first}-{last} is not a range of seeds from 0 to {MAX_SEED}",
+                hint="write the smaller seed first, e.g. --seeds 0-9",
+            )
+        if last - first + 1 + len(seeds) > MAX_MEMBERS:
+            raise ModelError(
+                f"--seeds asks for more than {MAX_MEMBERS} models in one process",
+                hint="split the seeds over several commands (each its own --out)",
+            )
+        seeds += [s for s in range(first, last + 1) if s not in seeds]
+    return seeds
+
+
+def member_config(cfg: TrainConfig, seed: int) -> TrainConfig:
+    """The member's settings: ``cfg`` with ``--seed`` and its folder ``OUT/seed<k>``."""
+    body = cfg.model_dump()
+    body.update(seed=seed, out=str(Path(cfg.out) / f"seed{seed}"))
+    return TrainConfig.model_validate(body)
+
+
+@dataclass
+class Member:
+    """One seed's trainer, its step log and its RNG state while the others train."""
+
+    seed: int
+    trainer: Trainer
+    log: StepLog
+    rng: dict[str, Any]
+    started_epoch: int
+    echo: Echo
+    held: ExitStack  # its run folder's lock
+
+    @contextmanager
+    def active(self) -> Iterator[None]:
+        """Its RNG streams swapped in while it trains (and saved back after)."""
+        checkpoint.set_rng_state(self.rng)
+        try:
+            yield
+        finally:
+            self.rng = checkpoint.rng_state()
+
+
+def train_seeds(
+    cfg: TrainConfig, seeds: list[int], input_channels: int | None, resume: bool, echo: Echo
+) -> dict[int, dict[str, Any]]:
+    """The whole ``spdnnc train --seeds``: one run per seed in ``OUT/seed<k>``; returns each
+    member's last history row."""
+    dist = setup(cfg.device.value)
+    members: list[Member] = []
+    held = ExitStack()  # each member's folder lock
+    try:
+        if dist.active:
+            raise ModelError(
+                "--seeds trains its models in one process; it does not run under torchrun",
+                hint="drop --seeds under torchrun, or run --seeds without torchrun",
+            )
+        plan: ModelPlan | None = None
+        for seed in seeds:
+            member = _open(member_config(cfg, seed), input_channels, plan, dist, resume, echo)
+            held.enter_context(member.held)
+            plan = member.trainer.plan  # planned once, for every member
+            members.append(member)
+        _train(members, echo)
+        return {m.seed: (m.trainer.history[-1] if m.trainer.history else {}) for m in members}
+    finally:
+        for member in members:
+            member.log.close()
+        held.close()
+        teardown(dist)
+
+
+def _open(
+    cfg: TrainConfig,
+    input_channels: int | None,
+    plan: ModelPlan | None,
+    dist: Dist,
+    resume: bool,
+    echo: Echo,
+) -> Member:
+    """One member, started or resumed (a member without ``last.pt`` starts from scratch)."""
+    named: Echo = lambda text: echo(f"seed {cfg.seed}: {text}")  # noqa: E731
+    resume = resume and (Path(cfg.out) / "last.pt").is_file()
+    held = ExitStack()
+    trainer = open_run(cfg, input_channels, plan, dist, resume, named, held)
+    log = StepLog(trainer.run, trainer.step, trainer.settings.tensorboard, dist.is_main)
+    return Member(cfg.seed, trainer, log, checkpoint.rng_state(), trainer.epoch, named, held)
+
+
+def _train(members: list[Member], echo: Echo) -> None:
+    """Epoch by epoch, each unfinished member in turn, until all have finished."""
+    start = time.perf_counter()
+
+    def eta() -> float:  # the seconds left for all members, at the rate so far
+        done = sum(m.trainer.epoch - m.started_epoch for m in members)
+        left = sum(
+            m.trainer.settings.epochs - m.trainer.epoch for m in members if not m.trainer.finished
+        )
+        return (time.perf_counter() - start) / max(done, 1) * left
+
+    while pending := [m for m in members if not m.trainer.finished]:
+        for member in pending:
+            with member.active():
+                run_epoch(member.trainer, member.log, member.echo, eta)
+    for member in members:
+        echo(f"seed {member.seed}: {done_line(member.trainer)}")
+
+
+def check_out(out: str) -> None:
+    """``--out`` of a multi-seed run must not itself be a run folder."""
+    if (Path(out) / "last.pt").is_file():
+        raise ModelError(
+            "this folder holds a single-seed run; --seeds writes one folder per seed inside --out",
+            Location(out),
+            hint="choose another --out for the multi-seed run",
+        )
