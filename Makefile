@@ -71,9 +71,9 @@ paper-quick: paper-data
 	@echo "report: build/paper-quick/report.html"
 
 paper-data: install
-	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1
+	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1 --synth-version 2
 	$(BIN)/spdnnc data targets $(PAPER_DATA)
-	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000
+	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000 --synth-version 2
 
 WEIGHTS_DATA := build/wdata2
 WFT := --loss mse+rel+ssim --lr 0.001
@@ -85,7 +85,7 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # schedule until converged (14 epochs, ~50 min) and a fifth, as the fourth, with the log-ratio
 # loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card.
 weights: install
-	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7
+	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7 --synth-version 2
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
 	BIN=$(BIN) tools/train_shipped.sh paper-gray gray $(WEIGHTS_DATA) 16 --loss mse
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-ft gray $(WEIGHTS_DATA) 10 $(WFT) \

@@ -51,8 +51,10 @@ def check_set(folder: Path) -> Path:
     """The CHECK_COUNT scenes of CHECK_SEED with their targets (rendered if missing)."""
     if not (folder / "disp_post").is_dir():
         cli = [sys.executable, "-m", "spdnn_compiler", "data"]
+        # Version 2 (seed + i streams): the check metrics in weights/*.json were made with it.
         subprocess.run([*cli, "synth", "--out", str(folder), "--count", str(CHECK_COUNT),
-                        "--seed", str(CHECK_SEED)], check=True, capture_output=True)  # fmt: skip
+                        "--seed", str(CHECK_SEED), "--synth-version", "2"],
+                       check=True, capture_output=True)  # fmt: skip
         subprocess.run([*cli, "targets", str(folder)], check=True, capture_output=True)
     return folder
 
@@ -178,7 +180,7 @@ def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
         stages.append(train_command(earlier, data))
         start = warm_start(earlier)
     return [
-        f"spdnnc data synth --out {data} --count 4400 --seed 7",
+        f"spdnnc data synth --out {data} --count 4400 --seed 7 --synth-version 2",
         f"spdnnc data targets {data}",
         *reversed(stages),
         train_command(config, data),

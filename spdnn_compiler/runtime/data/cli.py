@@ -12,7 +12,7 @@ import click
 
 from ...clitools import reports_errors
 from ...errors import DataError, Location
-from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE
+from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 
 
 def _size(ctx: click.Context, param: click.Parameter, text: str) -> tuple[int, int]:
@@ -98,7 +98,17 @@ def data_group() -> None:
     type=click.IntRange(min=0, max=MAX_SEED),
     default=0,
     show_default=True,
-    help="Seed: sample i is drawn from PCG64(seed + i); same seed, same bytes.",
+    help="Seed: sample i is drawn from its own (seed, i) stream; same seed, same bytes, and no "
+    "scene of one seed is one of another's.",
+)
+@click.option(
+    "--synth-version",
+    "version",
+    type=click.Choice([str(v) for v in SYNTH_VERSIONS]),
+    default=None,
+    help=f"Synthesiser version [default: a resumed folder's own, else {SYNTH_VERSIONS[-1]}]. 2 "
+    "reproduces folders made before version 3 byte for byte (sample i drawn from seed + i, so "
+    "nearby seeds share scenes).",
 )
 @click.option(
     "--size",
@@ -119,7 +129,13 @@ def data_group() -> None:
 @jobs_option
 @reports_errors
 def synth_command(
-    out: Path, count: int, seed: int, size: tuple[int, int], velodyne: bool, jobs: int | None
+    out: Path,
+    count: int,
+    seed: int,
+    version: str | None,
+    size: tuple[int, int],
+    velodyne: bool,
+    jobs: int | None,
 ) -> None:
     """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
     import time
@@ -128,7 +144,10 @@ def synth_command(
 
     workers = _jobs(jobs)
     start = time.perf_counter()
-    written = generate(out, count, seed, size, workers, desc="synth", velodyne=velodyne)
+    number = None if version is None else int(version)
+    written = generate(
+        out, count, seed, size, workers, desc="synth", velodyne=velodyne, version=number
+    )
     rate = count / max(time.perf_counter() - start, 1e-9)
     click.echo(
         f"{out}: {written} samples written, {count - written} already there ({rate:.1f} samples/s)"

@@ -9,3 +9,6 @@ MIN_SIZE = (16, 32)  # (H, W) of a synth render
 MAX_SIZE = (1024, 2048)  # 2 megapixels, above KITTI's 375x1242; the sensor-noise bank holds 4M
 MAX_SEED = 2**63 - 1
 MAX_DISP = 1024  # SGBM disparity range; KITTI needs up to 256
+# Versions of the synthesiser that ``data synth`` can still render (docs/data.md, "Seeds and
+# streams"), oldest first; the last is what a new folder gets.
+SYNTH_VERSIONS = (2, 3)

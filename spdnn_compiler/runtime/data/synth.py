@@ -3,8 +3,11 @@
 The folder layout (KITTI 2015 names plus ``depth/``, ``semantic/`` and ``manifest.json``) is
 spelled in layout.py and described in docs/data.md.
 
-Sample ``i`` is drawn from ``Generator(PCG64(seed + i))`` only, so a re-run of an interrupted
-``synth`` re-creates exactly the missing files (each written atomically) and skips the rest.
+Sample ``i`` is drawn only from its own stream, :func:`sample_rng` (``seed``, ``i``), so a re-run
+of an interrupted ``synth`` re-creates exactly the missing files (each written atomically) and
+skips the rest. Version 3 keys the stream by the pair (child ``i`` of ``SeedSequence(seed)``), so
+no two seeds share a scene; version 2 drew it from ``seed + i`` (294 of seed 1's 300 scenes were
+in seed 7's 4,400) and is kept to reproduce the folders made with it byte for byte.
 """
 
 from __future__ import annotations
@@ -37,17 +40,35 @@ from .io import (
 )
 from .kitti import calib_text
 from .layout import MANIFEST, SYNTH_FOLDERS, read_manifest, sample_name
-from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE
+from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 from .look import Develop, random_photo
 from .raycast import render
 from .scene import random_scene
 from .textures import textures
 from .velodyne import object_calib_text, simulated_scan
 
-VERSION = 2  # 2: randomised look, camera processing and rig (docs/data.md, "Randomisation")
+# 2: randomised look, camera processing and rig (docs/data.md, "Randomisation"), sample i drawn
+# from seed + i; 3: the same world, sample i from its own (seed, i) stream ("Seeds and streams").
+VERSION = SYNTH_VERSIONS[-1]  # what a new folder gets
+LEGACY_STREAMS = 2  # the last version whose sample i is drawn from PCG64(seed + i)
 
 
-def manifest(count: int, seed: int, rig: Rig, velodyne: bool = False) -> dict[str, Any]:
+def sample_rng(seed: int, index: int, version: int = VERSION) -> np.random.Generator:
+    """The only random stream of sample ``index`` of a ``seed``'s data set.
+
+    Version 3 on: child ``index`` of ``SeedSequence(seed)`` (numpy's spawn key, appended to the
+    seed's words after they are padded to the pool), so distinct (seed, index) pairs never share
+    a stream. Version 2: ``PCG64(seed + index)``, which scene ``index + 1`` of the seed below
+    also used.
+    """
+    if version <= LEGACY_STREAMS:
+        return np.random.Generator(np.random.PCG64(seed + index))
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(index,))))
+
+
+def manifest(
+    count: int, seed: int, rig: Rig, velodyne: bool = False, version: int = VERSION
+) -> dict[str, Any]:
     """The manifest of a synthetic data set (deterministic: same arguments, same bytes).
 
     ``calib`` is the nominal rig; each sample's own (focal, camera height, pitch) is in its
@@ -57,7 +78,7 @@ def manifest(count: int, seed: int, rig: Rig, velodyne: bool = False) -> dict[st
     extra = {"velodyne": True} if velodyne else {}
     return {
         "format": "spdnn-synth-kitti2015",
-        "version": VERSION,
+        "version": version,
         "seed": seed,
         "count": count,
         "size": [rig.height, rig.width],
@@ -80,14 +101,16 @@ def manifest(count: int, seed: int, rig: Rig, velodyne: bool = False) -> dict[st
     }
 
 
-def render_sample(index: int, seed: int, rig: Rig) -> dict[str, np.ndarray]:
+def render_sample(index: int, seed: int, rig: Rig, version: int = VERSION) -> dict[str, np.ndarray]:
     """All arrays of sample ``index``: left/right uint8 RGB, depth, disparities, labels."""
-    return render_sample_rig(index, seed, rig)[0]
+    return render_sample_rig(index, seed, rig, version)[0]
 
 
-def render_sample_rig(index: int, seed: int, rig: Rig) -> tuple[dict[str, np.ndarray], Rig]:
+def render_sample_rig(
+    index: int, seed: int, rig: Rig, version: int = VERSION
+) -> tuple[dict[str, np.ndarray], Rig]:
     """:func:`render_sample` plus the sample's own rig (random height, pitch and focal)."""
-    rng = np.random.Generator(np.random.PCG64(seed + index))
+    rng = sample_rng(seed, index, version)
     rig = rig.jittered(rng)
     scene = random_scene(rng, rig.camera_height)
     photo = random_photo(rng)
@@ -136,13 +159,16 @@ def sample_paths(root: Path, index: int, velodyne: bool = False) -> dict[str, Pa
     return paths
 
 
-def _make(args: tuple[Path, int, int, Rig, bool]) -> bool:
+Task = tuple[Path, int, int, Rig, bool, int]  # root, index, seed, rig, velodyne, version
+
+
+def _make(args: Task) -> bool:
     """Render and write sample ``index`` unless all its files exist; True if it was written."""
-    root, index, seed, rig, velodyne = args
+    root, index, seed, rig, velodyne, version = args
     paths = sample_paths(root, index, velodyne)
     if all(p.exists() for p in paths.values()):
         return False
-    arrays, own = render_sample_rig(index, seed, rig)
+    arrays, own = render_sample_rig(index, seed, rig, version)
     for folder, array in arrays.items():
         atomic_write_bytes(paths[folder], encode_png(array))
     calib = calib_text(
@@ -172,19 +198,26 @@ def generate(
     jobs: int = 1,
     desc: str | None = None,
     velodyne: bool = False,
+    version: int | None = None,
 ) -> int:
     """Write ``count`` samples into ``out``; returns how many were (re-)written.
 
     ``jobs`` worker processes (capped, see workers.py); ``desc`` labels a progress bar.
     ``velodyne``: also a simulated scan per sample (kept on when the folder already has them).
+    ``version`` of the synthesiser (SYNTH_VERSIONS); None: the folder's own when it resumes one
+    of a known version, else the latest (:data:`VERSION`).
     """
     out = Path(out)
-    _check_arguments(count, size)
+    _check_arguments(count, size, version)
     rig = Rig.kitti(*size)
     path = out / MANIFEST
-    if path.exists() and read_manifest(out).get("velodyne") is True:
+    old = read_manifest(out) if path.exists() else None
+    if old is not None and old.get("velodyne") is True:
         velodyne = True
-    wanted = manifest(count, seed, rig, velodyne)
+    if version is None:
+        known = old is not None and old.get("version") in SYNTH_VERSIONS
+        version = int(old["version"]) if old is not None and known else VERSION
+    wanted = manifest(count, seed, rig, velodyne, version)
     if not path.exists() and out.is_dir() and any(out.iterdir()):
         # Without our manifest the folder is someone else's (a real KITTI set, say): never
         # write into it, or its images would be silently replaced.
@@ -193,16 +226,15 @@ def generate(
             Location(str(out)),
             hint="give --out a new or empty folder",
         )
-    if path.exists():
-        old = read_manifest(out)
-        mine = (VERSION, seed, count, list(size))
+    if old is not None:
+        mine = (version, seed, count, list(size))
         if (old.get("version"), old.get("seed"), old.get("count"), old.get("size")) != mine:
             raise DataError(
                 f"the folder holds a different data set (version {old.get('version')}, seed "
                 f"{old.get('seed')}, count {old.get('count')}, size {old.get('size')})",
                 Location(str(path)),
-                hint="use a new --out folder, or the same --seed/--count/--size to resume (a "
-                "folder made by another version of the synthesiser cannot be resumed)",
+                hint="use a new --out folder, or the same --seed/--count/--size (and "
+                "--synth-version) to resume it",
             )
     folders = (".", *SYNTH_FOLDERS, layout.CALIB, layout.VELODYNE, layout.VELO_CALIB)
     try:
@@ -216,21 +248,24 @@ def generate(
         # of rebuilding them each.
         textures()
         _noise_bank()
-    tasks = _tasks(out, count, seed, rig, velodyne)
+    tasks = _tasks(out, count, seed, rig, velodyne, version)
     results = imap_progress(_make, tasks, jobs, desc, count, chunksize=4)
     return sum(results)
 
 
 def _tasks(
-    out: Path, count: int, seed: int, rig: Rig, velodyne: bool
-) -> Iterator[tuple[Path, int, int, Rig, bool]]:
+    out: Path, count: int, seed: int, rig: Rig, velodyne: bool, version: int
+) -> Iterator[Task]:
     """The work items of :func:`generate`, made as they are consumed (never all at once)."""
     for index in range(count):
-        yield out, index, seed, rig, velodyne
+        yield out, index, seed, rig, velodyne, version
 
 
-def _check_arguments(count: int, size: tuple[int, int]) -> None:
-    """ValueError for a count or size outside the supported range (the CLI checks them first)."""
+def _check_arguments(count: int, size: tuple[int, int], version: int | None) -> None:
+    """ValueError for a count, size or version outside the supported range (the CLI checks
+    them first)."""
+    if version is not None and version not in SYNTH_VERSIONS:
+        raise ValueError(f"version must be one of {SYNTH_VERSIONS}, got {version}")
     if not 1 <= count <= MAX_COUNT:
         raise ValueError(f"count must be from 1 to {MAX_COUNT:,}, got {count}")
     (h_lo, w_lo), (h_hi, w_hi) = MIN_SIZE, MAX_SIZE
@@ -238,4 +273,12 @@ def _check_arguments(count: int, size: tuple[int, int]) -> None:
         raise ValueError(f"size must be from {h_lo}x{w_lo} to {h_hi}x{w_hi}, got {size}")
 
 
-__all__ = ["generate", "manifest", "render_sample", "render_sample_rig", "sample_paths"]
+__all__ = [
+    "VERSION",
+    "generate",
+    "manifest",
+    "render_sample",
+    "render_sample_rig",
+    "sample_paths",
+    "sample_rng",
+]
