@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	# torch first and pinned: a bare 'torch' would pull a multi-GB CUDA build.
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[runtime,onnx,openvino,tensorboard,test,dev]'
+	$(PY) -m pip install -q -e '.[runtime,onnx,openvino,tensorboard,cluster,test,dev]'
 	touch $(STAMP)
 
 graphviz:

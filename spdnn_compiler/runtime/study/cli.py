@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import click
 
 from ...clitools import reports_errors
 from ..options import device_option, echo, set_threads, threads_option
+from .studyfile import CLUSTER_PATTERN
 
 
 def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[int, ...] | None:
@@ -22,6 +24,13 @@ def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tup
     if not 1 <= len(seeds) <= 16 or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise click.BadParameter("1 to 16 distinct seeds >= 0", ctx, param)
     return seeds
+
+
+def _cluster(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """``--cluster ADDRESS``: printable ASCII without spaces, at most 200 characters."""
+    if value is not None and not re.fullmatch(CLUSTER_PATTERN, value):
+        raise click.BadParameter("expected tcp://HOST:PORT, local:N or none", ctx, param)
+    return value
 
 
 @click.group("experiment")
@@ -70,6 +79,14 @@ def experiment_group() -> None:
     help="The same study sized to minutes, to try it out: its first seed, at most 2 epochs "
     "per run and 64 training samples (--limit, --seeds and --epochs still apply).",
 )
+@click.option(
+    "--cluster",
+    callback=_cluster,
+    metavar="ADDRESS",
+    help="Train the runs as tasks on a Dask cluster: tcp://HOST:8786 (dask scheduler), local:N "
+    "(N worker processes here) or none; wins over the study file's cluster:. The data and "
+    "study folders must be at the same paths on every worker (docs/study.md).",
+)
 @device_option
 @threads_option
 @reports_errors
@@ -84,6 +101,7 @@ def experiment_run_command(
     seg_data: str | None,
     rerun_changed: bool,
     quick: bool,
+    cluster: str | None,
     device: str,
     threads: int | None,
 ) -> None:
@@ -98,7 +116,7 @@ def experiment_run_command(
 
     set_threads(threads)
     options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed,
-                           seg_data, quick)  # fmt: skip
+                           seg_data, quick, cluster)  # fmt: skip
     try:
         with interrupt.catching():
             run_study(study, data, out, options, echo)

@@ -23,7 +23,7 @@ import platform
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -42,6 +42,9 @@ from .runs import (
     warm_seed,
 )
 from .studyfile import QUICK_LIMIT, Study, read_study
+
+if TYPE_CHECKING:
+    from .cluster import Cluster
 
 
 def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[str, Method]:
@@ -104,8 +107,10 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     refuse_aliases(Path(out), [Path(path), Path(data), *specs], "study folder")
     if opts.seg_data:
         refuse_aliases(Path(out), [Path(opts.seg_data)], "study folder")
-    with folder_lock(out, "study folder"):
-        return _run_study(path, data, out, opts, echo)
+    from .cluster import session
+
+    with folder_lock(out, "study folder"), session(opts.cluster, study.cluster) as cluster:
+        return _run_study(path, data, out, opts, echo, cluster)
 
 
 REPORT_SUFFIXES = (".html", ".htm")
@@ -134,10 +139,12 @@ def check_report_output(study_dir: Path, output: Path) -> None:
         )
 
 
-def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) -> StudyResults:
+def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo,
+               cluster: Cluster | None = None) -> StudyResults:  # fmt: skip
     from . import baselines, measures
     from .ablation_runs import run_ablation
     from .claims import study_claims
+    from .cluster import train_on_cluster
     from .examples import examples
     from .tables import render_tables
 
@@ -154,6 +161,8 @@ def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) -
     if study.predicted:
         job, segmenter = _with_labels(job, base, path)
     seeds = opts.seeds or tuple(study.seeds)
+    if cluster is not None:  # the trainings as tasks there; without, each is trained below
+        train_on_cluster(cluster, job, specs, seeds, wide_spec)
     runs = study_runs(job, specs, seeds)
     size = _size(job, runs)
     echo("baselines, stereo matching and examples")

@@ -79,6 +79,11 @@ class Segmenter(_Strict):
     epochs: int | None = Field(None, ge=1, le=100_000)  # default: the study's
 
 
+# A Dask scheduler's address (tcp://HOST:PORT), local[:N] or none: printable ASCII, no spaces.
+CLUSTER_PATTERN = r"^[!-~]{1,200}$"
+ClusterAddress = Annotated[str, Field(pattern=CLUSTER_PATTERN)]
+
+
 class Study(_Strict):
     """The whole study file."""
 
@@ -93,6 +98,7 @@ class Study(_Strict):
     examples: int = Field(3, ge=0, le=16)
     seg: Literal["exact", "predicted"] = "exact"  # the labels gray+seg runs see
     segmenter: Segmenter | None = None
+    cluster: ClusterAddress | None = None  # a Dask scheduler for the trainings (cluster.py)
 
     @model_validator(mode="after")
     def _names(self) -> Study:

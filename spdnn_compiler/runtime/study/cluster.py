@@ -1,0 +1,355 @@
+"""``spdnnc experiment run --cluster ADDRESS``: a study's trainings as tasks on a Dask cluster.
+
+The study's training runs are independent but for a few orderings (a warm start after its
+parts, a compute-matched part after the merged run whose FLOPs it is given). :func:`plan` lists
+them as :class:`RunTask` objects, each naming the tasks it waits for; :func:`train_on_cluster` hands
+them to Dask distributed (futures with those dependencies), waits, and returns. The runner then
+goes through the study as it always does: every run folder is finished and unchanged, so it is
+reused, and ``results.json`` is assembled by the same code from the same ``eval.json`` files as
+the sequential study's. Whatever the plan did not train (the segmenter, the examples, the
+baselines, the voting, the step timing) is done on the client, as before.
+
+Each task runs :func:`.runs.train_and_eval` on a worker, in the study folder at its own path:
+the data folder and the study folder are shared (the same path on every worker). Before a task
+starts, the worker checks that it sees the client's study folder (a token the client wrote
+there) and the client's data (:func:`..data.fingerprint.data_fingerprint`), and refuses
+otherwise. A run interrupted anywhere resumes, cluster or not, as a sequential study's run
+does. Each worker prints its runs' progress, prefixed with its host and process id.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import secrets
+import socket
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+from ...errors import DataError, Location, ToolError
+from ...fileio import write_atomic
+from ..data.fingerprint import data_fingerprint
+from .ablation_runs import compute_matched
+from .results import SeedResult
+from .runs import (
+    Echo,
+    Job,
+    method_of,
+    parts_of,
+    read_eval,
+    train_and_eval,
+    warm_seed,
+)
+from .studyfile import RunSpec
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
+
+NONE = "none"  # --cluster none: train here, whatever the study file says
+LOCAL = "local"  # --cluster local[:N]: N worker processes on this machine (LocalCluster)
+CONNECT_TIMEOUT_S = 20.0  # to reach the scheduler, and for its first worker to be there
+TOKEN = ".spdnnc-cluster"  # in the study folder while tasks run: the workers' proof they see it
+INSTALL_HINT = "pip install -e '.[cluster]' in the checkout (or pip install 'distributed>=2024.1')"
+START_HINT = (
+    "start a scheduler with `dask scheduler` (it prints its address, tcp://HOST:8786) and "
+    "workers with `dask worker tcp://HOST:8786 --nthreads 1`; or pass --cluster local:N for N "
+    "worker processes here, or --cluster none to train without a cluster"
+)
+SHARE_HINT = (
+    "every worker must see the data and study folders at the client's paths (a shared disk; "
+    "a copy of the data made with rsync -a keeps the modification times its fingerprint reads)"
+)
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One task: one arm's trainings for a group of seeds, each in ``home/seed<k>``.
+
+    ``train``: :func:`.runs.train_and_eval` of ``specs`` merged; ``warm``: the merged model of
+    ``specs`` from the parts under ``parts`` (:func:`.runs.warm_seed`); ``compute``: the part
+    named ``part`` given the training FLOPs of the merged run of ``specs``
+    (:func:`.ablation_runs.compute_matched`). ``after``: the indices of the tasks to finish
+    first.
+    """
+
+    kind: Literal["train", "warm", "compute"]
+    run: RunSpec
+    specs: tuple[tuple[str, str], ...]  # (spec name, spec path)
+    home: str  # relative to the study root
+    seeds: tuple[int, ...]
+    parts: str | None = None
+    part: str | None = None
+    after: tuple[int, ...] = ()
+
+    @property
+    def folders(self) -> list[str]:
+        return [f"{self.home}/seed{seed}" for seed in self.seeds]
+
+
+@dataclass(frozen=True)
+class Check:
+    """What a worker compares with its own view before a task starts."""
+
+    token: str
+    version: str
+
+
+class _Plan:
+    def __init__(self) -> None:
+        self.tasks: list[RunTask] = []
+
+    def add(self, task: RunTask) -> int:
+        self.tasks.append(task)
+        return len(self.tasks) - 1
+
+    def warm(self, run: RunSpec, specs: tuple[tuple[str, str], ...], home: str, parts: str,
+             seed: int) -> int:  # fmt: skip
+        """Each spec alone, then the merged model warm-started from them."""
+        after = tuple(self.add(RunTask("train", run, (s,), f"{parts}/{s[0]}", (seed,)))
+                      for s in specs)  # fmt: skip
+        return self.add(RunTask("warm", run, specs, home, (seed,), parts=parts, after=after))
+
+
+def plan(job: Job, specs: dict[str, str], seeds: tuple[int, ...],
+         wide: tuple[str, str] | None = None) -> list[RunTask]:  # fmt: skip
+    """Every training of the study (runs, and with --ablation the ablation's), one task per arm
+    and seed, in the folders :func:`.runner.study_runs` and :func:`.ablation_runs.run_ablation`
+    give them."""
+    out, pairs = _Plan(), tuple(specs.items())
+    merged: dict[tuple[str, int], int] = {}
+    for run in job.study.runs:
+        home = f"runs/{run.name}"
+        for seed in seeds:
+            merged[run.name, seed] = (
+                out.warm(run, pairs, home, f"{home}/parts", seed) if run.kind == "warm"
+                else out.add(RunTask("train", run, pairs, home, (seed,)))
+            )  # fmt: skip
+    ablation = job.study.ablation
+    if not job.opts.ablation or ablation is None:
+        return out.tasks
+    run = next(r for r in job.study.runs if r.name == ablation.run)
+    for seed in seeds:
+        out.warm(run, pairs, "ablation/warm", "ablation/parts", seed)
+        if wide is not None and (ablation.wide_seeds is None or seed in ablation.wide_seeds):
+            out.add(RunTask("train", run, (wide,), f"ablation/wide/{wide[0]}", (seed,)))
+    matched = ablation.compute_matched
+    if matched is None:
+        return out.tasks
+    for seed in matched.seeds if matched.seeds is not None else seeds:
+        if (run.name, seed) not in merged:  # as compute_matched: only the seeds the run has
+            continue
+        for name in specs:
+            out.add(RunTask("compute", run, pairs, f"ablation/compute/{name}", (seed,),
+                            part=name, after=(merged[run.name, seed],)))  # fmt: skip
+    return out.tasks
+
+
+def run_task(job: Job, task: RunTask, check: Check, *_after: object) -> list[str]:
+    """A task on a worker (one at a time per worker process: torch's threads are global)."""
+    from ..options import set_threads
+
+    with _ONE_AT_A_TIME:
+        check_worker(job, check)
+        set_threads(job.opts.threads)
+        job = replace(job, echo=_worker_echo)
+        for seed in task.seeds:
+            _train_seed(job, task, seed)
+    return task.folders
+
+
+_ONE_AT_A_TIME = threading.Lock()
+
+
+def _train_seed(job: Job, task: RunTask, seed: int) -> SeedResult:
+    specs = dict(task.specs)
+    folder = job.root / task.home / f"seed{seed}"
+    if task.kind == "warm":
+        assert task.parts is not None
+        parts = parts_of(job, specs, task.run, job.root / task.parts, seed)
+        return warm_seed(job, specs, task.run, parts, job.root / task.home, seed)
+    if task.kind == "compute":  # the ablation's own rule, on one part and one seed
+        assert task.part is not None
+        home = job.root / "runs" / task.run.name / f"seed{seed}" / "eval.json"
+        merged = method_of(job.study, task.run, task.run.kind,
+                           {str(seed): SeedResult.model_validate(read_eval(home))},
+                           list(specs.values()))  # fmt: skip
+        methods, _ = compute_matched(job, {task.part: specs[task.part]}, merged, task.run, (seed,))
+        return methods[task.part].seeds[str(seed)]
+    return train_and_eval(job, list(specs.values()), task.run, folder, seed)
+
+
+def check_worker(job: Job, check: Check) -> None:
+    """Refuse a task on a worker that does not see the client's study folder and data."""
+    from ... import __version__
+
+    host = socket.gethostname()
+    if __version__ != check.version:
+        raise ToolError(f"worker {host} runs spdnnc {__version__}, the client {check.version}",
+                        hint="install the same spdnnc on every worker")  # fmt: skip
+    try:
+        token = (job.root / TOKEN).read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError):
+        token = None
+    if token != check.token:
+        raise DataError(f"worker {host} does not see the client's study folder",
+                        Location(str(job.root)), hint=SHARE_HINT)  # fmt: skip
+    sources = [(job.data, job.fingerprint)]
+    if job.labels is not None:
+        sources.append((job.labels.data, job.labels.fingerprint))
+    for data, fingerprint in sources:
+        if data_fingerprint(data) != fingerprint:
+            raise DataError(
+                f"the data folder on worker {host} is not the client's (its fingerprint differs)",
+                Location(data),
+                hint=SHARE_HINT,
+            )
+
+
+def _worker_echo(message: str) -> None:
+    print(f"[{socket.gethostname()}:{os.getpid()}] {message}", flush=True)
+
+
+def cluster_address(option: str | None, in_file: str | None) -> str | None:
+    """The cluster to use: the command line's ``--cluster`` wins over the study file's
+    ``cluster:``; ``none`` (or neither) trains here."""
+    address = option or in_file
+    return None if address is None or address == NONE else address
+
+
+def _local_workers(address: str) -> int | None:
+    """N of ``local:N`` (``local``: 2), or None when the address is not a local one."""
+    if address != LOCAL and not address.startswith(f"{LOCAL}:"):
+        return None
+    count = address.partition(":")[2] or "2"
+    if not count.isdigit() or not 1 <= int(count) <= 256:
+        raise ToolError(f"--cluster {address[:40]}: expected local:N with N from 1 to 256")
+    return int(count)
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """A Dask client with at least one worker, and the address it was reached at."""
+
+    client: Client
+    address: str
+
+
+@contextmanager
+def session(option: str | None, in_file: str | None) -> Iterator[Cluster | None]:
+    """The cluster the study names (:func:`cluster_address`), connected for the block; None
+    when it names none. Connected before anything is trained, so a wrong address fails fast."""
+    address = cluster_address(option, in_file)
+    if address is None:
+        yield None
+        return
+    with connected(address) as client:
+        yield Cluster(client, address)
+
+
+@contextmanager
+def connected(address: str, timeout: float | None = None) -> Iterator[Client]:
+    """A Dask client of the scheduler at ``address`` (or of a LocalCluster started here for
+    ``local:N``) with at least one worker; ToolError within ``timeout`` s (default
+    :data:`CONNECT_TIMEOUT_S`) when there is none."""
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
+    count = _local_workers(address)
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ToolError("--cluster needs Dask distributed, which is not installed",
+                        hint=INSTALL_HINT) from None  # fmt: skip
+    if count is not None:
+        with _local(count) as client:
+            yield client
+        return
+    try:
+        client = Client(address, timeout=timeout, set_as_default=False)
+    except Exception as exc:  # a refused, unroutable or foreign peer: Dask's errors vary
+        raise ToolError(f"cannot reach a Dask scheduler at {address[:200]} ({exc})"[:400],
+                        hint=START_HINT) from None  # fmt: skip
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise ToolError(f"the Dask scheduler at {address[:200]} has no workers (waited "
+                            f"{timeout:g} s)", hint=START_HINT) from None  # fmt: skip
+        yield client
+
+
+@contextmanager
+def _local(count: int) -> Iterator[Client]:
+    """``count`` worker processes here, one thread each, non-daemonic (a run's DataLoader
+    workers are processes). Closing them after their work may outlast the nanny's grace on a
+    loaded machine; its "still alive, killing" warning is then only noise, so it is muted."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.worker.daemon": False}):
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                               dashboard_address=None)  # fmt: skip
+    nanny = logging.getLogger("distributed.nanny")
+    try:
+        with Client(cluster, set_as_default=False) as client:
+            yield client
+    finally:
+        level = nanny.level
+        nanny.setLevel(logging.ERROR)
+        try:
+            cluster.close()
+        finally:
+            nanny.setLevel(level)
+
+
+def train_on_cluster(cluster: Cluster, job: Job, specs: dict[str, str], seeds: tuple[int, ...],
+                     wide: tuple[str, str] | None) -> None:  # fmt: skip
+    """Every training of :func:`plan` as tasks on ``cluster``; returns when all have finished
+    (the runner then reuses each run folder), raises the first task's error."""
+    from ... import __version__
+
+    tasks = plan(job, specs, seeds, wide)
+    with _token(job.root) as token:
+        workers = len(cluster.client.nthreads())
+        job.echo(f"cluster {cluster.address}: {len(tasks)} training tasks, {workers} workers")
+        _gather(cluster.client, job, tasks, Check(token, __version__), job.echo)
+
+
+@contextmanager
+def _token(root: Path) -> Iterator[str]:
+    token = secrets.token_hex(16)
+    write_atomic(root / TOKEN, token + "\n")
+    try:
+        yield token
+    finally:
+        with suppress(OSError):
+            (root / TOKEN).unlink()
+
+
+def _gather(client: Client, job: Job, tasks: list[RunTask], check: Check, echo: Echo) -> None:
+    """Submit the tasks (each after those it names), report each as it finishes, and raise the
+    first error; on any error or Ctrl-C, cancel what has not finished."""
+    from distributed import KilledWorker, as_completed
+
+    futures: list[Future] = []
+    tag = secrets.token_hex(4)
+    for i, task in enumerate(tasks):
+        after = [futures[j] for j in task.after]
+        futures.append(client.submit(run_task, job, task, check, *after, pure=False,
+                                     key=f"spdnnc-{tag}-{i}-{task.home}"))  # fmt: skip
+    done = 0
+    try:
+        for future in as_completed(futures, loop=client.loop):
+            try:
+                folders = future.result()
+            except KilledWorker as exc:
+                raise ToolError(f"a worker died while training ({exc})"[:400],
+                                hint="see the worker's log; the same command resumes the run"
+                                ) from None  # fmt: skip
+            done += 1
+            echo(f"cluster: {done}/{len(tasks)} done: {', '.join(folders)}")
+    except BaseException:
+        client.cancel(futures, force=True)
+        raise
