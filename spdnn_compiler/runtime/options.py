@@ -20,6 +20,8 @@ import click
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
+from .model.config import RECIPES, Device, Recipe
+
 F = Callable[..., Any]
 
 
@@ -93,8 +95,6 @@ def _click_type(info: FieldInfo) -> Any:
 
 
 def _shown(name: str, default: Any) -> str:
-    from .model.config import RECIPES, Recipe
-
     if isinstance(default, enum.Enum):
         return str(default.value)
     if default is None:
@@ -138,8 +138,8 @@ threads_option = click.option(
 )
 device_option = click.option(
     "--device",
-    type=click.Choice(["cpu", "cuda", "auto"]),
-    default="auto",
+    type=click.Choice([d.value for d in Device]),
+    default=Device.AUTO.value,
     show_default=True,
     help="Where to run: cpu, cuda, or auto (CUDA when available).",
 )
@@ -150,21 +150,6 @@ def json_option(help_text: str) -> Callable[[F], F]:
     return click.option("--json", "json_path", type=click.Path(dir_okay=False), help=help_text)
 
 
-engine_option = click.option(
-    "--engine",
-    type=click.Choice(["torch", "onnxruntime", "openvino", "auto"]),
-    default="auto",
-    show_default=True,
-    help="Inference engine; auto: the fastest installed (openvino, onnxruntime, torch; "
-    "torch on CUDA).",
-)
-precision_option = click.option(
-    "--precision",
-    type=click.Choice(["fp32", "bf16"]),
-    default="fp32",
-    show_default=True,
-    help="Inference precision; bf16 only on CPUs with AMX or AVX-512 BF16 (or bf16 GPUs).",
-)
 random_weights_option = click.option(
     "--random-weights",
     is_flag=True,
@@ -195,11 +180,3 @@ def parse_batches(ctx: click.Context, param: click.Parameter, value: str) -> tup
     if not batches or any(not 1 <= b <= 1024 for b in batches):
         raise click.BadParameter("batch sizes must be 1 to 1024", ctx, param)
     return batches
-
-
-def parse_precisions(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
-    """``--precision fp32,bf16``."""
-    found = tuple(v.strip() for v in value.split(",") if v.strip())
-    if not found or any(v not in ("fp32", "bf16") for v in found):
-        raise click.BadParameter("expected fp32, bf16 or fp32,bf16", ctx, param)
-    return found

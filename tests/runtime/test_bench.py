@@ -300,7 +300,7 @@ def test_bench_refuses_a_size_the_model_cannot_take(paper: Loaded) -> None:
 def test_a_backend_that_disagrees_is_an_error(
     tiny: Loaded, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from spdnn_compiler.runtime.infer import engines
+    from spdnn_compiler.runtime.infer.engines import torch_engine
 
     def broken(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module:
         wrong = fold.fold_batchnorm(model)
@@ -308,7 +308,7 @@ def test_a_backend_that_disagrees_is_an_error(
             wrong.output_3C[0].bias.add_(1.0)
         return wrong
 
-    monkeypatch.setattr(engines, "rewrite", broken)
+    monkeypatch.setattr(torch_engine, "rewrite", broken)
     with pytest.raises(ModelError, match="the torch engine disagrees with torch by"):
         bench.bench(
             tiny.model,
@@ -355,11 +355,12 @@ def test_the_folded_backend_model(tiny: Loaded) -> None:
 
 
 def test_split_concat_convs_keeps_the_paper_models_output(paper: Loaded) -> None:
-    from spdnn_compiler.runtime.infer import engines, split
+    from spdnn_compiler.runtime.infer import split
+    from spdnn_compiler.runtime.infer.engines import common
 
     model = trained_looking(paper.model, seed=5)
     x = torch.rand(2, 1, 80, 264, generator=torch.Generator().manual_seed(3))
-    rewritten = engines.rewrite(model, 1, (80, 264))
+    rewritten = common.rewrite(model, 1, (80, 264))
     kinds = [m for m in rewritten.modules() if isinstance(m, split.SplitConv)]
     assert [len(m.parts) for m in kinds] == [4, 4]  # N (64 -> 16) and O (64 -> 16); not output
     assert str(rewritten.code).count("torch.cat(") == 1  # only the output conv's 32 channels

@@ -10,6 +10,9 @@ from torch import nn
 
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.infer import engines
+from spdnn_compiler.runtime.infer.engines.base import Engine
+from spdnn_compiler.runtime.infer.engines.common import finite
+from spdnn_compiler.runtime.infer.engines.factory import make_engine
 from spdnn_compiler.runtime.model.device import bf16_is_fast, pick_device
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 
@@ -36,17 +39,17 @@ def _installed(name: str) -> object:
 
 
 @pytest.fixture(scope="module")
-def built(tiny: Loaded) -> dict[tuple[str, str], engines.Engine]:
+def built(tiny: Loaded) -> dict[tuple[str, str], Engine]:
     """Each engine built once (ONNX export is the slow part)."""
     return {}
 
 
 def _engine(
-    built: dict[tuple[str, str], engines.Engine], tiny: Loaded, name: str, precision: str
-) -> engines.Engine:
+    built: dict[tuple[str, str], Engine], tiny: Loaded, name: str, precision: str
+) -> Engine:
     key = (name, precision)
     if key not in built:
-        built[key] = engines.make_engine(tiny.model, 1, tiny.size, name, precision, "cpu", 1)
+        built[key] = make_engine(tiny.model, 1, tiny.size, name, precision, "cpu", 1)
     return built[key]
 
 
@@ -57,7 +60,7 @@ def _reference(tiny: Loaded, x: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("name", [_installed(n) for n in engines.ENGINES])
 def test_each_engine_agrees_with_torch_in_fp32(
-    built: dict[tuple[str, str], engines.Engine], tiny: Loaded, name: str
+    built: dict[tuple[str, str], Engine], tiny: Loaded, name: str
 ) -> None:
     engine = _engine(built, tiny, name, "fp32")
     assert engine.name == name and engine.precision == "fp32"
@@ -76,7 +79,7 @@ def test_each_engine_agrees_with_torch_in_fp32(
 
 @pytest.mark.skipif(not engines.installed("openvino"), reason="openvino is not installed")
 def test_openvino_states_f32_and_threads(
-    built: dict[tuple[str, str], engines.Engine], tiny: Loaded
+    built: dict[tuple[str, str], Engine], tiny: Loaded
 ) -> None:
     engine = _engine(built, tiny, "openvino", "fp32")
     engine(np.zeros((1, 1, 16, 32), np.float32))
@@ -92,7 +95,7 @@ def test_openvino_states_f32_and_threads(
 @pytest.mark.skipif(not BF16, reason="this CPU has neither AMX nor AVX-512 BF16")
 @pytest.mark.parametrize("name", ["torch", _installed("openvino")])
 def test_bf16_is_close_to_fp32(
-    built: dict[tuple[str, str], engines.Engine], tiny: Loaded, name: str
+    built: dict[tuple[str, str], Engine], tiny: Loaded, name: str
 ) -> None:
     engine = _engine(built, tiny, name, "bf16")
     x = np.random.default_rng(2).random((2, 1, 16, 32), dtype=np.float32)
@@ -103,7 +106,7 @@ def test_bf16_is_close_to_fp32(
 @pytest.mark.skipif(BF16, reason="this CPU has fast bf16, so bf16 is not refused")
 def test_bf16_is_refused_where_the_cpu_lacks_it(tiny: Loaded) -> None:
     with pytest.raises(ModelError, match="needs fast bf16 hardware"):
-        engines.make_engine(tiny.model, 1, tiny.size, "torch", "bf16")
+        make_engine(tiny.model, 1, tiny.size, "torch", "bf16")
 
 
 def test_bf16_refusal_message(monkeypatch: pytest.MonkeyPatch, tiny: Loaded) -> None:
@@ -111,7 +114,7 @@ def test_bf16_refusal_message(monkeypatch: pytest.MonkeyPatch, tiny: Loaded) -> 
 
     monkeypatch.setattr(device, "bf16_is_fast", lambda device: False)
     with pytest.raises(ModelError, match="this CPU has neither AMX nor AVX-512 BF16"):
-        engines.make_engine(tiny.model, 1, tiny.size, "torch", "bf16")
+        make_engine(tiny.model, 1, tiny.size, "torch", "bf16")
 
 
 def test_auto_picks_the_fastest_installed(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -148,9 +151,9 @@ def test_cuda_without_a_device_is_refused() -> None:
 
 def test_a_non_finite_output_is_refused() -> None:
     with pytest.raises(ModelError, match="1 non-finite value"):
-        engines.finite(np.array([0.5, np.nan], np.float32), "x.png")
+        finite(np.array([0.5, np.nan], np.float32), "x.png")
     out = np.array([0.5, 0.25], np.float32)
-    assert engines.finite(out, "x.png") is out
+    assert finite(out, "x.png") is out
 
 
 def test_no_page_fault_tax_per_forward() -> None:
@@ -159,7 +162,7 @@ def test_no_page_fault_tax_per_forward() -> None:
 
     paper = Path(__file__).resolve().parents[2] / "generated" / "model.py"
     loaded = load_for_inference([str(paper)])  # 1.4 MB activations: glibc would unmap them
-    engine = engines.make_engine(loaded.model, 1, loaded.size, "torch", "fp32", "cpu", 1)
+    engine = make_engine(loaded.model, 1, loaded.size, "torch", "fp32", "cpu", 1)
     x = np.random.default_rng(0).random((1, 1, 80, 264), dtype=np.float32)
     engine(x), engine(x)  # warm-up
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -167,3 +170,44 @@ def test_no_page_fault_tax_per_forward() -> None:
         engine(x)
     per_forward = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 3
     assert per_forward < 1000  # without keep_heap: ~6,900 page faults per forward
+
+
+class _Offset(Engine):
+    """A test engine: eager torch plus a constant (so the agreement check has something to see)."""
+
+    name = "offset"
+
+    def __init__(self, model: nn.Module, offset: float) -> None:
+        super().__init__("fp32", None)
+        self.model, self.offset = model, offset
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return self.model(torch.from_numpy(x)).numpy() + self.offset
+
+
+def test_a_new_engine_is_one_module_and_one_registry_line(
+    monkeypatch: pytest.MonkeyPatch, tiny: Loaded
+) -> None:
+    import sys
+    import types
+
+    for offset, agrees in ((0.0, True), (1e-3, False)):
+        module = types.ModuleType(f"{engines.__name__}.offset_engine")
+        module.build = lambda model, *rest, offset=offset: _Offset(model, offset)  # type: ignore[attr-defined]
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+        offset_kind = engines.EngineKind("Offset", "", False, False, ("offset",))
+        monkeypatch.setattr(engines, "ENGINES", {"offset": offset_kind, **engines.ENGINES})
+        monkeypatch.setattr(engines, "installed", lambda name: name in ("offset", "torch"))
+        cpu = torch.device("cpu")
+        assert engines.pick("offset", cpu) == "offset"
+        assert engines.pick("auto", cpu) == "offset"  # the registry's order: installed, first
+        assert engines.pick("auto", cpu, "bf16") == "torch"  # it has no bf16
+        if agrees:
+            engine = make_engine(tiny.model, 1, tiny.size, "offset", "fp32", "cpu")
+            x = np.random.default_rng(0).random((2, 1, *tiny.size), dtype=np.float32)
+            np.testing.assert_array_equal(engine(x), _reference(tiny, x))
+        else:  # checked against eager torch like every engine
+            with pytest.raises(ModelError, match="the offset engine disagrees with torch by 0.001"):
+                make_engine(tiny.model, 1, tiny.size, "offset", "fp32", "cpu")
+        monkeypatch.undo()

@@ -17,7 +17,8 @@ from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.data.colour import colour_depth, depth_range, lut
 from spdnn_compiler.runtime.data.io import read_png16
 from spdnn_compiler.runtime.infer import predict
-from spdnn_compiler.runtime.infer.engines import Engine, make_engine
+from spdnn_compiler.runtime.infer.engines.base import Engine
+from spdnn_compiler.runtime.infer.engines.factory import make_engine
 from spdnn_compiler.runtime.model.load import load_for_inference
 
 

@@ -8,13 +8,13 @@ matmul rate; each record has its best and median time and the spread of its repe
 given when a spread exceeds 20 % or the load exceeds the thread count. ``clock="cpu"`` times one
 thread by the process's CPU time, which neighbours on a shared machine disturb far less.
 
-Backends: "eager" (the model as written); "folded" (:func:`.engines.rewrite`: batch norm folded
-into the convs, convs over a concatenation split into sums, 1-2 output convs as tap sums,
-channels-last; :class:`.engines.TorchEngine`); "compile" (``torch.compile``
-of the folded model, frozen weights); "onnxruntime" and "openvino" (:mod:`.engines`). Each is
-checked against eager (1e-4 in fp32; bf16 records carry their difference). A training step
-counts 3 times the forward FLOPs. The runners are :mod:`.bench_runners`; this module runs the
-rounds and writes the records, their goals and warnings.
+Backends: "eager" (the model as written); "folded" (:func:`.engines.common.rewrite`: batch norm
+folded into the convs, convs over a concatenation split into sums, 1-2 output convs as tap sums,
+channels-last; :class:`.engines.torch_engine.TorchEngine`); "compile" (``torch.compile`` of the
+folded model, frozen weights); "onnxruntime" and "openvino" (:mod:`.engines`). Each is checked
+against eager (1e-4 in fp32; bf16 records carry their difference). A training step counts 3
+times the forward FLOPs. The runners are :mod:`.bench_runners`; this module runs the rounds and
+writes the records, their goals and warnings.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from torch import nn
 
 from ...errors import ModelError
 from ..model.device import resolve_precision
-from . import benchinfo, engines
+from . import benchinfo
 from .bench_runners import (
     MATMUL_SIZE,
     TOLERANCE,
@@ -45,6 +45,8 @@ from .bench_runners import (
     train_runner,
 )
 from .benchinfo import count_flops, format_table, model_flops, spec_flops
+from .engines.common import keep_heap
+from .options import Clock
 
 __all__ = [
     "ALIASES",
@@ -72,7 +74,7 @@ __all__ = [
 BACKENDS = ("eager", "folded", "compile", "onnxruntime", "openvino")
 ALIASES = {"onnx": "onnxruntime"}
 SPREAD_WARNING = 0.20
-CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+CLOCKS = {Clock.WALL.value: time.perf_counter, Clock.CPU.value: time.process_time}
 
 
 def _check_arguments(
@@ -162,7 +164,7 @@ def bench(
     _check_model(model, channels, size, own_size or size, batches)
     per_sample = flops if flops is not None else count_flops(model, channels, size)
     plan = _plan(wanted, precisions, say)
-    engines.keep_heap()  # as predict and eval run: no page-fault tax on each call
+    keep_heap()  # as predict and eval run: no page-fault tax on each call
     load_before, tick = benchinfo.load_average(), CLOCKS[clock]
     with torch_threads(threads) as used:
         items = prepare(model, channels, size, plan, batches, used, per_sample, say)

@@ -21,8 +21,10 @@ from torch.nn import functional as F
 
 from ...errors import ModelError
 from . import engines
+from .engines import common
+from .engines.factory import make_engine
 
-TOLERANCE = engines.TOLERANCE
+TOLERANCE = common.TOLERANCE
 MATMUL_SIZE = 2048
 Runner = Callable[[], object]
 
@@ -112,7 +114,7 @@ def engine_runner(
     if name == "compile":
         return _compiled(model, precision), {"engine": "torch.compile", "precision": precision}
     engine_name = "torch" if name == "folded" else name
-    engine = engines.make_engine(
+    engine = make_engine(
         model, channels, size, engine_name, precision, "cpu", threads, streaming=False
     )
 

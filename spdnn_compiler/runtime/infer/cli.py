@@ -12,32 +12,46 @@ import click
 
 from ...clitools import reports_errors
 from ...errors import printable
+from ..data.colour import RANGES
+from ..data.layout import SPLITS
 from ..options import (
     device_option,
     echo,
-    engine_option,
     json_option,
     model_file_option,
     parse_batches,
-    parse_precisions,
     parse_size,
-    precision_option,
     random_weights_option,
     set_threads,
     threads_option,
 )
+from .engines import CHOICES, ENGINES
+from .options import (
+    Clock,
+    Crop,
+    DepthFormat,
+    Fit,
+    Truth,
+    Upsample,
+    choice,
+    engine_option,
+    parse_precisions,
+    precision_option,
+)
+
+ALL = "all"  # spdnnc bench --engine all: every registered engine
 
 
 @click.command("eval")
-@click.argument("checkpoint", required=False, type=click.Path(dir_okay=False))
+@click.argument("checkpoint", required=False, type=click.Path())  # or a shipped name
 @click.option("--data", type=click.Path(file_okay=False), help="Data folder to evaluate on.")
 @click.option(
-    "--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True
+    "--split", type=click.Choice(SPLITS), default="test", show_default=True
 )
 @click.option(
     "--truth",
-    type=click.Choice(["exact", "lidar", "stereo"]),
-    default="exact",
+    type=choice(Truth),
+    default=Truth.EXACT.value,
     show_default=True,
     help="Ground truth: exact depth, the LIDAR-like sparse depth, "
     "or the post-processed stereo target.",
@@ -63,7 +77,7 @@ from ..options import (
 )
 @click.option(
     "--crop",
-    type=click.Choice(["garg", "eigen"]),
+    type=choice(Crop),
     default=None,
     help="With --pred: score only the Garg or Eigen crop of each map (monodepth2's fractions).",
 )
@@ -98,6 +112,9 @@ from ..options import (
     help="Also report the test PSNR under brightness x0.6 and x1.4 and gamma 0.7 and 1.4 "
     "(a model that reads geometry keeps it within 0.5 dB).",
 )
+@click.option(
+    "--strict", is_flag=True, help="With --pred: a ground truth without a prediction is an error."
+)
 @json_option("Also write the metrics as JSON.")
 @threads_option
 @reports_errors
@@ -121,9 +138,13 @@ def eval_command(
     metric depth, per image then averaged over images (definitions: docs/metrics.md). With
     --precision bf16 the run is also made in fp32 and the PSNR change is reported.
     """
+    from ...fileio import refuse_aliases
     from .evaluate import write_json
 
     set_threads(threads)
+    if json_path:  # checked before the evaluation, never over (or into) an input
+        inputs = [p for p in (checkpoint, data, pred_dir, gt_dir) if p]
+        refuse_aliases(json_path, inputs, "--json file")
     if opts.get("photometric") and not (checkpoint and data):
         raise click.UsageError("--photometric needs a CHECKPOINT and --data DIR")
     if opts.get("photometric") and opts["flip_average"]:
@@ -159,6 +180,12 @@ def eval_command(
 
         result = evaluate_checkpoint(checkpoint, data, threads, opts)
     _echo_result(result)
+    if missing := result.info.get("missing_predictions"):
+        count = len(missing) + result.images
+        click.echo(
+            f"warning: {len(missing)} of {count} ground-truth images have no prediction "
+            f"(first: {printable(missing[0])}); the metrics cover {result.images}"
+        )
     if opts.get("photometric"):
         assert checkpoint and data  # checked above
         _echo_photometric(result, checkpoint, data, opts)
@@ -192,7 +219,7 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
 
 
 @click.command("predict")
-@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.argument("checkpoint", type=click.Path())  # or a shipped name
 @click.argument("images", nargs=-1, required=True)
 @click.option(
     "-o",
@@ -211,15 +238,15 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
 )
 @click.option(
     "--upsample",
-    type=click.Choice(["bilateral", "bilinear"]),
-    default="bilateral",
+    type=choice(Upsample),
+    default=Upsample.BILATERAL.value,
     show_default=True,
     help="How depth is brought back to the image's size.",
 )
 @click.option(
     "--fit",
-    type=click.Choice(["stretch", "crop", "pad"]),
-    default="stretch",
+    type=choice(Fit),
+    default=Fit.STRETCH.value,
     show_default=True,
     help="An image of another aspect ratio: stretch it, crop its centre, or pad it.",
 )
@@ -228,13 +255,25 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
 @click.option(
     "--range",
     "value_range",
-    type=click.Choice(["fixed", "auto"]),
-    default="fixed",
+    type=click.Choice(RANGES),
+    default=RANGES[0],
     show_default=True,
     help="Colour scale: fixed 0-80 m, or auto (each image's 5th-95th percentile).",
 )
 @click.option("--frames", is_flag=True, help="Videos: also write each frame's 16-bit depth PNG.")
 @click.option("--no-colour", "no_colour", is_flag=True, help="Write the depth PNGs only.")
+@click.option(
+    "--format",
+    "depth_format",
+    type=choice(DepthFormat),
+    default=DepthFormat.PNG16.value,
+    show_default=True,
+    help="Depth files: NAME_depth.png (16-bit, metres x 256), NAME_depth.npy (float32 "
+    "metres) or both.",
+)
+@click.option(
+    "--strict", is_flag=True, help="Undecodable video frames are an error, not a warning."
+)
 @model_file_option
 @engine_option
 @precision_option
@@ -251,12 +290,16 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     """
     from ..data.colour import lut
     from .predict import PredictOptions
-    from .session import engine_for, load, run_predict
     from .sources import expand
 
     set_threads(opts["threads"])
     lut(opts["cmap"])  # an unknown colour map or a missing input fails before the model loads
-    sources = expand(images, opts["recursive"])
+    sources = expand(images, opts["recursive"], Path(out))
+    videos = sum(s.video for s in sources)  # the first progress line, before the slow loading
+    shown = printable(checkpoint)[:200]
+    counts = f"{len(sources) - videos} image(s), {videos} video(s)"
+    click.echo(f"predict: {counts}; loading {shown} ...", err=True)
+    from .session import engine_for, load, run_predict  # torch: ~4 s, after the first line
     loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
     engine = engine_for(
         loaded, opts["engine"], opts["precision"], opts["device"], opts["threads"], True
@@ -267,6 +310,8 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
         cmap=opts["cmap"],
         range=opts["value_range"],
         colour=not opts["no_colour"],
+        format=opts["depth_format"],
+        strict=opts["strict"],
     )
     run_predict(
         loaded,
@@ -281,7 +326,7 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
 
 
 @click.command("export")
-@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.argument("checkpoint", type=click.Path())  # or a shipped name
 @click.option(
     "-o",
     "--output",
@@ -298,11 +343,13 @@ def export_command(checkpoint: str, output: str, model_file: str | None, device:
     The file is written only after ONNX Runtime agrees with torch (run on --device) to 1e-4 on
     a random batch.
     """
+    from ...fileio import refuse_aliases
     from ..model.device import pick_device
     from ..model.load import load_for_inference
     from .export import export_onnx
 
     where = pick_device(device)
+    refuse_aliases(output, [checkpoint, *([model_file] if model_file else [])], "ONNX file")
     loaded = load_for_inference([checkpoint], model_file)
     diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size, where)
     click.echo(
@@ -311,12 +358,9 @@ def export_command(checkpoint: str, output: str, model_file: str | None, device:
     )
 
 
-ENGINE_BACKENDS = {
-    "torch": ("eager", "folded"),
-    "onnxruntime": ("onnxruntime",),
-    "openvino": ("openvino",),
-    "all": ("eager", "folded", "onnxruntime", "openvino"),
-}
+# What spdnnc bench times for each --engine (the registry's), and for "all" every backend.
+ENGINE_BACKENDS = {name: kind.backends for name, kind in ENGINES.items()}
+ENGINE_BACKENDS[ALL] = tuple(b for kind in reversed(ENGINES.values()) for b in kind.backends)
 
 
 @click.command("bench")
@@ -335,7 +379,7 @@ ENGINE_BACKENDS = {
     "--engine",
     "engine_names",
     multiple=True,
-    type=click.Choice(["all", "torch", "onnxruntime", "openvino", "auto"]),
+    type=click.Choice([ALL, *CHOICES]),
     help="Engines to time (repeatable; default all installed; torch: eager and folded).",
 )
 @click.option(
@@ -348,8 +392,8 @@ ENGINE_BACKENDS = {
 )
 @click.option(
     "--clock",
-    type=click.Choice(["wall", "cpu"]),
-    default="wall",
+    type=choice(Clock),
+    default=Clock.WALL.value,
     show_default=True,
     help="wall clock, or cpu: one thread timed by process CPU time (stable on a busy machine).",
 )
@@ -386,9 +430,7 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
     names = opts["engine_names"] or ("all",)
     backends: list[str] = []
     for name in names:
-        key = (
-            pick("auto", pick_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
-        )
+        key = pick("auto", pick_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
         backends += [b for b in ENGINE_BACKENDS[key] if b not in backends]
     flops = loaded.plan.flops if tuple(shape) == tuple(loaded.size) else None
     run = bench(

@@ -19,11 +19,12 @@ from ...errors import DataError, Location
 from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
 from .metrics import MetricAccumulator, Metrics, batch_metrics, format_kitti_table, format_table
+from .options import Truth
 
 if TYPE_CHECKING:
-    from .engines import Engine
+    from .engines.base import Engine
 
-TRUTHS = ("exact", "lidar", "stereo")
+TRUTHS = tuple(t.value for t in Truth)
 
 
 @dataclass
@@ -61,7 +62,7 @@ def predict_batch(model: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
 
 def engine_batch(engine: Engine, x: torch.Tensor) -> torch.Tensor:
     """Metric depth (B,1,H,W) in metres from an engine; a non-finite output refused."""
-    from .engines import finite
+    from .engines.common import finite
 
     out = finite(engine(x.numpy()), "an evaluation batch")
     return torch.from_numpy(out).clamp(0, 1) * MAX_DEPTH

@@ -8,11 +8,13 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import DataError, ModelError
+from ..lock import folder_lock
 from ..model.load import Loaded, load_for_inference
-from .engines import Engine, make_engine
+from .engines.base import Engine
+from .engines.factory import make_engine
 from .evaluate import Evaluation
 from .predict import PredictOptions, Predictor
-from .sources import Source, predict_images
+from .sources import Source, check_outputs, predict_all
 
 Echo = Callable[[str], None]
 
@@ -54,11 +56,8 @@ def run_predict(
     keep_frames: bool = False,
     echo: Echo = print,
 ) -> int:
-    """Predict every source (images as one stream, then each video); returns files written."""
-    from tqdm import tqdm
-
-    from .video import predict_video
-
+    """Predict every source (images as one stream, then each video) into ``out``, whose lock
+    it holds, after every output was checked; returns files written."""
     images = [s for s in sources if not s.video]
     videos = [s for s in sources if s.video]
     if loaded.channels == 2 and (len(segs) != len(images) or videos):
@@ -68,33 +67,10 @@ def run_predict(
         )
     if loaded.channels == 1 and segs:
         raise DataError("this model takes a gray image only; drop --seg")
+    check_outputs(sources, segs, out, options, keep_frames)
     predictor = Predictor(engine, loaded.size, loaded.channels, options)
-    written = 0
-    with tqdm(total=len(images), unit="image", disable=None, leave=False) as bar:
-
-        def done(source: Source, paths: list[Path]) -> None:
-            nonlocal written
-            written += len(paths)
-            bar.update(1)
-            echo(f"{source.path}: {', '.join(str(p) for p in paths)}")
-
-        seg_paths = [Path(s) for s in segs] if segs else [None] * len(images)
-        predict_images(predictor, images, seg_paths, out, done)
-    for source in videos:
-        with tqdm(unit="frame", desc=source.path.name, disable=None, leave=False) as bar:
-            paths = predict_video(
-                predictor, source.path, out / source.name, keep_frames, lambda: bar.update(1)
-            )
-        written += len(paths)
-        echo(f"{source.path}: {', '.join(str(p) for p in paths)}")
-    if predictor.stretched:
-        first = predictor.stretched[0]
-        echo(
-            f"warning: {len(predictor.stretched)} input(s) (first: {first}) differ from the "
-            f"model's aspect ratio {loaded.size[1] / loaded.size[0]:.2f} by more than 10 % and "
-            "were stretched; --fit crop or --fit pad keeps their geometry"
-        )
-    return written
+    with folder_lock(out, "output folder"):
+        return predict_all(predictor, sources, segs, out, keep_frames, echo)
 
 
 def evaluate_checkpoint(

@@ -1,6 +1,6 @@
 """The engine interface: a float32 batch (N,C,H,W) in [0, 1] in, depth / 80 m (N,1,H,W) out.
 
-Implementations: :mod:`.engines` (torch, ONNX Runtime, and the factory) and :mod:`.openvino`.
+Implementations: one module each in this package, named in its registry (:data:`.ENGINES`).
 """
 
 from __future__ import annotations

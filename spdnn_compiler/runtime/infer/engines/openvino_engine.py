@@ -14,9 +14,12 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
+import torch
+from torch import nn
 
-from ...errors import ModelError
-from .engine import Engine, K
+from ....errors import ModelError
+from .base import Engine, K
+from .common import onnx_of
 
 
 def _core() -> Any:
@@ -120,3 +123,16 @@ class OpenVinoEngine(Engine):
 def _chain(first: tuple[K, np.ndarray], rest: Iterator[tuple[K, np.ndarray]]) -> Iterator[Any]:
     yield first
     yield from rest
+
+
+def build(
+    model: nn.Module,
+    channels: int,
+    size: tuple[int, int],
+    device: torch.device,
+    precision: str,
+    threads: int | None,
+    streaming: bool,
+) -> Engine:
+    """The registry's constructor (:data:`..engines.ENGINES`)."""
+    return OpenVinoEngine(onnx_of(model, channels, size), precision, threads, streaming)

@@ -1,0 +1,88 @@
+"""Inference engines: one interface over torch, ONNX Runtime and OpenVINO, and their registry.
+
+An :class:`Engine` maps a float32 batch (N,C,H,W) in [0, 1] to the model's output (N,1,H,W),
+depth / 80 m, as a float32 numpy array. ``torch`` runs the model with batch norm folded into the
+convs, convs over a concatenation split into a sum of convs (:func:`rewrite`), in channels-last
+(on the CPU or a CUDA device); ``onnxruntime`` and ``openvino`` run that rewritten model
+exported to ONNX (CPU only). ``auto`` picks the fastest installed engine for the device and
+precision: the registry's order (OpenVINO, then ONNX Runtime, then torch; torch on CUDA).
+
+Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
+default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
+(:func:`...model.device.bf16_is_fast`) and with an engine that has it (ONNX Runtime's CPU
+kernels are fp32). Every engine built by :func:`make_engine` is checked against eager torch in
+fp32 (1e-4).
+
+A new engine is one module of this package (a ``build`` function returning a
+:class:`.base.Engine`) and one line of :data:`ENGINES`. This module is the registry only and
+imports no torch (the command line builds its ``--engine`` choices from it: torch takes ~4.6 s
+to import); :func:`.factory.make_engine` builds an engine, :mod:`.common` holds what engines
+share.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from ....errors import ModelError
+
+if TYPE_CHECKING:
+    import torch
+
+
+@dataclass(frozen=True)
+class EngineKind:
+    """One registered engine NAME: its module ``NAME_engine`` here (a ``build`` function), the
+    package NAME it needs, what it runs on, and the backends ``spdnnc bench`` times for it."""
+
+    label: str  # its name in messages
+    extra: str  # pip install 'spdnn-compiler[EXTRA]' installs the package
+    cuda: bool  # runs on a CUDA device too (else on the CPU only)
+    bf16: bool  # has bf16 kernels
+    backends: tuple[str, ...]  # spdnnc bench's backends for --engine NAME
+
+
+# The registry, in auto's order of preference (the first installed engine that can run wins).
+ENGINES: dict[str, EngineKind] = {
+    "openvino": EngineKind("OpenVINO", "openvino", False, True, ("openvino",)),
+    "onnxruntime": EngineKind("ONNX Runtime", "onnx", False, False, ("onnxruntime",)),
+    "torch": EngineKind("torch", "", True, True, ("eager", "folded")),
+}
+AUTO = "auto"
+CHOICES = (*ENGINES, AUTO)
+
+
+def installed(name: str) -> bool:
+    """Whether an engine's package can be imported (torch always can)."""
+    return name == "torch" or importlib.util.find_spec(name) is not None
+
+
+def _runs(name: str, device: torch.device, precision: str) -> bool:
+    kind = ENGINES[name]
+    return (kind.cuda or device.type == "cpu") and (kind.bf16 or precision != "bf16")
+
+
+def pick(engine: str, device: torch.device, precision: str = "fp32") -> str:
+    """The engine to use: ``auto`` resolved, an uninstalled or impossible choice refused."""
+    if engine == AUTO:
+        return next(n for n in ENGINES if _runs(n, device, precision) and installed(n))
+    if engine not in ENGINES:
+        raise ModelError(f"unknown engine {engine[:40]!r}; choose from {', '.join(CHOICES)}")
+    if not installed(engine):
+        raise ModelError(
+            f"--engine {engine}: {engine} is not installed",
+            hint=f"pip install 'spdnn-compiler[{ENGINES[engine].extra}]' (or pip install {engine})",
+        )
+    if not _runs(engine, device, "fp32"):
+        raise ModelError(
+            f"--engine {engine} runs on the CPU only", hint="use --engine torch for --device cuda"
+        )
+    if not _runs(engine, device, precision):
+        others = " or ".join(n for n in ENGINES if ENGINES[n].bf16)
+        raise ModelError(
+            f"{ENGINES[engine].label} runs this model in fp32 only",
+            hint=f"use --engine {others} for --precision bf16",
+        )
+    return engine

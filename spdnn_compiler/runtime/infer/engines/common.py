@@ -1,0 +1,92 @@
+"""What every engine shares: the rewritten model (batch norm folded, concatenations split), its
+ONNX export (once per model and process), the check against eager torch, the kept heap, and
+the refusal of a non-finite output."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import hashlib
+
+import numpy as np
+import torch
+from torch import nn
+
+from ....errors import ModelError
+from .. import export, fold
+from ..split import split_concat_convs
+from .base import Engine
+
+TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
+
+
+_EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process
+
+
+def _digest(model: nn.Module, channels: int, size: tuple[int, int]) -> str:
+    """A digest of a model's class, weights, buffers and input shape."""
+    h = hashlib.sha256(f"{type(model).__qualname__}:{channels}:{size}".encode())
+    for name, tensor in model.state_dict().items():
+        h.update(name.encode())
+        h.update(tensor.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def rewrite(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module:
+    """The model as the engines run it: a copy with batch norm folded into the convs, convs over
+    a channel concatenation split into a sum (:mod:`.split`, for convs with 3 or more outputs),
+    and convs with 1-2 outputs as tap sums (:class:`.fold.TapSumConv`)."""
+    example = torch.zeros(1, channels, *size)  # (1,C,H,W): the pieces' channel counts
+    split = split_concat_convs(fold.fold_batchnorm(model), example, min_outputs=3)
+    return fold.tap_sum_small_convs(split)
+
+
+def onnx_of(model: nn.Module, channels: int, size: tuple[int, int]) -> bytes:
+    """:func:`rewrite` of the model as ONNX bytes (exported once per model and process)."""
+    key = _digest(model, channels, size)
+    if key not in _EXPORTED:
+        _EXPORTED.clear()  # keep one model's export only
+        _EXPORTED[key] = export.onnx_bytes(rewrite(model, channels, size), channels, size)
+    return _EXPORTED[key]
+
+
+def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[int, int]) -> float:
+    """Max abs difference between an engine and eager torch (fp32, CPU) on a seeded input."""
+    generator = torch.Generator().manual_seed(0)
+    x = torch.rand(1, channels, *size, generator=generator)  # (1,C,H,W)
+    with torch.inference_mode():
+        expected = finite(model.eval()(x).numpy(), "a random input")
+    got = engine(x.numpy())
+    if got.shape != expected.shape:
+        raise ModelError(
+            f"the {engine.name} engine gives shape {got.shape}, torch {expected.shape}"
+        )
+    return float(np.max(np.abs(got - expected)))
+
+
+def keep_heap() -> None:
+    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
+
+    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
+    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
+    """
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        libc = ctypes.CDLL(name)
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
+        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
+    except (OSError, AttributeError):
+        return
+
+
+def finite(out: np.ndarray, where: str) -> np.ndarray:
+    """Refuse a non-finite model output (NaN or inf weights or input) with a clear error."""
+    if not np.isfinite(out).all():
+        bad = int((~np.isfinite(out)).sum())
+        raise ModelError(
+            f"the model's output has {bad} non-finite value(s) (NaN or inf) for {where}",
+            hint="the weights or the input hold NaN or inf; retrain or check the checkpoint",
+        )
+    return out

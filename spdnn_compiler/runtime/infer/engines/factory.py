@@ -1,0 +1,46 @@
+"""Building an engine from the registry (:data:`.ENGINES`), checked against eager torch."""
+
+from __future__ import annotations
+
+import importlib
+
+import torch
+from torch import nn
+
+from ....errors import ModelError
+from ...model.device import pick_device, resolve_precision
+from . import AUTO, pick
+from .base import Engine
+from .common import TOLERANCE, keep_heap, max_difference
+
+
+def make_engine(
+    model: nn.Module,
+    channels: int,
+    size: tuple[int, int],
+    engine: str = AUTO,
+    precision: str = "fp32",
+    device: str | torch.device = "cpu",
+    threads: int | None = None,
+    streaming: bool = False,
+) -> Engine:
+    """An engine for ``model`` (checked against eager torch to 1e-4 when fp32).
+
+    ``streaming``: the engine will mostly serve :meth:`Engine.stream` (OpenVINO then also
+    compiles a throughput-tuned model for an async queue). Freed memory is kept in the process
+    from now on (:func:`keep_heap`).
+    """
+    where = device if isinstance(device, torch.device) else pick_device(device)
+    precision = resolve_precision(precision, where).value
+    keep_heap()
+    name = pick(engine, where, precision)
+    module = importlib.import_module(f"{__package__}.{name}_engine")
+    built: Engine = module.build(model, channels, size, where, precision, threads, streaming)
+    if precision == "fp32" and where.type == "cpu":
+        diff = max_difference(built, model, channels, size)
+        if not diff <= TOLERANCE:  # also refuses NaN (a model with non-finite weights)
+            raise ModelError(
+                f"the {name} engine disagrees with torch by {diff:.3g} (more than {TOLERANCE:g})",
+                hint="use --engine torch",
+            )
+    return built
