@@ -1,16 +1,17 @@
 """spdnnc experiment run --cluster: the study's trainings as tasks on Dask distributed.
 
-A tiny study (one seed: a scratch run, a warm run, the ablation's parts, warm start and
-compute-matched parts) is run sequentially and on a local cluster of 2 worker processes, the
-cluster run first interrupted (Ctrl-C at its first finished task) and then resumed; both
-``results.json`` are equal but for the wall-clock fields. The plan's folders are the
-sequential runner's; the worker's checks, the address rules and an unreachable scheduler are
-tested without a cluster.
+A tiny study (one seed, 10 trainings: a scratch run, a warm run, the ablation's parts, warm
+start, widened network and compute-matched parts) is run sequentially and on a local cluster of
+2 worker processes, the cluster run first interrupted (Ctrl-C once its tasks are submitted)
+and then run again; both ``results.json`` are equal but for the wall-clock fields. The plan's
+folders are the sequential runner's; the worker's checks, the address rules and an unreachable
+scheduler are tested without a cluster.
 """
 
 from __future__ import annotations
 
 import json
+import multiprocessing
 import socket
 import sys
 import time
@@ -47,7 +48,7 @@ seeds: [0]
 runs:
   - {name: exp2, input: gray, target: post}
   - {name: warm2, input: gray, target: post, kind: warm}
-ablation: {run: exp2, compute_matched: {max_epochs: 2}}
+ablation: {run: exp2, wide: c.yaml, compute_matched: {max_epochs: 2}}
 examples: 1
 """
 # What differs between two studies that computed the same: what a wall clock measures (the
@@ -63,6 +64,7 @@ def _study(folder: Path, text: str = STUDY) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "a.yaml").write_text(SPEC.format(name="alpha", pool=2))
     (folder / "b.yaml").write_text(SPEC.format(name="beta", pool=4))
+    (folder / "c.yaml").write_text(SPEC.format(name="gamma", pool=2).replace("s: 4", "s: 6"))
     (folder / "study.yaml").write_text(text)
     return folder / "study.yaml"
 
@@ -115,13 +117,14 @@ def test_the_plan_is_the_sequential_runners_trainings(study_files: tuple[Path, P
     """Every run folder the sequential study trained is one task's, and no task is extra;
     the warm starts wait for their parts, the compute-matched parts for the merged run."""
     study_path, data = study_files
-    study, base, names, _ = read_study(study_path)
+    study, base, names, wide = read_study(study_path)
     study, opts = sized(study, StudyOptions(ablation=True))
+    assert study.ablation is not None and wide == "gamma" and study.ablation.wide is not None
     job = Job(study, opts, str(data), sequential, data_fingerprint(str(data)), print)
-    tasks = cluster.plan(job, dict(zip(names, (str(base / s) for s in study.specs),
-                                       strict=True)), (0,))  # fmt: skip
+    specs = dict(zip(names, (str(base / s) for s in study.specs), strict=True))
+    tasks = cluster.plan(job, specs, (0,), (wide, str(base / study.ablation.wide)))
     folders = [f for t in tasks for f in t.folders]
-    assert len(folders) == len(set(folders)) == 9
+    assert len(folders) == len(set(folders)) == 10
     assert set(folders) == _finished(sequential)
     for i, task in enumerate(tasks):
         assert all(j < i for j in task.after)  # in an order that runs sequentially too
@@ -155,7 +158,7 @@ class _Interrupt:
 def test_a_local_cluster_study_equals_the_sequential_one(
     distributed: Any, study_files: tuple[Path, Path], sequential: Path, tmp_path: Path
 ) -> None:
-    """Ctrl-C right after the 9 tasks were handed to 2 worker processes cancels them (at most
+    """Ctrl-C right after the 10 tasks were handed to 2 worker processes cancels them (at most
     the two a worker had started may finish); the same command trains the rest there, reuses
     what finished, and gives the sequential study's results but for the wall clocks."""
     study, data = study_files
@@ -163,7 +166,7 @@ def test_a_local_cluster_study_equals_the_sequential_one(
     interrupt = _Interrupt()
     with pytest.raises(KeyboardInterrupt):
         _run(study, data, out, interrupt, cluster="local:2")
-    assert interrupt.lines == ["cluster local:2: 9 training tasks, 2 workers"]
+    assert interrupt.lines == ["cluster local:2: 10 training tasks, 2 workers"]
     early = _finished(out)
     assert len(early) <= 2  # the pending tasks were cancelled
     assert not (out / cluster.TOKEN).exists() and not (out / "results.json").exists()
@@ -171,10 +174,10 @@ def test_a_local_cluster_study_equals_the_sequential_one(
     lines: list[str] = []
     _run(study, data, out, lines.append, cluster="local:2")
     assert {f: (out / f / "eval.json").stat().st_mtime_ns for f in early} == stamps
-    assert sum(line.startswith("cluster: ") for line in lines) == 9
+    assert sum(line.startswith("cluster: ") for line in lines) == 10
     trained = [line for line in lines if ": training (" in line or ": resuming (" in line]
     assert trained == []  # after the cluster, the client only reused finished folders
-    assert sum(line.endswith(": finished, unchanged, reused") for line in lines) == 9
+    assert sum(line.endswith(": finished, unchanged, reused") for line in lines) == 10
     got = json.loads((out / "results.json").read_text())
     want = json.loads((sequential / "results.json").read_text())
     assert _differences(got, want) == []
@@ -201,6 +204,34 @@ def test_a_worker_refuses_another_data_folder_or_study_folder(study_files: tuple
     assert exc.value.location is not None and exc.value.location.file == str(data)
     with pytest.raises(ToolError, match="runs spdnnc"):
         cluster.check_worker(job, cluster.Check("abc", "0.0.0-other"))
+
+
+def _check_in(queue: Any, job: Job, check: cluster.Check) -> None:
+    try:
+        cluster.check_worker(job, check)
+        queue.put("")
+    except ToolError as exc:
+        queue.put(exc.format())
+
+
+def test_a_daemonic_worker_is_refused(study_files: tuple[Path, Path], tmp_path: Path) -> None:
+    """A task in a daemonic process (dask worker's default) could not start the processes of
+    a run (its data cache's pool), so the worker refuses it, saying how to start workers."""
+    from spdnn_compiler import __version__
+
+    study_path, data = study_files
+    (tmp_path / cluster.TOKEN).write_text("abc\n")
+    job = Job(read_study(study_path)[0], StudyOptions(), str(data), tmp_path,
+              data_fingerprint(str(data)), print)  # fmt: skip
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    check = cluster.Check("abc", __version__)
+    process = context.Process(target=_check_in, args=(queue, job, check), daemon=True)
+    process.start()
+    message = queue.get(timeout=60)
+    process.join(60)
+    assert message.startswith("worker ") and "runs tasks in a daemonic process" in message
+    assert "hint: start the workers with DASK_DISTRIBUTED__WORKER__DAEMON=False" in message
 
 
 @pytest.mark.parametrize(

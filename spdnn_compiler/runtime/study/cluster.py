@@ -20,6 +20,7 @@ does. Each worker prints its runs' progress, prefixed with its host and process 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import secrets
 import socket
@@ -56,9 +57,11 @@ TOKEN = ".spdnnc-cluster"  # in the study folder while tasks run: the workers' p
 INSTALL_HINT = "pip install -e '.[cluster]' in the checkout (or pip install 'distributed>=2024.1')"
 START_HINT = (
     "start a scheduler with `dask scheduler` (it prints its address, tcp://HOST:8786) and "
-    "workers with `dask worker tcp://HOST:8786 --nthreads 1`; or pass --cluster local:N for N "
-    "worker processes here, or --cluster none to train without a cluster"
+    "workers with `DASK_DISTRIBUTED__WORKER__DAEMON=False dask worker tcp://HOST:8786 "
+    "--nthreads 1`; or pass --cluster local:N for N worker processes here, or --cluster none "
+    "to train without a cluster"
 )
+DAEMON_HINT = "start the workers with DASK_DISTRIBUTED__WORKER__DAEMON=False dask worker ..."
 SHARE_HINT = (
     "every worker must see the data and study folders at the client's paths (a shared disk; "
     "a copy of the data made with rsync -a keeps the modification times its fingerprint reads)"
@@ -187,6 +190,10 @@ def check_worker(job: Job, check: Check) -> None:
     from ... import __version__
 
     host = socket.gethostname()
+    if multiprocessing.current_process().daemon:
+        raise ToolError(f"worker {host} runs tasks in a daemonic process, which may not start the "
+                        "processes of a run (its data cache, its DataLoader workers)",
+                        hint=DAEMON_HINT)  # fmt: skip
     if __version__ != check.version:
         raise ToolError(f"worker {host} runs spdnnc {__version__}, the client {check.version}",
                         hint="install the same spdnnc on every worker")  # fmt: skip
