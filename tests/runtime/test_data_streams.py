@@ -80,7 +80,7 @@ def test_new_folders_default_to_version_3_and_keep_their_version(tmp_path: Path)
     old, new = tmp_path / "old", tmp_path / "new"
     synth.generate(old, 2, 5, TINY, version=2)
     synth.generate(new, 2, 5, TINY)
-    assert json.loads((new / "manifest.json").read_text())["version"] == synth.VERSION == 3
+    assert json.loads((new / "manifest.json").read_text())["version"] == synth.VERSION
     assert (old / "image_2/000000_10.png").read_bytes() != (
         new / "image_2/000000_10.png"
     ).read_bytes()
@@ -102,4 +102,4 @@ def test_cli_synth_version_option(tmp_path: Path) -> None:
     direct = synth.render_sample(0, 0, camera.Rig.kitti(*TINY), 2)["semantic"]
     np.testing.assert_array_equal(read_labels(tmp_path / "a/semantic/000000_10.png"), direct)
     result = runner.invoke(data_group, [*args, "--synth-version", "1"])
-    assert result.exit_code == 2 and "'1' is not one of '2', '3'" in result.output
+    assert result.exit_code == 2 and "'1' is not one of '2', '3', '4'" in result.output

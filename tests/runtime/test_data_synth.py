@@ -47,7 +47,7 @@ def test_layout_and_manifest(synth_dir: Path) -> None:
         assert sorted(p.stem for p in (synth_dir / folder).glob("*.png")) == names
     split = manifest["split"]
     assert sorted(split["train"] + split["val"] + split["test"]) == names
-    assert manifest["version"] == synth.VERSION == 3
+    assert manifest["version"] == synth.VERSION
     calib = kitti.read_stereo_calib(synth_dir / "calib_cam_to_cam" / "000000.txt")
     lo, hi = manifest["rig_ranges"]["focal"]
     nominal = manifest["calib"]["focal"]

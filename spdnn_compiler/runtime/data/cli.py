@@ -106,9 +106,10 @@ def data_group() -> None:
     "version",
     type=click.Choice([str(v) for v in SYNTH_VERSIONS]),
     default=None,
-    help=f"Synthesiser version [default: a resumed folder's own, else {SYNTH_VERSIONS[-1]}]. 2 "
-    "reproduces folders made before version 3 byte for byte (sample i drawn from seed + i, so "
-    "nearby seeds share scenes).",
+    help=f"Synthesiser version [default: a resumed folder's own, else {SYNTH_VERSIONS[-1]}]. 4: "
+    "streets, plazas and facades with KITTI-sized objects to 80 m under skies of every "
+    "brightness; 3: version 2's world; 2 reproduces folders made before version 3 byte for byte "
+    "(sample i drawn from seed + i, so nearby seeds share scenes).",
 )
 @click.option(
     "--size",

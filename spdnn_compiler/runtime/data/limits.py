@@ -11,4 +11,4 @@ MAX_SEED = 2**63 - 1
 MAX_DISP = 1024  # SGBM disparity range; KITTI needs up to 256
 # Versions of the synthesiser that ``data synth`` can still render (docs/data.md, "Seeds and
 # streams"), oldest first; the last is what a new folder gets.
-SYNTH_VERSIONS = (2, 3)
+SYNTH_VERSIONS = (2, 3, 4)

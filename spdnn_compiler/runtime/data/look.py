@@ -21,6 +21,20 @@ SKY_P = (0.45, 0.3, 0.25)
 # Haze brightness / that of a mid-grey surface. Dusk is darker: its low sun lights the walls
 # that face it (often far) more than the road (near), which already makes far brighter.
 HAZE_GAIN = {"clear": (0.55, 1.75), "overcast": (0.5, 1.6), "dusk": (0.3, 1.2)}
+# The wide skies of synth version 4 (``random_look(wide=True)``): two more kinds, a dark
+# (storm, late dusk) and a bright (hazy, white) one, and the horizon's brightness over mid grey
+# drawn log-uniformly from a range per kind (version 2: 0.65-2.2 for every kind), so the sky
+# is anything from far darker than the road to blown out.
+WIDE_SKIES = ("clear", "overcast", "dusk", "dark", "bright")
+WIDE_SKY_P = (0.3, 0.2, 0.15, 0.15, 0.2)
+WIDE_HORIZON_GAIN = {
+    "clear": (0.5, 4.0),
+    "overcast": (0.5, 4.0),
+    "dusk": (0.3, 2.5),
+    "dark": (0.15, 0.7),
+    "bright": (2.5, 8.0),
+}
+WIDE_HAZE_GAIN = {**HAZE_GAIN, "dark": (0.3, 1.2), "bright": (0.8, 2.0)}
 
 Colour = tuple[float, float, float]
 _LUMA = np.array([0.299, 0.587, 0.114])  # the weights cv2's RGB -> gray uses
@@ -70,7 +84,7 @@ def _scaled(colour: Colour | np.ndarray, gain: float) -> Colour:
     return (float(c[0]), float(c[1]), float(c[2]))
 
 
-def _luma(colour: Colour | np.ndarray) -> float:
+def luma(colour: Colour | np.ndarray) -> float:
     """Luminance of a linear RGB colour (the gray conversion's weights)."""
     return float(np.asarray(colour, dtype=np.float64) @ _LUMA)
 
@@ -81,9 +95,10 @@ def sun_vector(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
     return np.array([np.cos(el) * np.sin(az), -np.sin(el), np.cos(el) * np.cos(az)])
 
 
-def random_look(rng: np.random.Generator) -> tuple[Look, np.ndarray]:
-    """A random sky and light, and the sun direction (3,) they go with."""
-    sky = SKIES[int(rng.choice(len(SKIES), p=SKY_P))]
+def _sky_light(
+    rng: np.random.Generator, sky: str
+) -> tuple[float, Colour, Colour, Colour, Colour, float]:
+    """Sun elevation (deg), horizon hue, zenith, ambient and direct light, clouds of ``sky``."""
     if sky == "clear":
         elevation = _unit(rng, 12, 70)
         horizon = (0.8, 0.86, 0.95)  # hues: the brightness is set below
@@ -98,23 +113,50 @@ def random_look(rng: np.random.Generator) -> tuple[Look, np.ndarray]:
         ambient = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.5, 0.95))
         direct = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.0, 0.12))
         clouds = _unit(rng, 0.2, 0.6)
-    else:  # dusk: a low orange sun, a dark sky
+    elif sky == "dusk":  # a low orange sun, a dark sky
         elevation = _unit(rng, 2, 12)
         horizon = (0.95, 0.55, 0.3)
         zenith = _scaled((0.12, 0.14, 0.32), _unit(rng, 0.4, 1.3))
         ambient = _scaled((0.7, 0.75, 1.0), _unit(rng, 0.12, 0.35))
         direct = _scaled((1.0, 0.62, 0.35), _unit(rng, 0.3, 0.8))
         clouds = _unit(rng, 0.0, 0.4)
+    elif sky == "dark":  # storm clouds or late dusk: little light, a slate sky
+        elevation = _unit(rng, 5, 40)
+        horizon = (0.55, 0.58, 0.65)
+        zenith = _scaled((0.2, 0.22, 0.28), _unit(rng, 0.3, 1.0))
+        ambient = _scaled((0.8, 0.85, 1.0), _unit(rng, 0.1, 0.35))
+        direct = _scaled((1.0, 0.95, 0.9), _unit(rng, 0.0, 0.15))
+        clouds = _unit(rng, 0.3, 0.7)
+    else:  # bright: a hazy white sky under a high sun
+        elevation = _unit(rng, 30, 75)
+        horizon = (0.95, 0.96, 1.0)
+        zenith = _scaled(horizon, _unit(rng, 0.6, 1.0))
+        ambient = _scaled((1.0, 1.0, 1.0), _unit(rng, 0.4, 0.9))
+        direct = _scaled((1.0, 0.98, 0.94), _unit(rng, 0.3, 0.8))
+        clouds = _unit(rng, 0.0, 0.25)
+    return elevation, horizon, zenith, ambient, direct, clouds
+
+
+def random_look(rng: np.random.Generator, wide: bool = False) -> tuple[Look, np.ndarray]:
+    """A random sky and light, and the sun direction (3,) they go with. ``wide``: the skies of
+    synth version 4 (:data:`WIDE_SKIES`, horizon from :data:`WIDE_HORIZON_GAIN`)."""
+    kinds, chances = (WIDE_SKIES, WIDE_SKY_P) if wide else (SKIES, SKY_P)
+    sky = kinds[int(rng.choice(len(kinds), p=chances))]
+    elevation, horizon, zenith, ambient, direct, clouds = _sky_light(rng, sky)
     sun = sun_vector(elevation, _unit(rng, 0, 360))
     # Haze is light scattered towards the camera; far surfaces fade into it. Its brightness is
     # drawn relative to a mid-grey surface under this light (albedo 0.35, half lit), from
     # HAZE_GAIN: far surfaces get darker about as often as lighter. Thickness log-uniform
     # from 120 m to 3 km. The sky at the horizon has the same hue at 0.65 to 2.2 times, so it
     # is sometimes darker than the road.
-    typical = 0.35 * (_luma(ambient) + 0.5 * _luma(direct))
-    hue = np.asarray(horizon) / max(_luma(horizon), 1e-3)
-    haze = _scaled(hue, typical * _unit(rng, *HAZE_GAIN[sky]))
-    horizon = _scaled(hue, typical * _unit(rng, 0.65, 2.2))
+    typical = 0.35 * (luma(ambient) + 0.5 * luma(direct))
+    hue = np.asarray(horizon) / max(luma(horizon), 1e-3)
+    haze = _scaled(hue, typical * _unit(rng, *(WIDE_HAZE_GAIN if wide else HAZE_GAIN)[sky]))
+    if wide:
+        low, high = WIDE_HORIZON_GAIN[sky]
+        horizon = _scaled(hue, typical * float(np.exp(rng.uniform(np.log(low), np.log(high)))))
+    else:
+        horizon = _scaled(hue, typical * _unit(rng, 0.65, 2.2))
     look = Look(
         sky=sky,
         horizon=horizon,

@@ -18,7 +18,7 @@ FACADE_BRICK, FACADE_PLASTER, CAR_BODY, GLASS, TYRE, METAL, SIGN_PAINT, BARK, FO
 FENCE_WOOD, CLOTH = 9, 10
 NUM_MATERIALS = 11
 
-_CAR_COLOURS = [
+CAR_COLOURS = [
     (0.75, 0.1, 0.1),
     (0.1, 0.2, 0.6),
     (0.85, 0.85, 0.85),
@@ -27,7 +27,7 @@ _CAR_COLOURS = [
     (0.1, 0.4, 0.2),
     (0.8, 0.6, 0.1),
 ]
-_FACADE_COLOURS = [
+FACADE_COLOURS = [
     (0.75, 0.45, 0.35),
     (0.8, 0.75, 0.65),
     (0.6, 0.6, 0.62),
@@ -35,7 +35,7 @@ _FACADE_COLOURS = [
     (0.55, 0.35, 0.3),
     (0.9, 0.9, 0.88),
 ]
-_SIGN_COLOURS = [(0.8, 0.1, 0.1), (0.1, 0.25, 0.75), (0.9, 0.75, 0.1)]
+SIGN_COLOURS = [(0.8, 0.1, 0.1), (0.1, 0.25, 0.75), (0.9, 0.75, 0.1)]
 
 
 @dataclass
@@ -59,6 +59,7 @@ class Scene:
     # Per-object texture: (contrast, scale, offset in m) of each box, then of each sphere;
     # empty = (1, 1, 0) for all (the fixed textures of hand-made scenes).
     texture: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    place: str = "street"  # version 4 (places.py): "street", "plaza" or "facade"
 
     def add_box(
         self,
@@ -78,7 +79,7 @@ class Scene:
         self.box_param.append(param)
 
 
-def _pick(
+def pick(
     rng: np.random.Generator,
     items: list[tuple[float, float, float]],
     albedo: tuple[float, float] = (0.04, 0.85),
@@ -93,7 +94,7 @@ def _pick(
     return tuple(min(max(c * gain, 0.0), 1.0) for c in base)
 
 
-def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
+def texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
     """(count, 3) per-object texture contrast (0.5-1.6, log-uniform), scale (0.6-1.6), offset."""
     contrast = np.exp(rng.uniform(np.log(0.5), np.log(1.6), count))
     scale = rng.uniform(0.6, 1.6, count)
@@ -104,25 +105,27 @@ def _texture_params(rng: np.random.Generator, count: int) -> np.ndarray:
 def random_scene(rng: np.random.Generator, camera_height: float = 1.65) -> Scene:
     """Draw a street: road, lanes, pavements, buildings, cars, poles, signs, trees, people,
     under a random sky and light (look.py) with random albedo and texture per object."""
-    scene, n_lanes, lane_w, ego = _street(rng, camera_height)
+    look, sun = random_look(rng)
+    scene, n_lanes, lane_w, ego = street(rng, camera_height, look, sun)
     z_end = float(rng.uniform(45, 110))
     # Buildings along both sides at varying setbacks, with gaps (fences or trees fill some).
     gaps: list[tuple[int, float, float]] = []
     for side in (-1, 1):
-        gaps += _building_row(scene, rng, side, z_end)
-    _cross_row(scene, rng, z_end)
+        gaps += building_row(scene, rng, side, z_end)
+    cross_row(scene, rng, z_end)
     for side, z0, z1 in gaps:
-        _maybe_fence(scene, rng, side, z0, z1)
+        maybe_fence(scene, rng, side, z0, z1)
     _add_cars(scene, rng, n_lanes, lane_w, ego, z_end)
-    _add_street_furniture(scene, rng, z_end)
-    scene.texture = _texture_params(rng, len(scene.boxes) + len(scene.spheres))
+    add_street_furniture(scene, rng, z_end)
+    scene.texture = texture_params(rng, len(scene.boxes) + len(scene.spheres))
     return scene
 
 
-def _street(rng: np.random.Generator, camera_height: float) -> tuple[Scene, int, float, int]:
-    """An empty street under a random look: its lanes (count, width, the ego lane) and the
-    pavements beside the road."""
-    look, sun = random_look(rng)
+def street(
+    rng: np.random.Generator, camera_height: float, look: Look, sun: np.ndarray
+) -> tuple[Scene, int, float, int]:
+    """An empty street under ``look``: its lanes (count, width, the ego lane) and the pavements
+    beside the road."""
     n_lanes = int(rng.integers(2, 5))
     lane_w = float(rng.uniform(3.0, 3.8))
     ego = int(rng.integers(n_lanes))
@@ -142,7 +145,7 @@ def _street(rng: np.random.Generator, camera_height: float) -> tuple[Scene, int,
     return scene, n_lanes, lane_w, ego
 
 
-def _building_row(
+def building_row(
     scene: Scene, rng: np.random.Generator, side: int, z_end: float
 ) -> list[tuple[int, float, float]]:
     """The buildings along one side (``side`` -1 left, 1 right) up to ``z_end``, and a back row
@@ -169,7 +172,7 @@ def _building_row(
             (z, z + length),
             material,
             C.BUILDING,
-            _pick(rng, _FACADE_COLOURS),
+            pick(rng, FACADE_COLOURS),
             windows,
         )
         z += length
@@ -181,13 +184,13 @@ def _building_row(
         (-20.0, z_end + 10),
         FACADE_PLASTER,
         C.BUILDING,
-        _pick(rng, _FACADE_COLOURS),
+        pick(rng, FACADE_COLOURS),
         (3.0, 3.2),
     )
     return gaps
 
 
-def _cross_row(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
+def cross_row(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
     """The cross row of buildings the street ends at."""
     ground = scene.camera_height
     x0 = -80.0
@@ -200,13 +203,13 @@ def _cross_row(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
             (z_end, z_end + 12),
             FACADE_BRICK if rng.random() < 0.5 else FACADE_PLASTER,
             C.BUILDING,
-            _pick(rng, _FACADE_COLOURS),
+            pick(rng, FACADE_COLOURS),
             (float(rng.uniform(2, 4)), 3.2),
         )
         x0 += width
 
 
-def _maybe_fence(scene: Scene, rng: np.random.Generator, side: int, z0: float, z1: float) -> None:
+def maybe_fence(scene: Scene, rng: np.random.Generator, side: int, z0: float, z1: float) -> None:
     """Half the gaps between buildings: a fence along the pavement edge."""
     if rng.random() >= 0.5:
         return
@@ -220,7 +223,7 @@ def _maybe_fence(scene: Scene, rng: np.random.Generator, side: int, z0: float, z
         (z0, z1),
         FENCE_WOOD,
         C.FENCE,
-        _pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)], (0.08, 0.75)),
+        pick(rng, [(0.55, 0.4, 0.25), (0.5, 0.5, 0.5)], (0.08, 0.75)),
         (0.15, 0.0),
     )
 
@@ -245,15 +248,15 @@ def _add_cars(
                 continue  # nothing sits on the camera's bonnet
             if all(abs(xc - x) > 2.0 or abs(zc - z) > 6.0 for x, z in taken):
                 taken.append((xc, zc))
-                _car(scene, rng, xc, zc, ground)
+                add_car(scene, rng, xc, zc, ground)
                 break
 
 
-def _car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: float) -> None:
+def add_car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: float) -> None:
     """A car of boxes: body, cabin, four wheels."""
     width, length = float(rng.uniform(1.6, 1.9)), float(rng.uniform(3.8, 4.8))
     height = float(rng.uniform(1.35, 1.6))
-    colour = _pick(rng, _CAR_COLOURS)
+    colour = pick(rng, CAR_COLOURS)
     x0, x1, z0, z1 = xc - width / 2, xc + width / 2, zc - length / 2, zc + length / 2
     belt = ground - 0.62 * height
     scene.add_box((x0, x1), (belt, ground - 0.22), (z0, z1), CAR_BODY, C.CAR, colour)
@@ -263,7 +266,7 @@ def _car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: f
         (z0 + 0.25 * length, z1 - 0.2 * length),
         GLASS,
         C.CAR,
-        _pick(rng, [(0.2, 0.22, 0.25)], (0.05, 0.45)),
+        pick(rng, [(0.2, 0.22, 0.25)], (0.05, 0.45)),
     )
     for wx in ((x0 + 0.03, x0 + 0.28), (x1 - 0.28, x1 - 0.03)):
         for wz in (z0 + 0.75, z1 - 0.75):
@@ -272,23 +275,21 @@ def _car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: f
             )
 
 
-def _add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
+def add_street_furniture(scene: Scene, rng: np.random.Generator, z_end: float) -> None:
     """Poles (some with signs), trees and pedestrians on the pavements."""
     road_l, road_r = scene.road
     pave_l, pave_r = scene.pavement
     for side in (-1, 1):
         kerb = road_l if side < 0 else road_r
         outer = pave_l if side < 0 else pave_r
-        _add_poles(scene, rng, side, kerb, z_end)
+        add_poles(scene, rng, side, kerb, z_end)
         if rng.random() < 0.6:  # a row of trees
-            _add_trees(scene, rng, kerb, outer, z_end)
+            add_trees(scene, rng, kerb, outer, z_end)
         for _ in range(int(rng.integers(0, 4))):
-            _add_pedestrian(scene, rng, kerb, outer)
+            add_pedestrian(scene, rng, kerb, outer)
 
 
-def _add_poles(
-    scene: Scene, rng: np.random.Generator, side: int, kerb: float, z_end: float
-) -> None:
+def add_poles(scene: Scene, rng: np.random.Generator, side: int, kerb: float, z_end: float) -> None:
     """Poles along one kerb, some with a sign facing the road."""
     ground = scene.camera_height
     # Nothing closer than ~4 m: SGBM's 64 px range at 160x528 ends at f·B / 64 = 2.6 m.
@@ -303,7 +304,7 @@ def _add_poles(
             (z - w / 2, z + w / 2),
             METAL,
             C.POLE,
-            _pick(rng, [(0.55, 0.55, 0.58), (0.3, 0.35, 0.3)], (0.08, 0.8)),
+            pick(rng, [(0.55, 0.55, 0.58), (0.3, 0.35, 0.3)], (0.08, 0.8)),
         )
         if rng.random() < 0.45:
             s_low = float(rng.uniform(2.0, 3.0))
@@ -314,12 +315,12 @@ def _add_poles(
                 (z - w / 2 - 0.06, z - w / 2),
                 SIGN_PAINT,
                 C.SIGN,
-                _pick(rng, _SIGN_COLOURS, (0.15, 0.8)),
+                pick(rng, SIGN_COLOURS, (0.15, 0.8)),
             )
         z += float(rng.uniform(10, 30))
 
 
-def _add_trees(
+def add_trees(
     scene: Scene, rng: np.random.Generator, kerb: float, outer: float, z_end: float
 ) -> None:
     """A row of trees (a trunk box under a crown sphere) in the middle of one pavement."""
@@ -335,22 +336,22 @@ def _add_trees(
             (z - 0.13, z + 0.13),
             BARK,
             C.TREE,
-            _pick(rng, [(0.35, 0.25, 0.15), (0.4, 0.38, 0.35)], (0.05, 0.5)),
+            pick(rng, [(0.35, 0.25, 0.15), (0.4, 0.38, 0.35)], (0.05, 0.5)),
         )
         scene.spheres.append((xc, ground - trunk - 0.7 * radius, z, radius))
         scene.sphere_colour.append(
-            _pick(rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2), (0.5, 0.45, 0.15)], (0.08, 0.7))
+            pick(rng, [(0.25, 0.45, 0.15), (0.35, 0.5, 0.2), (0.5, 0.45, 0.15)], (0.08, 0.7))
         )
         z += float(rng.uniform(7, 18))
 
 
-def _add_pedestrian(scene: Scene, rng: np.random.Generator, kerb: float, outer: float) -> None:
+def add_pedestrian(scene: Scene, rng: np.random.Generator, kerb: float, outer: float) -> None:
     """A pedestrian on one pavement: a body box under a head box."""
     ground = scene.camera_height
     xc = float(rng.uniform(min(kerb, outer) + 0.4, max(kerb, outer) - 0.4))
     zc = float(rng.uniform(5, 40))
     h = float(rng.uniform(1.55, 1.85))
-    colour = _pick(rng, [(0.2, 0.2, 0.4), (0.6, 0.2, 0.2), (0.3, 0.3, 0.3), (0.7, 0.7, 0.6)])
+    colour = pick(rng, [(0.2, 0.2, 0.4), (0.6, 0.2, 0.2), (0.3, 0.3, 0.3), (0.7, 0.7, 0.6)])
     scene.add_box(
         (xc - 0.25, xc + 0.25),
         (ground - h + 0.25, ground),
@@ -365,5 +366,5 @@ def _add_pedestrian(scene: Scene, rng: np.random.Generator, kerb: float, outer: 
         (zc - 0.1, zc + 0.1),
         CLOTH,
         C.PEDESTRIAN,
-        _pick(rng, [(0.8, 0.65, 0.5), (0.45, 0.3, 0.2)], (0.15, 0.7)),
+        pick(rng, [(0.8, 0.65, 0.5), (0.45, 0.3, 0.2)], (0.15, 0.7)),
     )

@@ -42,15 +42,18 @@ from .kitti import calib_text
 from .layout import MANIFEST, SYNTH_FOLDERS, read_manifest, sample_name
 from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 from .look import Develop, random_photo
+from .places import random_place
 from .raycast import render
 from .scene import random_scene
 from .textures import textures
 from .velodyne import object_calib_text, simulated_scan
 
 # 2: randomised look, camera processing and rig (docs/data.md, "Randomisation"), sample i drawn
-# from seed + i; 3: the same world, sample i from its own (seed, i) stream ("Seeds and streams").
+# from seed + i; 3: the same world, sample i from its own (seed, i) stream ("Seeds and streams");
+# 4: that stream, and the world of places.py (streets, plazas, facades; wide skies).
 VERSION = SYNTH_VERSIONS[-1]  # what a new folder gets
 LEGACY_STREAMS = 2  # the last version whose sample i is drawn from PCG64(seed + i)
+PLACES_WORLD = 4  # the first version that renders places.py's world
 
 
 def sample_rng(seed: int, index: int, version: int = VERSION) -> np.random.Generator:
@@ -112,7 +115,10 @@ def render_sample_rig(
     """:func:`render_sample` plus the sample's own rig (random height, pitch and focal)."""
     rng = sample_rng(seed, index, version)
     rig = rig.jittered(rng)
-    scene = random_scene(rng, rig.camera_height)
+    if version >= PLACES_WORLD:
+        scene = random_place(rng, rig.camera_height)
+    else:
+        scene = random_scene(rng, rig.camera_height)
     photo = random_photo(rng)
     # Sensor noise: two windows at random offsets into a fixed Gaussian bank (independent views,
     # deterministic, and ~20x cheaper than drawing 2·H·W normals per sample).
@@ -218,24 +224,7 @@ def generate(
         known = old is not None and old.get("version") in SYNTH_VERSIONS
         version = int(old["version"]) if old is not None and known else VERSION
     wanted = manifest(count, seed, rig, velodyne, version)
-    if not path.exists() and out.is_dir() and any(out.iterdir()):
-        # Without our manifest the folder is someone else's (a real KITTI set, say): never
-        # write into it, or its images would be silently replaced.
-        raise DataError(
-            "the folder is not empty and holds no synthetic data set (no manifest.json)",
-            Location(str(out)),
-            hint="give --out a new or empty folder",
-        )
-    if old is not None:
-        mine = (version, seed, count, list(size))
-        if (old.get("version"), old.get("seed"), old.get("count"), old.get("size")) != mine:
-            raise DataError(
-                f"the folder holds a different data set (version {old.get('version')}, seed "
-                f"{old.get('seed')}, count {old.get('count')}, size {old.get('size')})",
-                Location(str(path)),
-                hint="use a new --out folder, or the same --seed/--count/--size (and "
-                "--synth-version) to resume it",
-            )
+    _check_resumable(out, old, (version, seed, count, list(size)))
     folders = (".", *SYNTH_FOLDERS, layout.CALIB, layout.VELODYNE, layout.VELO_CALIB)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -251,6 +240,28 @@ def generate(
     tasks = _tasks(out, count, seed, rig, velodyne, version)
     results = imap_progress(_make, tasks, jobs, desc, count, chunksize=4)
     return sum(results)
+
+
+def _check_resumable(out: Path, old: dict[str, Any] | None, mine: tuple[Any, ...]) -> None:
+    """DataError unless ``out`` is new, empty, or holds the data set ``mine`` (version, seed,
+    count, size) whose manifest is ``old``."""
+    if old is None and out.is_dir() and any(out.iterdir()):
+        # Without our manifest the folder is someone else's (a real KITTI set, say): never
+        # write into it, or its images would be silently replaced.
+        raise DataError(
+            "the folder is not empty and holds no synthetic data set (no manifest.json)",
+            Location(str(out)),
+            hint="give --out a new or empty folder",
+        )
+    if old is not None:
+        if (old.get("version"), old.get("seed"), old.get("count"), old.get("size")) != mine:
+            raise DataError(
+                f"the folder holds a different data set (version {old.get('version')}, seed "
+                f"{old.get('seed')}, count {old.get('count')}, size {old.get('size')})",
+                Location(str(out / MANIFEST)),
+                hint="use a new --out folder, or the same --seed/--count/--size (and "
+                "--synth-version) to resume it",
+            )
 
 
 def _tasks(
