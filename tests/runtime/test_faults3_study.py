@@ -159,11 +159,9 @@ def test_a_resume_on_other_data_of_the_same_path_or_changed_data_is_refused(
     first, second = tmp_path / "A", tmp_path / "B"
     for home in (first, second):
         shutil.copytree(synth_dir, home / "data")  # copy2: the same sizes and times
-    changed = sorted((second / "data").rglob("*.png"))[0]
-    os.utime(changed, ns=(1, 1))  # another folder: one sample file differs
+    os.utime(sorted((second / "data").rglob("*.png"))[0], ns=(1, 1))  # one sample file differs
     run = tmp_path / "run"
-    monkeypatch.chdir(first)
-    code, out = _run(
+    train = (
         "train",
         tiny_spec_path,
         "--data",
@@ -177,42 +175,17 @@ def test_a_resume_on_other_data_of_the_same_path_or_changed_data_is_refused(
         "--workers",
         "0",
     )
+    monkeypatch.chdir(first)
+    code, out = _run(*train)
     assert code == 0, out
     monkeypatch.chdir(second)  # the same relative path from another directory
-    code, out = _run(
-        "train",
-        tiny_spec_path,
-        "--data",
-        "data",
-        "--out",
-        str(run),
-        "--epochs",
-        "1",
-        "--batch-size",
-        "2",
-        "--workers",
-        "0",
-        "--resume",
-    )
+    code, out = _run(*train, "--resume")  # was: accepted (the path strings are equal)
     assert code == 2 and "the data folder is not the one this run started on" in out, out
+    assert f"it started on {first / 'data'}; its files differ" in out  # both named
     monkeypatch.chdir(first)
-    code, out = _run(
-        "train",
-        tiny_spec_path,
-        "--data",
-        "data",
-        "--out",
-        str(run),
-        "--epochs",
-        "1",
-        "--batch-size",
-        "2",
-        "--workers",
-        "0",
-        "--resume",
-    )
+    code, out = _run(*train, "--resume")
     assert code == 0 and "trained 1 epochs already" in out, out
-    # the study: an interrupted run (last.pt, no eval.json) whose data changed meanwhile
+    # the study: an interrupted run (last.pt, no eval.json) on other data is a changed run
     ckpt = checkpoint.load(run / "last.pt")
     job = _job(second / "data", tmp_path / "O", [])
     with pytest.raises(ModelError, match="the data folder's content"):
@@ -222,3 +195,6 @@ def test_a_resume_on_other_data_of_the_same_path_or_changed_data_is_refused(
         run,
         stamp_of(ckpt.config, ckpt.source_sha256, "unchanged"),
     )
+    os.utime(sorted((first / "data").rglob("*.png"))[0], ns=(2, 2))  # changed while stopped
+    code, out = _run(*train, "--resume")  # was: resumed, later "finished, unchanged, reused"
+    assert code == 2 and "(this folder changed since; its files differ)" in out, out

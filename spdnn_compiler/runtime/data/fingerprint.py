@@ -15,8 +15,8 @@ import json
 import os
 from pathlib import Path
 
-from ...errors import DataError, Location, SpdnnError
-from ...fileio import parse_json, read_bounded, write_atomic
+from ...errors import DataError, Location, SpdnnError, clip
+from ...fileio import parse_json, read_bounded, resolved, write_atomic
 
 RECORD = "data.json"
 MAX_RECORD_BYTES = 1 << 16
@@ -41,35 +41,45 @@ def data_fingerprint(data: str | Path) -> str:
     return digest.hexdigest()
 
 
-def recorded(run: Path) -> str | None:
-    """The fingerprint ``run`` recorded when its training started (None: no readable record,
-    e.g. a run of an older version)."""
+def _record(run: Path) -> dict[str, object]:
     path = run / RECORD
     if not path.is_file():
-        return None
+        return {}
     try:
         body = parse_json(read_bounded(path, MAX_RECORD_BYTES, RECORD), RECORD, str(path))
     except SpdnnError:
-        return None
-    value = body.get("fingerprint") if isinstance(body, dict) else None
+        return {}
+    return body if isinstance(body, dict) else {}
+
+
+def recorded(run: Path) -> str | None:
+    """The fingerprint ``run`` recorded when its training started (None: no readable record,
+    e.g. a run of an older version)."""
+    value = _record(run).get("fingerprint")
     return value if isinstance(value, str) else None
 
 
 def record_data(run: Path, data: str | Path, fingerprint: str | None = None) -> str:
-    """Write ``RUN/data.json`` for a run that starts on ``data``; returns the fingerprint."""
+    """Write ``RUN/data.json`` for a run that starts on ``data`` (its fingerprint and its
+    resolved path, for the message); returns the fingerprint."""
     value = fingerprint or data_fingerprint(data)
-    write_atomic(run / RECORD, json.dumps({"fingerprint": value}) + "\n")
+    body = {"fingerprint": value, "path": str(resolved(data))}
+    write_atomic(run / RECORD, json.dumps(body) + "\n")
     return value
 
 
 def check_data(run: Path, data: str | Path) -> None:
-    """DataError when ``data`` is not what ``run`` started on (by content; no record: no check)."""
-    old = recorded(run)
-    if old is not None and old != data_fingerprint(data):
-        raise DataError(
-            "the data folder is not the one this run started on (its files differ: another "
-            "folder, or this one changed since)",
-            Location(str(data)),
-            hint=f"resume with the data the run started on, or start a new --out (the record: "
-            f"{run / RECORD})",
-        )
+    """DataError when ``data`` is not what ``run`` started on, by content (a copy of the same
+    files, or the folder moved, is the same data; no record: no check)."""
+    record = _record(run)
+    old = record.get("fingerprint")
+    if not isinstance(old, str) or old == data_fingerprint(data):
+        return
+    then, now = str(record.get("path", "?")), str(resolved(data))
+    which = "this folder changed since" if then == now else f"it started on {clip(then, 200)}"
+    raise DataError(
+        f"the data folder is not the one this run started on ({which}; its files differ)",
+        Location(str(data)),
+        hint=f"resume with the data the run started on, or start a new --out (the record: "
+        f"{run / RECORD})",
+    )
