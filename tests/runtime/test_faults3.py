@@ -313,3 +313,15 @@ def test_the_study_and_train_echo_escapes_control_characters(
     echo("runs/a\x1b]0;pwned\x07/seed0: training\ntable line\tcell")
     out = capsys.readouterr().out
     assert out == "runs/a\\x1b]0;pwned\\x07/seed0: training\ntable line\\tcell\n"
+
+
+def test_auto_picks_torch_for_a_few_images_and_keeps_a_named_engine() -> None:
+    from spdnn_compiler.runtime.infer.sources import SMALL_WORK, Source, engine_for_work
+
+    photos = [Source(Path(f"{i}.png"), str(i), False) for i in range(SMALL_WORK + 1)]
+    clip = Source(Path("clip.mp4"), "clip", True)
+    assert engine_for_work("auto", photos[:1]) == "torch"  # was: OpenVINO built for one photo
+    assert engine_for_work("auto", photos[:SMALL_WORK]) == "torch"
+    assert engine_for_work("auto", photos) == "auto"
+    assert engine_for_work("auto", [photos[0], clip]) == "auto"
+    assert engine_for_work("onnxruntime", photos[:1]) == "onnxruntime"

@@ -134,6 +134,17 @@ def expand(
     return sources
 
 
+SMALL_WORK = 8  # images: below this, compiling an engine costs more than it saves
+
+
+def engine_for_work(engine: str, sources: Sequence[Source]) -> str:
+    """``--engine auto`` by the amount of work: a few images (no video) run on torch, whose
+    start-up is the shortest (an ONNX or OpenVINO engine is built and checked first: seconds
+    that a handful of images never win back); a given engine is kept."""
+    small = len(sources) <= SMALL_WORK and not any(s.video for s in sources)
+    return "torch" if engine == "auto" and small else engine
+
+
 Prepared = tuple[np.ndarray, Geometry, tuple[int, int], np.ndarray]
 
 
