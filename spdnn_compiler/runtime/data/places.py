@@ -81,12 +81,15 @@ def _free(taken: list[tuple[float, float, float, float]], box: tuple[float, ...]
 def _traffic(
     scene: S.Scene, rng: np.random.Generator, n_lanes: int, lane_w: float, ego: int, reach: float
 ) -> None:
-    """Cars, vans and cyclists in the lanes and at the kerbs, 5 m to ``reach``, and people
-    crossing the road."""
+    """Rows of parked cars, then cars, vans and cyclists in the lanes and at the kerbs, 5 m to
+    ``reach``, and people crossing the road."""
     road_l, road_r = scene.road
     taken: list[tuple[float, float, float, float]] = []
     if reach <= 6.0:
         return
+    for side, kerb in ((-1, road_l), (1, road_r)):
+        if rng.random() < 0.4 and abs(kerb) > 2.8:  # not in the camera's own lane
+            _parked_row(scene, rng, side, taken, reach)
     for _ in range(int(rng.integers(3, 14))):
         kind = rng.random()
         width = float(rng.uniform(2.0, 2.5) if kind < 0.2 else rng.uniform(1.6, 1.9))
@@ -108,12 +111,34 @@ def _traffic(
         elif kind < 0.27:
             _cyclist(scene, rng, xc, zc)
         else:
-            S.add_car(scene, rng, xc, zc, scene.camera_height)
+            S.add_car(scene, rng, xc, zc, scene.camera_height, (width, length))
     for _ in range(int(rng.integers(0, 4))):  # crossing the road
         xc, zc = float(rng.uniform(road_l + 0.4, road_r - 0.4)), float(rng.uniform(6, reach))
         if abs(xc) > 1.5 or zc > 10.0:
             if _free(taken, (xc - 0.3, xc + 0.3, zc - 0.2, zc + 0.2)):
                 _person(scene, rng, xc, zc)
+
+
+def _parked_row(
+    scene: S.Scene,
+    rng: np.random.Generator,
+    side: int,
+    taken: list[tuple[float, float, float, float]],
+    reach: float,
+) -> None:
+    """Cars parked nose to tail along one kerb (KITTI's residential streets), 0.4-2.5 m apart
+    with a free space now and then, from 6-15 m ahead to ``reach``."""
+    kerb = scene.road[0] if side < 0 else scene.road[1]
+    z = float(rng.uniform(6, 15))
+    while True:
+        width, length = float(rng.uniform(1.6, 1.9)), float(rng.uniform(3.8, 4.8))
+        if z + length > reach:
+            return
+        xc, zc = kerb - side * (width / 2 + 0.2), z + length / 2
+        box = (xc - width / 2, xc + width / 2, z, z + length)
+        if rng.random() < 0.85 and _free(taken, box):
+            S.add_car(scene, rng, xc, zc, scene.camera_height, (width, length))
+        z += length + float(rng.uniform(0.4, 2.5))
 
 
 def _pavement_objects(scene: S.Scene, rng: np.random.Generator, reach: float) -> None:

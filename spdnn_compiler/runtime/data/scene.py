@@ -252,9 +252,19 @@ def _add_cars(
                 break
 
 
-def add_car(scene: Scene, rng: np.random.Generator, xc: float, zc: float, ground: float) -> None:
-    """A car of boxes: body, cabin, four wheels."""
-    width, length = float(rng.uniform(1.6, 1.9)), float(rng.uniform(3.8, 4.8))
+def add_car(
+    scene: Scene,
+    rng: np.random.Generator,
+    xc: float,
+    zc: float,
+    ground: float,
+    size: tuple[float, float] | None = None,
+) -> None:
+    """A car of boxes: body, cabin, four wheels; ``size`` (width, length), else drawn."""
+    if size is None:
+        width, length = float(rng.uniform(1.6, 1.9)), float(rng.uniform(3.8, 4.8))
+    else:
+        width, length = size
     height = float(rng.uniform(1.35, 1.6))
     colour = pick(rng, CAR_COLOURS)
     x0, x1, z0, z1 = xc - width / 2, xc + width / 2, zc - length / 2, zc + length / 2
