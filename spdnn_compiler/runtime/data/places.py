@@ -38,7 +38,7 @@ def random_place(rng: np.random.Generator, camera_height: float = 1.65) -> S.Sce
     """One scene of version 4 (see the module docstring)."""
     look, sun = random_look(rng, wide=True)
     place = PLACES[int(rng.choice(len(PLACES), p=PLACE_P))]
-    scene, n_lanes, lane_w, ego = S.street(rng, camera_height, look, sun)
+    scene, n_lanes, lane_w, _ego = S.street(rng, camera_height, look, sun)
     scene.place = place
     if place == "plaza":
         half = (float(rng.uniform(12, 40)), float(rng.uniform(12, 40)))
@@ -61,7 +61,7 @@ def random_place(rng: np.random.Generator, camera_height: float = 1.65) -> S.Sce
     if place == "plaza":
         _plaza_objects(scene, rng, reach)
     else:
-        _traffic(scene, rng, n_lanes, lane_w, ego, reach)
+        _traffic(scene, rng, n_lanes, lane_w, reach)
         _pavement_objects(scene, rng, reach)
     scene.texture = S.texture_params(rng, len(scene.boxes) + len(scene.spheres))
     return scene
@@ -79,7 +79,7 @@ def _free(taken: list[tuple[float, float, float, float]], box: tuple[float, ...]
 
 
 def _traffic(
-    scene: S.Scene, rng: np.random.Generator, n_lanes: int, lane_w: float, ego: int, reach: float
+    scene: S.Scene, rng: np.random.Generator, n_lanes: int, lane_w: float, reach: float
 ) -> None:
     """Rows of parked cars, then cars, vans and cyclists in the lanes and at the kerbs, 5 m to
     ``reach``, and people crossing the road."""
