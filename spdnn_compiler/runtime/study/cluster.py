@@ -23,6 +23,7 @@ import logging
 import multiprocessing
 import os
 import secrets
+import signal
 import socket
 import threading
 from collections.abc import Iterator
@@ -295,7 +296,7 @@ def _local(count: int) -> Iterator[Client]:
     import dask
     from distributed import Client, LocalCluster
 
-    with dask.config.set({"distributed.worker.daemon": False}):
+    with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
         cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
                                dashboard_address=None)  # fmt: skip
     nanny = logging.getLogger("distributed.nanny")
@@ -309,6 +310,21 @@ def _local(count: int) -> Iterator[Client]:
             cluster.close()
         finally:
             nanny.setLevel(level)
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local workers start: they inherit that, so a Ctrl-C in the
+    terminal (sent to the whole process group) reaches only the client, which cancels the tasks
+    and stops the workers, instead of each worker printing its KeyboardInterrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def train_on_cluster(cluster: Cluster, job: Job, specs: dict[str, str], seeds: tuple[int, ...],
