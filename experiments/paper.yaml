@@ -1,6 +1,6 @@
 # The paper's study (Section 2.3): four experiments on one seeded split, three seeds, and the
 # ablation of the merged model against its eight parts (each part epoch- and compute-matched,
-# their voting, one network as large as SPDNN and the warm start, all with the same seeds).
+# their voting, one network matched to SPDNN and the warm start, all with the same seeds).
 # The gray+seg experiments see a segmentation model's labels (seg: predicted), as the paper's
 # saw SegNet's; Exp. 1x feeds the renderer's exact labels, the upper bound. `make paper` runs
 # it on 300 synthetic scenes, the segmenter trained on 200 others (--seg-data); pass --data
@@ -25,7 +25,16 @@ runs:
   - {name: exp1x, label: Exp. 1 (exact labels), input: gray+seg, target: post, seg: exact}
 ablation:
   run: exp2
-  wide: ../specs/wide/net4_wide.yaml   # + one network as large as SPDNN
-  wide_seeds: [0]                       # (7.5x the merged model's FLOPs: one seed)
-  compute_matched: {seeds: [0]}         # + the parts given SPDNN's training FLOPs (seed 0)
+  wide: ../specs/matched/single.yaml    # + one network matched to SPDNN in parameters and
+                                        # FLOPs (each within 1 %), on every seed
+  compute_matched: {schedule: plateau}  # + the parts given SPDNN's training FLOPs, every
+                                        # seed, the lr annealed on plateaus within the budget
 examples: 3
+# The pre-registered family, each claim once (docs/study.md): verdicts use Holm-adjusted p
+# within it; a claim whose minimum detectable effect (80 % power) exceeds `effect` dB (or, for
+# mono vs stereo, the 0.5 dB margin) and is not established reads "underpowered".
+claims:
+  effect: 0.5
+  family: [merged-vs-best-part, merged-vs-best-part-compute, merged-vs-matched,
+           merged-vs-voting, post-vs-raw-gray+seg, post-vs-raw-gray, seg-exact-post,
+           seg-predicted-post, seg-predicted-raw, mono-vs-stereo, warm-vs-scratch]

@@ -69,10 +69,13 @@ def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool
     shipped = _load("weights/paper-gray.json") if shipped_line else None
     if shipped is not None:
         rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
-        lines += ["", f"The shipped paper-gray run ({shipped['precision']}, batch "
-                  f"{shipped['recipe']['batch_size']}, data loading included, on a machine "
-                  f"shared with other work) averaged {rate:.1f} samples/s over its epochs "
-                  "(`weights/paper-gray.json`)."]  # fmt: skip
+        lines += [
+            "",
+            f"The shipped paper-gray run ({shipped['precision']}, batch "
+            f"{shipped['recipe']['batch_size']}, data loading included, on a machine "
+            f"shared with other work) averaged {rate:.1f} samples/s over its epochs "
+            "(`weights/paper-gray.json`).",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -87,8 +90,10 @@ def weights() -> str:
         "|---|---|---|---|---|---|",
     ]
     for name, m in {**rows, **baselines}.items():
-        lines.append(f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
-                     f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |")  # fmt: skip
+        lines.append(
+            f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
+            f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -108,28 +113,44 @@ def bench(path: str = "results/bench/paper.json") -> str:
         "|---|---|---:|---:|---:|---:|---:|",
     ]
     for r in record["records"]:
-        lines.append(f"| {r['backend']} | {r['precision']} | {r['batch']} | {r['fps']:.1f} | "
-                     f"{r['fps_median']:.1f} | {r['spread']:.0%} | "
-                     f"{r['fraction_of_matmul']:.2f} |")  # fmt: skip
+        lines.append(
+            f"| {r['backend']} | {r['precision']} | {r['batch']} | {r['fps']:.1f} | "
+            f"{r['fps_median']:.1f} | {r['spread']:.0%} | "
+            f"{r['fraction_of_matmul']:.2f} |"
+        )
     lines.append("")
     for name, goal in meta["goals"].items():
         verdict = (
             "met" if goal["met"] else f"missed by {goal['goal'] - goal['fraction_of_matmul']:.3f}"
         )
-        lines.append(f"- {name} goal (batch 1 ≥ {goal['goal']} of matmul): {goal['backend']} "
-                     f"{goal['fraction_of_matmul']:.3f}, {verdict}")  # fmt: skip
+        lines.append(
+            f"- {name} goal (batch 1 ≥ {goal['goal']} of matmul): {goal['backend']} "
+            f"{goal['fraction_of_matmul']:.3f}, {verdict}"
+        )
     return "\n".join(lines) + "\n"
 
 
 def _evidence(claim: Any) -> str:
+    from spdnn_compiler.runtime.study.stats import p_text
+
     if claim.verdict == "skipped" or claim.difference is None:
         return f"- ({claim.reason})"
-    text = (f"{claim.difference:+.2f} dB [{claim.low:+.2f}, {claim.high:+.2f}], "
-            f"p = {claim.p_value:.2g}")  # fmt: skip
+    text = f"{claim.difference:+.2f} dB [{claim.low:+.2f}, {claim.high:+.2f}]"
+    if claim.se is None:
+        return text + ", one seed: no seed-level test"
+    text += f", p = {p_text(claim.p_value)} (df {claim.df:.1f})"
     if claim.kind == "comparable":  # the verdict rests on the equivalence tests
-        text += (f", p(within ± {claim.margin:g}) = {claim.p_within:.2g}, "
-                 f"p(beyond ± {claim.margin:g}) = {claim.p_beyond:.2g}")  # fmt: skip
+        text += (
+            f", p(within ± {claim.margin:g}) = {p_text(claim.p_within)}, "
+            f"p(beyond ± {claim.margin:g}) = {p_text(claim.p_beyond)}"
+        )
     return text
+
+
+def _power(claim: Any) -> str:
+    from spdnn_compiler.runtime.study.tables import power_text
+
+    return power_text(claim).replace(" (effect of interest ", " (of interest ")
 
 
 @functools.cache
@@ -153,9 +174,12 @@ def _earlier(results: Any) -> list[str]:
         return []
     if yaml.safe_load(current.read_text()) == yaml.safe_load(results.study_yaml):
         return []
-    return [f"These results come from an earlier version of `{results.study_file}` (the "
-            "results.json keeps that file's text); `make paper` makes them anew for this "
-            "one.", ""]  # fmt: skip
+    return [
+        f"These results come from an earlier version of `{results.study_file}` (the "
+        "results.json keeps that file's text); `make paper` makes them anew for this "
+        "one.",
+        "",
+    ]
 
 
 def paper(path: str = "results/paper") -> str:
@@ -168,18 +192,25 @@ def paper(path: str = "results/paper") -> str:
         *_earlier(results),
         f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
         f"scenes, seeds {results.settings.get('seeds')}; differences in test PSNR on exact "
-        "truth, a − b, with the 95 % bootstrap interval and the paired sign-flip p:",
+        "truth, a − b, with the 95 % hierarchical bootstrap interval (seeds, then images) and "
+        "the crossed random-effects p (seeds and images random, Satterthwaite df); the verdict "
+        "uses Holm's p within the pre-registered family and the minimum detectable effect (MDE) "
+        "at 80 % power:",
         "",
-        "| claim | the paper | compared | difference [95 % CI], p | verdict |",
-        "|---|---|---|---|---|",
+        "| claim | the paper's figure | compared | ours [95 % CI], p | Holm p | MDE | verdict |",
+        "|---|---|---|---|---|---|---|",
     ]
-    quoted = None
+    from spdnn_compiler.runtime.study.paper_numbers import claim_figure
+    from spdnn_compiler.runtime.study.stats import p_text
+
     for c in results.claims:
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
-        paper = "(the same)" if c.paper == quoted else f"“{c.paper}”"
-        quoted = c.paper
-        lines.append(f"| {c.title} | {paper} | {compared} | {_evidence(c)} | "
-                     f"**{c.verdict}** |")  # fmt: skip
+        figure = c.paper_figure or claim_figure(c.id)["paper_figure"]
+        holm_p = p_text(c.p_holm) if c.family else "(exploratory)"
+        lines.append(
+            f"| {c.title} | {figure} | {compared} | {_evidence(c)} | {holm_p} | {_power(c)} | "
+            f"**{c.verdict}** |"
+        )
     rows = dict(_cost_rows(results))
     trained = [t for records in rows.values() for t in records]
     converged = sum(t.converged for t in trained)
@@ -187,53 +218,64 @@ def paper(path: str = "results/paper") -> str:
     last = results.seconds / 60
     settings = results.settings
     runs = rows.get(EXPERIMENTS, [])
-    lines += ["", f"Schedule: at most {settings.get('epochs')} epochs, early-stopped with "
-              f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
-              f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
-              "experiment runs; docs/study.md has them by kind); training "
-              f"{total / 60:.0f} min summed over the runs; the study's last invocation took "
-              f"{last:.0f} min (less than the whole when it reused runs an earlier one "
-              "finished)."]  # fmt: skip
+    lines += [
+        "",
+        f"Schedule: at most {settings.get('epochs')} epochs, early-stopped with "
+        f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
+        f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
+        "experiment runs; docs/study.md has them by kind); training "
+        f"{total / 60:.0f} min summed over the runs; the study's last invocation took "
+        f"{last:.0f} min (less than the whole when it reused runs an earlier one "
+        "finished).",
+    ]
     lines += [*_margins(results), ""]
     seg = results.segmenter
     if seg is not None:
         own, test = seg.own_test or {}, seg.depth_data.get("test") or {}
         nan = float("nan")
-        lines.append(f"The segmenter ({seg.parameters:,} parameters, {seg.train} scenes): mIoU "
-                     f"{own.get('miou', nan):.3f} on its own test split, "
-                     f"{test.get('miou', nan):.3f} on the depth data's test split.")  # fmt: skip
+        lines.append(
+            f"The segmenter ({seg.parameters:,} parameters, {seg.train} scenes): mIoU "
+            f"{own.get('miou', nan):.3f} on its own test split, "
+            f"{test.get('miou', nan):.3f} on the depth data's test split."
+        )
     return "\n".join(lines) + "\n"
 
 
 def _margins(results: Any) -> list[str]:
-    """Each run's margin over the strongest prior of PSNR, SSIM and δ (the report's rule), and
-    its PSNR margin over the stronger stereo baseline."""
-    from spdnn_compiler.runtime.study.tables import margin, margin_baselines, run_columns
+    """Each run's margin over the strongest prior of PSNR, SSIM and δ (the report's rule: a
+    gray+seg run's priors include the class-pixel mean of its labels), and its PSNR margin
+    over the stronger stereo baseline."""
+    from spdnn_compiler.runtime.study.tablemodel import column
+    from spdnn_compiler.runtime.study.tables import margin, margin_baselines, run_priors
 
-    def of_kind(kind: str) -> list[Any]:
-        labels = {m.label for m in results.baselines.values() if m.kind == kind}
-        return [b for b in margin_baselines(results, "exact") if b.name in labels]
-
-    priors, stereo = of_kind("prior"), of_kind("stereo")
-    columns = run_columns(results, "exact")
+    labels = {m.label for m in results.baselines.values() if m.kind == "stereo"}
+    stereo = [b for b in margin_baselines(results, "exact") if b.name in labels]
     keys = (("psnr", "PSNR (dB)"), ("ssim", "SSIM"), ("a1", "δ<1.25"))
-    named = ", ".join(f"{n}: {margin(columns[0].mean, priors, k)[1]}" for k, n in keys)
-    over = margin(columns[0].mean, stereo, "psnr")[1] or "none"
-    lines = ["", "Each run's margin over the strongest prior baseline of each metric (exact "
-             f"truth; {named}) and, in PSNR, over stereo matching ({over}):", "",
-             "| run | " + " | ".join(n for _, n in keys) + " | PSNR over stereo (dB) |",
-             "|---|---:|---:|---:|---:|"]  # fmt: skip
-    for col in columns:
-        gaps = [margin(col.mean, priors, k)[0] for k, _ in keys]
-        gaps.append(margin(col.mean, stereo, "psnr")[0])
-        shown = ("–" if g is None else f"{g:+.3f}" for g in gaps)
+    lines = [
+        "",
+        "Each run's margin over the strongest prior baseline of each metric (exact truth; the "
+        "prior named after each margin; a gray+seg run also against the class-pixel mean of "
+        "its labels when the study measured it) and, in PSNR, over stereo matching:",
+        "",
+        "| run | " + " | ".join(n for _, n in keys) + " | PSNR over stereo (dB) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for run in results.runs.values():
+        col, priors = column(run, "exact"), run_priors(results, run, "exact")
+        gaps = [margin(col.mean, priors, k) for k, _ in keys]
+        gaps.append(margin(col.mean, stereo, "psnr"))
+        shown = ("–" if g is None else f"{g:+.3f} ({name})" for g, name in gaps)
         lines.append(f"| {col.name} | " + " | ".join(shown) + " |")
     return lines
 
 
 EXPERIMENTS = "the experiments (runs)"
-KINDS = {"part": "the parts alone, epoch-matched", "compute": "the parts, compute-matched",
-         "wide": "the widened network", "warm": "the warm start"}  # fmt: skip
+KINDS = {
+    "part": "the parts alone, epoch-matched",
+    "compute": "the parts, compute-matched",
+    "wide": "the widened network",
+    "warm": "the warm start",
+}
 
 
 def _cost_rows(results: Any) -> list[tuple[str, list[Any]]]:
@@ -259,28 +301,37 @@ def paper_cost(path: str = "results/paper") -> str:
     results, _ = _study(path)
     if results is None:
         return "(no study of this version yet: run `make paper`)\n"
-    lines = [*_earlier(results),
-             f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
-             f"{results.versions.get('threads')} threads):", "",
-             "| trained | runs | converged | epochs run | training (min) |",
-             "|---|---:|---:|---:|---:|"]  # fmt: skip
+    lines = [
+        *_earlier(results),
+        f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
+        f"{results.versions.get('threads')} threads):",
+        "",
+        "| trained | runs | converged | epochs run | training (min) |",
+        "|---|---:|---:|---:|---:|",
+    ]
     total = 0.0
     for name, recs in _cost_rows(results):
         seconds = sum(t.train_seconds for t in recs)
         total += seconds
-        lines.append(f"| {name} | {len(recs)} | {sum(t.converged for t in recs)} | "
-                     f"{sum(len(t.history) for t in recs)} | {seconds / 60:.1f} |")  # fmt: skip
+        lines.append(
+            f"| {name} | {len(recs)} | {sum(t.converged for t in recs)} | "
+            f"{sum(len(t.history) for t in recs)} | {seconds / 60:.1f} |"
+        )
     lines.append(f"| all | | | | {total / 60:.1f} |")
     return "\n".join(lines) + "\n"
 
 
 RENDER: dict[str, Callable[[], str]] = {
-    "sweep": sweep, "losses": lambda: sweep("results/sweep/losses.json"),
+    "sweep": sweep,
+    "losses": lambda: sweep("results/sweep/losses.json"),
     "train-speed": train_speed,
     "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
-    "weights": weights, "bench": bench, "paper": paper, "paper-cost": paper_cost,
+    "weights": weights,
+    "bench": bench,
+    "paper": paper,
+    "paper-cost": paper_cost,
     "bench-2threads": lambda: bench("results/bench/paper-2threads.json"),
-}  # fmt: skip
+}
 
 
 def rewrite(text: str) -> str:

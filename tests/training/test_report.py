@@ -153,19 +153,23 @@ def test_the_claims_come_first_with_coloured_verdicts(study: Path) -> None:
     body = html.unescape(text.split("<body>", 1)[1])
     first = body.index("<h2")
     assert body[first:].startswith("<h2>What this study found</h2>")
-    assert body.index('id="claims"') < min(body.index(f'id="{t}"') for t in page.tables
-                                           if t != "claims")  # fmt: skip
+    others = [body.index(f'id="{t}"') for t in page.tables if t != "claims"]
+    assert body.index('id="claims"') < min(others)
     held = page.row("claims", "The merged model beats its parts")
     assert held[0][0] == "“the paper says merged-vs-best-part”"
-    assert held[2][0].startswith("+0.300 dB") and "[+0.100, +0.500]" in held[2][0]
-    assert "p = 0.03, 2 seed(s) × 2 images" in held[2][0]
+    assert held[1][0].startswith("no figure in the paper")  # the paper's figure beside ours
+    assert held[3][0].startswith("+0.30 dB") and "[+0.10, +0.50]" in held[3][0]
+    assert "2 seed(s) × 2 images" in held[3][0]
+    post = page.row("claims", "Post beats raw")
+    assert post[1][0].startswith("-0.05 dB (Table 2, Exp. 2 − Exp. 4)")  # 13.7677 - 13.8179
+    assert "LIDAR" in post[1][0]  # the one-line reason for the difference
     verdicts = [r[-1][0] for r in page.tables["claims"][1:]]
     assert verdicts == ["held", "not established", "contradicted", "skipped"]
     tones = page.tones["claims"]
     for verdict in ("held", "not-established", "contradicted", "skipped"):
         assert verdict in tones
     assert (
-        "no segmentation model" in page.row("claims", "Segmentation (predicted labels) helps")[2][0]
+        "no segmentation model" in page.row("claims", "Segmentation (predicted labels) helps")[3][0]
     )
 
 
@@ -218,7 +222,31 @@ def test_chart_text_disarms_mathtext() -> None:
     assert chart_text("_hidden") == " _hidden"
     assert chart_text("a\nb\x00") == "a b "
     assert len(chart_text("x" * 500)) <= 48
-    assert bar_chart({MATH: 1.0, "_n": None}, ylabel=MATH, title=MATH).startswith(PNG)
+    assert bar_chart({MATH: 1.0, "_n": None}, xlabel=MATH, title=MATH).startswith(PNG)
+
+
+def test_ablation_bars_are_psnr_with_labels_that_do_not_overlap() -> None:
+    """Nineteen long names (the parts, compute-matched parts, voting, merged, warm start): one
+    row each, no two labels' boxes overlap, every label inside the figure; the bar ends are the
+    PSNR values."""
+    from spdnn_compiler.runtime.study.figures import bar_figure
+
+    names = [f"net{i} (compute-matched)" for i in range(1, 9)] + [f"net{i}" for i in range(1, 9)]
+    names += ["Voting (mean of the parts)", "SPDNN (merged)", "SPDNN (warm start)"]
+    values = {n: 15.0 + 0.2 * i for i, n in enumerate(names)}
+    refs = [("Mean depth map", 14.5)]
+    fig = bar_figure(values, xlabel="PSNR (dB)", highlight="SPDNN (merged)", references=refs)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    boxes = [t.get_window_extent(renderer) for t in ax.get_yticklabels()]
+    assert [t.get_text() for t in ax.get_yticklabels()] == names
+    for a, b in zip(boxes, boxes[1:], strict=False):
+        assert not a.overlaps(b), (a, b)
+    width, height = fig.get_size_inches() * fig.dpi
+    assert all(b.y0 >= 0 and b.y1 <= height and b.x1 <= width for b in boxes)
+    ends = [p.get_x() + p.get_width() for p in ax.patches]
+    assert ends == pytest.approx(list(values.values()))
 
 
 def test_legends_sit_outside_the_axes() -> None:

@@ -118,7 +118,7 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
 
     results = read_results(study_out)
     raw = _results(study_out)
-    assert raw["format"] == "spdnnc-study" and raw["version"] == 2
+    assert raw["format"] == "spdnnc-study" and raw["version"] == 3
     base = str(study_data.parent.parent)  # pytest's temporary folder: no path of this machine
     assert not [s for s in _strings(raw) if s.startswith("/") or base in s]
     order = ["exp1", "exp2", "exp4", "warm2", "exp1x"]  # the study file's, not the sorted keys
@@ -136,7 +136,10 @@ def test_results_are_typed_relative_and_per_image(study_out: Path, study_data: P
     means = {k: np.mean([s.eval["exact"]["psnr"] for s in m.seeds.values()])
              for k, m in results.runs.items()}  # fmt: skip
     assert results.best == max(means, key=means.__getitem__)
-    assert set(results.baselines) == {"constant", "row_mean", "mean_map", "sgbm_raw", "sgbm_post"}
+    priors = {"constant", "row_mean", "mean_map", "sgbm_raw", "sgbm_post"}
+    classes = {"class_mean_map_exact", "class_mean_map_predicted"}  # the gray+seg runs' labels
+    assert set(results.baselines) == priors | classes
+    assert results.baselines["class_mean_map_exact"].input == "gray+seg"
     assert 0 < results.baselines["sgbm_raw"].coverage < 1 == results.baselines["sgbm_post"].coverage  # type: ignore[operator]
     assert results.data.train == 28 and results.data.test == 4
     tables = (study_out / "tables.txt").read_text()
@@ -230,10 +233,19 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
 
     results = read_results(study_out)
     ids = {c.id for c in results.claims}
-    assert {"merged-vs-best-part", "merged-vs-voting", "merged-vs-alpha", "merged-vs-beta",
-            "merged-vs-wide", "merged-vs-best-part-compute", "post-vs-raw-gray",
-            "seg-exact-post", "seg-predicted-post", "mono-vs-stereo",
-            "warm-vs-scratch", "warm-vs-scratch-warm2"} <= ids  # fmt: skip
+    expected = {
+        "merged-vs-best-part",
+        "merged-vs-voting",
+        "merged-vs-wide",
+        "merged-vs-best-part-compute",
+        "post-vs-raw-gray",
+        "seg-exact-post",
+        "seg-predicted-post",
+        "mono-vs-stereo",
+        "warm-vs-scratch",
+        "warm-vs-scratch-warm2",
+    }
+    assert expected <= ids and len(ids) == len(results.claims)  # each claim once
     claim = next(c for c in results.claims if c.id == "post-vs-raw-gray")
     a, b = results.runs["exp2"], results.runs["exp4"]
     diffs = [a.seeds[s].per_image["exact"][i]["psnr"] - b.seeds[s].per_image["exact"][i]["psnr"]  # type: ignore[operator]

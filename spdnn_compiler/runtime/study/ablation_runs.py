@@ -6,6 +6,7 @@ parts, the warm start's full cost (the parts' training included) and the step-ti
 from __future__ import annotations
 
 import statistics
+from dataclasses import replace
 
 from .ablation import VOTING, WARM
 from .measures import network_cost, step_times, train_flops
@@ -82,6 +83,8 @@ def compute_matched(job: Job, specs: dict[str, str], merged: Method, run: RunSpe
     settings = job.study.ablation.compute_matched if job.study.ablation else None
     assert settings is not None
     floor = job.opts.epochs or job.study.train.epochs
+    train = settings.settings(job.study.train)  # the schedule that anneals within the budget
+    job = replace(job, study=job.study.model_copy(update={"train": train}))
     results: dict[str, dict[str, SeedResult]] = {name: {} for name in specs}
     epochs: Epochs = {name: {} for name in specs}
     for seed in settings.seeds if settings.seeds is not None else seeds:

@@ -17,8 +17,10 @@ def _curves(method: Method) -> dict[str, list[dict[str, Any]]]:
     out = {}
     for seed, s in method.seeds.items():
         if s.training is not None and s.training.history:
-            rows = [{"epoch": r.epoch, "train_loss": _nan(r.train_loss), "val_loss":
-                     _nan(r.val_loss)} for r in s.training.history]  # fmt: skip
+            rows = [
+                {"epoch": r.epoch, "train_loss": _nan(r.train_loss), "val_loss": _nan(r.val_loss)}
+                for r in s.training.history
+            ]
             out[chart_text(f"seed {seed}")] = rows
     return out
 
@@ -66,17 +68,28 @@ def loss_charts(results: StudyResults) -> list[Image]:
 
 
 def ablation_chart(results: StudyResults) -> Image:
-    """Exact-truth RMSE of each row of the ablation, the merged model in red, baselines as lines."""
+    """Exact-truth PSNR of each row of the ablation (mean ± std over seeds), the merged model
+    in red, the baselines as lines: the measure the claims test."""
     from .figures import bar_chart
 
-    values = {name: m.mean("exact")["rmse"] for name, m in ablation_methods(results).items()}
-    caption = "Exact-truth RMSE of each network alone, their voting and the merged model (red)"
+    methods = ablation_methods(results)
+    values = {name: m.mean("exact")["psnr"] for name, m in methods.items()}
+    errors = {name: (m.std("exact") or {}).get("psnr") for name, m in methods.items()}
+    caption = (
+        "Exact-truth PSNR of each network alone, their voting and the merged model (red), "
+        "mean ± standard deviation over the seeds"
+    )
     if all(v is None for v in values.values()):
-        return Image(caption, note="No RMSE to draw.")
-    refs = [(b.name, v) for b in margin_baselines(results, "exact")
-            if (v := b.mean["rmse"]) is not None]  # fmt: skip
-    png = bar_chart(values, ylabel="RMSE (exact truth, lower is better)", highlight=MERGED,
-                    references=refs)  # fmt: skip
+        return Image(caption, note="No PSNR to draw.")
+    bases = margin_baselines(results, "exact")
+    refs = [(b.name, v) for b in bases if (v := b.mean["psnr"]) is not None]
+    png = bar_chart(
+        values,
+        xlabel="PSNR (dB, exact truth, higher is better)",
+        highlight=MERGED,
+        references=refs,
+        errors=errors,
+    )
     return Image(caption, data_uri(png, "image/png"))
 
 
@@ -84,17 +97,23 @@ def speed(results: StudyResults) -> tuple[Image, list[str]]:
     """The speed chart (the paper's Fig 12) and its sentences."""
     from .figures import speed_chart
 
-    entries = [(f"{name} (paper's Table 1)", float(s), "paper")
-               for name, s in paper.STEREO_SECONDS_PER_MP.items() if s > 0]  # fmt: skip
-    entries.append(("SPDNN, the paper (i7-2600 CPU)", paper.PAPER_MODEL_SECONDS_PER_MP,
-                    "paper model"))  # fmt: skip
+    entries = [
+        (f"{name} (paper's Table 1)", float(s), "paper")
+        for name, s in paper.STEREO_SECONDS_PER_MP.items()
+        if s > 0
+    ]
+    entries.append(
+        ("SPDNN, the paper (i7-2600 CPU)", paper.PAPER_MODEL_SECONDS_PER_MP, "paper model")
+    )
     lines = []
     model = results.speed
     if model is not None and model.model_seconds_per_megapixel > 0:
         seconds = model.model_seconds_per_megapixel
         entries.append((f"SPDNN here ({model.backend})", seconds, "here"))
-        lines.append(f"SPDNN here ({model.backend}, batch 1): {seconds:.4g} s/MP, "
-                     f"{model.model_fps:.1f} images/s.")  # fmt: skip
+        lines.append(
+            f"SPDNN here ({model.backend}, batch 1): {seconds:.4g} s/MP, "
+            f"{model.model_fps:.1f} images/s."
+        )
     else:
         lines.append("The model's speed was not measured.")
     sgbm = model.sgbm_seconds_per_megapixel if model is not None else None

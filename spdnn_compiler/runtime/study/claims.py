@@ -1,21 +1,37 @@
-"""The paper's claims, each tested as a paired comparison on this study's per-image metrics.
+"""The paper's claims, each tested as a paired comparison with the seed as the unit.
 
 Every claim compares two methods on the same test images and, where both are trained, the same
 seeds: the difference of PSNR against the exact truth (positive in the claimed direction), its
-95 % bootstrap interval over images and seeds, a paired sign-flip p-value and the verdict of
-:func:`.stats.verdict` (docs/study.md). A claim whose runs the study does not have is
-``skipped`` with the reason.
+95 % hierarchical bootstrap interval, the crossed random-effects t-test (seeds and images
+random, Satterthwaite df), the exact sign-flip test over the seeds' means and the minimum
+detectable effect at 80 % power (:mod:`.stats`). Holm's adjustment runs within the
+pre-registered family (the study file's ``claims:``; by default every claim the study can
+test, each once), and the verdict follows :func:`.stats.verdict` (docs/study.md). A claim
+whose runs the study does not have is ``skipped`` with the reason.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
+from . import paper_numbers
+from .convergence import ANNEALED, unannealed
 from .results import Ablation, Claim, Method, StudyResults
-from .stats import beyond_p, bootstrap_interval, equivalence_p, paired, sign_flip_p, verdict
+from .stats import (
+    beyond_p,
+    bootstrap_interval,
+    crossed_model,
+    detectable,
+    equivalence_p,
+    paired,
+    seed_sign_flip_p,
+    t_p,
+)
+from .verdicts import METRIC, TRUTH, Family, decide, family_of, skipped
 
-METRIC, TRUTH = "psnr", "exact"
 STEREO_MARGIN = 0.5  # dB: "comparable" means the gap is within this
+MATCH = 0.10  # "matched" in parameters and FLOPs: each within 10 %
 
 PAPER = {
     "merged": "[SPDNN] can be further optimized by retraining to achieve an improved model "
@@ -42,7 +58,8 @@ def compare(
     kind: str = "better",
     margin: float = 0.0,
 ) -> Claim:
-    """One paired comparison of a against b (a claimed better, or comparable)."""
+    """One paired comparison of a against b (a claimed better, or comparable); its verdict is
+    set later, within the family (:func:`decide`)."""
     pair = paired(a[1], b[1], TRUTH, METRIC)
     base = {
         "id": cid,
@@ -54,47 +71,45 @@ def compare(
         "truth": TRUTH,
         "kind": kind,
         "margin": margin,
+        "verdict": "not established",
+        **paper_numbers.claim_figure(cid),
     }
     if pair.diff.size == 0:
         reason = "the two have no test image (and seed) in common with a value"
-        return Claim(**base, verdict="skipped", reason=reason)
+        return Claim(**base | {"verdict": "skipped"}, reason=reason)
+    fit = crossed_model(pair.diff)
     low, high = bootstrap_interval(pair.diff)
-    p = sign_flip_p(pair.diff)
-    band: dict[str, float] = {}
+    flip = seed_sign_flip_p(pair.diff) if len(pair.seeds) > 1 else None
+    band = {}
     if kind == "comparable":
-        band = {"p_within": equivalence_p(pair.diff, margin),
-                "p_beyond": beyond_p(pair.diff, margin)}  # fmt: skip
+        band = {"p_within": equivalence_p(fit, margin), "p_beyond": beyond_p(fit, margin)}
+    known = fit.df > 0 and math.isfinite(fit.se)
+    notes = [] if known else ["one seed: the seed variance is not known, no seed-level test"]
+    notes += [_annealing(label, method) for label, method in (a, b) if unannealed(method)]
+    reason = "; ".join(notes)
     return Claim(
         **base,
-        verdict=verdict(low, high, kind, margin, p, **band),
-        difference=float(pair.diff.mean()),
+        difference=fit.mean,
         low=low,
         high=high,
-        p_value=p,
+        p_value=t_p(fit),
         **band,
         seeds=len(pair.seeds),
         images=len(pair.images),
-    )
-
-
-def skipped(cid: str, title: str, paper: str, reason: str) -> Claim:
-    """A claim the study cannot test, with the reason."""
-    return Claim(
-        id=cid,
-        title=title,
-        paper=paper,
-        a="-",
-        b="-",
-        metric=METRIC,
-        truth=TRUTH,
-        kind="better",
-        verdict="skipped",
+        se=fit.se if known else None,
+        df=fit.df if known and math.isfinite(fit.df) else None,
+        seed_share=fit.seed_share if known else None,
+        p_seeds=flip.value if flip else None,
+        p_seeds_resamples=flip.resamples if flip else None,
+        mde=detectable(fit, kind),
         reason=reason,
     )
 
 
-def _scratch(results: StudyResults) -> dict[str, Method]:
-    return {k: m for k, m in results.runs.items() if m.kind == "scratch"}
+def _annealing(label: str, method: Method) -> str:
+    """The flag of an arm some of whose runs stopped with the lr above ANNEALED of its peak."""
+    seeds = ", ".join(f"seed {seed} at {share:.0%}" for seed, share in unannealed(method))
+    return f"{label} not annealed (lr at stop > {ANNEALED:.0%} of its peak: {seeds})"
 
 
 def labels_of(results: StudyResults, method: Method) -> str | None:
@@ -102,6 +117,10 @@ def labels_of(results: StudyResults, method: Method) -> str | None:
     if method.input != "gray+seg":
         return None
     return method.seg or results.seg
+
+
+def _scratch(results: StudyResults) -> dict[str, Method]:
+    return {k: m for k, m in results.runs.items() if m.kind == "scratch"}
 
 
 def _pairs(results: StudyResults, field: str, better: str, worse: str) -> Iterator[tuple[str, str]]:
@@ -122,74 +141,87 @@ def _named(results: StudyResults, key: str) -> tuple[str, Method]:
     return results.runs[key].label, results.runs[key]
 
 
+def best_on_validation(methods: dict[str, Method]) -> tuple[str, str]:
+    """The method with the lowest mean best validation loss over its seeds (the checkpoint
+    each run keeps), and how it was chosen; test PSNR only when no run has a history."""
+    scores = {}
+    for key, method in methods.items():
+        losses = [
+            min(v)
+            for t in method.trainings()
+            if (v := [r.val_loss for r in t.history if r.val_loss is not None])
+        ]
+        if losses:
+            scores[key] = sum(losses) / len(losses)
+    if scores:
+        return min(scores, key=lambda k: scores[k]), "chosen on validation loss"
+    best = max(methods, key=lambda k: methods[k].mean(TRUTH)[METRIC] or -1e9)
+    return best, "chosen on test PSNR (no validation history)"
+
+
 def merged_claims(results: StudyResults) -> list[Claim]:
-    """Merged vs each part, vs the best part, vs the parts' voting."""
+    """Merged vs the best part (chosen on validation) and the ablation's other arms."""
     title = "The merged model beats its parts"
     ablation = results.ablation
     if ablation is None or not ablation.networks:
-        return [
-            skipped(
-                "merged-vs-parts",
-                title,
-                PAPER["merged"],
-                "the study ran no ablation (run it with --ablation)",
-            )
-        ]
+        reason = "the study ran no ablation (run it with --ablation)"
+        return [skipped("merged-vs-best-part", title, PAPER["merged"], reason)]
     merged = _named(results, ablation.setting)
-    parts = ablation.networks
-    best = max(parts, key=lambda k: parts[k].mean(TRUTH)[METRIC] or -1e9)
-    claims = [
-        compare(
-            "merged-vs-best-part",
-            f"{title}: the best part ({best})",
-            PAPER["merged"],
-            merged,
-            (parts[best].label, parts[best]),
-        )
-    ]
-    claims += _ablation_extras(ablation, merged, title)
-    for key, part in parts.items():
-        claims.append(
-            compare(
-                f"merged-vs-{key}", f"{title}: {key}", PAPER["merged"], merged, (part.label, part)
-            )
-        )
-    return claims
+    best, how = best_on_validation(ablation.networks)
+    part = ablation.networks[best]
+    claim = compare(
+        "merged-vs-best-part",
+        f"{title}: the best part ({best}, {how})",
+        PAPER["merged"],
+        merged,
+        (part.label, part),
+    )
+    return [claim, *_ablation_extras(ablation, merged, title)]
+
+
+def _matched(wide: Method, merged: Method) -> bool:
+    """True when a single network is within MATCH of the merged model in both parameters and
+    FLOPs per sample."""
+    pairs = ((wide.parameters, merged.parameters), (wide.flops, merged.flops))
+    return all(x and y and abs(x - y) <= MATCH * y for x, y in pairs)
 
 
 def _ablation_extras(ablation: Ablation, merged: tuple[str, Method], title: str) -> list[Claim]:
-    """Merged vs the best compute-matched part, vs the widened network, vs the voting."""
+    """Merged vs the best compute-matched part, vs one network of its size, vs the voting."""
     claims: list[Claim] = []
     if ablation.compute:
-        matched = ablation.compute
-        top = max(matched, key=lambda k: matched[k].mean(TRUTH)[METRIC] or -1e9)
+        top, how = best_on_validation(ablation.compute)
+        arm = ablation.compute[top]
         claims.append(
             compare(
                 "merged-vs-best-part-compute",
-                f"{title}, given its training FLOPs: the best compute-matched part ({top})",
+                f"{title}, given its training FLOPs: the best compute-matched part ({top}, {how})",
                 PAPER["merged"],
                 merged,
-                (matched[top].label, matched[top]),
+                (arm.label, arm),
             )
         )
-    if ablation.wide is not None:
+    wide = ablation.wide
+    if wide is not None:
+        if _matched(wide, merged[1]):
+            cid, what = "merged-vs-matched", "one network matched in parameters and FLOPs"
+        else:
+            ratio = (wide.flops or 0) / (merged[1].flops or 1)
+            cid, what = "merged-vs-wide", f"one network of its parameters ({ratio:.1f} × FLOPs)"
         claims.append(
             compare(
-                "merged-vs-wide",
-                "The merged model beats one network of its size",
-                PAPER["merged"],
-                merged,
-                (ablation.wide.label, ablation.wide),
+                cid, f"The merged model beats {what}", PAPER["merged"], merged, (wide.label, wide)
             )
         )
     if ablation.voting is not None:
+        voting = (ablation.voting.label, ablation.voting)
         claims.append(
             compare(
                 "merged-vs-voting",
                 "The merged model beats the parts' voting",
                 PAPER["voting"],
                 merged,
-                (ablation.voting.label, ablation.voting),
+                voting,
             )
         )
     return claims
@@ -202,9 +234,10 @@ def target_claims(results: StudyResults) -> list[Claim]:
         labels = labels_of(results, results.runs[a])
         what = f"{results.runs[a].input}" + (f", {labels} labels" if labels else "")
         suffix = "" if labels in (None, results.seg) else f"-{labels}"
+        cid = f"post-vs-raw-{results.runs[a].input}{suffix}"
         claims.append(
             compare(
-                f"post-vs-raw-{results.runs[a].input}{suffix}",
+                cid,
                 f"Post-processed beats raw targets ({what} input)",
                 PAPER["post"],
                 _named(results, a),
@@ -212,15 +245,22 @@ def target_claims(results: StudyResults) -> list[Claim]:
             )
         )
     if not claims:
+        reason = "no two scratch runs differ only in post vs raw target"
         claims.append(
-            skipped(
-                "post-vs-raw",
-                "Post-processed beats raw targets",
-                PAPER["post"],
-                "no two scratch runs differ only in post vs raw target",
-            )
+            skipped("post-vs-raw", "Post-processed beats raw targets", PAPER["post"], reason)
         )
     return claims
+
+
+def _no_seg_reason(labels: str, any_pair: bool) -> str:
+    if not any_pair:
+        return "no two scratch runs differ only in gray vs gray+seg input"
+    if labels == "predicted":
+        return (
+            "no gray+seg run was fed the segmenter's labels (seg: predicted, with a "
+            "segmenter: block and --seg-data)"
+        )
+    return "no gray+seg run was fed the renderer's exact labels (seg: exact, the upper bound)"
 
 
 def segmentation_claims(results: StudyResults) -> list[Claim]:
@@ -231,22 +271,13 @@ def segmentation_claims(results: StudyResults) -> list[Claim]:
         cid, title = f"seg-{labels}", f"Segmentation ({labels} labels) helps"
         mine = [(a, b) for a, b in pairs if labels_of(results, results.runs[a]) == labels]
         if not mine:
-            reason = (
-                "no gray+seg run was fed the segmenter's labels (seg: predicted, with a "
-                "segmenter: block and --seg-data)"
-                if labels == "predicted"
-                else "no gray+seg run was fed the renderer's exact labels (seg: exact, the "
-                "upper bound)"
-            )
-            if not pairs:
-                reason = "no two scratch runs differ only in gray vs gray+seg input"
-            claims.append(skipped(cid, title, PAPER["seg"], reason))
-            continue
+            claims.append(skipped(cid, title, PAPER["seg"], _no_seg_reason(labels, bool(pairs))))
         for a, b in mine:
+            target = results.runs[a].target
             claims.append(
                 compare(
-                    f"{cid}-{results.runs[a].target}",
-                    f"{title} ({results.runs[a].target} target)",
+                    f"{cid}-{target}",
+                    f"{title} ({target} target)",
                     PAPER["seg"],
                     _named(results, a),
                     _named(results, b),
@@ -261,12 +292,13 @@ def stereo_claim(results: StudyResults) -> list[Claim]:
     stereo = results.baselines.get("sgbm_post")
     if stereo is None:
         return [skipped("mono-vs-stereo", title, PAPER["stereo"], "no stereo baseline")]
+    best = _named(results, results.best)
     return [
         compare(
             "mono-vs-stereo",
             title,
             PAPER["stereo"],
-            _named(results, results.best),
+            best,
             (stereo.label, stereo),
             "comparable",
             STEREO_MARGIN,
@@ -291,10 +323,8 @@ def warm_claims(results: StudyResults) -> list[Claim]:
         )
     scratch = _scratch(results)
     for key, run in results.runs.items():
-        if run.kind != "warm":
-            continue
         match = [k for k, m in scratch.items() if (m.input, m.target) == (run.input, run.target)]
-        if match:
+        if run.kind == "warm" and match:
             claims.append(
                 compare(
                     f"warm-vs-scratch-{key}",
@@ -305,23 +335,19 @@ def warm_claims(results: StudyResults) -> list[Claim]:
                 )
             )
     if not claims:
-        claims.append(
-            skipped(
-                "warm-vs-scratch",
-                title,
-                PAPER["warm"],
-                "the study has no warm-started run (--ablation, or kind: warm)",
-            )
-        )
+        reason = "the study has no warm-started run (--ablation, or kind: warm)"
+        claims.append(skipped("warm-vs-scratch", title, PAPER["warm"], reason))
     return claims
 
 
-def study_claims(results: StudyResults) -> list[Claim]:
-    """Every claim, in the report's order."""
-    return [
+def study_claims(results: StudyResults, family: Family | None = None) -> list[Claim]:
+    """Every claim, decided within the family (default: the one the results' study file
+    declares, else every claim), in the family's order."""
+    claims = [
         *merged_claims(results),
         *target_claims(results),
         *segmentation_claims(results),
         *stereo_claim(results),
         *warm_claims(results),
     ]
+    return decide(claims, family or family_of(results.study_yaml))

@@ -37,11 +37,15 @@ def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[E
         gray = (item["input"][0].numpy() * 255).round().astype(np.uint8)
         write_png(folder / "input.png", gray)
         stereo = torch.where(item["target_valid"], item["target"] * MAX_DEPTH, 0.0)
-        entries.append({
-            "name": name, "input": (folder / "input.png").relative_to(root).as_posix(),
-            "truth": _png_depth(folder / "truth.png", item["depth"], root),
-            "stereo": _png_depth(folder / "stereo.png", stereo, root), "predictions": {},
-        })  # fmt: skip
+        entries.append(
+            {
+                "name": name,
+                "input": (folder / "input.png").relative_to(root).as_posix(),
+                "truth": _png_depth(folder / "truth.png", item["depth"], root),
+                "stereo": _png_depth(folder / "stereo.png", stereo, root),
+                "predictions": {},
+            }
+        )
     for run in study.runs:
         trainings = runs[run.name].trainings()
         if not trainings:

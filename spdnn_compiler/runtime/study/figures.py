@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -72,34 +73,54 @@ def colour_bar(max_depth: float = MAX_DEPTH) -> bytes:
     return png_bytes(fig)
 
 
-def bar_chart(
+ROW_INCHES = 0.3  # height of one bar's row: the labels (8 pt) never overlap
+
+
+def bar_figure(
     values: Mapping[str, float | None],
     *,
-    ylabel: str,
+    xlabel: str,
     title: str = "",
     highlight: str | None = None,
     references: Sequence[tuple[str, float]] = (),
-) -> bytes:
-    """One bar per name (None is left empty); ``highlight`` in a second colour; each of the
-    ``references`` (label, value) is drawn as a horizontal line in the legend."""
+    errors: Mapping[str, float | None] | None = None,
+) -> Any:
+    """Horizontal bars, one row per name (None is left empty) with its value written at the
+    end, ``highlight`` in a second colour, ``errors`` as whiskers; each of the ``references``
+    (label, value) a vertical line in the legend. The axis starts 1 unit below the smallest
+    value, so differences of a few tenths stay visible. Returns the matplotlib figure."""
     plt = pyplot()
     names = list(values)
-    heights = [v if v is not None else 0.0 for v in values.values()]
+    present = [v for v in values.values() if v is not None] + [v for _, v in references]
+    start = (min(present) - 1.0) if present else 0.0
+    widths = [(v - start) if v is not None else 0.0 for v in values.values()]
+    spread = [((errors or {}).get(n) or 0.0) for n in names]
     colours = ["C3" if n == highlight else "C0" for n in names]
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
-    ax.set_axisbelow(True)
-    ax.bar(range(len(names)), heights, color=colours)
-    ax.set_xticks(range(len(names)), [chart_text(n) for n in names], rotation=30, ha="right")
-    for i, (label, value) in enumerate(references):
-        style = ("--", ":", "-.")[i % 3]
-        ax.axhline(value, color="k", linestyle=style, linewidth=1, label=chart_text(label))
+    fig, ax = plt.subplots(figsize=(7.0, ROW_INCHES * len(names) + 1.4), dpi=100)
+    y = range(len(names))
+    ax.barh(y, widths, left=start, color=colours, xerr=spread, capsize=2, ecolor="0.3")
+    ax.set_yticks(y, [chart_text(n) for n in names], fontsize=8)
+    ax.invert_yaxis()  # the first name on top
+    for i, value in enumerate(values.values()):
+        if value is not None:
+            ax.text(value + spread[i], i, f" {value:.2f}", va="center", fontsize=7)
+    for k, (label, value) in enumerate(references):
+        style, colour = ("--", ":", "-.", "-")[k % 4], ("k", "C2", "C4", "C1")[k % 4]
+        ax.axvline(value, color=colour, linestyle=style, linewidth=1, label=chart_text(label))
     if references:
         legend_outside(ax)
-    ax.set_ylabel(chart_text(ylabel))
-    ax.grid(True, axis="y", alpha=0.3)
+    ax.set_xlabel(chart_text(xlabel))
+    ax.set_xlim(left=start)
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.set_axisbelow(True)
     if title:
         ax.set_title(chart_text(title))
-    return png_bytes(fig)
+    return fig
+
+
+def bar_chart(values: Mapping[str, float | None], **options: Any) -> bytes:
+    """PNG bytes of :func:`bar_figure`."""
+    return png_bytes(bar_figure(values, **options))
 
 
 SPEED_COLOURS = {"paper": "0.6", "paper model": "C0", "here": "C3"}

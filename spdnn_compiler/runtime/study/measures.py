@@ -52,8 +52,13 @@ def model_info(specs: list[str], names: list[str], out: Path) -> ModelInfo:
         write_contracted_svg(compile_paths(specs).merge, out / "contracted.svg")  # the drawing
     except ToolError:
         svg = None
-    return ModelInfo(parameters=cost.params, flops=cost.flops, contracted_svg=svg, specs=names,
-                     sha256=plan.source_sha256)  # fmt: skip
+    return ModelInfo(
+        parameters=cost.params,
+        flops=cost.flops,
+        contracted_svg=svg,
+        specs=names,
+        sha256=plan.source_sha256,
+    )
 
 
 def network_cost(specs: list[str], channels: int) -> tuple[int, int]:
@@ -102,13 +107,18 @@ def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
             times.append(time.perf_counter() - start)
     seconds = statistics.median(times)
     pixels = shape[1] * shape[2] / 1e6
-    return Speed(model_seconds_per_megapixel=seconds / pixels, model_fps=1 / seconds,
-                 backend="eager", threads=torch.get_num_threads(),
-                 sgbm_seconds_per_megapixel=sgbm_seconds_per_megapixel(data))  # fmt: skip
+    return Speed(
+        model_seconds_per_megapixel=seconds / pixels,
+        model_fps=1 / seconds,
+        backend="eager",
+        threads=torch.get_num_threads(),
+        sgbm_seconds_per_megapixel=sgbm_seconds_per_megapixel(data),
+    )
 
 
-def step_times(specs: dict[str, str], run: RunSpec, data: str, batch_size: int,
-               repeats: int = 7) -> StepTime:  # fmt: skip
+def step_times(
+    specs: dict[str, str], run: RunSpec, data: str, batch_size: int, repeats: int = 7
+) -> StepTime:
     """One training step of the merged model against the parts' steps on the same batch."""
     from ..model.build import instantiate, model_input_shape
     from ..train.losses import masked_mse
@@ -138,9 +148,14 @@ def step_times(specs: dict[str, str], run: RunSpec, data: str, batch_size: int,
     per_network = {name: median_step(model) for name, model in parts.items()}
     merged_seconds = median_step(merged)
     separate = sum(per_network.values())
-    return StepTime(merged_seconds=merged_seconds, separate_seconds=separate,
-                    ratio=merged_seconds / separate, per_network=per_network,
-                    batch=int(x.shape[0]), repeats=repeats)  # fmt: skip
+    return StepTime(
+        merged_seconds=merged_seconds,
+        separate_seconds=separate,
+        ratio=merged_seconds / separate,
+        per_network=per_network,
+        batch=int(x.shape[0]),
+        repeats=repeats,
+    )
 
 
 def train_flops(flops: int | None, samples: int, epochs: int) -> float:

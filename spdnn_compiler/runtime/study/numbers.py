@@ -30,8 +30,10 @@ def number_problem(data: Any) -> str | None:
             continue
         elif isinstance(value, int) and abs(value) > MAX_INT:
             digits = len(str(abs(value))) if abs(value) < 10**4000 else "over 4000"
-            return (f"{where(loc)}: an integer of {digits} digits is out of range (at most "
-                    f"2**53 = {MAX_INT:,})")  # fmt: skip
+            return (
+                f"{where(loc)}: an integer of {digits} digits is out of range (at most "
+                f"2**53 = {MAX_INT:,})"
+            )
         elif isinstance(value, float) and not math.isfinite(value):
             return f"{where(loc)}: {value} is not a finite number"
     return None

@@ -62,3 +62,40 @@ TABLE5: dict[str, dict[str, float]] = {
         "SPDNN (paper)": (0.288, 1.065, 4.071, 0.401, 0.51, 0.77, 0.893),
     }.items()
 }
+
+
+def _gap(table: dict[str, dict[str, float]], a: str, b: str) -> str:
+    """The paper's PSNR difference a - b of one of its tables, as text."""
+    return f"{table[a]['psnr'] - table[b]['psnr']:+.2f} dB"
+
+
+_ONE_RUN = "the paper: one run on real KITTI scored against LIDAR, no interval"
+_NO_NUMBER = "no figure in the paper (the claim is in words)"
+
+
+def claim_figure(claim_id: str) -> dict[str, str]:
+    """The paper's figure for a claim (its own tables' PSNR difference, LIDAR truth) and one
+    line on why ours may differ: ``paper_figure`` and ``why_differs`` of a claim."""
+    here = "here: synthetic scenes, the exact truth, several seeds"
+    if claim_id.startswith("post-vs-raw-gray+seg"):
+        figure = f"{_gap(TABLE2, 'Exp. 1', 'Exp. 3')} (Table 2, Exp. 1 − Exp. 3)"
+        why = f"{_ONE_RUN}; {here}, stereo targets from SGBM on rendered pairs"
+    elif claim_id.startswith("post-vs-raw-gray"):
+        figure = f"{_gap(TABLE2, 'Exp. 2', 'Exp. 4')} (Table 2, Exp. 2 − Exp. 4)"
+        why = f"{_ONE_RUN}; {here}, stereo targets from SGBM on rendered pairs"
+    elif claim_id.startswith("seg-") and claim_id.endswith("-raw"):
+        figure = f"{_gap(TABLE2, 'Exp. 3', 'Exp. 4')} (Table 2, Exp. 3 − Exp. 4)"
+        why = f"{_ONE_RUN}, SegNet's labels; {here}, our segmenter's or the renderer's labels"
+    elif claim_id.startswith("seg-"):
+        figure = f"{_gap(TABLE2, 'Exp. 1', 'Exp. 2')} (Table 2, Exp. 1 − Exp. 2)"
+        why = f"{_ONE_RUN}, SegNet's labels; {here}, our segmenter's or the renderer's labels"
+    elif claim_id == "mono-vs-stereo":
+        gap = _gap(TABLE4, "Mono Camera DNN", "Stereo Matching")
+        figure = f"{gap} (Table 4, mono − stereo)"
+        why = (
+            "SGBM on noise-free rendered pairs is near exact, unlike on KITTI; our mono "
+            "models learn from a few hundred scenes"
+        )
+    else:  # merged, voting, warm start
+        figure, why = _NO_NUMBER, "the paper gives no number to compare with"
+    return {"paper_figure": figure, "why_differs": why}

@@ -94,8 +94,9 @@ def _depth_image(study_dir: Path, relative: str, caption: str, anchor: str) -> I
     return Image(caption, data_uri(depth_png(depth), "image/png"), anchor=anchor)
 
 
-def _error_image(study_dir: Path, pred: str, truth: np.ndarray | str, caption: str,
-                 anchor: str) -> Image:  # fmt: skip
+def _error_image(
+    study_dir: Path, pred: str, truth: np.ndarray | str, caption: str, anchor: str
+) -> Image:
     """|prediction - truth| in metres, beside the prediction."""
     from .figures import error_png
 
@@ -148,7 +149,8 @@ def example_rows(study_dir: Path, results: StudyResults) -> list[ExampleRow]:
                 images.append(Image(run.label, note="no prediction for this example"))
                 continue
             images.append(_depth_image(study_dir, pred, run.label, f"{tag}-r{j}"))
-            images.append(_error_image(study_dir, pred, truth, f"{run.label}: |error|",
-                                       f"{tag}-e{j}"))  # fmt: skip
+            images.append(
+                _error_image(study_dir, pred, truth, f"{run.label}: |error|", f"{tag}-e{j}")
+            )
         out.append(ExampleRow(entry.name, images))
     return out

@@ -29,12 +29,13 @@ from pydantic import (
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
 
-FORMAT, VERSION = "spdnnc-study", 2
+FORMAT, VERSION = "spdnnc-study", 3
+READABLE = (2, 3)  # version 2: no seed-level claims fields, no family (read with defaults)
 RESULTS = "results.json"
 MAX_RESULTS_BYTES = 64 << 20
 NO_SEED = "none"  # the one "seed" of a deterministic method
 Truth = Literal["exact", "lidar", "stereo"]
-Verdict = Literal["held", "not established", "contradicted", "skipped"]
+Verdict = Literal["held", "not established", "underpowered", "contradicted", "skipped"]
 Metrics = dict[str, float | None]
 Count = Annotated[int, Field(ge=0, le=10**15)]
 Seconds = Annotated[float, Field(ge=0, le=10**9)]
@@ -58,8 +59,9 @@ def _relative(value: str) -> str:
     return value
 
 
-MetricValues = Annotated[dict[str, Annotated[float, Field(allow_inf_nan=False)] | None],
-                         AfterValidator(_metrics)]  # fmt: skip
+MetricValues = Annotated[
+    dict[str, Annotated[float, Field(allow_inf_nan=False)] | None], AfterValidator(_metrics)
+]
 RelPath = Annotated[str, Field(max_length=1024), AfterValidator(_relative)]
 
 
@@ -87,6 +89,7 @@ class EpochRow(BaseModel):
     val_loss: float | None = None
     seconds: Seconds = 0.0
     samples_per_s: float = 0.0
+    lr: float | None = None  # the learning rate at the epoch's end
 
 
 class Training(_Model):
@@ -110,6 +113,11 @@ class Training(_Model):
             return None
         value = settings.get(key) if isinstance(settings, dict) else None
         return value if isinstance(value, str) else None
+
+    def lr_at_stop(self) -> tuple[float, float] | None:
+        """The learning rate of the last epoch run and the run's peak lr (None: not recorded)."""
+        rates = [r.lr for r in self.history if r.lr is not None]
+        return (rates[-1], max(rates)) if rates else None
 
 
 class SeedResult(_Model):
@@ -223,7 +231,7 @@ class Speed(_Model):
 
 
 class Claim(_Model):
-    """One claim of the paper tested as a paired comparison (see docs/study.md)."""
+    """One claim of the paper tested as a paired comparison, the seed the unit (docs/study.md)."""
 
     id: str
     title: str
@@ -236,14 +244,26 @@ class Claim(_Model):
     margin: float = 0.0  # "comparable": the band |difference| <= margin
     verdict: Verdict
     difference: float | None = None  # mean of a - b, positive in the claimed direction
-    low: float | None = None  # 95 % bootstrap interval
+    low: float | None = None  # 95 % hierarchical bootstrap interval (seeds, then images)
     high: float | None = None
-    p_value: Probability | None = None  # paired sign-flip test of a - b = 0, two-sided
+    p_value: Probability | None = None  # crossed random-effects t-test of a - b = 0, two-sided
     p_within: Probability | None = None  # "comparable": the equivalence test (TOST) of the band
     p_beyond: Probability | None = None  # "comparable": the test of a gap beyond the band
     seeds: Count = 0
     images: Count = 0
     reason: Text = ""  # why it was skipped, or a note
+    # version 3: the seed-level analysis (absent from version 2 files: None)
+    se: float | None = None  # standard error of the difference (seeds and images random)
+    df: float | None = None  # its Satterthwaite degrees of freedom
+    seed_share: Probability | None = None  # share of the difference's variance from the seeds
+    p_holm: Probability | None = None  # the deciding p, Holm-adjusted within the family
+    p_seeds: Probability | None = None  # exact sign-flip test over the seeds' mean differences
+    p_seeds_resamples: Count | None = None  # None: exact; else the Monte Carlo resamples
+    mde: float | None = None  # minimum detectable effect (or margin) at 80 % power
+    effect: float | None = None  # the smallest effect of interest (the margin if comparable)
+    family: bool = True  # pre-registered in the study file (or the default family)
+    paper_figure: Text = ""  # the paper's number for the claim, or why it has none
+    why_differs: Text = ""  # one line on why ours differs from the paper's
 
 
 Score = Annotated[float, Field(ge=0, le=1)]
@@ -294,7 +314,7 @@ class StudyResults(_Model):
     """The whole ``results.json``."""
 
     format: Literal["spdnnc-study"]
-    version: Literal[2]
+    version: Literal[2, 3]
     study: Annotated[str, Field(max_length=200)]
     study_file: str
     study_yaml: Annotated[str, Field(max_length=1 << 20)]

@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from ...errors import DataError, Location
 from .numbers import number_problem
-from .results import FORMAT, MAX_RESULTS_BYTES, RESULTS, VERSION, StudyResults
+from .results import FORMAT, MAX_RESULTS_BYTES, READABLE, RESULTS, VERSION, StudyResults
 
 
 def _field(loc: tuple[Any, ...]) -> str:
@@ -46,8 +46,8 @@ def read_results(study_dir: str | Path) -> StudyResults:
     except RecursionError:
         raise DataError("the file nests too deeply to be the results of a study", where) from None
     except ValueError:  # an integer of more than sys.get_int_max_str_digits() digits
-        raise DataError("results.json: a number in the file is too long to be read", where,
-                        hint=hint) from None  # fmt: skip
+        message = "results.json: a number in the file is too long to be read"
+        raise DataError(message, where, hint=hint) from None
     return validate_results(data, where, hint)
 
 
@@ -58,11 +58,11 @@ def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
             f"the file is not the results of a study (no format {FORMAT!r})", where, hint=hint
         )
     version = data.get("version")
-    if version != VERSION:
+    if version not in READABLE:
         shown = str(version)[:20] if isinstance(version, int | str) else "?"
         raise DataError(
             f"the results are in version {shown} of the study format; this spdnnc reads "
-            f"version {VERSION}",
+            f"versions {READABLE[0]}-{VERSION}",
             where,
             hint="rerun the study with this spdnnc (finished runs are reused where unchanged)",
         )

@@ -36,8 +36,9 @@ def segmenter_table(results: StudyResults) -> Table | None:
     if info is None:
         return None
     columns = [("Own test split", info.own_test)]
-    columns += [(f"Depth data {split}", info.depth_data.get(split))
-                for split in ("train", "val", "test")]  # fmt: skip
+    columns += [
+        (f"Depth data {split}", info.depth_data.get(split)) for split in ("train", "val", "test")
+    ]
     keys = [("miou", "mIoU"), ("pixel_accuracy", "Pixel accuracy")]
     keys += [(f"iou_{name}", f"IoU {name}") for name in CLASSES.values()]
     rows = [Row(label, [Cell(_text(scores, key)) for _, scores in columns]) for key, label in keys]

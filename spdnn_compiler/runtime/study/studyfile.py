@@ -21,10 +21,10 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ...errors import Location, SpecError
+from ...errors import Location, SpecError, clip
 from ...source import Source, parse_yaml
 from ..data.inputs import Inputs
-from ..model.config import Target, TrainSettings
+from ..model.config import Schedule, Target, TrainSettings
 
 MAX_STUDY_BYTES = 1024 * 1024
 HINT = "see docs/study.md for the study file keys"
@@ -52,22 +52,56 @@ class RunSpec(_Strict):
         return self.label or self.name
 
 
-class ComputeMatched(_Strict):
-    """The parts trained again, each given the merged model's training FLOPs (docs/study.md)."""
+Seeds = list[Annotated[int, Field(ge=0, le=2**31 - 1)]]
 
-    seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] | None = Field(None, max_length=16)
+
+class ComputeMatched(_Strict):
+    """The parts trained again, each given the merged model's training FLOPs (docs/study.md).
+
+    ``schedule``: ``study`` trains them under the study's recipe (early stopping may end a
+    stretched cosine near its peak lr); ``plateau`` under the plateau schedule (the lr drops
+    whenever validation stalls, so it anneals however soon the run stops); ``budget`` under a
+    cosine over exactly the FLOP budget with no early stop (patience off)."""
+
+    seeds: Seeds | None = Field(None, max_length=16)
     max_epochs: int = Field(1000, ge=1, le=100_000)  # the cap of a part's epochs
+    schedule: Literal["study", "plateau", "budget"] = "study"
+
+    def settings(self, train: TrainSettings) -> TrainSettings:
+        """The study's ``train:`` settings under this block's schedule."""
+        if self.schedule == "plateau":
+            return train.overridden(schedule=Schedule.PLATEAU)
+        if self.schedule == "budget":
+            return train.overridden(schedule=Schedule.COSINE, patience=0)
+        return train
+
+
+ClaimId = Annotated[str, Field(pattern=r"^[a-z][a-z0-9+\-]{0,79}$")]
+
+
+class Claims(_Strict):
+    """The pre-registered family of claims: Holm's adjustment runs within it (docs/study.md)."""
+
+    family: list[ClaimId] = Field(min_length=1, max_length=64)
+    effect: float = Field(0.5, gt=0, le=100)  # dB: the smallest effect of interest
+
+    @model_validator(mode="after")
+    def _once(self) -> Claims:
+        repeated = sorted({c for c in self.family if self.family.count(c) > 1})
+        if repeated:
+            raise ValueError(f"claims.family lists '{repeated[0]}' more than once")
+        return self
 
 
 class Ablation(_Strict):
-    """Train each spec alone in the setting of one run (and, with ``wide``, one network widened
-    to the merged model's parameter count; with ``compute_matched``, each part again with the
-    merged model's training FLOPs)."""
+    """Train each spec alone in the setting of one run (and, with ``wide``, one single network
+    of the merged model's size: matched in parameters and FLOPs, or widened to its parameter
+    count; with ``compute_matched``, each part again with the merged model's training FLOPs)."""
 
     run: Name
     wide: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
     # the widened network's seeds (default: the study's); it costs several merged runs a seed
-    wide_seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] | None = Field(None, max_length=16)
+    wide_seeds: Seeds | None = Field(None, max_length=16)
     compute_matched: ComputeMatched | None = None
 
 
@@ -93,11 +127,12 @@ class Study(_Strict):
     )
     runs: list[RunSpec] = Field(min_length=1, max_length=32)
     train: TrainSettings = TrainSettings()
-    seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field([0], min_length=1, max_length=16)
+    seeds: Seeds = Field([0], min_length=1, max_length=16)
     ablation: Ablation | None = None
     examples: int = Field(3, ge=0, le=16)
     seg: Literal["exact", "predicted"] = "exact"  # the labels gray+seg runs see
     segmenter: Segmenter | None = None
+    claims: Claims | None = None  # the pre-registered family (default: every claim, once)
     cluster: ClusterAddress | None = None  # a Dask scheduler for the trainings (cluster.py)
 
     @model_validator(mode="after")
@@ -112,8 +147,7 @@ class Study(_Strict):
         seg_only = [r.name for r in self.runs if r.seg is not None and r.input != Inputs.GRAY_SEG]
         if seg_only:
             raise ValueError(f"run '{seg_only[0]}': seg: applies to gray+seg runs only")
-        if self.segmenter is None and any(self.seg_of(r) == "predicted" for r in self.runs
-                                          if r.input == Inputs.GRAY_SEG):  # fmt: skip
+        if self.segmenter is None and self.predicted:
             raise ValueError(
                 "seg: predicted needs a segmenter: block (spec: a segmentation spec such as "
                 "../specs/seg/segmenter.yaml), trained on --seg-data"
@@ -155,8 +189,9 @@ QUICK_EPOCHS = 2  # --quick: the epochs of every run
 QUICK_LIMIT = 64  # --quick: the training samples per epoch (unless --limit says otherwise)
 
 # Names the runner gives its own folders and rows: no run or spec may take one (any case).
-RESERVED = frozenset({"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none",
-                      "segmenter"})  # fmt: skip
+RESERVED = frozenset(
+    {"warm", "voting", "merged", "parts", "runs", "ablation", "examples", "none", "segmenter"}
+)
 
 
 def name_clash(names: list[str], what: str) -> str | None:
@@ -179,23 +214,16 @@ def name_clash(names: list[str], what: str) -> str | None:
 
 def spec_names(study: Study, base: Path, source: Source) -> list[str]:
     """The ``name:`` of each spec file (what the ablation and the warm start are keyed by)."""
-    from ...spec import parse_spec
-
     names = []
-    files: list[tuple[str, tuple[str | int, ...]]] = [(s, ("specs", i)) for i, s in
-                                                   enumerate(study.specs)]  # fmt: skip
+    files: list[tuple[str, tuple[str | int, ...]]] = [
+        (s, ("specs", i)) for i, s in enumerate(study.specs)
+    ]
     if study.ablation is not None and study.ablation.wide is not None:
         files.append((study.ablation.wide, ("ablation", "wide")))
     if study.segmenter is not None:  # checked to exist and parse; not a part of the model
         _check_spec(base, study.segmenter.spec, source.locate(("segmenter", "spec")))
     for spec, loc in files:
-        path, where = base / spec, source.locate(loc)
-        if not path.is_file():
-            raise SpecError(f"spec file not found: {spec[:200]}", where,
-                            hint="spec paths are relative to the study file")  # fmt: skip
-        if path.stat().st_size > MAX_STUDY_BYTES:
-            raise SpecError("the spec file is larger than 1 MB", where)
-        names.append(parse_spec(path.read_text(encoding="utf-8"), str(path)).name)
+        names.append(_check_spec(base, spec, source.locate(loc)))
     clash = name_clash(names, "spec") or name_clash(
         names + [r.name for r in study.runs], "spec and run"
     )
@@ -204,16 +232,21 @@ def spec_names(study: Study, base: Path, source: Source) -> list[str]:
     return names
 
 
-def _check_spec(base: Path, spec: str, where: Location) -> None:
+def _check_spec(base: Path, spec: str, where: Location) -> str:
+    """The ``name:`` of a spec file of the study (a located SpecError when it is missing,
+    too large or not a spec)."""
     from ...spec import parse_spec
 
     path = base / spec
+    if path.suffix.lower() not in (".yaml", ".yml"):  # never parse (and echo) another file
+        hint = "a spec is a YAML file (NAME.yaml), relative to the study file"
+        raise SpecError(f"not a spec file (*.yaml): {clip(spec, 200)}", where, hint=hint)
     if not path.is_file():
-        raise SpecError(f"spec file not found: {spec[:200]}", where,
-                        hint="spec paths are relative to the study file")  # fmt: skip
+        hint = "spec paths are relative to the study file"
+        raise SpecError(f"spec file not found: {spec[:200]}", where, hint=hint)
     if path.stat().st_size > MAX_STUDY_BYTES:
         raise SpecError("the spec file is larger than 1 MB", where)
-    parse_spec(path.read_text(encoding="utf-8"), str(path))
+    return parse_spec(path.read_text(encoding="utf-8"), str(path)).name
 
 
 def _error(exc: ValidationError, source: Source) -> SpecError:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from ..infer.metrics import HIGHER_IS_BETTER, LABELS, format_value
 from .results import Method, Metrics
 
-TONES = ("", "good", "bad", "held", "not-established", "contradicted", "skipped")
+TONES = ("", "good", "bad", "held", "not-established", "underpowered", "contradicted", "skipped")
 
 
 @dataclass(frozen=True)
@@ -115,8 +115,10 @@ def render_text(table: Table) -> str:
         if isinstance(line, str):
             out.append(line)
             continue
-        parts = [c.ljust(w) if j == 0 or j in prose else c.rjust(w) for j, (c, w) in
-                 enumerate(zip(line, widths, strict=True))]  # fmt: skip
+        parts = [
+            c.ljust(w) if j == 0 or j in prose else c.rjust(w)
+            for j, (c, w) in enumerate(zip(line, widths, strict=True))
+        ]
         out.append("  ".join(parts).rstrip())
         if i == 0:
             out.append("  ".join("-" * w for w in widths))
@@ -155,7 +157,9 @@ def method_rows(columns: Sequence[Column], keys: Sequence[str]) -> list[Row]:
     """One row per method, one cell per metric, the best of each metric (column) marked."""
     flags = {k: best_flags([c.mean.get(k) for c in columns], k) for k in keys}
     return [
-        Row(c.name, [Cell(metric_text(k, c.mean.get(k), (c.std or {}).get(k)), flags[k][i])
-                     for k in keys])
+        Row(
+            c.name,
+            [Cell(metric_text(k, c.mean.get(k), (c.std or {}).get(k)), flags[k][i]) for k in keys],
+        )
         for i, c in enumerate(columns)
-    ]  # fmt: skip
+    ]

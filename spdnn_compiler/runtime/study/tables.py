@@ -10,8 +10,9 @@ from ..infer.metrics import HIGHER_IS_BETTER, KITTI_KEYS, LABELS, PAPER_KEYS
 from . import paper_numbers as paper
 from .ablation import ablation_table
 from .convergence import runs_table
-from .results import Claim, Metrics, StudyResults
+from .results import Claim, Method, Metrics, StudyResults
 from .segtable import segmenter_table
+from .stats import p_text
 from .tablemodel import (
     Cell,
     Column,
@@ -39,10 +40,24 @@ def run_columns(results: StudyResults, truth: str) -> list[Column]:
     return [column(m, truth) for m in results.runs.values()]
 
 
+CLASS_PRIOR = "class_mean_map_"  # + the labels: the prior of a gray+seg run's labels
+
+
 def margin_baselines(results: StudyResults, truth: str) -> list[Column]:
-    """What a model must beat against ``truth``: the priors and, except against the stereo
-    target itself, SGBM post-processed (SGBM raw is scored on fewer pixels and left out)."""
-    keys = [*PRIORS, *(("sgbm_post",) if truth != "stereo" else ())]
+    """What a model must beat against ``truth``: the priors (the class-pixel ones of every kind
+    of labels the study fed) and, except against the stereo target itself, SGBM
+    post-processed (SGBM raw is scored on fewer pixels and left out)."""
+    classes = sorted(k for k in results.baselines if k.startswith(CLASS_PRIOR))
+    keys = [*PRIORS, *classes, *(("sgbm_post",) if truth != "stereo" else ())]
+    return [column(results.baselines[k], truth) for k in keys if k in results.baselines]
+
+
+def run_priors(results: StudyResults, run: Method, truth: str) -> list[Column]:
+    """The priors a run is measured against: the label-blind ones and, for a gray+seg run, the
+    class-pixel mean of the labels it was fed (it sees what the model sees)."""
+    keys = list(PRIORS)
+    if run.input == "gray+seg":
+        keys.append(CLASS_PRIOR + (run.seg or results.seg))
     return [column(results.baselines[k], truth) for k in keys if k in results.baselines]
 
 
@@ -73,12 +88,15 @@ def margin(model: Metrics, bases: Sequence[Column], key: str) -> tuple[float | N
     return sign * (value - best), name  # type: ignore[operator]
 
 
-def _margin_rows(results: StudyResults, truth: str, bases: list[Column]) -> list[Row]:
+def _margin_rows(results: StudyResults, truth: str, bases: list[Column] | None = None) -> list[Row]:
+    """One row per run: its margins over ``bases`` (None: over each run's own priors)."""
     rows = []
-    for col in run_columns(results, truth):
+    for run in results.runs.values():
+        col = column(run, truth)
+        against = bases if bases is not None else run_priors(results, run, truth)
         cells = []
         for key in PAPER_KEYS:
-            value, name = margin(col.mean, bases, key)
+            value, name = margin(col.mean, against, key)
             tone = "" if value is None else ("good" if value > 0 else "bad")
             cells.append(Cell(signed_text(key, value), tone=tone, note=name))
         rows.append(Row(col.name, cells))
@@ -91,11 +109,15 @@ def margins_table(results: StudyResults, truth: str) -> Table:
     bases = margin_baselines(results, truth)
     priors = [b for b in bases if b.name != _label(results, "sgbm_post")]
     stereo = [b for b in bases if b.name == _label(results, "sgbm_post")]
-    groups = [Group("Over the strongest prior of each metric (" + ", ".join(b.name for b in priors)
-                    + ")", _margin_rows(results, truth, priors))]  # fmt: skip
+    names = ", ".join(b.name for b in priors)
+    if any(k.startswith(CLASS_PRIOR) for k in results.baselines):
+        names += "; a class-pixel mean only for the runs fed its labels"
+    title = f"Over the strongest prior of each metric ({names})"
+    groups = [Group(title, _margin_rows(results, truth))]
     if stereo:
-        groups.append(Group(f"Over stereo matching ({stereo[0].name})",
-                            _margin_rows(results, truth, stereo)))  # fmt: skip
+        groups.append(
+            Group(f"Over stereo matching ({stereo[0].name})", _margin_rows(results, truth, stereo))
+        )
     return Table(
         f"margins-{truth}",
         f"Margins over the baselines per metric, against the {TARGETS[truth]}",
@@ -112,8 +134,11 @@ def _label(results: StudyResults, key: str) -> str | None:
 
 def stereo_table(results: StudyResults, truth: str, table_id: str) -> Table:
     """Table 4: SGBM raw and post against the best mono model and the priors."""
-    stereo = [column(results.baselines[k], truth) for k in ("sgbm_raw", "sgbm_post")
-              if k in results.baselines]  # fmt: skip
+    stereo = [
+        column(results.baselines[k], truth)
+        for k in ("sgbm_raw", "sgbm_post")
+        if k in results.baselines
+    ]
     best = column(results.runs[results.best], truth)
     best = Column(f"{best.name} (best mono model)", best.mean, best.std)
     priors = [column(results.baselines[k], truth) for k in PRIORS if k in results.baselines]
@@ -146,8 +171,9 @@ def kitti_table(results: StudyResults) -> Table:
     cols = [Column(f"{name} [paper]", dict(values)) for name, values in paper.TABLE5.items()]
     groups.append(Group(f"The paper's Table 5: {PAPER_NOTE}", method_rows(cols, KITTI_KEYS)))
     header = ["Method", *(LABELS[k] for k in KITTI_KEYS)]
-    return Table("table5", "Table 5: KITTI metrics (metric depth) of the best model", header,
-                 groups)  # fmt: skip
+    return Table(
+        "table5", "Table 5: KITTI metrics (metric depth) of the best model", header, groups
+    )
 
 
 def paper_metric_tables() -> list[Table]:
@@ -160,58 +186,118 @@ def paper_metric_tables() -> list[Table]:
     ):
         rows = getattr(paper, name)
         columns = [Column(str(col), dict(values)) for col, values in rows.items()]
-        out.append(Table(table_id, f"{title} of the paper: {PAPER_NOTE}",
-                         ["Metric", *(c.name for c in columns)],
-                         [Group("", metric_rows(columns, PAPER_KEYS))], paper=True))  # fmt: skip
+        out.append(
+            Table(
+                table_id,
+                f"{title} of the paper: {PAPER_NOTE}",
+                ["Metric", *(c.name for c in columns)],
+                [Group("", metric_rows(columns, PAPER_KEYS))],
+                paper=True,
+            )
+        )
     return out
 
 
-def _evidence(c: Claim) -> str:
-    """The interval, the tests' p-values and the sample of one claim, in words."""
-    text = f"95 % CI [{c.low:+.3f}, {c.high:+.3f}] dB, p = {_p(c.p_value)}"
-    if c.kind == "comparable":
-        text += (f", p(within ± {c.margin:g}) = {_p(c.p_within)}, "
-                 f"p(beyond ± {c.margin:g}) = {_p(c.p_beyond)}")  # fmt: skip
-    return text + f", {c.seeds} seed(s) × {c.images} images"
+def evidence(c: Claim) -> str:
+    """The interval, the tests and the sample of one claim, in words."""
+    text = f"95 % CI [{c.low:+.2f}, {c.high:+.2f}] dB (hierarchical bootstrap)"
+    if c.se is not None:
+        share = f", {c.seed_share:.0%} of it from the seeds" if c.seed_share is not None else ""
+        text += f"; SE {c.se:.2f} dB (df {c.df:.1f}{share}), p = {p_text(c.p_value)}"
+        if c.kind == "comparable":
+            text += (
+                f", p(within ± {c.margin:g}) = {p_text(c.p_within)}, "
+                f"p(beyond ± {c.margin:g}) = {p_text(c.p_beyond)}"
+            )
+    if c.p_seeds is not None:
+        text += f"; seed sign-flip p = {p_text(c.p_seeds, c.p_seeds_resamples)}"
+    return text + f"; {c.seeds} seed(s) × {c.images} images"
 
 
-def _p(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3g}"
+def power_text(c: Claim) -> str:
+    """The minimum detectable effect against the effect of interest (or margin)."""
+    if c.verdict == "skipped" or c.difference is None:
+        return "-"
+    if c.mde is None:
+        return "unknown (one seed)"
+    what = "margin" if c.kind == "comparable" else "effect"
+    effect = c.effect if c.effect is not None else c.margin
+    return f"{c.mde:.2f} dB ({what} of interest {effect:g})"
 
 
 def claims_table(results: StudyResults) -> Table:
-    """What this study found: each claim, the paper's wording, the difference, the verdict."""
+    """What this study found: each claim, the paper's wording and figure beside ours, the
+    Holm-adjusted p, the minimum detectable effect and the verdict."""
     rows = []
     for c in results.claims:
         if c.verdict == "skipped" or c.difference is None:
             found = Cell("-", note=c.reason)
         else:
-            found = Cell(f"{c.difference:+.3f} dB", note=_evidence(c))
+            note = evidence(c) + (f"; {c.reason}" if c.reason else "")
+            found = Cell(f"{c.difference:+.2f} dB", note=note)
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
-        rows.append(Row(c.title, [Cell(f"“{c.paper}”"), Cell(compared), found,
-                                  Cell(c.verdict, tone=c.verdict.replace(" ", "-"))]))  # fmt: skip
+        figure = paper.claim_figure(c.id)  # results of version 2 do not hold it
+        shown = Cell(
+            c.paper_figure or figure["paper_figure"], note=c.why_differs or figure["why_differs"]
+        )
+        holm_p = "-" if not c.family else p_text(c.p_holm)
+        tone = c.verdict.replace(" ", "-")
+        cells = [
+            Cell(f"“{c.paper}”" if c.paper else "-"),
+            shown,
+            Cell(compared),
+            found,
+            Cell(holm_p),
+            Cell(power_text(c)),
+            Cell(c.verdict, tone=tone),
+        ]
+        rows.append(Row(c.title + ("" if c.family else " (exploratory)"), cells))
+    header = [
+        "Claim",
+        "The paper",
+        "The paper's figure",
+        "Compared",
+        "Ours (PSNR, exact truth)",
+        "Holm p",
+        "MDE (80 % power)",
+        "Verdict",
+    ]
     return Table(
         "claims",
-        "What this study found: the paper's claims as paired comparisons",
-        ["Claim", "The paper", "Compared", "Difference (PSNR, exact truth)", "Verdict"],
+        "What this study found: the paper's claims, the seed the unit",
+        header,
         [Group("", rows)],
-        ["Verdict: held when the 95 % interval excludes 0 in the claimed direction and the "
-         "paired sign-flip test gives p < 0.05; contradicted when both hold the other way; not "
-         "established otherwise. 'comparable': held when the interval lies within ± the margin "
-         "and the equivalence test (TOST) gives p < 0.05; contradicted when the interval lies "
-         "wholly outside the band and the test of a larger gap gives p < 0.05 (docs/study.md)."],
-    )  # fmt: skip
+        [CLAIMS_NOTE],
+    )
+
+
+CLAIMS_NOTE = (
+    "The seed is the unit of replication: p from a crossed random-effects model (seeds and "
+    "images random, Satterthwaite df); the interval from a hierarchical bootstrap (seeds, then "
+    "images). Verdicts use Holm-adjusted p within the pre-registered family of the study file. "
+    "Held when the interval excludes 0 in the claimed direction and Holm p < 0.05; "
+    "contradicted when both hold the other way; 'comparable': held when the interval lies "
+    "within ± the margin and the equivalence test (TOST) gives Holm p < 0.05, contradicted "
+    "when it lies wholly outside and the test of a larger gap does. Otherwise underpowered "
+    "when the minimum detectable effect at 80 % power exceeds the effect of interest (or the "
+    "margin), else not established. The paper's figure is its own table's PSNR difference "
+    "(real KITTI, LIDAR truth): for orientation, not comparable (docs/study.md)."
+)
 
 
 def all_tables(results: StudyResults) -> list[Table]:
     """Every table of ``tables.txt`` and of the report, in the report's order."""
-    tables = [claims_table(results), margins_table(results, "exact"),
-              margins_table(results, "lidar"),
-              experiment_table(results, "exact", "table2-exact", "Table 2"),
-              experiment_table(results, "lidar", "table2-lidar", "Table 2"),
-              experiment_table(results, "stereo", "table3", "Table 3"),
-              stereo_table(results, "exact", "table4-exact"),
-              stereo_table(results, "lidar", "table4-lidar"), kitti_table(results)]  # fmt: skip
+    tables = [
+        claims_table(results),
+        margins_table(results, "exact"),
+        margins_table(results, "lidar"),
+        experiment_table(results, "exact", "table2-exact", "Table 2"),
+        experiment_table(results, "lidar", "table2-lidar", "Table 2"),
+        experiment_table(results, "stereo", "table3", "Table 3"),
+        stereo_table(results, "exact", "table4-exact"),
+        stereo_table(results, "lidar", "table4-lidar"),
+        kitti_table(results),
+    ]
     seg = segmenter_table(results)
     if seg is not None:
         tables.append(seg)

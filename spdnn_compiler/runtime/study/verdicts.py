@@ -1,0 +1,104 @@
+"""The pre-registered family of claims and their verdicts: Holm's adjustment within the family,
+then the rule of :func:`.stats.verdict` (docs/study.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import yaml
+
+from . import paper_numbers
+from .results import Claim
+from .stats import holm, verdict
+
+METRIC, TRUTH = "psnr", "exact"
+EFFECT = 0.5  # dB: the smallest effect of interest when the study file names none
+
+
+@dataclass(frozen=True)
+class Family:
+    """The pre-registered claims (ids, in order; None: every claim, each once) and the
+    smallest effect of interest in dB."""
+
+    ids: tuple[str, ...] | None = None
+    effect: float = EFFECT
+
+
+def family_of(study_yaml: str) -> Family:
+    """The family a study file's text declares under ``claims:`` (the default without one)."""
+    try:
+        data = yaml.safe_load(study_yaml)
+    except yaml.YAMLError:
+        return Family()
+    block = data.get("claims") if isinstance(data, dict) else None
+    if not isinstance(block, dict) or not isinstance(block.get("family"), list):
+        return Family()
+    effect = block.get("effect", EFFECT)
+    effect = float(effect) if isinstance(effect, int | float) and effect > 0 else EFFECT
+    return Family(tuple(str(c) for c in block["family"]), effect)
+
+
+def skipped(cid: str, title: str, paper: str, reason: str) -> Claim:
+    """A claim the study cannot test, with the reason."""
+    return Claim(
+        id=cid,
+        title=title,
+        paper=paper,
+        a="-",
+        b="-",
+        metric=METRIC,
+        truth=TRUTH,
+        kind="better",
+        verdict="skipped",
+        reason=reason,
+        **paper_numbers.claim_figure(cid),
+    )
+
+
+def _deciding_p(c: Claim) -> float | None:
+    """The p-value a claim's verdict rests on: the two-sided test, or for "comparable" the
+    band test its interval points to (equivalence inside the band, beyond it outside)."""
+    if c.kind != "comparable" or c.low is None or c.high is None:
+        return c.p_value
+    outside = c.low > c.margin or c.high < -c.margin
+    return c.p_beyond if outside else c.p_within
+
+
+def decide(claims: list[Claim], family: Family) -> list[Claim]:
+    """Holm-adjusted p within the family and the verdicts; the family's order first, a claim
+    outside it marked (``family`` False: exploratory, its own p unadjusted), a pre-registered
+    claim the study cannot test skipped."""
+    by_id = {c.id: c for c in claims}
+    ids = list(family.ids) if family.ids is not None else [c.id for c in claims]
+    members = [
+        by_id.get(cid)
+        or skipped(cid, f"{cid} (pre-registered)", "", "the study has no runs for it")
+        for cid in ids
+    ]
+    others = [c for c in claims if c.id not in set(ids)]
+    tested = [m for m in members if m.verdict != "skipped"]
+    adjusted = dict(
+        zip((m.id for m in tested), holm([_deciding_p(m) for m in tested]), strict=True)
+    )
+    out = []
+    for c, in_family in [(m, True) for m in members] + [(o, False) for o in others]:
+        if c.verdict == "skipped":
+            out.append(c.model_copy(update={"family": in_family}))
+            continue
+        effect = c.margin if c.kind == "comparable" else family.effect
+        p = adjusted[c.id] if in_family else _deciding_p(c)
+        assert c.low is not None and c.high is not None
+        shown = verdict(c.kind, (c.low, c.high), p, c.mde, effect, c.margin)
+        note = c.reason if in_family else "exploratory: not in the pre-registered family"
+        out.append(
+            c.model_copy(
+                update={
+                    "p_holm": p if in_family else None,
+                    "effect": effect,
+                    "verdict": shown,
+                    "family": in_family,
+                    "reason": note,
+                }
+            )
+        )
+    return out
