@@ -123,11 +123,21 @@ def _module(graph: Graph, node: Node) -> Module:
         activation=Code(activation) if activation else None,
         dropout=Code(str(node.dropout)) if node.dropout > 0 else None,
     )
-    parts = [line for line in text.splitlines() if line]
+    parts = [_part(line) for line in text.splitlines() if line]
     where = "output layer" if node.role == OUTPUT else f"({node.label}, {node.distance})"
     nets = ", ".join(node.networks) if len(node.networks) <= 8 else f"{len(node.networks)} nets"
     comment = f"{where}: {nets} -> {_shape_text(node.shape)}"
-    return Module(Code(attr_name(node)), comment, tuple(Code(p) for p in parts))
+    return Module(Code(attr_name(node)), comment, tuple(parts))
+
+
+def _part(text: str) -> Code:
+    """One ``nn`` module call of a block (written at 12 spaces, then a comma): on one line where
+    it fits in ``WIDTH``, else one argument per line (ruff's magic trailing comma keeps it so)."""
+    if 12 + len(text) + 1 <= WIDTH or "(" not in text:
+        return Code(text)
+    head, args = text.removesuffix(")").split("(", 1)
+    lines = "".join(f"\n{' ' * 16}{arg.strip()}," for arg in args.split(","))
+    return Code(f"{head}({lines}\n{' ' * 12})")
 
 
 def _transition(graph: Graph, edge: Edge, src: str, base: str) -> tuple[str, str, list[str]] | None:

@@ -78,6 +78,7 @@ class LayerKind:
     examples: tuple[str, ...]  # in the unknown-label message
     slices: tuple[InputSlice, ...] = (InputSlice("0.weight", 1),)
     paper: bool = True  # a kind of the SPDNN paper's Appendix A
+    box_style: str = "rounded,filled"  # the DOT style of its boxes in figures
 
     @property
     def options(self) -> frozenset[str]:
@@ -136,8 +137,37 @@ DENSE = LayerKind(
     glossary="30F",
     examples=("30F",),
 )
+
+
+@dataclass(frozen=True)
+class Separable(LayerKind):
+    """``kD``: a depthwise k×k conv (one filter per input channel, no bias), then a pointwise
+    1×1 conv to the filters (bias unless batch norm follows), batch norm, activation."""
+
+    def cost(self, node: Layer, in_shape: Shape) -> Cost:
+        """k²·C_in depthwise weights plus C_in·C_out pointwise ones, and the BN affine or bias;
+        FLOPs 2·(k²·C_in + C_in·C_out) per pixel."""
+        cin, h, w = in_shape
+        depthwise, pointwise = node.size * node.size * cin, cin * node.outputs
+        extra = 2 * node.outputs if node.batch_norm else node.outputs
+        return Cost(depthwise + pointwise + extra, 2 * (depthwise + pointwise) * h * w)
+
+
+SEPARABLE = Separable(
+    letter="D",
+    noun="depthwise-separable conv",
+    maps=True,
+    max_size=255,
+    template="separable.j2",
+    glossary="3D = 3×3 depthwise-separable conv (depthwise 3×3, then pointwise 1×1)",
+    examples=("3D",),
+    # The depthwise filters run over the input channels (axis 0), the pointwise weights mix them.
+    slices=(InputSlice("0.weight", 0, "having"), InputSlice("1.weight", 1)),
+    paper=False,
+    box_style="rounded,filled,dashed",
+)
 # The paper's kinds first (their order is the order of the messages), then the others.
-LAYER_KINDS: dict[str, LayerKind] = {kind.letter: kind for kind in (CONV, DENSE)}
+LAYER_KINDS: dict[str, LayerKind] = {kind.letter: kind for kind in (CONV, DENSE, SEPARABLE)}
 
 
 def kind_of(letter: str) -> LayerKind:

@@ -166,6 +166,11 @@ def graph_label(node: Node) -> str:
     return f"({node.label}, {node.distance})"
 
 
+def box_style(node: Node) -> str:
+    """The DOT style of a node's box: its layer kind's (the input's is the plain one)."""
+    return "rounded,filled" if node.role == "input" else node.layer_kind.box_style
+
+
 def layer_text(node: Node) -> list[str]:
     """Lines describing a layer: kernel and filters, or units; then the non-default options
     (the layer kind's words: :meth:`.layer_kinds.LayerKind.figure_lines`)."""

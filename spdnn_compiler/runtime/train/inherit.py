@@ -8,7 +8,10 @@ the contraction of the parts' layers with that key, so it inherits from them:
 - a node that concatenates several inputs splits its weights by input (channel slices of a
   conv, feature slices of a dense layer, in letter order). A part whose layer has that input
   contributes its slice divided by m, so the node's pre-activation is the mean of the parts'
-  pre-activations (an input no part had keeps zero weights there);
+  pre-activations (an input no part had keeps zero weights there). Which weights are sliced,
+  along which axis, is the layer kind's ``slices`` (``layer_kinds``): a depthwise-separable
+  conv's depthwise filters of an input are the mean of those of the parts having that input
+  (exact where one part has it), its pointwise weights are sliced as a conv's;
 - a node no given part covers keeps its random initialisation, and the command says which.
 
 Every tensor of a part is checked (shape and dtype) against the part's own model before use,
