@@ -12,7 +12,8 @@ POOLS = (1, 2, 4, 8)
 
 @st.composite
 def layer_lists(draw: st.DrawFn, max_layers: int = 8) -> list[dict[str, object]]:
-    """A chain of conv/dense layers; dense layers get units the next layer can view."""
+    """A chain of conv (kC), depthwise-separable conv (kD) and dense layers; dense layers get
+    units the next layer can view."""
     count = draw(st.integers(1, max_layers))
     kinds = draw(st.lists(st.sampled_from("CCCF"), min_size=count, max_size=count))
     layers: list[dict[str, object]] = []
@@ -20,7 +21,9 @@ def layer_lists(draw: st.DrawFn, max_layers: int = 8) -> list[dict[str, object]]
         if kind == "C" or i == count - 1:  # the last layer feeds the output conv: keep it a conv
             pool = draw(st.sampled_from(POOLS))
             kernel = draw(st.sampled_from((1, 3)))
-            layers.append({"label": f"{kernel}C{pool}P" if pool > 1 else f"{kernel}C"})
+            letter = draw(st.sampled_from("CCD"))
+            suffix = f"{pool}P" if pool > 1 else ""
+            layers.append({"label": f"{kernel}{letter}{suffix}"})
         else:
             layers.append({"label": "F"})  # units fixed once the next layer is known
     for i, layer in enumerate(layers):
@@ -30,13 +33,13 @@ def layer_lists(draw: st.DrawFn, max_layers: int = 8) -> list[dict[str, object]]
             if nxt == "F":
                 units = draw(st.sampled_from((8, 12)))
             else:
-                pool = int(nxt.split("C")[1].rstrip("P") or 1)
+                pool = int(nxt[2:].rstrip("P") or 1)  # nxt: 1C, 3D4P, ... (one-digit kernels)
                 units = draw(st.sampled_from((1, 2))) * (HEIGHT // pool) * (WIDTH // pool)
             layer["label"] = f"{units}F"
     # Optional skip connections between conv layers (they make DAGs and concatenations).
     for i, layer in enumerate(layers):
-        convs = [j for j in range(i - 1) if "C" in str(layers[j]["label"])]
-        if "C" in str(layer["label"]) and convs and draw(st.booleans()):
+        convs = [j for j in range(i - 1) if not str(layers[j]["label"]).endswith("F")]
+        if not str(layer["label"]).endswith("F") and convs and draw(st.booleans()):
             skip = draw(st.sampled_from(convs))
             layer["from"] = [f"l{i - 1}" if i > 0 else "input", f"l{skip}"]
         layer["id"] = f"l{i}"
