@@ -13,7 +13,7 @@ from . import checkpoint, safefile
 from .build import instantiate, model_input_shape
 from .checkpoint import Checkpoint
 from .plan import ModelPlan, plan_from_file, plan_from_spec_yaml, resolve
-from .shipped import shipped_path
+from .shipped import shipped_path, unknown_name
 
 
 def plan_from_checkpoint(ckpt: Checkpoint, where: str, model_file: str | None) -> ModelPlan:
@@ -106,6 +106,8 @@ def load_for_inference(
     named = shipped_path(model[0]) if len(model) == 1 else None
     if named is not None:
         model = [str(named)]
+    elif len(model) == 1 and (unknown := unknown_name(model[0])) is not None:
+        raise unknown
     ckpt = read_checkpoint_arg(model[0]) if len(model) == 1 else None
     if ckpt is not None:
         plan = plan_from_checkpoint(ckpt, model[0], model_file)

@@ -3,16 +3,19 @@
 ``weights/NAME.pt`` is an ordinary checkpoint (weights, config and spec; no optimizer state),
 ``weights/NAME.json`` its record (how it was made, test metrics against every baseline,
 photometric invariance) and ``weights/NAME.md`` the model card written from that record
-(``tools/model_card.py``). The folder is the repository's ``weights/``; ``$SPDNNC_WEIGHTS``
-names another (for an installed wheel, which does not carry the files).
+(``tools/model_card.py``). The folder is package data, ``spdnn_compiler/weights`` (a link to
+the repository's ``weights/``, copied into the wheel: ``pip install .`` carries the models), found
+through :mod:`importlib.resources`; ``$SPDNNC_WEIGHTS`` names another folder.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import re
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +27,15 @@ MAX_RECORD_BYTES = 1024 * 1024
 
 
 def weights_dir() -> Path:
-    """Where shipped models are looked up."""
+    """Where shipped models are looked up: ``$SPDNNC_WEIGHTS``, else the package's data (the
+    repository's ``weights/`` where the link is a plain file, as in a clone without links)."""
     env = os.environ.get("SPDNNC_WEIGHTS")
-    return Path(env) if env else Path(__file__).resolve().parents[3] / "weights"
+    if env:
+        return Path(env)
+    packaged = resources.files("spdnn_compiler") / "weights"
+    if isinstance(packaged, Path) and packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parents[3] / "weights"
 
 
 @dataclass(frozen=True)
@@ -45,8 +54,10 @@ class Shipped:
         psnr, d1 = test.get("psnr"), test.get("a1")
         numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (psnr, d1))
         figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if numbers else "no test record"
-        return (f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
-                f"{r.get('epochs', '?')} epochs; {figures}")  # fmt: skip
+        return (
+            f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
+            f"{r.get('epochs', '?')} epochs; {figures}"
+        )
 
 
 def _field(record: dict[str, Any], key: str) -> dict[str, Any]:
@@ -82,6 +93,21 @@ def shipped_path(name: str) -> Path | None:
         return None  # (e.g. the output of predict -o paper-gray) does not hide the model
     path = weights_dir() / f"{name}.pt"
     return path if path.is_file() else None
+
+
+def unknown_name(arg: str) -> ModelError | None:
+    """The error for a MODEL argument that reads as a model's name (no file, no suffix) but
+    names no shipped model, with the nearest names; None for anything else."""
+    if not NAME.match(arg) or Path(arg).exists() or shipped_path(arg) is not None:
+        return None
+    names = [m.name for m in shipped_models()]
+    close = difflib.get_close_matches(arg, names, n=1, cutoff=0.6)
+    guess = f"; did you mean {close[0]}?" if close else ""
+    return ModelError(
+        f"unknown model '{arg}'{guess} (`spdnnc weights` lists them)",
+        hint=f"shipped models are looked up in {weights_dir()} ($SPDNNC_WEIGHTS names another "
+        "folder); a checkpoint is a file (RUN/best.pt), a spec a *.yaml",
+    )
 
 
 def checkpoint_path(name: str) -> str:
