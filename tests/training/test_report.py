@@ -326,15 +326,21 @@ def test_ablation_and_speed(study: Path) -> None:
     _, text = render(study)
     page = Page(text)
     names = [r[0][0] for r in page.tables["ablation"][1:]]
-    assert names == [*(f"net{i}" for i in range(1, 9)), "Voting (mean of the parts)",
-                     "SPDNN (merged)", "SPDNN (warm start)"]  # fmt: skip
+    assert names == [
+        *(f"net{i}" for i in range(1, 9)),
+        "Voting (mean of the parts)",
+        "SPDNN (merged)",
+        "SPDNN (warm start)",
+    ]
     merged = page.row("ablation", "SPDNN (merged)")
     assert merged[2][0].startswith("0.2100 ± ") and not merged[2][1]
     assert page.row("ablation", "SPDNN (warm start)")[2] == ("0.1950 ± 0.0071", True)
     assert merged[8][0] == "380,783"
     plain = html.unescape(text)
-    assert "merged 0.2500 s, the 8 networks one after another 0.5500 s; ratio 0.455 " \
-           "(goal ≤ 0.5: met)" in plain  # fmt: skip
+    assert (
+        "merged 0.2500 s, the 8 networks one after another 0.5500 s; ratio 0.455 "
+        "(goal ≤ 0.5: met)" in plain
+    )
     assert "full cost per seed (the parts' training included): 120.0 s and 6e+12 FLOPs" in plain
     assert "seed 0: epoch 2, seed 1: never" in plain
     assert "SPDNN here (onnx, batch 1): 0.02 s/MP, 50.0 images/s." in plain
@@ -421,16 +427,20 @@ def test_the_summary_is_derived_never_read(study: Path) -> None:
     ("change", "message"),
     [
         (lambda r: r.update(baselines=7), "results.json: baselines: Input should be"),
-        (lambda r: r["runs"]["exp1"]["seeds"]["0"]["training"].update(history="x"),
-         "runs.exp1.seeds.0.training.history"),
+        (
+            lambda r: r["runs"]["exp1"]["seeds"]["0"]["training"].update(history="x"),
+            "runs.exp1.seeds.0.training.history",
+        ),
         (lambda r: r["examples"][0].update(truth="/etc/passwd"), "examples.0.truth: "),
         (lambda r: r["examples"][0].update(truth="../../x.png"), "must be a path relative"),
         (lambda r: r["model"].update(parameters=10**60), "model.parameters"),
         (lambda r: r.update(best="exp9"), "best: 'exp9' is not one of the runs"),
-        (lambda r: r["runs"]["exp1"]["seeds"]["0"]["eval"]["exact"].update(psnrr=1.0),
-         "unknown metric 'psnrr'"),
+        (
+            lambda r: r["runs"]["exp1"]["seeds"]["0"]["eval"]["exact"].update(psnrr=1.0),
+            "unknown metric 'psnrr'",
+        ),
     ],
-)  # fmt: skip
+)
 def test_malformed_results_name_the_field(study: Path, change: object, message: str) -> None:
     """Validated once, field by field: a wrong field is a DataError naming it."""
     results = json.loads((study / "results.json").read_text())
@@ -470,19 +480,29 @@ def test_bad_results_are_data_errors(tmp_path: Path, content: str | None, messag
 @pytest.mark.parametrize(
     ("where", "value", "message"),
     [
-        (("ablation", "warm_cost", "epochs_to_scratch_best", "0"), str(10**60),
-         "ablation.warm_cost.epochs_to_scratch_best.0: an integer of 61 digits is out of range"),
-        (("runs", "exp1", "seeds", "0", "training", "history", 0, "step"), str(-(10**60)),
-         "runs.exp1.seeds.0.training.history.0.step: an integer of 61 digits"),
+        (
+            ("ablation", "warm_cost", "epochs_to_scratch_best", "0"),
+            str(10**60),
+            "ablation.warm_cost.epochs_to_scratch_best.0: an integer of 61 digits is out of range",
+        ),
+        (
+            ("runs", "exp1", "seeds", "0", "training", "history", 0, "step"),
+            str(-(10**60)),
+            "runs.exp1.seeds.0.training.history.0.step: an integer of 61 digits",
+        ),
         (("settings", "epochs"), str(10**400), "settings.epochs: an integer of 401 digits"),
-        (("runs", "exp1", "seeds", "0", "eval", "exact", "psnr"), str(10**60),
-         "runs.exp1.seeds.0.eval.exact.psnr: an integer of 61 digits"),
+        (
+            ("runs", "exp1", "seeds", "0", "eval", "exact", "psnr"),
+            str(10**60),
+            "runs.exp1.seeds.0.eval.exact.psnr: an integer of 61 digits",
+        ),
         (("speed", "model_fps"), "1e999", "speed.model_fps: inf is not a finite number"),
         (("data", "train"), "1" * 5000, "a number in the file is too long to be read"),
     ],
-)  # fmt: skip
-def test_huge_numbers_are_a_clean_error(study: Path, where: tuple[Any, ...], value: str,
-                                        message: str) -> None:  # fmt: skip
+)
+def test_huge_numbers_are_a_clean_error(
+    study: Path, where: tuple[Any, ...], value: str, message: str
+) -> None:
     """spdnnc report on a results.json holding 10**60 (or 10**400, 1e999, a 5000-digit
     integer) where any number stands: exit status 2, the file and the field named, no
     traceback; 2**53 itself is still read."""
@@ -549,8 +569,17 @@ def chromium() -> str:
 
 def run_chromium(binary: str, profile: Path, *args: str) -> subprocess.CompletedProcess[str]:
     """Run headless Chromium with a private profile (no sandbox: tests may run as root)."""
-    cmd = [binary, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-           f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=1", *args]  # fmt: skip
+    cmd = [
+        binary,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--no-first-run",
+        f"--user-data-dir={profile}",
+        "--enable-logging=stderr",
+        "--v=1",
+        *args,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
 
 
@@ -566,16 +595,27 @@ def test_chromium_renders_every_image(study: Path, tmp_path: Path) -> None:
     report, text = render(study)
     (study.parent / "wrapper.html").write_text(WRAPPER)
     count = sum(1 for tag, _ in Page(text).tags if tag == "img")
-    dom = run_chromium(binary, tmp_path / "profile1", "--allow-file-access-from-files",
-                       "--virtual-time-budget=10000", "--dump-dom",
-                       (study.parent / "wrapper.html").as_uri())  # fmt: skip
+    dom = run_chromium(
+        binary,
+        tmp_path / "profile1",
+        "--allow-file-access-from-files",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        (study.parent / "wrapper.html").as_uri(),
+    )
     assert dom.returncode == 0, dom.stderr[-2000:]
     title = f"<title>ok {count} | What this study found | claims first</title>"
     assert title in dom.stdout, dom.stdout[:300]
     assert console_errors(dom.stderr) == []
     shot = tmp_path / "screenshot.png"
-    res = run_chromium(binary, tmp_path / "profile2", f"--screenshot={shot}",
-                       "--window-size=1400,3000", "--hide-scrollbars", report.as_uri())  # fmt: skip
+    res = run_chromium(
+        binary,
+        tmp_path / "profile2",
+        f"--screenshot={shot}",
+        "--window-size=1400,3000",
+        "--hide-scrollbars",
+        report.as_uri(),
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     assert console_errors(res.stderr) == []
     image = cv2.imread(str(shot), cv2.IMREAD_COLOR)

@@ -52,8 +52,9 @@ def test_an_unknown_recipe_leaves_the_settings_as_stored(tmp_path: Path) -> None
     ],
 )
 def test_a_runs_setting_comes_from_its_stamp(stamp: dict[str, str], want: str | None) -> None:
-    training = Training(dir="runs/a/seed0", history=[], train_seconds=1.0, samples_per_s=1.0,
-                        stamp=stamp)  # fmt: skip
+    training = Training(
+        dir="runs/a/seed0", history=[], train_seconds=1.0, samples_per_s=1.0, stamp=stamp
+    )
     assert training.setting("loss") == want
 
 

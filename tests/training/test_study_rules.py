@@ -34,8 +34,9 @@ def test_the_stamp_holds_what_a_run_computes_not_where_it_runs() -> None:
         ({"threads": 2}, []),
     ],
 )
-def test_stamp_changes_name_each_field(change: dict[str, object], expected: list[str] | None
-                                       ) -> None:  # fmt: skip
+def test_stamp_changes_name_each_field(
+    change: dict[str, object], expected: list[str] | None
+) -> None:
     old, new = stamp_of(_cfg(), "m", "d"), stamp_of(_cfg(**change), "m", "d")
     changes = stamp_changes(old, new)
     if expected is None:
@@ -59,21 +60,27 @@ def test_data_and_model_changes_and_a_damaged_stamp() -> None:
         (["exp1", "exp2"], None),
         (["exp1", "Exp1"], "names 'exp1' and 'Exp1' differ only in case"),
         (["a", "b", "a"], "name 'a' is used twice"),
-        *[([name.upper()], f"name '{name.upper()}' is one of the runner's own") for name in
-          sorted(RESERVED)],
+        *[
+            ([name.upper()], f"name '{name.upper()}' is one of the runner's own")
+            for name in sorted(RESERVED)
+        ],
     ],
-)  # fmt: skip
+)
 def test_name_clash(names: list[str], message: str | None) -> None:
     found = name_clash(names, "run")
     assert (found is None) if message is None else (message in (found or "")), found
 
 
 PAPERISH = {
-    "name": "p", "specs": ["a.yaml"], "seeds": [3, 1, 2], "train": {"epochs": 10},
-    "runs": [{"name": "exp1", "input": "gray+seg"}, {"name": "exp2"}], "seg": "predicted",
+    "name": "p",
+    "specs": ["a.yaml"],
+    "seeds": [3, 1, 2],
+    "train": {"epochs": 10},
+    "runs": [{"name": "exp1", "input": "gray+seg"}, {"name": "exp2"}],
+    "seg": "predicted",
     "segmenter": {"spec": "s.yaml", "epochs": 10},
     "ablation": {"run": "exp2", "compute_matched": {"seeds": [0, 1], "max_epochs": 50}},
-}  # fmt: skip
+}
 
 
 def test_quick_shrinks_the_study_and_explicit_options_win() -> None:
