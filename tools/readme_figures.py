@@ -131,7 +131,7 @@ def bench(path: str = "results/bench/paper.json") -> str:
 
 
 def _evidence(claim: Any) -> str:
-    from spdnn_compiler.runtime.study.stats import p_text
+    from spdnn_compiler.runtime.study.stats import p_text, t_interval
 
     if claim.verdict == "skipped" or claim.difference is None:
         return f"- ({claim.reason})"
@@ -139,6 +139,9 @@ def _evidence(claim: Any) -> str:
     if claim.se is None:
         return text + ", one seed: no seed-level test"
     text += f", p = {p_text(claim.p_value)} (df {claim.df:.1f})"
+    model = t_interval(claim.difference, claim.se, claim.df)
+    if model is not None:
+        text += f", model CI [{model[0]:+.2f}, {model[1]:+.2f}]"
     if claim.kind == "comparable":  # the verdict rests on the equivalence tests
         text += (
             f", p(within ± {claim.margin:g}) = {p_text(claim.p_within)}, "
@@ -193,7 +196,8 @@ def paper(path: str = "results/paper") -> str:
         f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
         f"scenes, seeds {results.settings.get('seeds')}; differences in test PSNR on exact "
         "truth, a − b, with the 95 % hierarchical bootstrap interval (seeds, then images) and "
-        "the crossed random-effects p (seeds and images random, Satterthwaite df); the verdict "
+        "the crossed random-effects p and t interval (model CI; seeds and images random, "
+        "Satterthwaite df); the verdict "
         "uses Holm's p within the pre-registered family and the minimum detectable effect (MDE) "
         "at 80 % power:",
         "",

@@ -158,3 +158,15 @@ def test_verdict_rule(
     kind: str, interval: tuple[float, float], p: float | None, mde: float | None, expected: str
 ) -> None:
     assert verdict(kind, interval, p, mde, 0.5, 0.5) == expected
+
+
+def test_the_model_interval_is_the_t_interval() -> None:
+    """With one value per seed the model's interval is scipy's one-sample t interval; without
+    a seed-level SE there is none."""
+    from spdnn_compiler.runtime.study.stats import t_interval
+
+    values = np.array([1.2, 0.3, 0.9, -0.1, 0.7])
+    fit = crossed_model(values[:, None])
+    ref = scipy.stats.ttest_1samp(values, 0.0).confidence_interval(0.95)
+    assert t_interval(fit.mean, fit.se, fit.df) == pytest.approx((ref.low, ref.high), rel=1e-9)
+    assert t_interval(0.5, None, None) is None

@@ -168,6 +168,17 @@ def t_p(fit: Crossed, shift: float = 0.0, side: str = "two") -> float | None:
     return float(min(1.0, 2 * scipy.stats.t.sf(abs(t), fit.df)))
 
 
+def t_interval(
+    mean: float, se: float | None, df: float | None, level: float = LEVEL
+) -> tuple[float, float] | None:
+    """The crossed model's ``level`` interval mean +- t_{df} x SE (None without a seed-level
+    SE): the seed-aware interval beside the bootstrap's."""
+    if se is None or df is None or df <= 0:
+        return None
+    half = float(scipy.stats.t.ppf((1 + level) / 2, df)) * se
+    return mean - half, mean + half
+
+
 def equivalence_p(fit: Crossed, margin: float) -> float | None:
     """TOST of "the mean lies within +- margin": the larger of the one-sided t-tests' p."""
     low, high = t_p(fit, -margin, "greater"), t_p(fit, margin, "less")

@@ -12,7 +12,7 @@ from .ablation import ablation_table
 from .convergence import runs_table
 from .results import Claim, Method, Metrics, StudyResults
 from .segtable import segmenter_table
-from .stats import p_text
+from .stats import p_text, t_interval
 from .tablemodel import (
     Cell,
     Column,
@@ -204,6 +204,9 @@ def evidence(c: Claim) -> str:
     if c.se is not None:
         share = f", {c.seed_share:.0%} of it from the seeds" if c.seed_share is not None else ""
         text += f"; SE {c.se:.2f} dB (df {c.df:.1f}{share}), p = {p_text(c.p_value)}"
+        model = t_interval(c.difference or 0.0, c.se, c.df)
+        if model is not None:
+            text += f", model 95 % CI [{model[0]:+.2f}, {model[1]:+.2f}]"
         if c.kind == "comparable":
             text += (
                 f", p(within ± {c.margin:g}) = {p_text(c.p_within)}, "
