@@ -231,3 +231,26 @@ def test_reanalyse_rewrites_a_version_2_study(tmp_path: Path) -> None:
         "merged-vs-best-part-compute",
     ]
     assert "Holm p" in (root / "tables.txt").read_text()
+
+
+def test_analyse_command_reports_errors_at_their_file(tmp_path: Path) -> None:
+    """spdnnc experiment analyse on a folder without results.json, or with a study file that
+    lists a claim twice: exit status 2 with the file named, nothing written."""
+    from click.testing import CliRunner
+
+    from spdnn_compiler.cli import main
+
+    empty = CliRunner().invoke(main, ["experiment", "analyse", str(tmp_path)])
+    assert empty.exit_code == 2 and "no results.json" in empty.output
+    root = tmp_path / "study"
+    _eight_images(root)
+    before = (root / "results.json").read_bytes()
+    bad = tmp_path / "bad.yaml"
+    specs = str(Path("specs").resolve())
+    text = Path("experiments/paper.yaml").read_text().replace("../specs", specs)
+    bad.write_text(
+        text.replace("family: [merged-vs-best-part,", "family: [mono-vs-stereo, mono-vs-stereo,")
+    )
+    refused = CliRunner().invoke(main, ["experiment", "analyse", str(root), "--study", str(bad)])
+    assert refused.exit_code == 2 and "bad.yaml" in refused.output
+    assert (root / "results.json").read_bytes() == before and not (root / "tables.txt").exists()
