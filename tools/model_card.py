@@ -34,8 +34,12 @@ def table(rows: dict[str, dict[str, float | None]], keys: tuple[str, ...]) -> li
         values = [v[k] for v in rows.values() if v.get(k) is not None]
         best[k] = (max if k in HIGHER else min)(values) if values else None  # type: ignore[type-var]
     for name, metrics in rows.items():
-        cells = [f"**{_fmt(metrics.get(k))}**" if metrics.get(k) == best[k] and metrics.get(k)
-                 is not None else _fmt(metrics.get(k)) for k in keys]  # fmt: skip
+        cells = [
+            f"**{_fmt(metrics.get(k))}**"
+            if metrics.get(k) == best[k] and metrics.get(k) is not None
+            else _fmt(metrics.get(k))
+            for k in keys
+        ]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
@@ -54,8 +58,10 @@ def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
         diff = float(model[k]) - float(priors[name])  # type: ignore[arg-type]
         better = diff > 0 if k in HIGHER else diff < 0
         wins += better
-        lines.append(f"| {LABEL[k]} | {_fmt(model[k])} | {_fmt(priors[name])} ({name}) | "
-                     f"{diff:+.4g} {'✓' if better else '✗'} |")  # fmt: skip
+        lines.append(
+            f"| {LABEL[k]} | {_fmt(model[k])} | {_fmt(priors[name])} ({name}) | "
+            f"{diff:+.4g} {'✓' if better else '✗'} |"
+        )
     lines.append("")
     lines.append(f"Better than the strongest prior on {wins} of {len(PAPER + KITTI)} metrics.")
     return lines
@@ -82,10 +88,13 @@ def goals(r: dict[str, Any]) -> list[str]:
             cells.append(f"{value:{sign}.3f} | {'yes' if met else 'no'}")
         lines.append(f"| {label} | {' | '.join(cells)} |")
     if len(runs) > 1:
-        lines += ["", "Flip-averaged: each prediction averaged with the mirrored "
-                  "prediction of the mirrored image (`spdnnc eval --flip-average`, twice the "
-                  "cost); every other table, and `spdnnc predict`, gives the single "
-                  "prediction."]  # fmt: skip
+        lines += [
+            "",
+            "Flip-averaged: each prediction averaged with the mirrored "
+            "prediction of the mirrored image (`spdnnc eval --flip-average`, twice the "
+            "cost); every other table, and `spdnnc predict`, gives the single "
+            "prediction.",
+        ]
     return lines
 
 
@@ -106,8 +115,10 @@ def _fine_tuned(r: dict[str, Any]) -> list[str]:
 def _photos(photos: dict[str, Any]) -> list[str]:
     """The brightness-shortcut table, or why there is none."""
     if not photos:
-        return ["Not measured: a gray+seg model needs a label map for each photo, which "
-                "scikit-image's samples do not have."]  # fmt: skip
+        return [
+            "Not measured: a gray+seg model needs a label map for each photo, which "
+            "scikit-image's samples do not have."
+        ]
     return [
         "| photo | outdoor | Pearson | partial given row |",
         "|---|---|---|---|",
@@ -147,7 +158,8 @@ def _head(r: dict[str, Any]) -> list[str]:
     return [
         f"# {r['name']}: the merged paper model, {r['input']} → {r['target']}",
         "",
-        f"`spdnnc predict {r['name']} photo.jpg" + (" --seg labels.png" if seg else "")
+        f"`spdnnc predict {r['name']} photo.jpg"
+        + (" --seg labels.png" if seg else "")
         + f" -o out/` · {r['parameters']:,} parameters · "
         f"trained {r['epochs']} epochs (best {r['best_epoch']}, converged: "
         f"{'yes' if r['converged'] else 'no'}) in {r['train_seconds'] / 60:.0f} min on the CPU "
@@ -161,11 +173,14 @@ def _head(r: dict[str, Any]) -> list[str]:
         f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
         f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
         f"{d['depth_brightness_partial_given_row']:+.3f}."
-        + (" The second input channel, in training and test alike, is the renderer's exact "
-           "class-id map: an upper bound on what a segmenter's predicted labels give."
-           if seg else ""),
+        + (
+            " The second input channel, in training and test alike, is the renderer's exact "
+            "class-id map: an upper bound on what a segmenter's predicted labels give."
+            if seg
+            else ""
+        ),
         "",
-    ]  # fmt: skip
+    ]
 
 
 def card(r: dict[str, Any]) -> str:

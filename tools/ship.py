@@ -39,8 +39,10 @@ from spdnn_compiler.runtime.infer.photometric import (
     sample_photos,
 )
 from spdnn_compiler.runtime.model import checkpoint, safefile
-from spdnn_compiler.runtime.model.config import RECIPES, Recipe
+from spdnn_compiler.runtime.model.checkpoint import Checkpoint
+from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, TrainConfig
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
+from spdnn_compiler.runtime.model.records import RunRecord
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,9 +54,22 @@ def check_set(folder: Path) -> Path:
     if not (folder / "disp_post").is_dir():
         cli = [sys.executable, "-m", "spdnn_compiler", "data"]
         # Version 2 (seed + i streams): the check metrics in weights/*.json were made with it.
-        subprocess.run([*cli, "synth", "--out", str(folder), "--count", str(CHECK_COUNT),
-                        "--seed", str(CHECK_SEED), "--synth-version", "2"],
-                       check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                *cli,
+                "synth",
+                "--out",
+                str(folder),
+                "--count",
+                str(CHECK_COUNT),
+                "--seed",
+                str(CHECK_SEED),
+                "--synth-version",
+                "2",
+            ],
+            check=True,
+            capture_output=True,
+        )
         subprocess.run([*cli, "targets", str(folder)], check=True, capture_output=True)
     return folder
 
@@ -63,8 +78,9 @@ def check_metrics(loaded: Loaded, folder: Path) -> dict[str, Any]:
     """The model's mean metrics on every split of the check set (exact truth)."""
     out = {}
     for split in ("train", "val", "test"):
-        result = evaluate_model(loaded.model, str(folder), inputs=loaded.inputs.value,
-                                size=loaded.size, split=split)  # fmt: skip
+        result = evaluate_model(
+            loaded.model, str(folder), inputs=loaded.inputs.value, size=loaded.size, split=split
+        )
         out[split] = result.metrics
     return out
 
@@ -99,11 +115,13 @@ def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
     test: dict[str, Any] = {}
     lidar: dict[str, Any] = {}
     for truth, table in (("exact", test), ("lidar", lidar)):
-        result = evaluate_model(loaded.model, data, inputs=loaded.inputs.value,
-                                size=loaded.size, truth=truth)  # fmt: skip
+        result = evaluate_model(
+            loaded.model, data, inputs=loaded.inputs.value, size=loaded.size, truth=truth
+        )
         table["model"] = result.metrics
-    flip = evaluate_model(loaded.model, data, inputs=loaded.inputs.value, size=loaded.size,
-                          flip_average=True)  # fmt: skip
+    flip = evaluate_model(
+        loaded.model, data, inputs=loaded.inputs.value, size=loaded.size, flip_average=True
+    )
     methods = {**prior_baselines(data, loaded.size), **stereo_baselines(data, loaded.size)}
     for method in methods.values():
         test[method.label] = method.mean("exact")
@@ -114,7 +132,7 @@ def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
 def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[str, Any]:
     """Everything the card says, as data."""
     cfg = ckpt.config
-    config = json.loads((run / "config.json").read_text())
+    config = RunRecord.read(run)
     start = warm_start(config)  # the checkpoint --init named, read once
     last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
     rows = last.history
@@ -127,9 +145,9 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
 
     test = DepthDataset(data, "test", "gray", "post", loaded.size)
     arrays = test.batch(range(len(test)))
-    data_corr = depth_brightness_correlation(arrays["depth"][:, 0].numpy(),
-                                             arrays["input"][:, 0].numpy(),
-                                             arrays["valid"][:, 0].numpy())  # fmt: skip
+    data_corr = depth_brightness_correlation(
+        arrays["depth"][:, 0].numpy(), arrays["input"][:, 0].numpy(), arrays["valid"][:, 0].numpy()
+    )
     with tempfile.TemporaryDirectory() as tmp:
         check = check_metrics(loaded, check_set(Path(tmp) / "check"))
     return {
@@ -139,10 +157,10 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
         "epochs": last.epoch,
         "best_epoch": ckpt.best_epoch,
         "converged": last.converged,
-        "train_seconds": sum(float(r["seconds"]) for r in rows),
+        "train_seconds": sum(r.seconds for r in rows),
         "parameters": ckpt.parameters,
-        "recipe": config["resolved"],
-        "precision": config["precision_used"],
+        "recipe": config.settings.model_dump(mode="json"),
+        "precision": config.precision_used.value,
         "data": {
             "folder": data,
             "train": len(test.source.names("train")),
@@ -150,17 +168,17 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
             "test": len(test),
             "depth_brightness_pearson": data_corr[0],
             "depth_brightness_partial_given_row": data_corr[1],
-        },  # fmt: skip
+        },
         **evaluate(loaded, data),
         "photometric": {k: v["psnr"] for k, v in invariance.items()},
         "photos": {
             k: {"pearson": p, "partial_given_row": q, "outdoor": k in OUTDOOR}
             for k, (p, q) in shortcut.items()
-        },  # fmt: skip
+        },
         "check": {"count": CHECK_COUNT, "seed": CHECK_SEED, "metrics": check},
         "history": [
-            {k: r[k] for k in ("epoch", "train_loss", "val_loss", "val_psnr")} for r in rows
-        ],  # fmt: skip
+            r.model_dump(include={"epoch", "train_loss", "val_loss", "val_psnr"}) for r in rows
+        ],
         "commands": commands(config, data, start),
         "init": _init_record(config, start),
         "data_commit": _data_commit(data),
@@ -171,12 +189,12 @@ def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[s
 MAX_STAGES = 8  # the --init chain followed back at most this far
 
 
-def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
+def commands(config: TrainConfig, data: str, start: Checkpoint | None = None) -> list[str]:
     """The commands that made the data and the run (from the run's own config), preceded by
     those of the runs its ``--init`` checkpoint ``start`` came from, the first stage first."""
     stages: list[str] = []
     while start is not None and len(stages) < MAX_STAGES:
-        earlier = start.config.to_dict()
+        earlier = start.config
         stages.append(train_command(earlier, data))
         start = warm_start(earlier)
     return [
@@ -187,9 +205,9 @@ def commands(config: dict[str, Any], data: str, start: Any = None) -> list[str]:
     ]
 
 
-def warm_start(config: dict[str, Any]) -> Any:
+def warm_start(config: TrainConfig) -> Checkpoint | None:
     """The checkpoint a run was fine-tuned from (its ``--init``), or None."""
-    init = config.get("init")
+    init = config.init
     if not init or not safefile.is_checkpoint(init):
         return None
     try:
@@ -198,26 +216,27 @@ def warm_start(config: dict[str, Any]) -> Any:
         return None
 
 
-def train_command(config: dict[str, Any], data: str) -> str:
+def train_command(config: TrainConfig, data: str) -> str:
     """One ``spdnnc train`` line with the settings the run was given explicitly."""
     keys = ("epochs", "patience", "batch_size", "seed", "init", "limit", *RECIPES[Recipe.DEFAULT])
-    given = {k: config[k] for k in keys if config.get(k) is not None}
-    if config.get("precision") not in (None, "auto"):
-        given["precision"] = config["precision"]
+    values = config.model_dump(mode="json")
+    given = {k: values[k] for k in keys if values[k] is not None}
+    if config.precision is not Precision.AUTO:
+        given["precision"] = config.precision.value
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
     return (
-        f"spdnnc train {' '.join(config['model'])} --data {data} --out {config['out']} "
-        f"--input {config['input']} --target {config['target']} --recipe {config['recipe']} "
-        f"{flags}"
+        f"spdnnc train {' '.join(config.model)} --data {data} --out {config.out} "
+        f"--input {config.input.value} --target {config.target.value} --recipe "
+        f"{config.recipe.value} {flags}"
     )
 
 
-def _init_record(config: dict[str, Any], start: Any) -> dict[str, Any] | None:
+def _init_record(config: TrainConfig, start: Checkpoint | None) -> dict[str, Any] | None:
     """What a fine-tuned model started from: the run, its epochs and its loss."""
     if start is None:
         return None
     loss = start.config.resolved().loss
-    return {"from": config["init"], "epochs": start.epoch, "loss": loss.value if loss else "mse"}
+    return {"from": config.init, "epochs": start.epoch, "loss": loss.value if loss else "mse"}
 
 
 def _previous(path: Path) -> dict[str, Any] | None:

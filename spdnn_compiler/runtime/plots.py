@@ -49,10 +49,20 @@ def loss_curves(
         epochs = [row["epoch"] for row in history]
         colour = f"C{i % 10}"
         prefix = f"{name} " if name else ""
-        ax.plot(epochs, [row["train_loss"] for row in history], "-", color=colour,
-                label=f"{prefix}train")  # fmt: skip
-        ax.plot(epochs, [row["val_loss"] for row in history], "--", color=colour,
-                label=f"{prefix}validation")  # fmt: skip
+        ax.plot(
+            epochs,
+            [row["train_loss"] for row in history],
+            "-",
+            color=colour,
+            label=f"{prefix}train",
+        )
+        ax.plot(
+            epochs,
+            [row["val_loss"] for row in history],
+            "--",
+            color=colour,
+            label=f"{prefix}validation",
+        )
     ax.set_xlabel("epoch")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(f"{loss} loss" if loss else "loss")

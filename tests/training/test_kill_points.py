@@ -28,8 +28,8 @@ import sys
 from pathlib import Path
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.model import checkpoint
-from spdnn_compiler.runtime.train import logs, run
+from spdnn_compiler.runtime.model import checkpoint, records
+from spdnn_compiler.runtime.train import logs
 
 NAME, KILL_AT = sys.argv[1], int(sys.argv[2])
 seen = 0
@@ -51,7 +51,7 @@ def wrap(module, attr):
 
 wrap(checkpoint, "save")  # best.pt, last.pt
 wrap(logs, "write_atomic")  # log.csv, loss.png
-wrap(run, "write_atomic")  # config.json (written once before the first epoch too)
+wrap(records, "write_atomic")  # config.json (written once before the first epoch too)
 main(args=sys.argv[3:], prog_name="spdnnc")
 """
 

@@ -68,3 +68,21 @@ def test_a_spec_file_loads_untrained(tmp_path: Path) -> None:
     spec.write_text(TINY_SPEC, encoding="utf-8")
     loaded = load_for_inference([str(spec)])
     assert not loaded.trained and loaded.checkpoint is None and loaded.channels == 1
+
+
+def test_an_init_file_is_checked_field_by_field(tmp_path: Path) -> None:
+    from spdnn_compiler.errors import ModelError
+    from spdnn_compiler.runtime.model.initfile import InitFile, load_init
+
+    init = InitFile({"w": torch.ones(2)}, "name: x\n", "ab" * 32, {"a": "a.pt"}, {"n": ["a"]}, [])
+    path = tmp_path / "init.pt"
+    checkpoint.save(path, init.to_payload())
+    back = InitFile.read(path)
+    assert (back.parts, back.sources, back.random) == ({"a": "a.pt"}, {"n": ["a"]}, [])
+    assert torch.equal(load_init(str(path), "ab" * 32)["w"], torch.ones(2))
+    with pytest.raises(ModelError, match="built for another merged model"):
+        load_init(str(path), "cd" * 32)
+    for key, bad in (("parts", {"a": 1}), ("sources", {"n": "a"}), ("random", None)):
+        checkpoint.save(path, init.to_payload() | {key: bad})
+        with pytest.raises(ModelError, match=f"the init file's '{key}' is"):
+            InitFile.read(path)

@@ -13,6 +13,7 @@ from spdnn_compiler.runtime.model import checkpoint, safefile
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
 from spdnn_compiler.runtime.model.config import Precision, TrainConfig, TrainSettings
 from spdnn_compiler.runtime.model.device import resolve_precision
+from spdnn_compiler.runtime.model.records import EpochRow
 from spdnn_compiler.runtime.train import segmentation
 from spdnn_compiler.runtime.train.recipe import (
     convergence,
@@ -82,7 +83,7 @@ def test_fp32_is_always_possible_and_bf16_is_asked_only_where_fast() -> None:
 def _ckpt() -> Checkpoint:
     cfg = TrainConfig(data="d", out="o", model=["a.yaml"])
     return Checkpoint(cfg, {"w": torch.ones(2)}, "ab" * 32, spec_yaml="name: x\n", epoch=3,
-                      step=12, best_val_loss=0.5, history=[{"epoch": 1}])  # fmt: skip
+                      step=12, best_val_loss=0.5, history=[EpochRow(epoch=1)])  # fmt: skip
 
 
 def test_checkpoint_round_trips_through_a_file(tmp_path: Path) -> None:
@@ -90,7 +91,7 @@ def test_checkpoint_round_trips_through_a_file(tmp_path: Path) -> None:
     checkpoint.save(path, _ckpt())
     back = checkpoint.load(path)
     assert back.epoch == 3 and back.step == 12 and back.config == _ckpt().config
-    assert torch.equal(back.model["w"], torch.ones(2)) and back.history == [{"epoch": 1}]
+    assert torch.equal(back.model["w"], torch.ones(2)) and back.history == [EpochRow(epoch=1)]
 
 
 @pytest.mark.parametrize(

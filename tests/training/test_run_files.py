@@ -112,7 +112,8 @@ def test_epoch_rows_are_checked_field_by_field(rows: list[object], words: str) -
         Checkpoint.from_payload(payload, "c.pt")
     assert words in info.value.message
     good = [{"epoch": 1, "train_loss": 0.5, "val_loss": 1}]
-    assert Checkpoint.from_payload(_ckpt().to_payload() | {"history": good}, "c.pt").history == good
+    back = Checkpoint.from_payload(_ckpt().to_payload() | {"history": good}, "c.pt").history
+    assert [row.model_dump() for row in back] == good and back[0].val_loss == 1.0
 
 
 @pytest.mark.parametrize("kind", ["fifo", "folder", "zero", "loop"])

@@ -281,9 +281,10 @@ def goals(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     found: dict[str, Any] = {}
     for precision, target in (("fp32", 0.65), ("bf16", 1.5)):
         rows = [
-            r for r in records
+            r
+            for r in records
             if r["precision"] == precision and r["batch"] == 1 and r["backend"] != "train"
-        ]  # fmt: skip
+        ]
         if rows:
             best = max(rows, key=lambda r: r["fraction_of_matmul"])
             found[precision] = {
@@ -298,8 +299,11 @@ def goals(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def warnings(records: Sequence[dict[str, Any]], meta: dict[str, Any]) -> list[str]:
     """Spread above 20 % (a record or the matmul) and load above the thread count."""
     found = []
-    noisy = [f"{r['backend']} {r['precision']} batch {r['batch']}" for r in records
-             if r["spread"] > SPREAD_WARNING]  # fmt: skip
+    noisy = [
+        f"{r['backend']} {r['precision']} batch {r['batch']}"
+        for r in records
+        if r["spread"] > SPREAD_WARNING
+    ]
     if meta["matmul"]["spread"] > SPREAD_WARNING:
         noisy.insert(0, "matmul")
     if noisy:

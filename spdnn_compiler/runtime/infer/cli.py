@@ -19,15 +19,12 @@ from ..options import (
     echo,
     json_option,
     model_file_option,
-    parse_batches,
-    parse_size,
     random_weights_option,
     set_threads,
     threads_option,
 )
-from .engines import CHOICES, ENGINES
+from . import bench_cli
 from .options import (
-    Clock,
     Crop,
     DepthFormat,
     Fit,
@@ -35,19 +32,14 @@ from .options import (
     Upsample,
     choice,
     engine_option,
-    parse_precisions,
     precision_option,
 )
-
-ALL = "all"  # spdnnc bench --engine all: every registered engine
 
 
 @click.command("eval")
 @click.argument("checkpoint", required=False, type=click.Path())  # or a shipped name
 @click.option("--data", type=click.Path(file_okay=False), help="Data folder to evaluate on.")
-@click.option(
-    "--split", type=click.Choice(SPLITS), default="test", show_default=True
-)
+@click.option("--split", type=click.Choice(SPLITS), default="test", show_default=True)
 @click.option(
     "--truth",
     type=choice(Truth),
@@ -154,21 +146,7 @@ def eval_command(
             raise click.UsageError(
                 "give --pred DIR and --gt-dir DIR together, without a checkpoint"
             )
-        if opts["flip_average"]:
-            raise click.UsageError("--flip-average needs a CHECKPOINT (it runs the model)")
-        from ..data.camera import MAX_DEPTH
-        from .lidar_eval import SparseEval, evaluate_folders
-
-        sparse = SparseEval(
-            median_scaling=opts["median_scaling"],
-            max_depth=opts["max_depth"] or MAX_DEPTH,
-            crop=opts["crop"],
-            files=None if opts["file_list"] is None else Path(opts["file_list"]),
-            strict=opts.get("strict", False),
-        )
-        result = evaluate_folders(
-            pred_dir, gt_dir, sparse, name=Path(pred_dir).name or "prediction"
-        )
+        result = _evaluate_folders(pred_dir, gt_dir, opts)
     else:
         if opts["max_depth"] or opts["crop"] or opts["file_list"]:
             raise click.UsageError(
@@ -194,6 +172,23 @@ def eval_command(
         click.echo(f"wrote: {printable(json_path)}")
 
 
+def _evaluate_folders(pred_dir: str, gt_dir: str, opts: dict[str, Any]) -> Any:
+    """``eval --pred DIR --gt-dir DIR``: predicted depth PNGs against sparse ground truth."""
+    if opts["flip_average"]:
+        raise click.UsageError("--flip-average needs a CHECKPOINT (it runs the model)")
+    from ..data.camera import MAX_DEPTH
+    from .lidar_eval import SparseEval, evaluate_folders
+
+    sparse = SparseEval(
+        median_scaling=opts["median_scaling"],
+        max_depth=opts["max_depth"] or MAX_DEPTH,
+        crop=opts["crop"],
+        files=None if opts["file_list"] is None else Path(opts["file_list"]),
+        strict=opts.get("strict", False),
+    )
+    return evaluate_folders(pred_dir, gt_dir, sparse, name=Path(pred_dir).name or "prediction")
+
+
 def _echo_result(result: Any) -> None:
     """The metric tables of an evaluation (and bf16's PSNR change when it was measured)."""
     click.echo(
@@ -211,8 +206,9 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
     """``eval --photometric``: the test PSNR under brightness and gamma changes."""
     from .photometric import checkpoint_invariance, invariance_lines
 
-    psnr, results = checkpoint_invariance(checkpoint, data, opts.get("model_file"),
-                                          opts.get("split") or "test")  # fmt: skip
+    psnr, results = checkpoint_invariance(
+        checkpoint, data, opts.get("model_file"), opts.get("split") or "test"
+    )
     click.echo("photometric invariance (exact truth):")
     click.echo("".join(f"  {line}\n" for line in invariance_lines(results)), nl=False)
     result.info["photometric_psnr"] = psnr
@@ -250,8 +246,12 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
     show_default=True,
     help="An image of another aspect ratio: stretch it, crop its centre, or pad it.",
 )
-@click.option("--cmap", default="jet", show_default=True, help="matplotlib colour map (near end "
-              "= its top colour; jet: the paper's red near, blue far).")  # fmt: skip
+@click.option(
+    "--cmap",
+    default="jet",
+    show_default=True,
+    help="matplotlib colour map (near end = its top colour; jet: the paper's red near, blue far).",
+)
 @click.option(
     "--range",
     "value_range",
@@ -290,7 +290,7 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     """
     from ..data.colour import lut
     from .predict import PredictOptions
-    from .sources import expand
+    from .sources import engine_for_work, expand
 
     set_threads(opts["threads"])
     lut(opts["cmap"])  # an unknown colour map or a missing input fails before the model loads
@@ -300,10 +300,10 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     counts = f"{len(sources) - videos} image(s), {videos} video(s)"
     click.echo(f"predict: {counts}; loading {shown} ...", err=True)
     from .session import engine_for, load, run_predict  # torch: ~4 s, after the first line
+
     loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
-    engine = engine_for(
-        loaded, opts["engine"], opts["precision"], opts["device"], opts["threads"], True
-    )
+    chosen = engine_for_work(opts["engine"], sources)  # auto: torch for a few images
+    engine = engine_for(loaded, chosen, opts["precision"], opts["device"], opts["threads"], True)
     options = PredictOptions(
         upsample=opts["upsample"],
         fit=opts["fit"],
@@ -325,138 +325,6 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     )
 
 
-@click.command("export")
-@click.argument("checkpoint", type=click.Path())  # or a shipped name
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="ONNX file to write (dynamic batch axis).",
-)
-@model_file_option
-@device_option
-@reports_errors
-def export_command(checkpoint: str, output: str, model_file: str | None, device: str) -> None:
-    """Export a trained CHECKPOINT (or spec files / a model.py) to ONNX.
-
-    The file is written only after ONNX Runtime agrees with torch (run on --device) to 1e-4 on
-    a random batch.
-    """
-    from ...fileio import refuse_aliases
-    from ..model.device import pick_device
-    from ..model.load import load_for_inference
-    from .export import export_onnx
-
-    where = pick_device(device)
-    refuse_aliases(output, [checkpoint, *([model_file] if model_file else [])], "ONNX file")
-    loaded = load_for_inference([checkpoint], model_file)
-    diff = export_onnx(loaded.model, Path(output), loaded.channels, loaded.size, where)
-    click.echo(
-        f"wrote: {output} (input N x {loaded.channels} x {loaded.size[0]} x "
-        f"{loaded.size[1]}, dynamic N); ONNX Runtime agrees with torch ({where}) to {diff:.2e}"
-    )
-
-
-# What spdnnc bench times for each --engine (the registry's), and for "all" every backend.
-ENGINE_BACKENDS = {name: kind.backends for name, kind in ENGINES.items()}
-ENGINE_BACKENDS[ALL] = tuple(b for kind in reversed(ENGINES.values()) for b in kind.backends)
-
-
-@click.command("bench")
-@click.argument("model", nargs=-1, required=True)
-@click.option("--size", callback=parse_size, help="Input HxW (default: the model's, e.g. 80x264).")
-@click.option(
-    "--batch",
-    "batches",
-    default="1,8",
-    show_default=True,
-    callback=parse_batches,
-    help="Batch sizes, comma-separated.",
-)
-@threads_option
-@click.option(
-    "--engine",
-    "engine_names",
-    multiple=True,
-    type=click.Choice([ALL, *CHOICES]),
-    help="Engines to time (repeatable; default all installed; torch: eager and folded).",
-)
-@click.option(
-    "--precision",
-    "precisions",
-    default="fp32",
-    show_default=True,
-    callback=parse_precisions,
-    help="fp32, bf16 or fp32,bf16 (bf16 only where the CPU has it).",
-)
-@click.option(
-    "--clock",
-    type=choice(Clock),
-    default=Clock.WALL.value,
-    show_default=True,
-    help="wall clock, or cpu: one thread timed by process CPU time (stable on a busy machine).",
-)
-@device_option
-@click.option("--train", is_flag=True, help="Also time training steps (samples/s).")
-@click.option("--compile", "use_compile", is_flag=True, help="Also time torch.compile.")
-@click.option("--repeats", type=click.IntRange(1, 10_000), default=10, show_default=True)
-@model_file_option
-@json_option("Also write the run (meta, records, warnings) as JSON.")
-@reports_errors
-def bench_command(model: tuple[str, ...], **opts: Any) -> None:
-    """Benchmark MODEL (spec files, a model.py or a checkpoint) on this machine's CPU.
-
-    Every engine and batch is timed in rounds interleaved with a float32 matmul, so load hits
-    both alike: best and median fps, the spread of repeats, achieved GFLOP/s and the fraction of
-    the best-of matmul rate, the load average before and after, with warnings when the figures
-    cannot be trusted. The JSON records versions, the CPU, threads and engine settings.
-    """
-    import json
-
-    from ...fileio import write_atomic
-    from ..model.device import pick_device
-    from .bench import bench
-    from .benchinfo import format_table
-    from .engines import pick
-
-    if pick_device(opts["device"]).type != "cpu":
-        raise click.UsageError("bench times the CPU engines against the CPU's matmul rate; "
-                               "use --device cpu")  # fmt: skip
-    from ..model.load import load_for_inference
-
-    loaded = load_for_inference(list(model), opts["model_file"])
-    shape = opts["size"] or loaded.size
-    names = opts["engine_names"] or ("all",)
-    backends: list[str] = []
-    for name in names:
-        key = pick("auto", pick_device("cpu"), opts["precisions"][-1]) if name == "auto" else name
-        backends += [b for b in ENGINE_BACKENDS[key] if b not in backends]
-    flops = loaded.plan.flops if tuple(shape) == tuple(loaded.size) else None
-    run = bench(
-        loaded.model,
-        loaded.channels,
-        shape,
-        opts["batches"],
-        opts["threads"],
-        backends=backends,
-        precisions=opts["precisions"],
-        compile=opts["use_compile"],
-        train=opts["train"],
-        repeats=opts["repeats"],
-        flops=flops,
-        log=echo,
-        clock=opts["clock"],
-        own_size=loaded.size,
-    )
-    click.echo(format_table(run.records, run.meta), nl=False)
-    for line in run.warnings:
-        click.echo(f"warning: {line}")
-    if opts["json_path"]:
-        write_atomic(opts["json_path"], json.dumps(run.to_json(), indent=2) + "\n")
-        click.echo(f"wrote: {printable(opts['json_path'])}")
-
-
 def commands() -> list[click.Command]:
     """The wing's commands, for the top-level CLI."""
-    return [eval_command, predict_command, export_command, bench_command]
+    return [eval_command, predict_command, *bench_cli.commands()]

@@ -113,5 +113,7 @@ def sample_photos(names: Sequence[str] = OUTDOOR + INDOOR) -> list[tuple[str, np
 
 def shortcut_lines(results: dict[str, tuple[float, float]]) -> list[str]:
     """One line per photo."""
-    return [f"{name:10s} Pearson {p:+.2f}  partial given row {q:+.2f}" for name, (p, q) in
-            results.items()]  # fmt: skip
+    return [
+        f"{name:10s} Pearson {p:+.2f}  partial given row {q:+.2f}"
+        for name, (p, q) in results.items()
+    ]

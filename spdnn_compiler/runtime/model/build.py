@@ -108,9 +108,12 @@ def check_io(
     if not isinstance(out, torch.Tensor) or tuple(out.shape) != (2, outputs, h, w):
         shape = tuple(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
         what = "depth in [0, 1]" if outputs == 1 else f"logits of {outputs} classes"
-        hint = ("end the network with a 1-filter conv and a sigmoid (the spec's default output)"
-                if outputs == 1 else f"end the network with a {outputs}-filter conv, "
-                "activation linear (one logit per class)")  # fmt: skip
+        hint = (
+            "end the network with a 1-filter conv and a sigmoid (the spec's default output)"
+            if outputs == 1
+            else f"end the network with a {outputs}-filter conv, "
+            "activation linear (one logit per class)"
+        )
         raise ModelError(
             f"the model must output (N, {outputs}, {h}, {w}) {what}, got {shape}",
             Location(where),

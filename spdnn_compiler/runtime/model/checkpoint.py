@@ -29,12 +29,13 @@ from pydantic import ValidationError
 from ...errors import Location, ModelError, OutputError
 from ...fileio import output_target
 from .config import Loss, Recipe, TrainConfig
+from .fields import PayloadFields
+from .records import EpochRow
 from .safefile import HINT, payload, read_payload
 
 FORMAT = "spdnnc-checkpoint"
 VERSION = 2
 WHAT = "an spdnnc checkpoint"
-LOSS_KEYS = ("train_loss", "val_loss")  # what a resume reads from every history row
 
 
 def rng_state() -> dict[str, Any]:
@@ -78,7 +79,7 @@ class Checkpoint:
     step: int = 0
     best_val_loss: float = math.inf
     best_epoch: int = 0
-    history: list[dict[str, Any]] = field(default_factory=list)
+    history: list[EpochRow] = field(default_factory=list)
     rng: dict[str, Any] | None = None
     parameters: int = 0
     converged: bool = False
@@ -98,7 +99,7 @@ class Checkpoint:
             "step": self.step,
             "best_val_loss": self.best_val_loss,
             "best_epoch": self.best_epoch,
-            "history": self.history,
+            "history": [row.model_dump() for row in self.history],
             "rng": self.rng,
             "parameters": self.parameters,
             "converged": self.converged,
@@ -116,7 +117,7 @@ class Checkpoint:
                 f"versions 1 and {VERSION})",
                 Location(where),
             )
-        check = _Checker(data, where)
+        check = PayloadFields(data, where)
         return cls(
             config=_config(data.get("config"), version, where),
             model=check.weights("model"),
@@ -133,72 +134,6 @@ class Checkpoint:
             parameters=check.count("parameters", default=0),
             converged=bool(data.get("converged", False)),
         )
-
-
-class _Checker:
-    """Typed reads of a payload's fields, each failure a located ModelError naming the field."""
-
-    def __init__(self, data: dict[Any, Any], where: str) -> None:
-        self.data, self.where = data, where
-
-    def fail(self, key: str, what: str) -> ModelError:
-        return ModelError(
-            f"the checkpoint's '{key}' is {what}", Location(self.where), hint="the file is damaged "
-            "or was not written by spdnnc train; use another checkpoint"
-        )  # fmt: skip
-
-    def text(self, key: str, optional: bool = False) -> Any:
-        value = self.data.get(key)
-        if value is None and optional:
-            return None
-        if not isinstance(value, str) or len(value) > 10_000_000:
-            raise self.fail(key, "missing or not text")
-        return value
-
-    def count(self, key: str, default: int | None = None) -> int:
-        value = self.data.get(key, default)
-        if type(value) is not int or not 0 <= value <= 10**12:
-            raise self.fail(key, "missing or not a count >= 0")
-        return value
-
-    def loss(self, key: str) -> float:
-        value: Any = self.data.get(key)
-        if type(value) not in (int, float) or math.isnan(value) or value < 0:
-            raise self.fail(key, "missing or not a loss >= 0")
-        return float(value)
-
-    def mapping(self, key: str, optional: bool = False) -> Any:
-        value = self.data.get(key)
-        if value is None and optional:
-            return None
-        if not isinstance(value, dict):
-            raise self.fail(key, "missing or not a mapping")
-        return value
-
-    def weights(self, key: str) -> dict[str, torch.Tensor]:
-        value = self.mapping(key)
-        for name, tensor in value.items():
-            if not isinstance(name, str) or not isinstance(tensor, torch.Tensor):
-                raise self.fail(key, "not a mapping of names to tensors")
-            if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
-                raise self.fail(key, f"holding NaN or infinite values (in {name[:80]})")
-        return dict(value)
-
-    def rows(self, key: str) -> list[dict[str, Any]]:
-        """Epoch rows: an epoch 1..10^12 each, and their losses (where given) finite numbers."""
-        value = self.data.get(key, [])
-        if not isinstance(value, list):
-            raise self.fail(key, "not a list of epoch rows")
-        for index, row in enumerate(value):
-            epoch = row.get("epoch") if isinstance(row, dict) else None
-            if type(epoch) is not int or not 1 <= epoch <= 10**12:
-                raise self.fail(key, f"not a list of epoch rows (row {index + 1} has no epoch)")
-            for name in LOSS_KEYS:
-                number = row.get(name, 0.0)
-                if type(number) not in (int, float) or not math.isfinite(number):
-                    raise self.fail(key, f"holding a {name} that is not a finite number "
-                                         f"(row {index + 1})")  # fmt: skip
-        return list(value)
 
 
 def _config(raw: object, version: object, where: str) -> TrainConfig:

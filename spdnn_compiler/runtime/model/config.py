@@ -142,15 +142,17 @@ class TrainSettings(BaseModel):
         5, "Stop when validation improved < 1 % over this many epochs (0: never).", ge=0, le=1000
     )
     augment: Augment | None = _field(
-        None, "none; random flips; expand (the paper's fourfold flips); photometric (h-flip + "
-        "brightness, contrast, gamma, noise, blur)."
-    )  # fmt: skip
+        None,
+        "none; random flips; expand (the paper's fourfold flips); photometric (h-flip + "
+        "brightness, contrast, gamma, noise, blur).",
+    )
     loss: Loss | None = _field(
         None, "Depth loss: mse, mse+rel, mse+rel+ssim, mse+log+ssim (recipe default)."
     )
     limit: int | None = _field(None, "Use only the first N training samples.", ge=1)
-    workers: int = _field(0, "DataLoader worker processes (0: load in the main process).", ge=0,
-                          le=64)  # fmt: skip
+    workers: int = _field(
+        0, "DataLoader worker processes (0: load in the main process).", ge=0, le=64
+    )
     precision: Precision = _field(Precision.AUTO, "fp32, bf16 autocast, or auto.")
     compile: bool = _field(False, "torch.compile the model (slow first step).")
     cache: bool = _field(True, "Use the preprocessed array cache of the data folder.")
@@ -188,9 +190,10 @@ class TrainConfig(TrainSettings):
     device: Device = _field(Device.AUTO, "cpu, cuda or auto.")
     threads: int | None = _field(None, "torch intra-op threads.", ge=1, le=1024)
     init: str | None = _field(
-        None, "Starting weights: an init.pt from 'spdnnc inherit', or a checkpoint of the same "
-        "model (fine-tuning with a new recipe)."
-    )  # fmt: skip
+        None,
+        "Starting weights: an init.pt from 'spdnnc inherit', or a checkpoint of the same "
+        "model (fine-tuning with a new recipe).",
+    )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON data (enums as their values)."""

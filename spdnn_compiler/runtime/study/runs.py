@@ -214,8 +214,8 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
     training = Training(
         dir=folder.relative_to(job.root).as_posix(),
         history=history,
-        train_seconds=sum(float(r["seconds"]) for r in history),
-        samples_per_s=statistics.median(float(r["samples_per_s"]) for r in history),
+        train_seconds=sum(r.seconds for r in history),
+        samples_per_s=statistics.median(r.samples_per_s for r in history),
         converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
         samples=train_samples(job.data, cfg), stamp=stamp,
     )  # fmt: skip

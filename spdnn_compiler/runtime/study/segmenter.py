@@ -110,8 +110,8 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
     last = load(folder / "last.pt")
     training = Training(
         dir=folder.relative_to(job.root).as_posix(), history=last.history,
-        train_seconds=sum(float(r["seconds"]) for r in last.history),
-        samples_per_s=statistics.median(float(r["samples_per_s"]) for r in last.history),
+        train_seconds=sum(r.seconds for r in last.history),
+        samples_per_s=statistics.median(r.samples_per_s for r in last.history),
         converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
         samples=train_samples(seg_data, cfg), stamp=stamp,
     )  # fmt: skip

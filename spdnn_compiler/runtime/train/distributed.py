@@ -95,8 +95,15 @@ def peer_failure(exc: BaseException) -> ModelError | None:
     if int(os.environ.get("WORLD_SIZE", "1") or 1) <= 1:
         return None  # alone: nothing to blame on a peer
     text = str(exc)
-    markers = ("Connection closed by peer", "Connection reset", "timed out", "Timeout", "gloo",
-               "NCCL", "Broken pipe")  # fmt: skip
+    markers = (
+        "Connection closed by peer",
+        "Connection reset",
+        "timed out",
+        "Timeout",
+        "gloo",
+        "NCCL",
+        "Broken pipe",
+    )
     if not isinstance(exc, torch.distributed.DistError) and not any(m in text for m in markers):
         return None
     first = next((line.strip() for line in text.splitlines() if line.strip()), type(exc).__name__)

@@ -34,8 +34,9 @@ from ...errors import Location, ModelError, OutputError
 from ...ir import Graph, Node
 from ...layer_kinds import InputSlice
 from ...shapes import edge_output_shape
-from ..model import checkpoint, initfile
+from ..model import checkpoint
 from ..model.build import instantiate
+from ..model.initfile import InitFile
 from ..model.load import plan_from_checkpoint
 from ..model.plan import plan_from_specs
 
@@ -55,16 +56,10 @@ class Inheritance:
 
     def payload(self, parts: Mapping[str, str]) -> dict[str, Any]:
         """The ``init.pt`` content (data only, like a checkpoint)."""
-        return {
-            "format": initfile.FORMAT,
-            "version": initfile.VERSION,
-            "model": self.state,
-            "spec_yaml": self.spec_yaml,
-            "source_sha256": self.source_sha256,
-            "parts": dict(parts),
-            "sources": self.sources,
-            "random": self.random,
-        }
+        init = InitFile(
+            self.state, self.spec_yaml, self.source_sha256, dict(parts), self.sources, self.random
+        )
+        return init.to_payload()
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,9 @@ from typing import Any
 import torch
 
 from ...errors import ModelError
-from ...fileio import output_target, read_bounded, write_atomic
+from ...fileio import output_folder, output_target, read_bounded, write_atomic
+from ..model.records import EpochRow
+from ..plots import loss_curves
 
 LOG_COLUMNS = (
     "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
@@ -32,19 +34,19 @@ SEG_COLUMNS = tuple(
 )
 
 
-def write_logs(run: Path, history: list[dict[str, Any]]) -> None:
+def write_logs(run: Path, history: list[EpochRow]) -> None:
     """log.csv and loss.png from the whole history (segmentation: mIoU and accuracy)."""
-    columns = SEG_COLUMNS if history and "val_miou" in history[0] else LOG_COLUMNS
+    columns = SEG_COLUMNS if history and history[0].segmentation else LOG_COLUMNS
     lines = [",".join(columns)]
     for row in history:
-        lines.append(",".join(_cell(row.get(c, "")) for c in columns))
+        lines.append(",".join(_cell(getattr(row, c)) for c in columns))
     write_atomic(run / "log.csv", "\n".join(lines) + "\n")
-    from ..plots import loss_curves
-
-    write_atomic(run / "loss.png", loss_curves({"": history}))
+    write_atomic(run / "loss.png", loss_curves({"": [row.model_dump() for row in history]}))
 
 
 def _cell(value: object) -> str:
+    if value is None:
+        return ""
     if isinstance(value, bool):
         return "yes" if value else "no"
     return f"{value:.6g}" if isinstance(value, float) else str(value)
@@ -62,6 +64,7 @@ class StepLog:
         output_target(self.path)  # a FIFO would block the first append, a device never end
         _truncate(self.path, step)
         if tensorboard:
+            output_folder(run / "tensorboard", "TensorBoard folder")  # a file there: named
             try:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError:
@@ -83,13 +86,14 @@ class StepLog:
             self.writer.add_scalar("train/lr", lr, step)
             self.writer.add_scalar("train/samples_per_s", rate, step)
 
-    def epoch(self, row: dict[str, Any], examples: torch.Tensor | None) -> None:
+    def epoch(self, row: EpochRow, examples: torch.Tensor | None) -> None:
         """Per-epoch scalars, and (B,1,H,W) predictions beside their truth as images."""
         if self.writer is None:
             return
-        step = int(row["step"])
-        for key in [k for k in row if k == "train_loss" or k.startswith("val_")]:
-            self.writer.add_scalar(f"epoch/{key}", float(row[key]), step)
+        step = row.step or 0
+        values = row.model_dump()
+        for key in [k for k in values if k == "train_loss" or k.startswith("val_")]:
+            self.writer.add_scalar(f"epoch/{key}", float(values[key]), step)
         if examples is not None:
             self.writer.add_images("val/prediction_and_truth", examples.clamp(0, 1), step)
         self.writer.flush()

@@ -11,7 +11,6 @@ when the run started; a resume on other data is refused).
 from __future__ import annotations
 
 import errno
-import json
 import os
 import stat
 import sys
@@ -26,11 +25,8 @@ import torch
 from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import (
     output_target,
-    parse_json,
-    read_bounded,
     refuse_aliases,
     special_kind,
-    write_atomic,
 )
 from ..data.fingerprint import check_data, record_data
 from ..lock import folder_lock
@@ -38,6 +34,7 @@ from ..model import checkpoint
 from ..model.build import parameter_count
 from ..model.config import TrainConfig
 from ..model.plan import ModelPlan, resolve
+from ..model.records import EpochRow, RunRecord, RunStatus
 from .distributed import Dist, setup, teardown
 from .logs import StepLog, write_logs
 from .trainer import Trainer
@@ -50,26 +47,26 @@ RUN_FILES = ("config.json", "best.pt", "last.pt", "log.csv", "loss.png", "steps.
 def write_config(trainer: Trainer) -> None:
     """config.json: the settings, what was actually used, and the run's status."""
     plan = trainer.plan
-    body = {
-        **trainer.cfg.to_dict(),
-        "resolved": trainer.settings.model_dump(mode="json"),
-        "precision_used": trainer.precision.value,
-        "device_used": str(trainer.dist.device),
-        "processes": trainer.dist.world,
-        "model_origin": plan.origin,
-        "source_sha256": plan.source_sha256,
-        "spec_yaml": plan.spec_yaml,
-        "parameters": parameter_count(trainer.model),
-        "torch": torch.__version__,
-        "status": {
-            "epochs_trained": trainer.epoch,
-            "best_epoch": trainer.best_epoch,
-            "best_val_loss": trainer.best if trainer.epoch else None,
-            "converged": trainer.converged,
-        },
-    }
-    text = json.dumps(body, indent=2, sort_keys=True) + "\n"
-    write_atomic(Path(trainer.cfg.out) / "config.json", text)
+    status = RunStatus(
+        epochs_trained=trainer.epoch,
+        best_epoch=trainer.best_epoch,
+        best_val_loss=trainer.best if trainer.epoch else None,
+        converged=trainer.converged,
+    )
+    record = RunRecord(
+        **dict(trainer.cfg),
+        settings=trainer.settings,
+        precision_used=trainer.precision,
+        device_used=str(trainer.dist.device),
+        processes=trainer.dist.world,
+        model_origin=plan.origin,
+        source_sha256=plan.source_sha256,
+        spec_yaml=plan.spec_yaml,
+        parameters=parameter_count(trainer.model),
+        torch=torch.__version__,
+        status=status,
+    )
+    record.write(Path(trainer.cfg.out))
 
 
 def save(trainer: Trainer, improved: bool) -> None:
@@ -89,10 +86,10 @@ def resumable(path: Path) -> checkpoint.Checkpoint:
     """last.pt, with the losses of every epoch that a resume reads (convergence, the plot)."""
     ckpt = checkpoint.load(path)
     for row in ckpt.history:
-        missing = [key for key in checkpoint.LOSS_KEYS if key not in row]
+        missing = [key for key in ("train_loss", "val_loss") if getattr(row, key) is None]
         if missing:
             raise ModelError(
-                f"the checkpoint's 'history' row of epoch {row['epoch']} has no {missing[0]}",
+                f"the checkpoint's 'history' row of epoch {row.epoch} has no {missing[0]}",
                 Location(str(path)),
                 hint="the file is damaged or was not written by spdnnc train",
             )
@@ -101,26 +98,23 @@ def resumable(path: Path) -> checkpoint.Checkpoint:
 
 def _stale_status(trainer: Trainer) -> bool:
     """Whether config.json's status misses epochs of last.pt (or cannot be read)."""
-    path = Path(trainer.cfg.out) / "config.json"
     try:
-        body = parse_json(read_bounded(path, 10_000_000, "config.json"), "config.json", str(path))
+        return RunRecord.read(Path(trainer.cfg.out)).status.epochs_trained != trainer.epoch
     except SpdnnError:
         return True
-    status = body.get("status") if isinstance(body, dict) else None
-    return not isinstance(status, dict) or status.get("epochs_trained") != trainer.epoch
 
 
-def epoch_line(row: dict[str, Any], epochs: int) -> str:
+def epoch_line(row: EpochRow, epochs: int) -> str:
     """The one summary line printed per epoch."""
-    if "val_psnr" in row:
-        scores = f"PSNR {row['val_psnr']:.2f} dB  RMSE {row['val_rmse']:.4f}"
+    if row.segmentation:
+        scores = f"mIoU {row.val_miou:.3f}  accuracy {row.val_accuracy:.3f}"
     else:
-        scores = f"mIoU {row['val_miou']:.3f}  accuracy {row['val_accuracy']:.3f}"
+        scores = f"PSNR {row.val_psnr:.2f} dB  RMSE {row.val_rmse:.4f}"
     return (
-        f"epoch {row['epoch']}/{epochs}  train {row['train_loss']:.5f}  val {row['val_loss']:.5f}"
-        f"  {scores}  lr {row['lr']:.2e}  "
-        f"{row['samples_per_s']:.1f} samples/s  {row['seconds']:.0f} s"
-        + ("  (converged)" if row.get("converged") else "")
+        f"epoch {row.epoch}/{epochs}  train {row.train_loss:.5f}  val {row.val_loss:.5f}"
+        f"  {scores}  lr {row.lr:.2e}  "
+        f"{row.samples_per_s:.1f} samples/s  {row.seconds:.0f} s"
+        + ("  (converged)" if row.converged else "")
     )
 
 
@@ -131,8 +125,13 @@ class Progress:
         from tqdm import tqdm
 
         self.plain = enabled and not sys.stderr.isatty()
-        self.bar = tqdm(total=total, desc=desc, unit="sample", leave=False,
-                        disable=True if (self.plain or not enabled) else None)  # fmt: skip
+        self.bar = tqdm(
+            total=total,
+            desc=desc,
+            unit="sample",
+            leave=False,
+            disable=True if (self.plain or not enabled) else None,
+        )
         self.total, self.done, self.desc, self.echo = total, 0, desc, echo
         self.start = self.last = time.perf_counter()
 
@@ -143,8 +142,10 @@ class Progress:
         if self.plain and now - self.last >= PLAIN_PROGRESS_S:
             rate = self.done / max(now - self.start, 1e-9)
             eta = (self.total - self.done) / max(rate, 1e-9)
-            self.echo(f"{self.desc}: {self.done}/{self.total} samples, {rate:.1f}/s, "
-                      f"{eta:.0f} s left in the epoch")  # fmt: skip
+            self.echo(
+                f"{self.desc}: {self.done}/{self.total} samples, {rate:.1f}/s, "
+                f"{eta:.0f} s left in the epoch"
+            )
             self.last = now
 
     def set_postfix(self, **values: Any) -> None:
@@ -154,7 +155,7 @@ class Progress:
         self.bar.close()
 
 
-def fit(trainer: Trainer, echo: Echo) -> dict[str, Any]:
+def fit(trainer: Trainer, echo: Echo) -> EpochRow | None:
     """Train until the last epoch or early stopping; returns the last history row."""
     dist = trainer.dist
     run_start, start_epoch = time.perf_counter(), trainer.epoch
@@ -167,7 +168,7 @@ def fit(trainer: Trainer, echo: Echo) -> dict[str, Any]:
 
 def _epochs(
     trainer: Trainer, log: StepLog, echo: Echo, run_start: float, start_epoch: int
-) -> dict[str, Any]:
+) -> EpochRow | None:
     epochs = trainer.settings.epochs
 
     def eta() -> float:
@@ -177,31 +178,32 @@ def _epochs(
     while not trainer.finished:
         run_epoch(trainer, log, echo, eta)
         trainer.dist.barrier()
-    return trainer.history[-1] if trainer.history else {}
+    return trainer.history[-1] if trainer.history else None
 
 
-def run_epoch(
-    trainer: Trainer, log: StepLog, echo: Echo, eta: Callable[[], float]
-) -> dict[str, Any]:
+def run_epoch(trainer: Trainer, log: StepLog, echo: Echo, eta: Callable[[], float]) -> EpochRow:
     """Train one epoch, validate, checkpoint and log it, print its line (with ``eta()``, the
     seconds left, asked after the epoch); returns its row."""
     dist, epochs = trainer.dist, trainer.settings.epochs
     start = time.perf_counter()
-    bar = Progress(len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}",
-                   dist.is_main, echo)  # fmt: skip
+    bar = Progress(
+        len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}", dist.is_main, echo
+    )
     try:
         train_loss = trainer.train_epoch(bar, log)
     finally:
         bar.close()
     row = trainer.end_epoch(train_loss, time.perf_counter() - start)
-    save(trainer, row.pop("improved"))
+    save(trainer, trainer.improved)
     log.epoch(row, trainer.examples)
     if dist.is_main:
         left = eta()
         echo(epoch_line(row, epochs) + (f"  ETA {left / 60:.1f} min" if left > 0 else ""))
         if trainer.finished and trainer.epoch < epochs:
-            echo(f"early stop: validation improved < 1 % over the last "
-                 f"{trainer.settings.patience} epochs")  # fmt: skip
+            echo(
+                f"early stop: validation improved < 1 % over the last "
+                f"{trainer.settings.patience} epochs"
+            )
     return row
 
 
@@ -235,8 +237,9 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
     try:
         run.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ModelError(f"cannot create the run folder: {_why(run, exc)}",
-                         Location(str(run))) from None  # fmt: skip
+        raise ModelError(
+            f"cannot create the run folder: {_why(run, exc)}", Location(str(run))
+        ) from None
     return resume
 
 
@@ -265,14 +268,14 @@ def train_run(
     resume: bool,
     echo: Echo,
     plan: ModelPlan | None = None,
-) -> dict[str, Any]:
+) -> EpochRow | None:
     """The whole ``spdnnc train``: plan the model, prepare the run, train, checkpoint."""
     dist = setup(cfg.device.value)
     held = ExitStack()  # one writer per run folder (rank 0 holds it for every rank)
     try:
         trainer = open_run(cfg, input_channels, plan, dist, resume, echo, held)
         if trainer.finished:
-            return trainer.history[-1] if trainer.history else {}
+            return trainer.history[-1] if trainer.history else None
         last = fit(trainer, echo)
         if dist.is_main:
             echo(done_line(trainer))
@@ -334,10 +337,11 @@ def done_line(trainer: Trainer) -> str:
 def _finished_line(trainer: Trainer) -> str:
     run = printable(str(trainer.run))
     if trainer.converged and trainer.settings.patience:
-        return (f"{run} converged after {trainer.epoch} epochs already (early stop); "
-                "pass --patience 0 and a larger --epochs to train on")  # fmt: skip
-    return (f"{run} has trained {trainer.epoch} epochs already; pass a larger "
-            "--epochs to extend it")  # fmt: skip
+        return (
+            f"{run} converged after {trainer.epoch} epochs already (early stop); "
+            "pass --patience 0 and a larger --epochs to train on"
+        )
+    return f"{run} has trained {trainer.epoch} epochs already; pass a larger --epochs to extend it"
 
 
 def _start_line(trainer: Trainer, resume: bool) -> str:

@@ -32,6 +32,7 @@ from ...errors import Location, ModelError, printable
 from ..model import checkpoint
 from ..model.config import TrainConfig
 from ..model.plan import ModelPlan
+from ..model.records import EpochRow
 from .distributed import Dist, setup, teardown
 from .logs import StepLog
 from .run import Echo, done_line, open_run, run_epoch
@@ -100,7 +101,7 @@ class Member:
 
 def train_seeds(
     cfg: TrainConfig, seeds: list[int], input_channels: int | None, resume: bool, echo: Echo
-) -> dict[int, dict[str, Any]]:
+) -> dict[int, EpochRow | None]:
     """The whole ``spdnnc train --seeds``: one run per seed in ``OUT/seed<k>``; returns each
     member's last history row."""
     dist = setup(cfg.device.value)
@@ -119,7 +120,7 @@ def train_seeds(
             plan = member.trainer.plan  # planned once, for every member
             members.append(member)
         _train(members, echo)
-        return {m.seed: (m.trainer.history[-1] if m.trainer.history else {}) for m in members}
+        return {m.seed: (m.trainer.history[-1] if m.trainer.history else None) for m in members}
     finally:
         for member in members:
             member.log.close()

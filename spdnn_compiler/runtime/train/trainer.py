@@ -13,18 +13,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
 
 from ...errors import Location, ModelError, clip
-from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
-from ..data.dataset import DepthDataset
 from ..data.inputs import Inputs
 from ..model import checkpoint
 from ..model.build import check_io, instantiate, model_input_shape, parameter_count
@@ -33,81 +29,15 @@ from ..model.config import Task, TrainConfig, resume_conflicts
 from ..model.device import resolve_precision
 from ..model.load import load_weights
 from ..model.plan import ModelPlan
-from . import interrupt
+from ..model.records import EpochRow
+from . import interrupt, validation
 from . import segmentation as seg
+from .batches import CHANNELS_LAST, datasets, epoch_batches, loader, tensors
 from .distributed import Dist, reduce_sum
 from .logs import STEP_EVERY, StepLog
 from .losses import depth_loss
 from .recipe import autocast, lr_at, lr_level, make_optimizer, run_convergence
 from .warmstart import initial_weights
-
-CHANNELS_LAST = torch.channels_last
-
-
-def epoch_batches(
-    n: int, batch: int, seed: int, epoch: int, dist: Dist, shuffle: bool
-) -> list[list[int]]:
-    """This rank's batches of one epoch: a (seed, epoch) permutation split across ranks."""
-    if shuffle:
-        generator = torch.Generator().manual_seed(seed + epoch)
-        order = torch.randperm(n, generator=generator).tolist()
-        order += order[: (-n) % dist.world]  # every rank takes as many steps
-    else:
-        order = list(range(n))
-    mine = order[dist.rank :: dist.world]
-    return [mine[i : i + batch] for i in range(0, len(mine), batch)]
-
-
-class _Batches(Dataset[dict[str, Any]]):
-    """Whole batches of one epoch as items, so DataLoader workers make batches, not samples."""
-
-    def __init__(self, dataset: DepthDataset, batches: list[list[int]], epoch: int) -> None:
-        self.dataset, self.batches, self.epoch = dataset, batches, epoch
-
-    def __len__(self) -> int:
-        return len(self.batches)
-
-    def __getitem__(self, index: int) -> dict[str, Any]:
-        return self.dataset.batch(self.batches[index], self.epoch)
-
-
-def datasets(cfg: TrainConfig, size: tuple[int, int]) -> tuple[DepthDataset, DepthDataset]:
-    """Training and validation sets at the model's input size (cached unless --no-cache)."""
-    s = cfg.resolved()
-    inputs = Inputs.GRAY_SEG if cfg.task is Task.SEGMENTATION else cfg.input  # ids as channel 2
-    common: dict[str, Any] = {
-        "inputs": inputs, "target": cfg.target.value, "size": size, "seed": cfg.seed,
-        "cache": s.cache,
-    }  # fmt: skip
-    assert s.augment is not None
-    train = DepthDataset(cfg.data, "train", augment=s.augment, limit=s.limit, **common)
-    if not train.names:
-        raise ModelError(
-            "the training split is empty",
-            Location(cfg.data),
-            hint="make more samples: spdnnc data synth --count N",
-        )
-    val = DepthDataset(cfg.data, "val", **common)
-    return train, val
-
-
-def loader(dataset: DepthDataset, batches: list[list[int]], epoch: int, cfg: TrainConfig,
-           dist: Dist) -> DataLoader[dict[str, Any]]:  # fmt: skip
-    """Batches of one epoch, made in ``cfg.workers`` processes (0: in this one)."""
-    return DataLoader(
-        _Batches(dataset, batches, epoch),
-        batch_size=None,
-        num_workers=cfg.workers,
-        pin_memory=dist.device.type == "cuda",
-    )
-
-
-def tensors(batch: dict[str, Any], device: torch.device) -> list[torch.Tensor]:
-    """input (channels-last), target, target_valid, normalised truth, truth_valid on device."""
-    x = batch["input"].to(device, non_blocking=True).contiguous(memory_format=CHANNELS_LAST)
-    truth = (batch["depth"] / MAX_DEPTH).clamp(0, 1)
-    rest = [batch["target"], batch["target_valid"], truth, batch["valid"]]
-    return [x, *(t.to(device, non_blocking=True) for t in rest)]
 
 
 class Trainer:
@@ -140,7 +70,8 @@ class Trainer:
         self.epoch, self.step, self.best, self.best_epoch = 0, 0, math.inf, 0
         self.converged = False
         self.examples: torch.Tensor | None = None  # (B,1,H,2W) of the last validation
-        self.history: list[dict[str, Any]] = []
+        self.history: list[EpochRow] = []
+        self.improved = False  # whether the last epoch improved the best validation loss
         self.net: nn.Module = dist.wrap(self.model)
         if self.settings.compile:
             self.net = torch.compile(self.net)  # type: ignore[assignment]
@@ -228,8 +159,9 @@ class Trainer:
         """One pass over the training set; returns the mean training loss."""
         s, dist = self.settings, self.dist
         self.net.train()
-        batches = epoch_batches(len(self.train_set), s.batch_size, self.cfg.seed, self.epoch,
-                                dist, shuffle=True)  # fmt: skip
+        batches = epoch_batches(
+            len(self.train_set), s.batch_size, self.cfg.seed, self.epoch, dist, shuffle=True
+        )
         total = torch.zeros((), dtype=torch.float64, device=dist.device)
         count, start, level = 0, time.perf_counter(), self.plateau_level
         for batch in loader(self.train_set, batches, self.epoch, self.cfg, dist):
@@ -263,8 +195,9 @@ class Trainer:
                 rate = count * dist.world / max(time.perf_counter() - start, 1e-9)
                 if log is not None:
                     log.step(self.step, self.epoch + 1, mean, lr, rate)
-                bar.set_postfix(loss=f"{float(total) / count:.4f}", rate=f"{rate:.1f}/s",
-                                refresh=False)  # fmt: skip
+                bar.set_postfix(
+                    loss=f"{float(total) / count:.4f}", rate=f"{rate:.1f}/s", refresh=False
+                )
         mean = float(reduce_sum(total, dist)) / max(count * dist.world, 1)
         self._check_finite(mean)
         return mean
@@ -285,103 +218,51 @@ class Trainer:
             return self.validate_segmentation()
         return self.validate_depth()
 
-    def _val_batches(self, batches: list[list[int]]) -> Iterator[dict[str, Any]]:
-        """The validation batches behind a progress bar (on a terminal, rank 0 only)."""
-        from tqdm import tqdm
-
-        total = sum(len(b) for b in batches) * self.dist.world
-        with tqdm(total=total, desc="validation", unit="sample", leave=False,
-                  disable=None if self.dist.is_main else True) as bar:  # fmt: skip
-            for batch in loader(self.val_set, batches, 0, self.cfg, self.dist):
-                interrupt.check()
-                yield batch
-                bar.update(len(batch["name"]) * self.dist.world)
-
     def validate_segmentation(self) -> dict[str, float]:
-        """Validation cross-entropy, mIoU and pixel accuracy."""
-        dist = self.dist
-        batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)
-        self.model.eval()
-        total = torch.zeros(2, dtype=torch.float64, device=dist.device)
-        matrix = torch.zeros(NUM_CLASSES, NUM_CLASSES, dtype=torch.int64, device=dist.device)
-        with torch.no_grad():
-            for batch in self._val_batches(batches):
-                x, labels = seg.split_input(tensors(batch, dist.device)[0])
-                with autocast(self.precision, dist.device):
-                    logits = self.model(x).float()
-                total[0] += seg.loss(logits, labels).double() * len(x)
-                total[1] += len(x)
-                matrix += seg.confusion(logits, labels)
-        self.model.train()
-        total, matrix = reduce_sum(total, dist), reduce_sum(matrix, dist)
-        scores = seg.iou(matrix.cpu())
-        return {
-            "val_loss": float(total[0] / total[1].clamp(min=1)),
-            "val_miou": float(scores["miou"] or 0.0),
-            "val_accuracy": float(scores["pixel_accuracy"] or 0.0),
-        }
+        """Validation cross-entropy, mIoU and pixel accuracy (:mod:`.validation`)."""
+        return validation.validate_segmentation(self)
 
     def validate_depth(self) -> dict[str, float]:
-        """Validation loss (the training loss on the target), PSNR and RMSE against the truth."""
-        dist = self.dist
-        batches = epoch_batches(len(self.val_set), self.settings.batch_size, 0, 0, dist, False)
-        self.model.eval()
-        sums = torch.zeros(5, dtype=torch.float64, device=dist.device)
-        self.examples = None
-        with torch.no_grad():
-            for batch in self._val_batches(batches):
-                x, target, tvalid, truth, valid = tensors(batch, dist.device)
-                with autocast(self.precision, dist.device):
-                    pred = self.model(x)
-                pred = pred.float()
-                if self.examples is None:  # the first images: prediction | truth, side by side
-                    self.examples = torch.cat([pred[:4], truth[:4]], dim=3).cpu()
-                sums[0] += depth_loss(self.settings.loss, pred, target, tvalid).double() * len(x)
-                sums[1] += len(x)
-                v = valid.to(pred.dtype)
-                per_image = ((pred - truth) ** 2 * v).sum((1, 2, 3)) / v.sum((1, 2, 3)).clamp(1)
-                per_image = per_image.double().clamp(min=1e-12)  # a perfect image: 120 dB
-                sums[2] += (10 * torch.log10(1 / per_image)).sum()
-                sums[3] += per_image.sqrt().sum()
-                sums[4] += per_image.numel()
-        self.model.train()
-        total = reduce_sum(sums, dist)
-        images = max(float(total[4]), 1.0)
-        return {
-            "val_loss": float(total[0] / total[1].clamp(min=1)),
-            "val_psnr": float(total[2]) / images,
-            "val_rmse": float(total[3]) / images,
-        }
+        """Validation loss, PSNR and RMSE against the truth (:mod:`.validation`)."""
+        return validation.validate_depth(self)
 
-    def end_epoch(self, train_loss: float, seconds: float) -> dict[str, Any]:
-        """Validate, record the epoch's row and the convergence state; returns the row."""
+    def end_epoch(self, train_loss: float, seconds: float) -> EpochRow:
+        """Validate, record the epoch's row and the convergence state (and :attr:`improved`);
+        returns the row."""
         val = self.validate()
         self.epoch += 1
-        improved = val["val_loss"] < self.best
-        if improved:
+        self.improved = val["val_loss"] < self.best
+        if self.improved:
             self.best, self.best_epoch = val["val_loss"], self.epoch
-        losses = [float(r["val_loss"]) for r in self.history] + [val["val_loss"]]
+        losses = [*self.val_losses, val["val_loss"]]
         level = self.plateau_level  # the level this epoch trained at
         state = run_convergence(losses, self.settings)
         self.converged = state.converged
-        row = {
-            "epoch": self.epoch,
-            "step": self.step,
-            "train_loss": train_loss,
+        lr = lr_at(
+            max(self.step - 1, 0), self.total_steps, self.steps_per_epoch, self.settings, level
+        )
+        row = EpochRow(
+            epoch=self.epoch,
+            step=self.step,
+            train_loss=train_loss,
             **val,
-            "lr": lr_at(max(self.step - 1, 0), self.total_steps, self.steps_per_epoch,
-                        self.settings, level),
-            "seconds": seconds,
-            "samples_per_s": len(self.train_set) / max(seconds, 1e-9),
-            "converged": state.converged,
-        }  # fmt: skip
+            lr=lr,
+            seconds=seconds,
+            samples_per_s=len(self.train_set) / max(seconds, 1e-9),
+            converged=state.converged,
+        )
         self.history.append(row)
-        return row | {"improved": improved}
+        return row
+
+    @property
+    def val_losses(self) -> list[float]:
+        """The validation loss of every epoch in the history."""
+        return [r.val_loss for r in self.history if r.val_loss is not None]
 
     @property
     def plateau_level(self) -> int:
         """The plateau schedule's lr divisions after the epochs in the history (0 otherwise)."""
-        return lr_level([float(r["val_loss"]) for r in self.history], self.settings)
+        return lr_level(self.val_losses, self.settings)
 
     @property
     def finished(self) -> bool:
