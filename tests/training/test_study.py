@@ -63,8 +63,8 @@ def study_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def seg_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """20 other scenes for the segmenter (seed 1000: scene i is drawn from seed + i, so they
-    are disjoint from study_data's 11..50); no stereo targets needed."""
+    """20 other scenes for the segmenter (seed 1000: another seed's stream, so disjoint from
+    study_data's); no stereo targets needed."""
     root = tmp_path_factory.mktemp("seg") / "data"
     spdnnc("data", "synth", "--out", str(root), "--count", "20", "--size", "48x160", "--seed",
            "1000", "--jobs", "2")  # fmt: skip
@@ -96,6 +96,8 @@ def study_out(study_data: Path, seg_data: Path, tmp_path_factory: pytest.TempPat
     result = _run(_study(base / "spec"), study_data, base / "out", "--ablation", "--seg-data",
                   str(seg_data))  # fmt: skip
     assert "What this study found" in result.stdout and "Ablation" not in result.stderr
+    for name in ("exp1", "exp2", "exp4", "exp1x"):  # each arm's seeds train in one pass
+        assert f"runs/{name}: training seeds 0,1 together" in result.stdout, name
     return base / "out"
 
 
@@ -363,13 +365,13 @@ def test_seg_data_must_be_given_and_disjoint(study_data: Path, tmp_path: Path) -
         "--out",
         str(tmp_path / "near"),
         "--count",
-        "4",
+        "3",
         "--size",
         "48x160",
         "--seed",
-        "48",
+        "11",
         check=False,
-    )  # scenes 48..51: 48..50 shared
+    )  # the depth data's seed: its first 3 scenes
     assert overlap.returncode == 0, overlap.stderr
     shared = CliRunner().invoke(main, [*base, "--seg-data", str(tmp_path / "near")])
     assert shared.exit_code == 2 and "shares 3 image(s) with the depth data" in shared.output

@@ -39,6 +39,7 @@ from .runs import (
     method_of,
     parts_of,
     train_and_eval,
+    train_together,
     warm_seed,
 )
 from .studyfile import QUICK_LIMIT, Study, read_study
@@ -52,8 +53,10 @@ def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[
     runs = {}
     for run in job.study.runs:
         per_seed = {}
+        home = job.root / "runs" / run.name
+        if run.kind != "warm":  # every seed in one pass (spdnnc train --seeds)
+            train_together(job, list(specs.values()), run, home, seeds)
         for seed in seeds:
-            home = job.root / "runs" / run.name
             if run.kind == "warm":  # each spec alone, then the merged model from there
                 parts = parts_of(job, specs, run, home / "parts", seed)
                 per_seed[str(seed)] = warm_seed(job, specs, run, parts, home, seed)

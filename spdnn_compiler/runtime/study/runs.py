@@ -228,6 +228,32 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
     return result
 
 
+def train_together(
+    job: Job, specs: list[str], run: RunSpec, home: Path, seeds: tuple[int, ...]
+) -> None:
+    """Train the seeds of an arm that have no evaluation yet in one pass, as ``spdnnc train
+    --seeds`` does (each in ``home/seed<k>``, exactly as trained alone); :func:`train_and_eval`
+    then finds each trained and evaluates it. Fewer than two such seeds: nothing to share."""
+    from ..train.seeds import train_seeds
+    from .measures import plan_for
+
+    job = job_for(job, run)
+    plan = plan_for(tuple(specs), run.input.channels)
+    pending = []
+    for seed in seeds:
+        folder = home / f"seed{seed}"
+        cfg = _config(job, specs, run, folder, seed, None)
+        check_reuse(job, folder, stamp_of(cfg, plan.source_sha256, job.fingerprint))
+        if not (folder / "eval.json").is_file():
+            pending.append(seed)
+    if len(pending) < 2:
+        return
+    listed = ",".join(map(str, pending))
+    job.echo(f"{home}: training seeds {listed} together ({run.input} -> {run.target})")
+    base = _config(job, specs, run, home, pending[0], None)
+    train_seeds(base, pending, run.input.channels, True, job.echo, plan=plan)
+
+
 def train_samples(data: str, cfg: TrainConfig) -> int:
     """Training samples per epoch."""
     from ..data.sources import open_source

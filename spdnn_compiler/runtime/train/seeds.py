@@ -100,10 +100,16 @@ class Member:
 
 
 def train_seeds(
-    cfg: TrainConfig, seeds: list[int], input_channels: int | None, resume: bool, echo: Echo
+    cfg: TrainConfig,
+    seeds: list[int],
+    input_channels: int | None,
+    resume: bool,
+    echo: Echo,
+    plan: ModelPlan | None = None,
 ) -> dict[int, EpochRow | None]:
     """The whole ``spdnnc train --seeds``: one run per seed in ``OUT/seed<k>``; returns each
-    member's last history row."""
+    member's last history row. ``resume``: members with a ``last.pt`` continue from it (the
+    others start); ``plan``: the model, when the caller has planned it already."""
     dist = setup(cfg.device.value)
     members: list[Member] = []
     held = ExitStack()  # each member's folder lock
@@ -113,7 +119,6 @@ def train_seeds(
                 "--seeds trains its models in one process; it does not run under torchrun",
                 hint="drop --seeds under torchrun, or run --seeds without torchrun",
             )
-        plan: ModelPlan | None = None
         for seed in seeds:
             member = _open(member_config(cfg, seed), input_channels, plan, dist, resume, echo)
             held.enter_context(member.held)
