@@ -28,6 +28,7 @@ from pydantic import (
 
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
+from ..model.records import EpochRow
 
 FORMAT, VERSION = "spdnnc-study", 3
 READABLE = (2, 3)  # version 2: no seed-level claims fields, no family (read with defaults)
@@ -78,18 +79,6 @@ def mean_std(rows: list[Metrics]) -> tuple[Metrics, Metrics]:
         mean[key] = statistics.fmean(values) if values else None
         std[key] = statistics.stdev(values) if len(values) > 1 else None
     return mean, std
-
-
-class EpochRow(BaseModel):
-    """One epoch of a run's history (the checkpoint's row; more keys are kept as they are)."""
-
-    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
-    epoch: Count
-    train_loss: float | None = None
-    val_loss: float | None = None
-    seconds: Seconds = 0.0
-    samples_per_s: float = 0.0
-    lr: float | None = None  # the learning rate at the epoch's end
 
 
 class Training(_Model):
