@@ -98,10 +98,8 @@ class LayerKind:
         return f"{self.letter}([1-9][0-9]*P)?" if self.maps else self.letter
 
     def cost(self, node: Layer, in_shape: Shape) -> Cost:
-        """Parameters and FLOPs of a layer given the shape it takes (multiply-add = 2)."""
-        if not self.maps:
-            units = in_shape[0] * node.outputs
-            return Cost(units + node.outputs, 2 * units)
+        """Parameters and FLOPs of a layer given the shape it takes (multiply-add = 2): a k×k
+        conv's; a kind with another rule overrides it."""
         k2cin = node.size * node.size * in_shape[0]
         extra = 2 * node.outputs if node.batch_norm else node.outputs  # BN affine, or conv bias
         _, h, w = in_shape
@@ -109,9 +107,6 @@ class LayerKind:
 
     def figure_lines(self, node: Layer) -> list[str]:
         """The lines describing a layer in figures: what it is, its width, its options."""
-        if not self.maps:
-            extras = [node.activation] + ([f"dropout {node.dropout:g}"] if node.dropout else [])
-            return ["dense", f"{node.outputs} {plural(node.outputs, 'unit')}", ", ".join(extras)]
         return [
             f"{node.size}×{node.size} {self.noun}",
             f"{node.outputs} {plural(node.outputs, 'filter')}",
@@ -128,7 +123,24 @@ CONV = LayerKind(
     glossary="3C = 3×3 conv, 3C8P = 3×3 conv on data pooled 8×",
     examples=("3C", "3C2P"),
 )
-DENSE = LayerKind(
+
+
+@dataclass(frozen=True)
+class Dense(LayerKind):
+    """``nF``: a fully connected layer of n units (weights and biases), activation, dropout."""
+
+    def cost(self, node: Layer, in_shape: Shape) -> Cost:
+        """C_in·n weights and n biases; 2·C_in·n FLOPs."""
+        units = in_shape[0] * node.outputs
+        return Cost(units + node.outputs, 2 * units)
+
+    def figure_lines(self, node: Layer) -> list[str]:
+        """``dense``, its units, its activation and dropout."""
+        extras = [node.activation] + ([f"dropout {node.dropout:g}"] if node.dropout else [])
+        return ["dense", f"{node.outputs} {plural(node.outputs, 'unit')}", ", ".join(extras)]
+
+
+DENSE = Dense(
     letter="F",
     noun="fully connected",
     maps=False,
