@@ -8,7 +8,14 @@ torch. The training/evaluation runtime lives in :mod:`spdnn_compiler.runtime`.
     source = merged.model_source(class_name="DepthNet")  # also graph_json(), spec_yaml(),
     graph = merged.to_networkx()                         # summary(), explain()
 
-Importing the package loads nothing else: :func:`compile` imports the compiler when called.
+A trained depth model, as ``timm.create_model(name, pretrained=True)`` gives a classifier (the
+runtime: ``pip install "spdnn_compiler[runtime]"``):
+
+    model = spdnn_compiler.load("paper-gray")             # nn.Module, eval mode, .input_spec
+    depth = spdnn_compiler.predict(model, "photo.jpg")    # (H, W) float32 metres
+
+Importing the package loads nothing else: :func:`compile` imports the compiler when called, and
+:func:`load` / :func:`predict` the runtime (torch).
 """
 
 from __future__ import annotations
@@ -20,9 +27,12 @@ from typing import TYPE_CHECKING
 from .version import __version__
 
 if TYPE_CHECKING:
+    import numpy as np
+    from torch import nn
+
     from .api import Merged
 
-__all__ = ["__version__", "compile"]
+__all__ = ["__version__", "compile", "load", "predict"]
 
 
 def compile(  # the package's verb, as in re.compile
@@ -39,3 +49,20 @@ def compile(  # the package's verb, as in re.compile
     from .api import merge_files
 
     return merge_files(paths, input_channels, on_conflict)
+
+
+def load(model: str | Path) -> nn.Module:
+    """A shipped model by name (``spdnnc weights`` lists them) or a checkpoint path as an
+    ``nn.Module`` in eval mode; ``model.input_spec`` says what it takes
+    (:func:`spdnn_compiler.runtime.infer.hub.load`)."""
+    from .runtime.infer import hub
+
+    return hub.load(model)
+
+
+def predict(model: nn.Module, image: object, seg: object = None, **options: str) -> np.ndarray:
+    """Depth in metres, (H,W) float32 at the image's size, for a path, a PIL image or an array
+    (:func:`spdnn_compiler.runtime.infer.hub.predict`)."""
+    from .runtime.infer import hub
+
+    return hub.predict(model, image, seg, **options)
