@@ -52,28 +52,32 @@ demo: install
 	@echo "demo outputs are in build/demo/ (model.py, graph.json, figures/, data/synth/, study/)"
 	@echo "report: build/demo/report.html"
 
-PAPER_DATA := build/paper/data
+PAPER_DATA := build/paper/data4
+PAPER_SEG  := build/paper/segdata4
 
-# The full study of the paper (about 2 h 40 min on 2 AVX2 cores in fp32, docs/study.md):
-# 300 scenes, three seeds, ablation; the segmenter on 200 other scenes (seg: predicted).
-# Finished runs are skipped, so running it again continues an interrupted study.
+# The full study of the paper (experiments/paper.yaml): 2,000 synthetic scenes of the current
+# world (1,400 train / 400 val / 200 test; synth's disjoint seed streams, so no scene is one of
+# the shipped models'), ten seeds of every arm, the ablation; the segmenter on 200 other
+# scenes (seg: predicted). An estimate of ~30 h on 2 AVX2 cores in fp32 (~12 h with AMX bf16;
+# docs/study.md): finished runs are skipped and an interrupted one resumes, so running it again
+# continues the study, over as many sessions as it takes.
 paper: paper-data
 	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) --out results/paper \
-	  --ablation --seg-data build/paper/segdata
+	  --ablation --seg-data $(PAPER_SEG)
 	$(BIN)/spdnnc report results/paper -o results/paper/report.html
 	@echo "report: results/paper/report.html"
 
 # The same study sized to minutes (--quick: one seed, 2 epochs, 64 training samples), to try it.
 paper-quick: paper-data
 	$(BIN)/spdnnc experiment run experiments/paper.yaml --data $(PAPER_DATA) \
-	  --out build/paper-quick --ablation --seg-data build/paper/segdata --quick
+	  --out build/paper-quick --ablation --seg-data $(PAPER_SEG) --quick
 	$(BIN)/spdnnc report build/paper-quick -o build/paper-quick/report.html
 	@echo "report: build/paper-quick/report.html"
 
 paper-data: install
-	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 300 --seed 1 --synth-version 2
-	$(BIN)/spdnnc data targets $(PAPER_DATA)
-	$(BIN)/spdnnc data synth --out build/paper/segdata --count 200 --seed 100000 --synth-version 2
+	$(BIN)/spdnnc data synth --out $(PAPER_DATA) --count 2000 --seed 1 --jobs 2
+	$(BIN)/spdnnc data targets $(PAPER_DATA) --jobs 2
+	$(BIN)/spdnnc data synth --out $(PAPER_SEG) --count 200 --seed 100000 --jobs 2
 
 WEIGHTS_DATA := build/wdata2
 WFT := --loss mse+rel+ssim --lr 0.001

@@ -15,11 +15,12 @@ from study_fixture import make_study
 
 from spdnn_compiler.errors import SpecError
 from spdnn_compiler.runtime.study.analyse import reanalyse
+from spdnn_compiler.runtime.study.ablation_runs import compute_parts
 from spdnn_compiler.runtime.study.claims import best_on_validation, study_claims
 from spdnn_compiler.runtime.study.results import Method
 from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.stats import bootstrap_interval, paired
-from spdnn_compiler.runtime.study.studyfile import read_study
+from spdnn_compiler.runtime.study.studyfile import ComputeMatched, read_study
 from spdnn_compiler.runtime.study.verdicts import Family
 
 
@@ -200,6 +201,22 @@ def test_best_part_is_chosen_on_validation(tmp_path: Path) -> None:
     assert (best, how) == ("net1", "chosen on validation loss")
     claim = next(c for c in study_claims(loaded) if c.id == "merged-vs-best-part")
     assert "net1" in claim.title and claim.b == "net1"
+
+
+def test_compute_matched_retrains_all_parts_or_the_best_on_validation(tmp_path: Path) -> None:
+    """parts: all gives every part to train again; parts: best only net1, the fixture's part
+    with the lowest validation loss (its worst on test), and the paper's study asks for that."""
+    root = tmp_path / "study"
+    _study(root)
+    loaded = read_results(root)
+    assert loaded.ablation is not None
+    networks = loaded.ablation.networks
+    specs = {name: f"{name}.yaml" for name in networks}
+    assert compute_parts(ComputeMatched(), networks, specs) == specs
+    assert compute_parts(ComputeMatched(parts="best"), networks, specs) == {"net1": "net1.yaml"}
+    study = read_study("experiments/paper.yaml")[0]
+    assert study.ablation is not None and study.ablation.compute_matched is not None
+    assert study.ablation.compute_matched.parts == "best"
 
 
 def test_study_file_lists_each_claim_once(tmp_path: Path) -> None:

@@ -9,10 +9,11 @@ import statistics
 from dataclasses import replace
 
 from .ablation import VOTING, WARM
+from .claims import best_on_validation
 from .measures import network_cost, step_times, train_flops
 from .results import Ablation, Method, SeedResult, Training, WarmCost
 from .runs import Job, job_for, method_of, parts_of, train_and_eval, warm_seed
-from .studyfile import RunSpec
+from .studyfile import ComputeMatched, RunSpec
 
 
 def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
@@ -104,6 +105,17 @@ def compute_matched(job: Job, specs: dict[str, str], merged: Method, run: RunSpe
     return methods, {k: v for k, v in epochs.items() if v}
 
 
+def compute_parts(
+    matched: ComputeMatched, networks: dict[str, Method], specs: dict[str, str]
+) -> dict[str, str]:
+    """The parts to train again with the merged model's FLOPs: all, or (``parts: best``) the
+    one with the lowest validation loss among the epoch-matched ``networks``."""
+    if matched.parts == "all":
+        return dict(specs)
+    best, _ = best_on_validation(networks)
+    return {best: specs[best]}
+
+
 def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds: tuple[int, ...],
                  wide: tuple[str, str] | None = None) -> Ablation | None:  # fmt: skip
     """Each spec alone in the ablation run's setting beside the merged model, every seed; with
@@ -138,8 +150,10 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
         )
     compute: dict[str, Method] = {}
     compute_epochs: Epochs = {}
-    if job.study.ablation.compute_matched is not None:
-        compute, compute_epochs = compute_matched(job, specs, runs[run.name], run, seeds)
+    matched = job.study.ablation.compute_matched
+    if matched is not None:
+        chosen = compute_parts(matched, networks, specs)
+        compute, compute_epochs = compute_matched(job, chosen, runs[run.name], run, seeds)
     return Ablation(
         setting=run.name, networks=networks, wide=widened, voting=voting, warm=warm,
         compute=compute, compute_epochs=compute_epochs,

@@ -141,8 +141,8 @@ def plan(job: Job, specs: dict[str, str], seeds: tuple[int, ...],
         if wide is not None and (ablation.wide_seeds is None or seed in ablation.wide_seeds):
             out.add(RunTask("train", run, (wide,), f"ablation/wide/{wide[0]}", (seed,)))
     matched = ablation.compute_matched
-    if matched is None:
-        return out.tasks
+    if matched is None or matched.parts == "best":  # best: chosen once every part has trained,
+        return out.tasks  # so the runner trains it on the client afterwards
     for seed in matched.seeds if matched.seeds is not None else seeds:
         if (run.name, seed) not in merged:  # as compute_matched: only the seeds the run has
             continue

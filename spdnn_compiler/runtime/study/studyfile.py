@@ -61,11 +61,15 @@ class ComputeMatched(_Strict):
     ``schedule``: ``study`` trains them under the study's recipe (early stopping may end a
     stretched cosine near its peak lr); ``plateau`` under the plateau schedule (the lr drops
     whenever validation stalls, so it anneals however soon the run stops); ``budget`` under a
-    cosine over exactly the FLOP budget with no early stop (patience off)."""
+    cosine over exactly the FLOP budget with no early stop (patience off). ``parts``: ``all``
+    trains every part again; ``best`` only the part with the lowest validation loss of the
+    epoch-matched parts (the one the best-part claims compare with: the others cost as much as
+    the merged model each and no claim reads them)."""
 
     seeds: Seeds | None = Field(None, max_length=16)
     max_epochs: int = Field(1000, ge=1, le=100_000)  # the cap of a part's epochs
     schedule: Literal["study", "plateau", "budget"] = "study"
+    parts: Literal["all", "best"] = "all"
 
     def settings(self, train: TrainSettings) -> TrainSettings:
         """The study's ``train:`` settings under this block's schedule."""
