@@ -187,6 +187,48 @@ def test_bench_records(tiny: Loaded) -> None:
     assert "of matmul" in table and "load average:" in table and "1 threads" in table
 
 
+def test_bench_train_models_steps_each_copy_in_turn(
+    tiny: Loaded, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--train --seeds 3: one timed round steps three model copies (three runners called), fps
+    is per model, model-samples/s three times it, GFLOP/s counts all three."""
+    made: list[int] = []
+    runner = bench.train_runner
+
+    def counting(model: torch.nn.Module, x: torch.Tensor) -> bench.Runner:
+        step = runner(model, x)
+        index = len(made)
+        made.append(0)
+
+        def counted() -> None:
+            made[index] += 1
+            step()
+
+        return counted
+
+    monkeypatch.setattr(bench, "train_runner", counting)
+    run = bench.bench(
+        tiny.model,
+        1,
+        (16, 32),
+        batches=(2,),
+        threads=1,
+        backends=("eager",),
+        train=True,
+        train_models=3,
+        repeats=2,
+        warmup=1,
+        matmul_size=128,
+    )
+    train = next(r for r in run.records if r["backend"] == "train")
+    assert len(made) == 3 and len(set(made)) == 1 and made[0] == 3  # warm-up + 2 rounds each
+    assert train["models"] == 3 and train["fps"] == pytest.approx(2 / train["seconds"])
+    assert train["model_samples_per_s"] == pytest.approx(3 * train["fps"])
+    flops = 2 * 9 * 512 * 24
+    assert train["gflops"] == pytest.approx(3 * 3 * 2 * flops / train["seconds"] / 1e9)
+    assert "train x3" in bench.format_table(run.records, run.meta)
+
+
 def test_rounds_interleave_the_matmul_and_every_backend(
     tiny: Loaded, monkeypatch: pytest.MonkeyPatch
 ) -> None:

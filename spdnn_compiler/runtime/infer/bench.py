@@ -136,6 +136,7 @@ def bench(
     precisions: Sequence[str] = ("fp32",),
     compile: bool = False,
     train: bool = False,
+    train_models: int = 1,
     repeats: int = 10,
     warmup: int = 3,
     flops: int | None = None,
@@ -150,7 +151,9 @@ def bench(
     ``seconds_median``, ``seconds_max``, ``spread``, ``fps`` (best), ``fps_median``,
     ``seconds_per_megapixel``, ``gflops`` (best), ``matmul_gflops`` (best-of), and
     ``fraction_of_matmul`` (best / best-of matmul; ``_median`` beside it); rewritten backends add
-    ``max_abs_diff`` to eager, train records ``train_samples_per_s``. bf16 runs only where the
+    ``max_abs_diff`` to eager, train records ``train_samples_per_s`` (per model) and, with
+    ``train_models`` K (K models stepped in turn, as ``spdnnc train --seeds``), ``models`` and
+    ``model_samples_per_s`` (K × the per-model rate). bf16 runs only where the
     CPU has fast bf16 (skipped with a log line elsewhere); eager runs fp32 only. ``clock="cpu"``
     needs one thread. Engines that are not installed are skipped with a log line.
     """
@@ -169,7 +172,9 @@ def bench(
     with torch_threads(threads) as used:
         items = prepare(model, channels, size, plan, batches, used, per_sample, say)
         if train:  # a training step counts 3 times the forward FLOPs
-            items += [_train_item(model, channels, size, b, per_sample) for b in batches]
+            items += [
+                _train_item(model, channels, size, b, per_sample, train_models) for b in batches
+            ]
         mm = Timed(matmul_runner(matmul_size), {"batch": 1}, 2 * matmul_size**3)
         _rounds([mm, *items], repeats, warmup, tick)
     records = _records(items, size, used, mm.flops / min(mm.times) / 1e9, say)
@@ -187,12 +192,23 @@ def bench(
 
 
 def _train_item(
-    model: nn.Module, channels: int, size: tuple[int, int], batch: int, per_sample: int
+    model: nn.Module,
+    channels: int,
+    size: tuple[int, int],
+    batch: int,
+    per_sample: int,
+    models: int = 1,
 ) -> Timed:
-    """One SGD step at ``batch``, ready to time."""
-    step = train_runner(model, inputs_for(batch, channels, size))
-    rec = {"backend": "train", "precision": "fp32", "batch": batch, "settings": {}}
-    return Timed(step, rec, 3 * per_sample * batch)
+    """One SGD step at ``batch`` of each of ``models`` copies in turn, ready to time."""
+    x = inputs_for(batch, channels, size)
+    steps = [train_runner(model, x) for _ in range(models)]
+
+    def step() -> None:
+        for one in steps:
+            one()
+
+    rec = {"backend": "train", "precision": "fp32", "batch": batch, "models": models}
+    return Timed(step, {**rec, "settings": {}}, 3 * per_sample * batch * models)
 
 
 def _check_model(
@@ -220,8 +236,9 @@ def _records(
     """The record of every timed item, each said in a log line."""
     records = [_finish(item, size, threads, mm_best) for item in items]
     for rec in records:
-        if rec["backend"] == "train":
+        if rec["backend"] == "train":  # fps: per model (a round steps every model once)
             rec["train_samples_per_s"] = rec["fps"]
+            rec["model_samples_per_s"] = rec["fps"] * rec["models"]
         say(f"{rec['backend']} {rec['precision']} batch {rec['batch']}: {rec['fps']:.1f} fps")
     return records
 

@@ -99,6 +99,14 @@ ENGINE_BACKENDS[ALL] = tuple(b for kind in reversed(ENGINES.values()) for b in k
 )
 @device_option
 @click.option("--train", is_flag=True, help="Also time training steps (samples/s).")
+@click.option(
+    "--seeds",
+    "train_models",
+    type=click.IntRange(1, 64),
+    default=1,
+    show_default=True,
+    help="With --train: K models stepped in turn, as train --seeds K (per model and in all).",
+)
 @click.option("--compile", "use_compile", is_flag=True, help="Also time torch.compile.")
 @click.option("--repeats", type=click.IntRange(1, 10_000), default=10, show_default=True)
 @model_file_option
@@ -144,6 +152,7 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
         precisions=opts["precisions"],
         compile=opts["use_compile"],
         train=opts["train"],
+        train_models=opts["train_models"],
         repeats=opts["repeats"],
         flops=flops,
         log=echo,

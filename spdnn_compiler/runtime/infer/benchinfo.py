@@ -209,7 +209,10 @@ def format_table(records: Sequence[dict[str, Any]], meta: dict[str, Any] | None 
     """The records as an aligned text table (best fps, median, spread), then the run's context."""
     rows = [[title for _, title, _ in COLUMNS]]
     for rec in records:
-        rows.append([fmt.format(rec[key]) for key, _, fmt in COLUMNS])
+        row = [fmt.format(rec[key]) for key, _, fmt in COLUMNS]
+        if rec.get("models", 1) > 1:  # K models stepped in turn: fps is per model
+            row[0] = f"{rec['backend']} x{rec['models']}"
+        rows.append(row)
     widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
     lines = [
         "  ".join(
@@ -233,6 +236,8 @@ def format_table(records: Sequence[dict[str, Any]], meta: dict[str, Any] | None 
         if any(r["backend"] == "train" for r in records):
             lines.append(
                 "train: SGD steps (forward, backward, update), FLOPs counted as 3× forward"
+                + "; train xK: K models stepped in turn, fps per model, GFLOP/s of all K"
+                * any(r.get("models", 1) > 1 for r in records)
             )
         for precision, goal in meta.get("goals", {}).items():
             verdict = (
