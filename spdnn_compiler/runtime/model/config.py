@@ -165,11 +165,13 @@ class TrainSettings(BaseModel):
             raise ValueError("must be a finite number")
         return value
 
-    def resolved(self) -> TrainSettings:
-        """A copy whose unset fields are filled from the recipe."""
+    def resolved(self) -> ResolvedSettings:
+        """The settings with their unset fields filled from the recipe (none left unset)."""
+        return ResolvedSettings.model_validate(self._filled())
+
+    def _filled(self) -> dict[str, Any]:
         preset = RECIPES[self.recipe]
-        filled = {k: v for k, v in preset.items() if getattr(self, k) is None}
-        return self.model_copy(update=filled)
+        return {**dict(self), **{k: v for k, v in preset.items() if getattr(self, k) is None}}
 
     def overridden(self, **values: Any) -> TrainSettings:
         """A copy with the given (non-None) values, validated again."""
@@ -195,9 +197,31 @@ class TrainConfig(TrainSettings):
         "model (fine-tuning with a new recipe).",
     )
 
+    def resolved(self) -> ResolvedConfig:
+        """The run's settings with the recipe's filled in (none left unset)."""
+        return ResolvedConfig.model_validate(self._filled())
+
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON data (enums as their values)."""
         return self.model_dump(mode="json")
+
+
+class ResolvedSettings(TrainSettings):
+    """:class:`TrainSettings` with every recipe field set: what the recipe code reads."""
+
+    optimizer: Optimizer
+    lr: PositiveFinite
+    momentum: float
+    weight_decay: float
+    schedule: Schedule
+    warmup_epochs: float
+    clip_grad: float
+    augment: Augment
+    loss: Loss
+
+
+class ResolvedConfig(ResolvedSettings, TrainConfig):
+    """:class:`TrainConfig` with every recipe field set: a run's settings as it trains."""
 
 
 # What a resumed run may change: how it runs, not what it computes.

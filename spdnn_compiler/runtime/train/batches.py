@@ -56,7 +56,6 @@ def datasets(cfg: TrainConfig, size: tuple[int, int]) -> tuple[DepthDataset, Dep
         "seed": cfg.seed,
         "cache": s.cache,
     }
-    assert s.augment is not None
     train = DepthDataset(cfg.data, "train", augment=s.augment, limit=s.limit, **common)
     if not train.names:
         raise ModelError(

@@ -1,6 +1,6 @@
 """The optimisation recipe as code: optimizer, learning rate per step, autocast, convergence.
 
-Every function here is pure or builds one object from a resolved :class:`TrainSettings`, so the
+Every function here is pure or builds one object from :class:`ResolvedSettings`, so the
 learning rate of step k is a function of k (and, under the plateau schedule, of the validation
 losses so far, which the checkpoint's history keeps): a resumed run needs no scheduler state.
 """
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from ..model.config import Optimizer, Precision, Schedule, TrainSettings
+from ..model.config import Optimizer, Precision, ResolvedSettings, Schedule
 
 CONVERGED_GAIN = 0.01  # converged: the best validation loss improved < 1 % over the window
 CONVERGENCE_WINDOW = 3  # epochs, when patience is 0 (no early stopping)
@@ -23,9 +23,8 @@ PLATEAU_FACTOR = 0.1  # the plateau schedule divides the lr by 10 at a plateau .
 PLATEAU_LEVELS = 2  # ... twice; a plateau at lr / 100 is convergence
 
 
-def make_optimizer(model: nn.Module, s: TrainSettings) -> torch.optim.Optimizer:
+def make_optimizer(model: nn.Module, s: ResolvedSettings) -> torch.optim.Optimizer:
     """SGD (Nesterov when momentum > 0) or AdamW; no weight decay on biases and norms."""
-    assert s.lr is not None and s.momentum is not None and s.weight_decay is not None
     decay = [p for p in model.parameters() if p.requires_grad and p.ndim > 1]
     rest = [p for p in model.parameters() if p.requires_grad and p.ndim <= 1]
     groups = [
@@ -37,10 +36,11 @@ def make_optimizer(model: nn.Module, s: TrainSettings) -> torch.optim.Optimizer:
     return torch.optim.SGD(groups, lr=s.lr, momentum=s.momentum, nesterov=s.momentum > 0)
 
 
-def lr_at(step: int, total: int, steps_per_epoch: int, s: TrainSettings, level: int = 0) -> float:
+def lr_at(
+    step: int, total: int, steps_per_epoch: int, s: ResolvedSettings, level: int = 0
+) -> float:
     """The learning rate of optimizer step ``step`` (0-based) of ``total``; ``level``: the
     plateau schedule's divisions so far (:func:`plateau`)."""
-    assert s.lr is not None and s.warmup_epochs is not None
     warmup = min(int(round(s.warmup_epochs * steps_per_epoch)), max(total - 1, 0))
     if s.schedule is Schedule.ONECYCLE:  # linear up over 30 %, cosine down to lr / 1e4
         peak = max(int(0.3 * total), 1)
@@ -106,12 +106,12 @@ def plateau(val_losses: Sequence[float], patience: int) -> tuple[int, Convergenc
     return level, Convergence(done, window, state.gain)
 
 
-def lr_level(val_losses: Sequence[float], s: TrainSettings) -> int:
+def lr_level(val_losses: Sequence[float], s: ResolvedSettings) -> int:
     """The ``level`` of :func:`lr_at` after these epochs: the plateau schedule's, else 0."""
     return plateau(val_losses, s.patience)[0] if s.schedule is Schedule.PLATEAU else 0
 
 
-def run_convergence(val_losses: Sequence[float], s: TrainSettings) -> Convergence:
+def run_convergence(val_losses: Sequence[float], s: ResolvedSettings) -> Convergence:
     """The convergence state of a run: the rule itself, or the plateau schedule's last level."""
     if s.schedule is Schedule.PLATEAU:
         return plateau(val_losses, s.patience)[1]

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from ..data.classes import NUM_CLASSES
 from ..data.dataset import DepthDataset
-from ..model.config import Precision, TrainConfig, TrainSettings
+from ..model.config import Precision, ResolvedSettings, TrainConfig
 from . import interrupt
 from . import segmentation as seg
 from .batches import epoch_batches, loader, tensors
@@ -29,10 +29,12 @@ class Validated(Protocol):
     model: nn.Module
     val_set: DepthDataset
     cfg: TrainConfig
-    settings: TrainSettings
     dist: Dist
     precision: Precision
     examples: torch.Tensor | None
+
+    @property
+    def settings(self) -> ResolvedSettings: ...
 
 
 def _val_batches(run: Validated, batches: list[list[int]]) -> Iterator[dict[str, Any]]:
