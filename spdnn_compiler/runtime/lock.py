@@ -112,13 +112,24 @@ def _acquire(folder: Path, what: str) -> int:
     raise OutputError("cannot lock the folder: its lock file keeps changing", Location(str(path)))
 
 
+def _missing(root: Path) -> list[Path]:
+    """``root`` and its ancestors that do not exist yet (deepest first): what mkdir creates."""
+    missing: list[Path] = []
+    path = root
+    while not path.exists() and not path.is_symlink() and path != path.parent:
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
 @contextmanager
 def folder_lock(folder: str | Path, what: str = "folder") -> Iterator[Path]:
     """Hold ``folder``'s lock (creating the folder) for the ``with`` block; ``what`` names it in
-    the refusal ("run folder", "study folder"). A folder it created and that is still empty on
-    exit is removed again."""
+    the refusal ("run folder", "study folder"). The folders it created (``--out a/b/run``: also
+    ``a`` and ``a/b`` when they were missing) that are still empty on exit are removed again,
+    never one that existed."""
     root = Path(folder)
-    created = not root.exists() and not root.is_symlink()
+    created = _missing(root)
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -133,8 +144,8 @@ def folder_lock(folder: str | Path, what: str = "folder") -> Iterator[Path]:
         except OSError:
             pass
         os.close(fd)  # releases the lock
-        if created:
+        for made in created:  # deepest first; stops at the first that is not empty
             try:
-                root.rmdir()  # only when empty
+                made.rmdir()  # only when empty
             except OSError:
-                pass
+                break

@@ -25,18 +25,22 @@ TRAIN_FIELDS = [
 
 
 @click.command("train")
-@click.argument("model", nargs=-1, required=True)
+@click.argument("model", nargs=-1)
 @click.option(
     "--data",
-    required=True,
     type=click.Path(file_okay=False),
-    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.",
+    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.  [required]",
 )
 @click.option(
     "--out",
-    required=True,
     type=click.Path(file_okay=False),
-    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.",
+    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.  [required]",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False),
+    help="A TrainConfig in YAML (data:, out:, model:, lr:, ...); the options given here win.",
 )
 @settings_options(TrainConfig, TRAIN_FIELDS)
 @click.option(
@@ -54,8 +58,9 @@ TRAIN_FIELDS = [
 @reports_errors
 def train_command(
     model: tuple[str, ...],
-    data: str,
-    out: str,
+    data: str | None,
+    out: str | None,
+    config_file: str | None,
     input_channels: int | None,
     seeds: str | None,
     resume: bool,
@@ -80,9 +85,8 @@ def train_command(
     from .run import train_run
     from .seeds import check_out, parse_seeds, train_seeds
 
-    cfg = TrainConfig.model_validate(
-        {"data": data, "out": out, "model": list(model), **given(settings, TRAIN_FIELDS)}
-    )
+    cfg = _config(config_file, {"data": data, "out": out, "model": list(model) or None, **settings})
+    out = cfg.out
     members = None if seeds is None else parse_seeds(seeds)
     if members is not None:
         if settings.get("seed") is not None:
@@ -109,6 +113,21 @@ def train_command(
             kept = "each seed's last.pt is intact (or its run starts again)"
         click.echo(f"\ninterrupted: {kept}; continue with the same command and --resume", err=True)
         sys.exit(130)
+
+
+def _config(config_file: str | None, options: dict[str, Any]) -> TrainConfig:
+    """The run's config: the command line's options over ``--config``'s file, if any."""
+    from .configfile import config_with
+
+    cli = given(options, ["data", "out", "model", *TRAIN_FIELDS])
+    if config_file is not None:
+        return config_with(config_file, cli)
+    for key, missing in (("data", "option '--data'"), ("out", "option '--out'")):
+        if key not in cli:
+            raise click.UsageError(f"Missing {missing} (or give --config FILE).")
+    if "model" not in cli:
+        raise click.UsageError("Missing argument 'MODEL...' (or give --config FILE).")
+    return TrainConfig.model_validate(cli)
 
 
 def _part(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> dict[str, str]:

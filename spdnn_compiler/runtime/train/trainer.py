@@ -133,13 +133,19 @@ class Trainer:
         if changed:
             old = ckpt.config.resolved()
             was = ", ".join(f"--{k.replace('_', '-')} {_shown(getattr(old, k))}" for k in changed)
-            raise ModelError(
-                f"the run was started with {was}",
-                Location(where),
-                hint="resume with the same settings (only --epochs under a constant or plateau "
+            hint = (
+                "resume with the same settings (only --epochs under a constant or plateau "
                 "schedule, --patience, --workers, --threads, --device, --compile and --cache may "
-                "change)",
+                "change)"
             )
+            if changed == ["epochs"]:  # the schedule's length: a new run from these weights
+                hint = (
+                    f"the {_shown(old.schedule)} schedule is fixed by the run's length; to train "
+                    f"on, start a new run from its weights: --init {Path(where).parent / 'best.pt'}"
+                    f" --out NEW_RUN --epochs {self.cfg.epochs} (or resume with --epochs "
+                    f"{old.epochs})"
+                )
+            raise ModelError(f"the run was started with {was}", Location(where), hint=hint)
         load_weights(self.model, ckpt, where)
         if ckpt.optimizer is None or ckpt.rng is None:
             raise ModelError("the checkpoint has no optimizer or RNG state", Location(where))
