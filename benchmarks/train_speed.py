@@ -1,21 +1,26 @@
-"""End-to-end training speed: yesterday's path against today's, in one process, same data.
+"""Training throughput ledger: samples/s per model, model-samples/s, GFLOP/s, fraction of matmul.
 
-    .venv/bin/python benchmarks/train_speed.py [--data DIR] [--epochs 2] [--batch-size 8]
+    .venv/bin/python benchmarks/train_speed.py [--data DIR] [--limit 64] [--rounds 3]
+        [--seeds 1,4,10] [--threads 2] [--batch-size 8] [--json FILE]
 
-Paths, each timed over whole epochs after one warm-up epoch (samples/s end to end: data
-loading, forward, backward, optimizer step):
+Paths, on the paper's merged model, timed as whole epochs (training and validation) in rounds
+that interleave every path with a 2048² fp32 matmul, so load that comes and goes hits them
+alike; each figure is the best and the median over the rounds (a first, untimed round warms up):
 
-- ``before``: per-sample DataLoader over the PNG files (1 worker), NCHW, eager fp32 (the
-  trainer before the cache and the fast step);
-- ``fp32``: the trainer now (the split's memory-mapped cache, whole batches, channels-last),
-  fp32;
-- ``bf16``: the same with bf16 autocast (only where the CPU is fast at it);
-- ``fp32+compile`` (with ``--compile``): the fp32 path with ``torch.compile``; its warm-up
-  epoch, which compiles, is timed apart and printed as the compile cost.
+- ``before``: a plain eager fp32 loop (per-sample DataLoader decoding the PNGs, 1 worker,
+  NCHW, SGD, MSE), no validation;
+- ``fp32`` (``bf16``): the trainer, one model: the split's memory-mapped cache, whole batches,
+  channels-last, the default recipe (AdamW, mse+rel+ssim), validation included;
+- ``fp32 seeds K``: ``spdnnc train --seeds`` with K members in one process, each an epoch in
+  turn with its own RNG streams (the per-model rate is model-samples/s / K);
+- ``step fp32``: the training step alone on one fixed batch (no data, no validation): the
+  step's own rate; ``1 - fp32 / step fp32`` is the epoch's share of non-step work.
 
-Without ``--data`` it renders the demo's 240 synthetic scenes into build/bench-train/.
-Prints one line per path and the speed-ups; the load average before and after says how
-quiet the machine was.
+GFLOP/s counts a training step as 3× the forward FLOPs (forward, both backward convolutions),
+the rule ``spdnnc bench --train`` uses; ``fraction_of_matmul`` divides it by the round's
+best-of matmul rate. bf16 paths run only where the CPU is fast at bf16 (AMX, AVX-512 BF16).
+Without ``--data`` it renders the demo's 240 synthetic scenes into build/bench-train/. The load
+average before and after says how quiet the machine was; the CPU's name is recorded.
 """
 
 from __future__ import annotations
@@ -23,24 +28,34 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, Subset
 
 from spdnn_compiler.runtime.data.dataset import DepthDataset
-from spdnn_compiler.runtime.train.config import Precision, TrainConfig
+from spdnn_compiler.runtime.infer.bench_runners import matmul_runner, timed
+from spdnn_compiler.runtime.model import checkpoint
+from spdnn_compiler.runtime.model.build import instantiate
+from spdnn_compiler.runtime.model.config import Precision, TrainConfig
+from spdnn_compiler.runtime.model.device import bf16_is_fast
+from spdnn_compiler.runtime.model.plan import plan_from_specs
+from spdnn_compiler.runtime.train.batches import tensors
 from spdnn_compiler.runtime.train.distributed import Dist
-from spdnn_compiler.runtime.train.losses import masked_mse
-from spdnn_compiler.runtime.train.model import instantiate, plan_from_specs
-from spdnn_compiler.runtime.train.recipe import bf16_is_fast
+from spdnn_compiler.runtime.train.losses import depth_loss, masked_mse
+from spdnn_compiler.runtime.train.recipe import autocast
+from spdnn_compiler.runtime.train.seeds import member_config
 from spdnn_compiler.runtime.train.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(str(p) for p in (ROOT / "specs/paper").glob("*.yaml"))
+MATMUL = 2048
 
 
 class _NoBar:
@@ -51,6 +66,16 @@ class _NoBar:
         pass
 
 
+@dataclass
+class Path_:
+    """One timed path: ``run()`` does one unit of work and returns the model-samples it did."""
+
+    name: str
+    models: int
+    run: Callable[[], int]
+    rates: list[float] = field(default_factory=list)  # model-samples/s, one per round
+
+
 def _data(folder: Path) -> Path:
     if not (folder / "manifest.json").is_file():
         spdnnc = [sys.executable, "-m", "spdnn_compiler", "data"]
@@ -59,52 +84,123 @@ def _data(folder: Path) -> Path:
     return folder
 
 
-def before(data: Path, epochs: int, batch: int) -> float:
-    """The old loop: per-sample loading from PNGs, NCHW, fp32, SGD."""
-    plan = plan_from_specs(SPECS)
+def before(data: Path, limit: int, batch: int) -> Path_:
+    """The plain loop: per-sample loading from PNGs, NCHW, fp32, SGD, MSE."""
     torch.manual_seed(0)
-    model = instantiate(plan)
+    model = instantiate(plan_from_specs(SPECS))
     opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9, nesterov=True)
-    dataset = DepthDataset(data, "train", "gray", "post", (80, 264))
-    loader = DataLoader(dataset, batch_size=batch, shuffle=True, num_workers=1)
-    seen, start = 0, 0.0
-    for epoch in range(epochs + 1):
-        if epoch == 1:
-            seen, start = 0, time.perf_counter()
+    dataset = DepthDataset(data, "train", "gray", "post", (80, 264), cache=False)
+    subset = Subset(dataset, range(min(limit, len(dataset))))
+    loader = DataLoader(subset, batch_size=batch, shuffle=True, num_workers=1)
+
+    def epoch() -> int:
+        seen = 0
         for item in loader:
             loss = masked_mse(model(item["input"]), item["target"], item["target_valid"])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             seen += len(item["input"])
-    return seen / (time.perf_counter() - start)
+        return seen
+
+    return Path_("before", 1, epoch)
 
 
-def now(data: Path, epochs: int, batch: int, precision: Precision, out: Path,
-        compiled: bool = False) -> tuple[float, float]:  # fmt: skip
-    """The trainer as it is: cache, whole batches, channels-last, the given precision.
+def _config(data: Path, limit: int, batch: int, precision: Precision) -> TrainConfig:
+    out = str(ROOT / "build/bench-train-run")
+    return TrainConfig(
+        data=str(data), out=out, model=SPECS, batch_size=batch, limit=limit, precision=precision
+    )
 
-    Returns (samples/s over the timed epochs, seconds of the warm-up epoch)."""
-    cfg = TrainConfig(data=str(data), out=str(out), model=SPECS, batch_size=batch,
-                      precision=precision, recipe="paper", epochs=epochs + 1,
-                      compile=compiled)  # fmt: skip
+
+def members(cfg: TrainConfig, seeds: int, name: str) -> Path_:
+    """``--seeds 0..K-1``: K trainers in one process, an epoch each in turn, RNGs swapped."""
+    plan = plan_from_specs(SPECS)
+    trainers = [Trainer(member_config(cfg, k), plan, Dist()) for k in range(seeds)]
+    states = [checkpoint.rng_state() for _ in trainers]
+
+    def epoch() -> int:
+        seen = 0
+        for k, trainer in enumerate(trainers):
+            checkpoint.set_rng_state(states[k])
+            trainer.train_epoch(_NoBar())
+            trainer.validate()
+            states[k] = checkpoint.rng_state()
+            seen += len(trainer.train_set)
+        return seen
+
+    return Path_(name, seeds, epoch)
+
+
+def step_only(cfg: TrainConfig, name: str) -> Path_:
+    """The trainer's step on one fixed batch, repeated for one epoch's steps: no data work."""
     trainer = Trainer(cfg, plan_from_specs(SPECS), Dist())
-    seen, start = 0, time.perf_counter()
-    warmup = 0.0
-    for epoch in range(epochs + 1):
-        if epoch == 1:
-            warmup = time.perf_counter() - start
-            seen, start = 0, time.perf_counter()
-        trainer.epoch = epoch
-        trainer.train_epoch(_NoBar())
-        seen += len(trainer.train_set)
-    return seen / (time.perf_counter() - start), warmup
+    batch = trainer.train_set.batch(list(range(cfg.batch_size)), 0)
+    x, target, valid, _, _ = tensors(batch, trainer.dist.device)
+    settings, model, opt = trainer.settings, trainer.model, trainer.optimizer
+
+    def epoch() -> int:
+        for _ in range(trainer.steps_per_epoch):
+            with autocast(trainer.precision, trainer.dist.device):
+                pred = model(x)
+            loss = depth_loss(settings.loss, pred.float(), target, valid)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        return trainer.steps_per_epoch * len(x)
+
+    return Path_(name, 1, epoch)
 
 
-def _shown(path: Path) -> str:
-    """A path as committed results keep it: relative to the repository when inside it."""
-    resolved = path.resolve()
-    return str(resolved.relative_to(ROOT)) if resolved.is_relative_to(ROOT) else str(path)
+def paths(args: argparse.Namespace, data: Path) -> list[Path_]:
+    """Every path this CPU runs: fp32 always, bf16 where the CPU is fast at it."""
+    found = [before(data, args.limit, args.batch_size)]
+    precisions = [Precision.FP32]
+    if bf16_is_fast(torch.device("cpu")):
+        precisions.append(Precision.BF16)
+    for precision in precisions:
+        cfg = _config(data, args.limit, args.batch_size, precision)
+        tag = precision.value
+        for k in args.seeds:
+            found.append(members(cfg, k, tag if k == 1 else f"{tag} seeds {k}"))
+        found.append(step_only(cfg, f"step {tag}"))
+    return found
+
+
+def measure(found: list[Path_], rounds: int) -> list[float]:
+    """Interleaved rounds (the first untimed); returns the matmul's GFLOP/s of each round."""
+    mm, matmul = matmul_runner(MATMUL), []
+    for index in range(rounds + 1):
+        best = min(timed(mm, time.perf_counter) for _ in range(3))
+        if index:
+            matmul.append(2 * MATMUL**3 / best / 1e9)
+        for path in found:
+            start = time.perf_counter()
+            done = path.run()
+            if index:
+                path.rates.append(done / (time.perf_counter() - start))
+        print(f"round {index}/{rounds} done", file=sys.stderr)
+    return matmul
+
+
+def ledger(found: list[Path_], matmul: list[float], flops: int) -> dict[str, dict[str, float]]:
+    """Per path: rates per model and in all (best, median), GFLOP/s, fraction of matmul."""
+    peak = max(matmul)
+    rows: dict[str, dict[str, float]] = {}
+    for path in found:
+        best, median = max(path.rates), statistics.median(path.rates)
+        gflops = best * 3 * flops / 1e9
+        rows[path.name] = {
+            "models": path.models,
+            "samples_per_s_per_model": best / path.models,
+            "samples_per_s_per_model_median": median / path.models,
+            "model_samples_per_s": best,
+            "model_samples_per_s_median": median,
+            "gflops": gflops,
+            "fraction_of_matmul": gflops / peak,
+            "fraction_of_matmul_median": median * 3 * flops / 1e9 / statistics.median(matmul),
+        }
+    return rows
 
 
 def _cpu() -> str:
@@ -112,57 +208,72 @@ def _cpu() -> str:
     name = "unknown CPU"
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as info:
-            name = next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")),
-                        name)  # fmt: skip
+            lines = [ln for ln in info if ln.startswith("model name")]
+        name = lines[0].split(":", 1)[1].strip() if lines else name
     except OSError:
         pass
     return f"{name}, {torch.backends.cpu.get_cpu_capability()}"
 
 
+def _print(rows: dict[str, dict[str, float]], header: str) -> None:
+    print(header)
+    print(
+        f"{'path':16s} {'models':>6s} {'per model':>10s} {'in all':>9s} {'GFLOP/s':>8s} "
+        f"{'of matmul':>9s} {'vs before':>9s}"
+    )
+    base = rows["before"]["model_samples_per_s"]
+    for name, r in rows.items():
+        print(
+            f"{name:16s} {r['models']:6.0f} {r['samples_per_s_per_model']:10.1f} "
+            f"{r['model_samples_per_s']:9.1f} {r['gflops']:8.1f} "
+            f"{r['fraction_of_matmul']:9.2f} {r['model_samples_per_s'] / base:8.2f}x"
+        )
+
+
+def _seeds(text: str) -> list[int]:
+    return [int(k) for k in text.split(",")]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path)
-    parser.add_argument("--epochs", type=int, default=2, help="timed epochs per path")
+    parser.add_argument("--limit", type=int, default=64, help="training samples per epoch")
+    parser.add_argument("--rounds", type=int, default=3, help="timed rounds")
+    parser.add_argument("--seeds", type=_seeds, default=[1, 4, 10], help="K values, e.g. 1,4")
     parser.add_argument("--batch-size", type=int, default=8)
-    parser.add_argument("--json", type=Path, help="also write the figures as JSON")
+    parser.add_argument("--json", type=Path, help="also write the ledger as JSON")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
-    parser.add_argument("--compile", action="store_true", help="also time torch.compile (fp32)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     data = args.data or _data(ROOT / "build/bench-train")
     load = os.getloadavg()[0]
-    out = ROOT / "build/bench-train-run"
-    rates = {"before": before(data, args.epochs, args.batch_size)}
-    warmups: dict[str, float] = {}
-    rates["fp32"], warmups["fp32"] = now(data, args.epochs, args.batch_size, Precision.FP32, out)
-    if bf16_is_fast(torch.device("cpu")):
-        rates["bf16"], warmups["bf16"] = now(data, args.epochs, args.batch_size,
-                                             Precision.BF16, out)  # fmt: skip
-    if args.compile:
-        rates["fp32+compile"], warmups["fp32+compile"] = now(
-            data, args.epochs, args.batch_size, Precision.FP32, out, compiled=True
-        )
-    print(f"{torch.get_num_threads()} threads, batch {args.batch_size}, {args.epochs} timed "
-          f"epochs; load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")  # fmt: skip
-    for name, rate in rates.items():
-        ratio = rate / rates["before"]
-        warm = f"  (warm-up epoch {warmups[name]:.0f} s)" if name in warmups else ""
-        print(f"{name:12s} {rate:7.1f} samples/s  {ratio:4.2f}x{warm}")
+    found = paths(args, data)
+    matmul = measure(found, args.rounds)
+    flops = plan_from_specs(SPECS).flops or 0
+    rows = ledger(found, matmul, flops)
+    after = os.getloadavg()[0]
+    header = (
+        f"{_cpu()}; {torch.get_num_threads()} threads, batch {args.batch_size}, "
+        f"{args.limit} training samples, {args.rounds} rounds; matmul best "
+        f"{max(matmul):.0f} GFLOP/s; load average {load:.2f} before, {after:.2f} after"
+    )
+    _print(rows, header)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         record = {
-            "rates": rates,
-            "warmup_seconds": warmups,
+            "paths": rows,
+            "matmul_gflops": matmul,
+            "forward_flops_per_sample": flops,
             "threads": torch.get_num_threads(),
             "load_before": load,
-            "load_after": os.getloadavg()[0],
+            "load_after": after,
             "batch_size": args.batch_size,
-            "epochs": args.epochs,
-            "data": _shown(data),
+            "limit": args.limit,
+            "rounds": args.rounds,
             "command": "python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
             "cpu": _cpu(),
         }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=1) + "\n")
 
 
