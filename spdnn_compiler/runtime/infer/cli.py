@@ -12,8 +12,7 @@ import click
 
 from ...clitools import reports_errors
 from ...errors import printable
-from ..data.colour import RANGES
-from ..data.layout import SPLITS
+from ..data.choices import RANGES, SPLITS
 from ..options import (
     device_option,
     echo,
@@ -229,8 +228,9 @@ def _echo_photometric(result: Any, checkpoint: str, data: str, opts: dict[str, A
 @click.option(
     "--seg",
     multiple=True,
-    type=click.Path(dir_okay=False),
-    help="Segmentation map (class-id PNG) for a gray+seg model; one per image.",
+    type=click.Path(),
+    help="Segmentation map (class-id PNG) for a gray+seg model: one per image, or one folder "
+    "of NAME.png maps by image name; none: the shipped segmenter's maps.",
 )
 @click.option(
     "--upsample",
@@ -304,6 +304,7 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
     loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
     chosen = engine_for_work(opts["engine"], sources)  # auto: torch for a few images
     engine = engine_for(loaded, chosen, opts["precision"], opts["device"], opts["threads"], True)
+    segmenter = _segmenter(opts) if loaded.channels == 2 and not opts["seg"] else None
     options = PredictOptions(
         upsample=opts["upsample"],
         fit=opts["fit"],
@@ -322,7 +323,21 @@ def predict_command(checkpoint: str, images: tuple[str, ...], out: str, **opts: 
         options,
         keep_frames=opts["frames"],
         echo=echo,
+        segmenter=segmenter,
     )
+
+
+def _segmenter(opts: dict[str, Any]) -> Any:
+    """The shipped segmenter on the torch engine, for a gray+seg model given no --seg."""
+    from .segment import Segmenter, check_segmenter, shipped_segmenter_path
+    from .session import engine_for, load
+
+    path = shipped_segmenter_path()
+    click.echo(f"predict: no --seg; segmenting with {path.stem} first", err=True)
+    loaded = load([str(path)], None, False)
+    check_segmenter(loaded)
+    engine = engine_for(loaded, "torch", "fp32", opts["device"], opts["threads"])
+    return Segmenter(engine, loaded.size, path.stem)
 
 
 def commands() -> list[click.Command]:

@@ -17,6 +17,7 @@ A gray + segmentation model's map must be the image's size and hold only the mod
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,6 +192,8 @@ class Predictor:
     options: PredictOptions = field(default_factory=PredictOptions)
     stretched: list[str] = field(default_factory=list)  # names squashed by --fit stretch
     upscaled: list[str] = field(default_factory=list)  # names enlarged more than MAX_UPSCALE
+    # A gray+seg model's class-id map when none is given: gray (H,W) -> ids (H,W) (.segment)
+    segmenter: Callable[[np.ndarray], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         from .engines.common import keep_heap
@@ -206,6 +209,8 @@ class Predictor:
         """The model input (1,C,H,W) of one image, its geometry and the fitted image's shape."""
         if self.options.fit == "stretch" and aspect_differs(gray.shape, self.size):
             self.stretched.append(name)
+        if labels is None and self.channels == 2 and self.segmenter is not None:
+            labels = self.segmenter(gray)
         fitted, geometry = fit_image(gray, self.size, self.options.fit, name)
         if upscale_factor(fitted.shape, self.size) > MAX_UPSCALE:
             self.upscaled.append(name)

@@ -55,12 +55,17 @@ def run_predict(
     options: PredictOptions,
     keep_frames: bool = False,
     echo: Echo = print,
+    segmenter: Callable[[Any], Any] | None = None,
 ) -> int:
     """Predict every source (images as one stream, then each video) into ``out``, whose lock
-    it holds, after every output was checked; returns files written."""
+    it holds, after every output was checked; returns files written. A gray+seg model takes
+    ``segs`` (one map per image, or one folder of maps by name), else ``segmenter``'s maps."""
+    from .segment import maps_by_name
+
     images = [s for s in sources if not s.video]
     videos = [s for s in sources if s.video]
-    if loaded.channels == 2 and (len(segs) != len(images) or videos):
+    segs = maps_by_name(segs, images)
+    if loaded.channels == 2 and segmenter is None and (len(segs) != len(images) or videos):
         raise DataError(
             f"this model takes gray + segmentation: give one --seg per image ({len(images)} "
             f"image(s), {len(segs)} --seg; videos cannot be used)"
@@ -68,7 +73,7 @@ def run_predict(
     if loaded.channels == 1 and segs:
         raise DataError("this model takes a gray image only; drop --seg")
     check_outputs(sources, segs, out, options, keep_frames)
-    predictor = Predictor(engine, loaded.size, loaded.channels, options)
+    predictor = Predictor(engine, loaded.size, loaded.channels, options, segmenter=segmenter)
     with folder_lock(out, "output folder"):
         return predict_all(predictor, sources, segs, out, keep_frames, echo)
 

@@ -24,6 +24,7 @@ from ...fileio import read_bounded
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9\-]{0,39}$")
 MAX_RECORD_BYTES = 1024 * 1024
+SEGMENTER = "paper-segmenter"  # what a gray+seg model given no class-id map segments with
 
 
 def weights_dir() -> Path:
