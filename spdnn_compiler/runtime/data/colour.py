@@ -16,9 +16,9 @@ import numpy as np
 
 from ...errors import DataError
 from .camera import MAX_DEPTH
+from .choices import RANGES
 
 DEFAULT_CMAP = "jet"
-RANGES = ("fixed", "auto")
 INVALID_RGB = (128, 128, 128)
 BAR_WIDTH = 48  # pixels of the colour bar beside each colour map
 

@@ -48,7 +48,6 @@ DISP_RAW, DISP_POST, LIDAR = "disp_raw", "disp_post", "lidar"
 
 FRAME = "10"  # KITTI stereo names the reference frame of a scene NNNNNN_10
 SPLIT_FRACTIONS = (0.7, 0.2)  # train, val; the rest is test
-SPLITS = ("train", "val", "test")
 _SYNTH_NAME = re.compile(r"[0-9]{6,}_10")
 
 

@@ -1,0 +1,7 @@
+"""The data floor's value lists that command lines offer, declared once and light to import (no
+numpy), so loading the CLI stays light: the compiler's commands import neither torch nor numpy."""
+
+from __future__ import annotations
+
+SPLITS = ("train", "val", "test")  # a data folder's splits
+RANGES = ("fixed", "auto")  # a depth colour map's range: 0-80 m, or each image's own
