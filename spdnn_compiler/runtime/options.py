@@ -20,16 +20,18 @@ import click
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
+from ..errors import printable
 from .model.config import RECIPES, Device, Recipe
 
 F = Callable[..., Any]
 
 
 def echo(text: str) -> None:
-    """A line on stdout that does not break a live progress bar."""
+    """A line on stdout that does not break a live progress bar; a control character in it
+    (from a file name) is written as an escape, line by line, so it cannot reach the terminal."""
     from tqdm import tqdm
 
-    tqdm.write(text)
+    tqdm.write("\n".join(printable(line) for line in text.split("\n")))
 
 
 def set_threads(threads: int | None) -> None:

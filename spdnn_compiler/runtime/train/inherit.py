@@ -39,6 +39,7 @@ from ..model.build import instantiate
 from ..model.initfile import InitFile
 from ..model.load import plan_from_checkpoint
 from ..model.plan import plan_from_specs
+from ..model.shipped import checkpoint_path
 
 Key = tuple[str, int | str]
 
@@ -174,7 +175,7 @@ def inherit(
                 Location(path),
                 hint="name each checkpoint NAME=CKPT after its spec",
             )
-        loaded.append(_load_part(name, path))
+        loaded.append(_load_part(name, checkpoint_path(path)))  # a shipped name works too
     result = Inheritance(state, plan.spec_yaml, plan.source_sha256, inputs=list(merged_specs))
     for node in graph.nodes:
         if node.role == "input":
@@ -233,7 +234,7 @@ def write_init(result: Inheritance, parts: Mapping[str, str], output: str) -> Pa
     """Write ``init.pt`` atomically; an output that is one of the inputs (a part's checkpoint,
     a spec) is refused, not replaced."""
     path = Path(output)
-    for given in [*parts.values(), *result.inputs]:
+    for given in [*map(checkpoint_path, parts.values()), *result.inputs]:
         if _same_file(path, Path(given)):
             raise OutputError(
                 "refusing to overwrite an input (a part's checkpoint or a spec) with the init file",
