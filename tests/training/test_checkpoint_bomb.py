@@ -88,3 +88,42 @@ def test_a_zip_bomb_checkpoint_is_refused_within_the_memory_limit(
     assert result.stderr.startswith(f"{bomb}: ") and words in result.stderr, result.stderr
     assert "Traceback" not in result.stderr and "MemoryError" not in result.stderr
     assert len(result.stderr.splitlines()) == 2  # the message and its hint
+
+
+BIG_SPEC = """\
+name: big
+input: {channels: 1, height: 32, width: 96}
+defaults: {filters: 4}
+layers: [3C, 3C4P, 3000F, 192F, 3C4P]
+"""
+
+
+def test_a_checkpoint_smaller_than_its_spec_is_refused_before_building(
+    tiny_run: Path, tmp_path: Path
+) -> None:
+    """A small checkpoint whose (forged, hash-consistent) spec asks for ~0.6 M parameters is
+    refused by comparing what it holds with the spec's parameter count, before the model is
+    built; the message says so, with no traceback."""
+    import torch
+
+    from spdnn_compiler.runtime.model.plan import plan_from_spec_yaml
+
+    ckpt = torch.load(tiny_run / "last.pt", weights_only=True)
+    plan = plan_from_spec_yaml(BIG_SPEC, "forged")
+    ckpt["spec_yaml"], ckpt["source_sha256"] = BIG_SPEC, plan.source_sha256
+    forged = tmp_path / "forged.pt"
+    torch.save(ckpt, forged)
+    code = (
+        "import spdnn_compiler.runtime.model.load as load\n"
+        "def refuse(*a, **k):\n    raise SystemExit('INSTANTIATED')\n"
+        "load.instantiate = refuse\n"
+        "from spdnn_compiler.errors import SpdnnError\n"
+        f"try:\n    load.load_for_inference([{str(forged)!r}])\n"
+        "except SpdnnError as e:\n    print('refused:', e)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+    assert "refused:" in result.stdout, result.stdout + result.stderr
+    assert "weight values, but the spec it carries has" in result.stdout
+    assert "INSTANTIATED" not in result.stdout + result.stderr

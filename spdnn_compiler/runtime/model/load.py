@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from torch import nn
 
 from ...errors import Location, ModelError
+from ...shapes import graph_cost
 from ..data.inputs import Inputs
 from . import checkpoint, safefile
 from .build import instantiate, model_input_shape
@@ -36,7 +37,25 @@ def plan_from_checkpoint(ckpt: Checkpoint, where: str, model_file: str | None) -
             Location(where),
             hint="use the spdnnc version and model file that trained it",
         )
+    check_stored(ckpt, plan, where)
     return plan
+
+
+def check_stored(ckpt: Checkpoint, plan: ModelPlan, where: str) -> None:
+    """Refuse, before the model is built, a checkpoint holding fewer values than its spec has
+    parameters: it cannot be the spec's trained weights (damaged or forged), and building the
+    spec would allocate its whole size first."""
+    if plan.graph is None:  # a hand-written model: its size is known only once built
+        return
+    wanted = graph_cost(plan.graph).params
+    held = sum(t.numel() for t in ckpt.model.values())
+    if wanted > held:
+        raise ModelError(
+            f"the checkpoint holds {held:,} weight values, but the spec it carries has "
+            f"{wanted:,} parameters",
+            Location(where),
+            hint="the file is damaged or was not written by spdnnc train; nothing was built",
+        )
 
 
 @dataclass
