@@ -18,8 +18,9 @@ import argparse
 from collections import defaultdict
 from pathlib import Path
 
-from spdnn_compiler.runtime.infer.bench import BenchRun, bench, format_table
 from spdnn_compiler.runtime.train.model import load_for_inference
+
+from spdnn_compiler.runtime.infer.bench import BenchRun, bench, format_table
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,8 +14,8 @@ import scipy.stats
 from study_fixture import make_study
 
 from spdnn_compiler.errors import SpecError
-from spdnn_compiler.runtime.study.analyse import reanalyse
 from spdnn_compiler.runtime.study.ablation_runs import compute_parts
+from spdnn_compiler.runtime.study.analyse import reanalyse
 from spdnn_compiler.runtime.study.claims import best_on_validation, study_claims
 from spdnn_compiler.runtime.study.results import Method
 from spdnn_compiler.runtime.study.resultsfile import read_results
