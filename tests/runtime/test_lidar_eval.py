@@ -194,3 +194,18 @@ def test_lidar_end_to_end_on_exact_truth(tmp_path: Path) -> None:
     assert scaled["metrics"]["abs_rel"] < 0.05 and scaled["metrics"]["a1"] > 0.95
     refused = runner.invoke(main, ["eval", "x.pt", "--data", str(ds), "--crop", "garg"])
     assert refused.exit_code == 2 and "apply to --pred" in refused.output
+
+
+def test_predictions_beside_their_photos_are_the_ones_scored(tmp_path: Path) -> None:
+    """predict -o into the input folder leaves a.png (the photo) beside a_depth.png: eval --pred
+    scores a_depth.png (and a_depth.npy over both)."""
+    gt = tmp_path / "gt"
+    gt.mkdir()
+    write_png16(gt / "a.png", np.full((8, 12), 10.0))
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    write_png16(pred / "a.png", np.full((8, 12), 10.0))  # the "photo": a perfect score if read
+    write_png16(pred / "a_depth.png", np.full((8, 12), 20.0))
+    assert evaluate_folders(str(pred), str(gt)).metrics["abs_rel"] == pytest.approx(1.0)
+    np.save(pred / "a_depth.npy", np.full((8, 12), 15.0, np.float32))
+    assert evaluate_folders(str(pred), str(gt)).metrics["abs_rel"] == pytest.approx(0.5)

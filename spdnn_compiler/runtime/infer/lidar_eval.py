@@ -107,9 +107,9 @@ def _files(folder: Path, what: str, predictions: bool) -> dict[str, Path]:
         key = path.relative_to(folder).with_suffix("").as_posix()
         if predictions and key.endswith(COLOUR_SUFFIX):
             continue
-        if predictions:  # float .npy over a PNG; a.png over a_depth.png
-            key = key.removesuffix(DEPTH_SUFFIX)
-            mine = (suffix == ".npy", path.stem == Path(key).name)
+        if predictions:  # float .npy over a PNG; a_depth.png (predict's) over a.png (an
+            key = key.removesuffix(DEPTH_SUFFIX)  # input photo predict wrote beside)
+            mine = (suffix == ".npy", path.stem != Path(key).name)
             if key in found and rank[key] >= mine:
                 continue
             rank[key] = mine
