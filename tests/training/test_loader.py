@@ -102,3 +102,16 @@ def test_importing_the_package_loads_no_torch() -> None:
     )
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert run.stdout.split() == ["False", "False"]
+
+
+def test_float64_rgb_and_gray_arrays_are_read_as_gray() -> None:
+    """A float64 RGB array (cvtColor takes float32 only) and a float64 gray one give float32
+    gray in [0, 1], the RGB one the luma of its channels."""
+    from spdnn_compiler.runtime.infer.hub import gray_of
+
+    rgb = np.zeros((6, 8, 3), np.float64)
+    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 0.2, 0.6, 1.0
+    gray = gray_of(rgb)
+    assert gray.dtype == np.float32 and gray.shape == (6, 8)
+    assert np.allclose(gray, 0.299 * 0.2 + 0.587 * 0.6 + 0.114 * 1.0, atol=1e-6)
+    assert np.allclose(gray_of(np.full((6, 8), 0.25)), 0.25)

@@ -58,6 +58,8 @@ def gray_of(image: Any) -> np.ndarray:
     if isinstance(image, (str, Path)):
         return read_image(Path(image))
     array = np.asarray(image)  # a PIL image too (uint8 or uint16 pixels)
+    if array.dtype.kind == "f":  # cvtColor takes float32 only, never float64
+        array = array.astype(np.float32)
     if array.ndim == 3 and array.shape[2] in (3, 4):
         import cv2
 
