@@ -184,7 +184,8 @@ def test_a_resume_on_other_data_of_the_same_path_or_changed_data_is_refused(
     assert f"it started on {first / 'data'}; its files differ" in out  # both named
     monkeypatch.chdir(first)
     code, out = _run(*train, "--resume")
-    assert code == 0 and "trained 1 epochs already" in out, out
+    assert code == 0 and "trained 1 epoch already" in out, out
+    assert "--init " in out and "the cosine schedule is fixed" in out  # the default recipe
     # the study: an interrupted run (last.pt, no eval.json) on other data is a changed run
     ckpt = checkpoint.load(run / "last.pt")
     job = _job(second / "data", tmp_path / "O", [])

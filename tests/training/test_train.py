@@ -148,7 +148,7 @@ def test_larger_epochs_extends_a_finished_run(
     out = tmp_path / "short"
     _train(tiny_spec, train_data, out, "--epochs", "1")
     again = _train(tiny_spec, train_data, out, "--epochs", "1", "--resume")
-    assert "has trained 1 epochs already" in again.stdout
+    assert "has trained 1 epoch already; pass a larger --epochs" in again.stdout  # paper: constant
     _train(tiny_spec, train_data, out, "--epochs", "2", "--resume")
     assert _same(_weights(out), _weights(run2))
 

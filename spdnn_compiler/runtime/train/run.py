@@ -32,7 +32,7 @@ from ..data.fingerprint import check_data, record_data
 from ..lock import folder_lock
 from ..model import checkpoint
 from ..model.build import parameter_count
-from ..model.config import TrainConfig
+from ..model.config import Schedule, TrainConfig
 from ..model.plan import ModelPlan, resolve
 from ..model.records import EpochRow, RunRecord, RunStatus
 from .distributed import Dist, setup, teardown
@@ -335,13 +335,19 @@ def done_line(trainer: Trainer) -> str:
 
 
 def _finished_line(trainer: Trainer) -> str:
-    run = printable(str(trainer.run))
-    if trainer.converged and trainer.settings.patience:
-        return (
-            f"{run} converged after {trainer.epoch} epochs already (early stop); "
-            "pass --patience 0 and a larger --epochs to train on"
+    run, epochs = printable(str(trainer.run)), trainer.epoch
+    counted = f"{epochs} epoch{'s' if epochs != 1 else ''}"
+    if trainer.settings.schedule in (Schedule.CONSTANT, Schedule.PLATEAU):
+        more = "pass --patience 0 and a larger --epochs to train on"
+        extend = "pass a larger --epochs to extend it"
+    else:  # the cosine and one-cycle schedules are fixed by the run's length
+        more = extend = (
+            f"train on from it in a new run: --init {run}/best.pt --out NEW_RUN --epochs N "
+            f"(the {trainer.settings.schedule.value} schedule is fixed by the run's length)"
         )
-    return f"{run} has trained {trainer.epoch} epochs already; pass a larger --epochs to extend it"
+    if trainer.converged and trainer.settings.patience:
+        return f"{run} converged after {counted} already (early stop); {more}"
+    return f"{run} has trained {counted} already; {extend}"
 
 
 def _start_line(trainer: Trainer, resume: bool) -> str:
