@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 import math
+import re
 import types
 from collections.abc import Callable
 from typing import Annotated, Any, Union, get_args, get_origin
@@ -20,7 +21,7 @@ import click
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from ..errors import printable
+from ..errors import ModelError, printable
 from .model.config import RECIPES, Device, Recipe
 
 F = Callable[..., Any]
@@ -32,6 +33,38 @@ def echo(text: str) -> None:
     from tqdm import tqdm
 
     tqdm.write("\n".join(printable(line) for line in text.split("\n")))
+
+
+MAX_MEMBERS = 64  # members of one process (each holds a model, its optimizer and gradients)
+MAX_SEED = 2**31 - 1
+_PART = re.compile(r"\s*(\d{1,10})\s*(?:-\s*(\d{1,10})\s*)?")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,7"`` or ``"0-3,8"`` as the seeds in the order given, each once."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        match = _PART.fullmatch(part)
+        if match is None:
+            raise ModelError(
+                f"--seeds {printable(text[:60])!s}: {printable(part[:30])!r} is not a seed or a "
+                "range of seeds",
+                hint="write e.g. --seeds 0-9 or --seeds 0,3,7",
+            )
+        first = int(match.group(1))
+        last = int(match.group(2)) if match.group(2) is not None else first
+        if last < first or last > MAX_SEED:
+            raise ModelError(
+                f"--seeds: {first}-{last} is not a range of seeds from 0 to {MAX_SEED}",
+                hint="write the smaller seed first, e.g. --seeds 0-9",
+            )
+        if last - first + 1 + len(seeds) > MAX_MEMBERS:
+            raise ModelError(
+                f"--seeds asks for more than {MAX_MEMBERS} models in one process",
+                hint="split the seeds over several commands (each its own --out)",
+            )
+        seeds += [s for s in range(first, last + 1) if s not in seeds]
+    return seeds
 
 
 def set_threads(threads: int | None) -> None:

@@ -15,7 +15,7 @@ import torch
 from conftest import spdnnc
 
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime.train.seeds import MAX_MEMBERS, parse_seeds
+from spdnn_compiler.runtime.options import MAX_MEMBERS, parse_seeds
 
 # The paper recipe's dense layer has dropout, so a member that drew from another's RNG stream
 # would differ from its solo run after the first step.

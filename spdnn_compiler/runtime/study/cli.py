@@ -9,21 +9,22 @@ from pathlib import Path
 import click
 
 from ...clitools import reports_errors
-from ..options import device_option, echo, set_threads, threads_option
+from ...errors import ModelError
+from ..options import device_option, echo, parse_seeds, set_threads, threads_option
 from .studyfile import CLUSTER_PATTERN
 
 
 def _seeds(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[int, ...] | None:
-    """``--seeds 0,1,2``."""
+    """``--seeds 0,1,2`` or ``0-9``, as ``spdnnc train --seeds`` reads them; at most 16."""
     if value is None:
         return None
     try:
-        seeds = tuple(int(v) for v in value.split(","))
-    except ValueError:
-        raise click.BadParameter("expected seeds such as 0,1,2", ctx, param) from None
-    if not 1 <= len(seeds) <= 16 or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise click.BadParameter("1 to 16 distinct seeds >= 0", ctx, param)
-    return seeds
+        seeds = parse_seeds(value)
+    except ModelError as exc:
+        raise click.BadParameter(f"{exc.message} ({exc.hint})", ctx, param) from None
+    if len(seeds) > 16:
+        raise click.BadParameter("a study takes at most 16 seeds", ctx, param)
+    return tuple(seeds)
 
 
 def _cluster(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
@@ -53,7 +54,7 @@ def experiment_group() -> None:
     help="Study folder: runs/, examples/, results.json, tables.txt.",
 )
 @click.option("--epochs", type=click.IntRange(1, 100_000), help="Override the study's epochs.")
-@click.option("--seeds", callback=_seeds, help="Override the study's seeds, e.g. 0,1,2.")
+@click.option("--seeds", callback=_seeds, help="Override the study's seeds, e.g. 0,1,2 or 0-9.")
 @click.option("--limit", type=click.IntRange(1), help="Use only the first N training samples.")
 @click.option(
     "--ablation",

@@ -14,7 +14,7 @@ import click
 
 from ...clitools import reports_errors
 from ..model.config import TrainConfig
-from ..options import echo, given, set_threads, settings_options
+from ..options import echo, given, parse_seeds, set_threads, settings_options
 
 # The run's own settings (the study's per-run ones and the optimisation recipe).
 TRAIN_FIELDS = [
@@ -83,7 +83,7 @@ def train_command(
     """
     from . import interrupt
     from .run import train_run
-    from .seeds import check_out, parse_seeds, train_seeds
+    from .seeds import check_out, train_seeds
 
     cfg = _config(config_file, {"data": data, "out": out, "model": list(model) or None, **settings})
     out = cfg.out

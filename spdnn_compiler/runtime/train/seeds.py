@@ -20,7 +20,6 @@ not finished its first epoch starts again).
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
@@ -28,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ...errors import Location, ModelError, printable
+from ...errors import Location, ModelError
 from ..model import checkpoint
 from ..model.config import TrainConfig
 from ..model.plan import ModelPlan
@@ -37,37 +36,6 @@ from .distributed import Dist, setup, teardown
 from .logs import StepLog
 from .run import Echo, done_line, open_run, run_epoch
 from .trainer import Trainer
-
-MAX_MEMBERS = 64  # members of one process (each holds a model, its optimizer and gradients)
-MAX_SEED = 2**31 - 1
-_PART = re.compile(r"\s*(\d{1,10})\s*(?:-\s*(\d{1,10})\s*)?")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"0,3,7"`` or ``"0-3,8"`` as the seeds in the order given, each once."""
-    seeds: list[int] = []
-    for part in text.split(","):
-        match = _PART.fullmatch(part)
-        if match is None:
-            raise ModelError(
-                f"--seeds {printable(text[:60])!s}: {printable(part[:30])!r} is not a seed or a "
-                "range of seeds",
-                hint="write e.g. --seeds 0-9 or --seeds 0,3,7",
-            )
-        first = int(match.group(1))
-        last = int(match.group(2)) if match.group(2) is not None else first
-        if last < first or last > MAX_SEED:
-            raise ModelError(
-                f"--seeds: {first}-{last} is not a range of seeds from 0 to {MAX_SEED}",
-                hint="write the smaller seed first, e.g. --seeds 0-9",
-            )
-        if last - first + 1 + len(seeds) > MAX_MEMBERS:
-            raise ModelError(
-                f"--seeds asks for more than {MAX_MEMBERS} models in one process",
-                hint="split the seeds over several commands (each its own --out)",
-            )
-        seeds += [s for s in range(first, last + 1) if s not in seeds]
-    return seeds
 
 
 def member_config(cfg: TrainConfig, seed: int) -> TrainConfig:
