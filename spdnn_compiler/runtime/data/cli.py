@@ -180,7 +180,8 @@ def lidar_command(root: Path, out: Path, jobs: int | None) -> None:
     from .lidar import write_ground_truth
 
     frames, pixels = write_ground_truth(root, out, _jobs(jobs), desc="lidar")
-    click.echo(f"{out}: {frames} depth maps written, {pixels / frames:.0f} points per map")
+    each = pixels / frames
+    click.echo(f"{out}: {frames} depth maps written, {each:.0f} pixels with a point each")
 
 
 @data_group.command("targets")

@@ -128,6 +128,8 @@ def bench_command(model: tuple[str, ...], **opts: Any) -> None:
     from .benchinfo import format_table
     from .engines import pick
 
+    if opts["train_models"] > 1 and not opts["train"]:
+        raise click.UsageError("--seeds K times K models' training steps: give --train too")
     if pick_device(opts["device"]).type != "cpu":
         raise click.UsageError(
             "bench times the CPU engines against the CPU's matmul rate; use --device cpu"
