@@ -101,14 +101,17 @@ layers: [3C, 3C4P, 3000F, 192F, 3C4P]
 def test_a_checkpoint_smaller_than_its_spec_is_refused_before_building(
     tiny_run: Path, tmp_path: Path
 ) -> None:
-    """A small checkpoint whose (forged, hash-consistent) spec asks for ~0.6 M parameters is
-    refused by comparing what it holds with the spec's parameter count, before the model is
-    built; the message says so, with no traceback."""
+    """A small checkpoint whose (forged, hash-consistent) spec asks for more parameters than
+    it holds, and more than CHEAP_PARAMS (lowered to 1,000 here), is refused by comparing what
+    it holds with the spec's parameter count before the model is built."""
     import torch
 
     from spdnn_compiler.runtime.model.plan import plan_from_spec_yaml
 
     ckpt = torch.load(tiny_run / "last.pt", weights_only=True)
+    from spdnn_compiler.runtime.model import load
+
+    assert load.CHEAP_PARAMS == 50_000_000
     plan = plan_from_spec_yaml(BIG_SPEC, "forged")
     ckpt["spec_yaml"], ckpt["source_sha256"] = BIG_SPEC, plan.source_sha256
     forged = tmp_path / "forged.pt"
@@ -117,6 +120,7 @@ def test_a_checkpoint_smaller_than_its_spec_is_refused_before_building(
         "import spdnn_compiler.runtime.model.load as load\n"
         "def refuse(*a, **k):\n    raise SystemExit('INSTANTIATED')\n"
         "load.instantiate = refuse\n"
+        "load.CHEAP_PARAMS = 1000\n"
         "from spdnn_compiler.errors import SpdnnError\n"
         f"try:\n    load.load_for_inference([{str(forged)!r}])\n"
         "except SpdnnError as e:\n    print('refused:', e)\n"

@@ -41,15 +41,19 @@ def plan_from_checkpoint(ckpt: Checkpoint, where: str, model_file: str | None) -
     return plan
 
 
+CHEAP_PARAMS = 50_000_000  # 200 MB of float32 weights: built in well under a second
+
+
 def check_stored(ckpt: Checkpoint, plan: ModelPlan, where: str) -> None:
     """Refuse, before the model is built, a checkpoint holding fewer values than its spec has
-    parameters: it cannot be the spec's trained weights (damaged or forged), and building the
-    spec would allocate its whole size first."""
+    parameters when the spec is large (over :data:`CHEAP_PARAMS`): it cannot be the spec's
+    trained weights (damaged or forged), and building the spec would allocate its whole size
+    first. A smaller model is built, and loading its weights names the tensor that differs."""
     if plan.graph is None:  # a hand-written model: its size is known only once built
         return
     wanted = graph_cost(plan.graph).params
     held = sum(t.numel() for t in ckpt.model.values())
-    if wanted > held:
+    if wanted > max(held, CHEAP_PARAMS):
         raise ModelError(
             f"the checkpoint holds {held:,} weight values, but the spec it carries has "
             f"{wanted:,} parameters",
