@@ -250,6 +250,35 @@ def test_reanalyse_rewrites_a_version_2_study(tmp_path: Path) -> None:
     assert "Holm p" in (root / "tables.txt").read_text()
 
 
+def test_reanalyse_waits_for_no_running_study(tmp_path: Path) -> None:
+    """analyse takes the study folder's lock: beside a running experiment run (another process
+    holding it) it is refused and results.json is left as it was."""
+    import subprocess
+    import sys
+
+    from spdnn_compiler.errors import SpdnnError
+
+    root = tmp_path / "study"
+    _eight_images(root)
+    before = (root / "results.json").read_bytes()
+    code = (
+        "import sys, time\n"
+        "from spdnn_compiler.runtime.lock import folder_lock\n"
+        f"with folder_lock({str(root)!r}, 'study folder'):\n"
+        "    print('held', flush=True)\n    time.sleep(60)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(SpdnnError) as caught:
+            reanalyse(root, "experiments/paper.yaml")
+        assert "study folder" in str(caught.value)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert (root / "results.json").read_bytes() == before
+
+
 def test_analyse_command_reports_errors_at_their_file(tmp_path: Path) -> None:
     """spdnnc experiment analyse on a folder without results.json, or with a study file that
     lists a claim twice: exit status 2 with the file named, nothing written."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...fileio import write_atomic
+from ..lock import folder_lock
 from .claims import study_claims
 from .results import RESULTS, VERSION, StudyResults
 from .resultsfile import read_results
@@ -33,11 +34,13 @@ def reanalyse(study_dir: str | Path, study_file: str | Path | None = None) -> St
     """The study's claims decided again (:func:`.claims.study_claims`); writes results.json (in
     this spdnnc's format version) and tables.txt, atomically, and returns the results."""
     folder = Path(study_dir)
-    results = read_results(folder)
-    claims = study_claims(results, study_family(study_file, results))
-    updated = StudyResults.model_validate(
-        {**results.model_dump(), "claims": [c.model_dump() for c in claims], "version": VERSION}
-    )
-    write_atomic(folder / RESULTS, updated.to_json())
-    write_atomic(folder / TABLES, render_tables(updated))
+    results = read_results(folder)  # before the lock: a missing study is not created
+    with folder_lock(folder, "study folder"):  # never beside a running experiment run
+        results = read_results(folder)
+        claims = study_claims(results, study_family(study_file, results))
+        updated = StudyResults.model_validate(
+            {**results.model_dump(), "claims": [c.model_dump() for c in claims], "version": VERSION}
+        )
+        write_atomic(folder / RESULTS, updated.to_json())
+        write_atomic(folder / TABLES, render_tables(updated))
     return updated
