@@ -287,6 +287,10 @@ def test_a_bad_address_is_refused(tmp_path: Path) -> None:
     ), result.output
     result = _cli(_study(tmp_path / "c"), tmp_path, "--cluster", "local:0")
     assert result.exit_code == 2 and "expected local:N with N from 1 to 256" in result.output
+    start = time.perf_counter()  # no port: refused at once, not after Dask's 40 s close
+    result = _cli(_study(tmp_path / "d"), tmp_path, "--cluster", "bogus")
+    assert result.exit_code == 2 and "'bogus' is not a scheduler address" in result.output
+    assert time.perf_counter() - start < 15 and "Traceback" not in result.output
 
 
 @pytest.fixture

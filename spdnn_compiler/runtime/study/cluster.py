@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import re
 import secrets
 import signal
 import socket
@@ -51,6 +52,7 @@ from .studyfile import RunSpec
 if TYPE_CHECKING:
     from distributed import Client, Future
 
+ADDRESS = r"(?:[a-z][a-z0-9+]*://)?[^\s:/]+:[0-9]{1,5}"  # [scheme://]HOST:PORT
 NONE = "none"  # --cluster none: train here, whatever the study file says
 LOCAL = "local"  # --cluster local[:N]: N worker processes on this machine (LocalCluster)
 CONNECT_TIMEOUT_S = 20.0  # to reach the scheduler, and for its first worker to be there
@@ -274,6 +276,11 @@ def connected(address: str, timeout: float | None = None) -> Iterator[Client]:
         with _local(count) as client:
             yield client
         return
+    if not re.fullmatch(ADDRESS, address):  # Dask would fail late and hang in its __del__
+        raise ToolError(
+            f"--cluster {address[:200]!r} is not a scheduler address",
+            hint="give tcp://HOST:PORT (dask scheduler prints it), local:N or none",
+        )
     try:
         client = Client(address, timeout=timeout, set_as_default=False)
     except Exception as exc:  # a refused, unroutable or foreign peer: Dask's errors vary
