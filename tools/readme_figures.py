@@ -79,6 +79,48 @@ def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool
     return "\n".join(lines) + "\n"
 
 
+def train_ledger(path: str = "results/bench/train_ledger-avx2.json") -> str:
+    """The throughput ledger of benchmarks/train_speed.py: per path, per model and in all."""
+    record = _load(path)
+    if record is None:
+        return "(not measured yet: run benchmarks/train_speed.py --json " + path + ")\n"
+    paths = record["paths"]
+    base = paths["before"]["model_samples_per_s"]
+    lines = [
+        f"{record['cpu']}; {record['threads']} threads, batch {record['batch_size']}, "
+        f"{record['limit']} training samples an epoch, best of {record['rounds']} rounds; matmul "
+        f"best {max(record['matmul_gflops']):.0f} GFLOP/s; load average "
+        f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
+        f"(`{record['command']}`)",
+        "",
+        "| path | models | per model (samples/s) | in all | GFLOP/s | of matmul | × before |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, row in paths.items():
+        lines.append(
+            f"| {name} | {row['models']:.0f} | {row['samples_per_s_per_model']:.1f} | "
+            f"{row['model_samples_per_s']:.1f} | {row['gflops']:.1f} | "
+            f"{row['fraction_of_matmul']:.2f} | {row['model_samples_per_s'] / base:.2f} |"
+        )
+    return "\n".join(lines + _ledger_goals(paths, base)) + "\n"
+
+
+def _ledger_goals(paths: dict[str, Any], base: float) -> list[str]:
+    """The fp32 goals of the multi-seed issue, judged from the ledger's own rows."""
+    step, epoch = paths.get("step fp32"), paths.get("fp32")
+    four = paths.get("fp32 seeds 4")
+    if step is None or epoch is None or four is None:
+        return []
+    other = 1 - epoch["model_samples_per_s"] / step["model_samples_per_s"]
+    return [
+        "",
+        f"fp32 goals: the step at {step['fraction_of_matmul']:.2f} of the matmul rate (goal 0.4), "
+        f"the epoch's non-step work {other:.0%} of it (goal below 20 %), `--seeds` K = 4 at "
+        f"{four['model_samples_per_s'] / base:.2f}× the plain loop's model-samples/s (goal 2× "
+        "on an fp32-only CPU).",
+    ]
+
+
 def weights() -> str:
     records = [json.loads(p.read_text()) for p in sorted((ROOT / "weights").glob("*.json"))]
     if not records:
@@ -330,6 +372,7 @@ RENDER: dict[str, Callable[[], str]] = {
     "losses": lambda: sweep("results/sweep/losses.json"),
     "train-speed": train_speed,
     "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
+    "train-ledger": train_ledger,
     "weights": weights,
     "bench": bench,
     "paper": paper,
