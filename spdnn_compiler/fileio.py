@@ -16,6 +16,7 @@ loop is refused.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -38,6 +39,18 @@ def special_kind(mode: int) -> str:
              (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
              (stat.S_ISBLK, "a block device"))  # fmt: skip
     return next((word for test, word in kinds if test(mode)), "not a regular file")
+
+
+def not_a_folder(path: Path, exc: OSError) -> str:
+    """Why ``path`` cannot be made a folder: what is there already (a file, a device, a link
+    loop), or the system's reason."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as again:
+        return "a symlink loop" if again.errno == errno.ELOOP else (exc.strerror or str(exc))
+    if stat.S_ISDIR(mode):
+        return exc.strerror or str(exc)
+    return "it is a file" if stat.S_ISREG(mode) else f"it is {special_kind(mode)}"
 
 
 def read_bounded(

@@ -17,14 +17,13 @@ import errno
 import fcntl
 import json
 import os
-import stat
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import Location, OutputError, clip
-from ..fileio import special_kind
+from ..fileio import not_a_folder
 
 LOCK_NAME = ".spdnnc.lock"
 MAX_HOLDER_BYTES = 4096
@@ -54,17 +53,6 @@ def holder(folder: Path) -> tuple[int | None, str]:
         return int(body["pid"]), str(body["command"])
     except (ValueError, KeyError, TypeError):
         return None, ""
-
-
-def _why(root: Path, exc: OSError) -> str:
-    """Why ``root`` cannot be a folder: what is there already, or the system's reason."""
-    try:
-        mode = os.stat(root).st_mode
-    except OSError as again:
-        return "a symlink loop" if again.errno == errno.ELOOP else (exc.strerror or str(exc))
-    if stat.S_ISDIR(mode):
-        return exc.strerror or str(exc)
-    return "it is a file" if stat.S_ISREG(mode) else f"it is {special_kind(mode)}"
 
 
 def _open(path: Path) -> int:
@@ -133,7 +121,7 @@ def folder_lock(folder: str | Path, what: str = "folder") -> Iterator[Path]:
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        why = _why(root, exc)
+        why = not_a_folder(root, exc)
         raise OutputError(f"cannot create the {what}: {why}", Location(str(root))) from None
     fd = _acquire(root, what)
     try:

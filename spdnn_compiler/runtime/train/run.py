@@ -10,9 +10,6 @@ when the run started; a resume on other data is refused).
 
 from __future__ import annotations
 
-import errno
-import os
-import stat
 import sys
 import time
 from collections.abc import Callable
@@ -24,9 +21,9 @@ import torch
 
 from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import (
+    not_a_folder,
     output_target,
     refuse_aliases,
-    special_kind,
 )
 from ..data.fingerprint import check_data, record_data
 from ..lock import folder_lock
@@ -238,21 +235,9 @@ def prepare_folder(run: Path, resume: bool, echo: Echo) -> bool:
         run.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ModelError(
-            f"cannot create the run folder: {_why(run, exc)}", Location(str(run))
+            f"cannot create the run folder: {not_a_folder(run, exc)}", Location(str(run))
         ) from None
     return resume
-
-
-def _why(run: Path, exc: OSError) -> str:
-    """Why ``run`` cannot be a folder: what is there already (a device, a link loop), or the
-    system's reason."""
-    try:
-        mode = os.stat(run).st_mode
-    except OSError as again:
-        return "a symlink loop" if again.errno == errno.ELOOP else (exc.strerror or str(exc))
-    if stat.S_ISDIR(mode):
-        return exc.strerror or str(exc)
-    return "it is a file" if stat.S_ISREG(mode) else f"it is {special_kind(mode)}"
 
 
 def plan_model(cfg: TrainConfig, input_channels: int | None) -> ModelPlan:
