@@ -160,8 +160,8 @@ def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
     if old is None:
         return
     if old.get("data") == "(unchanged)":  # an interrupted run: the data it started on
-        started = recorded(folder)
-        same = started is None or started == data_fingerprint(job.data)
+        started = recorded(folder)  # the segmenter's data is not job.data: compare the stamp's
+        same = started is None or started == stamp["data"]
         old = {**old, "data": stamp["data"] if same else "(changed while interrupted)"}
     changes = stamp_changes(old, stamp)
     if not changes:
