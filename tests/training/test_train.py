@@ -195,11 +195,13 @@ def test_ctrl_c_keeps_the_checkpoint_and_says_how_to_resume(
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.monotonic() + 120
-    while not (out / "last.pt").exists() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 300  # a loaded CI machine: the first epoch may take minutes
+    while not (out / "last.pt").exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.01)
+    started = (out / "last.pt").exists()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert started, f"no epoch finished in 300 s: {err[-2000:]}"
+    assert proc.returncode == 130, (proc.returncode, err[-2000:])
     assert "last.pt is intact" in err and "--resume" in err and "Traceback" not in err
     assert torch.load(out / "last.pt", weights_only=True)["epoch"] >= 1
