@@ -29,12 +29,14 @@ TRAIN_FIELDS = [
 @click.option(
     "--data",
     type=click.Path(file_okay=False),
-    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.  [required]",
+    help="Data folder (spdnnc data synth, or a KITTI stereo folder) with targets.  "
+    "[required unless --config gives data:]",
 )
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
-    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.  [required]",
+    help="Run folder: config.json, log.csv, loss.png, last.pt, best.pt.  "
+    "[required unless --config gives out:]",
 )
 @click.option(
     "--config",
@@ -79,7 +81,8 @@ def train_command(
     schedule with warm-up, photometric augmentation, the mse+rel+ssim loss, early stopping) is
     documented in docs/training.md; --recipe paper is the paper's SGD with Nesterov momentum at
     a constant lr and the MSE loss. Validation on the 'val' split every epoch. Ctrl-C or a
-    crash keeps RUN/last.pt; continue with --resume.
+    crash keeps RUN/last.pt; continue with --resume. MODEL, --data and --out (and any setting)
+    may come from --config FILE instead.
     """
     from . import interrupt
     from .run import train_run
