@@ -40,27 +40,28 @@ MAX_SEED = 2**31 - 1
 _PART = re.compile(r"\s*(\d{1,10})\s*(?:-\s*(\d{1,10})\s*)?")
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"0,3,7"`` or ``"0-3,8"`` as the seeds in the order given, each once."""
+def parse_seeds(text: str, name: str = "--seeds") -> list[int]:
+    """``"0-9"``, ``"0,3,7"`` or ``"0-3,8"`` as the seeds in the order given, each once; ``name``
+    is where the list was written (``--seeds``, or a train config's ``seeds:``)."""
     seeds: list[int] = []
     for part in text.split(","):
         match = _PART.fullmatch(part)
         if match is None:
             raise ModelError(
-                f"--seeds {printable(text[:60])!s}: {printable(part[:30])!r} is not a seed or a "
+                f"{name} {printable(text[:60])!s}: {printable(part[:30])!r} is not a seed or a "
                 "range of seeds",
-                hint="write e.g. --seeds 0-9 or --seeds 0,3,7",
+                hint=f"write e.g. {name} 0-9 or {name} 0,3,7",
             )
         first = int(match.group(1))
         last = int(match.group(2)) if match.group(2) is not None else first
         if last < first or last > MAX_SEED:
             raise ModelError(
-                f"--seeds: {first}-{last} is not a range of seeds from 0 to {MAX_SEED}",
-                hint="write the smaller seed first, e.g. --seeds 0-9",
+                f"{name.rstrip(':')}: {first}-{last} is not a range of seeds from 0 to {MAX_SEED}",
+                hint=f"write the smaller seed first, e.g. {name} 0-9",
             )
         if last - first + 1 + len(seeds) > MAX_MEMBERS:
             raise ModelError(
-                f"--seeds asks for more than {MAX_MEMBERS} models in one process",
+                f"{name} asks for more than {MAX_MEMBERS} models in one process",
                 hint="split the seeds over several commands (each its own --out)",
             )
         seeds += [s for s in range(first, last + 1) if s not in seeds]

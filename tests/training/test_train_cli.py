@@ -45,3 +45,76 @@ def test_a_config_file_without_them_names_the_missing_key(tmp_path: Path) -> Non
     file.write_text("model: m.yaml\nout: o\n", encoding="utf-8")
     code, text = _train("--config", str(file))
     assert code == 2 and "gives no 'data'" in text and "Traceback" not in text
+
+
+@pytest.fixture
+def calls(monkeypatch: pytest.MonkeyPatch) -> list[tuple[str, int, list[int] | None]]:
+    """Each train_run / train_seeds the command would start: (which, seed, seeds)."""
+    from spdnn_compiler.runtime.train import run, seeds
+
+    made: list[tuple[str, int, list[int] | None]] = []
+    monkeypatch.setattr(run, "train_run", lambda cfg, *_: made.append(("run", cfg.seed, None)))
+    monkeypatch.setattr(
+        seeds, "train_seeds", lambda cfg, members, *_: made.append(("seeds", cfg.seed, members))
+    )
+    return made
+
+
+def _config(tmp_path: Path, extra: str) -> str:
+    file = tmp_path / "run.yaml"
+    file.write_text(f"model: m.yaml\ndata: d\nout: {tmp_path / 'o'}\n{extra}", encoding="utf-8")
+    return str(file)
+
+
+@pytest.mark.parametrize(
+    ("extra", "args", "started"),
+    [
+        ("seeds: 0-2\n", (), ("seeds", 0, [0, 1, 2])),
+        ("seeds: '0,3,7'\n", (), ("seeds", 0, [0, 3, 7])),
+        ("seeds: [4, 1, 4]\n", (), ("seeds", 0, [4, 1])),
+        ("seeds: 5\n", (), ("seeds", 0, [5])),
+        ("seeds: 0-2\n", ("--seeds", "8,9"), ("seeds", 0, [8, 9])),  # the command line wins
+        ("seeds: 0-2\n", ("--seed", "3"), ("run", 3, None)),
+        ("seed: 3\n", ("--seeds", "1"), ("seeds", 3, [1])),  # each member's seed is its own
+        ("seed: 3\n", (), ("run", 3, None)),
+    ],
+)
+def test_seeds_in_the_config_file_work_as_the_option_does(
+    tmp_path: Path,
+    calls: list[tuple[str, int, list[int] | None]],
+    extra: str,
+    args: tuple[str, ...],
+    started: tuple[str, int, list[int] | None],
+) -> None:
+    code, text = _train("--config", _config(tmp_path, extra), *args)
+    assert code == 0, text
+    assert calls == [started]
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ("seed: 1\nseeds: 0-2\n", "give seed: or seeds:, not both"),
+        ("seeds: 3-1\n", "seeds: 3-1 is not a range of seeds"),
+        ("seeds: 0-64\n", "seeds: asks for more than 64 models"),
+        ("seeds: [0, -1]\n", "'-1' is not a seed"),
+        ("seeds: [0, x]\n", "seeds: is a list of seeds"),
+        ("seeds: []\n", "seeds: is a list of seeds"),
+        ("seeds: {a: 1}\n", "seeds: is a list of seeds"),
+    ],
+)
+def test_bad_seeds_in_the_config_file_are_reported_at_their_line(
+    tmp_path: Path, calls: list[tuple[str, int, list[int] | None]], extra: str, words: str
+) -> None:
+    file = _config(tmp_path, extra)
+    code, text = _train("--config", file)
+    line = 4 + extra.count("\n") - 1
+    assert code == 2 and f"{file}:{line}:" in text and words in text, text
+    assert calls == [] and "Traceback" not in text
+
+
+def test_seed_and_seeds_on_the_command_line_are_refused_before_the_file_is_read(
+    tmp_path: Path, calls: list[tuple[str, int, list[int] | None]]
+) -> None:
+    code, text = _train("--config", _config(tmp_path, ""), "--seed", "1", "--seeds", "0-2")
+    assert code == 2 and "give --seed or --seeds, not both" in text and calls == []

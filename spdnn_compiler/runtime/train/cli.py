@@ -42,7 +42,8 @@ TRAIN_FIELDS = [
     "--config",
     "config_file",
     type=click.Path(dir_okay=False),
-    help="A TrainConfig in YAML (data:, out:, model:, lr:, ...); the options given here win.",
+    help="A TrainConfig in YAML (data:, out:, model:, lr:, seeds:, ...); the options given "
+    "here win.",
 )
 @settings_options(TrainConfig, TRAIN_FIELDS)
 @click.option(
@@ -88,12 +89,13 @@ def train_command(
     from .run import train_run
     from .seeds import check_out, train_seeds
 
-    cfg = _config(config_file, {"data": data, "out": out, "model": list(model) or None, **settings})
-    out = cfg.out
     members = None if seeds is None else parse_seeds(seeds)
+    if members is not None and settings.get("seed") is not None:
+        raise click.UsageError("give --seed or --seeds, not both")
+    options = {"data": data, "out": out, "model": list(model) or None, **settings}
+    cfg, members = _config(config_file, options, members)
+    out = cfg.out
     if members is not None:
-        if settings.get("seed") is not None:
-            raise click.UsageError("give --seed or --seeds, not both")
         check_out(out)
     set_threads(cfg.threads)
     try:
@@ -118,19 +120,24 @@ def train_command(
         sys.exit(130)
 
 
-def _config(config_file: str | None, options: dict[str, Any]) -> TrainConfig:
-    """The run's config: the command line's options over ``--config``'s file, if any."""
-    from .configfile import config_with
+def _config(
+    config_file: str | None, options: dict[str, Any], members: list[int] | None
+) -> tuple[TrainConfig, list[int] | None]:
+    """The run's config and seeds: the command line's options over ``--config``'s file, if any
+    (the file's ``seeds:`` unless the command line gives --seed or --seeds)."""
+    from .configfile import run_with
 
     cli = given(options, ["data", "out", "model", *TRAIN_FIELDS])
     if config_file is not None:
-        return config_with(config_file, cli)
+        run = run_with(config_file, cli)
+        on_line = members is not None or "seed" in cli
+        return run.config, members if on_line else run.seeds
     for key, missing in (("data", "option '--data'"), ("out", "option '--out'")):
         if key not in cli:
             raise click.UsageError(f"Missing {missing} (or give --config FILE).")
     if "model" not in cli:
         raise click.UsageError("Missing argument 'MODEL...' (or give --config FILE).")
-    return TrainConfig.model_validate(cli)
+    return TrainConfig.model_validate(cli), members
 
 
 def _part(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> dict[str, str]:
