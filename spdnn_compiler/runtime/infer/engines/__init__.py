@@ -4,8 +4,11 @@ An :class:`Engine` maps a float32 batch (N,C,H,W) in [0, 1] to the model's outpu
 depth / 80 m, as a float32 numpy array. ``torch`` runs the model with batch norm folded into the
 convs, convs over a concatenation split into a sum of convs (:func:`rewrite`), in channels-last
 (on the CPU or a CUDA device); ``onnxruntime`` and ``openvino`` run that rewritten model
-exported to ONNX (CPU only). ``auto`` picks the fastest installed engine for the device and
-precision: the registry's order (OpenVINO, then ONNX Runtime, then torch; torch on CUDA).
+exported to ONNX (CPU only). ``auto`` (:func:`pick`) takes the first engine in the registry's
+order (OpenVINO, then ONNX Runtime, then torch) that is installed and runs the device and the
+precision: torch on CUDA, and OpenVINO or torch for bf16 (ONNX Runtime is fp32 only).
+``spdnnc predict`` runs a few images (at most 8, no video) on torch instead, whose start-up is
+the shortest (:func:`..sources.engine_for_work`).
 
 Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
 default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
