@@ -9,6 +9,8 @@ from pathlib import Path
 
 from helpers import ROOT
 
+from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+
 
 def _check(tool: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
@@ -49,15 +51,17 @@ def test_a_cards_goals_judge_the_single_and_the_flip_averaged_prediction() -> No
     card = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(card)
     single = {"psnr": 20.5, "ssim": 0.80, "a1": 0.74, "abs_rel": 0.16}
-    record = {"test": {"model": single, "Mean depth map": {"psnr": 17.0, "ssim": 0.76}}}
+    shipped = ShippedRecord.read(ROOT / "weights" / "paper-gray.json")
+    test = {"model": single, "Mean depth map": {"psnr": 17.0, "ssim": 0.76}}
+    record = shipped.model_copy(update={"test": test, "test_flip_average": None})
     assert card.goals(record)[2:] == [
         "| PSNR ≥ mean map + 3 dB | +3.500 | yes |",
         "| SSIM ≥ mean map + 0.05 | +0.040 | no |",
         "| δ<1.25 ≥ 0.75 | 0.740 | no |",
         "| Abs Rel ≤ 0.15 | 0.160 | no |",
     ]
-    record["test_flip_average"] = {"psnr": 20.9, "ssim": 0.82, "a1": 0.76, "abs_rel": 0.15}
-    lines = card.goals(record)
+    flip = {"psnr": 20.9, "ssim": 0.82, "a1": 0.76, "abs_rel": 0.15}
+    lines = card.goals(record.model_copy(update={"test_flip_average": flip}))
     assert lines[0] == "| goal | measured | met | flip-averaged | met |"
     assert lines[3] == "| SSIM ≥ mean map + 0.05 | +0.040 | no | +0.060 | yes |"
     assert lines[4] == "| δ<1.25 ≥ 0.75 | 0.740 | no | 0.760 | yes |"

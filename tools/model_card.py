@@ -6,10 +6,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
-from typing import Any
+
+from spdnn_compiler.runtime.data.inputs import Inputs
+from spdnn_compiler.runtime.model.shiprecord import Metrics, PhotoShortcut, ShippedRecord
 
 ROOT = Path(__file__).resolve().parents[1]
 HIGHER = {"psnr", "snr", "ssim", "uqi", "pcc", "a1", "a2", "a3"}
@@ -26,7 +27,7 @@ def _fmt(value: float | None) -> str:
     return "–" if value is None else f"{value:#.4g}"  # 22.60, not 22.6
 
 
-def table(rows: dict[str, dict[str, float | None]], keys: tuple[str, ...]) -> list[str]:
+def table(rows: dict[str, Metrics], keys: tuple[str, ...]) -> list[str]:
     """A Markdown table, the best value of each column in bold."""
     lines = ["| | " + " | ".join(LABEL[k] for k in keys) + " |", "|---" * (len(keys) + 1) + "|"]
     best = {}
@@ -44,9 +45,9 @@ def table(rows: dict[str, dict[str, float | None]], keys: tuple[str, ...]) -> li
     return lines
 
 
-def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
+def margins(r: ShippedRecord) -> list[str]:
     """The model against the strongest prior, metric by metric."""
-    model = test["model"]
+    model, test = r.model_test, r.baselines
     lines = ["| metric | model | strongest prior | margin |", "|---|---|---|---|"]
     wins = 0
     for k in PAPER + KITTI:
@@ -67,23 +68,27 @@ def margins(test: dict[str, dict[str, float | None]]) -> list[str]:
     return lines
 
 
-def goals(r: dict[str, Any]) -> list[str]:
+def goals(r: ShippedRecord) -> list[str]:
     """The shipped model's goals (issue: ≥ 3 dB and ≥ 0.05 SSIM over the mean map, ...), for the
     single prediction and, where the record has it, with eval --flip-average."""
-    mean_map = r["test"].get("Mean depth map", {})
+    mean_map = r.test.get("Mean depth map", {})
     checks = [
         ("PSNR ≥ mean map + 3 dB", "psnr", 3.0, True, "+"),
         ("SSIM ≥ mean map + 0.05", "ssim", 0.05, True, "+"),
         ("δ<1.25 ≥ 0.75", "a1", 0.75, True, ""),
         ("Abs Rel ≤ 0.15", "abs_rel", 0.15, False, ""),
     ]
-    runs = [r["test"]["model"]] + ([r["test_flip_average"]] if "test_flip_average" in r else [])
+    runs = [r.model_test] + ([r.test_flip_average] if r.test_flip_average is not None else [])
     head = " | measured | met" + " | flip-averaged | met" * (len(runs) - 1)
     lines = [f"| goal{head} |", "|---" + "|---|---" * len(runs) + "|"]
     for label, key, bound, higher, sign in checks:
         cells = []
         for m in runs:
-            value = m[key] - mean_map.get(key, 0.0) if sign else m[key]
+            got = m.get(key)
+            if got is None:
+                cells.append("– | no")
+                continue
+            value = got - (mean_map.get(key) or 0.0) if sign else got
             met = value >= bound if higher else value <= bound
             cells.append(f"{value:{sign}.3f} | {'yes' if met else 'no'}")
         lines.append(f"| {label} | {' | '.join(cells)} |")
@@ -98,21 +103,21 @@ def goals(r: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _fine_tuned(r: dict[str, Any]) -> list[str]:
+def _fine_tuned(r: ShippedRecord) -> list[str]:
     """The warm start of a fine-tuned model, or nothing."""
-    init = r.get("init")
-    if not init:
+    init = r.init
+    if init is None:
         return []
-    folder = str(Path(init["from"]).parent)
+    folder = str(Path(init.start).parent)
     return [
         "",
-        f"Fine-tuned: the run started from `{init['from']}` (its best epoch, {init['epochs']}, "
-        f"loss {init['loss']}; made by the `spdnnc train --out {folder}` below); the epochs and "
+        f"Fine-tuned: the run started from `{init.start}` (its best epoch, {init.epochs}, "
+        f"loss {init.loss}; made by the `spdnnc train --out {folder}` below); the epochs and "
         "minutes above are the fine-tuning run's alone.",
     ]
 
 
-def _photos(photos: dict[str, Any]) -> list[str]:
+def _photos(photos: dict[str, PhotoShortcut]) -> list[str]:
     """The brightness-shortcut table, or why there is none."""
     if not photos:
         return [
@@ -123,27 +128,27 @@ def _photos(photos: dict[str, Any]) -> list[str]:
         "| photo | outdoor | Pearson | partial given row |",
         "|---|---|---|---|",
         *[
-            f"| {k} | {'yes' if v['outdoor'] else 'no'} | {v['pearson']:+.2f} | "
-            f"{v['partial_given_row']:+.2f} |"
+            f"| {k} | {'yes' if v.outdoor else 'no'} | {v.pearson:+.2f} | "
+            f"{v.partial_given_row:+.2f} |"
             for k, v in photos.items()
         ],
     ]
 
 
-def _before(r: dict[str, Any]) -> list[str]:
+def _before(r: ShippedRecord) -> list[str]:
     """The model this one replaced, beside it: headline metrics and photometric invariance."""
-    old = r.get("previous")
-    if not old:
+    old = r.previous
+    if old is None:
         return []
-    now, was = r["test"]["model"], old["test"]
+    now, was = r.model_test, old.test
     keys = ("psnr", "ssim", "a1", "abs_rel", "rmse_m")
     lines = [
-        f"### Against the model it replaced (commit {old['commit'][:10]}, {old['epochs']} "
-        f"epochs, loss {old['loss']})",
+        f"### Against the model it replaced (commit {old.commit[:10]}, {old.epochs} "
+        f"epochs, loss {old.loss})",
         "| | " + " | ".join(LABEL[k] for k in keys) + " | photometric: worst change (dB) |",
         "|---" * (len(keys) + 2) + "|",
     ]
-    for name, m, photo in (("before", was, old["photometric"]), ("now", now, r["photometric"])):
+    for name, m, photo in (("before", was, old.photometric), ("now", now, r.photometric)):
         worst = min(v - photo["as is"] for v in photo.values())
         lines.append(
             f"| {name} | " + " | ".join(_fmt(m.get(k)) for k in keys) + f" | {worst:+.2f} |"
@@ -151,28 +156,28 @@ def _before(r: dict[str, Any]) -> list[str]:
     return [*lines, ""]
 
 
-def _head(r: dict[str, Any]) -> list[str]:
+def _head(r: ShippedRecord) -> list[str]:
     """The title, the one-line summary, the example and the data."""
-    d = r["data"]
-    seg = r["input"] == "gray+seg"
+    d = r.data
+    seg = r.input is Inputs.GRAY_SEG
     return [
-        f"# {r['name']}: the merged paper model, {r['input']} → {r['target']}",
+        f"# {r.name}: the merged paper model, {r.input} → {r.target}",
         "",
-        f"`spdnnc predict {r['name']} photo.jpg"
+        f"`spdnnc predict {r.name} photo.jpg"
         + (" --seg labels.png" if seg else "")
-        + f" -o out/` · {r['parameters']:,} parameters · "
-        f"trained {r['epochs']} epochs (best {r['best_epoch']}, converged: "
-        f"{'yes' if r['converged'] else 'no'}) in {r['train_seconds'] / 60:.0f} min on the CPU "
-        f"({r['precision']}) · commit {r['commit'][:10]}",
+        + f" -o out/` · {r.parameters:,} parameters · "
+        f"trained {r.epochs} epochs (best {r.best_epoch}, converged: "
+        f"{'yes' if r.converged else 'no'}) in {r.train_seconds / 60:.0f} min on the CPU "
+        f"({r.precision}) · commit {r.commit[:10]}",
         "",
-        "![input, prediction, truth](" + r["name"] + "-example.png)",
+        "![input, prediction, truth](" + r.name + "-example.png)",
         "",
         "## Data",
         f"Synthetic road scenes (`spdnnc data synth`, rendered at commit "
-        f"{r.get('data_commit', r['commit'])[:10]}): {d['train']} training, {d['val']} "
-        f"validation, {d['test']} test scenes. Depth-brightness correlation of the test split: "
-        f"Pearson {d['depth_brightness_pearson']:+.3f}, partial given the row "
-        f"{d['depth_brightness_partial_given_row']:+.3f}."
+        f"{(r.data_commit or r.commit)[:10]}): {d.train} training, {d.val} "
+        f"validation, {d.test} test scenes. Depth-brightness correlation of the test split: "
+        f"Pearson {d.depth_brightness_pearson:+.3f}, partial given the row "
+        f"{d.depth_brightness_partial_given_row:+.3f}."
         + (
             " The second input channel, in training and test alike, is the renderer's exact "
             "class-id map: an upper bound on what a segmenter's predicted labels give."
@@ -183,25 +188,26 @@ def _head(r: dict[str, Any]) -> list[str]:
     ]
 
 
-def card(r: dict[str, Any]) -> str:
-    d, rec = r["data"], r["recipe"]
-    photo = r["photometric"]
+def card(r: ShippedRecord) -> str:
+    """The model card's Markdown."""
+    d, rec = r.data, r.recipe
+    photo = r.photometric
     base = photo["as is"]
     lines = [
         *_head(r),
         "## Recipe",
-        f"{rec['optimizer']} lr {rec['lr']:g}, {rec['schedule']} schedule, warm-up "
-        f"{rec['warmup_epochs']:g} epoch, weight decay {rec['weight_decay']:g}, clip "
-        f"{rec['clip_grad']:g}, augment {rec['augment']}, batch {rec['batch_size']}, "
-        f"patience {rec['patience']}, loss {rec.get('loss') or 'mse'}.",
+        f"{rec.optimizer} lr {rec.lr:g}, {rec.schedule} schedule, warm-up "
+        f"{rec.warmup_epochs:g} epoch, weight decay {rec.weight_decay:g}, clip "
+        f"{rec.clip_grad:g}, augment {rec.augment}, batch {rec.batch_size}, "
+        f"patience {rec.patience}, loss {rec.loss}.",
         *_fine_tuned(r),
         "",
         "## Test metrics (exact truth), against every baseline",
-        *table(r["test"], PAPER),
+        *table(r.test, PAPER),
         "",
-        *table(r["test"], KITTI),
+        *table(r.test, KITTI),
         "",
-        *margins(r["test"]),
+        *margins(r),
         "",
         "### Goals",
         *goals(r),
@@ -216,14 +222,14 @@ def card(r: dict[str, Any]) -> str:
         "Predicted depth against image brightness: Pearson, and partial correlation given the "
         "image row (a model reading geometry keeps the partial near 0).",
         "",
-        *_photos(r["photos"]),
+        *_photos(r.photos),
         "",
         "## How it was made",
         "```",
-        *r["commands"],
-        f"python tools/ship.py {r['name']} --run {rec['out']} --data {d['folder']}",
+        *r.commands,
+        f"python tools/ship.py {r.name} --run {rec.out} --data {d.folder}",
         "```",
-        f"Check set: {r['check']['count']} scenes of seed {r['check']['seed']}; "
+        f"Check set: {r.check.count} scenes of seed {r.check.seed}; "
         "tests/training/test_shipped.py renders them again and compares the metrics.",
     ]
     return "\n".join(lines) + "\n"
@@ -235,13 +241,13 @@ def main() -> int:
             path.name
             for path in sorted((ROOT / "weights").glob("*.json"))
             if not path.with_suffix(".md").is_file()
-            or path.with_suffix(".md").read_text() != card(json.loads(path.read_text()))
+            or path.with_suffix(".md").read_text() != card(ShippedRecord.read(path))
         ]
         for name in stale:
             print(f"weights/{name}: its card is stale; run tools/model_card.py {name[:-5]}")
         return 1 if stale else 0
     for name in sys.argv[1:]:
-        record = json.loads((ROOT / "weights" / f"{name}.json").read_text())
+        record = ShippedRecord.read(ROOT / "weights" / f"{name}.json")
         (ROOT / "weights" / f"{name}.md").write_text(card(record))
     return 0
 

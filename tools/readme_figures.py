@@ -19,6 +19,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = ("README.md", "docs/training.md", "docs/study.md")
 SECTION = re.compile(r"(<!-- figures:([a-z0-9\-]+) -->\n)(.*?)(<!-- /figures:\2 -->)", re.S)
@@ -66,13 +68,13 @@ def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool
     for name, rate in record["rates"].items():
         warm = (f" {warmups[name]:.0f} |" if name in warmups else " — |") if warmups else ""
         lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |{warm}")
-    shipped = _load("weights/paper-gray.json") if shipped_line else None
+    shipped = _shipped("paper-gray") if shipped_line else None
     if shipped is not None:
-        rate = shipped["epochs"] * shipped["data"]["train"] / shipped["train_seconds"]
+        rate = shipped.epochs * shipped.data.train / shipped.train_seconds
         lines += [
             "",
-            f"The shipped paper-gray run ({shipped['precision']}, batch "
-            f"{shipped['recipe']['batch_size']}, data loading included, on a machine "
+            f"The shipped paper-gray run ({shipped.precision}, batch "
+            f"{shipped.recipe.batch_size}, data loading included, on a machine "
             f"shared with other work) averaged {rate:.1f} samples/s over its epochs "
             "(`weights/paper-gray.json`).",
         ]
@@ -121,12 +123,18 @@ def _ledger_goals(paths: dict[str, Any], base: float) -> list[str]:
     ]
 
 
+def _shipped(name: str) -> ShippedRecord | None:
+    """A shipped model's record (weights/NAME.json), or None when there is none."""
+    file = ROOT / "weights" / f"{name}.json"
+    return ShippedRecord.read(file) if file.is_file() else None
+
+
 def weights() -> str:
-    records = [json.loads(p.read_text()) for p in sorted((ROOT / "weights").glob("*.json"))]
+    records = [ShippedRecord.read(p) for p in sorted((ROOT / "weights").glob("*.json"))]
     if not records:
         return "(no shipped model yet)\n"
-    rows = {f"**{r['name']}** ({r['input']} → {r['target']})": r["test"]["model"] for r in records}
-    baselines = {k: v for k, v in records[0]["test"].items() if k != "model"}
+    rows = {f"**{r.name}** ({r.input} → {r.target})": r.model_test for r in records}
+    baselines = records[0].baselines
     lines = [
         "| on the test split | PSNR (dB) | SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
         "|---|---|---|---|---|---|",

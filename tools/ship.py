@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import subprocess
 import sys
 import tempfile
@@ -42,11 +41,21 @@ from spdnn_compiler.runtime.model import checkpoint, safefile
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
 from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, TrainConfig
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
-from spdnn_compiler.runtime.model.records import RunRecord
+from spdnn_compiler.runtime.model.records import EpochRow, RunRecord
+from spdnn_compiler.runtime.model.shiprecord import (
+    CheckSet,
+    Metrics,
+    PhotoShortcut,
+    Previous,
+    ShippedData,
+    ShippedRecord,
+    WarmStart,
+)
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_COUNT, CHECK_SEED = 24, 99
+HISTORY = {"epoch", "train_loss", "val_loss", "val_psnr"}  # the record's columns of each epoch
 
 
 def check_set(folder: Path) -> Path:
@@ -74,7 +83,7 @@ def check_set(folder: Path) -> Path:
     return folder
 
 
-def check_metrics(loaded: Loaded, folder: Path) -> dict[str, Any]:
+def check_metrics(loaded: Loaded, folder: Path) -> dict[str, Metrics]:
     """The model's mean metrics on every split of the check set (exact truth)."""
     out = {}
     for split in ("train", "val", "test"):
@@ -109,11 +118,11 @@ def example(loaded: Loaded, data: str, out: Path) -> None:
     out.write_bytes(encode_png(np.concatenate(panels, axis=0)))
 
 
-def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
+def evaluate(loaded: Loaded, data: str) -> tuple[dict[str, Metrics], dict[str, Metrics], Metrics]:
     """Test metrics of the model and of every baseline, against exact and LIDAR-like truth, and
     the model's with eval --flip-average (exact truth)."""
-    test: dict[str, Any] = {}
-    lidar: dict[str, Any] = {}
+    test: dict[str, Metrics] = {}
+    lidar: dict[str, Metrics] = {}
     for truth, table in (("exact", test), ("lidar", lidar)):
         result = evaluate_model(
             loaded.model, data, inputs=loaded.inputs.value, size=loaded.size, truth=truth
@@ -126,64 +135,81 @@ def evaluate(loaded: Loaded, data: str) -> dict[str, Any]:
     for method in methods.values():
         test[method.label] = method.mean("exact")
         lidar[method.label] = method.mean("lidar")
-    return {"test": test, "test_lidar": lidar, "test_flip_average": flip.metrics}
+    return test, lidar, flip.metrics
 
 
-def record(name: str, run: Path, data: str, loaded: Loaded, ckpt: Any) -> dict[str, Any]:
-    """Everything the card says, as data."""
+def shortcut_data(loaded: Loaded, data: str) -> tuple[dict[str, float], dict[str, PhotoShortcut]]:
+    """Photometric invariance (test PSNR by input change) and the brightness shortcut on
+    photos (gray-input models only: photos carry no class-id map)."""
+    invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
+    gray = loaded.channels == 1
+    shortcut = brightness_shortcut(_predict(loaded), sample_photos()) if gray else {}
+    photos = {
+        k: PhotoShortcut(pearson=p, partial_given_row=q, outdoor=k in OUTDOOR)
+        for k, (p, q) in shortcut.items()
+    }
+    psnr = {k: v for k, m in invariance.items() if (v := m["psnr"]) is not None}
+    return psnr, photos
+
+
+def data_summary(data: str, size: Any) -> ShippedData:
+    """The data folder's split sizes and its depth-brightness correlation (test split)."""
+    from spdnn_compiler.runtime.data.dataset import DepthDataset
+    from spdnn_compiler.runtime.data.stats import depth_brightness_correlation
+
+    test = DepthDataset(data, "test", "gray", "post", size)
+    arrays = test.batch(range(len(test)))
+    pearson, partial = depth_brightness_correlation(
+        arrays["depth"][:, 0].numpy(), arrays["input"][:, 0].numpy(), arrays["valid"][:, 0].numpy()
+    )
+    return ShippedData(
+        folder=data,
+        train=len(test.source.names("train")),
+        val=len(test.source.names("val")),
+        test=len(test),
+        depth_brightness_pearson=pearson,
+        depth_brightness_partial_given_row=partial,
+    )
+
+
+def record(
+    name: str, run: Path, data: str, loaded: Loaded, ckpt: Any, previous: Previous | None
+) -> ShippedRecord:
+    """Everything the card says, as the typed record."""
     cfg = ckpt.config
     config = RunRecord.read(run)
     start = warm_start(config)  # the checkpoint --init named, read once
     last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
     rows = last.history
-    invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
-    # photos carry no class-id map: the shortcut is measured on gray-input models only
-    gray = loaded.channels == 1
-    shortcut = brightness_shortcut(_predict(loaded), sample_photos()) if gray else {}
-    from spdnn_compiler.runtime.data.dataset import DepthDataset
-    from spdnn_compiler.runtime.data.stats import depth_brightness_correlation
-
-    test = DepthDataset(data, "test", "gray", "post", loaded.size)
-    arrays = test.batch(range(len(test)))
-    data_corr = depth_brightness_correlation(
-        arrays["depth"][:, 0].numpy(), arrays["input"][:, 0].numpy(), arrays["valid"][:, 0].numpy()
-    )
+    photometric, photos = shortcut_data(loaded, data)
+    test, lidar, flip = evaluate(loaded, data)
     with tempfile.TemporaryDirectory() as tmp:
         check = check_metrics(loaded, check_set(Path(tmp) / "check"))
-    return {
-        "name": name,
-        "input": cfg.input.value,
-        "target": cfg.target.value,
-        "epochs": last.epoch,
-        "best_epoch": ckpt.best_epoch,
-        "converged": last.converged,
-        "train_seconds": sum(r.seconds for r in rows),
-        "parameters": ckpt.parameters,
-        "recipe": config.settings.model_dump(mode="json"),
-        "precision": config.precision_used.value,
-        "data": {
-            "folder": data,
-            "train": len(test.source.names("train")),
-            "val": len(test.source.names("val")),
-            "test": len(test),
-            "depth_brightness_pearson": data_corr[0],
-            "depth_brightness_partial_given_row": data_corr[1],
-        },
-        **evaluate(loaded, data),
-        "photometric": {k: v["psnr"] for k, v in invariance.items()},
-        "photos": {
-            k: {"pearson": p, "partial_given_row": q, "outdoor": k in OUTDOOR}
-            for k, (p, q) in shortcut.items()
-        },
-        "check": {"count": CHECK_COUNT, "seed": CHECK_SEED, "metrics": check},
-        "history": [
-            r.model_dump(include={"epoch", "train_loss", "val_loss", "val_psnr"}) for r in rows
-        ],
-        "commands": commands(config, data, start),
-        "init": _init_record(config, start),
-        "data_commit": _data_commit(data),
-        "commit": _head(),
-    }
+    return ShippedRecord(
+        name=name,
+        input=cfg.input,
+        target=cfg.target,
+        epochs=last.epoch,
+        best_epoch=ckpt.best_epoch,
+        converged=last.converged,
+        train_seconds=sum(r.seconds for r in rows),
+        parameters=ckpt.parameters,
+        recipe=config.settings.resolved(),
+        precision=config.precision_used,
+        data=data_summary(data, loaded.size),
+        test=test,
+        test_lidar=lidar,
+        test_flip_average=flip,
+        photometric=photometric,
+        photos=photos,
+        check=CheckSet(count=CHECK_COUNT, seed=CHECK_SEED, metrics=check),
+        history=[EpochRow.model_validate(r.model_dump(include=HISTORY)) for r in rows],
+        commands=commands(config, data, start),
+        init=_init_record(config, start),
+        data_commit=_data_commit(data),
+        commit=_head(),
+        previous=previous,
+    )
 
 
 MAX_STAGES = 8  # the --init chain followed back at most this far
@@ -231,27 +257,17 @@ def train_command(config: TrainConfig, data: str) -> str:
     )
 
 
-def _init_record(config: TrainConfig, start: Checkpoint | None) -> dict[str, Any] | None:
+def _init_record(config: TrainConfig, start: Checkpoint | None) -> WarmStart | None:
     """What a fine-tuned model started from: the run, its epochs and its loss."""
-    if start is None:
+    if start is None or config.init is None:
         return None
     loss = start.config.resolved().loss
-    return {"from": config.init, "epochs": start.epoch, "loss": loss.value if loss else "mse"}
+    return WarmStart(start=config.init, epochs=start.epoch, loss=loss.value)
 
 
-def _previous(path: Path) -> dict[str, Any] | None:
+def _previous(path: Path) -> Previous | None:
     """The headline figures of the model this one replaces (its record before shipping)."""
-    if not path.is_file():
-        return None
-    old = json.loads(path.read_text())
-    return {
-        "commit": old["commit"],
-        "epochs": old["epochs"],
-        "loss": old["recipe"].get("loss") or "mse",
-        "test": old["test"]["model"],
-        "photometric": old["photometric"],
-        "photos": old["photos"],
-    }
+    return ShippedRecord.read(path).replaced() if path.is_file() else None
 
 
 def _data_commit(data: str) -> str:
@@ -280,9 +296,9 @@ def main() -> None:
     target.parent.mkdir(exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
-    body = {**record(args.name, args.run, args.data, loaded, ckpt), "previous": previous}
+    body = record(args.name, args.run, args.data, loaded, ckpt, previous)
     example(loaded, args.data, target.with_name(f"{args.name}-example.png"))
-    target.with_suffix(".json").write_text(json.dumps(body, indent=1, sort_keys=True) + "\n")
+    target.with_suffix(".json").write_text(body.text())
     subprocess.run([sys.executable, str(ROOT / "tools/model_card.py"), args.name], check=True)
     print(f"wrote {target} and its record and card")
 

@@ -8,7 +8,6 @@ model's figures fails this test instead of silently breaking the weights.
 from __future__ import annotations
 
 import importlib.util
-import json
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,10 @@ import pytest
 from conftest import spdnnc
 from helpers import ROOT
 
+from spdnn_compiler.runtime.data.inputs import Inputs
 from spdnn_compiler.runtime.model.load import load_for_inference
 from spdnn_compiler.runtime.model.shipped import shipped_models
+from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
 
 WEIGHTS = sorted((ROOT / "weights").glob("*.pt"))
 
@@ -47,12 +48,12 @@ def check_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("path", WEIGHTS, ids=[p.stem for p in WEIGHTS])
 def test_a_shipped_model_reproduces_its_recorded_metrics(path: Path, check_data: Path) -> None:
-    record = json.loads(path.with_suffix(".json").read_text())
+    record = ShippedRecord.read(path.with_suffix(".json"))
     loaded = load_for_inference([path.stem])  # by name
     assert loaded.trained and loaded.checkpoint is not None
     assert loaded.checkpoint.optimizer is None
     now = _ship_tool().check_metrics(loaded, check_data)
-    for split, metrics in record["check"]["metrics"].items():
+    for split, metrics in record.check.metrics.items():
         for key, value in metrics.items():
             if value is None:
                 assert now[split][key] is None
@@ -63,7 +64,7 @@ def test_a_shipped_model_reproduces_its_recorded_metrics(path: Path, check_data:
 def test_predict_takes_a_shipped_model_by_name(tmp_path: Path) -> None:
     import cv2
 
-    gray = [p for p in WEIGHTS if json.loads(p.with_suffix(".json").read_text())["input"] == "gray"]
+    gray = [p for p in WEIGHTS if ShippedRecord.read(p.with_suffix(".json")).input is Inputs.GRAY]
     assert gray, "no shipped gray-input model"
     photo = tmp_path / "street.png"
     rows = np.linspace(40, 200, 120, dtype=np.float32)[:, None].repeat(200, axis=1)

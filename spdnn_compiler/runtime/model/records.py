@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from pydantic import (
     BaseModel,
@@ -19,11 +19,12 @@ from pydantic import (
 )
 
 from ...errors import Location, ModelError
-from ...fileio import read_bounded, write_atomic
+from ...fileio import parse_json, read_bounded, write_atomic
 from .config import Precision, TrainConfig
 
 Count = Annotated[int, Field(ge=0, le=10**12)]
 MAX_RECORD_BYTES = 10_000_000  # config.json carries the merged spec: a paper model's is ~10 kB
+T = TypeVar("T", bound=BaseModel)
 
 
 class EpochRow(BaseModel):
@@ -112,3 +113,28 @@ class RunRecord(TrainConfig):
             raise ModelError(
                 f"config.json: '{name[:80]}' is invalid: {first['msg']}", Location(str(path))
             ) from None
+
+
+def read_json(path: Path, what: str, limit: int) -> object:
+    """The JSON document ``path`` (``what``, in messages): read bounded (at most ``limit``
+    bytes) and parsed with the hostile-number guards of :func:`.parse_json` (a located
+    ModelError if not)."""
+    return parse_json(read_bounded(path, limit, what, ModelError), what, str(path), ModelError)
+
+
+def validate_record(model: type[T], data: object, path: Path, what: str) -> T:
+    """``data`` (read from ``path``) as ``model``; a located ModelError naming ``what`` and the
+    first bad key if not (``what: 'data.train' is invalid: ...``)."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        name = ".".join(str(p) for p in first["loc"]) or "the file"
+        raise ModelError(
+            f"{what}: '{name[:80]}' is invalid: {first['msg']}", Location(str(path))
+        ) from None
+
+
+def read_json_record(model: type[T], path: Path, what: str, limit: int) -> T:
+    """The JSON record ``path`` as ``model``: :func:`read_json`, then :func:`validate_record`."""
+    return validate_record(model, read_json(path, what, limit), path, what)

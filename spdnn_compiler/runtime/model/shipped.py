@@ -11,19 +11,19 @@ through :mod:`importlib.resources`; ``$SPDNNC_WEIGHTS`` names another folder.
 from __future__ import annotations
 
 import difflib
-import json
 import os
 import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
-from ...errors import Location, ModelError
-from ...fileio import read_bounded
+from pydantic import ValidationError
+
+from ...errors import ModelError
+from .records import read_json
+from .shiprecord import MAX_RECORD_BYTES, ShippedRecord
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9\-]{0,39}$")
-MAX_RECORD_BYTES = 1024 * 1024
 SEGMENTER = "paper-segmenter"  # what a gray+seg model given no class-id map segments with
 
 
@@ -41,38 +41,36 @@ def weights_dir() -> Path:
 
 @dataclass(frozen=True)
 class Shipped:
-    """One shipped model: its checkpoint and its record."""
+    """One shipped model: its checkpoint and its record (None when it has none, or one that
+    is not a :class:`ShippedRecord`: the listing shows the model without its figures)."""
 
     name: str
     checkpoint: Path
-    record: dict[str, Any]
+    record: ShippedRecord | None
 
     @property
     def summary(self) -> str:
         """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth."""
         r = self.record
-        test = _field(_field(r, "test"), "model")  # a malformed record reads as "no test record"
-        psnr, d1 = test.get("psnr"), test.get("a1")
-        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (psnr, d1))
-        figures = f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}" if numbers else "no test record"
-        return (
-            f"{self.name}: {r.get('input', '?')} -> {r.get('target', '?')}, "
-            f"{r.get('epochs', '?')} epochs; {figures}"
+        if r is None:
+            return f"{self.name}: ? -> ?, ? epochs; no test record"
+        psnr, d1 = r.model_test.get("psnr"), r.model_test.get("a1")
+        figures = (
+            f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}"
+            if psnr is not None and d1 is not None
+            else "no test record"
         )
+        return f"{self.name}: {r.input} -> {r.target}, {r.epochs} epochs; {figures}"
 
 
-def _field(record: dict[str, Any], key: str) -> dict[str, Any]:
-    """``record[key]`` when it is a mapping, else an empty one."""
-    value = record.get(key)
-    return value if isinstance(value, dict) else {}
-
-
-def _record(path: Path) -> dict[str, Any]:
+def _record(path: Path) -> ShippedRecord | None:
+    """The record at ``path``: a ModelError when it cannot be read or is not JSON, None when it
+    is JSON but not a model record."""
+    data = read_json(path, "model record", MAX_RECORD_BYTES)
     try:
-        data = json.loads(read_bounded(path, MAX_RECORD_BYTES, "a model record"))
-    except (ValueError, RecursionError):
-        raise ModelError("the model record is not valid JSON", Location(str(path))) from None
-    return data if isinstance(data, dict) else {}
+        return ShippedRecord.model_validate(data)
+    except ValidationError:
+        return None
 
 
 def shipped_models() -> list[Shipped]:
@@ -84,7 +82,7 @@ def shipped_models() -> list[Shipped]:
     for ckpt in sorted(folder.glob("*.pt")):
         if NAME.match(ckpt.stem):
             record = ckpt.with_suffix(".json")
-            found.append(Shipped(ckpt.stem, ckpt, _record(record) if record.is_file() else {}))
+            found.append(Shipped(ckpt.stem, ckpt, _record(record) if record.is_file() else None))
     return found
 
 

@@ -1,0 +1,143 @@
+"""The record of a shipped model (``weights/NAME.json``), declared once: :class:`ShippedRecord`.
+
+``tools/ship.py`` writes it, ``tools/model_card.py`` renders the card from it,
+``tools/readme_figures.py`` takes the README's figures from it and ``spdnnc weights`` lists its
+headline. :meth:`ShippedRecord.text` is the file's text (one-space indent, sorted keys), so a
+record read and written again is the same bytes; a key the writer left out (an older record's
+``test_flip_average``) stays out.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..data.inputs import Inputs
+from .config import Precision, ResolvedConfig, Target
+from .records import EpochRow, read_json_record
+
+MAX_RECORD_BYTES = 1024 * 1024
+Count = Annotated[int, Field(ge=0, le=10**12)]
+# One method's mean metrics, by metric name (psnr, ssim, a1, ...; None where undefined): the
+# metric tables of evaluate_model and the baselines, whose keys the card and README iterate.
+Metrics = dict[str, float | None]
+
+
+class Record(BaseModel):
+    """A part of the record: every key declared, none unknown, no NaN or infinity."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ShippedData(Record):
+    """The data folder the model was trained and tested on."""
+
+    folder: str
+    train: Count
+    val: Count
+    test: Count
+    depth_brightness_pearson: float
+    depth_brightness_partial_given_row: float
+
+
+class PhotoShortcut(Record):
+    """The brightness shortcut on one photo: the predicted depth's correlation with brightness,
+    and its partial correlation given the image row."""
+
+    pearson: float
+    partial_given_row: float
+    outdoor: bool
+
+
+class CheckSet(Record):
+    """The check set (``count`` scenes rendered with ``seed``) and the model's metrics on it, by
+    split: what tests/training/test_shipped.py reproduces."""
+
+    count: Count
+    seed: Count
+    metrics: dict[str, Metrics]
+
+
+class WarmStart(Record):
+    """What a fine-tuned model started from: the checkpoint, its epochs and its loss."""
+
+    model_config = ConfigDict(populate_by_name=True)
+
+    start: str = Field(alias="from")
+    epochs: Count
+    loss: str
+
+
+class Previous(Record):
+    """The headline figures of the model this one replaced."""
+
+    commit: str
+    epochs: Count
+    loss: str
+    test: Metrics
+    photometric: dict[str, float]
+    photos: dict[str, PhotoShortcut]
+
+
+class ShippedRecord(Record):
+    """``weights/NAME.json``: how the model was made (recipe, data, epochs, commands), its test
+    metrics against every baseline (exact and LIDAR-like truth), its photometric invariance
+    (test PSNR by input change), the brightness shortcut on photos, and its check set."""
+
+    name: str
+    input: Inputs
+    target: Target
+    epochs: Count
+    best_epoch: Count
+    converged: bool
+    train_seconds: Annotated[float, Field(ge=0)]
+    parameters: Count
+    recipe: ResolvedConfig
+    precision: Precision
+    data: ShippedData
+    test: dict[str, Metrics]  # "model" and each baseline's label
+    test_lidar: dict[str, Metrics]
+    test_flip_average: Metrics | None = None  # eval --flip-average (not in older records)
+    photometric: dict[str, float]
+    photos: dict[str, PhotoShortcut]  # empty for a gray+seg model
+    check: CheckSet
+    history: list[EpochRow]
+    commands: list[str]
+    init: WarmStart | None
+    data_commit: str | None = None
+    commit: str
+    previous: Previous | None = None
+
+    @property
+    def model_test(self) -> Metrics:
+        """The model's own test metrics (exact truth)."""
+        return self.test.get("model", {})
+
+    @property
+    def baselines(self) -> dict[str, Metrics]:
+        """Every baseline's test metrics (exact truth), by label."""
+        return {k: v for k, v in self.test.items() if k != "model"}
+
+    def replaced(self) -> Previous:
+        """This model's headline figures, for the record of the model that replaces it."""
+        return Previous(
+            commit=self.commit,
+            epochs=self.epochs,
+            loss=self.recipe.loss.value,
+            test=self.model_test,
+            photometric=self.photometric,
+            photos=self.photos,
+        )
+
+    def text(self) -> str:
+        """The file's text: one-space indent, sorted keys, the keys given (and only those)."""
+        body = self.model_dump(mode="json", by_alias=True, exclude_unset=True)
+        return json.dumps(body, indent=1, sort_keys=True) + "\n"
+
+    @classmethod
+    def read(cls, path: Path) -> ShippedRecord:
+        """``weights/NAME.json``, read bounded and validated (a located ModelError if not)."""
+        return read_json_record(cls, path, "model record", MAX_RECORD_BYTES)
