@@ -16,11 +16,11 @@ default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the devi
 kernels are fp32). Every engine built by :func:`make_engine` is checked against eager torch in
 fp32 (1e-4).
 
-A new engine is one module of this package (a ``build`` function returning a
-:class:`.base.Engine`) and one line of :data:`ENGINES`. This module is the registry only and
-imports no torch (the command line builds its ``--engine`` choices from it: torch takes ~4.6 s
-to import); :func:`.factory.make_engine` builds an engine, :mod:`.common` holds what engines
-share.
+A new engine is one module of this package (a ``build(model, target)`` function returning a
+:class:`.base.Engine`, ``target`` a :class:`.common.Target`) and one line of :data:`ENGINES`.
+This module is the registry only and imports no torch (the command line builds its
+``--engine`` choices from it: torch takes ~4.6 s to import); :func:`.factory.make_engine`
+builds an engine, :mod:`.common` holds what engines share.
 """
 
 from __future__ import annotations

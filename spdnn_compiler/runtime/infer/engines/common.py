@@ -1,12 +1,13 @@
-"""What every engine shares: the rewritten model (batch norm folded, concatenations split), its
-ONNX export (once per model and process), the check against eager torch, the kept heap, and
-the refusal of a non-finite output."""
+"""What every engine shares: what it is built for (:class:`Target`), the rewritten model (batch
+norm folded, concatenations split), its ONNX export (once per model and process), the check
+against eager torch, the kept heap, and the refusal of a non-finite output."""
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
 import hashlib
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -18,6 +19,21 @@ from ..split import split_concat_convs
 from .base import Engine
 
 TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
+
+
+@dataclass(frozen=True)
+class Target:
+    """What an engine is built for, the second argument of each engine module's
+    ``build(model, target)``: the input's channels and (H, W), the device, the precision (fp32
+    or bf16, resolved), the intra-op threads, and whether it will mostly serve
+    :meth:`.base.Engine.stream`."""
+
+    channels: int
+    size: tuple[int, int]
+    device: torch.device
+    precision: str
+    threads: int | None
+    streaming: bool = False
 
 
 _EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process

@@ -11,7 +11,7 @@ from ....errors import ModelError
 from ...model.device import pick_device, resolve_precision
 from . import AUTO, pick
 from .base import Engine
-from .common import TOLERANCE, keep_heap, max_difference
+from .common import TOLERANCE, Target, keep_heap, max_difference
 
 
 def make_engine(
@@ -35,7 +35,8 @@ def make_engine(
     keep_heap()
     name = pick(engine, where, precision)
     module = importlib.import_module(f"{__package__}.{name}_engine")
-    built: Engine = module.build(model, channels, size, where, precision, threads, streaming)
+    target = Target(channels, size, where, precision, threads, streaming)
+    built: Engine = module.build(model, target)
     if precision == "fp32" and where.type == "cpu":
         diff = max_difference(built, model, channels, size)
         if not diff <= TOLERANCE:  # also refuses NaN (a model with non-finite weights)

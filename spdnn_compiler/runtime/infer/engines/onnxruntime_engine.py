@@ -5,12 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 from torch import nn
 
 from .. import export
 from .base import Engine
-from .common import onnx_of
+from .common import Target, onnx_of
 
 
 class OrtEngine(Engine):
@@ -34,14 +33,6 @@ class OrtEngine(Engine):
         }
 
 
-def build(
-    model: nn.Module,
-    channels: int,
-    size: tuple[int, int],
-    device: torch.device,
-    precision: str,
-    threads: int | None,
-    streaming: bool,
-) -> Engine:
+def build(model: nn.Module, target: Target) -> Engine:
     """The registry's constructor (:data:`..engines.ENGINES`)."""
-    return OrtEngine(onnx_of(model, channels, size), threads)
+    return OrtEngine(onnx_of(model, target.channels, target.size), target.threads)

@@ -14,12 +14,11 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
-import torch
 from torch import nn
 
 from ....errors import ModelError
 from .base import Engine, K
-from .common import onnx_of
+from .common import Target, onnx_of
 
 
 def _core() -> Any:
@@ -125,14 +124,7 @@ def _chain(first: tuple[K, np.ndarray], rest: Iterator[tuple[K, np.ndarray]]) ->
     yield from rest
 
 
-def build(
-    model: nn.Module,
-    channels: int,
-    size: tuple[int, int],
-    device: torch.device,
-    precision: str,
-    threads: int | None,
-    streaming: bool,
-) -> Engine:
+def build(model: nn.Module, target: Target) -> Engine:
     """The registry's constructor (:data:`..engines.ENGINES`)."""
-    return OpenVinoEngine(onnx_of(model, channels, size), precision, threads, streaming)
+    onnx = onnx_of(model, target.channels, target.size)
+    return OpenVinoEngine(onnx, target.precision, target.threads, target.streaming)

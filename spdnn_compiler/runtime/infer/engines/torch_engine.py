@@ -11,7 +11,7 @@ from torch import nn
 
 from .. import fold
 from .base import Engine
-from .common import rewrite
+from .common import Target, rewrite
 
 
 class TorchEngine(Engine):
@@ -45,14 +45,7 @@ class TorchEngine(Engine):
         return {**super().settings(), "device": str(self.device), "layout": "channels_last"}
 
 
-def build(
-    model: nn.Module,
-    channels: int,
-    size: tuple[int, int],
-    device: torch.device,
-    precision: str,
-    threads: int | None,
-    streaming: bool,
-) -> Engine:
+def build(model: nn.Module, target: Target) -> Engine:
     """The registry's constructor (:data:`..engines.ENGINES`)."""
-    return TorchEngine(model, device, precision, threads, (channels, *size))
+    shape = (target.channels, *target.size)
+    return TorchEngine(model, target.device, target.precision, target.threads, shape)
