@@ -98,7 +98,7 @@ def test_emitted_module_counts_the_same_and_runs(tmp_path: Path) -> None:
     compiled = _compiled()
     graph = compiled.merge.contracted
     source = emit_model(graph, list(compiled.specs))
-    assert "nn.Conv2d(6, 6, 5, padding=2, groups=6, bias=False)," in source
+    assert "nn.Conv2d(6, 6, kernel_size=5, padding=2, groups=6, bias=False)," in source
     assert "nn.Conv2d(6, 10, kernel_size=1, bias=False)," in source
     assert "nn.Conv2d(16, 4, kernel_size=1)," in source  # no batch norm: the pointwise has a bias
     model = import_source(source, tmp_path, "separable_model").SPDNN()
