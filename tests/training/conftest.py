@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -33,6 +37,19 @@ def spdnnc(*args: str, check: bool = True, **kw: object) -> subprocess.Completed
     if check and result.returncode != 0:
         raise AssertionError(f"{' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
     return result
+
+
+def kill_once_written(args: Sequence[str], path: Path, timeout: float = 120) -> None:
+    """Start ``spdnnc ARGS`` (``python -m spdnn_compiler``), kill -9 it as soon as ``path``
+    exists (a run's first checkpoint) and reap it; fails if it ended before it could be killed."""
+    cmd = [sys.executable, "-m", "spdnn_compiler", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout
+    while not path.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
 
 
 def make_data(root: Path, count: int, size: str, seed: int, jobs: int = 1) -> Path:

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 import torch
-from conftest import spdnnc
+from conftest import kill_once_written, spdnnc
 
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.options import MAX_MEMBERS, parse_seeds
@@ -114,28 +109,9 @@ def test_resume_after_sigkill_of_a_multi_seed_run_is_bit_identical(
     multi: Path, tiny_spec: Path, train_data: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "killed"
-    cmd = [
-        sys.executable,
-        "-m",
-        "spdnn_compiler",
-        "train",
-        str(tiny_spec),
-        "--data",
-        str(train_data),
-        "--out",
-        str(out),
-        *TRAIN,
-        "--seeds",
-        "0,1",
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    first = out / "seed1" / "last.pt"  # seed 1's first epoch: seed 0 is one epoch in, too
-    deadline = time.monotonic() + 120
-    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.005)
-    assert proc.poll() is None, "the run ended before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    args = ["train", str(tiny_spec), "--data", str(train_data), "--out", str(out), *TRAIN]
+    # seed 1's first epoch: seed 0 is one epoch in, too
+    kill_once_written([*args, "--seeds", "0,1"], out / "seed1" / "last.pt")
     result = _train(tiny_spec, train_data, out, "--seeds", "0,1", "--resume")
     assert "seed 0: " in result.stdout and "resuming after epoch 1" in result.stdout
     for seed in (0, 1):

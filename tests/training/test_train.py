@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -13,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import spdnnc
+from conftest import kill_once_written, spdnnc
 
 from spdnn_compiler.runtime.model.plan import code_sha256, plan_from_spec_yaml
 
@@ -113,27 +112,8 @@ def test_resume_after_sigkill_is_bit_identical(
     run2: Path, tiny_spec: Path, train_data: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "killed"
-    cmd = [
-        sys.executable,
-        "-m",
-        "spdnn_compiler",
-        "train",
-        str(tiny_spec),
-        "--data",
-        str(train_data),
-        "--out",
-        str(out),
-        *TRAIN,
-        "--epochs",
-        "2",
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while not (out / "last.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.005)
-    assert proc.poll() is None, "the run ended before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    args = ["train", str(tiny_spec), "--data", str(train_data), "--out", str(out), *TRAIN]
+    kill_once_written([*args, "--epochs", "2"], out / "last.pt")
     assert torch.load(out / "last.pt", weights_only=True)["epoch"] == 1
     result = _train(tiny_spec, train_data, out, "--epochs", "2", "--resume")
     assert "resuming after epoch 1" in result.stdout
