@@ -26,7 +26,6 @@ average before and after says how quiet the machine was; the CPU's name is recor
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -46,6 +45,7 @@ from spdnn_compiler.runtime.model.build import instantiate
 from spdnn_compiler.runtime.model.config import Precision, TrainConfig
 from spdnn_compiler.runtime.model.device import bf16_is_fast
 from spdnn_compiler.runtime.model.plan import plan_from_specs
+from spdnn_compiler.runtime.model.toolrecords import LedgerRow, TrainLedger
 from spdnn_compiler.runtime.train.batches import tensors
 from spdnn_compiler.runtime.train.distributed import Dist
 from spdnn_compiler.runtime.train.losses import depth_loss, masked_mse
@@ -183,23 +183,23 @@ def measure(found: list[Path_], rounds: int) -> list[float]:
     return matmul
 
 
-def ledger(found: list[Path_], matmul: list[float], flops: int) -> dict[str, dict[str, float]]:
+def ledger(found: list[Path_], matmul: list[float], flops: int) -> dict[str, LedgerRow]:
     """Per path: rates per model and in all (best, median), GFLOP/s, fraction of matmul."""
     peak = max(matmul)
-    rows: dict[str, dict[str, float]] = {}
+    rows: dict[str, LedgerRow] = {}
     for path in found:
         best, median = max(path.rates), statistics.median(path.rates)
         gflops = best * 3 * flops / 1e9
-        rows[path.name] = {
-            "models": path.models,
-            "samples_per_s_per_model": best / path.models,
-            "samples_per_s_per_model_median": median / path.models,
-            "model_samples_per_s": best,
-            "model_samples_per_s_median": median,
-            "gflops": gflops,
-            "fraction_of_matmul": gflops / peak,
-            "fraction_of_matmul_median": median * 3 * flops / 1e9 / statistics.median(matmul),
-        }
+        rows[path.name] = LedgerRow(
+            models=path.models,
+            samples_per_s_per_model=best / path.models,
+            samples_per_s_per_model_median=median / path.models,
+            model_samples_per_s=best,
+            model_samples_per_s_median=median,
+            gflops=gflops,
+            fraction_of_matmul=gflops / peak,
+            fraction_of_matmul_median=median * 3 * flops / 1e9 / statistics.median(matmul),
+        )
     return rows
 
 
@@ -215,18 +215,18 @@ def _cpu() -> str:
     return f"{name}, {torch.backends.cpu.get_cpu_capability()}"
 
 
-def _print(rows: dict[str, dict[str, float]], header: str) -> None:
+def _print(rows: dict[str, LedgerRow], header: str) -> None:
     print(header)
     print(
         f"{'path':16s} {'models':>6s} {'per model':>10s} {'in all':>9s} {'GFLOP/s':>8s} "
         f"{'of matmul':>9s} {'vs before':>9s}"
     )
-    base = rows["before"]["model_samples_per_s"]
+    base = rows["before"].model_samples_per_s
     for name, r in rows.items():
         print(
-            f"{name:16s} {r['models']:6.0f} {r['samples_per_s_per_model']:10.1f} "
-            f"{r['model_samples_per_s']:9.1f} {r['gflops']:8.1f} "
-            f"{r['fraction_of_matmul']:9.2f} {r['model_samples_per_s'] / base:8.2f}x"
+            f"{name:16s} {r.models:6.0f} {r.samples_per_s_per_model:10.1f} "
+            f"{r.model_samples_per_s:9.1f} {r.gflops:8.1f} "
+            f"{r.fraction_of_matmul:9.2f} {r.model_samples_per_s / base:8.2f}x"
         )
 
 
@@ -260,21 +260,21 @@ def main() -> None:
     )
     _print(rows, header)
     if args.json:
-        record = {
-            "paths": rows,
-            "matmul_gflops": matmul,
-            "forward_flops_per_sample": flops,
-            "threads": torch.get_num_threads(),
-            "load_before": load,
-            "load_after": after,
-            "batch_size": args.batch_size,
-            "limit": args.limit,
-            "rounds": args.rounds,
-            "command": "python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
-            "cpu": _cpu(),
-        }
+        record = TrainLedger(
+            paths=rows,
+            matmul_gflops=matmul,
+            forward_flops_per_sample=flops,
+            threads=torch.get_num_threads(),
+            load_before=load,
+            load_after=after,
+            batch_size=args.batch_size,
+            limit=args.limit,
+            rounds=args.rounds,
+            command="python benchmarks/train_speed.py " + " ".join(sys.argv[1:]),
+            cpu=_cpu(),
+        )
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(record, indent=1) + "\n")
+        args.json.write_text(record.text())
 
 
 if __name__ == "__main__":

@@ -17,13 +17,20 @@ import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+from spdnn_compiler.runtime.model.toolrecords import (
+    LedgerRow,
+    SweepRecord,
+    TrainLedger,
+    TrainSpeedRecord,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = ("README.md", "docs/training.md", "docs/study.md")
 SECTION = re.compile(r"(<!-- figures:([a-z0-9\-]+) -->\n)(.*?)(<!-- /figures:\2 -->)", re.S)
+T = TypeVar("T")
 
 
 def _load(path: str) -> Any:
@@ -31,44 +38,45 @@ def _load(path: str) -> Any:
     return json.loads(file.read_text()) if file.is_file() else None
 
 
+def _read(read: Callable[[Path], T], path: str) -> T | None:
+    """The committed record ``path``, validated by ``read``; None when it is not there yet."""
+    file = ROOT / path
+    return read(file) if file.is_file() else None
+
+
 def sweep(path: str = "results/sweep/sweep.json") -> str:
-    record = _load(path)
+    record = _read(SweepRecord.read, path)
     if record is None:
         return "(not measured yet: run tools/recipe_sweep.py)\n"
     lines = [
-        f"{record['limit']} training samples, {record['epochs']} epochs each, seed 0; "
-        f"`{record['command']}`",
+        f"{record.limit} training samples, {record.epochs} epochs each, seed 0; `{record.command}`",
         "",
         "| recipe | best epoch | train time (s) | test PSNR | SSIM | δ<1.25 | Abs Rel |",
         "|---|---|---|---|---|---|---|",
     ]
-    for r in record["results"]:
-        t = r["test"]
-        lines.append(
-            f"| {r['recipe']} | {r['best_epoch']} | {r['seconds']:.0f} | {t['psnr']:.2f} | "
-            f"{t['ssim']:.3f} | {t['a1']:.3f} | {t['abs_rel']:.3f} |"
-        )
+    for r in record.results:
+        lines.append(f"| {r.recipe} | {r.best_epoch} | {r.seconds:.0f} | {r.cells()} |")
     return "\n".join(lines) + "\n"
 
 
 def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool = True) -> str:
-    record = _load(path)
+    record = _read(TrainSpeedRecord.read, path)
     if record is None:
         return "(not measured yet: run benchmarks/train_speed.py --json results/bench/...)\n"
-    warmups = record.get("warmup_seconds", {})
+    warmups = record.warmup_seconds
     lines = [
-        f"{record.get('cpu', 'the CPU was not recorded')}; "
-        f"{record['threads']} threads, batch {record['batch_size']}, load average "
-        f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
-        f"(`{record['command']}`)",
+        f"{record.cpu or 'the CPU was not recorded'}; "
+        f"{record.threads} threads, batch {record.batch_size}, load average "
+        f"{record.load_before:.2f} before and {record.load_after:.2f} after "
+        f"(`{record.command}`)",
         "",
         "| path | samples/s | × before |" + (" warm-up epoch (s) |" if warmups else ""),
         "|---|---|---|" + ("---|" if warmups else ""),
     ]
-    for name, rate in record["rates"].items():
+    for name, rate in record.rates.items():
         warm = (f" {warmups[name]:.0f} |" if name in warmups else " — |") if warmups else ""
-        lines.append(f"| {name} | {rate:.1f} | {rate / record['rates']['before']:.2f} |{warm}")
-    shipped = _shipped("paper-gray") if shipped_line else None
+        lines.append(f"| {name} | {rate:.1f} | {rate / record.rates['before']:.2f} |{warm}")
+    shipped = _read(ShippedRecord.read, "weights/paper-gray.json") if shipped_line else None
     if shipped is not None:
         rate = shipped.epochs * shipped.data.train / shipped.train_seconds
         lines += [
@@ -83,50 +91,44 @@ def train_speed(path: str = "results/bench/train_speed.json", shipped_line: bool
 
 def train_ledger(path: str = "results/bench/train_ledger-avx2.json") -> str:
     """The throughput ledger of benchmarks/train_speed.py: per path, per model and in all."""
-    record = _load(path)
+    record = _read(TrainLedger.read, path)
     if record is None:
         return "(not measured yet: run benchmarks/train_speed.py --json " + path + ")\n"
-    paths = record["paths"]
-    base = paths["before"]["model_samples_per_s"]
+    paths = record.paths
+    base = paths["before"].model_samples_per_s
     lines = [
-        f"{record['cpu']}; {record['threads']} threads, batch {record['batch_size']}, "
-        f"{record['limit']} training samples an epoch, best of {record['rounds']} rounds; matmul "
-        f"best {max(record['matmul_gflops']):.0f} GFLOP/s; load average "
-        f"{record['load_before']:.2f} before and {record['load_after']:.2f} after "
-        f"(`{record['command']}`)",
+        f"{record.cpu}; {record.threads} threads, batch {record.batch_size}, "
+        f"{record.limit} training samples an epoch, best of {record.rounds} rounds; matmul "
+        f"best {max(record.matmul_gflops):.0f} GFLOP/s; load average "
+        f"{record.load_before:.2f} before and {record.load_after:.2f} after "
+        f"(`{record.command}`)",
         "",
         "| path | models | per model (samples/s) | in all | GFLOP/s | of matmul | × before |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name, row in paths.items():
         lines.append(
-            f"| {name} | {row['models']:.0f} | {row['samples_per_s_per_model']:.1f} | "
-            f"{row['model_samples_per_s']:.1f} | {row['gflops']:.1f} | "
-            f"{row['fraction_of_matmul']:.2f} | {row['model_samples_per_s'] / base:.2f} |"
+            f"| {name} | {row.models:.0f} | {row.samples_per_s_per_model:.1f} | "
+            f"{row.model_samples_per_s:.1f} | {row.gflops:.1f} | "
+            f"{row.fraction_of_matmul:.2f} | {row.model_samples_per_s / base:.2f} |"
         )
     return "\n".join(lines + _ledger_goals(paths, base)) + "\n"
 
 
-def _ledger_goals(paths: dict[str, Any], base: float) -> list[str]:
+def _ledger_goals(paths: dict[str, LedgerRow], base: float) -> list[str]:
     """The fp32 goals of the multi-seed issue, judged from the ledger's own rows."""
     step, epoch = paths.get("step fp32"), paths.get("fp32")
     four = paths.get("fp32 seeds 4")
     if step is None or epoch is None or four is None:
         return []
-    other = 1 - epoch["model_samples_per_s"] / step["model_samples_per_s"]
+    other = 1 - epoch.model_samples_per_s / step.model_samples_per_s
     return [
         "",
-        f"fp32 goals: the step at {step['fraction_of_matmul']:.2f} of the matmul rate (goal 0.4), "
+        f"fp32 goals: the step at {step.fraction_of_matmul:.2f} of the matmul rate (goal 0.4), "
         f"the epoch's non-step work {other:.0%} of it (goal below 20 %), `--seeds` K = 4 at "
-        f"{four['model_samples_per_s'] / base:.2f}× the plain loop's model-samples/s (goal 2× "
+        f"{four.model_samples_per_s / base:.2f}× the plain loop's model-samples/s (goal 2× "
         "on an fp32-only CPU).",
     ]
-
-
-def _shipped(name: str) -> ShippedRecord | None:
-    """A shipped model's record (weights/NAME.json), or None when there is none."""
-    file = ROOT / "weights" / f"{name}.json"
-    return ShippedRecord.read(file) if file.is_file() else None
 
 
 def weights() -> str:

@@ -17,6 +17,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from spdnn_compiler.runtime.model import checkpoint
+from spdnn_compiler.runtime.model.records import RunRecord
+from spdnn_compiler.runtime.model.toolrecords import SweepRecord, SweepResult
+
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(str(p) for p in (ROOT / "specs/paper").glob("*.yaml"))
 RECIPES: dict[str, list[str]] = {
@@ -45,9 +49,7 @@ def _slug(name: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in name.split(" (")[0].lower()).strip("-")
 
 
-def _parallel(
-    jobs: list[tuple[str, list[str]]], args: argparse.Namespace
-) -> list[dict[str, object]]:
+def _parallel(jobs: list[tuple[str, list[str]]], args: argparse.Namespace) -> list[SweepResult]:
     """Run the candidates ``args.jobs`` at a time (each on one thread), in their order."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -55,7 +57,7 @@ def _parallel(
         return list(pool.map(lambda job: run(job[0], job[1], args), jobs))
 
 
-def run(name: str, extra: list[str], args: argparse.Namespace) -> dict[str, object]:
+def run(name: str, extra: list[str], args: argparse.Namespace) -> SweepResult:
     """Train one recipe (or reuse the finished run) and evaluate its best checkpoint."""
     out = args.out / "runs" / _slug(name)
     spdnnc = [sys.executable, "-m", "spdnn_compiler"]
@@ -67,22 +69,22 @@ def run(name: str, extra: list[str], args: argparse.Namespace) -> dict[str, obje
     metrics = out / "test.json"
     subprocess.run([*spdnnc, "eval", str(out / "best.pt"), "--data", str(args.data),
                     "--json", str(metrics)], check=True)  # fmt: skip
-    config = json.loads((out / "config.json").read_text())
-    history = [json.loads(line) for line in (out / "steps.jsonl").read_text().splitlines()]
-    rows = [r.split(",") for r in (out / "log.csv").read_text().splitlines()[1:]]
-    return {
-        "recipe": name,
-        "arguments": extra,
-        "best_epoch": config["status"]["best_epoch"],
-        "converged_at": next((int(r[0]) for r in rows if r[-1] == "yes"), None),
-        "seconds": sum(float(r[7]) for r in rows),
-        "test": json.loads(metrics.read_text())["metrics"],
-        "steps_logged": len(history),
-        "precision": config["precision_used"],
-    }
+    config = RunRecord.read(out)
+    rows = checkpoint.load(out / "last.pt").history  # what log.csv is written from
+    steps = (out / "steps.jsonl").read_text().splitlines()
+    return SweepResult(
+        recipe=name,
+        arguments=extra,
+        best_epoch=config.status.best_epoch,
+        converged_at=next((r.epoch for r in rows if r.converged), None),
+        seconds=sum(r.seconds for r in rows),
+        test=json.loads(metrics.read_text())["metrics"],  # spdnnc eval --json
+        steps_logged=len(steps),
+        precision=config.precision_used,
+    )
 
 
-def table(results: list[dict[str, object]]) -> str:
+def table(results: list[SweepResult]) -> str:
     """The Markdown table of docs/training.md."""
     lines = [
         "| recipe | best epoch | converged at | train time (s) | test PSNR | SSIM | δ<1.25 "
@@ -90,12 +92,8 @@ def table(results: list[dict[str, object]]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
-        t: dict[str, float] = r["test"]  # type: ignore[assignment]
-        conv = r["converged_at"] if r["converged_at"] is not None else "not yet"
-        lines.append(
-            f"| {r['recipe']} | {r['best_epoch']} | {conv} | {float(r['seconds']):.0f} | "  # type: ignore[arg-type]
-            f"{t['psnr']:.2f} | {t['ssim']:.3f} | {t['a1']:.3f} | {t['abs_rel']:.3f} |"
-        )
+        conv = r.converged_at if r.converged_at is not None else "not yet"
+        lines.append(f"| {r.recipe} | {r.best_epoch} | {conv} | {r.seconds:.0f} | {r.cells()} |")
     return "\n".join(lines) + "\n"
 
 
@@ -114,10 +112,11 @@ def main() -> None:
     results = _parallel(chosen, args)
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "sweep" if args.set == "recipes" else "losses"
-    record = {"data": str(args.data), "limit": args.limit, "epochs": args.epochs,
-              "command": " ".join(["python", "tools/recipe_sweep.py", *sys.argv[1:]]),
-              "results": results}  # fmt: skip
-    (args.out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
+    command = " ".join(["python", "tools/recipe_sweep.py", *sys.argv[1:]])
+    record = SweepRecord(
+        data=str(args.data), limit=args.limit, epochs=args.epochs, command=command, results=results
+    )
+    (args.out / f"{stem}.json").write_text(record.text())
     (args.out / f"{stem}.md").write_text(table(results))
     print(table(results))
 
