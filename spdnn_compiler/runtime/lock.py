@@ -22,12 +22,27 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from pydantic import BaseModel, ConfigDict, ValidationError
+
 from ..errors import Location, OutputError, clip
 from ..fileio import not_a_folder
 
 LOCK_NAME = ".spdnnc.lock"
 MAX_HOLDER_BYTES = 4096
 ATTEMPTS = 16  # re-locks after the file was replaced under us (each a lost race; never many)
+
+
+class Holder(BaseModel):
+    """The lock file's record: the holding process's PID and command line."""
+
+    model_config = ConfigDict(frozen=True)
+
+    pid: int
+    command: str
+
+    def text(self) -> str:
+        """The lock file's content: one JSON line."""
+        return json.dumps(self.model_dump()) + "\n"
 
 
 def _command() -> str:
@@ -49,10 +64,10 @@ def holder(folder: Path) -> tuple[int | None, str]:
     finally:
         os.close(fd)
     try:
-        body = json.loads(raw.decode("utf-8"))
-        return int(body["pid"]), str(body["command"])
-    except (ValueError, KeyError, TypeError):
+        record = Holder.model_validate_json(raw)
+    except ValidationError:
         return None, ""
+    return record.pid, record.command
 
 
 def _open(path: Path) -> int:
@@ -92,7 +107,7 @@ def _acquire(folder: Path, what: str) -> int:
         except OSError:
             same = False
         if same:
-            record = json.dumps({"pid": os.getpid(), "command": _command()}) + "\n"
+            record = Holder(pid=os.getpid(), command=_command()).text()
             os.ftruncate(fd, 0)
             os.pwrite(fd, record.encode("utf-8"), 0)
             return fd
