@@ -35,9 +35,13 @@ MAX_JSON_DIGITS = 30  # an integer literal's digits (2**64 has 20); more is refu
 
 def special_kind(mode: int) -> str:
     """What a file that is not a regular file is, in words."""
-    kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-             (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
-             (stat.S_ISBLK, "a block device"))  # fmt: skip
+    kinds = (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    )
     return next((word for test, word in kinds if test(mode)), "not a regular file")
 
 
@@ -77,9 +81,10 @@ def read_bounded(
             raise error(f"cannot read {what}: {exc.strerror}", Location(file)) from None
     if len(data) > limit:
         raise error(
-            f"{what} is larger than {limit:,} bytes", Location(file),
+            f"{what} is larger than {limit:,} bytes",
+            Location(file),
             hint="check that this is the file you meant",
-        )  # fmt: skip
+        )
     return data
 
 
@@ -108,9 +113,10 @@ def output_target(path: str | Path) -> Path:
     if not stat.S_ISREG(mode):
         shown = str(path) if str(path) == str(target) else f"{path} -> {target}"
         raise OutputError(
-            f"cannot write: it is {special_kind(mode)}", Location(shown),
+            f"cannot write: it is {special_kind(mode)}",
+            Location(shown),
             hint="name a regular file (or a new path) for the output",
-        )  # fmt: skip
+        )
     return target
 
 
@@ -206,8 +212,11 @@ def parse_json(
 
     def refuse(literal: str, why: str) -> SpdnnError:
         shown = literal if len(literal) <= 40 else f"{literal[:20]}...{literal[-10:]}"
-        return error(f"malformed {what}: the number {shown} {why}", Location(file),
-                     hint="numbers must be finite and of ordinary size")  # fmt: skip
+        return error(
+            f"malformed {what}: the number {shown} {why}",
+            Location(file),
+            hint="numbers must be finite and of ordinary size",
+        )
 
     def integer(literal: str) -> int:
         if len(literal.lstrip("-")) > MAX_JSON_DIGITS:

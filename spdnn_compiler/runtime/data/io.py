@@ -126,8 +126,11 @@ def _read_bytes(path: Path) -> np.ndarray:
         info = os.stat(path)
     except FileNotFoundError:
         if path.is_symlink():
-            raise DataError("a dangling symlink: the file it points to does not exist", where,
-                            hint="check the link's target") from None  # fmt: skip
+            raise DataError(
+                "a dangling symlink: the file it points to does not exist",
+                where,
+                hint="check the link's target",
+            ) from None
         raise DataError("file not found", where, hint="check the path") from None
     except OSError as exc:
         why = "a symlink loop" if exc.errno == errno.ELOOP else f"cannot read it ({exc.strerror})"

@@ -134,8 +134,11 @@ def _check_disjoint(split: dict[str, list[str]], path: Path) -> None:
     for part, names in split.items():
         for name in names:
             if name in seen:
-                where = f"twice in '{part}'" if seen[name] == part else (
-                    f"in both '{seen[name]}' and '{part}'")  # fmt: skip
+                where = (
+                    f"twice in '{part}'"
+                    if seen[name] == part
+                    else f"in both '{seen[name]}' and '{part}'"
+                )
                 raise DataError(
                     f"malformed manifest: sample {name} is listed {where}",
                     Location(str(path)),

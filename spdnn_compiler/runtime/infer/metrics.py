@@ -27,10 +27,22 @@ HIGHER_IS_BETTER: dict[str, bool] = {
     **dict.fromkeys(("mse", "rmse", "mae", "abs_rel", "sq_rel", "rmse_m", "rmse_log"), False),
 }
 LABELS = {
-    "psnr": "PSNR (dB)", "mse": "MSE", "rmse": "RMSE", "snr": "SNR (dB)", "mae": "MAE",
-    "ssim": "SSIM", "uqi": "UQI", "pcc": "PCC", "abs_rel": "Abs Rel", "sq_rel": "Sq Rel",
-    "rmse_m": "RMSE", "rmse_log": "RMSE log", "a1": "d<1.25", "a2": "d<1.25^2", "a3": "d<1.25^3",
-}  # fmt: skip
+    "psnr": "PSNR (dB)",
+    "mse": "MSE",
+    "rmse": "RMSE",
+    "snr": "SNR (dB)",
+    "mae": "MAE",
+    "ssim": "SSIM",
+    "uqi": "UQI",
+    "pcc": "PCC",
+    "abs_rel": "Abs Rel",
+    "sq_rel": "Sq Rel",
+    "rmse_m": "RMSE",
+    "rmse_log": "RMSE log",
+    "a1": "d<1.25",
+    "a2": "d<1.25^2",
+    "a3": "d<1.25^3",
+}
 MAX_DB = 100.0  # PSNR and SNR are capped here: a perfect prediction scores 100 dB, not inf
 MIN_DEPTH = 1e-3  # metres: the KITTI lower bound of valid ground truth and of predictions
 WINDOW, SIGMA, K1, K2 = 11, 1.5, 0.01, 0.03  # torchmetrics' SSIM/UQI defaults (data_range 1)

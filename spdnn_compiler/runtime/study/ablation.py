@@ -62,12 +62,21 @@ def ablation_table(results: StudyResults) -> Table:
             seconds = step.per_network.get(name) if name in ablation.networks else None
             seconds = step.merged_seconds if name == MERGED else seconds
         col = columns[i]
-        cells = [Cell(metric_text(k, col.mean.get(k), (col.std or {}).get(k)), flags[k][i])
-                 for k in PAPER_KEYS]  # fmt: skip
+        cells = [
+            Cell(metric_text(k, col.mean.get(k), (col.std or {}).get(k)), flags[k][i])
+            for k in PAPER_KEYS
+        ]
         rows.append(Row(name, cells + _cost_cells(method, seconds)))
     label = results.runs[ablation.setting].label
-    header = ["Network", *(LABELS[k] for k in PAPER_KEYS), "Parameters", "GFLOPs", "Samples/s",
-              "Train time (s)", "Step (s)"]  # fmt: skip
+    header = [
+        "Network",
+        *(LABELS[k] for k in PAPER_KEYS),
+        "Parameters",
+        "GFLOPs",
+        "Samples/s",
+        "Train time (s)",
+        "Step (s)",
+    ]
     return Table(
         "ablation",
         f"SPDNN against its parts, in the setting of {label}, against the exact ground truth",
@@ -116,11 +125,15 @@ def compute_line(results: StudyResults) -> str:
     """The two comparisons' rules, and the epochs the compute-matched parts were given."""
     ablation = results.ablation
     assert ablation is not None
-    text = ("Epoch-matched: the parts, the voting, the widened network and the merged model "
-            "trained the same epochs (early stopping may end a run sooner).")  # fmt: skip
+    text = (
+        "Epoch-matched: the parts, the voting, the widened network and the merged model "
+        "trained the same epochs (early stopping may end a run sooner)."
+    )
     if not ablation.compute:
-        return text + (" Not run: the compute-matched comparison (ablation: compute_matched: "
-                       "in the study file).")  # fmt: skip
+        return text + (
+            " Not run: the compute-matched comparison (ablation: compute_matched: "
+            "in the study file)."
+        )
     given = "; ".join(
         f"{name} " + ", ".join(f"seed {s}: {e}" for s, e in seeds.items())
         for name, seeds in ablation.compute_epochs.items()

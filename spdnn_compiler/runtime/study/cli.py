@@ -116,8 +116,9 @@ def experiment_run_command(
     from .runs import StudyOptions
 
     set_threads(threads)
-    options = StudyOptions(epochs, seeds, limit, ablation, device, threads, rerun_changed,
-                           seg_data, quick, cluster)  # fmt: skip
+    options = StudyOptions(
+        epochs, seeds, limit, ablation, device, threads, rerun_changed, seg_data, quick, cluster
+    )
     try:
         with interrupt.catching():
             run_study(study, data, out, options, echo)

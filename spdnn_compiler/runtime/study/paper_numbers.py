@@ -10,11 +10,27 @@ PAPER_MODEL_SECONDS_PER_MP = 1.23  # 38 fps at 80x264 on a 4-core i7-2600 deskto
 
 # Table 1: seconds per megapixel of the most accurate stereo methods (Middlebury 3.0).
 STEREO_SECONDS_PER_MP: dict[str, float] = {
-    "PMSC": 453, "MeshStereoExt": 121, "APAP-Stereo": 97.2, "NTDE": 114, "MC-CNN-acrt": 112,
-    "MC-CNN+RBS": 140, "SNP-RSM": 258, "MCCNN_Layout": 262, "MC-CNN-fst": 1.26, "LPU": 3523,
-    "MDP": 58.5, "MeshStereo": 54, "SOU4P-net": 678, "INTS": 127, "GCSVR": 4731, "JMR": 11.1,
-    "LCU": 9572, "TMAP": 1796, "SPS": 49.4, "IDR": 0.36,
-}  # fmt: skip
+    "PMSC": 453,
+    "MeshStereoExt": 121,
+    "APAP-Stereo": 97.2,
+    "NTDE": 114,
+    "MC-CNN-acrt": 112,
+    "MC-CNN+RBS": 140,
+    "SNP-RSM": 258,
+    "MCCNN_Layout": 262,
+    "MC-CNN-fst": 1.26,
+    "LPU": 3523,
+    "MDP": 58.5,
+    "MeshStereo": 54,
+    "SOU4P-net": 678,
+    "INTS": 127,
+    "GCSVR": 4731,
+    "JMR": 11.1,
+    "LCU": 9572,
+    "TMAP": 1796,
+    "SPS": 49.4,
+    "IDR": 0.36,
+}
 
 
 def _columns(
@@ -27,27 +43,49 @@ def _columns(
 _EXPS = ("Exp. 1", "Exp. 2", "Exp. 3", "Exp. 4")
 
 # Table 2: the four experiments against KITTI's LIDAR ground truth.
-TABLE2 = _columns(_EXPS, {
-    "psnr": (14.3424, 13.7677, 13.8333, 13.8179), "mse": (0.0382, 0.0436, 0.0435, 0.0439),
-    "rmse": (0.1937, 0.2069, 0.206, 0.2066), "snr": (4.4026, 3.8279, 6.1952, 6.1798),
-    "mae": (0.1107, 0.1212, 0.1236, 0.1234), "ssim": (0.9959, 0.9955, 0.9955, 0.9955),
-    "uqi": (0.9234, 0.9252, 0.9053, 0.9064), "pcc": (0.7687, 0.8485, 0.7702, 0.7729),
-})  # fmt: skip
+TABLE2 = _columns(
+    _EXPS,
+    {
+        "psnr": (14.3424, 13.7677, 13.8333, 13.8179),
+        "mse": (0.0382, 0.0436, 0.0435, 0.0439),
+        "rmse": (0.1937, 0.2069, 0.206, 0.2066),
+        "snr": (4.4026, 3.8279, 6.1952, 6.1798),
+        "mae": (0.1107, 0.1212, 0.1236, 0.1234),
+        "ssim": (0.9959, 0.9955, 0.9955, 0.9955),
+        "uqi": (0.9234, 0.9252, 0.9053, 0.9064),
+        "pcc": (0.7687, 0.8485, 0.7702, 0.7729),
+    },
+)
 
 # Table 3: the four experiments against the post-processed stereo depth.
-TABLE3 = _columns(_EXPS, {
-    "psnr": (15.0418, 14.1895, 13.3819, 14.0491), "mse": (0.0378, 0.0447, 0.0535, 0.0441),
-    "rmse": (0.1854, 0.203, 0.2223, 0.2039), "snr": (8.822, 7.9696, 5.4271, 6.0943),
-    "mae": (0.1442, 0.1581, 0.1673, 0.153), "ssim": (0.9952, 0.9943, 0.994, 0.9951),
-    "uqi": (0.8401, 0.8369, 0.7951, 0.8178), "pcc": (0.8082, 0.795, 0.704, 0.6919),
-})  # fmt: skip
+TABLE3 = _columns(
+    _EXPS,
+    {
+        "psnr": (15.0418, 14.1895, 13.3819, 14.0491),
+        "mse": (0.0378, 0.0447, 0.0535, 0.0441),
+        "rmse": (0.1854, 0.203, 0.2223, 0.2039),
+        "snr": (8.822, 7.9696, 5.4271, 6.0943),
+        "mae": (0.1442, 0.1581, 0.1673, 0.153),
+        "ssim": (0.9952, 0.9943, 0.994, 0.9951),
+        "uqi": (0.8401, 0.8369, 0.7951, 0.8178),
+        "pcc": (0.8082, 0.795, 0.704, 0.6919),
+    },
+)
 
 # Table 4: stereo matching against the best mono model, both against the LIDAR ground truth.
-TABLE4 = _columns(("Stereo Matching", "Mono Camera DNN"), {
-    "psnr": (14.8234, 14.3424), "mse": (0.0351, 0.0382), "rmse": (0.1845, 0.1937),
-    "snr": (4.8836, 4.4026), "mae": (0.1017, 0.1107), "ssim": (0.9966, 0.9959),
-    "uqi": (0.9353, 0.9234), "pcc": (0.823, 0.7687),
-})  # fmt: skip
+TABLE4 = _columns(
+    ("Stereo Matching", "Mono Camera DNN"),
+    {
+        "psnr": (14.8234, 14.3424),
+        "mse": (0.0351, 0.0382),
+        "rmse": (0.1845, 0.1937),
+        "snr": (4.8836, 4.4026),
+        "mae": (0.1017, 0.1107),
+        "ssim": (0.9966, 0.9959),
+        "uqi": (0.9353, 0.9234),
+        "pcc": (0.823, 0.7687),
+    },
+)
 
 # Table 5: KITTI 2015 stereo 200 training set; the paper's row ("Ours") and the rows it cites.
 _KITTI = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "a1", "a2", "a3")

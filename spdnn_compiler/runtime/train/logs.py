@@ -21,9 +21,16 @@ from ..model.records import EpochRow
 from ..plots import loss_curves
 
 LOG_COLUMNS = (
-    "epoch", "step", "train_loss", "val_loss", "val_psnr", "val_rmse", "lr", "seconds",
+    "epoch",
+    "step",
+    "train_loss",
+    "val_loss",
+    "val_psnr",
+    "val_rmse",
+    "lr",
+    "seconds",
     "converged",
-)  # fmt: skip
+)
 STEP_EVERY = 20  # optimizer steps between step-log lines (and progress-bar updates)
 MAX_STEP_LOG = 1 << 28  # bytes of steps.jsonl read on resume (~2 million lines, 40M steps)
 MAX_STEP_LINE = 1000  # characters of one line (the log's own are ~130)
