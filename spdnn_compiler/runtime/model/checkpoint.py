@@ -20,7 +20,7 @@ import random
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, cast
 
 import numpy as np
 import torch
@@ -38,31 +38,99 @@ VERSION = 2
 WHAT = "an spdnnc checkpoint"
 
 
-def rng_state() -> dict[str, Any]:
-    """Python, NumPy and torch RNG states as plain data (tuples, ints, tensors)."""
-    kind, keys, pos, has_gauss, cached = np.random.get_state()
-    return {
-        "python": random.getstate(),
-        "numpy": (
-            str(kind),
-            torch.from_numpy(np.asarray(keys, dtype=np.int64)),
-            int(pos),
-            int(has_gauss),
-            float(cached),
-        ),
-        "torch": torch.get_rng_state(),
-        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-    }
+MT_WORDS = 625  # random.getstate()'s Mersenne Twister state: 624 words and the position
 
 
-def set_rng_state(state: dict[str, Any]) -> None:
+@dataclass(frozen=True)
+class RngState:
+    """Python's, NumPy's and torch's RNG states (and CUDA's, one per device) as plain data
+    (tuples, ints, tensors): what a resumed run restores to continue the same streams."""
+
+    python: tuple[Any, ...]  # random.getstate(): (version, 625 ints, gauss)
+    numpy: tuple[str, torch.Tensor, int, int, float]  # np.random.get_state(), keys as int64
+    cpu: torch.Tensor  # torch's (the payload's "torch")
+    cuda: list[torch.Tensor]
+
+    @classmethod
+    def capture(cls) -> RngState:
+        """This process's RNG states now."""
+        kind, keys, pos, has_gauss, cached = np.random.get_state()
+        keys64 = torch.from_numpy(np.asarray(keys, dtype=np.int64))
+        return cls(
+            python=random.getstate(),
+            numpy=(str(kind), keys64, int(pos), int(has_gauss), float(cached)),
+            cpu=torch.get_rng_state(),
+            cuda=torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        )
+
+    def restore(self) -> None:
+        """Set this process's RNG states to these."""
+        random.setstate(self.python)
+        kind, keys, pos, has_gauss, cached = self.numpy
+        np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+        torch.set_rng_state(self.cpu)
+        if self.cuda and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(self.cuda)
+
+    def to_payload(self) -> dict[str, Any]:
+        """The pickled content (the checkpoint's ``rng``)."""
+        return {"python": self.python, "numpy": self.numpy, "torch": self.cpu, "cuda": self.cuda}
+
+    @classmethod
+    def from_payload(cls, value: dict[Any, Any], check: PayloadFields) -> RngState:
+        """The checkpoint's ``rng``, each state checked for its shape (a ModelError if not)."""
+        python, numpy, cpu, cuda = (value.get(k) for k in ("python", "numpy", "torch", "cuda"))
+        if not _python_state(python):
+            raise check.fail("rng.python", "not a Python RNG state")
+        if not _numpy_state(numpy):
+            raise check.fail("rng.numpy", "not a NumPy RNG state")
+        if not _byte_tensor(cpu):
+            raise check.fail("rng.torch", "not a torch RNG state")
+        if not isinstance(cuda, list) or not all(_byte_tensor(t) for t in cuda):
+            raise check.fail("rng.cuda", "not a list of CUDA RNG states")
+        return cls(
+            python=cast(tuple[Any, ...], python),
+            numpy=cast(tuple[str, torch.Tensor, int, int, float], numpy),
+            cpu=cast(torch.Tensor, cpu),
+            cuda=cuda,
+        )
+
+
+def _python_state(value: object) -> bool:
+    if not isinstance(value, tuple) or len(value) != 3 or not isinstance(value[1], tuple):
+        return False
+    words = value[1]
+    return len(words) == MT_WORDS and all(type(w) is int and 0 <= w < 2**32 for w in words)
+
+
+def _numpy_state(value: object) -> bool:
+    if not isinstance(value, tuple) or len(value) != 5:
+        return False
+    kind, keys, pos, has_gauss, cached = value
+    return (
+        kind == "MT19937"
+        and isinstance(keys, torch.Tensor)
+        and keys.dtype == torch.int64
+        and tuple(keys.shape) == (MT_WORDS - 1,)
+        and type(pos) is int
+        and 0 <= pos <= MT_WORDS - 1
+        and type(has_gauss) is int
+        and type(cached) is float
+    )
+
+
+def _byte_tensor(value: object) -> bool:
+    return isinstance(value, torch.Tensor) and value.dtype == torch.uint8 and value.dim() == 1
+
+
+def rng_state() -> RngState:
+    """Python, NumPy and torch RNG states now (:meth:`RngState.capture`)."""
+    return RngState.capture()
+
+
+def set_rng_state(state: RngState) -> None:
     """Restore what :func:`rng_state` captured."""
-    random.setstate(state["python"])
-    kind, keys, pos, has_gauss, cached = state["numpy"]
-    np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
-    torch.set_rng_state(state["torch"])
-    if state["cuda"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
+    state.restore()
 
 
 @dataclass
@@ -80,7 +148,7 @@ class Checkpoint:
     best_val_loss: float = math.inf
     best_epoch: int = 0
     history: list[EpochRow] = field(default_factory=list)
-    rng: dict[str, Any] | None = None
+    rng: RngState | None = None
     parameters: int = 0
     converged: bool = False
 
@@ -100,7 +168,7 @@ class Checkpoint:
             "best_val_loss": self.best_val_loss,
             "best_epoch": self.best_epoch,
             "history": [row.model_dump() for row in self.history],
-            "rng": self.rng,
+            "rng": None if self.rng is None else self.rng.to_payload(),
             "parameters": self.parameters,
             "converged": self.converged,
         }
@@ -118,6 +186,7 @@ class Checkpoint:
                 Location(where),
             )
         check = PayloadFields(data, where)
+        rng = check.mapping("rng", optional=True)
         return cls(
             config=_config(data.get("config"), version, where),
             model=check.weights("model"),
@@ -130,7 +199,7 @@ class Checkpoint:
             best_val_loss=check.loss("best_val_loss"),
             best_epoch=check.count("best_epoch", default=0),
             history=check.rows("history"),
-            rng=check.mapping("rng", optional=True),
+            rng=None if rng is None else RngState.from_payload(rng, check),
             parameters=check.count("parameters", default=0),
             converged=bool(data.get("converged", False)),
         )

@@ -25,7 +25,6 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from ...errors import Location, ModelError
 from ..model import checkpoint
@@ -52,7 +51,7 @@ class Member:
     seed: int
     trainer: Trainer
     log: StepLog
-    rng: dict[str, Any]
+    rng: checkpoint.RngState
     started_epoch: int
     echo: Echo
     held: ExitStack  # its run folder's lock
