@@ -15,6 +15,8 @@ import json
 import os
 from pathlib import Path
 
+from pydantic import BaseModel, ConfigDict, StrictStr, ValidationError
+
 from ...errors import DataError, Location, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, resolved, write_atomic
 
@@ -41,30 +43,44 @@ def data_fingerprint(data: str | Path) -> str:
     return digest.hexdigest()
 
 
-def _record(run: Path) -> dict[str, object]:
+class DataRecord(BaseModel):
+    """``RUN/data.json``: the fingerprint of the data a run started on, and the folder's
+    resolved path then (for the message; "?" when not recorded)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    fingerprint: StrictStr
+    path: str = "?"
+
+    def text(self) -> str:
+        """The file's text: one JSON line."""
+        return json.dumps(self.model_dump()) + "\n"
+
+
+def _record(run: Path) -> DataRecord | None:
+    """``run``'s record, or None when it has none that reads as one (no check then)."""
     path = run / RECORD
     if not path.is_file():
-        return {}
+        return None
     try:
         body = parse_json(read_bounded(path, MAX_RECORD_BYTES, RECORD), RECORD, str(path))
-    except SpdnnError:
-        return {}
-    return body if isinstance(body, dict) else {}
+        return DataRecord.model_validate(body)
+    except (SpdnnError, ValidationError):
+        return None
 
 
 def recorded(run: Path) -> str | None:
     """The fingerprint ``run`` recorded when its training started (None: no readable record,
     e.g. a run of an older version)."""
-    value = _record(run).get("fingerprint")
-    return value if isinstance(value, str) else None
+    record = _record(run)
+    return None if record is None else record.fingerprint
 
 
 def record_data(run: Path, data: str | Path, fingerprint: str | None = None) -> str:
     """Write ``RUN/data.json`` for a run that starts on ``data`` (its fingerprint and its
     resolved path, for the message); returns the fingerprint."""
     value = fingerprint or data_fingerprint(data)
-    body = {"fingerprint": value, "path": str(resolved(data))}
-    write_atomic(run / RECORD, json.dumps(body) + "\n")
+    write_atomic(run / RECORD, DataRecord(fingerprint=value, path=str(resolved(data))).text())
     return value
 
 
@@ -72,10 +88,9 @@ def check_data(run: Path, data: str | Path) -> None:
     """DataError when ``data`` is not what ``run`` started on, by content (a copy of the same
     files, or the folder moved, is the same data; no record: no check)."""
     record = _record(run)
-    old = record.get("fingerprint")
-    if not isinstance(old, str) or old == data_fingerprint(data):
+    if record is None or record.fingerprint == data_fingerprint(data):
         return
-    then, now = str(record.get("path", "?")), str(resolved(data))
+    then, now = record.path, str(resolved(data))
     which = "this folder changed since" if then == now else f"it started on {clip(then, 200)}"
     raise DataError(
         f"the data folder is not the one this run started on ({which}; its files differ)",
