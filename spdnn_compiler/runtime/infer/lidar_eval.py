@@ -23,7 +23,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import torch
@@ -35,8 +34,8 @@ from ..data.io import MAX_IMAGE_BYTES, read_png16
 from ..data.walk import walk_files
 from .evaluate import Evaluation
 from .metrics import MetricAccumulator, Metrics, batch_metrics
+from .options import Crop
 
-CropName = Literal["garg", "eigen"]
 # (top, bottom, left, right) as fractions of the height and width (monodepth2's evaluate_depth)
 CROPS: dict[str, tuple[float, float, float, float]] = {
     "garg": (0.40810811, 0.99189189, 0.03594771, 0.96405229),
@@ -53,12 +52,12 @@ class SparseEval:
 
     median_scaling: bool = False
     max_depth: float = MAX_DEPTH
-    crop: CropName | None = None
+    crop: Crop | None = None
     files: Path | None = None
     strict: bool = False  # a ground truth without a prediction is an error
 
 
-def crop_mask(shape: tuple[int, int], crop: CropName) -> np.ndarray:
+def crop_mask(shape: tuple[int, int], crop: Crop) -> np.ndarray:
     """The boolean (H,W) mask of the Garg or Eigen crop (monodepth2's int32 bounds)."""
     height, width = shape
     top, bottom, left, right = CROPS[crop]

@@ -13,6 +13,7 @@ from ..model.load import Loaded, load_for_inference
 from .engines.base import Engine
 from .engines.factory import make_engine
 from .evaluate import Evaluation
+from .options import EvalOptions
 from .predict import PredictOptions, Predictor
 from .sources import Source, check_outputs, predict_all
 
@@ -78,30 +79,32 @@ def run_predict(
         return predict_all(predictor, sources, segs, out, keep_frames, echo)
 
 
-def evaluate_checkpoint(
-    checkpoint: str, data: str, threads: int | None, opts: dict[str, Any]
-) -> Evaluation:
+def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evaluation:
     """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
     from .evaluate import evaluate_model
 
-    loaded = load([checkpoint], opts["model_file"], opts["random_weights"])
-    args = {
-        "inputs": loaded.inputs.value,
-        "size": loaded.size,
-        "split": opts["split"],
-        "truth": opts["truth"],
-        "batch_size": opts["batch_size"],
-        "median_scaling": opts["median_scaling"],
-        "flip_average": opts.get("flip_average", False),
-        "name": Path(checkpoint).parent.name or "model",
-    }
-    precision = opts["precision"]
-    engine = engine_for(loaded, opts["engine"], precision, opts["device"], threads)
-    result = evaluate_model(loaded.model, data, engine=engine, **args)
-    if precision == "bf16":
+    loaded = load([checkpoint], opts.model_file, opts.random_weights)
+
+    def run(engine: Engine) -> Evaluation:
+        return evaluate_model(
+            loaded.model,
+            data,
+            engine=engine,
+            inputs=loaded.inputs.value,
+            size=loaded.size,
+            split=opts.split,
+            truth=opts.truth,
+            batch_size=opts.batch_size,
+            median_scaling=opts.median_scaling,
+            flip_average=opts.flip_average,
+            name=Path(checkpoint).parent.name or "model",
+        )
+
+    engine = engine_for(loaded, opts.engine, opts.precision, opts.device, opts.threads)
+    result = run(engine)
+    if opts.precision == "bf16":
         same = engine.name if engine.name != "onnxruntime" else "torch"
-        reference = engine_for(loaded, same, "fp32", opts["device"], threads)
-        fp32 = evaluate_model(loaded.model, data, engine=reference, **args)
+        fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads))
         result.info["psnr_fp32"] = fp32.metrics["psnr"]
         change = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
         result.info["psnr_change_vs_fp32"] = change
