@@ -12,7 +12,7 @@ from __future__ import annotations
 import enum
 import functools
 import types
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
@@ -190,8 +190,3 @@ def _flag(name: str, info: FieldInfo | None) -> str:
     if cli.argument:
         return f"'{name.upper()}'"
     return "'" + (cli.flags[-1] if cli.flags else "--" + name.replace("_", "-")) + "'"
-
-
-def names(command: click.Command) -> Sequence[str]:
-    """The parameter names of a command (its fields' names, for a command made by takes)."""
-    return [p.name for p in command.params if p.name is not None]
