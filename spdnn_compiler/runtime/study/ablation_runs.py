@@ -21,9 +21,26 @@ def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
     from ..model.load import load_for_inference
     from .baselines import voting
 
-    loaded = [load_for_inference([str(job.root / r.training.dir / "best.pt")])
-              for r in parts.values() if r.training is not None]  # fmt: skip
+    loaded = [
+        load_for_inference([str(job.root / r.training.dir / "best.pt")])
+        for r in parts.values()
+        if r.training is not None
+    ]
     return voting([m.model for m in loaded], job.data, loaded[0].size, inputs)
+
+
+def _voting_method(specs: dict[str, str], run: RunSpec, votes: dict[str, SeedResult]) -> Method:
+    """The voting over every seed, its cost the parts' together."""
+    costs = [network_cost([s], run.input.channels) for s in specs.values()]
+    return Method(
+        label=VOTING,
+        kind="voting",
+        input=run.input.value,
+        target=run.target.value,
+        parameters=sum(c[0] for c in costs),
+        flops=sum(c[1] for c in costs),
+        seeds=votes,
+    )
 
 
 def _reached(warm: Training, scratch: Training | None) -> int | None:
@@ -32,8 +49,9 @@ def _reached(warm: Training, scratch: Training | None) -> int | None:
     if not losses:
         return None
     best = min(losses)
-    return next((r.epoch for r in warm.history if r.val_loss is not None and r.val_loss <= best),
-                None)  # fmt: skip
+    return next(
+        (r.epoch for r in warm.history if r.val_loss is not None and r.val_loss <= best), None
+    )
 
 
 def _mean(values: list[float]) -> float:
@@ -44,15 +62,18 @@ def warm_cost(networks: dict[str, Method], warm: Method, scratch: Method) -> War
     """The warm start's cost per seed (means over seeds), the parts' training included."""
 
     def flops(method: Method) -> float:
-        return _mean([train_flops(method.flops, t.samples, len(t.history))
-                      for t in method.trainings()])  # fmt: skip
+        return _mean(
+            [train_flops(method.flops, t.samples, len(t.history)) for t in method.trainings()]
+        )
 
     def seconds(method: Method) -> float:
         return _mean([t.train_seconds for t in method.trainings()])
 
-    reached = {seed: _reached(s.training, scratch.seeds[seed].training if seed in scratch.seeds
-                              else None)
-               for seed, s in warm.seeds.items() if s.training is not None}  # fmt: skip
+    reached = {
+        seed: _reached(s.training, scratch.seeds[seed].training if seed in scratch.seeds else None)
+        for seed, s in warm.seeds.items()
+        if s.training is not None
+    }
     return WarmCost(
         parts_seconds=sum(seconds(m) for m in networks.values()),
         merged_seconds=seconds(warm),
@@ -64,8 +85,9 @@ def warm_cost(networks: dict[str, Method], warm: Method, scratch: Method) -> War
     )
 
 
-def matched_epochs(merged_flops: int | None, merged_epochs: int, part_flops: int | None,
-                   floor: int, cap: int) -> int:  # fmt: skip
+def matched_epochs(
+    merged_flops: int | None, merged_epochs: int, part_flops: int | None, floor: int, cap: int
+) -> int:
     """The epochs that give a part the merged model's training FLOPs (the same samples per
     epoch, 3x the forward FLOPs per sample either way): round(merged epochs x merged FLOPs /
     part FLOPs), at least ``floor`` (the epoch-matched epochs) and at most ``cap``."""
@@ -77,8 +99,9 @@ def matched_epochs(merged_flops: int | None, merged_epochs: int, part_flops: int
 Epochs = dict[str, dict[str, int]]  # spec name -> seed -> epochs
 
 
-def compute_matched(job: Job, specs: dict[str, str], merged: Method, run: RunSpec,
-                    seeds: tuple[int, ...]) -> tuple[dict[str, Method], Epochs]:  # fmt: skip
+def compute_matched(
+    job: Job, specs: dict[str, str], merged: Method, run: RunSpec, seeds: tuple[int, ...]
+) -> tuple[dict[str, Method], Epochs]:
     """Each part trained again with the merged model's training FLOPs of the same seed (the
     epochs it actually trained, early stopping included), under ``OUT/ablation/compute/``."""
     settings = job.study.ablation.compute_matched if job.study.ablation else None
@@ -94,14 +117,24 @@ def compute_matched(job: Job, specs: dict[str, str], merged: Method, run: RunSpe
             continue
         for name, spec in specs.items():
             _, part_flops = network_cost([spec], run.input.channels)
-            n = matched_epochs(merged.flops, len(training.history), part_flops, floor,
-                               settings.max_epochs)  # fmt: skip
+            n = matched_epochs(
+                merged.flops, len(training.history), part_flops, floor, settings.max_epochs
+            )
             folder = job.root / "ablation" / "compute" / name / f"seed{seed}"
             results[name][str(seed)] = train_and_eval(job, [spec], run, folder, seed, epochs=n)
             epochs[name][str(seed)] = n
-    methods = {name: method_of(job.study, run, "compute", results[name], [specs[name]],
-                               label=f"{name} (compute-matched)")
-               for name in specs if results[name]}  # fmt: skip
+    methods = {
+        name: method_of(
+            job.study,
+            run,
+            "compute",
+            results[name],
+            [specs[name]],
+            label=f"{name} (compute-matched)",
+        )
+        for name in specs
+        if results[name]
+    }
     return methods, {k: v for k, v in epochs.items() if v}
 
 
@@ -116,8 +149,13 @@ def compute_parts(
     return {best: specs[best]}
 
 
-def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds: tuple[int, ...],
-                 wide: tuple[str, str] | None = None) -> Ablation | None:  # fmt: skip
+def run_ablation(
+    job: Job,
+    specs: dict[str, str],
+    runs: dict[str, Method],
+    seeds: tuple[int, ...],
+    wide: tuple[str, str] | None = None,
+) -> Ablation | None:
     """Each spec alone in the ablation run's setting beside the merged model, every seed; with
     ``wide`` (name, spec path) also one network widened to the merged model's size."""
     if job.study.ablation is None:
@@ -136,12 +174,11 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
         if wide is not None and (wide_seeds is None or seed in wide_seeds):
             folder = job.root / "ablation" / "wide" / wide[0] / f"seed{seed}"
             wides[str(seed)] = train_and_eval(job, [wide[1]], run, folder, seed)
-    networks = {name: method_of(job.study, run, "part", per_part[name], [specs[name]], label=name)
-                for name in specs}  # fmt: skip
-    costs = [network_cost([s], run.input.channels) for s in specs.values()]
-    voting = Method(label=VOTING, kind="voting", input=run.input.value,
-                    target=run.target.value, parameters=sum(c[0] for c in costs),
-                    flops=sum(c[1] for c in costs), seeds=votes)  # fmt: skip
+    networks = {
+        name: method_of(job.study, run, "part", per_part[name], [specs[name]], label=name)
+        for name in specs
+    }
+    voting = _voting_method(specs, run, votes)
     warm = method_of(job.study, run, "warm", warms, list(specs.values()), label=WARM)
     widened = None
     if wide is not None and wides:
@@ -155,8 +192,13 @@ def run_ablation(job: Job, specs: dict[str, str], runs: dict[str, Method], seeds
         chosen = compute_parts(matched, networks, specs)
         compute, compute_epochs = compute_matched(job, chosen, runs[run.name], run, seeds)
     return Ablation(
-        setting=run.name, networks=networks, wide=widened, voting=voting, warm=warm,
-        compute=compute, compute_epochs=compute_epochs,
+        setting=run.name,
+        networks=networks,
+        wide=widened,
+        voting=voting,
+        warm=warm,
+        compute=compute,
+        compute_epochs=compute_epochs,
         warm_cost=warm_cost(networks, warm, runs[run.name]),
         step_time=step_times(specs, run, job_for(job, run).data, job.study.train.batch_size),
-    )  # fmt: skip
+    )

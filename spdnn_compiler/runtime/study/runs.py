@@ -19,7 +19,7 @@ from typing import Any
 
 from ...errors import DataError, Location, ModelError, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
-from ..data.fingerprint import data_fingerprint, recorded
+from ..data.fingerprint import recorded
 from ..data.inputs import Inputs
 from ..infer.evaluate import TRUTHS, evaluate_model
 from ..model.config import TrainConfig
@@ -82,8 +82,9 @@ def job_for(job: Job, run: RunSpec) -> Job:
 
 # How a run runs, not what it computes; the data and the model are compared by their
 # fingerprint and code hash, not their paths. (Unlike a resume, epochs and patience count.)
-NOT_STAMPED = frozenset({"out", "workers", "threads", "device", "cache", "compile", "data", "init",
-                         "model"})  # fmt: skip
+NOT_STAMPED = frozenset(
+    {"out", "workers", "threads", "device", "cache", "compile", "data", "init", "model"}
+)
 
 
 def settings_of(cfg: TrainConfig) -> dict[str, Any]:
@@ -117,14 +118,30 @@ def stamp_changes(old: dict[str, str], new: dict[str, str]) -> list[str]:
     return changes
 
 
-def _config(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
-            init: str | None, epochs: int | None = None) -> TrainConfig:  # fmt: skip
+def _config(
+    job: Job,
+    specs: list[str],
+    run: RunSpec,
+    folder: Path,
+    seed: int,
+    init: str | None,
+    epochs: int | None = None,
+) -> TrainConfig:
     settings = job.study.train.overridden(epochs=epochs or job.opts.epochs, limit=job.opts.limit)
-    return TrainConfig.model_validate({
-        **settings.model_dump(), "data": job.data, "out": str(folder), "model": list(specs),
-        "input": run.input, "target": run.target, "seed": seed, "device": job.opts.device,
-        "threads": job.opts.threads, "init": init,
-    })  # fmt: skip
+    return TrainConfig.model_validate(
+        {
+            **settings.model_dump(),
+            "data": job.data,
+            "out": str(folder),
+            "model": list(specs),
+            "input": run.input,
+            "target": run.target,
+            "seed": seed,
+            "device": job.opts.device,
+            "threads": job.opts.threads,
+            "init": init,
+        }
+    )
 
 
 def read_eval(done: Path) -> dict[str, Any]:
@@ -135,8 +152,11 @@ def read_eval(done: Path) -> dict[str, Any]:
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
         data = None
     if not isinstance(data, dict):
-        raise DataError("the run's eval.json is damaged", Location(str(done)),
-                        hint="delete it; the run is then evaluated again")  # fmt: skip
+        raise DataError(
+            "the run's eval.json is damaged",
+            Location(str(done)),
+            hint="delete it; the run is then evaluated again",
+        )
     return data
 
 
@@ -180,8 +200,15 @@ def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
     job.echo(f"{folder}: changed ({what}); training it again (old run in {stale.name})")
 
 
-def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed: int,
-                   init: str | None = None, epochs: int | None = None) -> SeedResult:  # fmt: skip
+def train_and_eval(
+    job: Job,
+    specs: list[str],
+    run: RunSpec,
+    folder: Path,
+    seed: int,
+    init: str | None = None,
+    epochs: int | None = None,
+) -> SeedResult:
     """One training run (reused when finished and unchanged, resumed when interrupted) and its
     evaluation against every truth, per image; ``epochs`` overrides the study's."""
     from ..model.load import load_for_inference
@@ -201,24 +228,31 @@ def train_and_eval(job: Job, specs: list[str], run: RunSpec, folder: Path, seed:
         job.echo(f"{folder}: finished, unchanged, reused")
         return SeedResult.model_validate(read_eval(done))
     resume = (folder / "last.pt").is_file()
-    job.echo(f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
-             f"seed {seed}, {cfg.epochs} epochs)")  # fmt: skip
+    job.echo(
+        f"{folder}: {'resuming' if resume else 'training'} ({run.input} -> {run.target}, "
+        f"seed {seed}, {cfg.epochs} epochs)"
+    )
     train_run(cfg, run.input.channels, resume, job.echo, plan=plan)
     loaded = load_for_inference([str(folder / "best.pt")])
     from ..model.checkpoint import load
 
     last = load(folder / "last.pt")
     history = last.history
-    evals = {t: evaluate_model(loaded.model, job.data, inputs=run.input, size=loaded.size,
-                               truth=t) for t in TRUTHS}  # fmt: skip
+    evals = {
+        t: evaluate_model(loaded.model, job.data, inputs=run.input, size=loaded.size, truth=t)
+        for t in TRUTHS
+    }
     training = Training(
         dir=folder.relative_to(job.root).as_posix(),
         history=history,
         train_seconds=sum(r.seconds for r in history),
         samples_per_s=statistics.median(r.samples_per_s for r in history),
-        converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
-        samples=train_samples(job.data, cfg), stamp=stamp,
-    )  # fmt: skip
+        converged=last.converged,
+        best_epoch=last.best_epoch,
+        epochs=cfg.epochs,
+        samples=train_samples(job.data, cfg),
+        stamp=stamp,
+    )
     result = SeedResult(
         eval={t: e.metrics for t, e in evals.items()},
         per_image={t: e.per_image for t, e in evals.items()},
@@ -262,8 +296,14 @@ def train_samples(data: str, cfg: TrainConfig) -> int:
     return min(count, cfg.limit) if cfg.limit else count
 
 
-def method_of(study: Study, run: RunSpec, kind: str, seeds: dict[str, SeedResult],
-              specs: list[str], label: str | None = None) -> Method:  # fmt: skip
+def method_of(
+    study: Study,
+    run: RunSpec,
+    kind: str,
+    seeds: dict[str, SeedResult],
+    specs: list[str],
+    label: str | None = None,
+) -> Method:
     """A trained method: its seeds and its cost (parameters, FLOPs per sample)."""
     from .measures import network_cost
 
@@ -319,17 +359,29 @@ def _read_key(record: Path) -> object:
     return body.get("derived_from") if isinstance(body, dict) else None
 
 
-def parts_of(job: Job, specs: dict[str, str], run: RunSpec, home: Path,
-             seed: int) -> dict[str, SeedResult]:  # fmt: skip
+def parts_of(
+    job: Job, specs: dict[str, str], run: RunSpec, home: Path, seed: int
+) -> dict[str, SeedResult]:
     """Each spec trained alone (keyed by its ``name:``) in ``run``'s setting."""
-    return {name: train_and_eval(job, [spec], run, home / name / f"seed{seed}", seed)
-            for name, spec in specs.items()}  # fmt: skip
+    return {
+        name: train_and_eval(job, [spec], run, home / name / f"seed{seed}", seed)
+        for name, spec in specs.items()
+    }
 
 
-def warm_seed(job: Job, specs: dict[str, str], run: RunSpec, parts: dict[str, SeedResult],
-              folder: Path, seed: int) -> SeedResult:  # fmt: skip
+def warm_seed(
+    job: Job,
+    specs: dict[str, str],
+    run: RunSpec,
+    parts: dict[str, SeedResult],
+    folder: Path,
+    seed: int,
+) -> SeedResult:
     """The merged model warm-started from one seed's trained parts."""
-    paths = {name: str(job.root / r.training.dir / "best.pt") for name, r in parts.items()
-             if r.training is not None}  # fmt: skip
+    paths = {
+        name: str(job.root / r.training.dir / "best.pt")
+        for name, r in parts.items()
+        if r.training is not None
+    }
     init = inherit_init(list(specs.values()), run, paths, folder / f"init-seed{seed}.pt")
     return train_and_eval(job, list(specs.values()), run, folder / f"seed{seed}", seed, init)

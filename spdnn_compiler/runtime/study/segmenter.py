@@ -76,23 +76,32 @@ def check_disjoint(data: str, seg_data: str) -> None:
 
 def _config(job: Job, study: Study, base: Path, seg_data: str) -> TrainConfig:
     assert study.segmenter is not None
-    settings = study.train.overridden(epochs=study.segmenter.epochs or job.opts.epochs,
-                                      limit=job.opts.limit)  # fmt: skip
-    return TrainConfig.model_validate({
-        **settings.model_dump(), "data": seg_data, "out": str(job.root / FOLDER / "run"),
-        "model": [str(base / study.segmenter.spec)], "task": "segmentation", "input": "gray",
-        "target": "exact", "seed": (job.opts.seeds or study.seeds)[0],
-        "device": job.opts.device, "threads": job.opts.threads,
-    })  # fmt: skip
+    settings = study.train.overridden(
+        epochs=study.segmenter.epochs or job.opts.epochs, limit=job.opts.limit
+    )
+    return TrainConfig.model_validate(
+        {
+            **settings.model_dump(),
+            "data": seg_data,
+            "out": str(job.root / FOLDER / "run"),
+            "model": [str(base / study.segmenter.spec)],
+            "task": "segmentation",
+            "input": "gray",
+            "target": "exact",
+            "seed": (job.opts.seeds or study.seeds)[0],
+            "device": job.opts.device,
+            "threads": job.opts.threads,
+        }
+    )
 
 
 def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Training:
     """The segmenter's run under ``OUT/runs/segmenter/run/`` (reused when finished and
     unchanged)."""
+    from ..data.fingerprint import data_fingerprint
     from ..model.checkpoint import load
     from ..train.run import train_run
     from .measures import plan_for
-    from .runs import data_fingerprint
 
     cfg = _config(job, study, base, seg_data)
     folder = Path(cfg.out)
@@ -104,23 +113,29 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
         job.echo(f"{folder}: finished, unchanged, reused")
         return Training.model_validate(read_eval(done)["training"])
     resume = (folder / "last.pt").is_file()
-    job.echo(f"{folder}: {'resuming' if resume else 'training'} the segmenter ({cfg.epochs} "
-             "epochs)")  # fmt: skip
+    job.echo(
+        f"{folder}: {'resuming' if resume else 'training'} the segmenter ({cfg.epochs} epochs)"
+    )
     train_run(cfg, 1, resume, job.echo, plan=plan)
     last = load(folder / "last.pt")
     training = Training(
-        dir=folder.relative_to(job.root).as_posix(), history=last.history,
+        dir=folder.relative_to(job.root).as_posix(),
+        history=last.history,
         train_seconds=sum(r.seconds for r in last.history),
         samples_per_s=statistics.median(r.samples_per_s for r in last.history),
-        converged=last.converged, best_epoch=last.best_epoch, epochs=cfg.epochs,
-        samples=train_samples(seg_data, cfg), stamp=stamp,
-    )  # fmt: skip
+        converged=last.converged,
+        best_epoch=last.best_epoch,
+        epochs=cfg.epochs,
+        samples=train_samples(seg_data, cfg),
+        stamp=stamp,
+    )
     write_atomic(done, json.dumps({"training": training.model_dump(mode="json")}) + "\n")
     return training
 
 
-def predictions(model: torch.nn.Module, data: str, names: list[str], size: tuple[int, int]
-                ) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:  # fmt: skip
+def predictions(
+    model: torch.nn.Module, data: str, names: list[str], size: tuple[int, int]
+) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:
     """(name, predicted class ids (h,w) uint8 at the model's size, the image's own (H, W))."""
     from ..data.inputs import model_input, read_gray_unit
     from ..data.sources import open_source
@@ -153,8 +168,9 @@ def _truth(data: str, name: str, size: tuple[int, int]) -> np.ndarray | None:
 def _add(matrix: np.ndarray, pred: np.ndarray, truth: np.ndarray | None) -> None:
     if truth is not None:
         t = np.clip(truth.astype(np.int64), 0, NUM_CLASSES - 1).ravel()
-        cells = np.bincount(t * NUM_CLASSES + pred.astype(np.int64).ravel(),
-                            minlength=NUM_CLASSES**2)  # fmt: skip
+        cells = np.bincount(
+            t * NUM_CLASSES + pred.astype(np.int64).ravel(), minlength=NUM_CLASSES**2
+        )
         matrix += cells.reshape(NUM_CLASSES, NUM_CLASSES)
 
 
@@ -164,14 +180,15 @@ def _scores(matrix: np.ndarray) -> dict[str, float | None] | None:
     return iou(torch.from_numpy(matrix)) if matrix.sum() else None
 
 
-def own_test_scores(model: torch.nn.Module, seg_data: str, size: tuple[int, int]
-                    ) -> dict[str, float | None] | None:  # fmt: skip
+def own_test_scores(
+    model: torch.nn.Module, seg_data: str, size: tuple[int, int]
+) -> dict[str, float | None] | None:
     """Per-class IoU, mIoU and pixel accuracy on the segmenter's own test split."""
     from ..data.sources import open_source
 
     matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
-    for name, pred, _ in predictions(model, seg_data, open_source(Path(seg_data)).names("test"),
-                                     size):  # fmt: skip
+    names = open_source(Path(seg_data)).names("test")
+    for name, pred, _ in predictions(model, seg_data, names, size):
         _add(matrix, pred, _truth(seg_data, name, size))
     return _scores(matrix)
 
@@ -210,8 +227,9 @@ def _read_record(record: Path) -> dict[str, Any]:
     return body if isinstance(body, dict) else {}
 
 
-def write_labels(job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
-                 ) -> tuple[Labels, dict[str, dict[str, float | None] | None]]:  # fmt: skip
+def write_labels(
+    job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
+) -> tuple[Labels, dict[str, dict[str, float | None] | None]]:
     """The overlay folder with predicted labels for every image of the depth data (reused when
     ``key``, the segmenter's and data's identity, is unchanged) and the labels' scores against
     the renderer's per split."""
@@ -267,8 +285,14 @@ def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, L
     folder = data_info(seg_data, loaded.size, "")
     info = SegmenterInfo(
         label=parse_spec(Path(spec).read_text(encoding="utf-8"), spec).name,
-        data=folder.name, train=folder.train, val=folder.val, test=folder.test,
-        parameters=params, flops=flops, training=training,
-        own_test=own_test_scores(loaded.model, seg_data, loaded.size), depth_data=scores,
-    )  # fmt: skip
+        data=folder.name,
+        train=folder.train,
+        val=folder.val,
+        test=folder.test,
+        parameters=params,
+        flops=flops,
+        training=training,
+        own_test=own_test_scores(loaded.model, seg_data, loaded.size),
+        depth_data=scores,
+    )
     return info, labels
