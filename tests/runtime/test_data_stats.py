@@ -109,12 +109,12 @@ def test_depth_brightness_correlation_degenerate_cases() -> None:
 def test_dataset_shortcut_per_split(synth_dir: Path) -> None:
     moments = stats.brightness_shortcut(synth_dir)
     manifest = layout.read_manifest(synth_dir)
-    parts = {k for k, v in manifest["split"].items() if v}
+    parts = {k for k, v in manifest.split.items() if v}
     assert set(moments) == parts
     for split, m in moments.items():
         n = sum(
             int((io.read_png16(synth_dir / "depth" / f"{name}.png") > 0).sum())
-            for name in manifest["split"][split]
+            for name in manifest.split[split]
         )
         assert m.n == n
         r, p = m.correlations()
@@ -128,7 +128,7 @@ def test_dataset_shortcut_per_split(synth_dir: Path) -> None:
     figures = stats.shortcut_figures(report.shortcut)
     assert list(figures) == [s for s in ("train", "val", "test") if s in parts] + ["all"]
     pooled = stats.Moments()
-    for name in sorted(n for names in manifest["split"].values() for n in names):
+    for name in sorted(n for names in manifest.split.values() for n in names):
         depth = io.read_png16(synth_dir / "depth" / f"{name}.png")
         gray = io.read_gray(synth_dir / "image_2" / f"{name}.png")
         pooled.add(np.minimum(depth, 80.0), gray, depth > 0)

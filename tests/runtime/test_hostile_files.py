@@ -72,7 +72,7 @@ def test_a_manifest_with_a_huge_number_is_a_clean_error(synth_copy: Path) -> Non
 
 
 def _sample_image(root: Path) -> Path:
-    name = layout.read_manifest(root)["split"]["train"][0]
+    name = layout.read_manifest(root).split["train"][0]
     image = next(p for p in root.rglob(f"{name}*.png") if "depth" not in str(p))
     return image
 

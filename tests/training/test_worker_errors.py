@@ -33,7 +33,7 @@ def test_a_bad_image_with_workers_prints_one_line(
 ) -> None:
     data = tmp_path / "data"
     shutil.copytree(train_data, data)
-    name = layout.read_manifest(data)["split"]["train"][0]
+    name = layout.read_manifest(data).split["train"][0]
     bad = data / "image_2" / f"{name}.png"  # the left view, read only by the loader's workers
     assert bad.is_file()
     bad.write_bytes(b"\x89PNG\r\n\x1a\n not really")

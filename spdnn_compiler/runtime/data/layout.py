@@ -14,9 +14,10 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError
 
 from ...errors import DataError, Location
 from ...fileio import parse_json, read_bounded
@@ -99,7 +100,50 @@ def read_json(path: Path, what: str, limit: int) -> Any:
     return parse_json(raw, what, str(path))  # bounded depth: no RecursionError
 
 
-def read_manifest(root: Path) -> dict[str, Any]:
+SYNTH_FORMAT = "spdnn-synth-kitti2015"
+
+
+class ManifestCalib(BaseModel):
+    """The nominal rig of a synth folder: focal length and principal point (px), baseline and
+    camera height (m). Each sample's own is in its calibration file."""
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    focal: float
+    baseline: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    camera_height: float | None = None
+
+
+class Manifest(BaseModel):
+    """``manifest.json`` of a ``spdnnc data synth`` folder: the synthesiser's version, seed,
+    count and image size (height, width), the nominal rig and the ranges each sample's is drawn
+    in, the classes, the maps' encoding, the split, and whether the samples have scans.
+
+    What an older folder's manifest lacks is None; :meth:`body` is what the file holds (the
+    keys given, so ``velodyne`` only when the folder has scans)."""
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    format: str = SYNTH_FORMAT
+    version: StrictInt | None = None
+    seed: StrictInt | None = None
+    count: StrictInt | None = None
+    size: Annotated[list[StrictInt], Field(min_length=2, max_length=2)]
+    calib: ManifestCalib
+    rig_ranges: dict[str, list[float]] | None = None
+    classes: dict[str, str] | None = None
+    encoding: dict[str, str] | None = None
+    split: dict[str, list[str]]
+    velodyne: StrictBool = False
+
+    def body(self) -> dict[str, Any]:
+        """The file's content (written with sorted keys: the same bytes as ever)."""
+        return self.model_dump(mode="json", exclude_unset=True)
+
+
+def read_manifest(root: Path) -> Manifest:
     """Load ``root/manifest.json``; DataError naming it if missing or malformed.
 
     The split's names must be synth sample names (``NNNNNN_10``): they become file paths, so a
@@ -114,18 +158,22 @@ def read_manifest(root: Path) -> dict[str, Any]:
         )
     data = read_json(path, "manifest", MAX_MANIFEST_BYTES)
     try:
-        split, _, _ = data["split"], data["calib"]["focal"], data["size"]
-        names = [name for part in split.values() for name in part]
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise DataError(f"malformed manifest ({exc})", Location(str(path))) from None
-    bad = next((n for n in names if not isinstance(n, str) or not _SYNTH_NAME.fullmatch(n)), None)
+        manifest = Manifest.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        name = ".".join(str(p) for p in first["loc"])[:80] or "the file"
+        raise DataError(
+            f"malformed manifest ('{name}' is invalid: {first['msg']})", Location(str(path))
+        ) from None
+    names = [name for part in manifest.split.values() for name in part]
+    bad = next((n for n in names if not _SYNTH_NAME.fullmatch(n)), None)
     if bad is not None:
         raise DataError(
             f"malformed manifest: sample name {json.dumps(bad)[:80]} is not of the form NNNNNN_10",
             Location(str(path)),
         )
-    _check_disjoint(split, path)
-    return data
+    _check_disjoint(manifest.split, path)
+    return manifest
 
 
 def _check_disjoint(split: dict[str, list[str]], path: Path) -> None:

@@ -173,7 +173,7 @@ def open_source(root: Path | DataSource) -> DataSource:
 def _synth_source(root: Path) -> DataSource:
     """A ``spdnnc data synth`` folder (KITTI 2015 naming plus depth/, semantic/, lidar/)."""
     manifest = read_manifest(root)
-    split = {part: sorted(names) for part, names in manifest["split"].items()}
+    split = {part: sorted(names) for part, names in manifest.split.items()}
     samples = {}
     for name in sorted(n for part in split.values() for n in part):
         file = f"{name}.png"

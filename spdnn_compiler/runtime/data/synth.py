@@ -39,7 +39,15 @@ from .io import (
     to_png16,
 )
 from .kitti import calib_text
-from .layout import MANIFEST, SYNTH_FOLDERS, read_manifest, sample_name
+from .layout import (
+    MANIFEST,
+    SYNTH_FOLDERS,
+    SYNTH_FORMAT,
+    Manifest,
+    ManifestCalib,
+    read_manifest,
+    sample_name,
+)
 from .limits import MAX_COUNT, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 from .look import Develop, random_photo
 from .places import random_place
@@ -71,37 +79,38 @@ def sample_rng(seed: int, index: int, version: int = VERSION) -> np.random.Gener
 
 def manifest(
     count: int, seed: int, rig: Rig, velodyne: bool = False, version: int = VERSION
-) -> dict[str, Any]:
+) -> Manifest:
     """The manifest of a synthetic data set (deterministic: same arguments, same bytes).
 
     ``calib`` is the nominal rig; each sample's own (focal, camera height, pitch) is in its
     calibration file, drawn within ``rig_ranges``. ``velodyne``: the samples also have a
     simulated scan (the key is absent otherwise, so older folders keep their bytes).
     """
-    extra = {"velodyne": True} if velodyne else {}
-    return {
-        "format": "spdnn-synth-kitti2015",
-        "version": version,
-        "seed": seed,
-        "count": count,
-        "size": [rig.height, rig.width],
-        "calib": {
-            "focal": rig.focal,
-            "baseline": rig.baseline,
-            "cx": rig.cx,
-            "cy": rig.cy,
-            "camera_height": rig.camera_height,
-        },
-        "rig_ranges": {
-            "camera_height_m": list(CAMERA_HEIGHT_RANGE),
-            "pitch_deg": list(PITCH_DEG_RANGE),
-            "focal": [rig.focal * FOCAL_SCALE_RANGE[0], rig.focal * FOCAL_SCALE_RANGE[1]],
-        },
-        "classes": {str(k): v for k, v in C.CLASSES.items()},
-        "encoding": {"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
-        "split": layout.synth_split(count, seed),
-        **extra,
+    calib = ManifestCalib(
+        focal=rig.focal,
+        baseline=rig.baseline,
+        cx=rig.cx,
+        cy=rig.cy,
+        camera_height=rig.camera_height,
+    )
+    ranges = {
+        "camera_height_m": list(CAMERA_HEIGHT_RANGE),
+        "pitch_deg": list(PITCH_DEG_RANGE),
+        "focal": [rig.focal * FOCAL_SCALE_RANGE[0], rig.focal * FOCAL_SCALE_RANGE[1]],
     }
+    made = Manifest(
+        format=SYNTH_FORMAT,
+        version=version,
+        seed=seed,
+        count=count,
+        size=[rig.height, rig.width],
+        calib=calib,
+        rig_ranges=ranges,
+        classes={str(k): v for k, v in C.CLASSES.items()},
+        encoding={"disparity": "uint16 px*256, 0 invalid", "depth": "uint16 m*256, 0 invalid"},
+        split=layout.synth_split(count, seed),
+    )
+    return made.model_copy(update={"velodyne": True}) if velodyne else made
 
 
 def render_sample(index: int, seed: int, rig: Rig, version: int = VERSION) -> dict[str, np.ndarray]:
@@ -218,11 +227,11 @@ def generate(
     rig = Rig.kitti(*size)
     path = out / MANIFEST
     old = read_manifest(out) if path.exists() else None
-    if old is not None and old.get("velodyne") is True:
+    if old is not None and old.velodyne:
         velodyne = True
     if version is None:
-        known = old is not None and old.get("version") in SYNTH_VERSIONS
-        version = int(old["version"]) if old is not None and known else VERSION
+        known = old is not None and old.version in SYNTH_VERSIONS
+        version = old.version if old is not None and known and old.version else VERSION
     wanted = manifest(count, seed, rig, velodyne, version)
     _check_resumable(out, old, (version, seed, count, list(size)))
     folders = (".", *SYNTH_FOLDERS, layout.CALIB, layout.VELODYNE, layout.VELO_CALIB)
@@ -231,7 +240,7 @@ def generate(
     except OSError as exc:
         raise DataError(f"cannot create the folder ({exc.strerror})", Location(str(out))) from None
     remove_stale_temporaries(out, folders)
-    atomic_write_json(path, wanted)
+    atomic_write_json(path, wanted.body())
     if jobs > 1:
         # Build the textures and the noise bank once here: forked workers inherit them instead
         # of rebuilding them each.
@@ -242,7 +251,7 @@ def generate(
     return sum(results)
 
 
-def _check_resumable(out: Path, old: dict[str, Any] | None, mine: tuple[Any, ...]) -> None:
+def _check_resumable(out: Path, old: Manifest | None, mine: tuple[Any, ...]) -> None:
     """DataError unless ``out`` is new, empty, or holds the data set ``mine`` (version, seed,
     count, size) whose manifest is ``old``."""
     if old is None and out.is_dir() and any(out.iterdir()):
@@ -254,10 +263,10 @@ def _check_resumable(out: Path, old: dict[str, Any] | None, mine: tuple[Any, ...
             hint="give --out a new or empty folder",
         )
     if old is not None:
-        if (old.get("version"), old.get("seed"), old.get("count"), old.get("size")) != mine:
+        if (old.version, old.seed, old.count, old.size) != mine:
             raise DataError(
-                f"the folder holds a different data set (version {old.get('version')}, seed "
-                f"{old.get('seed')}, count {old.get('count')}, size {old.get('size')})",
+                f"the folder holds a different data set (version {old.version}, seed "
+                f"{old.seed}, count {old.count}, size {old.size})",
                 Location(str(out / MANIFEST)),
                 hint="use a new --out folder, or the same --seed/--count/--size (and "
                 "--synth-version) to resume it",

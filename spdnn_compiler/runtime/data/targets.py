@@ -12,8 +12,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from ...errors import DataError, Location
 from ..workers import imap_progress
@@ -130,21 +132,32 @@ def folder_max_disp(source: DataSource) -> int | None:
     return None
 
 
+class TargetSettings(BaseModel):
+    """``targets.json``: the disparity range the folder's targets were made with (None, as
+    older versions wrote for the default: this folder's default range)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    max_disp: Annotated[StrictInt, Field(ge=16)] | None
+
+
 def _check_settings(root: Path, max_disp: int, default: int) -> None:
     """Record the resolved disparity range; refuse to resume a folder made with another one,
     which would silently mix targets of two ranges. ``default`` is this folder's default range
     (what a ``targets.json`` of an older version that says null meant)."""
     path = root / TARGET_SETTINGS
     if path.exists():
-        old = read_json(path, "target settings", MAX_SETTINGS_BYTES)
-        was = old.get("max_disp", 0) if isinstance(old, dict) else 0
-        was = default if was is None else was
-        if not isinstance(was, int) or isinstance(was, bool) or was < 16:
+        try:
+            old = TargetSettings.model_validate(
+                read_json(path, "target settings", MAX_SETTINGS_BYTES)
+            )
+        except ValidationError:
             raise DataError(
                 "malformed target settings (max_disp must be a whole number of at least 16)",
                 Location(str(path)),
                 hint=f"delete the target folders and {TARGET_SETTINGS} to remake them",
-            )
+            ) from None
+        was = default if old.max_disp is None else old.max_disp
         if was != max_disp:
             keep = f"pass --max-disp {was}" + (" (or leave it out)" if was == default else "")
             raise DataError(
@@ -153,9 +166,9 @@ def _check_settings(root: Path, max_disp: int, default: int) -> None:
                 hint=f"{keep} to resume, or delete the target folders and {TARGET_SETTINGS} "
                 "to remake them",
             )
-        if old == {"max_disp": max_disp}:
+        if old.max_disp == max_disp:
             return
-    atomic_write_json(path, {"max_disp": max_disp})
+    atomic_write_json(path, TargetSettings(max_disp=max_disp).model_dump())
 
 
 def make_dataset_targets(
