@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import torch
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ...errors import ModelError
 from ...fileio import output_folder, output_target, read_bounded, write_atomic
@@ -34,6 +35,23 @@ LOG_COLUMNS = (
 STEP_EVERY = 20  # optimizer steps between step-log lines (and progress-bar updates)
 MAX_STEP_LOG = 1 << 28  # bytes of steps.jsonl read on resume (~2 million lines, 40M steps)
 MAX_STEP_LINE = 1000  # characters of one line (the log's own are ~130)
+
+
+class StepRow(BaseModel):
+    """One line of ``steps.jsonl``: the optimizer step, its epoch, the training loss, the
+    learning rate and the samples/s (what older logs lack is None)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    step: Annotated[int, Field(ge=0)]
+    epoch: int | None = None
+    train_loss: float | None = None
+    lr: float | None = None
+    samples_per_s: float | None = None
+
+    def line(self) -> str:
+        """The log's line (with its newline)."""
+        return json.dumps(self.model_dump()) + "\n"
 
 
 SEG_COLUMNS = tuple(
@@ -85,9 +103,9 @@ class StepLog:
         """One line of the step log."""
         if not self.enabled:
             return
-        row = {"step": step, "epoch": epoch, "train_loss": loss, "lr": lr, "samples_per_s": rate}
+        row = StepRow(step=step, epoch=epoch, train_loss=loss, lr=lr, samples_per_s=rate)
         with self.path.open("a", encoding="utf-8") as handle:
-            handle.write(json.dumps(row) + "\n")
+            handle.write(row.line())
         if self.writer is not None:
             self.writer.add_scalar("train/loss", loss, step)
             self.writer.add_scalar("train/lr", lr, step)
@@ -119,8 +137,8 @@ def _truncate(path: Path, step: int) -> None:
     kept = []
     for line in raw.decode("utf-8", errors="replace").splitlines(keepends=True):
         try:
-            if len(line) <= MAX_STEP_LINE and int(json.loads(line)["step"]) <= step:
+            if len(line) <= MAX_STEP_LINE and StepRow.model_validate_json(line).step <= step:
                 kept.append(line)
-        except (ValueError, KeyError, TypeError, OverflowError, RecursionError):
+        except ValidationError:
             continue
     write_atomic(path, "".join(kept))
