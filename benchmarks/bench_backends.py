@@ -65,10 +65,8 @@ def main() -> None:
             clock="cpu" if args.cpu_time else "wall",
         )
         for rec in run.records:
-            spread[(rec["backend"], rec["precision"], rec["batch"])].append(
-                rec["fraction_of_matmul"]
-            )
-        print(f"run: load average {run.meta['load_before']:.2f} -> {run.meta['load_after']:.2f}")
+            spread[(rec.backend, rec.precision, rec.batch)].append(rec.fraction_of_matmul)
+        print(f"run: load average {run.meta.load_before:.2f} -> {run.meta.load_after:.2f}")
     if run is None:
         return
     print(format_table(run.records, run.meta), end="")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -12,6 +13,7 @@ from torch.nn import functional as F
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.pipeline import compile_paths
 from spdnn_compiler.runtime.infer import bench, fold
+from spdnn_compiler.runtime.infer.benchrecords import BenchMeta, BenchRecord, CpuInfo, MatmulRate
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 from spdnn_compiler.shapes import graph_cost
 
@@ -152,7 +154,7 @@ def test_bench_records(tiny: Loaded) -> None:
         log=lines.append,
     )
     records = run.records
-    assert [(r["backend"], r["batch"]) for r in records] == [
+    assert [(r.backend, r.batch) for r in records] == [
         ("eager", 1),
         ("eager", 3),
         ("folded", 1),
@@ -160,28 +162,32 @@ def test_bench_records(tiny: Loaded) -> None:
         ("train", 1),
         ("train", 3),
     ]
-    mm = run.meta["matmul"]
+    mm = run.meta.matmul
     for r in records:
-        assert KEYS <= set(r)
+        written = r.to_json()  # the --json record: these keys at least, settings beside
+        assert KEYS <= set(written) and "settings" in written
         for key in KEYS - {"backend", "batch", "precision", "spread"}:
-            assert r[key] > 0, key
-        assert r["threads"] == 1 and r["precision"] == "fp32"
-        assert r["seconds"] <= r["seconds_median"] <= r["seconds_max"]  # best, median, worst
-        assert r["fps"] == pytest.approx(r["batch"] / r["seconds"])
-        assert r["seconds_per_megapixel"] == pytest.approx(r["seconds"] / (r["batch"] * 512e-6))
+            assert written[key] > 0, key
+        assert r.threads == 1 and r.precision == "fp32"
+        assert r.seconds <= r.seconds_median <= r.seconds_max  # best, median, worst
+        assert r.fps == pytest.approx(r.batch / r.seconds)
+        assert r.seconds_per_megapixel == pytest.approx(r.seconds / (r.batch * 512e-6))
         # The denominator is the best-of matmul rate, the same for every record.
-        assert r["matmul_gflops"] == mm["best_gflops"] >= mm["median_gflops"]
-        assert r["fraction_of_matmul"] == pytest.approx(r["gflops"] / mm["best_gflops"])
+        assert r.matmul_gflops == mm.best_gflops >= mm.median_gflops
+        assert r.fraction_of_matmul == pytest.approx(r.gflops / mm.best_gflops)
     flops = 2 * 9 * 512 * 24
-    assert records[0]["gflops"] == pytest.approx(flops / records[0]["seconds"] / 1e9)
-    assert records[4]["train_samples_per_s"] == records[4]["fps"]
-    assert records[4]["gflops"] == pytest.approx(3 * flops / records[4]["seconds"] / 1e9)
-    assert records[2]["max_abs_diff"] <= 1e-4
+    assert records[0].gflops == pytest.approx(flops / records[0].seconds / 1e9)
+    assert records[4].train_samples_per_s == records[4].fps
+    assert records[4].gflops == pytest.approx(3 * flops / records[4].seconds / 1e9)
+    assert records[2].max_abs_diff is not None and records[2].max_abs_diff <= 1e-4
+    # What does not apply is left out of the JSON: eager's difference, training rates elsewhere.
+    assert "max_abs_diff" not in records[0].to_json() and "models" not in records[2].to_json()
+    assert records[4].to_json()["models"] == 1 and "train_samples_per_s" in records[4].to_json()
     assert len(lines) == 6 and lines[0].startswith("eager fp32 batch 1:")
     meta = run.meta
-    assert meta["repeats"] == 3 and meta["threads"] == 1 and meta["clock"] == "wall clock"
-    assert meta["load_before"] >= 0 and meta["versions"]["torch"] == torch.__version__
-    assert meta["cpu"]["logical_cpus"] >= 1
+    assert meta.repeats == 3 and meta.threads == 1 and meta.clock == "wall clock"
+    assert meta.load_before >= 0 and meta.versions["torch"] == torch.__version__
+    assert meta.cpu.logical_cpus is not None and meta.cpu.logical_cpus >= 1
     table = bench.format_table(records, meta)
     assert table.splitlines()[0].split()[:5] == ["backend", "prec", "batch", "fps", "median"]
     assert "of matmul" in table and "load average:" in table and "1 threads" in table
@@ -220,12 +226,12 @@ def test_bench_train_models_steps_each_copy_in_turn(
         warmup=1,
         matmul_size=128,
     )
-    train = next(r for r in run.records if r["backend"] == "train")
+    train = next(r for r in run.records if r.backend == "train")
     assert len(made) == 3 and len(set(made)) == 1 and made[0] == 3  # warm-up + 2 rounds each
-    assert train["models"] == 3 and train["fps"] == pytest.approx(2 / train["seconds"])
-    assert train["model_samples_per_s"] == pytest.approx(3 * train["fps"])
+    assert train.models == 3 and train.fps == pytest.approx(2 / train.seconds)
+    assert train.model_samples_per_s == pytest.approx(3 * train.fps)
     flops = 2 * 9 * 512 * 24
-    assert train["gflops"] == pytest.approx(3 * 3 * 2 * flops / train["seconds"] / 1e9)
+    assert train.gflops == pytest.approx(3 * 3 * 2 * flops / train.seconds / 1e9)
     assert "train x3" in bench.format_table(run.records, run.meta)
 
 
@@ -249,14 +255,28 @@ def test_rounds_interleave_the_matmul_and_every_backend(
     assert rounds[0] == rounds[1] == rounds[2] and "matmul" in rounds[0][0]
 
 
+def record(**fields: Any) -> BenchRecord:
+    """A record with the given fields, the others 1 (or their defaults)."""
+    base = dict.fromkeys(BenchRecord.model_fields, 1)
+    base |= {"size": "1x1", "settings": {}, "models": None, "max_abs_diff": None}
+    base |= {"train_samples_per_s": None, "model_samples_per_s": None}
+    return BenchRecord.model_validate({**base, **fields})
+
+
 def test_warnings_for_spread_and_load() -> None:
-    meta = {"matmul": {"spread": 0.05}, "load_before": 3.5, "load_after": 1.0, "threads": 2}
-    records = [{"backend": "eager", "precision": "fp32", "batch": 1, "spread": 0.3}]
+    mm = MatmulRate(size=64, best_gflops=1.0, median_gflops=1.0, spread=0.05)
+    cpu = CpuInfo(model="x", logical_cpus=2, flags=[])
+    meta = BenchMeta(
+        clock="wall clock", threads=2, size="1x1", flops_per_sample=1, repeats=1, warmup=0,
+        malloc="", matmul=mm, load_before=3.5, load_after=1.0, cpu=cpu, versions={},
+    )  # fmt: skip
+    records = [record(backend="eager", precision="fp32", batch=1, spread=0.3)]
     found = bench.warnings(records, meta)
     assert len(found) == 2
     assert "eager fp32 batch 1" in found[0] and "above 20%" in found[0]
     assert "load average 3.50 before" in found[1]
-    meta["load_before"], records[0]["spread"] = 0.5, 0.1
+    meta = meta.model_copy(update={"load_before": 0.5})
+    records = [records[0].model_copy(update={"spread": 0.1})]
     assert bench.warnings(records, meta) == []
     assert bench.benchinfo.spread([1.0, 1.0, 1.0, 1.0]) == 0.0
     assert bench.benchinfo.spread([1.0, 2.0, 3.0, 4.0, 5.0]) == pytest.approx(2.0 / 3.0)
@@ -264,15 +284,15 @@ def test_warnings_for_spread_and_load() -> None:
 
 def test_goals_take_the_best_engine_at_batch_1() -> None:
     rows = [
-        {"backend": "eager", "precision": "fp32", "batch": 1, "fraction_of_matmul": 0.3},
-        {"backend": "openvino", "precision": "fp32", "batch": 1, "fraction_of_matmul": 0.7},
-        {"backend": "openvino", "precision": "fp32", "batch": 8, "fraction_of_matmul": 0.9},
-        {"backend": "openvino", "precision": "bf16", "batch": 1, "fraction_of_matmul": 1.2},
+        record(backend="eager", precision="fp32", batch=1, fraction_of_matmul=0.3),
+        record(backend="openvino", precision="fp32", batch=1, fraction_of_matmul=0.7),
+        record(backend="openvino", precision="fp32", batch=8, fraction_of_matmul=0.9),
+        record(backend="openvino", precision="bf16", batch=1, fraction_of_matmul=1.2),
     ]
     goals = bench.goals(rows)
-    assert goals["fp32"]["backend"] == "openvino" and goals["fp32"]["met"]
-    assert goals["fp32"]["fraction_of_matmul"] == 0.7
-    assert not goals["bf16"]["met"] and goals["bf16"]["goal"] == 1.5
+    assert goals["fp32"].backend == "openvino" and goals["fp32"].met
+    assert goals["fp32"].fraction_of_matmul == 0.7
+    assert not goals["bf16"].met and goals["bf16"].goal == 1.5
 
 
 def test_cpu_clock_times_one_thread(tiny: Loaded) -> None:
@@ -280,7 +300,7 @@ def test_cpu_clock_times_one_thread(tiny: Loaded) -> None:
         tiny.model, 1, (16, 32), batches=(1,), backends=("eager",), repeats=2, warmup=0,
         matmul_size=64, clock="cpu",
     )  # fmt: skip
-    assert run.meta["threads"] == 1 and run.meta["clock"] == "process CPU time, 1 thread"
+    assert run.meta.threads == 1 and run.meta.clock == "process CPU time, 1 thread"
     with pytest.raises(ModelError, match="--clock cpu times one thread"):
         bench.bench(tiny.model, 1, (16, 32), threads=2, clock="cpu", matmul_size=64)
 

@@ -45,6 +45,7 @@ from .bench_runners import (
     train_runner,
 )
 from .benchinfo import count_flops, format_table, model_flops, spec_flops
+from .benchrecords import BenchMeta, BenchRecord, Goal, MatmulRate, Timing
 from .engines.common import keep_heap
 from .options import Clock
 
@@ -55,6 +56,8 @@ __all__ = [
     "MATMUL_SIZE",
     "SPREAD_WARNING",
     "TOLERANCE",
+    "BenchMeta",
+    "BenchRecord",
     "BenchRun",
     "Runner",
     "accepts",
@@ -75,6 +78,7 @@ BACKENDS = ("eager", "folded", "compile", "onnxruntime", "openvino")
 ALIASES = {"onnx": "onnxruntime"}
 SPREAD_WARNING = 0.20
 CLOCKS = {Clock.WALL.value: time.perf_counter, Clock.CPU.value: time.process_time}
+MATMUL = Timing(backend="matmul", precision="fp32", batch=1)  # timed beside, never recorded
 
 
 def _check_arguments(
@@ -93,37 +97,43 @@ def _check_arguments(
 class BenchRun:
     """The records of one benchmark, what it ran on, and its warnings."""
 
-    records: list[dict[str, Any]]
-    meta: dict[str, Any]
+    records: list[BenchRecord]
+    meta: BenchMeta
     warnings: list[str]
 
     def to_json(self) -> dict[str, Any]:
         """The ``--json`` document."""
-        return {"meta": self.meta, "records": self.records, "warnings": self.warnings}
+        records = [r.to_json() for r in self.records]
+        return {"meta": self.meta.model_dump(), "records": records, "warnings": self.warnings}
 
 
-def _finish(item: Timed, size: tuple[int, int], threads: int, mm_best: float) -> dict[str, Any]:
-    """The record of one timed thing: best, median, spread, rates, fraction of matmul."""
+def _finish(item: Timed, size: tuple[int, int], threads: int, mm_best: float) -> BenchRecord:
+    """The record of one timed thing: best, median, spread, rates, fraction of matmul; a
+    training record's rates per model and of all its models (a round steps each once)."""
     best, med = min(item.times), benchinfo.median(item.times)
-    batch = item.record["batch"]
+    batch = item.record.batch
     gflops = item.flops / best / 1e9
-    return {
-        **item.record,
-        "threads": threads,
-        "size": f"{size[0]}x{size[1]}",
-        "seconds": best,
-        "seconds_median": med,
-        "seconds_max": max(item.times),
-        "spread": benchinfo.spread(item.times),
-        "fps": batch / best,
-        "fps_median": batch / med,
-        "seconds_per_megapixel": best / (batch * size[0] * size[1] / 1e6),
-        "gflops": gflops,
-        "gflops_median": item.flops / med / 1e9,
-        "matmul_gflops": mm_best,
-        "fraction_of_matmul": gflops / mm_best,
-        "fraction_of_matmul_median": item.flops / med / 1e9 / mm_best,
-    }
+    fps = batch / best
+    train = item.record.backend == "train"
+    return BenchRecord(
+        **dict(item.record),
+        threads=threads,
+        size=f"{size[0]}x{size[1]}",
+        seconds=best,
+        seconds_median=med,
+        seconds_max=max(item.times),
+        spread=benchinfo.spread(item.times),
+        fps=fps,
+        fps_median=batch / med,
+        seconds_per_megapixel=best / (batch * size[0] * size[1] / 1e6),
+        gflops=gflops,
+        gflops_median=item.flops / med / 1e9,
+        matmul_gflops=mm_best,
+        fraction_of_matmul=gflops / mm_best,
+        fraction_of_matmul_median=item.flops / med / 1e9 / mm_best,
+        train_samples_per_s=fps if train else None,
+        model_samples_per_s=fps * (item.record.models or 1) if train else None,
+    )
 
 
 def bench(
@@ -145,18 +155,10 @@ def bench(
     clock: str = "wall",
     own_size: tuple[int, int] | None = None,
 ) -> BenchRun:
-    """Time every backend × precision × batch and the matmul, interleaved in rounds.
-
-    Records: ``backend``, ``precision``, ``batch``, ``threads``, ``size``, ``seconds`` (best),
-    ``seconds_median``, ``seconds_max``, ``spread``, ``fps`` (best), ``fps_median``,
-    ``seconds_per_megapixel``, ``gflops`` (best), ``matmul_gflops`` (best-of), and
-    ``fraction_of_matmul`` (best / best-of matmul; ``_median`` beside it); rewritten backends add
-    ``max_abs_diff`` to eager, train records ``train_samples_per_s`` (per model) and, with
-    ``train_models`` K (K models stepped in turn, as ``spdnnc train --seeds``), ``models`` and
-    ``model_samples_per_s`` (K × the per-model rate). bf16 runs only where the
-    CPU has fast bf16 (skipped with a log line elsewhere); eager runs fp32 only. ``clock="cpu"``
-    needs one thread. Engines that are not installed are skipped with a log line.
-    """
+    """Time every backend × precision × batch and the matmul, interleaved in rounds, into
+    :class:`.benchrecords.BenchRecord` records. bf16 runs only where the CPU has fast bf16
+    (skipped with a log line elsewhere), eager in fp32 only; ``clock="cpu"`` needs one thread;
+    engines that are not installed are skipped with a log line."""
     say = log or (lambda _line: None)
     wanted = [ALIASES.get(b, b) for b in backends]
     wanted += ["compile"] if compile and "compile" not in wanted else []
@@ -175,19 +177,24 @@ def bench(
             items += [
                 _train_item(model, channels, size, b, per_sample, train_models) for b in batches
             ]
-        mm = Timed(matmul_runner(matmul_size), {"batch": 1}, 2 * matmul_size**3)
+        mm = Timed(matmul_runner(matmul_size), MATMUL, 2 * matmul_size**3)
         _rounds([mm, *items], repeats, warmup, tick)
     records = _records(items, size, used, mm.flops / min(mm.times) / 1e9, say)
-    meta = {
-        "clock": "process CPU time, 1 thread" if clock == "cpu" else "wall clock",
-        "threads": used,
-        "size": f"{size[0]}x{size[1]}",
-        "flops_per_sample": per_sample,
-        "repeats": repeats,
-        "warmup": warmup,
-        **_machine(mm, matmul_size, load_before),
-    }
-    meta["goals"] = goals(records)
+    meta = BenchMeta(
+        clock="process CPU time, 1 thread" if clock == "cpu" else "wall clock",
+        threads=used,
+        size=f"{size[0]}x{size[1]}",
+        flops_per_sample=per_sample,
+        repeats=repeats,
+        warmup=warmup,
+        malloc="freed memory kept (glibc M_TRIM_THRESHOLD 1 GiB, M_MMAP_THRESHOLD 32 MiB)",
+        matmul=_matmul_rate(mm, matmul_size),
+        load_before=load_before,
+        load_after=benchinfo.load_average(),
+        cpu=benchinfo.cpu_info(),
+        versions=benchinfo.versions(),
+        goals=goals(records),
+    )
     return BenchRun(records, meta, warnings(records, meta))
 
 
@@ -207,8 +214,8 @@ def _train_item(
         for one in steps:
             one()
 
-    rec = {"backend": "train", "precision": "fp32", "batch": batch, "models": models}
-    return Timed(step, {**rec, "settings": {}}, 3 * per_sample * batch * models)
+    rec = Timing(backend="train", precision="fp32", batch=batch, models=models)
+    return Timed(step, rec, 3 * per_sample * batch * models)
 
 
 def _check_model(
@@ -232,14 +239,11 @@ def _records(
     threads: int,
     mm_best: float,
     say: Callable[[str], None],
-) -> list[dict[str, Any]]:
+) -> list[BenchRecord]:
     """The record of every timed item, each said in a log line."""
     records = [_finish(item, size, threads, mm_best) for item in items]
     for rec in records:
-        if rec["backend"] == "train":  # fps: per model (a round steps every model once)
-            rec["train_samples_per_s"] = rec["fps"]
-            rec["model_samples_per_s"] = rec["fps"] * rec["models"]
-        say(f"{rec['backend']} {rec['precision']} batch {rec['batch']}: {rec['fps']:.1f} fps")
+        say(f"{rec.label}: {rec.fps:.1f} fps")
     return records
 
 
@@ -276,62 +280,49 @@ def _rounds(items: Sequence[Timed], repeats: int, warmup: int, tick: Callable[[]
             item.times.append(timed(item.run, tick))
 
 
-def _machine(mm: Timed, matmul_size: int, load_before: float) -> dict[str, Any]:
-    """What the benchmark ran on: the allocator setting, the matmul's rate, load, CPU, versions."""
-    return {
-        "malloc": "freed memory kept (glibc M_TRIM_THRESHOLD 1 GiB, M_MMAP_THRESHOLD 32 MiB)",
-        "matmul": {
-            "size": matmul_size,
-            "best_gflops": mm.flops / min(mm.times) / 1e9,
-            "median_gflops": mm.flops / benchinfo.median(mm.times) / 1e9,
-            "spread": benchinfo.spread(mm.times),
-        },
-        "load_before": load_before,
-        "load_after": benchinfo.load_average(),
-        "cpu": benchinfo.cpu_info(),
-        "versions": benchinfo.versions(),
-    }
+def _matmul_rate(mm: Timed, matmul_size: int) -> MatmulRate:
+    """The matmul's best and median rate and the spread of its repeats."""
+    return MatmulRate(
+        size=matmul_size,
+        best_gflops=mm.flops / min(mm.times) / 1e9,
+        median_gflops=mm.flops / benchinfo.median(mm.times) / 1e9,
+        spread=benchinfo.spread(mm.times),
+    )
 
 
-def goals(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def goals(records: Sequence[BenchRecord]) -> dict[str, Goal]:
     """Issue 17's goals at batch 1: best fp32 engine >= 0.65, best bf16 >= 1.5 of matmul."""
-    found: dict[str, Any] = {}
+    found: dict[str, Goal] = {}
     for precision, target in (("fp32", 0.65), ("bf16", 1.5)):
         rows = [
-            r
-            for r in records
-            if r["precision"] == precision and r["batch"] == 1 and r["backend"] != "train"
+            r for r in records if r.precision == precision and r.batch == 1 and r.backend != "train"
         ]
         if rows:
-            best = max(rows, key=lambda r: r["fraction_of_matmul"])
-            found[precision] = {
-                "backend": best["backend"],
-                "fraction_of_matmul": best["fraction_of_matmul"],
-                "goal": target,
-                "met": best["fraction_of_matmul"] >= target,
-            }
+            best = max(rows, key=lambda r: r.fraction_of_matmul)
+            found[precision] = Goal(
+                backend=best.backend,
+                fraction_of_matmul=best.fraction_of_matmul,
+                goal=target,
+                met=best.fraction_of_matmul >= target,
+            )
     return found
 
 
-def warnings(records: Sequence[dict[str, Any]], meta: dict[str, Any]) -> list[str]:
+def warnings(records: Sequence[BenchRecord], meta: BenchMeta) -> list[str]:
     """Spread above 20 % (a record or the matmul) and load above the thread count."""
     found = []
-    noisy = [
-        f"{r['backend']} {r['precision']} batch {r['batch']}"
-        for r in records
-        if r["spread"] > SPREAD_WARNING
-    ]
-    if meta["matmul"]["spread"] > SPREAD_WARNING:
+    noisy = [r.label for r in records if r.spread > SPREAD_WARNING]
+    if meta.matmul.spread > SPREAD_WARNING:
         noisy.insert(0, "matmul")
     if noisy:
         found.append(
             f"spread of repeats above {SPREAD_WARNING:.0%} for {', '.join(noisy)}: "
             "the machine is busy; compare best figures, or use --clock cpu"
         )
-    load = max(meta["load_before"], meta["load_after"])
-    if load > meta["threads"]:
+    load = max(meta.load_before, meta.load_after)
+    if load > meta.threads:
         found.append(
-            f"load average {meta['load_before']:.2f} before, {meta['load_after']:.2f} after, "
-            f"above the {meta['threads']} thread(s) timed: other processes share the cores"
+            f"load average {meta.load_before:.2f} before, {meta.load_after:.2f} after, "
+            f"above the {meta.threads} thread(s) timed: other processes share the cores"
         )
     return found

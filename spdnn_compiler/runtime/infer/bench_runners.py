@@ -21,6 +21,7 @@ from torch.nn import functional as F
 
 from ...errors import ModelError
 from . import engines
+from .benchrecords import Timing
 from .engines import common
 from .engines.factory import make_engine
 
@@ -90,7 +91,7 @@ class Timed:
     """One timed thing: its runner, its record's fixed fields and its times."""
 
     run: Runner
-    record: dict[str, Any]
+    record: Timing
     flops: float  # per call
     times: list[float] = field(default_factory=list)
 
@@ -196,9 +197,16 @@ def prepare(
         for batch in batches:
             x = inputs_for(batch, channels, size)
             run = maker(x)
-            rec = {"backend": name, "precision": precision, "batch": batch, "settings": settings}
+            diff = None
             if name != "eager":
                 with torch.inference_mode():
-                    rec["max_abs_diff"] = difference(name, precision, run(), model(x))
+                    diff = difference(name, precision, run(), model(x))
+            rec = Timing(
+                backend=name,
+                precision=precision,
+                batch=batch,
+                settings=settings,
+                max_abs_diff=diff,
+            )
             items.append(Timed(run, rec, per_sample * batch))
     return items

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
+from .benchrecords import BenchMeta, BenchRecord, CpuInfo
 
 MEMORY_SHARE = 0.8  # of the available memory a bench may plan to use
 
@@ -138,7 +139,7 @@ def check_memory(
     return need
 
 
-def cpu_info() -> dict[str, Any]:
+def cpu_info() -> CpuInfo:
     """The CPU's model name, logical CPU count and its vector/matrix flags."""
     model, flags = platform.processor() or platform.machine(), list[str]()
     try:
@@ -153,7 +154,7 @@ def cpu_info() -> dict[str, Any]:
                 flags = sorted(f for f in value.split() if f.startswith(wanted))
     except OSError:
         pass
-    return {"model": model, "logical_cpus": os.cpu_count(), "flags": flags}
+    return CpuInfo(model=model, logical_cpus=os.cpu_count(), flags=flags)
 
 
 def versions() -> dict[str, str | None]:
@@ -192,27 +193,28 @@ def median(times: Sequence[float]) -> float:
     return float(statistics.median(times))
 
 
-COLUMNS = (
-    ("backend", "backend", "{}"),
-    ("precision", "prec", "{}"),
-    ("batch", "batch", "{}"),
-    ("fps", "fps", "{:.1f}"),
-    ("fps_median", "median", "{:.1f}"),
-    ("spread", "spread", "{:.0%}"),
-    ("seconds_per_megapixel", "s/MP", "{:.3f}"),
-    ("gflops", "GFLOP/s", "{:.1f}"),
-    ("fraction_of_matmul", "of matmul", "{:.2f}"),
-)
+COLUMNS = ("backend", "prec", "batch", "fps", "median", "spread", "s/MP", "GFLOP/s", "of matmul")
 
 
-def format_table(records: Sequence[dict[str, Any]], meta: dict[str, Any] | None = None) -> str:
+def row(rec: BenchRecord) -> list[str]:
+    """A record's cells under :data:`COLUMNS`; K models stepped in turn: ``train xK``."""
+    models = rec.models or 1
+    return [
+        f"{rec.backend} x{models}" if models > 1 else rec.backend,  # fps is per model
+        rec.precision,
+        str(rec.batch),
+        f"{rec.fps:.1f}",
+        f"{rec.fps_median:.1f}",
+        f"{rec.spread:.0%}",
+        f"{rec.seconds_per_megapixel:.3f}",
+        f"{rec.gflops:.1f}",
+        f"{rec.fraction_of_matmul:.2f}",
+    ]
+
+
+def format_table(records: Sequence[BenchRecord], meta: BenchMeta | None = None) -> str:
     """The records as an aligned text table (best fps, median, spread), then the run's context."""
-    rows = [[title for _, title, _ in COLUMNS]]
-    for rec in records:
-        row = [fmt.format(rec[key]) for key, _, fmt in COLUMNS]
-        if rec.get("models", 1) > 1:  # K models stepped in turn: fps is per model
-            row[0] = f"{rec['backend']} x{rec['models']}"
-        rows.append(row)
+    rows = [list(COLUMNS), *(row(rec) for rec in records)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
     lines = [
         "  ".join(
@@ -222,31 +224,31 @@ def format_table(records: Sequence[dict[str, Any]], meta: dict[str, Any] | None 
         for row in rows
     ]
     if records and meta is not None:
-        mm = meta["matmul"]
-        lines.append(
-            f"matmul: best {mm['best_gflops']:.1f} GFLOP/s (median {mm['median_gflops']:.1f}, "
-            f"spread {mm['spread']:.0%}; float32 torch.mm {mm['size']}²), {meta['threads']} "
-            f"threads, {meta['clock']}; input {meta['size']}; fps and of matmul: best of "
-            f"{meta['repeats']} rounds"
-        )
-        lines.append(
-            f"load average: {meta['load_before']:.2f} before, {meta['load_after']:.2f} after "
-            f"({meta['cpu']['logical_cpus']} CPUs)"
-        )
-        if any(r["backend"] == "train" for r in records):
-            lines.append(
-                "train: SGD steps (forward, backward, update), FLOPs counted as 3× forward"
-                + "; train xK: K models stepped in turn, fps per model, GFLOP/s of all K"
-                * any(r.get("models", 1) > 1 for r in records)
-            )
-        for precision, goal in meta.get("goals", {}).items():
-            verdict = (
-                "met"
-                if goal["met"]
-                else f"missed by {goal['goal'] - goal['fraction_of_matmul']:.2f}"
-            )
-            lines.append(
-                f"goal {precision} batch 1 >= {goal['goal']} of matmul: {goal['backend']} "
-                f"{goal['fraction_of_matmul']:.2f} ({verdict})"
-            )
+        lines += context(records, meta)
     return "\n".join(lines) + "\n"
+
+
+def context(records: Sequence[BenchRecord], meta: BenchMeta) -> list[str]:
+    """The lines under the table: the matmul, the load, what training rows mean, the goals."""
+    mm = meta.matmul
+    lines = [
+        f"matmul: best {mm.best_gflops:.1f} GFLOP/s (median {mm.median_gflops:.1f}, "
+        f"spread {mm.spread:.0%}; float32 torch.mm {mm.size}²), {meta.threads} "
+        f"threads, {meta.clock}; input {meta.size}; fps and of matmul: best of "
+        f"{meta.repeats} rounds",
+        f"load average: {meta.load_before:.2f} before, {meta.load_after:.2f} after "
+        f"({meta.cpu.logical_cpus} CPUs)",
+    ]
+    if any(r.backend == "train" for r in records):
+        lines.append(
+            "train: SGD steps (forward, backward, update), FLOPs counted as 3× forward"
+            + "; train xK: K models stepped in turn, fps per model, GFLOP/s of all K"
+            * any((r.models or 1) > 1 for r in records)
+        )
+    for precision, goal in meta.goals.items():
+        verdict = "met" if goal.met else f"missed by {goal.goal - goal.fraction_of_matmul:.2f}"
+        lines.append(
+            f"goal {precision} batch 1 >= {goal.goal} of matmul: {goal.backend} "
+            f"{goal.fraction_of_matmul:.2f} ({verdict})"
+        )
+    return lines
