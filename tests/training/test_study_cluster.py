@@ -27,7 +27,7 @@ from conftest import make_data
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import DataError, ToolError
 from spdnn_compiler.runtime.data.fingerprint import data_fingerprint
-from spdnn_compiler.runtime.study import cluster
+from spdnn_compiler.runtime.study import cluster, cluster_session
 from spdnn_compiler.runtime.study.results import StudyResults
 from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.runner import run_study, sized
@@ -245,7 +245,7 @@ def test_a_daemonic_worker_is_refused(study_files: tuple[Path, Path], tmp_path: 
 )
 def test_the_command_line_wins(option: str | None, in_file: str | None,
                                address: str | None) -> None:  # fmt: skip
-    assert cluster.cluster_address(option, in_file) == address
+    assert cluster_session.cluster_address(option, in_file) == address
 
 
 def _free_port() -> int:
@@ -265,7 +265,7 @@ def test_an_unreachable_scheduler_is_a_clear_error_in_bounded_time(
 ) -> None:
     """No scheduler listens: exit 2 after the connect timeout with the reason and how to start
     one, from --cluster and from the study file's cluster: alike."""
-    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(cluster_session, "CONNECT_TIMEOUT_S", 2.0)
     address = f"tcp://127.0.0.1:{_free_port()}"
     in_file = _study(tmp_path / "b", STUDY + f"cluster: {address}\n")
     for study, extra in ((_study(tmp_path / "a"), ("--cluster", address)), (in_file, ())):

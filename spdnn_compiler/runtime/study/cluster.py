@@ -19,12 +19,9 @@ does. Each worker prints its runs' progress, prefixed with its host and process 
 
 from __future__ import annotations
 
-import logging
 import multiprocessing
 import os
-import re
 import secrets
-import signal
 import socket
 import threading
 from collections.abc import Iterator
@@ -37,6 +34,7 @@ from ...errors import DataError, Location, ToolError
 from ...fileio import write_atomic
 from ..data.fingerprint import data_fingerprint
 from .ablation_runs import compute_matched
+from .cluster_session import Cluster
 from .results import SeedResult
 from .runs import (
     Echo,
@@ -52,18 +50,7 @@ from .studyfile import RunSpec
 if TYPE_CHECKING:
     from distributed import Client, Future
 
-ADDRESS = r"(?:[a-z][a-z0-9+]*://)?[^\s:/]+:[0-9]{1,5}"  # [scheme://]HOST:PORT
-NONE = "none"  # --cluster none: train here, whatever the study file says
-LOCAL = "local"  # --cluster local[:N]: N worker processes on this machine (LocalCluster)
-CONNECT_TIMEOUT_S = 20.0  # to reach the scheduler, and for its first worker to be there
 TOKEN = ".spdnnc-cluster"  # in the study folder while tasks run: the workers' proof they see it
-INSTALL_HINT = "pip install -e '.[cluster]' in the checkout (or pip install 'distributed>=2024.1')"
-START_HINT = (
-    "start a scheduler with `dask scheduler` (it prints its address, tcp://HOST:8786) and "
-    "workers with `DASK_DISTRIBUTED__WORKER__DAEMON=False dask worker tcp://HOST:8786 "
-    "--nthreads 1`; or pass --cluster local:N for N worker processes here, or --cluster none "
-    "to train without a cluster"
-)
 DAEMON_HINT = "start the workers with DASK_DISTRIBUTED__WORKER__DAEMON=False dask worker ..."
 SHARE_HINT = (
     "every worker must see the data and study folders at the client's paths (a shared disk; "
@@ -112,16 +99,19 @@ class _Plan:
         self.tasks.append(task)
         return len(self.tasks) - 1
 
-    def warm(self, run: RunSpec, specs: tuple[tuple[str, str], ...], home: str, parts: str,
-             seed: int) -> int:  # fmt: skip
+    def warm(
+        self, run: RunSpec, specs: tuple[tuple[str, str], ...], home: str, parts: str, seed: int
+    ) -> int:
         """Each spec alone, then the merged model warm-started from them."""
-        after = tuple(self.add(RunTask("train", run, (s,), f"{parts}/{s[0]}", (seed,)))
-                      for s in specs)  # fmt: skip
+        after = tuple(
+            self.add(RunTask("train", run, (s,), f"{parts}/{s[0]}", (seed,))) for s in specs
+        )
         return self.add(RunTask("warm", run, specs, home, (seed,), parts=parts, after=after))
 
 
-def plan(job: Job, specs: dict[str, str], seeds: tuple[int, ...],
-         wide: tuple[str, str] | None = None) -> list[RunTask]:  # fmt: skip
+def plan(
+    job: Job, specs: dict[str, str], seeds: tuple[int, ...], wide: tuple[str, str] | None = None
+) -> list[RunTask]:
     """Every training of the study (runs, and with --ablation the ablation's), one task per arm
     and seed, in the folders :func:`.runner.study_runs` and :func:`.ablation_runs.run_ablation`
     give them."""
@@ -131,9 +121,10 @@ def plan(job: Job, specs: dict[str, str], seeds: tuple[int, ...],
         home = f"runs/{run.name}"
         for seed in seeds:
             merged[run.name, seed] = (
-                out.warm(run, pairs, home, f"{home}/parts", seed) if run.kind == "warm"
+                out.warm(run, pairs, home, f"{home}/parts", seed)
+                if run.kind == "warm"
                 else out.add(RunTask("train", run, pairs, home, (seed,)))
-            )  # fmt: skip
+            )
     ablation = job.study.ablation
     if not job.opts.ablation or ablation is None:
         return out.tasks
@@ -149,8 +140,17 @@ def plan(job: Job, specs: dict[str, str], seeds: tuple[int, ...],
         if (run.name, seed) not in merged:  # as compute_matched: only the seeds the run has
             continue
         for name in specs:
-            out.add(RunTask("compute", run, pairs, f"ablation/compute/{name}", (seed,),
-                            part=name, after=(merged[run.name, seed],)))  # fmt: skip
+            out.add(
+                RunTask(
+                    "compute",
+                    run,
+                    pairs,
+                    f"ablation/compute/{name}",
+                    (seed,),
+                    part=name,
+                    after=(merged[run.name, seed],),
+                )
+            )
     return out.tasks
 
 
@@ -180,9 +180,13 @@ def _train_seed(job: Job, task: RunTask, seed: int) -> SeedResult:
     if task.kind == "compute":  # the ablation's own rule, on one part and one seed
         assert task.part is not None
         home = job.root / "runs" / task.run.name / f"seed{seed}" / "eval.json"
-        merged = method_of(job.study, task.run, task.run.kind,
-                           {str(seed): SeedResult.model_validate(read_eval(home))},
-                           list(specs.values()))  # fmt: skip
+        merged = method_of(
+            job.study,
+            task.run,
+            task.run.kind,
+            {str(seed): SeedResult.model_validate(read_eval(home))},
+            list(specs.values()),
+        )
         methods, _ = compute_matched(job, {task.part: specs[task.part]}, merged, task.run, (seed,))
         return methods[task.part].seeds[str(seed)]
     return train_and_eval(job, list(specs.values()), task.run, folder, seed)
@@ -194,19 +198,26 @@ def check_worker(job: Job, check: Check) -> None:
 
     host = socket.gethostname()
     if multiprocessing.current_process().daemon:
-        raise ToolError(f"worker {host} runs tasks in a daemonic process, which may not start the "
-                        "processes of a run (its data cache, its DataLoader workers)",
-                        hint=DAEMON_HINT)  # fmt: skip
+        raise ToolError(
+            f"worker {host} runs tasks in a daemonic process, which may not start the "
+            "processes of a run (its data cache, its DataLoader workers)",
+            hint=DAEMON_HINT,
+        )
     if __version__ != check.version:
-        raise ToolError(f"worker {host} runs spdnnc {__version__}, the client {check.version}",
-                        hint="install the same spdnnc on every worker")  # fmt: skip
+        raise ToolError(
+            f"worker {host} runs spdnnc {__version__}, the client {check.version}",
+            hint="install the same spdnnc on every worker",
+        )
     try:
         token = (job.root / TOKEN).read_text(encoding="ascii").strip()
     except (OSError, UnicodeDecodeError):
         token = None
     if token != check.token:
-        raise DataError(f"worker {host} does not see the client's study folder",
-                        Location(str(job.root)), hint=SHARE_HINT)  # fmt: skip
+        raise DataError(
+            f"worker {host} does not see the client's study folder",
+            Location(str(job.root)),
+            hint=SHARE_HINT,
+        )
     sources = [(job.data, job.fingerprint)]
     if job.labels is not None:
         sources.append((job.labels.data, job.labels.fingerprint))
@@ -223,119 +234,13 @@ def _worker_echo(message: str) -> None:
     print(f"[{socket.gethostname()}:{os.getpid()}] {message}", flush=True)
 
 
-def cluster_address(option: str | None, in_file: str | None) -> str | None:
-    """The cluster to use: the command line's ``--cluster`` wins over the study file's
-    ``cluster:``; ``none`` (or neither) trains here."""
-    address = option or in_file
-    return None if address is None or address == NONE else address
-
-
-def _local_workers(address: str) -> int | None:
-    """N of ``local:N`` (``local``: 2), or None when the address is not a local one."""
-    if address != LOCAL and not address.startswith(f"{LOCAL}:"):
-        return None
-    count = address.partition(":")[2] or "2"
-    if not count.isdigit() or not 1 <= int(count) <= 256:
-        raise ToolError(f"--cluster {address[:40]}: expected local:N with N from 1 to 256")
-    return int(count)
-
-
-@dataclass(frozen=True)
-class Cluster:
-    """A Dask client with at least one worker, and the address it was reached at."""
-
-    client: Client
-    address: str
-
-
-@contextmanager
-def session(option: str | None, in_file: str | None) -> Iterator[Cluster | None]:
-    """The cluster the study names (:func:`cluster_address`), connected for the block; None
-    when it names none. Connected before anything is trained, so a wrong address fails fast."""
-    address = cluster_address(option, in_file)
-    if address is None:
-        yield None
-        return
-    with connected(address) as client:
-        yield Cluster(client, address)
-
-
-@contextmanager
-def connected(address: str, timeout: float | None = None) -> Iterator[Client]:
-    """A Dask client of the scheduler at ``address`` (or of a LocalCluster started here for
-    ``local:N``) with at least one worker; ToolError within ``timeout`` s (default
-    :data:`CONNECT_TIMEOUT_S`) when there is none."""
-    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
-    count = _local_workers(address)
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ToolError("--cluster needs Dask distributed, which is not installed",
-                        hint=INSTALL_HINT) from None  # fmt: skip
-    if count is not None:
-        with _local(count) as client:
-            yield client
-        return
-    if not re.fullmatch(ADDRESS, address):  # Dask would fail late and hang in its __del__
-        raise ToolError(
-            f"--cluster {address[:200]!r} is not a scheduler address",
-            hint="give tcp://HOST:PORT (dask scheduler prints it), local:N or none",
-        )
-    try:
-        client = Client(address, timeout=timeout, set_as_default=False)
-    except Exception as exc:  # a refused, unroutable or foreign peer: Dask's errors vary
-        raise ToolError(f"cannot reach a Dask scheduler at {address[:200]} ({exc})"[:400],
-                        hint=START_HINT) from None  # fmt: skip
-    with client:
-        try:
-            client.wait_for_workers(1, timeout=timeout)
-        except TimeoutError:
-            raise ToolError(f"the Dask scheduler at {address[:200]} has no workers (waited "
-                            f"{timeout:g} s)", hint=START_HINT) from None  # fmt: skip
-        yield client
-
-
-@contextmanager
-def _local(count: int) -> Iterator[Client]:
-    """``count`` worker processes here, one thread each, non-daemonic (a run's DataLoader
-    workers are processes). Closing them after their work may outlast the nanny's grace on a
-    loaded machine; its "still alive, killing" warning is then only noise, so it is muted."""
-    import dask
-    from distributed import Client, LocalCluster
-
-    with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
-        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
-    nanny = logging.getLogger("distributed.nanny")
-    try:
-        with Client(cluster, set_as_default=False) as client:
-            yield client
-    finally:
-        level = nanny.level
-        nanny.setLevel(logging.ERROR)
-        try:
-            cluster.close()
-        finally:
-            nanny.setLevel(level)
-
-
-@contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored while the local workers start: they inherit that, so a Ctrl-C in the
-    terminal (sent to the whole process group) reaches only the client, which cancels the tasks
-    and stops the workers, instead of each worker printing its KeyboardInterrupt."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def train_on_cluster(cluster: Cluster, job: Job, specs: dict[str, str], seeds: tuple[int, ...],
-                     wide: tuple[str, str] | None) -> None:  # fmt: skip
+def train_on_cluster(
+    cluster: Cluster,
+    job: Job,
+    specs: dict[str, str],
+    seeds: tuple[int, ...],
+    wide: tuple[str, str] | None,
+) -> None:
     """Every training of :func:`plan` as tasks on ``cluster``; returns when all have finished
     (the runner then reuses each run folder), raises the first task's error."""
     from ... import __version__
@@ -367,17 +272,21 @@ def _gather(client: Client, job: Job, tasks: list[RunTask], check: Check, echo: 
     tag = secrets.token_hex(4)
     for i, task in enumerate(tasks):
         after = [futures[j] for j in task.after]
-        futures.append(client.submit(run_task, job, task, check, *after, pure=False,
-                                     key=f"spdnnc-{tag}-{i}-{task.home}"))  # fmt: skip
+        futures.append(
+            client.submit(
+                run_task, job, task, check, *after, pure=False, key=f"spdnnc-{tag}-{i}-{task.home}"
+            )
+        )
     done = 0
     try:
         for future in as_completed(futures, loop=client.loop):
             try:
                 folders = future.result()
             except KilledWorker as exc:
-                raise ToolError(f"a worker died while training ({exc})"[:400],
-                                hint="see the worker's log; the same command resumes the run"
-                                ) from None  # fmt: skip
+                raise ToolError(
+                    f"a worker died while training ({exc})"[:400],
+                    hint="see the worker's log; the same command resumes the run",
+                ) from None
             done += 1
             echo(f"cluster: {done}/{len(tasks)} done: {', '.join(folders)}")
     except BaseException:

@@ -29,13 +29,13 @@ import torch
 
 from ...errors import Location, ModelError, OutputError, clip
 from ...fileio import output_target, refuse_aliases, resolved, write_atomic
+from ..data.fingerprint import data_fingerprint
 from ..lock import folder_lock
 from .results import VERSION, Method, SegmenterInfo, StudyResults
 from .runs import (
     Echo,
     Job,
     StudyOptions,
-    data_fingerprint,
     method_of,
     parts_of,
     train_and_eval,
@@ -45,7 +45,7 @@ from .runs import (
 from .studyfile import QUICK_LIMIT, Study, read_study
 
 if TYPE_CHECKING:
-    from .cluster import Cluster
+    from .cluster_session import Cluster
 
 
 def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[str, Method]:
@@ -61,8 +61,9 @@ def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[
                 parts = parts_of(job, specs, run, home / "parts", seed)
                 per_seed[str(seed)] = warm_seed(job, specs, run, parts, home, seed)
             else:
-                per_seed[str(seed)] = train_and_eval(job, list(specs.values()), run,
-                                                     home / f"seed{seed}", seed)  # fmt: skip
+                per_seed[str(seed)] = train_and_eval(
+                    job, list(specs.values()), run, home / f"seed{seed}", seed
+                )
         runs[run.name] = method_of(job.study, run, run.kind, per_seed, list(specs.values()))
     return runs
 
@@ -77,10 +78,15 @@ def versions() -> dict[str, Any]:
     from ... import __version__
 
     return {
-        "spdnnc": __version__, "python": platform.python_version(), "torch": torch.__version__,
-        "numpy": np.__version__, "opencv": cv2.__version__, "platform": platform.platform(),
-        "cpu_count": os.cpu_count(), "threads": torch.get_num_threads(),
-    }  # fmt: skip
+        "spdnnc": __version__,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "threads": torch.get_num_threads(),
+    }
 
 
 def _settings(study: Study, opts: StudyOptions, seeds: tuple[int, ...]) -> dict[str, Any]:
@@ -110,7 +116,7 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     refuse_aliases(Path(out), [Path(path), Path(data), *specs], "study folder")
     if opts.seg_data:
         refuse_aliases(Path(out), [Path(opts.seg_data)], "study folder")
-    from .cluster import session
+    from .cluster_session import session
 
     with folder_lock(out, "study folder"), session(opts.cluster, study.cluster) as cluster:
         return _run_study(path, data, out, opts, echo, cluster)
@@ -142,14 +148,13 @@ def check_report_output(study_dir: Path, output: Path) -> None:
         )
 
 
-def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo,
-               cluster: Cluster | None = None) -> StudyResults:  # fmt: skip
+def _run_study(
+    path: str, data: str, out: str, opts: StudyOptions, echo: Echo, cluster: Cluster | None = None
+) -> StudyResults:
     from . import baselines, measures
     from .ablation_runs import run_ablation
-    from .claims import study_claims
     from .cluster import train_on_cluster
     from .examples import examples
-    from .tables import render_tables
 
     study, base, names, wide = read_study(path)
     study, opts = sized(study, opts)
@@ -170,22 +175,40 @@ def _run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo,
     size = _size(job, runs)
     echo("baselines, stereo matching and examples")
     results = StudyResults(
-        format="spdnnc-study", version=VERSION, study=study.name, study_file=_relative_name(path),
+        format="spdnnc-study",
+        version=VERSION,
+        study=study.name,
+        study_file=_relative_name(path),
         study_yaml=Path(path).read_text(encoding="utf-8"),
-        settings=_settings(study, opts, seeds), versions=versions(),
+        settings=_settings(study, opts, seeds),
+        versions=versions(),
         data=measures.data_info(data, size, job.fingerprint),
         model=measures.model_info(list(specs.values()), names, root),
-        seg=study.seg, segmenter=segmenter, runs=runs, run_order=list(runs),
-        baselines={**baselines.prior_baselines(data, size),
-                   **baselines.stereo_baselines(data, size),
-                   **baselines.class_pixel_baselines(baselines.label_folders(job), data, size)},
+        seg=study.seg,
+        segmenter=segmenter,
+        runs=runs,
+        run_order=list(runs),
+        baselines={
+            **baselines.prior_baselines(data, size),
+            **baselines.stereo_baselines(data, size),
+            **baselines.class_pixel_baselines(baselines.label_folders(job), data, size),
+        },
         best=max(runs, key=lambda n: runs[n].mean("exact")["psnr"] or -1e9),
         speed=measures.model_speed(list(specs.values()), data),
         examples=examples(job, runs, size),
         ablation=run_ablation(job, specs, runs, seeds, wide_spec) if opts.ablation else None,
-    )  # fmt: skip
-    results = results.model_copy(update={"claims": study_claims(results),
-                                         "seconds": time.perf_counter() - start})  # fmt: skip
+    )
+    return _finish(results, root, start, echo)
+
+
+def _finish(results: StudyResults, root: Path, start: float, echo: Echo) -> StudyResults:
+    """The results with their claims and wall time, written as results.json and tables.txt."""
+    from .claims import study_claims
+    from .tables import render_tables
+
+    results = results.model_copy(
+        update={"claims": study_claims(results), "seconds": time.perf_counter() - start}
+    )
     write_atomic(root / "results.json", results.to_json())
     tables = render_tables(results)
     write_atomic(root / "tables.txt", tables)
