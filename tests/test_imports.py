@@ -1,5 +1,6 @@
 """The package's layers point one way: the compiler core never reaches the runtime or the figures,
-no modules import each other in a cycle, and every module imports on its own.
+no modules import each other in a cycle, and every module imports on its own (a child forked
+from an interpreter that loaded only the third-party libraries), the core in a fresh one.
 
 The import graph is read from the source (every ``import`` statement, those inside functions
 too) and checked against what a fresh interpreter actually loads.
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import json
+import os
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -119,21 +121,53 @@ def _fresh_import(module: str) -> tuple[str, int, str, list[str]]:
     return module, run.returncode, run.stderr, loaded
 
 
-def test_every_module_imports_in_a_fresh_interpreter_and_the_core_loads_no_runtime() -> None:
+def test_the_core_loads_no_runtime_in_a_fresh_interpreter() -> None:
     with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(_fresh_import, sorted(MODULES)))
+        results = list(pool.map(_fresh_import, [f"{PACKAGE}.{core}" for core in CORE]))
     failed = {m: err.strip().splitlines()[-1:] for m, rc, err, _ in results if rc != 0}
     assert not failed, failed
-    loaded = {m: set(mods) for m, _, _, mods in results}
-    for core in CORE:
-        name = f"{PACKAGE}.{core}"
-        heavy = {m for m in loaded[name] if m.startswith(FORBIDDEN) or m.split(".")[0] in HEAVY}
+    for name, _, _, mods in results:
+        heavy = {m for m in mods if m.startswith(FORBIDDEN) or m.split(".")[0] in HEAVY}
         assert not heavy, f"{name} loads {sorted(heavy)}"
         # What the interpreter loaded from the package is what the source says, and no more
         # (Python runs the package's __init__ first, so what it imports at its top is loaded).
-        ours = {m for m in loaded[name] if m.startswith(f"{PACKAGE}.")}
+        ours = {m for m in mods if m.startswith(f"{PACKAGE}.")}
         allowed = _closure(name) | {name} | PACKAGE_TOP
         assert ours <= allowed, sorted(ours - allowed)
+
+
+def test_every_module_imports_on_its_own() -> None:
+    """Each module imports first, with no other module of the package loaded (a child forked
+    from an interpreter that loaded only the third-party libraries: tests/import_probe.py)."""
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "import_probe.py"), *sorted(MODULES)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        cwd=ROOT,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    results = [json.loads(line) for line in run.stdout.splitlines()]
+    assert sorted(r["module"] for r in results) == sorted(MODULES)
+    failed = {r["module"]: r["error"] for r in results if not r["ok"]}
+    assert not failed, failed
+
+
+def test_the_probe_reports_a_module_that_fails_to_import(tmp_path: Path) -> None:
+    (tmp_path / "broken_probe_target.py").write_text("import this_module_does_not_exist\n")
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "import_probe.py"), "broken_probe_target", "json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(tmp_path)},
+    )
+    results = {r["module"]: r for r in map(json.loads, run.stdout.splitlines())}
+    assert results["json"]["ok"] and not results["broken_probe_target"]["ok"]
+    assert "this_module_does_not_exist" in results["broken_probe_target"]["error"]
 
 
 def _top_level_imports(module: str) -> set[str]:
