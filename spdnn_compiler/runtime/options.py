@@ -163,12 +163,6 @@ def given(values: dict[str, Any], names: list[str]) -> dict[str, Any]:
     return {k: values[k] for k in names if values.get(k) is not None}
 
 
-model_file_option = click.option(
-    "--model",
-    "model_file",
-    type=click.Path(dir_okay=False),
-    help="The model file of a checkpoint of a hand-written model.",
-)
 threads_option = click.option(
     "--threads", type=click.IntRange(1, 1024), help="torch (and engine) intra-op threads."
 )
@@ -178,18 +172,6 @@ device_option = click.option(
     default=Device.AUTO.value,
     show_default=True,
     help="Where to run: cpu, cuda, or auto (CUDA when available).",
-)
-
-
-def json_option(help_text: str) -> Callable[[F], F]:
-    """``--json FILE``."""
-    return click.option("--json", "json_path", type=click.Path(dir_okay=False), help=help_text)
-
-
-random_weights_option = click.option(
-    "--random-weights",
-    is_flag=True,
-    help="Allow a model without trained weights (spec files or a model.py): its output is noise.",
 )
 
 

@@ -85,8 +85,9 @@ Engine = Annotated[
     str,
     OneOf(CHOICES),
     Field(
-        description="Inference engine; auto: the fastest installed (openvino, onnxruntime, "
-        "torch; torch on CUDA)."
+        description="Inference engine; auto: the first installed of openvino, onnxruntime, "
+        "torch that runs the device and precision (torch on CUDA; openvino or torch for bf16); "
+        "predict runs at most 8 images and no video on torch."
     ),
 ]
 FixedPrecision = Annotated[
