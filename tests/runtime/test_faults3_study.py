@@ -193,8 +193,11 @@ def test_a_resume_on_other_data_of_the_same_path_or_changed_data_is_refused(
         check_reuse(job, run, stamp_of(ckpt.config, ckpt.source_sha256, job.fingerprint))
     same = _job(first / "data", tmp_path / "O", [])
     check_reuse(same, run, stamp_of(ckpt.config, ckpt.source_sha256, same.fingerprint))
-    # the segmenter trains on --seg-data, not the study's data: its stamp's data is what counts
-    check_reuse(job, run, stamp_of(ckpt.config, ckpt.source_sha256, same.fingerprint))
+    # the segmenter trains on --seg-data, not the study's data: the folder given is compared
+    stamp = stamp_of(ckpt.config, ckpt.source_sha256, same.fingerprint)
+    check_reuse(job, run, stamp, str(first / "data"))
+    with pytest.raises(ModelError, match="the data folder's content"):
+        check_reuse(same, run, stamp, str(second / "data"))
     os.utime(sorted((first / "data").rglob("*.png"))[0], ns=(2, 2))  # changed while stopped
     code, out = _run(*train, "--resume")  # was: resumed, later "finished, unchanged, reused"
     assert code == 2 and "(this folder changed since; its files differ)" in out, out

@@ -19,7 +19,7 @@ from typing import Any
 
 from ...errors import DataError, Location, ModelError, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
-from ..data.fingerprint import recorded
+from ..data.fingerprint import data_fingerprint, recorded
 from ..data.inputs import Inputs
 from ..infer.evaluate import TRUTHS, evaluate_model
 from ..model.config import TrainConfig
@@ -174,14 +174,15 @@ def _recorded_stamp(folder: Path) -> dict[str, str] | None:
     return None
 
 
-def check_reuse(job: Job, folder: Path, stamp: dict[str, str]) -> None:
-    """Refuse (or, with --rerun-changed, set aside) a folder whose run differs from ``stamp``."""
+def check_reuse(job: Job, folder: Path, stamp: dict[str, str], data: str | None = None) -> None:
+    """Refuse (or, with --rerun-changed, set aside) a folder whose run differs from ``stamp``;
+    ``data``: the folder the run trains on (default the study's, ``job.data``)."""
     old = _recorded_stamp(folder)
     if old is None:
         return
     if old.get("data") == "(unchanged)":  # an interrupted run: the data it started on
-        started = recorded(folder)  # the segmenter's data is not job.data: compare the stamp's
-        same = started is None or started == stamp["data"]
+        started = recorded(folder)
+        same = started is None or started == data_fingerprint(data or job.data)
         old = {**old, "data": stamp["data"] if same else "(changed while interrupted)"}
     changes = stamp_changes(old, stamp)
     if not changes:

@@ -107,7 +107,7 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
     folder = Path(cfg.out)
     plan = plan_for(tuple(cfg.model), 1)
     stamp = stamp_of(cfg, plan.source_sha256, data_fingerprint(seg_data))
-    check_reuse(job, folder, stamp)
+    check_reuse(job, folder, stamp, seg_data)
     done = folder / "eval.json"
     if done.is_file():
         job.echo(f"{folder}: finished, unchanged, reused")
