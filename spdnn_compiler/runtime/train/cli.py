@@ -16,12 +16,12 @@ from ...clitools import reports_errors
 from ..model.config import TrainConfig
 from ..options import echo, given, parse_seeds, set_threads, settings_options
 
-# The run's own settings (the study's per-run ones and the optimisation recipe).
+# The run's own settings: the study's per-run ones first, then the optimisation recipe.
+_FIRST = ("input", "target", "seed", "device", "threads", "init")
 TRAIN_FIELDS = [
-    "input", "target", "seed", "device", "threads", "init",
-    *[n for n in TrainConfig.model_fields if n not in ("data", "out", "model", "input", "target",
-                                                        "seed", "device", "threads", "init")],
-]  # fmt: skip
+    *_FIRST,
+    *[n for n in TrainConfig.model_fields if n not in ("data", "out", "model", *_FIRST)],
+]
 
 
 @click.command("train")
