@@ -12,11 +12,11 @@ is reused (its folder is kept), so an interrupted sweep continues where it stopp
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 from pathlib import Path
 
+from spdnn_compiler.runtime.infer.evalrecords import read_eval_json
 from spdnn_compiler.runtime.model import checkpoint
 from spdnn_compiler.runtime.model.records import RunRecord
 from spdnn_compiler.runtime.model.toolrecords import SweepRecord, SweepResult
@@ -78,7 +78,7 @@ def run(name: str, extra: list[str], args: argparse.Namespace) -> SweepResult:
         best_epoch=config.status.best_epoch,
         converged_at=next((r.epoch for r in rows if r.converged), None),
         seconds=sum(r.seconds for r in rows),
-        test=json.loads(metrics.read_text())["metrics"],  # spdnnc eval --json
+        test=read_eval_json(metrics).metrics,  # spdnnc eval --json
         steps_logged=len(steps),
         precision=config.precision_used,
     )

@@ -17,6 +17,7 @@ from spdnn_compiler.cli import main
 from spdnn_compiler.errors import DataError
 from spdnn_compiler.runtime.data.cli import data_group
 from spdnn_compiler.runtime.data.io import read_png16, write_png16
+from spdnn_compiler.runtime.infer.evalrecords import FolderEval, FolderInfo, read_eval_json
 from spdnn_compiler.runtime.infer.lidar_eval import (
     SparseEval,
     crop_mask,
@@ -102,7 +103,7 @@ def test_prediction_of_another_size_is_resized_to_the_ground_truth(tmp_path: Pat
     write_png16(tmp_path / "gt" / "a.png", gt)
     write_png16(tmp_path / "p" / "a.png", np.full((20, 60), 12.5))  # constant: any resize keeps it
     result = evaluate_folders(str(tmp_path / "p"), str(tmp_path / "gt"))
-    assert result.info["resized"] == 1
+    assert isinstance(result.info, FolderInfo) and result.info.resized == 1
     assert result.metrics["abs_rel"] == pytest.approx((2.5 / 10 + 7.5 / 20) / 2)
 
 
@@ -130,7 +131,8 @@ def test_eigen_file_list_and_matching_by_path(tmp_path: Path) -> None:
     assert result.images == 2  # frame 70 is not listed
     assert result.metrics["abs_rel"] == pytest.approx((0.0 + 0.5) / 2)
     whole = evaluate_folders(str(preds), str(gt))
-    assert whole.images == 3 and whole.info["missing_predictions"] == []
+    assert isinstance(whole.info, FolderInfo) and whole.info.missing_predictions == []
+    assert whole.images == 3
 
 
 def test_ambiguous_and_missing_names(tmp_path: Path) -> None:
@@ -192,6 +194,9 @@ def test_lidar_end_to_end_on_exact_truth(tmp_path: Path) -> None:
     scaled = json.loads(out.read_text())
     assert scaled["crop"] == "eigen" and scaled["median_scaling"] is True
     assert scaled["metrics"]["abs_rel"] < 0.05 and scaled["metrics"]["a1"] > 0.95
+    typed = read_eval_json(out)  # the document read back typed, every key as written
+    assert isinstance(typed, FolderEval) and typed.crop == "eigen" and typed.images == 2
+    assert typed.given() == scaled
     refused = runner.invoke(main, ["eval", "x.pt", "--data", str(ds), "--crop", "garg"])
     assert refused.exit_code == 2 and "apply to --pred" in refused.output
 

@@ -16,9 +16,11 @@ from ...errors import printable
 from ..options import echo, set_threads
 from . import bench_cli
 from .clifields import takes
+from .evalrecords import CheckpointInfo, FolderInfo
 from .options import EvalOptions, PredictRunOptions
 
 if TYPE_CHECKING:
+    from .evaluate import Evaluation
     from .predict import PredictOptions
 
 
@@ -53,7 +55,7 @@ def eval_command(opts: EvalOptions) -> None:
         assert opts.checkpoint and opts.data  # checked by _check_eval
         result = evaluate_checkpoint(opts.checkpoint, opts.data, opts)
     _echo_result(result)
-    if missing := result.info.get("missing_predictions"):
+    if isinstance(result.info, FolderInfo) and (missing := result.info.missing_predictions):
         count = len(missing) + result.images
         click.echo(
             f"warning: {len(missing)} of {count} ground-truth images have no prediction "
@@ -86,7 +88,7 @@ def _check_eval(opts: EvalOptions) -> None:
         raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
 
 
-def _evaluate_folders(pred_dir: str, gt_dir: str, opts: EvalOptions) -> Any:
+def _evaluate_folders(pred_dir: str, gt_dir: str, opts: EvalOptions) -> Evaluation:
     """``eval --pred DIR --gt-dir DIR``: predicted depth PNGs against sparse ground truth."""
     from ..data.camera import MAX_DEPTH
     from .lidar_eval import SparseEval, evaluate_folders
@@ -101,20 +103,17 @@ def _evaluate_folders(pred_dir: str, gt_dir: str, opts: EvalOptions) -> Any:
     return evaluate_folders(pred_dir, gt_dir, sparse, name=Path(pred_dir).name or "prediction")
 
 
-def _echo_result(result: Any) -> None:
+def _echo_result(result: Evaluation) -> None:
     """The metric tables of an evaluation (and bf16's PSNR change when it was measured)."""
-    click.echo(
-        f"{result.images} images; truth: {result.info.get('truth', result.info.get('gt_dir'))}"
-    )
+    info = result.info
+    click.echo(f"{result.images} images; truth: {info.shown_truth}")
     click.echo(result.tables(), nl=False)
-    if "psnr_change_vs_fp32" in result.info:
-        click.echo(
-            f"bf16 vs fp32 ({result.info['engine']['engine']}): PSNR "
-            f"{result.info['psnr_change_vs_fp32']:+.3f} dB"
-        )
+    if isinstance(info, CheckpointInfo) and info.psnr_change_vs_fp32 is not None:
+        engine = info.engine.engine if info.engine is not None else None
+        click.echo(f"bf16 vs fp32 ({engine}): PSNR {info.psnr_change_vs_fp32:+.3f} dB")
 
 
-def _echo_photometric(result: Any, opts: EvalOptions) -> None:
+def _echo_photometric(result: Evaluation, opts: EvalOptions) -> None:
     """``eval --photometric``: the test PSNR under brightness and gamma changes."""
     from .photometric import checkpoint_invariance, invariance_lines
 
@@ -122,7 +121,8 @@ def _echo_photometric(result: Any, opts: EvalOptions) -> None:
     psnr, results = checkpoint_invariance(opts.checkpoint, opts.data, opts.model_file, opts.split)
     click.echo("photometric invariance (exact truth):")
     click.echo("".join(f"  {line}\n" for line in invariance_lines(results)), nl=False)
-    result.info["photometric_psnr"] = psnr
+    assert isinstance(result.info, CheckpointInfo)  # a checkpoint's (checked by _check_eval)
+    result.info.photometric_psnr = psnr
 
 
 @click.command("predict")

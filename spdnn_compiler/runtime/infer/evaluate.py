@@ -9,15 +9,23 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import torch
 
 from ...errors import DataError, Location
 from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
+from .evalrecords import (
+    CheckpointInfo,
+    EngineSettings,
+    EvalDocument,
+    FolderInfo,
+    Scored,
+    document,
+)
 from .metrics import MetricAccumulator, Metrics, batch_metrics, format_kitti_table, format_table
 from .options import Truth
 
@@ -29,23 +37,25 @@ TRUTHS = tuple(t.value for t in Truth)
 
 @dataclass
 class Evaluation:
-    """Mean metrics of one method over a set of images, and the per-image rows."""
+    """Mean metrics of one method over a set of images, the per-image rows, and what was
+    evaluated (a checkpoint on a data split, or prediction files against ground truth)."""
 
     name: str
     metrics: Metrics
     images: int
-    per_image: dict[str, Metrics] = field(default_factory=dict)
-    info: dict[str, Any] = field(default_factory=dict)
+    per_image: dict[str, Metrics]
+    info: CheckpointInfo | FolderInfo
+
+    def document(self) -> EvalDocument:
+        """The ``--json`` document, typed (:mod:`.evalrecords`)."""
+        scored = Scored(
+            name=self.name, images=self.images, metrics=self.metrics, per_image=self.per_image
+        )
+        return document(scored, self.info)
 
     def to_json(self) -> str:
-        """The ``--json`` document: ``metrics`` has exactly the METRIC_KEYS."""
-        body = {
-            "name": self.name,
-            "images": self.images,
-            "metrics": self.metrics,
-            **self.info,
-            "per_image": self.per_image,
-        }
+        """The ``--json`` document: ``metrics`` has exactly the METRIC_KEYS; keys sorted."""
+        body = self.document().given()
         return json.dumps(body, indent=2, sort_keys=True, allow_nan=False) + "\n"
 
     def tables(self) -> str:
@@ -130,15 +140,15 @@ def evaluate_model(
         ):
             acc.add(row)
             rows[image] = row
-    info: dict[str, Any] = {
-        "split": split,
-        "truth": truth,
-        "data": str(data),
-        "median_scaling": median_scaling,
-        "flip_average": flip_average,
-    }
+    info = CheckpointInfo(
+        split=split,
+        truth=truth,
+        data=str(data),
+        median_scaling=median_scaling,
+        flip_average=flip_average,
+    )
     if engine is not None:
-        info["engine"] = engine.settings()
+        info.engine = EngineSettings.model_validate(engine.settings())
     return Evaluation(name, acc.mean(), acc.images, rows, info)
 
 

@@ -32,6 +32,7 @@ from ...fileio import read_bounded
 from ..data.camera import MAX_DEPTH
 from ..data.io import MAX_IMAGE_BYTES, read_png16
 from ..data.walk import walk_files
+from .evalrecords import FolderInfo
 from .evaluate import Evaluation
 from .metrics import MetricAccumulator, Metrics, batch_metrics
 from .options import Crop
@@ -236,7 +237,7 @@ def evaluate_folders(
 ) -> Evaluation:
     """Predicted depth files against ground-truth PNGs matched by key (module docstring).
 
-    A ground truth without a prediction is listed in ``info["missing_predictions"]``
+    A ground truth without a prediction is listed in ``info.missing_predictions``
     (``spdnnc eval`` warns with the count); with ``options.strict`` it is an error.
     """
     options = options or SparseEval()
@@ -263,14 +264,14 @@ def evaluate_folders(
         acc.add(row)
         rows[f"{key}.png"] = row
         resized += was
-    info = {
-        "pred_dir": pred_dir,
-        "gt_dir": gt_dir,
-        "median_scaling": options.median_scaling,
-        "max_depth": options.max_depth,
-        "crop": options.crop,
-        "files": None if options.files is None else str(options.files),
-        "resized": resized,
-        "missing_predictions": [f"{key}.png" for key in missing],
-    }
+    info = FolderInfo(
+        pred_dir=pred_dir,
+        gt_dir=gt_dir,
+        median_scaling=options.median_scaling,
+        max_depth=options.max_depth,
+        crop=options.crop,
+        files=None if options.files is None else str(options.files),
+        resized=resized,
+        missing_predictions=[f"{key}.png" for key in missing],
+    )
     return Evaluation(name, acc.mean(), acc.images, rows, info)

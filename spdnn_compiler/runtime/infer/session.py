@@ -12,6 +12,7 @@ from ..lock import folder_lock
 from ..model.load import Loaded, load_for_inference
 from .engines.base import Engine
 from .engines.factory import make_engine
+from .evalrecords import CheckpointInfo
 from .evaluate import Evaluation
 from .options import EvalOptions
 from .predict import PredictOptions, Predictor
@@ -102,11 +103,12 @@ def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evalua
 
     engine = engine_for(loaded, opts.engine, opts.precision, opts.device, opts.threads)
     result = run(engine)
+    info = result.info
+    assert isinstance(info, CheckpointInfo)  # evaluate_model's
     if opts.precision == "bf16":
         same = engine.name if engine.name != "onnxruntime" else "torch"
         fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads))
-        result.info["psnr_fp32"] = fp32.metrics["psnr"]
-        change = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
-        result.info["psnr_change_vs_fp32"] = change
-    result.info["checkpoint"] = checkpoint
+        info.psnr_fp32 = fp32.metrics["psnr"]
+        info.psnr_change_vs_fp32 = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
+    info.checkpoint = checkpoint
     return result
