@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 
 def pyplot() -> Any:
@@ -32,9 +32,25 @@ def legend_outside(ax: Any) -> None:
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
-def loss_curves(
-    runs: Mapping[str, Sequence[Mapping[str, Any]]], title: str = "", loss: str = ""
-) -> bytes:
+class LossRow(Protocol):
+    """One epoch of a run's history as the loss curves read it (model.records.EpochRow is one)."""
+
+    @property
+    def epoch(self) -> int: ...
+
+    @property
+    def train_loss(self) -> float | None: ...
+
+    @property
+    def val_loss(self) -> float | None: ...
+
+
+def _nan(value: float | None) -> float:
+    """A loss not recorded, as a gap in the curve."""
+    return float("nan") if value is None else value
+
+
+def loss_curves(runs: Mapping[str, Sequence[LossRow]], title: str = "", loss: str = "") -> bytes:
     """Training (solid) and validation (dashed) loss per epoch for each run, as in the paper.
 
     ``loss`` names the loss on the y axis (e.g. "mse+rel+ssim"); "" labels it just "loss".
@@ -46,23 +62,13 @@ def loss_curves(
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     for i, (name, history) in enumerate(sorted(runs.items())):
-        epochs = [row["epoch"] for row in history]
+        epochs = [row.epoch for row in history]
         colour = f"C{i % 10}"
         prefix = f"{name} " if name else ""
-        ax.plot(
-            epochs,
-            [row["train_loss"] for row in history],
-            "-",
-            color=colour,
-            label=f"{prefix}train",
-        )
-        ax.plot(
-            epochs,
-            [row["val_loss"] for row in history],
-            "--",
-            color=colour,
-            label=f"{prefix}validation",
-        )
+        train = [_nan(row.train_loss) for row in history]
+        ax.plot(epochs, train, "-", color=colour, label=f"{prefix}train")
+        val = [_nan(row.val_loss) for row in history]
+        ax.plot(epochs, val, "--", color=colour, label=f"{prefix}validation")
     ax.set_xlabel("epoch")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(f"{loss} loss" if loss else "loss")

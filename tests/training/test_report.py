@@ -251,9 +251,10 @@ def test_ablation_bars_are_psnr_with_labels_that_do_not_overlap() -> None:
 
 def test_legends_sit_outside_the_axes() -> None:
     """The legend of a loss chart is right of the plot: the image is wider than the axes."""
+    from spdnn_compiler.runtime.model.records import EpochRow
     from spdnn_compiler.runtime.plots import loss_curves
 
-    rows = [{"epoch": e, "train_loss": 1.0 / e, "val_loss": 1.2 / e} for e in (1, 2, 3)]
+    rows = [EpochRow(epoch=e, train_loss=1.0 / e, val_loss=1.2 / e) for e in (1, 2, 3)]
     alone = cv2.imdecode(np.frombuffer(loss_curves({"": rows}), np.uint8), cv2.IMREAD_COLOR)
     named = {f"network number {i}": rows for i in range(6)}
     wide = cv2.imdecode(np.frombuffer(loss_curves(named), np.uint8), cv2.IMREAD_COLOR)

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
-
+from ..model.records import EpochRow
 from . import paper_numbers as paper
 from .ablation import MERGED, ablation_methods
 from .pictures import Image, data_uri
@@ -11,17 +10,14 @@ from .results import Method, StudyResults
 from .tables import margin_baselines
 
 
-def _curves(method: Method) -> dict[str, list[dict[str, Any]]]:
+def _curves(method: Method) -> dict[str, list[EpochRow]]:
+    """Each seed's training history, by its label in the chart."""
     from .figures import chart_text
 
     out = {}
     for seed, s in method.seeds.items():
         if s.training is not None and s.training.history:
-            rows = [
-                {"epoch": r.epoch, "train_loss": _nan(r.train_loss), "val_loss": _nan(r.val_loss)}
-                for r in s.training.history
-            ]
-            out[chart_text(f"seed {seed}")] = rows
+            out[chart_text(f"seed {seed}")] = s.training.history
     return out
 
 
@@ -32,10 +28,6 @@ def _loss(method: Method) -> str:
     found = {s.training.setting("loss") for s in method.seeds.values() if s.training is not None}
     loss = found.pop() if len(found) == 1 else None
     return chart_text(loss) if loss else ""
-
-
-def _nan(value: float | None) -> float:
-    return float("nan") if value is None else value
 
 
 def loss_charts(results: StudyResults) -> list[Image]:

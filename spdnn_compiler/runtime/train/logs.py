@@ -66,7 +66,7 @@ def write_logs(run: Path, history: list[EpochRow]) -> None:
     for row in history:
         lines.append(",".join(_cell(getattr(row, c)) for c in columns))
     write_atomic(run / "log.csv", "\n".join(lines) + "\n")
-    write_atomic(run / "loss.png", loss_curves({"": [row.model_dump() for row in history]}))
+    write_atomic(run / "loss.png", loss_curves({"": history}))
 
 
 def _cell(value: object) -> str:
