@@ -1,4 +1,5 @@
-"""Write weights/NAME.md, the model card, from weights/NAME.json (tools/ship.py's record).
+"""Write weights/NAME.md, the model card, from weights/NAME.json (tools/ship.py's record): a
+depth model's (:func:`card`) or a segmenter's (:func:`segmenter_card`).
 
 .venv/bin/python tools/model_card.py paper-gray
 .venv/bin/python tools/model_card.py --check     # exit 1 if a committed card is not its record's
@@ -10,7 +11,14 @@ import sys
 from pathlib import Path
 
 from spdnn_compiler.runtime.data.inputs import Inputs
-from spdnn_compiler.runtime.model.shiprecord import Metrics, PhotoShortcut, ShippedRecord
+from spdnn_compiler.runtime.model.shiprecord import (
+    AnyRecord,
+    Metrics,
+    PhotoShortcut,
+    SegmenterRecord,
+    ShippedRecord,
+    read_record,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 HIGHER = {"psnr", "snr", "ssim", "uqi", "pcc", "a1", "a2", "a3"}
@@ -21,19 +29,25 @@ LABEL = {"psnr": "PSNR", "mse": "MSE", "rmse": "RMSE", "snr": "SNR", "mae": "MAE
          "rmse_m": "RMSE (m)", "rmse_log": "RMSE log", "a1": "δ<1.25", "a2": "δ<1.25²",
          "a3": "δ<1.25³"}  # fmt: skip
 PRIORS = ("Constant mean", "Row-mean prior", "Mean depth map")
+SEG_KEYS = ("miou", "pixel_accuracy")  # a segmenter's headline scores
+SEG_LABEL = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy"}
 
 
 def _fmt(value: float | None) -> str:
     return "–" if value is None else f"{value:#.4g}"  # 22.60, not 22.6
 
 
-def table(rows: dict[str, Metrics], keys: tuple[str, ...]) -> list[str]:
-    """A Markdown table, the best value of each column in bold."""
-    lines = ["| | " + " | ".join(LABEL[k] for k in keys) + " |", "|---" * (len(keys) + 1) + "|"]
+def table(
+    rows: dict[str, Metrics], keys: tuple[str, ...], label: dict[str, str] = LABEL
+) -> list[str]:
+    """A Markdown table, the best value of each column in bold (a key not in LABEL: higher is
+    better)."""
+    lines = ["| | " + " | ".join(label[k] for k in keys) + " |", "|---" * (len(keys) + 1) + "|"]
     best = {}
     for k in keys:
         values = [v[k] for v in rows.values() if v.get(k) is not None]
-        best[k] = (max if k in HIGHER else min)(values) if values else None  # type: ignore[type-var]
+        higher = k in HIGHER or k not in LABEL
+        best[k] = (max if higher else min)(values) if values else None  # type: ignore[type-var]
     for name, metrics in rows.items():
         cells = [
             f"**{_fmt(metrics.get(k))}**"
@@ -235,20 +249,129 @@ def card(r: ShippedRecord) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _colours(classes: list[str]) -> str:
+    """The example's class colours, by name."""
+    from ship_segmenter import PALETTE
+
+    return ", ".join(
+        f"{name} #{bytes(PALETTE[i].tolist()).hex()}" for i, name in enumerate(classes)
+    )
+
+
+def _seg_head(r: SegmenterRecord) -> list[str]:
+    """The segmenter card's title, summary line, example and data."""
+    d = r.data
+    return [
+        f"# {r.name}: the shipped segmenter, {r.input} → {len(r.classes)} classes",
+        "",
+        "`spdnnc predict paper-gray-seg photo.jpg -o out/` (no `--seg`) runs it on each photo "
+        "first and feeds its class map to the gray+seg depth model · "
+        f"{r.parameters:,} parameters · trained {r.epochs} epochs (best {r.best_epoch}, "
+        f"converged: {'yes' if r.converged else 'no'}) in {r.train_seconds / 60:.0f} min on "
+        f"the CPU ({r.precision}) · commit {r.commit[:10]}",
+        "",
+        "![input, predicted classes, true classes](" + r.name + "-example.png)",
+        "",
+        f"Colours (CamVid's): {_colours(r.classes)}.",
+        "",
+        "## Data",
+        f"Synthetic road scenes (`spdnnc data synth`, rendered at commit "
+        f"{(r.data_commit or r.commit)[:10]}): {d.train} training, {d.val} validation, "
+        f"{d.test} test scenes. The truth is the renderer's class-id map (`semantic/`) at the "
+        "model's input size (nearest neighbour).",
+        "",
+    ]
+
+
+def _by_class(r: SegmenterRecord) -> list[str]:
+    """Each class's IoU, the model's beside each baseline's."""
+    names = list(r.test)
+    lines = ["| class | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for cls in r.classes:
+        cells = [_fmt(r.test[n].get(f"iou_{cls}")) for n in names]
+        lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _seg_margin(r: SegmenterRecord) -> list[str]:
+    """The model's mIoU against the strongest baseline's, and the segmenter it replaced."""
+    model = r.model_test.get("miou")
+    base = {k: v["miou"] for k, v in r.baselines.items() if v.get("miou") is not None}
+    lines = []
+    if model is not None and base:
+        name = max(base, key=lambda k: base[k])  # type: ignore[arg-type,return-value]
+        diff = model - float(base[name])  # type: ignore[arg-type]
+        lines += [f"mIoU {diff:+.4g} over the strongest baseline ({name}).", ""]
+    old = r.previous
+    if old is not None:
+        lines += [
+            f"### Against the segmenter it replaced (commit {old.commit[:10]}, {old.epochs} "
+            "epochs)",
+            *table({"before": old.test, "now": r.model_test}, SEG_KEYS, SEG_LABEL),
+            "",
+        ]
+    return lines
+
+
+def segmenter_card(r: SegmenterRecord) -> str:
+    """A segmenter's model card."""
+    rec = r.recipe
+    lines = [
+        *_seg_head(r),
+        "## Recipe",
+        f"{rec.optimizer} lr {rec.lr:g}, {rec.schedule} schedule, warm-up "
+        f"{rec.warmup_epochs:g} epoch, weight decay {rec.weight_decay:g}, clip "
+        f"{rec.clip_grad:g}, augment {rec.augment}, batch {rec.batch_size}, "
+        f"patience {rec.patience}, loss: cross-entropy over the pixels.",
+        "",
+        "## Test metrics (the data's test split), against the baselines",
+        *table(r.test, SEG_KEYS, SEG_LABEL),
+        "",
+        "Majority class: every pixel the class most frequent over the training split's "
+        "pixels. Per-pixel class prior: each pixel the class most frequent at that pixel over "
+        "the training split. mIoU is the mean IoU over the classes present in the truth or the "
+        "prediction; pixel accuracy the share of pixels given their true class.",
+        "",
+        *_seg_margin(r),
+        "### IoU by class",
+        *_by_class(r),
+        "",
+        "– : the class is in neither the truth nor the prediction.",
+        "",
+        "## How it was made",
+        "```",
+        *r.commands,
+        f"python tools/ship.py {r.name} --run {rec.out} --data {r.data.folder}",
+        "```",
+        f"Check set: {r.check.count} scenes of seed {r.check.seed}; "
+        "tests/training/test_shipped.py renders them again and compares the scores.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def any_card(r: AnyRecord) -> str:
+    """The card of either kind of record."""
+    return segmenter_card(r) if isinstance(r, SegmenterRecord) else card(r)
+
+
+def write_card(folder: Path, name: str) -> None:
+    """``folder/NAME.md`` from ``folder/NAME.json``."""
+    (folder / f"{name}.md").write_text(any_card(read_record(folder / f"{name}.json")))
+
+
 def main() -> int:
     if sys.argv[1:] == ["--check"]:
         stale = [
             path.name
             for path in sorted((ROOT / "weights").glob("*.json"))
             if not path.with_suffix(".md").is_file()
-            or path.with_suffix(".md").read_text() != card(ShippedRecord.read(path))
+            or path.with_suffix(".md").read_text() != any_card(read_record(path))
         ]
         for name in stale:
             print(f"weights/{name}: its card is stale; run tools/model_card.py {name[:-5]}")
         return 1 if stale else 0
     for name in sys.argv[1:]:
-        record = ShippedRecord.read(ROOT / "weights" / f"{name}.json")
-        (ROOT / "weights" / f"{name}.md").write_text(card(record))
+        write_card(ROOT / "weights", name)
     return 0
 
 

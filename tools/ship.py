@@ -1,6 +1,10 @@
 """Ship a trained run as a named model: weights/NAME.pt, its record NAME.json and card NAME.md.
 
     .venv/bin/python tools/ship.py paper-gray --run build/weights/paper-gray --data build/wdata2
+    .venv/bin/python tools/ship.py paper-segmenter --run build/weights/paper-segmenter \
+        --data build/wseg4 [--out DIR]   # a segmentation run: tools/ship_segmenter.py
+
+A depth run:
 
 1. ``RUN/best.pt`` without its optimizer and RNG state becomes ``weights/NAME.pt``.
 2. On the data folder's test split (exact truth, and the LIDAR-like truth): the model, the
@@ -11,6 +15,10 @@
 4. A check set: CHECK_COUNT scenes rendered with CHECK_SEED at this commit, the model's metrics
    on them recorded, so tests/training/test_shipped.py can regenerate them and compare.
 5. ``NAME.json`` (all of the above, the commands that made it) and ``NAME.md`` (the card).
+
+A segmentation run (its config's task) is scored on the data's test split against the majority
+class and the per-pixel class prior instead (:mod:`ship_segmenter`). ``--out`` writes into
+another folder than ``weights/``.
 """
 
 from __future__ import annotations
@@ -23,7 +31,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import model_card
 import numpy as np
+import ship_segmenter
 import torch
 
 from spdnn_compiler.runtime.data.camera import MAX_DEPTH
@@ -39,17 +49,20 @@ from spdnn_compiler.runtime.infer.photometric import (
 )
 from spdnn_compiler.runtime.model import checkpoint, safefile
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
-from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, TrainConfig
+from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, Task, TrainConfig
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 from spdnn_compiler.runtime.model.records import EpochRow, RunRecord
 from spdnn_compiler.runtime.model.shiprecord import (
+    AnyRecord,
     CheckSet,
     Metrics,
     PhotoShortcut,
     Previous,
+    SegmenterRecord,
     ShippedData,
     ShippedRecord,
     WarmStart,
+    read_record,
 )
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
 
@@ -84,7 +97,10 @@ def check_set(folder: Path) -> Path:
 
 
 def check_metrics(loaded: Loaded, folder: Path) -> dict[str, Metrics]:
-    """The model's mean metrics on every split of the check set (exact truth)."""
+    """The model's mean metrics on every split of the check set (exact truth); a segmenter's
+    scores."""
+    if _segmenter(loaded.checkpoint):
+        return ship_segmenter.check_scores(loaded, folder)
     out = {}
     for split in ("train", "val", "test"):
         result = evaluate_model(
@@ -250,9 +266,10 @@ def train_command(config: TrainConfig, data: str) -> str:
     if config.precision is not Precision.AUTO:
         given["precision"] = config.precision.value
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
+    task = "" if config.task is Task.DEPTH else f" --task {config.task.value}"
     return (
         f"spdnnc train {' '.join(config.model)} --data {data} --out {config.out} "
-        f"--input {config.input.value} --target {config.target.value} --recipe "
+        f"--input {config.input.value} --target {config.target.value}{task} --recipe "
         f"{config.recipe.value} {flags}"
     )
 
@@ -263,11 +280,6 @@ def _init_record(config: TrainConfig, start: Checkpoint | None) -> WarmStart | N
         return None
     loss = start.config.resolved().loss
     return WarmStart(start=config.init, epochs=start.epoch, loss=loss.value)
-
-
-def _previous(path: Path) -> Previous | None:
-    """The headline figures of the model this one replaces (its record before shipping)."""
-    return ShippedRecord.read(path).replaced() if path.is_file() else None
 
 
 def _data_commit(data: str) -> str:
@@ -284,22 +296,53 @@ def _head() -> str:
     return run.stdout.strip()
 
 
-def main() -> None:
+def _segmenter(ckpt: Checkpoint | None) -> bool:
+    """Whether a checkpoint is a segmentation run's."""
+    return ckpt is not None and ckpt.config.task is Task.SEGMENTATION
+
+
+def ship_segmenter_run(
+    name: str, run: Path, data: str, loaded: Loaded, old: AnyRecord | None
+) -> SegmenterRecord:
+    """A segmentation run's record (:mod:`ship_segmenter`), with what any run's has."""
+    assert loaded.checkpoint is not None
+    with tempfile.TemporaryDirectory() as tmp:
+        check = check_metrics(loaded, check_set(Path(tmp) / "check"))
+    made = ship_segmenter.Made(
+        commit=_head(),
+        data_commit=_data_commit(data),
+        train=train_command(RunRecord.read(run).config, data),
+        check=CheckSet(count=CHECK_COUNT, seed=CHECK_SEED, metrics=check),
+    )
+    previous = old.replaced() if isinstance(old, SegmenterRecord) else None
+    return ship_segmenter.record(name, run, data, loaded, loaded.checkpoint, made, previous)
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("name")
     parser.add_argument("--run", type=Path, required=True)
     parser.add_argument("--data", required=True)
-    args = parser.parse_args()
+    parser.add_argument("--out", type=Path, default=ROOT / "weights", help="default: weights/")
+    args = parser.parse_args(argv)
     ckpt = checkpoint.load(args.run / "best.pt")
-    target = ROOT / "weights" / f"{args.name}.pt"
-    previous = _previous(target.with_suffix(".json"))
-    target.parent.mkdir(exist_ok=True)
+    target = args.out / f"{args.name}.pt"
+    record_path = target.with_suffix(".json")
+    old = read_record(record_path) if record_path.is_file() else None  # the model it replaces
+    target.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
-    body = record(args.name, args.run, args.data, loaded, ckpt, previous)
-    example(loaded, args.data, target.with_name(f"{args.name}-example.png"))
-    target.with_suffix(".json").write_text(body.text())
-    subprocess.run([sys.executable, str(ROOT / "tools/model_card.py"), args.name], check=True)
+    picture = target.with_name(f"{args.name}-example.png")
+    body: ShippedRecord | SegmenterRecord
+    if _segmenter(ckpt):
+        body = ship_segmenter_run(args.name, args.run, args.data, loaded, old)
+        ship_segmenter.example(loaded, args.data, picture)
+    else:
+        previous = old.replaced() if isinstance(old, ShippedRecord) else None
+        body = record(args.name, args.run, args.data, loaded, ckpt, previous)
+        example(loaded, args.data, picture)
+    record_path.write_text(body.text())
+    model_card.write_card(args.out, args.name)
     print(f"wrote {target} and its record and card")
 
 

@@ -18,7 +18,7 @@ from helpers import ROOT
 from spdnn_compiler.runtime.data.inputs import Inputs
 from spdnn_compiler.runtime.model.load import load_for_inference
 from spdnn_compiler.runtime.model.shipped import shipped_models
-from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+from spdnn_compiler.runtime.model.shiprecord import ShippedRecord, read_record
 
 WEIGHTS = sorted((ROOT / "weights").glob("*.pt"))
 
@@ -48,7 +48,7 @@ def check_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("path", WEIGHTS, ids=[p.stem for p in WEIGHTS])
 def test_a_shipped_model_reproduces_its_recorded_metrics(path: Path, check_data: Path) -> None:
-    record = ShippedRecord.read(path.with_suffix(".json"))
+    record = read_record(path.with_suffix(".json"))  # a depth model's or the segmenter's
     loaded = load_for_inference([path.stem])  # by name
     assert loaded.trained and loaded.checkpoint is not None
     assert loaded.checkpoint.optimizer is None
@@ -64,7 +64,10 @@ def test_a_shipped_model_reproduces_its_recorded_metrics(path: Path, check_data:
 def test_predict_takes_a_shipped_model_by_name(tmp_path: Path) -> None:
     import cv2
 
-    gray = [p for p in WEIGHTS if ShippedRecord.read(p.with_suffix(".json")).input is Inputs.GRAY]
+    records = {p: read_record(p.with_suffix(".json")) for p in WEIGHTS}
+    gray = [
+        p for p, r in records.items() if isinstance(r, ShippedRecord) and r.input is Inputs.GRAY
+    ]
     assert gray, "no shipped gray-input model"
     photo = tmp_path / "street.png"
     rows = np.linspace(40, 200, 120, dtype=np.float32)[:, None].repeat(200, axis=1)

@@ -12,17 +12,18 @@ from helpers import ROOT
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
-from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+from spdnn_compiler.runtime.model.shiprecord import SegmenterRecord, ShippedRecord, read_record
 
 RECORDS = sorted((ROOT / "weights").glob("*.json"))
 
 
 @pytest.mark.parametrize("path", RECORDS, ids=[p.stem for p in RECORDS])
 def test_a_committed_record_reads_and_writes_back_byte_for_byte(path: Path) -> None:
-    record = ShippedRecord.read(path)
+    record = read_record(path)  # a depth model's or the segmenter's
     assert record.text() == path.read_text()
-    assert record.model_test["psnr"] is not None and record.baselines
-    again = ShippedRecord.model_validate(json.loads(record.text()))
+    headline = "miou" if isinstance(record, SegmenterRecord) else "psnr"
+    assert record.model_test[headline] is not None and record.baselines
+    again = type(record).model_validate(json.loads(record.text()))
     assert again == record
 
 

@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from ...errors import ModelError
 from .records import read_json
-from .shiprecord import MAX_RECORD_BYTES, ShippedRecord
+from .shiprecord import MAX_RECORD_BYTES, AnyRecord, SegmenterRecord, record_kind
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9\-]{0,39}$")
 SEGMENTER = "paper-segmenter"  # what a gray+seg model given no class-id map segments with
@@ -42,18 +42,28 @@ def weights_dir() -> Path:
 @dataclass(frozen=True)
 class Shipped:
     """One shipped model: its checkpoint and its record (None when it has none, or one that
-    is not a :class:`ShippedRecord`: the listing shows the model without its figures)."""
+    is not a model record: the listing shows the model without its figures)."""
 
     name: str
     checkpoint: Path
-    record: ShippedRecord | None
+    record: AnyRecord | None
 
     @property
     def summary(self) -> str:
-        """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth."""
+        """One line: input -> target, epochs, test PSNR and delta<1.25 on exact truth (a
+        segmenter: input -> classes, epochs, test mIoU and pixel accuracy)."""
         r = self.record
         if r is None:
             return f"{self.name}: ? -> ?, ? epochs; no test record"
+        if isinstance(r, SegmenterRecord):
+            miou, accuracy = r.model_test.get("miou"), r.model_test.get("pixel_accuracy")
+            scores = (
+                f"test mIoU {miou:.3f}, pixel accuracy {accuracy:.3f}"
+                if miou is not None and accuracy is not None
+                else "no test record"
+            )
+            head = f"{r.input} -> {len(r.classes)} classes"
+            return f"{self.name}: {head}, {r.epochs} epochs; {scores}"
         psnr, d1 = r.model_test.get("psnr"), r.model_test.get("a1")
         figures = (
             f"test PSNR {psnr:.2f} dB, d<1.25 {d1:.3f}"
@@ -63,12 +73,12 @@ class Shipped:
         return f"{self.name}: {r.input} -> {r.target}, {r.epochs} epochs; {figures}"
 
 
-def _record(path: Path) -> ShippedRecord | None:
+def _record(path: Path) -> AnyRecord | None:
     """The record at ``path``: a ModelError when it cannot be read or is not JSON, None when it
     is JSON but not a model record."""
     data = read_json(path, "model record", MAX_RECORD_BYTES)
     try:
-        return ShippedRecord.model_validate(data)
+        return record_kind(data).model_validate(data)
     except ValidationError:
         return None
 

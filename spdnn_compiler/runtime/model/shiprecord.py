@@ -1,23 +1,24 @@
-"""The record of a shipped model (``weights/NAME.json``), declared once: :class:`ShippedRecord`.
+"""The record of a shipped model (``weights/NAME.json``), declared once: :class:`ShippedRecord`
+for a depth model, :class:`SegmenterRecord` for a segmenter (``"task": "segmentation"``).
 
 ``tools/ship.py`` writes it, ``tools/model_card.py`` renders the card from it,
 ``tools/readme_figures.py`` takes the README's figures from it and ``spdnnc weights`` lists its
 headline. :meth:`ShippedRecord.text` is the file's text (one-space indent, sorted keys), so a
 record read and written again is the same bytes; a key the writer left out (an older record's
-``test_flip_average``) stays out.
+``test_flip_average``) stays out. :func:`read_record` reads either kind.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..data.inputs import Inputs
 from .config import Precision, ResolvedConfig, Target
-from .records import EpochRow, read_json_record
+from .records import EpochRow, read_json, read_json_record, validate_record
 
 MAX_RECORD_BYTES = 1024 * 1024
 Count = Annotated[int, Field(ge=0, le=10**12)]
@@ -82,12 +83,41 @@ class Previous(Record):
     photos: dict[str, PhotoShortcut]
 
 
-class ShippedRecord(Record):
-    """``weights/NAME.json``: how the model was made (recipe, data, epochs, commands), its test
-    metrics against every baseline (exact and LIDAR-like truth), its photometric invariance
-    (test PSNR by input change), the brightness shortcut on photos, and its check set."""
+class ModelRecord(Record):
+    """What every shipped model's record has: its name and its test metrics, the model's
+    (``"model"``) beside each baseline's (by label); read and written the same way."""
 
     name: str
+    if TYPE_CHECKING:  # declared by each kind, where its errors name it in order
+        test: dict[str, Metrics]
+
+    @property
+    def model_test(self) -> Metrics:
+        """The model's own test metrics."""
+        return self.test.get("model", {})
+
+    @property
+    def baselines(self) -> dict[str, Metrics]:
+        """Every baseline's test metrics, by label."""
+        return {k: v for k, v in self.test.items() if k != "model"}
+
+    def text(self) -> str:
+        """The file's text: one-space indent, sorted keys, the keys given (and only those)."""
+        body = self.model_dump(mode="json", by_alias=True, exclude_unset=True)
+        return json.dumps(body, indent=1, sort_keys=True) + "\n"
+
+    @classmethod
+    def read(cls, path: Path) -> Self:
+        """``weights/NAME.json``, read bounded and validated (a located ModelError if not)."""
+        return read_json_record(cls, path, "model record", MAX_RECORD_BYTES)
+
+
+class ShippedRecord(ModelRecord):
+    """``weights/NAME.json`` of a depth model: how it was made (recipe, data, epochs, commands),
+    its test metrics against every baseline (exact and LIDAR-like truth), its photometric
+    invariance (test PSNR by input change), the brightness shortcut on photos, and its check
+    set."""
+
     input: Inputs
     target: Target
     epochs: Count
@@ -111,16 +141,6 @@ class ShippedRecord(Record):
     commit: str
     previous: Previous | None = None
 
-    @property
-    def model_test(self) -> Metrics:
-        """The model's own test metrics (exact truth)."""
-        return self.test.get("model", {})
-
-    @property
-    def baselines(self) -> dict[str, Metrics]:
-        """Every baseline's test metrics (exact truth), by label."""
-        return {k: v for k, v in self.test.items() if k != "model"}
-
     def replaced(self) -> Previous:
         """This model's headline figures, for the record of the model that replaces it."""
         return Previous(
@@ -132,12 +152,65 @@ class ShippedRecord(Record):
             photos=self.photos,
         )
 
-    def text(self) -> str:
-        """The file's text: one-space indent, sorted keys, the keys given (and only those)."""
-        body = self.model_dump(mode="json", by_alias=True, exclude_unset=True)
-        return json.dumps(body, indent=1, sort_keys=True) + "\n"
 
-    @classmethod
-    def read(cls, path: Path) -> ShippedRecord:
-        """``weights/NAME.json``, read bounded and validated (a located ModelError if not)."""
-        return read_json_record(cls, path, "model record", MAX_RECORD_BYTES)
+class SegmenterData(Record):
+    """The data folder a segmenter was trained and tested on: its split sizes."""
+
+    folder: str
+    train: Count
+    val: Count
+    test: Count
+
+
+class PreviousSegmenter(Record):
+    """The headline figures of the segmenter this one replaced."""
+
+    commit: str
+    epochs: Count
+    test: Metrics
+
+
+class SegmenterRecord(ModelRecord):
+    """``weights/NAME.json`` of a segmenter (``spdnnc train --task segmentation``): how it was
+    made (recipe, data, epochs, commands), its scores on the data's test split (``iou_CLASS``
+    per class, ``miou``, ``pixel_accuracy``: :func:`..train.segmentation.iou`) beside the
+    baselines', and its check set (the same scores by split)."""
+
+    task: Literal["segmentation"]
+    input: Inputs
+    classes: list[str]  # the class of each output channel, by id
+    epochs: Count
+    best_epoch: Count
+    converged: bool
+    train_seconds: Annotated[float, Field(ge=0)]
+    parameters: Count
+    recipe: ResolvedConfig
+    precision: Precision
+    data: SegmenterData
+    test: dict[str, Metrics]  # "model" and each baseline's label
+    check: CheckSet
+    history: list[EpochRow]
+    commands: list[str]
+    data_commit: str | None = None
+    commit: str
+    previous: PreviousSegmenter | None = None
+
+    def replaced(self) -> PreviousSegmenter:
+        """This segmenter's headline figures, for the record of the one that replaces it."""
+        return PreviousSegmenter(commit=self.commit, epochs=self.epochs, test=self.model_test)
+
+
+AnyRecord = ShippedRecord | SegmenterRecord
+
+
+def record_kind(data: object) -> type[ShippedRecord] | type[SegmenterRecord]:
+    """The record class a parsed ``weights/NAME.json`` is read as: by its ``task`` key."""
+    segmenter = isinstance(data, dict) and data.get("task") == "segmentation"
+    return SegmenterRecord if segmenter else ShippedRecord
+
+
+def read_record(path: Path) -> AnyRecord:
+    """``weights/NAME.json`` of either kind, read bounded and validated (a located ModelError
+    if not)."""
+    data = read_json(path, "model record", MAX_RECORD_BYTES)
+    return validate_record(record_kind(data), data, path, "model record")
