@@ -10,8 +10,7 @@ from torch import nn
 
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.infer import engines
-from spdnn_compiler.runtime.infer.engines.base import Engine
-from spdnn_compiler.runtime.infer.engines.common import finite
+from spdnn_compiler.runtime.infer.engines.base import Engine, finite
 from spdnn_compiler.runtime.infer.engines.factory import make_engine
 from spdnn_compiler.runtime.model.device import bf16_is_fast, pick_device
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference

@@ -46,7 +46,7 @@ from .bench_runners import (
 )
 from .benchinfo import count_flops, format_table, model_flops, spec_flops
 from .benchrecords import BenchMeta, BenchRecord, Goal, MatmulRate, Timing
-from .engines.common import keep_heap
+from .engines.base import keep_heap
 from .options import Clock
 
 __all__ = [

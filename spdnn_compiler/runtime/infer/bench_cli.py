@@ -1,17 +1,23 @@
 """Commands of the inference wing that time or export a model: ``spdnnc export|bench`` (wiring
-only; torch is imported inside each command, so loading the CLI stays light)."""
+only).
+
+Late imports: each command imports the modules that load torch when it runs: the CLI loads
+this module on start-up, and ``spdnnc --help`` must not pay torch's ~4.6 s.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
 
 from ...clitools import reports_errors
 from ...errors import printable
+from ...fileio import refuse_aliases, write_atomic
 from ..options import echo
 from .clifields import takes
-from .engines import ENGINES
+from .engines import AUTO, ENGINES, pick
 from .options import ALL, BenchOptions, ExportOptions
 
 
@@ -24,7 +30,6 @@ def export_command(opts: ExportOptions) -> None:
     The file is written only after ONNX Runtime agrees with torch (run on --device) to 1e-4 on
     a random batch.
     """
-    from ...fileio import refuse_aliases
     from ..model.device import pick_device
     from ..model.load import load_for_inference
     from .export import export_onnx
@@ -56,9 +61,6 @@ def bench_command(opts: BenchOptions) -> None:
     the best-of matmul rate, the load average before and after, with warnings when the figures
     cannot be trusted. The JSON records versions, the CPU, threads and engine settings.
     """
-    import json
-
-    from ...fileio import write_atomic
     from ..model.device import pick_device
     from .bench import bench
     from .benchinfo import format_table
@@ -101,7 +103,6 @@ def bench_command(opts: BenchOptions) -> None:
 def backends(opts: BenchOptions) -> list[str]:
     """The backends bench times for its --engine names (each once; auto: the engine it picks)."""
     from ..model.device import pick_device
-    from .engines import AUTO, pick
 
     found: list[str] = []
     for name in opts.engine_names or (ALL,):

@@ -20,7 +20,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from ...errors import ModelError
-from . import engines
+from . import engines, fold
 from .benchrecords import Timing
 from .engines import common
 from .engines.factory import make_engine
@@ -128,9 +128,7 @@ def engine_runner(
 
 def _compiled(model: nn.Module, precision: str) -> Callable[[torch.Tensor], Runner]:
     """torch.compile (inductor, static shapes, weights frozen) of the folded model."""
-    import torch._inductor.config as inductor
-
-    from . import fold
+    import torch._inductor.config as inductor  # late: ~2 s, paid only with --compile
 
     dtype = torch.bfloat16 if precision == "bf16" else torch.float32
     compiled = torch.compile(fold.inference_model(model).to(dtype), dynamic=False)

@@ -9,6 +9,7 @@ anything is allocated.
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 import platform
 import statistics
@@ -20,6 +21,8 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
+from ...version import __version__
+from ..model.plan import plan_from_spec_yaml
 from .benchrecords import BenchMeta, BenchRecord, CpuInfo
 
 MEMORY_SHARE = 0.8  # of the available memory a bench may plan to use
@@ -27,8 +30,6 @@ MEMORY_SHARE = 0.8  # of the available memory a bench may plan to use
 
 def spec_flops(spec_yaml: str) -> int:
     """FLOPs per sample of a merged spec, as the compiler counts them (``shapes.graph_cost``)."""
-    from ..model.plan import plan_from_spec_yaml
-
     flops = plan_from_spec_yaml(spec_yaml, "<spec>").flops
     if flops is None:
         raise ModelError("the spec has no graph to count FLOPs on")
@@ -159,15 +160,11 @@ def cpu_info() -> CpuInfo:
 
 def versions() -> dict[str, str | None]:
     """Versions of Python, spdnnc and the engines' packages (None when not installed)."""
-    import importlib.metadata as meta
-
-    from ...version import __version__
-
     found: dict[str, str | None] = {"python": platform.python_version(), "spdnnc": __version__}
     for name in ("torch", "numpy", "onnxruntime", "openvino"):
         try:
-            found[name] = meta.version(name)
-        except meta.PackageNotFoundError:
+            found[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
             found[name] = None
     return found
 

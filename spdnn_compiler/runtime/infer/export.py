@@ -89,7 +89,7 @@ class _Named(nn.Module):
 def ort_session(model: bytes | str | Path, threads: int | None = None) -> Any:
     """An ONNX Runtime CPU session: all graph optimisations, sequential execution."""
     try:
-        import onnxruntime as ort
+        import onnxruntime as ort  # late: optional (the onnx extra)
     except ImportError:
         raise ModelError("ONNX Runtime is not installed", hint="pip install onnxruntime") from None
     options = ort.SessionOptions()

@@ -16,12 +16,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from torch import nn
 
 from ...errors import DataError, ModelError
 from ..data.camera import MAX_DEPTH
 from ..data.inputs import to_unit
+from ..data.io import read_labels
+from .engines.factory import make_engine
 from .predict import PredictOptions, Predictor, read_image
 from .session import load as load_model
 
@@ -61,8 +64,6 @@ def gray_of(image: Any) -> np.ndarray:
     if array.dtype.kind == "f":  # cvtColor takes float32 only, never float64
         array = array.astype(np.float32)
     if array.ndim == 3 and array.shape[2] in (3, 4):
-        import cv2
-
         code = cv2.COLOR_RGBA2GRAY if array.shape[2] == 4 else cv2.COLOR_RGB2GRAY
         array = cv2.cvtColor(np.ascontiguousarray(array), code)
     if array.ndim != 2 or min(array.shape) < 1:
@@ -85,8 +86,6 @@ def _predictor(model: nn.Module, upsample: str, fit: str) -> Predictor:
         return cached
     engine = cached.engine if cached is not None else None
     if engine is None:
-        from .engines.factory import make_engine
-
         engine = make_engine(model, spec.channels, (spec.height, spec.width), "torch")
     predictor = Predictor(engine, (spec.height, spec.width), spec.channels, options)
     _PREDICTORS[model] = predictor
@@ -107,8 +106,6 @@ def predict(
     predictor = _predictor(model, upsample, fit)
     labels = None
     if seg is not None:
-        from ..data.io import read_labels
-
         labels = read_labels(Path(seg)) if isinstance(seg, (str, Path)) else np.asarray(seg)
     if (labels is None) != (predictor.channels == 1):
         need = "a segmentation map (seg=)" if predictor.channels == 2 else "no seg="

@@ -99,7 +99,7 @@ def _window_stats(x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> tuple[to
 def _valid_filter(stack: np.ndarray, g: np.ndarray) -> np.ndarray:
     """The separable window ``g`` over the last two axes, 'valid' part only (as an unpadded
     conv2d): (N,C,H,W) -> (N,C,H-10,W-10)."""
-    from scipy.ndimage import correlate1d
+    from scipy.ndimage import correlate1d  # late: ~0.3 s, undeclared (via skimage)
 
     p = WINDOW // 2
     rows = correlate1d(stack, g, axis=2, mode="constant")[:, :, p:-p]

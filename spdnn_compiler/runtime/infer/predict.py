@@ -17,11 +17,13 @@ A gray + segmentation model's map must be the image's size and hold only the mod
 
 from __future__ import annotations
 
+import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from ...errors import DataError, Location
@@ -31,8 +33,8 @@ from ..data.classes import NUM_CLASSES
 from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import MAX_UPSCALE, read_gray_unit, upscale_factor
 from ..data.inputs import model_input as _model_input
-from ..data.io import check_pixels, write_png, write_png16
-from .engines.base import Engine  # no torch (engines.common imports it: ~4 s, used lazily)
+from ..data.io import check_pixels, read_labels, write_png, write_png16
+from .engines.base import Engine, finite, keep_heap
 from .options import DepthFormat, Fit, Upsample
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
@@ -77,7 +79,7 @@ def read_image(path: Path) -> np.ndarray:
 
 def model_input(gray: np.ndarray, labels: np.ndarray | None, size: tuple[int, int]) -> Any:
     """The data wing's one input rule as a torch tensor (1,C,H,W) (for callers that want one)."""
-    import torch
+    import torch  # late: predict on ONNX Runtime or OpenVINO never loads torch (~4.6 s)
 
     return torch.from_numpy(_model_input(gray, labels, size)[None])
 
@@ -89,8 +91,6 @@ def diameter(scale: float) -> int:
 
 def upsample(depth: np.ndarray, guide: np.ndarray, method: str) -> np.ndarray:
     """Depth (h,w) brought to the guide image's (H,W): bilinear, or joint bilateral."""
-    import cv2
-
     height, width = guide.shape
     up = cv2.resize(depth, (width, height), interpolation=cv2.INTER_LINEAR)
     if method == "bilinear" or up.shape == depth.shape:
@@ -129,8 +129,6 @@ def fit_image(
         h = max(1, round(width / target))
         y0 = (height - h) // 2
         return gray[y0 : y0 + h], Geometry((y0, y0 + h, 0, width))
-    import cv2
-
     if width / height > target:  # too wide: pad rows
         extra = max(0, round(width / target) - height)
         pad = (extra // 2, extra - extra // 2, 0, 0)
@@ -196,8 +194,6 @@ class Predictor:
     segmenter: Callable[[np.ndarray], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
-        from .engines.common import keep_heap
-
         keep_heap()
         self.buffer = np.zeros((1, self.channels, *self.size), np.float32)  # (1,C,H,W)
         for _ in range(2):  # warm-up: allocator, kernels, the engine's own buffers
@@ -233,16 +229,12 @@ class Predictor:
         """Metric depth for one gray image (H,W) in [0, 1]."""
         x, geometry, fitted = self.prepare(gray, labels, name)
         self.buffer[...] = x  # one input buffer, reused
-        from .engines.common import finite
-
         out = finite(self.engine(self.buffer), name)
         return self.finish(out, gray, geometry, fitted)
 
     def write(self, depth: np.ndarray, base: Path) -> list[Path]:
         """``<base>_depth.png`` (16-bit) and/or ``<base>_depth.npy`` (float32 metres, per
         ``format``) and, with colour, ``<base>_color.png``; each written atomically."""
-        import io
-
         paths = self.options.names(base)
         for path in paths:
             if path.name.endswith(DEPTH_SUFFIX):
@@ -262,8 +254,6 @@ class Predictor:
 
 def predict_image(predictor: Predictor, image: Path, seg: Path | None, base: Path) -> list[Path]:
     """Predict one image file and write its files at ``base`` (see :meth:`Predictor.write`)."""
-    from ..data.io import read_labels
-
     gray = read_image(image)
     labels = read_labels(seg) if seg is not None else None
     return predictor.write(predictor.depth(gray, labels, str(image)), base)

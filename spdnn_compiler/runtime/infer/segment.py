@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ...errors import DataError, ModelError
@@ -32,8 +33,6 @@ class Segmenter:
     name: str = SEGMENTER
 
     def __call__(self, gray: np.ndarray) -> np.ndarray:
-        import cv2
-
         logits = self.engine(model_input(gray, None, self.size)[None])  # (1,K,h,w)
         ids = np.argmax(logits[0], axis=0).astype(np.uint8)
         height, width = gray.shape

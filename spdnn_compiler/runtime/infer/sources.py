@@ -21,13 +21,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ...errors import DataError, Location, OutputError, clip, printable
 from ...fileio import output_target, resolved
 from ..data.inputs import MAX_UPSCALE
+from ..data.io import read_labels
 from ..data.walk import glob_paths, walk_files
+from .engines.base import finite
 from .predict import Geometry, PredictOptions, Predictor, is_own_output, read_image
-from .video import check_video_outputs, video_outputs
+from .video import check_video_outputs, frame_count, predict_video, video_outputs
 
 IMAGE_SUFFIXES = frozenset(
     ".png .jpg .jpeg .bmp .tif .tiff .webp .pgm .ppm .pbm .pnm .jp2 .exr .hdr".split()
@@ -157,8 +160,6 @@ def predict_images(
 ) -> None:
     """Predict image sources as one stream (reading and writing overlap an async engine); a
     single image goes the latency path (:meth:`Predictor.depth`)."""
-    from ..data.io import read_labels
-
     if len(sources) == 1:
         labels = read_labels(segs[0]) if segs[0] is not None else None
         gray = read_image(sources[0].path)
@@ -175,8 +176,6 @@ def predict_images(
             yield i, x
 
     pending: dict[int, Prepared] = {}
-    from .engines.common import finite
-
     for i, output in predictor.engine.stream(inputs()):
         _, geometry, fitted, gray = pending.pop(i)
         depth = predictor.finish(finite(output, str(sources[i].path)), gray, geometry, fitted)
@@ -246,10 +245,6 @@ def predict_all(
     """Predict every source (images as one stream, then each video) with progress bars, naming
     each input and its outputs; returns the files written. A video's undecodable frames are
     a warning with their count (``--strict``: an error)."""
-    from tqdm import tqdm
-
-    from .video import frame_count, predict_video
-
     images = [s for s in sources if not s.video]
     written = 0
     with tqdm(total=len(images), unit="image", disable=None, leave=False) as bar:

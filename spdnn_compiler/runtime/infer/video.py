@@ -13,12 +13,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from ...errors import DataError, Location, OutputError
 from ...fileio import output_target
 from ..data.inputs import to_unit
 from ..data.io import write_png16
+from .engines.base import finite
 from .predict import DEPTH_SUFFIX, Predictor
 
 MAX_FRAMES = 1_000_000
@@ -28,8 +30,6 @@ FOURCC = "mp4v"
 
 
 def _open(path: Path) -> Any:
-    import cv2
-
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise DataError(
@@ -54,8 +54,6 @@ class Frames:
         self.path, self.read, self.declared = path, 0, 0
 
     def __iter__(self) -> Iterator[np.ndarray]:
-        import cv2
-
         capture = _open(self.path)
         count = capture.get(cv2.CAP_PROP_FRAME_COUNT)
         self.declared = int(count) if np.isfinite(count) and 0 < count <= MAX_FRAMES else 0
@@ -88,8 +86,6 @@ def frames(path: Path) -> Iterator[np.ndarray]:
 
 def frame_count(path: Path) -> int | None:
     """How many frames the container declares (None when it says nothing usable)."""
-    import cv2
-
     capture = _open(path)
     count = float(capture.get(cv2.CAP_PROP_FRAME_COUNT))
     capture.release()
@@ -98,8 +94,6 @@ def frame_count(path: Path) -> int | None:
 
 def frame_rate(path: Path) -> float:
     """Frames per second as the container says (25 when it says nothing usable)."""
-    import cv2
-
     capture = _open(path)
     fps = float(capture.get(cv2.CAP_PROP_FPS))
     capture.release()
@@ -136,8 +130,6 @@ class _Writer:
         self.tmp: Path | None = None
 
     def add(self, rgb: np.ndarray) -> None:
-        import cv2
-
         if self.writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             prefix = f".{self.path.name[:40]}."
@@ -195,8 +187,6 @@ def predict_video(
             x, geometry, fitted = predictor.prepare(gray, None, f"{path} frame {i}")
             pending[i] = (gray, geometry, fitted)
             yield i, x
-
-    from .engines.common import finite  # torch: imported when frames are predicted
 
     count, complete = 0, False
     try:

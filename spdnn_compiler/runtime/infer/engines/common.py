@@ -1,11 +1,10 @@
 """What every engine shares: what it is built for (:class:`Target`), the rewritten model (batch
-norm folded, concatenations split), its ONNX export (once per model and process), the check
-against eager torch, the kept heap, and the refusal of a non-finite output."""
+norm folded, concatenations split), its ONNX export (once per model and process) and the check
+against eager torch. The kept heap and the refusal of a non-finite output need no torch: they
+are in :mod:`.base`."""
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import hashlib
 from dataclasses import dataclass
 
@@ -16,7 +15,7 @@ from torch import nn
 from ....errors import ModelError
 from .. import export, fold
 from ..split import split_concat_convs
-from .base import Engine
+from .base import Engine, finite
 
 TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
 
@@ -78,31 +77,3 @@ def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[
             f"the {engine.name} engine gives shape {got.shape}, torch {expected.shape}"
         )
     return float(np.max(np.abs(got - expected)))
-
-
-def keep_heap() -> None:
-    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
-
-    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
-    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
-    """
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return
-    try:
-        libc = ctypes.CDLL(name)
-        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
-        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
-    except (OSError, AttributeError):
-        return
-
-
-def finite(out: np.ndarray, where: str) -> np.ndarray:
-    """Refuse a non-finite model output (NaN or inf weights or input) with a clear error."""
-    if not np.isfinite(out).all():
-        bad = int((~np.isfinite(out)).sum())
-        raise ModelError(
-            f"the model's output has {bad} non-finite value(s) (NaN or inf) for {where}",
-            hint="the weights or the input hold NaN or inf; retrain or check the checkpoint",
-        )
-    return out

@@ -10,8 +10,8 @@ from torch import nn
 from ....errors import ModelError
 from ...model.device import pick_device, resolve_precision
 from . import AUTO, pick
-from .base import Engine
-from .common import TOLERANCE, Target, keep_heap, max_difference
+from .base import Engine, keep_heap
+from .common import TOLERANCE, Target, max_difference
 
 
 def make_engine(

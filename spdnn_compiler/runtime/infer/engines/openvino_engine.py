@@ -23,7 +23,7 @@ from .common import Target, onnx_of
 
 def _core() -> Any:
     try:
-        import openvino as ov
+        import openvino as ov  # late: optional (the openvino extra)
     except ImportError:
         raise ModelError(
             "OpenVINO is not installed", hint="pip install 'spdnn-compiler[openvino]'"
