@@ -31,7 +31,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from numpy.lib.format import open_memmap
 
 from ...errors import DataError, Location
 from ..workers import check_jobs, imap_progress
@@ -70,8 +72,6 @@ def sample_bytes(spec: SampleSpec) -> int:
 
 def _code_digest() -> str:
     """SHA-256 of the code that defines a sample and of OpenCV's version."""
-    import cv2
-
     digest = hashlib.sha256(f"{VERSION} {cv2.__version__} {np.__version__}".encode())
     here = Path(__file__).parent
     for name in _CODE:
@@ -287,8 +287,6 @@ def _fill(
     tmp: Path, source: DataSource, names: list[str], spec: SampleSpec, jobs: int | None, desc: str
 ) -> None:
     """Write every sample's arrays into memory-mapped ``.npy`` files in ``tmp``."""
-    from numpy.lib.format import open_memmap
-
     count = len(names)
     arrays = {
         key: open_memmap(tmp / f"{key}.npy", mode="w+", dtype=dtype, shape=(count, *shape))

@@ -1,17 +1,20 @@
 """Click commands of the data side: ``spdnnc data synth|targets|stats`` and ``spdnnc stereo``.
 
-Nothing heavy (numpy, cv2, torch, skimage) is imported at module level: the compiler CLI loads
-this module on start-up, so every command imports its pipeline module when it runs.
+Late imports: every command imports its pipeline module (numpy, cv2, skimage; the worker pool's
+multiprocessing) when it runs: the CLI loads this module on start-up, and ``spdnnc --help``
+must not pay their ~0.5 s.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import click
 
 from ...clitools import reports_errors
 from ...errors import DataError, Location
+from ...fileio import output_target
 from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 
 
@@ -139,8 +142,6 @@ def synth_command(
     jobs: int | None,
 ) -> None:
     """Render COUNT road scenes: left/right views, exact depth and disparity, semantic labels."""
-    import time
-
     from .synth import generate
 
     workers = _jobs(jobs)
@@ -237,8 +238,6 @@ def stats_command(root: Path, split: str | None, skip_bad: bool, json_out: Path 
     from .stats import dataset_quality, format_report, report_figures, shortcut_figures
 
     if json_out is not None:  # a device, FIFO or folder is refused before the work
-        from ...fileio import output_target
-
         output_target(json_out)
     report = dataset_quality(open_source(root), split, skip_bad, desc="stats")
     if report.samples == 0:  # a table of zeros would read as perfect targets

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from ...errors import DataError
@@ -26,7 +27,7 @@ BAR_WIDTH = 48  # pixels of the colour bar beside each colour map
 @lru_cache(maxsize=16)
 def lut(name: str) -> np.ndarray:
     """A matplotlib colour map as a (256, 3) uint8 RGB table; DataError for an unknown name."""
-    import matplotlib
+    import matplotlib  # late: ~0.2 s, paid only when a depth map is coloured
 
     try:
         cmap = matplotlib.colormaps[name]
@@ -73,8 +74,6 @@ def colour_depth(
 
 def colour_bar(height: int, cmap: str, value_range: tuple[float, float]) -> np.ndarray:
     """A (height, BAR_WIDTH, 3) RGB bar: near at the top, labelled in metres."""
-    import cv2
-
     near, far = value_range
     ramp = np.linspace(1.0, 0.0, max(height, 1))[:, None].repeat(BAR_WIDTH // 2, axis=1)
     bar = np.full((height, BAR_WIDTH, 3), 255, np.uint8)

@@ -40,6 +40,7 @@ from torch.utils.data import Dataset
 
 from ...errors import DataError, Location
 from .augment import augment_batch, expanded, flips
+from .cache import open_cache
 from .camera import MAX_DEPTH
 from .inputs import Augment, AugmentName, Inputs, InputsName
 from .samples import KEYS, SampleSpec, load_sample, resize_depth, sample_paths
@@ -126,8 +127,6 @@ class DepthDataset(Dataset[dict[str, Any]]):
             self.names = self.names[: max(limit, 0)]
         self.cache = None
         if cache:
-            from .cache import open_cache
-
             where = Path(cache_dir) if cache_dir is not None else None
             self.cache = open_cache(self.source, split, self.names, self.spec, where, jobs)
 

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, StrictStr, ValidationError
 
 from ...errors import DataError, Location, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, resolved, write_atomic
+from .sources import open_source
 
 RECORD = "data.json"
 MAX_RECORD_BYTES = 1 << 16
@@ -26,8 +27,6 @@ MAX_RECORD_BYTES = 1 << 16
 
 def data_fingerprint(data: str | Path) -> str:
     """sha256 of the data folder's split and of every sample file's size and mtime."""
-    from .sources import open_source
-
     source = open_source(Path(data))
     digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
     for name in sorted(source.samples):

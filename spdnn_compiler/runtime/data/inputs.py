@@ -10,8 +10,11 @@ with OpenCV's BT.601 weights, 8 or 16 bits).
 
 :class:`Inputs` and :class:`Augment` are str-valued enums: ``Inputs("gray+seg")`` parses a
 command-line string, and each member compares equal to its string (``Inputs.GRAY == "gray"``),
-so code and configs written with plain strings keep working. The enums import nothing heavy
-(configs and command lines load them on start-up); numpy and OpenCV load on first use.
+so code and configs written with plain strings keep working.
+
+Late imports: numpy and OpenCV (and :mod:`.io`, which imports them) inside the functions: the
+enums are loaded on start-up (configs and command lines), and ``spdnnc --help`` must not pay
+their ~0.4 s.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from ...errors import DataError, Location
 from .classes import NUM_CLASSES
 
 if TYPE_CHECKING:
@@ -134,7 +138,6 @@ def read_gray_unit(path: Path, photo_only: bool = False) -> np.ndarray:
     import cv2
     import numpy as np
 
-    from ...errors import DataError, Location
     from .io import check_photo, read_checked
 
     image, mode = read_checked(Path(path), cv2.IMREAD_UNCHANGED)

@@ -23,6 +23,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from ...errors import DataError, Location, OutputError, printable
 from ...fileio import read_bounded, special_kind, write_atomic
@@ -153,8 +154,6 @@ def _header(data: np.ndarray, path: Path) -> tuple[tuple[int, int], str]:
     is above ``MAX_PIXELS`` (a decompression bomb: a small file that decodes to gigabytes).
 
     A Radiance ``.hdr`` (which PIL does not read) has mode ``HDR`` (float RGB)."""
-    from PIL import Image
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ...errors import DataError, Location
 from ...fileio import refuse_aliases
+from ..workers import imap_progress
 from .io import image_size, write_png16
 from .velodyne import VeloCalib, project, read_object_calib, read_raw_calib, read_scan
 from .walk import Budget, walk_dirs
@@ -172,8 +173,6 @@ def write_ground_truth(
     root: Path, out: Path, jobs: int = 1, desc: str | None = None
 ) -> tuple[int, int]:
     """Write every frame's map of ``root`` under ``out``; (frames, pixels with a point)."""
-    from ..workers import imap_progress
-
     root, out = Path(root), Path(out)
     frames = find_frames(root)
     refuse_aliases(out, [root], "output folder")  # never over, or into, the data read

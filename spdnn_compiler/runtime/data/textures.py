@@ -11,6 +11,7 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
+from skimage import data as photos
 
 LEVELS = 6
 
@@ -29,11 +30,9 @@ def _stack(gray: np.ndarray, contrast: float) -> np.ndarray:
 @lru_cache(maxsize=1)
 def textures() -> dict[str, np.ndarray]:
     """name -> blur stack; built once per process from skimage's bundled photos (no download)."""
-    from skimage import data
-
-    brick = data.brick()
-    grass = data.grass()
-    gravel = data.gravel()
+    brick = photos.brick()
+    grass = photos.grass()
+    gravel = photos.gravel()
     # Smooth "plaster" / paint: the gravel photo heavily blurred, low contrast.
     plaster = cv2.GaussianBlur(gravel, (0, 0), 6)
     return {
