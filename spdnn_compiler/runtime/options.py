@@ -5,6 +5,9 @@ the fields themselves (type, bounds, choices, help), so the command line, a stud
 block and ``config.json`` cannot disagree. Every generated option defaults to None ("not
 given"): the value then comes from the study file, the recipe or the field's default, in that
 order, and ``--help`` shows the field's default.
+
+Late imports: tqdm and torch inside the functions that use them: the CLI loads this module on
+start-up, and ``spdnnc --help`` must not pay torch's ~4.6 s (nor tqdm's ~10 ms).
 """
 
 from __future__ import annotations

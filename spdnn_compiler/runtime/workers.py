@@ -12,7 +12,7 @@ The pool must be iterated from the thread that created the generator: the kernel
 ``PR_SET_PDEATHSIG`` to the thread that forked the worker. A worker's exception (a ``DataError``
 keeps its location, since ``SpdnnError`` pickles) is raised in the parent when its result is due.
 
-Nothing heavy is imported here, so command lines may import this module on start-up.
+It imports no numpy or torch (multiprocessing and tqdm: ~30 ms).
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from itertools import islice
 from typing import Any, TypeVar
+
+from tqdm import tqdm
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -103,8 +105,6 @@ def _bar(desc: str | None, total: int | None, unit: str) -> Any:
     """A tqdm bar on stderr, or None without ``desc``."""
     if desc is None:
         return None
-    from tqdm import tqdm
-
     return tqdm(total=total, desc=desc, unit=unit, disable=None, leave=False)
 
 

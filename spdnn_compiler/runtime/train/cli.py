@@ -1,7 +1,10 @@
 """Commands of the training wing: ``spdnnc train`` and ``spdnnc inherit`` (wiring only).
 
-The options of ``train`` are made from :class:`.config.TrainConfig`'s fields; torch is
-imported inside each command, so loading the CLI stays light.
+The options of ``train`` are made from :class:`.config.TrainConfig`'s fields.
+
+Late imports: each command imports its modules (torch; the shipped models' records, the config
+file's reader) when it runs: the CLI loads this module on start-up, and ``spdnnc --help`` must
+not pay torch's ~4.6 s.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import click
 from ...clitools import reports_errors
 from ..model.config import TrainConfig
 from ..options import echo, given, parse_seeds, set_threads, settings_options
+from . import interrupt
 
 # The run's own settings: the study's per-run ones first, then the optimisation recipe.
 _FIRST = ("input", "target", "seed", "device", "threads", "init")
@@ -85,7 +89,6 @@ def train_command(
     crash keeps RUN/last.pt; continue with --resume. MODEL, --data and --out (and any setting)
     may come from --config FILE instead.
     """
-    from . import interrupt
     from .run import train_run
     from .seeds import check_out, train_seeds
 

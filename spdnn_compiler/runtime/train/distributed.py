@@ -20,6 +20,7 @@ from datetime import timedelta
 
 import torch
 from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
 from ...errors import ModelError
 from ..model.device import pick_device
@@ -51,8 +52,6 @@ class Dist:
         """The model DistributedDataParallel-wrapped when there are several processes."""
         if not self.active:
             return model
-        from torch.nn.parallel import DistributedDataParallel
-
         ids = [self.local_rank] if self.device.type == "cuda" else None
         return DistributedDataParallel(model, device_ids=ids)
 

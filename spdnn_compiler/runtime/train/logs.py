@@ -91,7 +91,7 @@ class StepLog:
         if tensorboard:
             output_folder(run / "tensorboard", "TensorBoard folder")  # a file there: named
             try:
-                from torch.utils.tensorboard import SummaryWriter
+                from torch.utils.tensorboard import SummaryWriter  # late: optional (tensorboard)
             except ImportError:
                 raise ModelError(
                     "--tensorboard needs the tensorboard package",

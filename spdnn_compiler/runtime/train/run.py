@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tqdm import tqdm
 
 from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import (
@@ -119,8 +120,6 @@ class Progress:
     """tqdm on a terminal; a plain line every 30 s otherwise (logs, CI, nohup)."""
 
     def __init__(self, total: int, desc: str, enabled: bool, echo: Echo) -> None:
-        from tqdm import tqdm
-
         self.plain = enabled and not sys.stderr.isatty()
         self.bar = tqdm(
             total=total,
