@@ -14,8 +14,8 @@ runtime: ``pip install "spdnn_compiler[runtime]"``):
     model = spdnn_compiler.load("paper-gray")             # nn.Module, eval mode, .input_spec
     depth = spdnn_compiler.predict(model, "photo.jpg")    # (H, W) float32 metres
 
-Importing the package loads nothing else: :func:`compile` imports the compiler when called, and
-:func:`load` / :func:`predict` the runtime (torch).
+Late imports: importing the package loads nothing else: :func:`compile` imports the compiler
+when called, and :func:`load` / :func:`predict` the runtime (torch: ~4.6 s).
 """
 
 from __future__ import annotations

@@ -1,7 +1,11 @@
-"""The Python API: ``spdnn_compiler.compile(paths)`` returns a :class:`Merged` (no torch)."""
+"""The Python API: ``spdnn_compiler.compile(paths)`` returns a :class:`Merged` (no torch).
+
+Late imports: networkx, an optional dependency (the graph extra), when a graph is asked for.
+"""
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -113,8 +117,6 @@ class Merged:
 
 def _scalar(value: Any) -> str | int | float | bool:
     """A GraphML attribute value: numbers and text as they are, anything else as JSON text."""
-    import json
-
     if isinstance(value, bool | int | float | str):
         return value
     return json.dumps(value)

@@ -1,7 +1,12 @@
-"""Command-line wiring only: every command calls into the pipeline modules and writes files."""
+"""Command-line wiring only: every command calls into the pipeline modules and writes files.
+
+Late imports: each command imports the compiler modules it runs (the pipeline, jinja2's templates,
+the summary: ~0.1 s): ``spdnnc --help`` and the runtime's commands do not pay for them.
+"""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -11,6 +16,10 @@ from . import limits
 from .clitools import input_channels_option, on_conflict_option, reports_errors
 from .contract import Policy
 from .errors import Location, OutputError, SpdnnError, ToolError
+from .escape import visible
+from .fileio import write_all
+from .render import contracted_dot, image_file
+from .render.graphviz import DOT_MISSING
 from .version import __version__
 
 __all__ = ["main", "reports_errors"]
@@ -163,11 +172,7 @@ def merge_command(
     (label, distance) are contracted, and the result is written as a self-contained model file
     that imports torch only. A summary compares the merged model with the separate networks.
     """
-    from .escape import visible
-    from .fileio import write_all
     from .pipeline import compile_paths, merge_outputs, options_text, spec_name_for
-    from .render import contracted_dot, image_file
-    from .render.graphviz import DOT_MISSING
     from .summary import merge_summary
 
     paths = _paths(specs)
@@ -226,8 +231,6 @@ def explain_command(
 @reports_errors
 def schema_command() -> None:
     """Print the JSON Schema of a network spec (for editors that validate YAML)."""
-    import json
-
     from .spec import json_schema
 
     click.echo(json.dumps(json_schema(), indent=2))

@@ -1,4 +1,8 @@
-"""``spdnnc render``: draw the paper's figures for a set of specs (registered by the main CLI)."""
+"""``spdnnc render``: draw the paper's figures for a set of specs (registered by the main CLI).
+
+Late imports: the command imports the pipeline when it runs (~0.1 s with jinja2's templates), so
+that registering it keeps ``spdnnc --help`` light.
+"""
 
 from __future__ import annotations
 
@@ -57,7 +61,7 @@ def render_command(
     Files written: network-<name>.<fmt>, parallel.<fmt>, contracted.<fmt>, model.<fmt>.
     Without Graphviz 'dot' the .dot sources are written and the command exits non-zero.
     """
-    from ..pipeline import compile_paths  # here, so that registering the command stays light
+    from ..pipeline import compile_paths
 
     figures = figures_for(compile_paths(specs, input_channels, on_conflict).merge, only or None)
 
