@@ -80,6 +80,7 @@ paper-data: install
 	$(BIN)/spdnnc data synth --out $(PAPER_SEG) --count 200 --seed 100000 --jobs 2
 
 WEIGHTS_DATA := build/wdata2
+WSEG_DATA := build/wseg4
 WFT := --loss mse+rel+ssim --lr 0.001
 
 # The shipped models in weights/ (resumable: run it again to continue): 4400 synthetic scenes;
@@ -88,6 +89,9 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # model a third stage at the default lr (10 epochs, ~40 min), a fourth under the plateau
 # schedule until converged (14 epochs, ~50 min) and a fifth, as the fourth, with the log-ratio
 # loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card.
+# Last the segmenter paper-segmenter (what `spdnnc predict paper-gray-seg` runs on a photo given
+# no --seg): specs/seg/segmenter.yaml trained on its own 1500 scenes (synth version 4, seed
+# 300000) for up to 30 epochs (~1 h), shipped with its test mIoU beside two class priors.
 weights: install
 	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7 --synth-version 2
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
@@ -105,6 +109,9 @@ weights: install
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg-ft gray+seg $(WEIGHTS_DATA) 8 $(WFT) \
 	  --init build/weights/paper-gray-seg/best.pt
 	$(PY) tools/ship.py paper-gray-seg --run build/weights/paper-gray-seg-ft --data $(WEIGHTS_DATA)
+	$(BIN)/spdnnc data synth --out $(WSEG_DATA) --count 1500 --seed 300000
+	BIN=$(BIN) tools/train_segmenter.sh $(WSEG_DATA) 30
+	$(PY) tools/ship.py paper-segmenter --run build/weights/paper-segmenter --data $(WSEG_DATA)
 
 lint: install
 	$(BIN)/ruff check .
