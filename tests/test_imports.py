@@ -3,7 +3,9 @@ no modules import each other in a cycle, and every module imports on its own (a 
 from an interpreter that loaded only the third-party libraries), the core in a fresh one.
 
 The import graph is read from the source (every ``import`` statement, those inside functions
-too) and checked against what a fresh interpreter actually loads.
+too) and checked against what a fresh interpreter actually loads. An import inside a function
+is allowed where its module says why (``Late imports:`` in its docstring, ``# late:`` on the
+line): an optional dependency or a measured start-up cost.
 """
 
 from __future__ import annotations
@@ -230,3 +232,98 @@ def test_the_wing_reader_knows_the_wings() -> None:
     assert _wing(f"{RUNTIME}.model.load") == "model"
     assert _wing(f"{RUNTIME}.options") is None and _wing(f"{PACKAGE}.spec") is None
     assert any(_wing(m) == "infer" for m in GRAPH)
+
+
+# An import inside a function needs a reason (issue 26 item 5): an optional dependency, a
+# measured start-up cost (`spdnnc --help` must not pay torch's ~4.6 s) or a cycle. A module says
+# it once in its docstring (a paragraph starting "Late imports:") or on the one import's line.
+LATE_DOCSTRING = "Late imports:"
+LATE_COMMENT = "# late:"
+# Modules whose late imports another change reviews; each entry goes once its module says why.
+NOT_YET_REVIEWED = frozenset(
+    f"{PACKAGE}.runtime.{name}"
+    for name in (
+        "plots",
+        "infer.cli",
+        "infer.evaluate",
+        "infer.lidar_eval",
+        "infer.photometric",
+        "infer.session",
+        "study.ablation_runs",
+        "study.baselines",
+        "study.charts",
+        "study.cli",
+        "study.cluster",
+        "study.cluster_session",
+        "study.examples",
+        "study.measures",
+        "study.pictures",
+        "study.report",
+        "study.results",
+        "study.runner",
+        "study.runs",
+        "study.segmenter",
+        "study.studyfile",
+    )
+)
+
+
+def late_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
+    """The import statements inside functions (not those under ``if TYPE_CHECKING:``)."""
+    found: list[ast.Import | ast.ImportFrom] = []
+
+    def visit(node: ast.AST, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            test = child.test if isinstance(child, ast.If) else None
+            if isinstance(test, ast.Name | ast.Attribute) and "TYPE_CHECKING" in ast.unparse(test):
+                continue
+            if in_function and isinstance(child, ast.Import | ast.ImportFrom):
+                found.append(child)
+            functions = (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)
+            visit(child, in_function or isinstance(child, functions))
+
+    visit(tree, False)
+    return found
+
+
+def undeclared_late_imports(source: str, name: str) -> list[str]:
+    """``name:line`` of each late import that neither the docstring nor its line explains."""
+    tree = ast.parse(source)
+    if LATE_DOCSTRING in (ast.get_docstring(tree) or ""):
+        return []
+    lines = source.splitlines()
+    return [
+        f"{name}:{node.lineno}"
+        for node in late_imports(tree)
+        if LATE_COMMENT not in "\n".join(lines[node.lineno - 1 : node.end_lineno])
+    ]
+
+
+def test_the_late_import_reader() -> None:
+    source = (
+        '"""Doc."""\nimport os\nfrom typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+        "    import numpy\ndef f():\n    import json\n    if TYPE_CHECKING:\n        import torch\n"
+        "    return lambda: __import__('x')\nclass C:\n    def g(self):\n"
+        "        from x import (\n            y,  # late: optional\n        )\n"
+    )
+    assert [n.lineno for n in late_imports(ast.parse(source))] == [7, 13]
+    assert undeclared_late_imports(source, "m") == ["m:7"]
+    assert undeclared_late_imports(source.replace("Doc.", "Late imports: json."), "m") == []
+
+
+def test_imports_are_at_the_top_unless_the_module_says_why() -> None:
+    """Every import inside a function is explained; a module that declares late imports has
+    some (so the sentence cannot outlive them); the not-yet-reviewed list only shrinks."""
+    undeclared, stale = [], []
+    for module, path in MODULES.items():
+        source = path.read_text(encoding="utf-8")
+        tree = ast.parse(source)
+        if module in NOT_YET_REVIEWED:
+            if not undeclared_late_imports(source, module):
+                stale.append(f"{module} (remove it from NOT_YET_REVIEWED)")
+            continue
+        undeclared += undeclared_late_imports(source, module)
+        if LATE_DOCSTRING in (ast.get_docstring(tree) or "") and not late_imports(tree):
+            stale.append(f"{module} (its docstring declares late imports; it has none)")
+    assert not undeclared, f"imports inside functions, no reason given: {undeclared}"
+    assert not stale, stale
