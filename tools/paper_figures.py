@@ -75,7 +75,7 @@ def paper(path: str = "results/paper") -> str:
     lines = [
         *_earlier(results),
         f"`{path}/results.json`: {d.train} training, {d.val} validation and {d.test} test "
-        f"scenes, seeds {results.settings.get('seeds')}; differences in test PSNR on exact "
+        f"scenes, seeds {results.settings.seeds}; differences in test PSNR on exact "
         "truth, a − b, with the 95 % hierarchical bootstrap interval (seeds, then images) and "
         "the crossed random-effects p and t interval (model CI; seeds and images random, "
         "Satterthwaite df); the verdict "
@@ -90,7 +90,7 @@ def paper(path: str = "results/paper") -> str:
 
     for c in results.claims:
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
-        figure = c.paper_figure or claim_figure(c.id)["paper_figure"]
+        figure = c.paper_figure or claim_figure(c.id).paper_figure
         holm_p = p_text(c.p_holm) if c.family else "(exploratory)"
         lines.append(
             f"| {c.title} | {figure} | {compared} | {_evidence(c)} | {holm_p} | {_power(c)} | "
@@ -105,8 +105,8 @@ def paper(path: str = "results/paper") -> str:
     runs = rows.get(EXPERIMENTS, [])
     lines += [
         "",
-        f"Schedule: at most {settings.get('epochs')} epochs, early-stopped with "
-        f"patience {settings.get('patience')}. {converged} of {len(trained)} training "
+        f"Schedule: at most {settings.epochs} epochs, early-stopped with "
+        f"patience {settings.patience}. {converged} of {len(trained)} training "
         f"runs converged by the rule ({sum(t.converged for t in runs)} of the {len(runs)} "
         "experiment runs; docs/study.md has them by kind); training "
         f"{total / 60:.0f} min summed over the runs; the study's last invocation took "
@@ -188,8 +188,8 @@ def paper_cost(path: str = "results/paper") -> str:
         return "(no study of this version yet: run `make paper`)\n"
     lines = [
         *_earlier(results),
-        f"Measured (`{path}/results.json`, {results.versions.get('cpu_count')} CPUs, "
-        f"{results.versions.get('threads')} threads):",
+        f"Measured (`{path}/results.json`, {results.versions.cpu_count} CPUs, "
+        f"{results.versions.threads} threads):",
         "",
         "| trained | runs | converged | epochs run | training (min) |",
         "|---|---:|---:|---:|---:|",

@@ -25,15 +25,9 @@ from spdnn_compiler.runtime.model.checkpoint import Checkpoint
 from spdnn_compiler.runtime.model.config import TrainConfig
 from spdnn_compiler.runtime.model.initfile import load_init
 from spdnn_compiler.runtime.model.plan import plan_from_specs
-from spdnn_compiler.runtime.study.runs import (
-    Job,
-    StudyOptions,
-    check_reuse,
-    inherit_init,
-    stamp_changes,
-    stamp_of,
-)
+from spdnn_compiler.runtime.study.runs import Job, StudyOptions, check_reuse, inherit_init
 from spdnn_compiler.runtime.study.segmenter import FOLDER, write_labels
+from spdnn_compiler.runtime.study.stamp import stamp_changes, stamp_of
 from spdnn_compiler.runtime.train.inherit import inherit, write_init
 
 
@@ -141,13 +135,11 @@ def test_a_warm_start_init_file_is_made_again_when_its_parts_or_specs_change(
 
 def test_a_warm_runs_stamp_names_a_change_of_its_init() -> None:
     cfg = TrainConfig(data="d", out="o", model=["m.yaml"])
-    old = {**stamp_of(cfg, "m", "d"), "init": "1" * 64}
-    assert stamp_changes(old, {**stamp_of(cfg, "m", "d"), "init": "2" * 64}) == [
+    old = stamp_of(cfg, "m", "d", "1" * 64)
+    assert stamp_changes(old, stamp_of(cfg, "m", "d", "2" * 64)) == [
         "the warm start's parts (its init file)"
     ]
-    assert (
-        stamp_changes(stamp_of(cfg, "m", "d"), {**stamp_of(cfg, "m", "d"), "init": "2" * 64}) == []
-    )
+    assert stamp_changes(stamp_of(cfg, "m", "d"), stamp_of(cfg, "m", "d", "2" * 64)) == []
 
 
 # -- a resume compares the data by content -----------------------------------------------------

@@ -7,9 +7,18 @@ import json
 import pytest
 
 from spdnn_compiler.runtime.model.config import TrainConfig
+from spdnn_compiler.runtime.study.provenance import StudySettings, Versions
 from spdnn_compiler.runtime.study.runner import sized
-from spdnn_compiler.runtime.study.runs import StudyOptions, settings_of, stamp_changes, stamp_of
+from spdnn_compiler.runtime.study.runs import StudyOptions
+from spdnn_compiler.runtime.study.stamp import (
+    Stamp,
+    recorded_stamp,
+    settings_of,
+    stamp_changes,
+    stamp_of,
+)
 from spdnn_compiler.runtime.study.studyfile import RESERVED, Study, name_clash
+from spdnn_compiler.runtime.study.verdicts import EFFECT, Family, family_of
 
 
 def _cfg(**values: object) -> TrainConfig:
@@ -49,9 +58,21 @@ def test_data_and_model_changes_and_a_damaged_stamp() -> None:
     old = stamp_of(_cfg(), "m1", "d1")
     assert stamp_changes(old, stamp_of(_cfg(), "m2", "d1")) == ["the model (its specs)"]
     assert stamp_changes(old, stamp_of(_cfg(), "m1", "d2")) == ["the data folder's content"]
-    assert stamp_changes({}, old)  # an eval.json of an older spdnnc: everything differs
-    assert stamp_changes({"settings": "not json", "data": "d1", "model": "m1"}, old)
-    assert json.loads(old["settings"])["seed"] == 0
+    assert stamp_changes(Stamp(), old)  # an eval.json of an older spdnnc: everything differs
+    assert stamp_changes(Stamp(settings="not json", data="d1", model="m1"), old)
+    assert old.settings is not None and json.loads(old.settings)["seed"] == 0
+
+
+def test_a_stamp_is_written_as_given_and_read_leniently() -> None:
+    """Absent fields are not written (a run without warm start has no init); an eval.json
+    without a stamp, or with one of another shape, records an empty stamp."""
+    stamp = stamp_of(_cfg(), "m1", "d1")
+    assert stamp.model_dump() == {"settings": stamp.settings, "data": "d1", "model": "m1"}
+    assert stamp_of(_cfg(), "m1", "d1", "i1").model_dump()["init"] == "i1"
+    assert recorded_stamp({"training": {"stamp": stamp.model_dump()}, "eval": {}}) == stamp
+    for old in ({}, {"training": None}, {"training": {"stamp": {"data": 3}}}, [1]):
+        assert recorded_stamp(old) == Stamp()
+    assert Stamp(settings="[1, 2]").settings_values() == {}
 
 
 @pytest.mark.parametrize(
@@ -96,3 +117,37 @@ def test_quick_shrinks_the_study_and_explicit_options_win() -> None:
     _, given = sized(study, StudyOptions(quick=True, limit=8, seeds=(1, 2)))
     assert given.limit == 8 and given.seeds == (1, 2)
     assert sized(study, StudyOptions()) == (study, StudyOptions())
+
+
+def test_settings_and_versions_keep_every_key_as_given() -> None:
+    """The typed fields are read by attribute; the other keys are kept; only keys given are
+    written, listed sorted as the file holds them; a wrong type is refused."""
+    given = {"lr": None, "seeds": [0, 1], "recipe": "default", "batch_size": 8}
+    settings = StudySettings.model_validate(given)
+    assert settings.seeds == [0, 1] and settings.recipe == "default" and settings.epochs is None
+    assert settings.model_dump() == given  # epochs, patience: not given, not written
+    assert list(settings.listing()) == ["batch_size", "lr", "recipe", "seeds"]
+    versions = Versions.model_validate({"torch": "2.x", "cpu_count": 4})
+    assert versions.cpu_count == 4 and versions.threads is None
+    assert versions.listing() == {"cpu_count": 4, "torch": "2.x"}
+    with pytest.raises(ValueError, match="seeds"):
+        StudySettings.model_validate({"seeds": "all"})
+    with pytest.raises(ValueError, match="nested"):
+        Versions.model_validate({"nested": {"a": 1}})
+
+
+@pytest.mark.parametrize(
+    ("text", "ids", "effect"),
+    [
+        ("claims: {family: [a, b], effect: 0.25}\n", ("a", "b"), 0.25),
+        ("claims: {family: [a], effect: -1, note: x}\n", ("a",), EFFECT),  # not positive
+        ("claims: {family: [a], effect: yes}\n", ("a",), 1.0),  # YAML's true is 1, as before
+        ("claims: {family: a}\n", None, EFFECT),  # not a list: the default family
+        ("claims: [a]\n", None, EFFECT),
+        ("claims:\n", None, EFFECT),
+        ("- a\n", None, EFFECT),
+        ("{unclosed\n", None, EFFECT),
+    ],
+)
+def test_the_family_of_a_stored_study_file(text: str, ids: object, effect: float) -> None:
+    assert family_of(text) == Family(ids, effect)  # type: ignore[arg-type]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import asdict
 
 from . import paper_numbers
 from .convergence import ANNEALED, unannealed
@@ -72,7 +73,7 @@ def compare(
         "kind": kind,
         "margin": margin,
         "verdict": "not established",
-        **paper_numbers.claim_figure(cid),
+        **asdict(paper_numbers.claim_figure(cid)),
     }
     if pair.diff.size == 0:
         reason = "the two have no test image (and seed) in common with a value"

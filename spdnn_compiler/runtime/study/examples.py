@@ -3,6 +3,7 @@ best checkpoint), as 16-bit depth PNGs under ``OUT/examples/<image>/``, named re
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,17 @@ from ..data.dataset import DepthDataset
 from ..data.io import write_png, write_png16
 from .results import Example, Method
 from .runs import Job, job_for
+
+
+@dataclass
+class _Drawn:
+    """One example image's files, relative to the study folder, as they are written."""
+
+    name: str
+    input: str
+    truth: str
+    stereo: str
+    predictions: dict[str, str] = field(default_factory=dict)  # by run name
 
 
 def _png_depth(path: Path, depth: torch.Tensor, root: Path) -> str:
@@ -30,21 +42,20 @@ def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[E
     if not study.examples:
         return []
     base = DepthDataset(data, "test", "gray", "post", size)
-    entries: list[dict[str, object]] = []
+    drawn: list[_Drawn] = []
     for index, name in enumerate(base.names[: study.examples]):
         item = base[index]
         folder = root / "examples" / name
         gray = (item["input"][0].numpy() * 255).round().astype(np.uint8)
         write_png(folder / "input.png", gray)
         stereo = torch.where(item["target_valid"], item["target"] * MAX_DEPTH, 0.0)
-        entries.append(
-            {
-                "name": name,
-                "input": (folder / "input.png").relative_to(root).as_posix(),
-                "truth": _png_depth(folder / "truth.png", item["depth"], root),
-                "stereo": _png_depth(folder / "stereo.png", stereo, root),
-                "predictions": {},
-            }
+        drawn.append(
+            _Drawn(
+                name=name,
+                input=(folder / "input.png").relative_to(root).as_posix(),
+                truth=_png_depth(folder / "truth.png", item["depth"], root),
+                stereo=_png_depth(folder / "stereo.png", stereo, root),
+            )
         )
     for run in study.runs:
         trainings = runs[run.name].trainings()
@@ -52,8 +63,13 @@ def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[E
             continue
         model = load_for_inference([str(root / trainings[0].dir / "best.pt")])
         dataset = DepthDataset(job_for(job, run).data, "test", run.input, "post", size)
-        for index, entry in enumerate(entries):
+        for index, entry in enumerate(drawn):
             pred = predict_batch(model.model, dataset[index]["input"][None])
-            path = root / "examples" / str(entry["name"]) / f"{run.name}.png"
-            entry["predictions"][run.name] = _png_depth(path, pred, root)  # type: ignore[index]
-    return [Example.model_validate(e) for e in entries]
+            path = root / "examples" / entry.name / f"{run.name}.png"
+            entry.predictions[run.name] = _png_depth(path, pred, root)
+    return [
+        Example(
+            name=e.name, input=e.input, truth=e.truth, stereo=e.stereo, predictions=e.predictions
+        )
+        for e in drawn
+    ]

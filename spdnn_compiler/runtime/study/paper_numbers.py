@@ -6,6 +6,8 @@ They are printed beside our results, marked as the paper's: they were measured o
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 PAPER_MODEL_SECONDS_PER_MP = 1.23  # 38 fps at 80x264 on a 4-core i7-2600 desktop CPU
 
 # Table 1: seconds per megapixel of the most accurate stereo methods (Middlebury 3.0).
@@ -111,7 +113,16 @@ _ONE_RUN = "the paper: one run on real KITTI scored against LIDAR, no interval"
 _NO_NUMBER = "no figure in the paper (the claim is in words)"
 
 
-def claim_figure(claim_id: str) -> dict[str, str]:
+@dataclass(frozen=True)
+class ClaimFigure:
+    """The paper's figure for a claim and one line on why ours may differ (a claim's
+    ``paper_figure`` and ``why_differs``)."""
+
+    paper_figure: str
+    why_differs: str
+
+
+def claim_figure(claim_id: str) -> ClaimFigure:
     """The paper's figure for a claim (its own tables' PSNR difference, LIDAR truth) and one
     line on why ours may differ: ``paper_figure`` and ``why_differs`` of a claim."""
     here = "here: synthetic scenes, the exact truth, several seeds"
@@ -136,4 +147,4 @@ def claim_figure(claim_id: str) -> dict[str, str]:
         )
     else:  # merged, voting, warm start
         figure, why = _NO_NUMBER, "the paper gives no number to compare with"
-    return {"paper_figure": figure, "why_differs": why}
+    return ClaimFigure(paper_figure=figure, why_differs=why)

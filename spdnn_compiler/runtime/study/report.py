@@ -73,7 +73,7 @@ def render_report(study_dir: Path, results: StudyResults, now: dt.datetime) -> s
         "study_yaml": results.study_yaml,
         "date": now.astimezone(dt.UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
         "settings": _pairs(results.resolved_settings()),
-        "versions": _pairs(dict(results.versions)),
+        "versions": _pairs(results.versions.listing()),
         "data": _pairs(results.data.model_dump(mode="json")),
         "model": _pairs(results.model.model_dump(mode="json")),
         "best": results.runs[results.best].label,

@@ -29,6 +29,8 @@ from pydantic import (
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
 from ..model.records import EpochRow
+from .provenance import Scalar, StudySettings, Versions
+from .stamp import Stamp
 
 FORMAT, VERSION = "spdnnc-study", 3
 READABLE = (2, 3)  # version 2: no seed-level claims fields, no family (read with defaults)
@@ -92,15 +94,11 @@ class Training(_Model):
     best_epoch: Count = 0
     epochs: Count = 0  # the epochs the run was asked for
     samples: Count = 0  # training samples per epoch
-    stamp: dict[str, str] = Field(default_factory=dict, max_length=64)  # settings, data, model
+    stamp: Stamp = Field(default_factory=Stamp)  # settings, data, model (and a warm start's init)
 
     def setting(self, key: str) -> str | None:
         """One text field of the settings the run trained with (its stamp), else None."""
-        try:
-            settings = json.loads(self.stamp.get("settings", "{}"))
-        except (ValueError, RecursionError):  # not JSON, or nested past Python's limit
-            return None
-        value = settings.get(key) if isinstance(settings, dict) else None
+        value = self.stamp.settings_values().get(key)
         return value if isinstance(value, str) else None
 
     def lr_at_stop(self) -> tuple[float, float] | None:
@@ -296,9 +294,6 @@ class ModelInfo(_Model):
     sha256: str = ""
 
 
-Scalar = str | int | float | bool | None
-
-
 class StudyResults(_Model):
     """The whole ``results.json``."""
 
@@ -307,8 +302,8 @@ class StudyResults(_Model):
     study: Annotated[str, Field(max_length=200)]
     study_file: str
     study_yaml: Annotated[str, Field(max_length=1 << 20)]
-    settings: dict[str, Scalar | list[int]]
-    versions: dict[str, Scalar]
+    settings: StudySettings
+    versions: Versions
     data: DataInfo
     model: ModelInfo
     seg: Literal["exact", "predicted"] = "exact"
@@ -349,7 +344,7 @@ class StudyResults(_Model):
         from ..model.config import RECIPES, Recipe
 
         try:
-            preset = RECIPES[Recipe(str(self.settings.get("recipe")))]
+            preset = RECIPES[Recipe(str(self.settings.recipe))]
         except ValueError:  # an unknown recipe: leave the fields as stored
             preset = {}
 
@@ -359,7 +354,7 @@ class StudyResults(_Model):
             given = preset[key]
             return given.value if isinstance(given, Enum) else given
 
-        return {k: shown(k, v) for k, v in self.settings.items()}
+        return {k: shown(k, v) for k, v in self.settings.listing().items()}
 
     def to_json(self) -> str:
         """The file's text (sorted keys, no NaN)."""

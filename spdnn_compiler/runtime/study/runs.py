@@ -17,6 +17,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from ...errors import DataError, Location, ModelError, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
 from ..data.fingerprint import data_fingerprint, recorded
@@ -24,10 +26,12 @@ from ..data.inputs import Inputs
 from ..infer.evaluate import TRUTHS, evaluate_model
 from ..model.config import TrainConfig
 from .results import Method, SeedResult, Training
+from .stamp import InitKey, InitRecord, Stamp, recorded_stamp, stamp_changes, stamp_of
 from .studyfile import RunSpec, Study
 
 Echo = Callable[[str], None]
 MAX_EVAL_BYTES = 64 << 20
+UNCHANGED = "(unchanged)"  # an interrupted run's stamp: its data is checked by data.json
 
 
 @dataclass(frozen=True)
@@ -80,44 +84,6 @@ def job_for(job: Job, run: RunSpec) -> Job:
     return replace(job, data=job.labels.data, fingerprint=job.labels.fingerprint)
 
 
-# How a run runs, not what it computes; the data and the model are compared by their
-# fingerprint and code hash, not their paths. (Unlike a resume, epochs and patience count.)
-NOT_STAMPED = frozenset(
-    {"out", "workers", "threads", "device", "cache", "compile", "data", "init", "model"}
-)
-
-
-def settings_of(cfg: TrainConfig) -> dict[str, Any]:
-    """The settings that define what a run computes."""
-    data = cfg.resolved().model_dump(mode="json")
-    return {k: v for k, v in data.items() if k not in NOT_STAMPED}
-
-
-def stamp_of(cfg: TrainConfig, model_sha256: str, fingerprint: str) -> dict[str, str]:
-    """The stamp of a run: its settings (canonical JSON), data fingerprint, model hash."""
-    settings = json.dumps(settings_of(cfg), sort_keys=True, separators=(",", ":"))
-    return {"settings": settings, "data": fingerprint, "model": model_sha256}
-
-
-def stamp_changes(old: dict[str, str], new: dict[str, str]) -> list[str]:
-    """What differs between two stamps, in words (empty: the same run)."""
-    changes = []
-    try:
-        a, b = json.loads(old.get("settings", "{}")), json.loads(new["settings"])
-    except (json.JSONDecodeError, TypeError):
-        a, b = {}, {"settings": "?"}
-    for key in sorted(set(a) | set(b)):
-        if a.get(key) != b.get(key):
-            changes.append(f"{key} {a.get(key)!r} -> {b.get(key)!r}")
-    if old.get("data") != new["data"]:
-        changes.append("the data folder's content")
-    if old.get("model") != new["model"]:
-        changes.append("the model (its specs)")
-    if "init" in old and old.get("init") != new.get("init"):  # older stamps have none
-        changes.append("the warm start's parts (its init file)")
-    return changes
-
-
 def _config(
     job: Job,
     specs: list[str],
@@ -145,6 +111,7 @@ def _config(
 
 
 def read_eval(done: Path) -> dict[str, Any]:
+    """An ``eval.json``'s content, to validate (a located DataError if it is not JSON)."""
     with done.open("rb") as handle:
         raw = handle.read(MAX_EVAL_BYTES + 1)
     try:
@@ -160,30 +127,29 @@ def read_eval(done: Path) -> dict[str, Any]:
     return data
 
 
-def _recorded_stamp(folder: Path) -> dict[str, str] | None:
+def _recorded_stamp(folder: Path) -> Stamp | None:
     """The stamp of what the folder holds: from eval.json, else from last.pt's config."""
     done = folder / "eval.json"
     if done.is_file():
-        stamp = read_eval(done).get("training", {}).get("stamp")
-        return stamp if isinstance(stamp, dict) else {}
+        return recorded_stamp(read_eval(done))
     if (folder / "last.pt").is_file():
         from ..model.checkpoint import load
 
         ckpt = load(folder / "last.pt")
-        return {**stamp_of(ckpt.config, ckpt.source_sha256, ""), "data": "(unchanged)"}
+        return stamp_of(ckpt.config, ckpt.source_sha256, UNCHANGED)
     return None
 
 
-def check_reuse(job: Job, folder: Path, stamp: dict[str, str], data: str | None = None) -> None:
+def check_reuse(job: Job, folder: Path, stamp: Stamp, data: str | None = None) -> None:
     """Refuse (or, with --rerun-changed, set aside) a folder whose run differs from ``stamp``;
     ``data``: the folder the run trains on (default the study's, ``job.data``)."""
     old = _recorded_stamp(folder)
     if old is None:
         return
-    if old.get("data") == "(unchanged)":  # an interrupted run: the data it started on
+    if old.data == UNCHANGED:  # an interrupted run: the data it started on
         started = recorded(folder)
         same = started is None or started == data_fingerprint(data or job.data)
-        old = {**old, "data": stamp["data"] if same else "(changed while interrupted)"}
+        old = old.model_copy(update={"data": stamp.data if same else "(changed while interrupted)"})
     changes = stamp_changes(old, stamp)
     if not changes:
         return
@@ -199,6 +165,16 @@ def check_reuse(job: Job, folder: Path, stamp: dict[str, str], data: str | None 
     shutil.rmtree(stale, ignore_errors=True)
     folder.rename(stale)
     job.echo(f"{folder}: changed ({what}); training it again (old run in {stale.name})")
+
+
+def _warm_digest(init: str | None) -> str | None:
+    """A warm start computes from its parts: the sha256 of what its init file derives from
+    (:class:`.InitKey`, in the record beside it), for its stamp; None without a warm start."""
+    if init is None:
+        return None
+    derived = _read_key(Path(init).with_suffix(".json"))
+    key = json.dumps(None if derived is None else derived.model_dump(), sort_keys=True)
+    return hashlib.sha256(key.encode()).hexdigest()
 
 
 def train_and_eval(
@@ -219,10 +195,7 @@ def train_and_eval(
     job = job_for(job, run)
     cfg = _config(job, specs, run, folder, seed, init, epochs)
     plan = plan_for(tuple(specs), run.input.channels)
-    stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint)
-    if init is not None:  # a warm start computes from its parts: their hashes are in the stamp
-        key = json.dumps(_read_key(Path(init).with_suffix(".json")), sort_keys=True)
-        stamp["init"] = hashlib.sha256(key.encode()).hexdigest()
+    stamp = stamp_of(cfg, plan.source_sha256, job.fingerprint, _warm_digest(init))
     check_reuse(job, folder, stamp)
     done = folder / "eval.json"
     if done.is_file():
@@ -321,7 +294,7 @@ def method_of(
     )
 
 
-def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> dict[str, Any]:
+def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> InitKey:
     """What a warm start's ``init.pt`` derives from: the sha256 of every spec file and of every
     part's checkpoint, and the input channels."""
 
@@ -333,7 +306,7 @@ def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> dict[str
         return digest.hexdigest()
 
     hashes = {name: sha(path) for name, path in sorted(parts.items())}
-    return {"specs": [sha(s) for s in specs], "channels": channels, "parts": hashes}
+    return InitKey(specs=[sha(s) for s in specs], channels=channels, parts=hashes)
 
 
 def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Path) -> str:
@@ -346,18 +319,17 @@ def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Pa
     if not init.is_file() or _read_key(record) != key:
         init.parent.mkdir(parents=True, exist_ok=True)
         write_init(inherit(specs, parts, run.input.channels), parts, str(init))
-        write_atomic(record, json.dumps({"derived_from": key}, sort_keys=True) + "\n")
+        write_atomic(record, InitRecord(derived_from=key).text())
     return str(init)
 
 
-def _read_key(record: Path) -> object:
+def _read_key(record: Path) -> InitKey | None:
     """The key an init file's record holds (None when it has none or cannot be read)."""
     try:
         raw = read_bounded(record, 1 << 20, "init record")
-        body = parse_json(raw, "init record", str(record))
-    except SpdnnError:
+        return InitRecord.model_validate(parse_json(raw, "init record", str(record))).derived_from
+    except (SpdnnError, ValidationError):
         return None
-    return body.get("derived_from") if isinstance(body, dict) else None
 
 
 def parts_of(

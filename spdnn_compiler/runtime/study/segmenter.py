@@ -23,18 +23,20 @@ import shutil
 import statistics
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Literal
 
 import numpy as np
 import torch
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ...errors import DataError, Location, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
 from ..data.classes import NUM_CLASSES
 from ..data.inputs import Inputs
 from ..model.config import TrainConfig
-from .results import SegmenterInfo, Training
-from .runs import Job, Labels, check_reuse, read_eval, stamp_of, train_samples
+from .results import Scores, SegmenterInfo, Training
+from .runs import Job, Labels, check_reuse, read_eval, train_samples
+from .stamp import stamp_of
 from .studyfile import Study
 
 FOLDER = "runs/segmenter"  # the segmenter's run (run/) and the overlay data folder (data/)
@@ -42,6 +44,8 @@ MAX_IMAGE_BYTES = 64 << 20
 MAX_RECORD_BYTES = 1 << 20  # the labels' record (a key, a digest, the scores)
 BATCH = 16
 SKIPPED = frozenset({"semantic", ".cache"})  # not linked into the overlay
+Split = Literal["train", "val", "test"]
+SPLITS: tuple[Split, ...] = ("train", "val", "test")
 
 
 def _image_digests(data: str) -> dict[str, str]:
@@ -111,7 +115,7 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
     done = folder / "eval.json"
     if done.is_file():
         job.echo(f"{folder}: finished, unchanged, reused")
-        return Training.model_validate(read_eval(done)["training"])
+        return SegmenterEval.model_validate(read_eval(done)).training
     resume = (folder / "last.pt").is_file()
     job.echo(
         f"{folder}: {'resuming' if resume else 'training'} the segmenter ({cfg.epochs} epochs)"
@@ -129,7 +133,7 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
         samples=train_samples(seg_data, cfg),
         stamp=stamp,
     )
-    write_atomic(done, json.dumps({"training": training.model_dump(mode="json")}) + "\n")
+    write_atomic(done, json.dumps(SegmenterEval(training=training).model_dump(mode="json")) + "\n")
     return training
 
 
@@ -217,19 +221,37 @@ def labels_digest(folder: Path) -> str:
     return digest.hexdigest()
 
 
-def _read_record(record: Path) -> dict[str, Any]:
-    """The labels' record (empty when missing or unreadable: the labels are made again)."""
+class SegmenterEval(BaseModel):
+    """The segmenter's ``eval.json``: its training (scored apart, in :class:`.SegmenterInfo`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    training: Training
+
+
+class LabelsRecord(BaseModel):
+    """``labels.json``: the segmenter's and data's identity the labels were made from, the
+    labels' digest (:func:`labels_digest`) and their scores per split of the depth data."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    key: str
+    digest: str
+    scores: dict[Split, Scores | None]
+
+
+def _read_record(record: Path) -> LabelsRecord | None:
+    """The labels' record (None when missing or unreadable: the labels are made again)."""
     try:
         raw = read_bounded(record, MAX_RECORD_BYTES, "labels record")
-        body = parse_json(raw, "labels record", str(record))
-    except SpdnnError:
-        return {}
-    return body if isinstance(body, dict) else {}
+        return LabelsRecord.model_validate(parse_json(raw, "labels record", str(record)))
+    except (SpdnnError, ValidationError):
+        return None
 
 
 def write_labels(
     job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
-) -> tuple[Labels, dict[str, dict[str, float | None] | None]]:
+) -> tuple[Labels, dict[Split, Scores | None]]:
     """The overlay folder with predicted labels for every image of the depth data (reused when
     ``key``, the segmenter's and data's identity, is unchanged) and the labels' scores against
     the renderer's per split."""
@@ -243,14 +265,14 @@ def write_labels(
     record = job.root / FOLDER / "labels.json"  # beside the overlay: never through its links
     semantic = overlay / "semantic"
     old = _read_record(record)
-    if old.get("key") != key or old.get("digest") != labels_digest(semantic):
+    if old is None or old.key != key or old.digest != labels_digest(semantic):
         job.echo(f"{overlay}: writing the segmenter's labels for {len(source.samples)} images")
         _link_overlay(source.root, overlay)
         tmp = overlay / ".tmp-semantic"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        scores = {}
-        for split in ("train", "val", "test"):
+        scores: dict[Split, Scores | None] = {}
+        for split in SPLITS:
             matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
             for name, pred, (h, w) in predictions(model, job.data, source.names(split), size):
                 full = cv2.resize(pred, (w, h), interpolation=cv2.INTER_NEAREST)
@@ -259,10 +281,10 @@ def write_labels(
             scores[split] = _scores(matrix)
         shutil.rmtree(semantic, ignore_errors=True)
         tmp.rename(semantic)
-        old = {"key": key, "digest": labels_digest(semantic), "scores": scores}
-        write_atomic(record, json.dumps(old, sort_keys=True) + "\n")
-    fingerprint = hashlib.sha256(f"{job.fingerprint} {old['digest']}".encode()).hexdigest()
-    return Labels(str(overlay), fingerprint), old["scores"]
+        old = LabelsRecord(key=key, digest=labels_digest(semantic), scores=scores)
+        write_atomic(record, json.dumps(old.model_dump(mode="json"), sort_keys=True) + "\n")
+    fingerprint = hashlib.sha256(f"{job.fingerprint} {old.digest}".encode()).hexdigest()
+    return Labels(str(overlay), fingerprint), old.scores
 
 
 def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:

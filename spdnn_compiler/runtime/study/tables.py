@@ -70,7 +70,7 @@ def experiment_table(results: StudyResults, truth: str, table_id: str, title: st
         ["Metric", *(c.name for c in columns)],
         [Group("", metric_rows(columns, PAPER_KEYS))],
     )
-    if len(results.settings.get("seeds") or []) > 1:  # type: ignore[arg-type]
+    if len(results.settings.seeds) > 1:
         table.notes.append("Cells are mean ± standard deviation over the seeds.")
     return table
 
@@ -241,7 +241,7 @@ def claims_table(results: StudyResults) -> Table:
         compared = "-" if c.a == "-" else f"{c.a} − {c.b}"
         figure = paper.claim_figure(c.id)  # results of version 2 do not hold it
         shown = Cell(
-            c.paper_figure or figure["paper_figure"], note=c.why_differs or figure["why_differs"]
+            c.paper_figure or figure.paper_figure, note=c.why_differs or figure.why_differs
         )
         holm_p = "-" if not c.family else p_text(c.p_holm)
         tone = c.verdict.replace(" ", "-")

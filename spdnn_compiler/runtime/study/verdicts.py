@@ -3,9 +3,11 @@ then the rule of :func:`.stats.verdict` (docs/study.md)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from . import paper_numbers
 from .results import Claim
@@ -24,18 +26,35 @@ class Family:
     effect: float = EFFECT
 
 
+class _Declared(BaseModel):
+    """A study file's ``claims:`` block as any version of spdnnc wrote it: the family's ids
+    and, when it is a positive number, the effect of interest (other keys ignored)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    family: list[Any]
+    effect: object = EFFECT
+
+
+class _Declaring(BaseModel):
+    """A study file, as far as its ``claims:`` block."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    claims: _Declared | None = None
+
+
 def family_of(study_yaml: str) -> Family:
     """The family a study file's text declares under ``claims:`` (the default without one)."""
     try:
-        data = yaml.safe_load(study_yaml)
-    except yaml.YAMLError:
+        declared = _Declaring.model_validate(yaml.safe_load(study_yaml)).claims
+    except (yaml.YAMLError, ValidationError):
         return Family()
-    block = data.get("claims") if isinstance(data, dict) else None
-    if not isinstance(block, dict) or not isinstance(block.get("family"), list):
+    if declared is None:
         return Family()
-    effect = block.get("effect", EFFECT)
+    effect = declared.effect
     effect = float(effect) if isinstance(effect, int | float) and effect > 0 else EFFECT
-    return Family(tuple(str(c) for c in block["family"]), effect)
+    return Family(tuple(str(c) for c in declared.family), effect)
 
 
 def skipped(cid: str, title: str, paper: str, reason: str) -> Claim:
@@ -51,7 +70,7 @@ def skipped(cid: str, title: str, paper: str, reason: str) -> Claim:
         kind="better",
         verdict="skipped",
         reason=reason,
-        **paper_numbers.claim_figure(cid),
+        **asdict(paper_numbers.claim_figure(cid)),
     )
 
 
