@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -37,6 +38,28 @@ def spdnnc(*args: str, check: bool = True, **kw: object) -> subprocess.Completed
     if check and result.returncode != 0:
         raise AssertionError(f"{' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
     return result
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``spdnnc ARGS`` in this process (click's runner): for calls that end early, e.g. a
+    refusal, where a new interpreter's start-up (torch alone ~2.5 s) is most of the cost. The
+    environment is restored afterwards; an exception other than an exit is a traceback on stderr
+    with status 1, as the installed command would print it."""
+    from click.testing import CliRunner
+
+    from spdnn_compiler.cli import main
+
+    environ = dict(os.environ)
+    try:
+        result = CliRunner().invoke(main, list(args), prog_name="spdnnc")
+    finally:
+        os.environ.clear()
+        os.environ.update(environ)
+    stderr = result.stderr
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        info = result.exc_info or (None, result.exception, None)
+        stderr += "".join(traceback.format_exception(info[1]))
+    return subprocess.CompletedProcess(list(args), result.exit_code, result.stdout, stderr)
 
 
 def kill_once_written(args: Sequence[str], path: Path, timeout: float = 120) -> None:

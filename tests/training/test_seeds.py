@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 import torch
-from conftest import kill_once_written, spdnnc
+from conftest import cli, kill_once_written, spdnnc
 
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.options import MAX_MEMBERS, parse_seeds
@@ -31,7 +31,7 @@ TIMED = {"seconds", "samples_per_s"}
 
 def _train(spec: Path, data: Path, out: Path, *extra: str, check: bool = True):
     args = ["train", str(spec), "--data", str(data), "--out", str(out), *TRAIN, *extra]
-    return spdnnc(*args, check=check)
+    return spdnnc(*args) if check else cli(*args)  # a refusal: in-process
 
 
 def _ckpt(path: Path) -> dict[str, Any]:

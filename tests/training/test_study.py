@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
-from conftest import make_data, spdnnc
+from conftest import cli, make_data, spdnnc
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.runtime.infer.metrics import METRIC_KEYS
@@ -84,8 +84,10 @@ def _study(folder: Path, text: str = STUDY, names: tuple[str, str] = ("alpha", "
 
 
 def _run(study: Path, data: Path, out: Path, *extra: str, check: bool = True) -> Any:
-    return spdnnc("experiment", "run", str(study), "--data", str(data), "--out", str(out),
-                  "--threads", "1", *extra, check=check)  # fmt: skip
+    """The study as a user runs it; one expected to be refused (``check=False``) in-process."""
+    args = ["experiment", "run", str(study), "--data", str(data), "--out", str(out), "--threads",
+            "1", *extra]  # fmt: skip
+    return spdnnc(*args) if check else cli(*args)
 
 
 @pytest.fixture(scope="module")

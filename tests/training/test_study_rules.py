@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
+from conftest import TINY_SPEC
 
 from spdnn_compiler.runtime.model.config import TrainConfig
+from spdnn_compiler.runtime.study.measures import plan_for
 from spdnn_compiler.runtime.study.provenance import StudySettings, Versions
 from spdnn_compiler.runtime.study.runner import sized
 from spdnn_compiler.runtime.study.runs import StudyOptions
@@ -151,3 +154,15 @@ def test_settings_and_versions_keep_every_key_as_given() -> None:
 )
 def test_the_family_of_a_stored_study_file(text: str, ids: object, effect: float) -> None:
     assert family_of(text) == Family(ids, effect)  # type: ignore[arg-type]
+
+
+def test_a_spec_rewritten_in_the_same_process_is_compiled_again(tmp_path: Path) -> None:
+    """The study's compiled-model cache is keyed by the spec files' content version, so a
+    long-lived process (a cluster worker, a second study in a notebook) sees a changed spec."""
+    spec = tmp_path / "a.yaml"
+    spec.write_text(TINY_SPEC)
+    first = plan_for((str(spec),), 1)
+    assert plan_for((str(spec),), 1) is first  # unchanged: compiled once
+    spec.write_text(TINY_SPEC.replace("filters: 4", "filters: 6"))
+    second = plan_for((str(spec),), 1)
+    assert second.source_sha256 != first.source_sha256

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import kill_once_written, spdnnc
+from conftest import cli, kill_once_written, spdnnc
 
 from spdnn_compiler.runtime.model.plan import code_sha256, plan_from_spec_yaml
 
@@ -31,9 +31,9 @@ TRAIN = (
 
 
 def _train(model: Path, data: Path, out: Path, *extra: str, check: bool = True):
-    return spdnnc(
-        "train", str(model), "--data", str(data), "--out", str(out), *TRAIN, *extra, check=check
-    )
+    """The run as a user starts it; one expected to be refused (``check=False``) in-process."""
+    args = ["train", str(model), "--data", str(data), "--out", str(out), *TRAIN, *extra]
+    return spdnnc(*args) if check else cli(*args)
 
 
 def _weights(run: Path) -> dict[str, torch.Tensor]:

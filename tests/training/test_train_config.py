@@ -8,7 +8,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import spdnnc
+from conftest import cli, spdnnc
 
 from spdnn_compiler.errors import SpecError
 from spdnn_compiler.runtime.lock import folder_lock
@@ -73,10 +73,10 @@ def test_a_bad_command_line_value_over_a_good_file_names_the_option(tmp_path: Pa
 
 def test_the_cli_reports_the_file_line_and_needs_data_without_a_file(tmp_path: Path) -> None:
     file = _write(tmp_path / "run.yaml", "data: d\nout: o\nmodel: m.yaml\nbatchsize: 4\n")
-    bad = spdnnc("train", "--config", str(file), check=False)
+    bad = cli("train", "--config", str(file))
     assert bad.returncode == 2 and f"{file}:4:" in bad.stderr + bad.stdout
     assert "did you mean 'batch_size'" in bad.stderr + bad.stdout
-    bare = spdnnc("train", "m.yaml", "--out", str(tmp_path / "o"), check=False)
+    bare = cli("train", "m.yaml", "--out", str(tmp_path / "o"))
     assert bare.returncode == 2 and "Missing option '--data'" in bare.stderr
     assert not (tmp_path / "o").exists()
 
@@ -85,20 +85,12 @@ def test_a_failed_train_removes_only_the_folders_it_made(tmp_path: Path, train_d
     kept = tmp_path / "kept"
     kept.mkdir()
     out = kept / "a" / "b" / "run"
-    failed = spdnnc(
-        "train",
-        str(tmp_path / "none.yaml"),
-        "--data",
-        str(train_data),
-        "--out",
-        str(out),
-        check=False,
-    )
+    failed = cli("train", str(tmp_path / "none.yaml"), "--data", str(train_data), "--out", str(out))
     assert failed.returncode == 2 and "none.yaml" in failed.stderr
     assert kept.is_dir() and list(kept.iterdir()) == []
     existing = tmp_path / "existing"
     existing.mkdir()
-    spdnnc("train", "none.yaml", "--data", str(train_data), "--out", str(existing), check=False)
+    cli("train", "none.yaml", "--data", str(train_data), "--out", str(existing))
     assert existing.is_dir()
 
 
@@ -116,7 +108,7 @@ def test_more_epochs_under_cosine_is_told_to_init_a_new_run(
 ) -> None:
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
-    longer = spdnnc(
+    longer = cli(
         "train",
         str(tiny_spec),
         "--data",
@@ -128,7 +120,6 @@ def test_more_epochs_under_cosine_is_told_to_init_a_new_run(
         "--batch-size",
         "4",
         "--resume",
-        check=False,
     )
     assert longer.returncode == 2, longer.stderr
     assert "the run was started with --epochs 1" in longer.stderr

@@ -20,12 +20,26 @@ if TYPE_CHECKING:
     from ..model.plan import ModelPlan
 
 
-@lru_cache(maxsize=64)
 def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
-    """The merged model of ``specs`` for ``channels`` inputs, compiled once per study process."""
+    """The merged model of ``specs`` for ``channels`` inputs, compiled once per study process
+    and spec content: a file rewritten since (same path, another size or mtime) compiles again,
+    as in a long-lived process (a cluster's worker, a notebook) that runs a changed study."""
+    return _plan_for(tuple((spec, _version(spec)) for spec in specs), channels)
+
+
+def _version(path: str) -> tuple[int, int]:
+    try:
+        st = Path(path).stat()
+    except OSError:  # the compiler reports the missing file
+        return (-1, -1)
+    return (st.st_size, st.st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _plan_for(specs: tuple[tuple[str, tuple[int, int]], ...], channels: int) -> ModelPlan:
     from ..model.plan import plan_from_specs
 
-    return plan_from_specs(list(specs), channels)
+    return plan_from_specs([spec for spec, _ in specs], channels)
 
 
 def data_info(data: str, size: tuple[int, int], fingerprint: str) -> DataInfo:
