@@ -11,5 +11,5 @@ OUT=build/weights/paper-segmenter
 BIN=${BIN:-.venv/bin}
 RESUME=""; [ -f "$OUT/last.pt" ] && RESUME=--resume
 $BIN/spdnnc train specs/seg/segmenter.yaml --data "$DATA" --out "$OUT" --input gray \
-  --task segmentation --recipe default --epochs "$EPOCHS" --patience 4 --batch-size 8 --seed 0 \
+  --task segmentation --target exact --recipe default --epochs "$EPOCHS" --patience 4 --batch-size 8 --seed 0 \
   $RESUME "$@"
