@@ -5,10 +5,11 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from functools import wraps
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args
 
 import click
 
+from .contract import Policy
 from .errors import SpdnnError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -37,7 +38,7 @@ input_channels_option = click.option(
 
 on_conflict_option = click.option(
     "--on-conflict",
-    type=click.Choice(["error", "first"]),
+    type=click.Choice(get_args(Policy)),
     default="error",
     show_default=True,
     help="When contracted layers disagree on options: stop with an error, or keep the options "

@@ -147,6 +147,7 @@ def test_bench_runs_onnx_runtime(
         matmul_size=128,
     )
     (rec,) = run.records
-    assert rec["backend"] == "onnxruntime" and rec["batch"] == 2
-    assert rec["settings"]["graph_optimization_level"] == "ORT_ENABLE_ALL"
-    assert rec["fps"] > 0 and rec["fraction_of_matmul"] > 0 and rec["max_abs_diff"] <= 1e-4
+    assert rec.backend == "onnxruntime" and rec.batch == 2
+    assert rec.settings["graph_optimization_level"] == "ORT_ENABLE_ALL"
+    assert rec.fps > 0 and rec.fraction_of_matmul > 0
+    assert rec.max_abs_diff is not None and rec.max_abs_diff <= 1e-4

@@ -15,6 +15,7 @@ import click
 from ...clitools import reports_errors
 from ...errors import DataError, Location
 from ...fileio import output_target
+from .choices import SPLITS
 from .limits import MAX_COUNT, MAX_DISP, MAX_SEED, MAX_SIZE, MIN_SIZE, SYNTH_VERSIONS
 
 
@@ -212,7 +213,7 @@ def targets_command(root: Path, max_disp: int | None, skip_bad: bool, jobs: int 
 @click.argument("root", metavar="DIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option(
     "--split",
-    type=click.Choice(["train", "val", "test"]),
+    type=click.Choice(SPLITS),
     default=None,
     help="Only this split [default: all samples].",
 )
