@@ -391,3 +391,21 @@ def test_merge_on_a_symlink_loop_is_a_clean_error(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert "symbolic link loop" in result.output
     assert not (tmp_path / "m.py").exists()
+
+
+def test_a_ctrl_c_while_the_cli_loads_is_one_line_and_status_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import types
+
+    from spdnn_compiler.__main__ import run
+
+    class Loading(types.ModuleType):
+        def __getattr__(self, name: str) -> object:
+            raise KeyboardInterrupt  # the Ctrl-C arrives while `from .cli import main` runs
+
+    monkeypatch.setitem(sys.modules, "spdnn_compiler.cli", Loading("spdnn_compiler.cli"))
+    with pytest.raises(SystemExit) as stop:
+        run()
+    assert stop.value.code == 130
+    assert capsys.readouterr().err == "\ninterrupted\n"
