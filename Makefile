@@ -91,7 +91,8 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card.
 # Last the segmenter paper-segmenter (what `spdnnc predict paper-gray-seg` runs on a photo given
 # no --seg): specs/seg/segmenter.yaml trained on its own 1500 scenes (synth version 4, seed
-# 300000) for up to 30 epochs (~1 h), shipped with its test mIoU beside two class priors.
+# 300000) for up to 15 epochs (~35 min on 2 AVX2 cores), shipped with its test mIoU beside two
+# class priors.
 weights: install
 	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7 --synth-version 2
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
@@ -110,7 +111,7 @@ weights: install
 	  --init build/weights/paper-gray-seg/best.pt
 	$(PY) tools/ship.py paper-gray-seg --run build/weights/paper-gray-seg-ft --data $(WEIGHTS_DATA)
 	$(BIN)/spdnnc data synth --out $(WSEG_DATA) --count 1500 --seed 300000
-	BIN=$(BIN) tools/train_segmenter.sh $(WSEG_DATA) 30
+	BIN=$(BIN) tools/train_segmenter.sh $(WSEG_DATA) 15
 	$(PY) tools/ship.py paper-segmenter --run build/weights/paper-segmenter --data $(WSEG_DATA)
 
 lint: install
