@@ -1,7 +1,11 @@
 """Commands of the inference wing: ``spdnnc eval|predict|export|bench`` (wiring only).
 
-Each command's parameters are the fields of its options model (:mod:`.options`); torch is
-imported inside each command, so loading the CLI stays light.
+Each command's parameters are the fields of its options model (:mod:`.options`).
+
+Late imports: each command imports the modules that do its work (torch, numpy, OpenCV: the
+model's loader, the evaluation, the sources and the colour maps) when it runs: the CLI loads
+this module on start-up, and ``spdnnc --help`` must not pay their ~5 s (numpy alone ~0.15 s);
+``predict`` prints its first line before torch loads.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import click
 
 from ...clitools import reports_errors
 from ...errors import printable
+from ...fileio import refuse_aliases
 from ..options import echo, set_threads
 from . import bench_cli
 from .clifields import takes
@@ -39,7 +44,6 @@ def eval_command(opts: EvalOptions) -> None:
     metric depth, per image then averaged over images (definitions: docs/metrics.md). With
     --precision bf16 the run is also made in fp32 and the PSNR change is reported.
     """
-    from ...fileio import refuse_aliases
     from .evaluate import write_json
 
     set_threads(opts.threads)

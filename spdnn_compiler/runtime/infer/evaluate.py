@@ -11,13 +11,14 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING
 
 import torch
 
 from ...errors import DataError, Location
 from ...fileio import write_atomic
 from ..data.camera import MAX_DEPTH
+from ..data.dataset import DepthDataset
+from .engines.base import Engine, finite
 from .evalrecords import (
     CheckpointInfo,
     EngineSettings,
@@ -28,9 +29,6 @@ from .evalrecords import (
 )
 from .metrics import MetricAccumulator, Metrics, batch_metrics, format_kitti_table, format_table
 from .options import Truth
-
-if TYPE_CHECKING:
-    from .engines.base import Engine
 
 TRUTHS = tuple(t.value for t in Truth)
 
@@ -72,8 +70,6 @@ def predict_batch(model: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
 
 def engine_batch(engine: Engine, x: torch.Tensor) -> torch.Tensor:
     """Metric depth (B,1,H,W) in metres from an engine; a non-finite output refused."""
-    from .engines.common import finite
-
     out = finite(engine(x.numpy()), "an evaluation batch")
     return torch.from_numpy(out).clamp(0, 1) * MAX_DEPTH
 
@@ -111,8 +107,6 @@ def evaluate_model(
     ``engine`` (:mod:`.engines`) runs the model when given; otherwise eager torch.
     ``flip_average``: each prediction averaged with that of the mirrored image (twice the cost).
     """
-    from ..data.dataset import DepthDataset
-
     stereo = truth == "stereo"
     dataset = DepthDataset(data, split, inputs, "post", size, truth="exact" if stereo else truth)  # type: ignore[arg-type]
     if not dataset.names:

@@ -24,6 +24,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -215,8 +216,6 @@ def score_pair(
 ) -> tuple[Metrics, bool]:
     """The metrics of one prediction against its ground truth (resized to it first), and
     whether it was resized."""
-    import cv2
-
     resized = pred.shape != gt.shape
     if resized:  # bring the prediction to the ground truth's grid, as monodepth2 does
         pred = cv2.resize(pred, (gt.shape[1], gt.shape[0]), interpolation=cv2.INTER_LINEAR)

@@ -14,10 +14,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import skimage.data
 import torch
+from skimage.color import rgb2gray
 
 from ..data.camera import MAX_DEPTH
 from ..data.dataset import DepthDataset
+from ..data.stats import depth_brightness_correlation
+from ..model.load import load_for_inference
 from .metrics import MetricAccumulator, batch_metrics
 
 Variant = Callable[[torch.Tensor], torch.Tensor]
@@ -59,8 +63,6 @@ def checkpoint_invariance(
     checkpoint: str, data: str, model_file: str | None, split: str = "test"
 ) -> tuple[dict[str, float | None], dict[str, dict[str, float | None]]]:
     """:func:`photometric_invariance` of a checkpoint: PSNR per variant, and every metric."""
-    from ..model.load import load_for_inference
-
     loaded = load_for_inference([checkpoint], model_file)
     results = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size, split)
     return {name: metrics["psnr"] for name, metrics in results.items()}, results
@@ -84,8 +86,6 @@ def brightness_shortcut(
 
     ``predict`` maps a gray (H,W) image in [0, 1] to depth (H,W) at the same size.
     """
-    from ..data.stats import depth_brightness_correlation
-
     out = {}
     for name, gray in photos:
         depth = predict(gray)
@@ -100,12 +100,9 @@ INDOOR = ("coffee", "chelsea", "astronaut")
 
 def sample_photos(names: Sequence[str] = OUTDOOR + INDOOR) -> list[tuple[str, np.ndarray]]:
     """Photos scikit-image ships (no download), gray in [0, 1]."""
-    from skimage import data
-    from skimage.color import rgb2gray
-
     photos = []
     for name in names:
-        image = getattr(data, name)()
+        image = getattr(skimage.data, name)()
         gray = rgb2gray(image) if image.ndim == 3 else image / 255.0
         photos.append((name, np.asarray(gray, dtype=np.float32)))
     return photos

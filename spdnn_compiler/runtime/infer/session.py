@@ -13,9 +13,10 @@ from ..model.load import Loaded, load_for_inference
 from .engines.base import Engine
 from .engines.factory import make_engine
 from .evalrecords import CheckpointInfo
-from .evaluate import Evaluation
+from .evaluate import Evaluation, evaluate_model
 from .options import EvalOptions
 from .predict import PredictOptions, Predictor
+from .segment import maps_by_name
 from .sources import Source, check_outputs, predict_all
 
 Echo = Callable[[str], None]
@@ -62,8 +63,6 @@ def run_predict(
     """Predict every source (images as one stream, then each video) into ``out``, whose lock
     it holds, after every output was checked; returns files written. A gray+seg model takes
     ``segs`` (one map per image, or one folder of maps by name), else ``segmenter``'s maps."""
-    from .segment import maps_by_name
-
     images = [s for s in sources if not s.video]
     videos = [s for s in sources if s.video]
     segs = maps_by_name(segs, images)
@@ -82,8 +81,6 @@ def run_predict(
 
 def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evaluation:
     """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
-    from .evaluate import evaluate_model
-
     loaded = load([checkpoint], opts.model_file, opts.random_weights)
 
     def run(engine: Engine) -> Evaluation:
