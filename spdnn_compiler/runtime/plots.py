@@ -8,14 +8,15 @@ import io
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
+import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.ticker import MaxNLocator
+
+matplotlib.use("Agg")  # no display needed (pyplot picks no backend before a figure is made)
+
 
 def pyplot() -> Any:
     """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     return plt
 
 
@@ -23,7 +24,7 @@ def png_bytes(fig: Any) -> bytes:
     """The figure as PNG bytes without a ``Software`` tag (same data, same bytes); closes it."""
     out = io.BytesIO()
     fig.savefig(out, format="png", metadata={"Software": None}, bbox_inches="tight")
-    pyplot().close(fig)
+    plt.close(fig)
     return out.getvalue()
 
 
@@ -57,9 +58,6 @@ def loss_curves(runs: Mapping[str, Sequence[LossRow]], title: str = "", loss: st
 
     A run named "" is labelled just "train" / "validation" (a run folder's own loss.png).
     """
-    from matplotlib.ticker import MaxNLocator
-
-    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     for i, (name, history) in enumerate(sorted(runs.items())):
         epochs = [row.epoch for row in history]

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from .. import plots
 from ..model.records import EpochRow
 from . import paper_numbers as paper
 from .ablation import MERGED, ablation_methods
+from .figures import bar_chart, chart_text, speed_chart
 from .pictures import Image, data_uri
 from .results import Method, StudyResults
 from .tables import margin_baselines
@@ -12,8 +14,6 @@ from .tables import margin_baselines
 
 def _curves(method: Method) -> dict[str, list[EpochRow]]:
     """Each seed's training history, by its label in the chart."""
-    from .figures import chart_text
-
     out = {}
     for seed, s in method.seeds.items():
         if s.training is not None and s.training.history:
@@ -23,8 +23,6 @@ def _curves(method: Method) -> dict[str, list[EpochRow]]:
 
 def _loss(method: Method) -> str:
     """The loss its seeds trained with, from their stamps ("" when not recorded or not one)."""
-    from .figures import chart_text
-
     found = {s.training.setting("loss") for s in method.seeds.values() if s.training is not None}
     loss = found.pop() if len(found) == 1 else None
     return chart_text(loss) if loss else ""
@@ -32,14 +30,11 @@ def _loss(method: Method) -> str:
 
 def loss_charts(results: StudyResults) -> list[Image]:
     """One loss chart per experiment (a curve pair per seed) and one for the ablation."""
-    from ..plots import loss_curves
-    from .figures import chart_text
-
     charts = []
     for run in results.runs.values():
         curves = _curves(run)
         if curves:
-            png = loss_curves(curves, title=chart_text(run.label), loss=_loss(run))
+            png = plots.loss_curves(curves, title=chart_text(run.label), loss=_loss(run))
             caption = f"{run.label}: training (solid) and validation (dashed) loss"
             charts.append(Image(caption, data_uri(png, "image/png")))
         else:
@@ -53,7 +48,9 @@ def loss_charts(results: StudyResults) -> list[Image]:
                 curves[chart_text(key)] = first
         if curves:
             loss = next(filter(None, map(_loss, parts.values())), "")  # the first recorded
-            png = loss_curves(curves, title="Ablation: each network alone (first seed)", loss=loss)
+            png = plots.loss_curves(
+                curves, title="Ablation: each network alone (first seed)", loss=loss
+            )
             caption = "Ablation: each network alone, training (solid) and validation (dashed)"
             charts.append(Image(caption, data_uri(png, "image/png")))
     return charts
@@ -62,8 +59,6 @@ def loss_charts(results: StudyResults) -> list[Image]:
 def ablation_chart(results: StudyResults) -> Image:
     """Exact-truth PSNR of each row of the ablation (mean ± std over seeds), the merged model
     in red, the baselines as lines: the measure the claims test."""
-    from .figures import bar_chart
-
     methods = ablation_methods(results)
     values = {name: m.mean("exact")["psnr"] for name, m in methods.items()}
     errors = {name: (m.std("exact") or {}).get("psnr") for name, m in methods.items()}
@@ -87,8 +82,6 @@ def ablation_chart(results: StudyResults) -> Image:
 
 def speed(results: StudyResults) -> tuple[Image, list[str]]:
     """The speed chart (the paper's Fig 12) and its sentences."""
-    from .figures import speed_chart
-
     entries = [
         (f"{name} (paper's Table 1)", float(s), "paper")
         for name, s in paper.STEREO_SECONDS_PER_MP.items()

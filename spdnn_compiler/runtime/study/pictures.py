@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError
+from ..data.io import read_png16
+from ..infer.predict import read_image
+from .figures import depth_png, error_png, gray_png
 from .results import StudyResults
 
 MAX_EMBED_BYTES = 32 << 20  # an SVG or PNG larger than this is not embedded
@@ -73,8 +76,6 @@ def graph_image(study_dir: Path, results: StudyResults) -> Image:
 
 def _depth(study_dir: Path, relative: str) -> np.ndarray | str:
     """A 16-bit depth PNG in metres, or a note."""
-    from ..data.io import read_png16
-
     found = inside(study_dir, relative)
     if isinstance(found, str):
         return found
@@ -86,8 +87,6 @@ def _depth(study_dir: Path, relative: str) -> np.ndarray | str:
 
 def _depth_image(study_dir: Path, relative: str, caption: str, anchor: str) -> Image:
     """A depth map colour-coded on the page's one scale."""
-    from .figures import depth_png
-
     depth = _depth(study_dir, relative)
     if isinstance(depth, str):
         return Image(caption, note=depth)
@@ -98,8 +97,6 @@ def _error_image(
     study_dir: Path, pred: str, truth: np.ndarray | str, caption: str, anchor: str
 ) -> Image:
     """|prediction - truth| in metres, beside the prediction."""
-    from .figures import error_png
-
     depth = _depth(study_dir, pred)
     if isinstance(depth, str) or isinstance(truth, str):
         return Image(caption, note=depth if isinstance(depth, str) else "no ground truth")
@@ -110,9 +107,6 @@ def _error_image(
 
 def _input_image(study_dir: Path, relative: str, caption: str, anchor: str) -> Image:
     """The input image (8- or 16-bit) as 8-bit gray."""
-    from ..infer.predict import read_image
-    from .figures import gray_png
-
     found = inside(study_dir, relative)
     if isinstance(found, str):
         return Image(caption, note=found)

@@ -19,8 +19,12 @@ from typing import Any
 
 import jinja2
 
+from ... import __version__
 from ...errors import Location, OutputError
 from ...fileio import write_atomic
+from .charts import ablation_chart, loss_charts, speed
+from .figures import colour_bar
+from .pictures import data_uri, example_rows, graph_image
 from .results import RESULTS, StudyResults
 from .resultsfile import read_results
 from .tables import PAPER_NOTE, all_tables, paper_metric_tables
@@ -60,11 +64,6 @@ def _sections(results: StudyResults) -> dict[str, Any]:
 
 def render_report(study_dir: Path, results: StudyResults, now: dt.datetime) -> str:
     """The HTML page of a loaded study."""
-    from ... import __version__
-    from .charts import ablation_chart, loss_charts, speed
-    from .figures import colour_bar
-    from .pictures import data_uri, example_rows, graph_image
-
     speed_image, speed_lines = speed(results)
     context = {
         **_sections(results),

@@ -28,6 +28,7 @@ from pydantic import (
 
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
+from ..model.config import RECIPES, Recipe
 from ..model.records import EpochRow
 from .provenance import Scalar, StudySettings, Versions
 from .stamp import Stamp
@@ -341,8 +342,6 @@ class StudyResults(_Model):
 
     def resolved_settings(self) -> dict[str, Scalar | list[int]]:
         """``settings`` with each field the study left unset (None) shown as its recipe's value."""
-        from ..model.config import RECIPES, Recipe
-
         try:
             preset = RECIPES[Recipe(str(self.settings.recipe))]
         except ValueError:  # an unknown recipe: leave the fields as stored
