@@ -8,7 +8,9 @@ from __future__ import annotations
 import statistics
 from dataclasses import replace
 
+from ..model.load import load_for_inference
 from .ablation import VOTING, WARM
+from .baselines import voting
 from .claims import best_on_validation
 from .measures import network_cost, step_times, train_flops
 from .results import Ablation, Method, SeedResult, Training, WarmCost
@@ -18,9 +20,6 @@ from .studyfile import ComputeMatched, RunSpec
 
 def _voting(job: Job, parts: dict[str, SeedResult], inputs: str) -> SeedResult:
     """One seed's voting: the mean of that seed's parts' predictions."""
-    from ..model.load import load_for_inference
-    from .baselines import voting
-
     loaded = [
         load_for_inference([str(job.root / r.training.dir / "best.pt")])
         for r in parts.values()

@@ -23,7 +23,7 @@ from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
 from ..data.dataset import DepthDataset
 from ..data.inputs import Inputs
-from ..infer.evaluate import TRUTHS
+from ..infer.evaluate import TRUTHS, predict_batch
 from ..infer.metrics import MetricAccumulator, Metrics, batch_metrics
 from .results import NO_SEED, Method, SeedResult
 from .runs import Job, job_for
@@ -144,7 +144,6 @@ def voting(
     models: list[torch.nn.Module], data: str, size: tuple[int, int], inputs: str
 ) -> SeedResult:
     """The mean of the parts' depth predictions (one seed's parts), scored like a model."""
-    from ..infer.evaluate import predict_batch
 
     def predict(batch: dict[str, Any]) -> tuple[torch.Tensor, None]:
         preds = torch.stack([predict_batch(m, batch["input"]) for m in models])  # (P, B, 1, H, W)

@@ -12,6 +12,8 @@ import torch
 from ..data.camera import MAX_DEPTH
 from ..data.dataset import DepthDataset
 from ..data.io import write_png, write_png16
+from ..infer.evaluate import predict_batch
+from ..model.load import load_for_inference
 from .results import Example, Method
 from .runs import Job, job_for
 
@@ -35,9 +37,6 @@ def _png_depth(path: Path, depth: torch.Tensor, root: Path) -> str:
 def examples(job: Job, runs: dict[str, Method], size: tuple[int, int]) -> list[Example]:
     """A few test images with the truth, the stereo target and every run's prediction (a
     gray+seg run on predicted labels sees them here too)."""
-    from ..infer.evaluate import predict_batch
-    from ..model.load import load_for_inference
-
     study, data, root = job.study, job.data, job.root
     if not study.examples:
         return []

@@ -7,17 +7,22 @@ import statistics
 import time
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import torch
 
 from ...errors import ToolError
+from ...pipeline import compile_paths
+from ...render import write_contracted_svg
+from ...shapes import graph_cost
 from ..data.dataset import DepthDataset
+from ..data.io import read_gray
+from ..data.sources import open_source
+from ..data.stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
+from ..model.build import instantiate, model_input_shape
+from ..model.plan import ModelPlan, plan_from_specs
+from ..train.losses import masked_mse
 from .results import DataInfo, ModelInfo, Speed, StepTime
 from .studyfile import RunSpec
-
-if TYPE_CHECKING:
-    from ..model.plan import ModelPlan
 
 
 def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
@@ -37,15 +42,11 @@ def _version(path: str) -> tuple[int, int]:
 
 @lru_cache(maxsize=64)
 def _plan_for(specs: tuple[tuple[str, tuple[int, int]], ...], channels: int) -> ModelPlan:
-    from ..model.plan import plan_from_specs
-
     return plan_from_specs([spec for spec, _ in specs], channels)
 
 
 def data_info(data: str, size: tuple[int, int], fingerprint: str) -> DataInfo:
     """The data folder's name, fingerprint, split sizes and the model's input size."""
-    from ..data.sources import open_source
-
     source = open_source(Path(data))
     counts = {split: len(source.names(split)) for split in ("train", "val", "test")}
     return DataInfo(name=Path(data).resolve().name, fingerprint=fingerprint, size=size, **counts)
@@ -53,16 +54,11 @@ def data_info(data: str, size: tuple[int, int], fingerprint: str) -> DataInfo:
 
 def model_info(specs: list[str], names: list[str], out: Path) -> ModelInfo:
     """Parameters and FLOPs of the merged model, and its contracted graph as SVG when drawable."""
-    from ...pipeline import compile_paths
-    from ...shapes import graph_cost
-
     plan = plan_for(tuple(specs), 1)
     assert plan.graph is not None
     cost = graph_cost(plan.graph)
     svg: str | None = "contracted.svg"
     try:
-        from ...render import write_contracted_svg
-
         write_contracted_svg(compile_paths(specs).merge, out / "contracted.svg")  # the drawing
     except ToolError:
         svg = None
@@ -77,8 +73,6 @@ def model_info(specs: list[str], names: list[str], out: Path) -> ModelInfo:
 
 def network_cost(specs: list[str], channels: int) -> tuple[int, int]:
     """Parameters and FLOPs per sample of specs merged (one spec: that network alone)."""
-    from ...shapes import graph_cost
-
     plan = plan_for(tuple(specs), channels)
     assert plan.graph is not None
     cost = graph_cost(plan.graph)
@@ -87,10 +81,6 @@ def network_cost(specs: list[str], channels: int) -> tuple[int, int]:
 
 def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
     """Time of raw + post-processed SGBM on a few test pairs at their own size, per megapixel."""
-    from ..data.io import read_gray
-    from ..data.sources import open_source
-    from ..data.stereo import SgbmParams, default_max_disp, post_disparity, raw_disparity
-
     source = open_source(Path(data))
     times = []
     for name in (source.names("test") or source.names())[:pairs]:
@@ -106,8 +96,6 @@ def sgbm_seconds_per_megapixel(data: str, pairs: int = 3) -> float:
 
 def model_speed(specs: list[str], data: str, repeats: int = 20) -> Speed:
     """Eager inference of the merged model at batch 1 (s/MP, fps), and SGBM's s/MP."""
-    from ..model.build import instantiate, model_input_shape
-
     model = instantiate(plan_for(tuple(specs), 1)).eval()
     shape = model_input_shape(model)
     x = torch.rand(1, *shape)
@@ -134,9 +122,6 @@ def step_times(
     specs: dict[str, str], run: RunSpec, data: str, batch_size: int, repeats: int = 7
 ) -> StepTime:
     """One training step of the merged model against the parts' steps on the same batch."""
-    from ..model.build import instantiate, model_input_shape
-    from ..train.losses import masked_mse
-
     channels = run.input.channels
     merged = instantiate(plan_for(tuple(specs.values()), channels))
     parts = {name: instantiate(plan_for((s,), channels)) for name, s in specs.items()}

@@ -19,18 +19,29 @@ interrupted one resumes from its last.pt.
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import cv2
+import numpy as np
 import torch
 
+from ... import __version__
 from ...errors import Location, ModelError, OutputError, clip
 from ...fileio import output_target, refuse_aliases, resolved, write_atomic
 from ..data.fingerprint import data_fingerprint
 from ..lock import folder_lock
+from ..model.load import load_for_inference
+from . import baselines, measures
+from .ablation_runs import run_ablation
+from .claims import study_claims
+from .cluster import train_on_cluster
+from .cluster_session import Cluster, session
+from .examples import examples
 from .results import VERSION, Method, SegmenterInfo, StudyResults
 from .runs import (
     Echo,
@@ -42,10 +53,9 @@ from .runs import (
     train_together,
     warm_seed,
 )
+from .segmenter import run_segmenter
 from .studyfile import QUICK_LIMIT, Study, read_study
-
-if TYPE_CHECKING:
-    from .cluster_session import Cluster
+from .tables import render_tables
 
 
 def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[str, Method]:
@@ -70,13 +80,6 @@ def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[
 
 def versions() -> dict[str, Any]:
     """The versions a result depends on."""
-    import os
-
-    import cv2
-    import numpy as np
-
-    from ... import __version__
-
     return {
         "spdnnc": __version__,
         "python": platform.python_version(),
@@ -116,8 +119,6 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
     refuse_aliases(Path(out), [Path(path), Path(data), *specs], "study folder")
     if opts.seg_data:
         refuse_aliases(Path(out), [Path(opts.seg_data)], "study folder")
-    from .cluster_session import session
-
     with folder_lock(out, "study folder"), session(opts.cluster, study.cluster) as cluster:
         return _run_study(path, data, out, opts, echo, cluster)
 
@@ -151,11 +152,6 @@ def check_report_output(study_dir: Path, output: Path) -> None:
 def _run_study(
     path: str, data: str, out: str, opts: StudyOptions, echo: Echo, cluster: Cluster | None = None
 ) -> StudyResults:
-    from . import baselines, measures
-    from .ablation_runs import run_ablation
-    from .cluster import train_on_cluster
-    from .examples import examples
-
     study, base, names, wide = read_study(path)
     study, opts = sized(study, opts)
     specs = dict(zip(names, (str(base / s) for s in study.specs), strict=True))
@@ -203,9 +199,6 @@ def _run_study(
 
 def _finish(results: StudyResults, root: Path, start: float, echo: Echo) -> StudyResults:
     """The results with their claims and wall time, written as results.json and tables.txt."""
-    from .claims import study_claims
-    from .tables import render_tables
-
     results = results.model_copy(
         update={"claims": study_claims(results), "seconds": time.perf_counter() - start}
     )
@@ -219,10 +212,6 @@ def _finish(results: StudyResults, root: Path, start: float, echo: Echo) -> Stud
 
 def _with_labels(job: Job, base: Path, path: str) -> tuple[Job, SegmenterInfo]:
     """The job with the segmenter's predicted labels (seg: predicted)."""
-    from dataclasses import replace
-
-    from .segmenter import run_segmenter
-
     if job.opts.seg_data is None:
         raise ModelError(
             "the study feeds predicted labels (seg: predicted) but no --seg-data was given",
@@ -237,7 +226,5 @@ def _with_labels(job: Job, base: Path, path: str) -> tuple[Job, SegmenterInfo]:
 
 def _size(job: Job, runs: dict[str, Method]) -> tuple[int, int]:
     """The model's input size (height, width), from the first run's checkpoint."""
-    from ..model.load import load_for_inference
-
     first = next(iter(runs.values())).trainings()[0]
     return load_for_inference([str(job.root / first.dir / "best.pt")]).size

@@ -23,8 +23,15 @@ from ...errors import DataError, Location, ModelError, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
 from ..data.fingerprint import data_fingerprint, recorded
 from ..data.inputs import Inputs
+from ..data.sources import open_source
 from ..infer.evaluate import TRUTHS, evaluate_model
+from ..model import checkpoint
 from ..model.config import TrainConfig
+from ..model.load import load_for_inference
+from ..train.inherit import inherit, write_init
+from ..train.run import train_run
+from ..train.seeds import train_seeds
+from .measures import network_cost, plan_for
 from .results import Method, SeedResult, Training
 from .stamp import InitKey, InitRecord, Stamp, recorded_stamp, stamp_changes, stamp_of
 from .studyfile import RunSpec, Study
@@ -133,9 +140,7 @@ def _recorded_stamp(folder: Path) -> Stamp | None:
     if done.is_file():
         return recorded_stamp(read_eval(done))
     if (folder / "last.pt").is_file():
-        from ..model.checkpoint import load
-
-        ckpt = load(folder / "last.pt")
+        ckpt = checkpoint.load(folder / "last.pt")
         return stamp_of(ckpt.config, ckpt.source_sha256, UNCHANGED)
     return None
 
@@ -188,10 +193,6 @@ def train_and_eval(
 ) -> SeedResult:
     """One training run (reused when finished and unchanged, resumed when interrupted) and its
     evaluation against every truth, per image; ``epochs`` overrides the study's."""
-    from ..model.load import load_for_inference
-    from ..train.run import train_run
-    from .measures import plan_for
-
     job = job_for(job, run)
     cfg = _config(job, specs, run, folder, seed, init, epochs)
     plan = plan_for(tuple(specs), run.input.channels)
@@ -208,9 +209,7 @@ def train_and_eval(
     )
     train_run(cfg, run.input.channels, resume, job.echo, plan=plan)
     loaded = load_for_inference([str(folder / "best.pt")])
-    from ..model.checkpoint import load
-
-    last = load(folder / "last.pt")
+    last = checkpoint.load(folder / "last.pt")
     history = last.history
     evals = {
         t: evaluate_model(loaded.model, job.data, inputs=run.input, size=loaded.size, truth=t)
@@ -242,9 +241,6 @@ def train_together(
     """Train the seeds of an arm that have no evaluation yet in one pass, as ``spdnnc train
     --seeds`` does (each in ``home/seed<k>``, exactly as trained alone); :func:`train_and_eval`
     then finds each trained and evaluates it. Fewer than two such seeds: nothing to share."""
-    from ..train.seeds import train_seeds
-    from .measures import plan_for
-
     job = job_for(job, run)
     plan = plan_for(tuple(specs), run.input.channels)
     pending = []
@@ -264,8 +260,6 @@ def train_together(
 
 def train_samples(data: str, cfg: TrainConfig) -> int:
     """Training samples per epoch."""
-    from ..data.sources import open_source
-
     count = len(open_source(Path(data)).names("train"))
     return min(count, cfg.limit) if cfg.limit else count
 
@@ -279,8 +273,6 @@ def method_of(
     label: str | None = None,
 ) -> Method:
     """A trained method: its seeds and its cost (parameters, FLOPs per sample)."""
-    from .measures import network_cost
-
     params, flops = network_cost(specs, run.input.channels)
     return Method(
         label=label or run.title,
@@ -312,8 +304,6 @@ def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> InitKey:
 def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Path) -> str:
     """``init.pt`` for the merged model from the parts' best checkpoints, made again whenever
     what it derives from (:func:`init_key`, kept in ``init-*.json`` beside it) changed."""
-    from ..train.inherit import inherit, write_init
-
     key = init_key(specs, run.input.channels, parts)
     record = init.with_suffix(".json")
     if not init.is_file() or _read_key(record) != key:

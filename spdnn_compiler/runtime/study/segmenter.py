@@ -25,15 +25,25 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
 
+import cv2
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ...errors import DataError, Location, SpdnnError
 from ...fileio import parse_json, read_bounded, write_atomic
+from ...spec import parse_spec
 from ..data.classes import NUM_CLASSES
-from ..data.inputs import Inputs
+from ..data.fingerprint import data_fingerprint
+from ..data.inputs import Inputs, model_input, read_gray_unit
+from ..data.io import read_labels, write_png
+from ..data.sources import open_source
+from ..model import checkpoint
 from ..model.config import TrainConfig
+from ..model.load import load_for_inference
+from ..train.run import train_run
+from ..train.segmentation import iou
+from .measures import data_info, network_cost, plan_for
 from .results import Scores, SegmenterInfo, Training
 from .runs import Job, Labels, check_reuse, read_eval, train_samples
 from .stamp import stamp_of
@@ -50,8 +60,6 @@ SPLITS: tuple[Split, ...] = ("train", "val", "test")
 
 def _image_digests(data: str) -> dict[str, str]:
     """sha256 of every left image of a data folder, by digest -> sample name."""
-    from ..data.sources import open_source
-
     source = open_source(Path(data))
     out = {}
     for name, sample in source.samples.items():
@@ -102,11 +110,6 @@ def _config(job: Job, study: Study, base: Path, seg_data: str) -> TrainConfig:
 def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Training:
     """The segmenter's run under ``OUT/runs/segmenter/run/`` (reused when finished and
     unchanged)."""
-    from ..data.fingerprint import data_fingerprint
-    from ..model.checkpoint import load
-    from ..train.run import train_run
-    from .measures import plan_for
-
     cfg = _config(job, study, base, seg_data)
     folder = Path(cfg.out)
     plan = plan_for(tuple(cfg.model), 1)
@@ -121,7 +124,7 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
         f"{folder}: {'resuming' if resume else 'training'} the segmenter ({cfg.epochs} epochs)"
     )
     train_run(cfg, 1, resume, job.echo, plan=plan)
-    last = load(folder / "last.pt")
+    last = checkpoint.load(folder / "last.pt")
     training = Training(
         dir=folder.relative_to(job.root).as_posix(),
         history=last.history,
@@ -141,9 +144,6 @@ def predictions(
     model: torch.nn.Module, data: str, names: list[str], size: tuple[int, int]
 ) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:
     """(name, predicted class ids (h,w) uint8 at the model's size, the image's own (H, W))."""
-    from ..data.inputs import model_input, read_gray_unit
-    from ..data.sources import open_source
-
     source = open_source(Path(data))
     for start in range(0, len(names), BATCH):
         chunk = names[start : start + BATCH]
@@ -157,11 +157,6 @@ def predictions(
 
 def _truth(data: str, name: str, size: tuple[int, int]) -> np.ndarray | None:
     """The renderer's class ids of ``name`` at ``size`` (nearest), or None without any."""
-    import cv2
-
-    from ..data.io import read_labels
-    from ..data.sources import open_source
-
     source = open_source(Path(data))
     if source.seg_folder is None or not source.segmentation_path(name).is_file():
         return None
@@ -179,8 +174,6 @@ def _add(matrix: np.ndarray, pred: np.ndarray, truth: np.ndarray | None) -> None
 
 
 def _scores(matrix: np.ndarray) -> dict[str, float | None] | None:
-    from ..train.segmentation import iou
-
     return iou(torch.from_numpy(matrix)) if matrix.sum() else None
 
 
@@ -188,8 +181,6 @@ def own_test_scores(
     model: torch.nn.Module, seg_data: str, size: tuple[int, int]
 ) -> dict[str, float | None] | None:
     """Per-class IoU, mIoU and pixel accuracy on the segmenter's own test split."""
-    from ..data.sources import open_source
-
     matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
     names = open_source(Path(seg_data)).names("test")
     for name, pred, _ in predictions(model, seg_data, names, size):
@@ -255,11 +246,6 @@ def write_labels(
     """The overlay folder with predicted labels for every image of the depth data (reused when
     ``key``, the segmenter's and data's identity, is unchanged) and the labels' scores against
     the renderer's per split."""
-    import cv2
-
-    from ..data.io import write_png
-    from ..data.sources import open_source
-
     source = open_source(Path(job.data))
     overlay = job.root / FOLDER / "data"
     record = job.root / FOLDER / "labels.json"  # beside the overlay: never through its links
@@ -289,9 +275,6 @@ def write_labels(
 
 def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:
     """Train (or reuse) the segmenter, score it, write the depth data's predicted labels."""
-    from ..model.load import load_for_inference
-    from .measures import data_info, network_cost
-
     study = job.study
     assert study.segmenter is not None
     check_disjoint(job.data, seg_data)
@@ -300,8 +283,6 @@ def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, L
     loaded = load_for_inference([str(best)])
     key = hashlib.sha256(best.read_bytes()).hexdigest() + " " + job.fingerprint
     labels, scores = write_labels(job, loaded.model, loaded.size, key)
-    from ...spec import parse_spec
-
     spec = str(base / study.segmenter.spec)
     params, flops = network_cost([spec], Inputs.GRAY.channels)
     folder = data_info(seg_data, loaded.size, "")
