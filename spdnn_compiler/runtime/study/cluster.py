@@ -30,9 +30,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from ... import __version__
 from ...errors import DataError, Location, ToolError
 from ...fileio import write_atomic
 from ..data.fingerprint import data_fingerprint
+from ..options import set_threads
 from .ablation_runs import compute_matched
 from .cluster_session import Cluster
 from .results import SeedResult
@@ -156,8 +158,6 @@ def plan(
 
 def run_task(job: Job, task: RunTask, check: Check, *_after: object) -> list[str]:
     """A task on a worker (one at a time per worker process: torch's threads are global)."""
-    from ..options import set_threads
-
     with _ONE_AT_A_TIME:
         check_worker(job, check)
         set_threads(job.opts.threads)
@@ -194,8 +194,6 @@ def _train_seed(job: Job, task: RunTask, seed: int) -> SeedResult:
 
 def check_worker(job: Job, check: Check) -> None:
     """Refuse a task on a worker that does not see the client's study folder and data."""
-    from ... import __version__
-
     host = socket.gethostname()
     if multiprocessing.current_process().daemon:
         raise ToolError(
@@ -243,8 +241,6 @@ def train_on_cluster(
 ) -> None:
     """Every training of :func:`plan` as tasks on ``cluster``; returns when all have finished
     (the runner then reuses each run folder), raises the first task's error."""
-    from ... import __version__
-
     tasks = plan(job, specs, seeds, wide)
     with _token(job.root) as token:
         workers = len(cluster.client.nthreads())
@@ -266,7 +262,7 @@ def _token(root: Path) -> Iterator[str]:
 def _gather(client: Client, job: Job, tasks: list[RunTask], check: Check, echo: Echo) -> None:
     """Submit the tasks (each after those it names), report each as it finishes, and raise the
     first error; on any error or Ctrl-C, cancel what has not finished."""
-    from distributed import KilledWorker, as_completed
+    from distributed import KilledWorker, as_completed  # late: an optional extra ([cluster])
 
     futures: list[Future] = []
     tag = secrets.token_hex(4)

@@ -4,6 +4,10 @@
 anything is trained, so a wrong address fails fast) and holds it for the study; ``local:N``
 starts N worker processes on this machine for the block and stops them after it. What runs on
 the cluster, and how, is :mod:`.cluster`'s.
+
+Late imports: Dask (``dask``, ``distributed``) when a cluster is connected or started: it is an
+optional extra (``pip install '.[cluster]'``), so a study without ``--cluster`` runs without it
+and one with it fails with a hint.
 """
 
 from __future__ import annotations
