@@ -239,33 +239,6 @@ def test_the_wing_reader_knows_the_wings() -> None:
 # it once in its docstring (a paragraph starting "Late imports:") or on the one import's line.
 LATE_DOCSTRING = "Late imports:"
 LATE_COMMENT = "# late:"
-# Modules whose late imports another change reviews; each entry goes once its module says why.
-NOT_YET_REVIEWED = frozenset(
-    f"{PACKAGE}.runtime.{name}"
-    for name in (
-        "plots",
-        "infer.cli",
-        "infer.evaluate",
-        "infer.lidar_eval",
-        "infer.photometric",
-        "infer.session",
-        "study.ablation_runs",
-        "study.baselines",
-        "study.charts",
-        "study.cli",
-        "study.cluster",
-        "study.cluster_session",
-        "study.examples",
-        "study.measures",
-        "study.pictures",
-        "study.report",
-        "study.results",
-        "study.runner",
-        "study.runs",
-        "study.segmenter",
-        "study.studyfile",
-    )
-)
 
 
 def late_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
@@ -313,15 +286,11 @@ def test_the_late_import_reader() -> None:
 
 def test_imports_are_at_the_top_unless_the_module_says_why() -> None:
     """Every import inside a function is explained; a module that declares late imports has
-    some (so the sentence cannot outlive them); the not-yet-reviewed list only shrinks."""
+    some (so the sentence cannot outlive them)."""
     undeclared, stale = [], []
     for module, path in MODULES.items():
         source = path.read_text(encoding="utf-8")
         tree = ast.parse(source)
-        if module in NOT_YET_REVIEWED:
-            if not undeclared_late_imports(source, module):
-                stale.append(f"{module} (remove it from NOT_YET_REVIEWED)")
-            continue
         undeclared += undeclared_late_imports(source, module)
         if LATE_DOCSTRING in (ast.get_docstring(tree) or "") and not late_imports(tree):
             stale.append(f"{module} (its docstring declares late imports; it has none)")

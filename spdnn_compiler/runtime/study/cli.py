@@ -1,4 +1,9 @@
-"""Commands of the study wing: ``spdnnc experiment run`` and ``spdnnc report`` (wiring only)."""
+"""Commands of the study wing: ``spdnnc experiment run`` and ``spdnnc report`` (wiring only).
+
+Late imports: each command imports the modules that do its work (the runner, the report, the
+analysis: torch, numpy, OpenCV, matplotlib, scipy) when it runs: the CLI loads this module on
+start-up, and ``spdnnc --help`` must not pay their ~5 s.
+"""
 
 from __future__ import annotations
 
@@ -9,8 +14,9 @@ from pathlib import Path
 import click
 
 from ...clitools import reports_errors
-from ...errors import ModelError
+from ...errors import ModelError, printable
 from ..options import device_option, echo, parse_seeds, set_threads, threads_option
+from ..train import interrupt
 from .studyfile import CLUSTER_PATTERN
 
 
@@ -111,7 +117,6 @@ def experiment_run_command(
     Finished runs are reused when unchanged and an interrupted one resumes, so the same command
     continues a study after a crash. Then: spdnnc report OUT -o report.html
     """
-    from ..train import interrupt
     from .runner import run_study
     from .runs import StudyOptions
 
@@ -139,7 +144,6 @@ def experiment_run_command(
 @reports_errors
 def report_command(study_dir: str, output: str) -> None:
     """Write one self-contained HTML page with the results of a study folder."""
-    from ...errors import printable
     from .report import write_report
     from .runner import check_report_output
 

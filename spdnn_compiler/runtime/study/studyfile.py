@@ -12,6 +12,11 @@ ablation: {run: exp2, wide: ../specs/wide/net4_wide.yaml}   # each spec alone, i
 ```
 
 Every mistake is a :class:`SpecError` at ``file:line`` with the line and a caret.
+
+Late imports: the spec parser (:mod:`...spec`) and the validation messages
+(:mod:`...validation`) when a study file is read: ``spdnnc experiment``'s options load this
+module on start-up (:data:`CLUSTER_PATTERN`), and ``spdnnc --help`` needs neither (~15 ms, 7
+modules).
 """
 
 from __future__ import annotations
