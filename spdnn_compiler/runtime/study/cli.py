@@ -144,8 +144,7 @@ def experiment_run_command(
 @reports_errors
 def report_command(study_dir: str, output: str) -> None:
     """Write one self-contained HTML page with the results of a study folder."""
-    from .report import write_report
-    from .runner import check_report_output
+    from .report import check_report_output, write_report
 
     check_report_output(Path(study_dir), Path(output))
     click.echo(f"wrote: {printable(str(write_report(Path(study_dir), Path(output))))}")

@@ -20,8 +20,8 @@ from typing import Any
 import jinja2
 
 from ... import __version__
-from ...errors import Location, OutputError
-from ...fileio import write_atomic
+from ...errors import Location, OutputError, clip
+from ...fileio import output_target, resolved, write_atomic
 from .charts import ablation_chart, loss_charts, speed
 from .figures import colour_bar
 from .pictures import data_uri, example_rows, graph_image
@@ -29,7 +29,7 @@ from .results import RESULTS, StudyResults
 from .resultsfile import read_results
 from .tables import PAPER_NOTE, all_tables, paper_metric_tables
 
-__all__ = ["PAPER_NOTE", "render_report", "write_report"]
+__all__ = ["PAPER_NOTE", "check_report_output", "render_report", "write_report"]
 
 _ENV = jinja2.Environment(
     loader=jinja2.PackageLoader("spdnn_compiler", "templates"),
@@ -88,6 +88,32 @@ def render_report(study_dir: Path, results: StudyResults, now: dt.datetime) -> s
         "generator": f"spdnnc {__version__}",
     }
     return _ENV.get_template("report.html.j2").render(**context)
+
+
+REPORT_SUFFIXES = (".html", ".htm")
+STUDY_RECORDS = ("results.json", "tables.txt")
+
+
+def check_report_output(study_dir: Path, output: Path) -> None:
+    """OutputError unless ``output`` may take the report of ``study_dir``: through the one gate
+    (:func:`fileio.output_target`; a link loop, a folder, a FIFO refused) and, inside the study
+    folder, only an HTML file at its top (``OUT/report.html``), never one of its records or a
+    file of its runs, examples or ablation."""
+    target = resolved(output_target(output))
+    root = resolved(study_dir)
+    if not target.is_relative_to(root):
+        return
+    if (
+        target.parent != root
+        or target.name in STUDY_RECORDS
+        or target.suffix.lower() not in REPORT_SUFFIXES
+    ):
+        raise OutputError(
+            "the report would replace a file of the study "
+            f"({clip(target.relative_to(root).as_posix(), 120)})",
+            Location(str(output)),
+            hint="write it beside the study's records (OUT/report.html) or outside the folder",
+        )
 
 
 def write_report(study_dir: Path, output: Path, *, now: dt.datetime | None = None) -> Path:

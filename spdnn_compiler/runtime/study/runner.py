@@ -31,8 +31,8 @@ import numpy as np
 import torch
 
 from ... import __version__
-from ...errors import Location, ModelError, OutputError, clip
-from ...fileio import output_target, refuse_aliases, resolved, write_atomic
+from ...errors import Location, ModelError
+from ...fileio import refuse_aliases, write_atomic
 from ..data.fingerprint import data_fingerprint
 from ..lock import folder_lock
 from ..model.load import load_for_inference
@@ -121,32 +121,6 @@ def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) ->
         refuse_aliases(Path(out), [Path(opts.seg_data)], "study folder")
     with folder_lock(out, "study folder"), session(opts.cluster, study.cluster) as cluster:
         return _run_study(path, data, out, opts, echo, cluster)
-
-
-REPORT_SUFFIXES = (".html", ".htm")
-STUDY_RECORDS = ("results.json", "tables.txt")
-
-
-def check_report_output(study_dir: Path, output: Path) -> None:
-    """OutputError unless ``output`` may take the report of ``study_dir``: through the one gate
-    (:func:`fileio.output_target`; a link loop, a folder, a FIFO refused) and, inside the study
-    folder, only an HTML file at its top (``OUT/report.html``), never one of its records or a
-    file of its runs, examples or ablation."""
-    target = resolved(output_target(output))
-    root = resolved(study_dir)
-    if not target.is_relative_to(root):
-        return
-    if (
-        target.parent != root
-        or target.name in STUDY_RECORDS
-        or target.suffix.lower() not in REPORT_SUFFIXES
-    ):
-        raise OutputError(
-            "the report would replace a file of the study "
-            f"({clip(target.relative_to(root).as_posix(), 120)})",
-            Location(str(output)),
-            hint="write it beside the study's records (OUT/report.html) or outside the folder",
-        )
 
 
 def _run_study(
