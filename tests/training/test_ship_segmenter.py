@@ -149,3 +149,19 @@ def test_a_bad_segmenter_record_is_a_located_model_error(tmp_path: Path) -> None
     (tmp_path / "bad.pt").write_bytes(b"")  # listed without figures, as a bad depth record
     listing = CliRunner().invoke(main, ["weights"], env={"SPDNNC_WEIGHTS": str(tmp_path)})
     assert listing.exit_code == 0 and "bad: ? -> ?, ? epochs; no test record" in listing.output
+
+
+def test_eval_and_predict_refuse_a_segmenter_in_one_located_line(
+    train_data: Path, tmp_path: Path
+) -> None:
+    best = _run(tmp_path, train_data) / "best.pt"
+    photo = sorted((train_data / "image_2").iterdir())[0]
+    calls = (
+        ["eval", str(best), "--data", str(train_data)],
+        ["predict", str(best), str(photo), "-o", str(tmp_path / "out")],
+    )
+    for args in calls:
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 2, result.output
+        assert f"{best}: this checkpoint is a segmenter" in result.output
+        assert "depth model" in result.output and "Traceback" not in result.output

@@ -151,7 +151,7 @@ def predict_command(opts: PredictRunOptions) -> None:
     click.echo(f"predict: {counts}; loading {shown} ...", err=True)
     from .session import engine_for, load, run_predict  # torch: ~4 s, after the first line
 
-    loaded = load([opts.checkpoint], opts.model_file, opts.random_weights)
+    loaded = load([opts.checkpoint], opts.model_file, opts.random_weights, depth=True)
     chosen = engine_for_work(opts.engine, sources)  # auto: torch for a few images
     engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, True)
     segmenter = _segmenter(opts) if loaded.channels == 2 and not opts.seg else None

@@ -7,8 +7,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ...errors import DataError, ModelError
+from ...errors import DataError, Location, ModelError
 from ..lock import folder_lock
+from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
 from .engines.base import Engine
 from .engines.factory import make_engine
@@ -22,9 +23,21 @@ from .sources import Source, check_outputs, predict_all
 Echo = Callable[[str], None]
 
 
-def load(model: Sequence[str], model_file: str | None, random_weights: bool) -> Loaded:
-    """A model for inference; one without trained weights refused unless ``random_weights``."""
+def load(
+    model: Sequence[str], model_file: str | None, random_weights: bool, depth: bool = False
+) -> Loaded:
+    """A model for inference; one without trained weights refused unless ``random_weights``,
+    and with ``depth`` a segmenter's checkpoint (eval and predict score and draw depth maps)."""
     loaded = load_for_inference(list(model), model_file)
+    ckpt = loaded.checkpoint
+    if depth and ckpt is not None and ckpt.config.task is Task.SEGMENTATION:
+        raise ModelError(
+            "this checkpoint is a segmenter (--task segmentation): eval and predict take a "
+            "depth model",
+            Location(str(model[0])),
+            hint="its validation mIoU is in its run's log.csv; a gray+seg depth model runs it "
+            "on a photo given no --seg",
+        )
     if not loaded.trained and not random_weights:
         raise ModelError(
             f"{' '.join(model)[:200]} has no trained weights (it is not a checkpoint): its "
@@ -81,7 +94,7 @@ def run_predict(
 
 def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evaluation:
     """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
-    loaded = load([checkpoint], opts.model_file, opts.random_weights)
+    loaded = load([checkpoint], opts.model_file, opts.random_weights, depth=True)
 
     def run(engine: Engine) -> Evaluation:
         return evaluate_model(
