@@ -20,7 +20,7 @@ from typing import TypeVar
 from paper_figures import paper, paper_cost
 
 from spdnn_compiler.runtime.infer.benchfile import BenchFile
-from spdnn_compiler.runtime.model.shiprecord import ShippedRecord
+from spdnn_compiler.runtime.model.shiprecord import SegmenterRecord, ShippedRecord, read_record
 from spdnn_compiler.runtime.model.toolrecords import (
     LedgerRow,
     SweepRecord,
@@ -128,9 +128,15 @@ def _ledger_goals(paths: dict[str, LedgerRow], base: float) -> list[str]:
 
 
 def weights() -> str:
-    records = [ShippedRecord.read(p) for p in sorted((ROOT / "weights").glob("*.json"))]
+    every = [read_record(p) for p in sorted((ROOT / "weights").glob("*.json"))]
+    records = [r for r in every if isinstance(r, ShippedRecord)]
+    segmenters = [r for r in every if isinstance(r, SegmenterRecord)]
     if not records:
         return "(no shipped model yet)\n"
+    return depth_table(records) + "".join(segmenter_table(r) for r in segmenters)
+
+
+def depth_table(records: list[ShippedRecord]) -> str:
     rows = {f"**{r.name}** ({r.input} → {r.target})": r.model_test for r in records}
     baselines = records[0].baselines
     lines = [
@@ -142,6 +148,20 @@ def weights() -> str:
             f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
             f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |"
         )
+    return "\n".join(lines) + "\n"
+
+
+def segmenter_table(record: SegmenterRecord) -> str:
+    """The shipped segmenter on its test split beside its class priors."""
+    lines = [
+        "",
+        f"**{record.name}** ({record.input} → {len(record.classes)} classes), on its test split:",
+        "",
+        "| | mIoU | pixel accuracy |",
+        "|---|---|---|",
+    ]
+    for name, m in {"model": record.model_test, **record.baselines}.items():
+        lines.append(f"| {name} | {m['miou']:.3f} | {m['pixel_accuracy']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
