@@ -101,6 +101,12 @@ def test_a_wheel_in_a_fresh_venv_lists_and_runs_the_shipped_model(tmp_path: Path
     depth = np.asarray(Image.open(work / "out" / "photo_depth.png"))
     assert depth.shape == (120, 400) and depth.dtype == np.uint16
     assert depth.min() > 0  # every pixel a depth (metres x 256)
+    if "paper-segmenter:" not in listing.stdout:
+        return  # no segmenter shipped: paper-gray-seg then needs --seg (test_seg_pipeline)
+    both = _run([spdnnc, "predict", "paper-gray-seg", "photo.jpg", "-o", "seg"], work, env)
+    assert both.returncode == 0, both.stderr[-2000:]
+    assert "segmenting with paper-segmenter first" in both.stderr
+    assert np.asarray(Image.open(work / "seg" / "photo_depth.png")).shape == (120, 400)
 
 
 def test_the_weights_env_variable_names_another_folder(
