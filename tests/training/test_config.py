@@ -90,3 +90,13 @@ def test_the_cli_refuses_non_finite_numbers() -> None:
     result = CliRunner().invoke(main, ["train", "x.yaml", "--data", ".", "--out", "o",
                                        "--lr", "nan"])  # fmt: skip
     assert result.exit_code == 2 and "not a finite number" in result.output
+
+
+def test_a_segmentation_run_needs_no_stereo_target() -> None:
+    """Its target defaults to the exact depth (every synth folder has it), not post."""
+    base = {"data": "d", "out": "o", "model": ["m.yaml"]}
+    seg = TrainConfig.model_validate({**base, "task": "segmentation"})
+    assert seg.target == "exact"
+    given = TrainConfig.model_validate({**base, "task": "segmentation", "target": "raw"})
+    assert given.target == "raw"
+    assert TrainConfig.model_validate(base).target == "post"  # depth: as before

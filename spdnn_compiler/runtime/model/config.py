@@ -17,7 +17,7 @@ import math
 from enum import StrEnum
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..data.inputs import Augment, Inputs
 
@@ -196,6 +196,17 @@ class TrainConfig(TrainSettings):
         "Starting weights: an init.pt from 'spdnnc inherit', or a checkpoint of the same "
         "model (fine-tuning with a new recipe).",
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _segmentation_target(cls, data: Any) -> Any:
+        """A segmentation run reads the class-id map, not a depth target: unless one is given,
+        its target is the exact depth every synth folder has (post and raw need 'spdnnc data
+        targets', which such a run never uses)."""
+        task = data.get("task") if isinstance(data, dict) else None
+        if task in (Task.SEGMENTATION, Task.SEGMENTATION.value) and data.get("target") is None:
+            return {**data, "target": Target.EXACT}
+        return data
 
     def resolved(self) -> ResolvedConfig:
         """The run's settings with the recipe's filled in (none left unset)."""
