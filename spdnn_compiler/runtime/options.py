@@ -89,7 +89,10 @@ class FiniteFloatRange(click.FloatRange):
         return number
 
 
-def _bounds(info: FieldInfo) -> dict[str, Any]:
+def field_bounds(info: FieldInfo) -> dict[str, Any]:
+    """A field's numeric bounds as click's range arguments: ``min``/``max`` and, for ``gt``/``lt``,
+    ``min_open``/``max_open`` (the field's own metadata and an ``Annotated`` inside ``X | None``,
+    a ``Field`` in it too)."""
     found: dict[str, Any] = {}
     inner = _base(info.annotation)
     extra = list(getattr(inner, "__metadata__", ())) if get_origin(inner) is Annotated else []
@@ -110,15 +113,15 @@ def _base(annotation: Any) -> Any:
     return annotation
 
 
-def _plain(annotation: Any) -> Any:
+def plain_type(annotation: Any) -> Any:
     """The bare type: ``Annotated[float, ...] | None`` -> float."""
     base = _base(annotation)
     return get_args(base)[0] if get_origin(base) is Annotated else base
 
 
 def _click_type(info: FieldInfo) -> Any:
-    base = _plain(info.annotation)
-    bounds = _bounds(info)
+    base = plain_type(info.annotation)
+    bounds = field_bounds(info)
     if isinstance(base, type) and issubclass(base, enum.Enum):
         return click.Choice([m.value for m in base])
     if base is int:
@@ -149,7 +152,7 @@ def settings_options(model: type[BaseModel], names: list[str]) -> Callable[[F], 
             info = model.model_fields[name]
             flag = "--" + name.replace("_", "-")
             help_text = f"{info.description} [default: {_shown(name, info.default)}]"
-            if _plain(info.annotation) is bool:
+            if plain_type(info.annotation) is bool:
                 option = click.option(f"{flag}/--no-{flag[2:]}", name, default=None, help=help_text)
             else:
                 option = click.option(

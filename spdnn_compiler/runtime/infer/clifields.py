@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import enum
 import functools
-import types
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
+from typing import Annotated, Any, TypeVar, get_args, get_origin
 
-import annotated_types
 import click
 from pydantic import BaseModel, GetCoreSchemaHandler, ValidationError
 from pydantic.fields import FieldInfo
 from pydantic_core import core_schema
 
-from ..options import FiniteFloatRange
+from ..options import FiniteFloatRange, field_bounds, plain_type
 
 M = TypeVar("M", bound=BaseModel)
 Parser = Callable[[click.Context, click.Parameter, Any], Any]
@@ -80,27 +78,9 @@ def _found(info: FieldInfo, kind: type[Any]) -> Any:
     return next((m for m in _metadata(info) if isinstance(m, kind)), None)
 
 
-def _plain(annotation: Any) -> Any:
-    """The bare type: ``Annotated[float, ...] | None`` -> float."""
-    if get_origin(annotation) in (Union, types.UnionType):
-        annotation = next(a for a in get_args(annotation) if a is not type(None))
-    return get_args(annotation)[0] if get_origin(annotation) is Annotated else annotation
-
-
-def _bounds(info: FieldInfo) -> dict[str, Any]:
-    found: dict[str, Any] = {}
-    for item in _metadata(info):
-        for attr, key in (("ge", "min"), ("gt", "min"), ("le", "max"), ("lt", "max")):
-            if isinstance(item, getattr(annotated_types, attr.capitalize())):
-                found[key] = getattr(item, attr)
-                if attr in ("gt", "lt"):
-                    found[f"{key}_open"] = True
-    return found
-
-
 def click_type(info: FieldInfo, cli: Cli) -> Any:
     """The click type of a field (None: click's own, TEXT)."""
-    base, one_of = _plain(info.annotation), _found(info, OneOf)
+    base, one_of = plain_type(info.annotation), _found(info, OneOf)
     if cli.path is not None:
         return click.Path(file_okay=cli.path != PathKind.DIR, dir_okay=cli.path != PathKind.FILE)
     if cli.parse is not None:
@@ -109,7 +89,7 @@ def click_type(info: FieldInfo, cli: Cli) -> Any:
         return click.Choice(one_of.values)
     if isinstance(base, type) and issubclass(base, enum.Enum):
         return click.Choice([m.value for m in base])
-    bounds = _bounds(info)
+    bounds = field_bounds(info)
     if base is int and bounds:
         return click.IntRange(bounds.get("min"), bounds.get("max"))
     if base is float and bounds:
@@ -138,11 +118,11 @@ def parameter(name: str, info: FieldInfo) -> Callable[[Any], Any]:
     if (kind := click_type(info, cli)) is not None:
         kwargs["type"] = kind
     if cli.argument:
-        variadic = get_origin(_plain(info.annotation)) is tuple
+        variadic = get_origin(plain_type(info.annotation)) is tuple
         return click.argument(
             name, nargs=-1 if variadic else 1, required=info.is_required(), **kwargs
         )
-    if _plain(info.annotation) is bool:
+    if plain_type(info.annotation) is bool:
         kwargs["is_flag"] = True
     elif info.is_required():
         kwargs["required"] = True
