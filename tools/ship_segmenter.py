@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -165,6 +166,20 @@ def data_summary(data: str, size: tuple[int, int]) -> SegmenterData:
     return SegmenterData(folder=data, **sizes)
 
 
+def run_fields(ckpt: Checkpoint, last: Checkpoint, config: RunRecord) -> dict[str, Any]:
+    """What every shipped record (depth or segmenter) takes from its run: epochs (``last``, the
+    whole run), the best epoch and size (``ckpt``, best.pt), time, recipe and precision."""
+    return {
+        "epochs": last.epoch,
+        "best_epoch": ckpt.best_epoch,
+        "converged": last.converged,
+        "train_seconds": sum(r.seconds for r in last.history),
+        "parameters": ckpt.parameters,
+        "recipe": config.settings.resolved(),
+        "precision": config.precision_used,
+    }
+
+
 def record(
     name: str,
     run: Path,
@@ -183,13 +198,7 @@ def record(
         task="segmentation",
         input=ckpt.config.input,
         classes=[CLASSES[i] for i in range(NUM_CLASSES)],
-        epochs=last.epoch,
-        best_epoch=ckpt.best_epoch,
-        converged=last.converged,
-        train_seconds=sum(r.seconds for r in rows),
-        parameters=ckpt.parameters,
-        recipe=config.settings.resolved(),
-        precision=config.precision_used,
+        **run_fields(ckpt, last, config),
         data=data_summary(data, loaded.size),
         test=split_scores(loaded, data),
         check=made.check,
