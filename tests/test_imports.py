@@ -157,9 +157,16 @@ def test_every_module_imports_on_its_own() -> None:
 
 
 def test_the_probe_reports_a_module_that_fails_to_import(tmp_path: Path) -> None:
-    (tmp_path / "broken_probe_target.py").write_text("import this_module_does_not_exist\n")
+    targets = {
+        "broken_probe_target": "import this_module_does_not_exist\n",
+        "dying_probe_target": "import os\nos._exit(3)\n",  # no report: a failure, no hang
+        "chatty_probe_target": "print('hello from an import')\n",  # its stdout is not the report
+        "pil_probe_target": "import PIL\nX = PIL.Image.Resampling.LANCZOS\n",  # fresh: fails
+    }
+    for name, text in targets.items():
+        (tmp_path / f"{name}.py").write_text(text)
     run = subprocess.run(
-        [sys.executable, str(ROOT / "tests" / "import_probe.py"), "broken_probe_target", "json"],
+        [sys.executable, str(ROOT / "tests" / "import_probe.py"), *targets, "json"],
         capture_output=True,
         text=True,
         timeout=300,
@@ -167,9 +174,12 @@ def test_the_probe_reports_a_module_that_fails_to_import(tmp_path: Path) -> None
         cwd=tmp_path,
         env={**os.environ, "PYTHONPATH": str(tmp_path)},
     )
-    results = {r["module"]: r for r in map(json.loads, run.stdout.splitlines())}
-    assert results["json"]["ok"] and not results["broken_probe_target"]["ok"]
+    lines = [line for line in run.stdout.splitlines() if line.startswith("{")]
+    results = {r["module"]: r for r in map(json.loads, lines)}
+    assert results["json"]["ok"] and results["chatty_probe_target"]["ok"]
     assert "this_module_does_not_exist" in results["broken_probe_target"]["error"]
+    assert "no report" in results["dying_probe_target"]["error"]
+    assert not results["pil_probe_target"]["ok"]  # PIL.Image is not preloaded for it
 
 
 def _top_level_imports(module: str) -> set[str]:

@@ -43,18 +43,21 @@ def spdnnc(*args: str, check: bool = True, **kw: object) -> subprocess.Completed
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
     """``spdnnc ARGS`` in this process (click's runner): for calls that end early, e.g. a
     refusal, where a new interpreter's start-up (torch alone ~2.5 s) is most of the cost. The
-    environment is restored afterwards; an exception other than an exit is a traceback on stderr
-    with status 1, as the installed command would print it."""
+    environment and torch's thread count are restored afterwards; an exception other than an
+    exit is a traceback on stderr with status 1, as the installed command would print it."""
+    import torch
     from click.testing import CliRunner
 
     from spdnn_compiler.cli import main
 
-    environ = dict(os.environ)
+    environ, threads = dict(os.environ), torch.get_num_threads()
     try:
         result = CliRunner().invoke(main, list(args), prog_name="spdnnc")
-    finally:
-        os.environ.clear()
+    finally:  # what a command may set for its process: the environment, torch's threads
+        for key in set(os.environ) - set(environ):
+            del os.environ[key]
         os.environ.update(environ)
+        torch.set_num_threads(threads)
     stderr = result.stderr
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         info = result.exc_info or (None, result.exception, None)

@@ -163,6 +163,7 @@ def test_a_spec_rewritten_in_the_same_process_is_compiled_again(tmp_path: Path) 
     spec.write_text(TINY_SPEC)
     first = plan_for((str(spec),), 1)
     assert plan_for((str(spec),), 1) is first  # unchanged: compiled once
-    spec.write_text(TINY_SPEC.replace("filters: 4", "filters: 6"))
+    spec.write_text(TINY_SPEC.replace("filters: 4", "filters: 16"))  # another size: a coarse
+    # file clock (older kernels stamp mtimes per tick) cannot hide the rewrite
     second = plan_for((str(spec),), 1)
     assert second.source_sha256 != first.source_sha256
