@@ -53,12 +53,13 @@ def entries(readme: str) -> tuple[list[tuple[int, str, str]], list[str]]:
 
 
 def required(root: Path) -> set[str]:
-    """What the trees must name: every folder (no __pycache__) and every file of its kinds
+    """What the trees must name: every folder (no __pycache__ or hidden cache such as
+    .mypy_cache) and every file of its kinds
     but ``__init__.py`` (a package's role is its folder's line)."""
     names = set(TREES)
     for tree, patterns in TREES.items():
         for folder, subfolders, files in os.walk(root / tree):  # a link is named, not entered
-            subfolders[:] = [name for name in subfolders if name != "__pycache__"]
+            subfolders[:] = [n for n in subfolders if n != "__pycache__" and not n.startswith(".")]
             here = Path(folder).relative_to(root)
             kept = [name for name in files if any(fnmatch(name, kind) for kind in patterns)]
             names.update((here / name).as_posix() for name in [*subfolders, *kept])

@@ -3,6 +3,7 @@ speed, and one training step of the merged model against its parts' steps."""
 
 from __future__ import annotations
 
+import hashlib
 import statistics
 import time
 from functools import lru_cache
@@ -27,21 +28,25 @@ from .studyfile import RunSpec
 
 def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
     """The merged model of ``specs`` for ``channels`` inputs, compiled once per study process
-    and spec content: a file rewritten since (same path, another size or mtime) compiles again,
-    as in a long-lived process (a cluster's worker, a notebook) that runs a changed study."""
-    return _plan_for(tuple((spec, _version(spec)) for spec in specs), channels)
+    and spec content: a file rewritten since compiles again, as in a long-lived process (a
+    cluster's worker, a notebook) that runs a changed study."""
+    return _plan_for(tuple((spec, _digest(spec)) for spec in specs), channels)
 
 
-def _version(path: str) -> tuple[int, int]:
+def _digest(path: str) -> str:
+    """sha256 of the file's bytes, read in blocks (a spec is small; the compiler bounds it)."""
+    digest = hashlib.sha256()
     try:
-        st = Path(path).stat()
-    except OSError:  # the compiler reports the missing file
-        return (-1, -1)
-    return (st.st_size, st.st_mtime_ns)
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 16), b""):
+                digest.update(block)
+    except OSError:  # the compiler reports the missing or unreadable file
+        return ""
+    return digest.hexdigest()
 
 
 @lru_cache(maxsize=64)
-def _plan_for(specs: tuple[tuple[str, tuple[int, int]], ...], channels: int) -> ModelPlan:
+def _plan_for(specs: tuple[tuple[str, str], ...], channels: int) -> ModelPlan:
     return plan_from_specs([spec for spec, _ in specs], channels)
 
 
