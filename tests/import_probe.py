@@ -26,6 +26,8 @@ JOBS = 2  # children at a time
 
 
 def _child(module: str, out: int) -> None:
+    quiet = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(quiet, 1)  # what the module prints, buffered or not, is not the parent's report
     try:
         importlib.import_module(module)
         result = {"module": module, "ok": True, "error": ""}
@@ -93,7 +95,7 @@ def main(modules: list[str]) -> None:
             pass
     assert not [m for m in sys.modules if m.split(".")[0] == "spdnn_compiler"]
     for result in probe_all(modules):
-        print(json.dumps(result), flush=True)
+        os.write(1, (json.dumps(result) + "\n").encode())  # one write: a line stays whole
 
 
 if __name__ == "__main__":
