@@ -108,11 +108,7 @@ class RunRecord(TrainConfig):
         try:
             return cls.model_validate_json(read_bounded(path, MAX_RECORD_BYTES, "config.json"))
         except ValidationError as exc:
-            first = exc.errors()[0]
-            name = ".".join(str(p) for p in first["loc"]) or "the file"
-            raise ModelError(
-                f"config.json: '{name[:80]}' is invalid: {first['msg']}", Location(str(path))
-            ) from None
+            raise invalid(exc, "config.json", path) from None
 
 
 def read_json(path: Path, what: str, limit: int) -> object:
@@ -128,11 +124,14 @@ def validate_record(model: type[T], data: object, path: Path, what: str) -> T:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        name = ".".join(str(p) for p in first["loc"]) or "the file"
-        raise ModelError(
-            f"{what}: '{name[:80]}' is invalid: {first['msg']}", Location(str(path))
-        ) from None
+        raise invalid(exc, what, path) from None
+
+
+def invalid(exc: ValidationError, what: str, path: Path) -> ModelError:
+    """A record's first validation error, located: ``what: 'data.train' is invalid: ...``."""
+    first = exc.errors()[0]
+    name = ".".join(str(p) for p in first["loc"]) or "the file"
+    return ModelError(f"{what}: '{name[:80]}' is invalid: {first['msg']}", Location(str(path)))
 
 
 def read_json_record(model: type[T], path: Path, what: str, limit: int) -> T:
