@@ -78,6 +78,17 @@ def kill_once_written(args: Sequence[str], path: Path, timeout: float = 120) -> 
     proc.wait()
 
 
+# A one-conv segmenter: one linear logit per class (11) on the tiny spec's input.
+SEG_SPEC = """\
+name: tinyseg
+input: {channels: 1, height: 32, width: 96}
+defaults: {filters: 4}
+layers:
+  - 3C
+output: {label: 3C, filters: 11, activation: linear, batch_norm: false}
+"""
+
+
 def make_data(root: Path, count: int, size: str, seed: int, jobs: int = 1) -> Path:
     """A synth folder with its stereo targets, made through the CLI as a user would."""
     spdnnc("data", "synth", "--out", str(root), "--count", str(count), "--size", size,

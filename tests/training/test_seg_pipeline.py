@@ -13,21 +13,12 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from conftest import spdnnc
+from conftest import SEG_SPEC, spdnnc
 from PIL import Image
 
 from spdnn_compiler.runtime.data.inputs import model_input
 from spdnn_compiler.runtime.model.load import load_for_inference
 from spdnn_compiler.runtime.model.shipped import SEGMENTER, shipped_path
-
-SEG_SPEC = """\
-name: tinyseg
-input: {channels: 1, height: 32, width: 96}
-defaults: {filters: 4}
-layers:
-  - 3C
-output: {label: 3C, filters: 11, activation: linear, batch_norm: false}
-"""
 
 pytestmark = pytest.mark.skipif(
     shipped_path("paper-gray-seg") is None, reason="weights/paper-gray-seg.pt not present"

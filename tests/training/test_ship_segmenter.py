@@ -16,6 +16,7 @@ import ship
 import ship_segmenter
 import torch
 from click.testing import CliRunner
+from conftest import SEG_SPEC
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
@@ -30,14 +31,6 @@ from spdnn_compiler.runtime.model.records import EpochRow, RunRecord, RunStatus
 from spdnn_compiler.runtime.model.shiprecord import SegmenterRecord, read_record
 from spdnn_compiler.runtime.train.segmentation import split_input
 
-SEG_SPEC = """\
-name: tinyseg
-input: {channels: 1, height: 32, width: 96}
-defaults: {filters: 4}
-layers:
-  - 3C
-output: {label: 3C, filters: 11, activation: linear, batch_norm: false}
-"""
 NAME = "paper-segmenter"
 
 
