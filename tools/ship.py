@@ -35,6 +35,15 @@ import model_card
 import numpy as np
 import ship_segmenter
 import torch
+from ship_provenance import (
+    Origin,
+    commands,
+    data_commit,
+    head,
+    init_record,
+    origin,
+    train_command,
+)
 
 from spdnn_compiler.runtime.data.camera import MAX_DEPTH
 from spdnn_compiler.runtime.data.colour import colour_depth
@@ -47,9 +56,9 @@ from spdnn_compiler.runtime.infer.photometric import (
     photometric_invariance,
     sample_photos,
 )
-from spdnn_compiler.runtime.model import checkpoint, safefile
+from spdnn_compiler.runtime.model import checkpoint
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
-from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, Task, TrainConfig
+from spdnn_compiler.runtime.model.config import Task
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 from spdnn_compiler.runtime.model.records import EpochRow, RunRecord
 from spdnn_compiler.runtime.model.shiprecord import (
@@ -61,7 +70,6 @@ from spdnn_compiler.runtime.model.shiprecord import (
     SegmenterRecord,
     ShippedData,
     ShippedRecord,
-    WarmStart,
     read_record,
 )
 from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
@@ -189,12 +197,18 @@ def data_summary(data: str, size: Any) -> ShippedData:
 
 
 def record(
-    name: str, run: Path, data: str, loaded: Loaded, ckpt: Any, previous: Previous | None
+    name: str,
+    run: Path,
+    data: str,
+    loaded: Loaded,
+    ckpt: Any,
+    previous: Previous | None,
+    began: Origin,
 ) -> ShippedRecord:
     """Everything the card says, as the typed record."""
     cfg = ckpt.config
     config = RunRecord.read(run)
-    start = warm_start(config)  # the checkpoint --init named, read once
+    start = began.start  # the checkpoint --init named, read before shipping
     last = checkpoint.load(run / "last.pt")  # the whole run (best.pt stops at the best epoch)
     rows = last.history
     photometric, photos = shortcut_data(loaded, data)
@@ -214,80 +228,12 @@ def record(
         photos=photos,
         check=CheckSet(count=CHECK_COUNT, seed=CHECK_SEED, metrics=check),
         history=[EpochRow.model_validate(r.model_dump(include=HISTORY)) for r in rows],
-        commands=commands(config, data, start),
-        init=_init_record(config, start),
-        data_commit=_data_commit(data),
-        commit=_head(),
+        commands=commands(config, data, start, began.base),
+        init=init_record(config, start),
+        data_commit=data_commit(data),
+        commit=head(),
         previous=previous,
     )
-
-
-MAX_STAGES = 8  # the --init chain followed back at most this far
-
-
-def commands(config: TrainConfig, data: str, start: Checkpoint | None = None) -> list[str]:
-    """The commands that made the data and the run (from the run's own config), preceded by
-    those of the runs its ``--init`` checkpoint ``start`` came from, the first stage first."""
-    stages: list[str] = []
-    while start is not None and len(stages) < MAX_STAGES:
-        earlier = start.config
-        stages.append(train_command(earlier, data))
-        start = warm_start(earlier)
-    return [
-        f"spdnnc data synth --out {data} --count 4400 --seed 7 --synth-version 2",
-        f"spdnnc data targets {data}",
-        *reversed(stages),
-        train_command(config, data),
-    ]
-
-
-def warm_start(config: TrainConfig) -> Checkpoint | None:
-    """The checkpoint a run was fine-tuned from (its ``--init``), or None."""
-    init = config.init
-    if not init or not safefile.is_checkpoint(init):
-        return None
-    try:
-        return checkpoint.load(init)
-    except Exception:  # an init.pt from spdnnc inherit is not a checkpoint
-        return None
-
-
-def train_command(config: TrainConfig, data: str) -> str:
-    """One ``spdnnc train`` line with the settings the run was given explicitly."""
-    keys = ("epochs", "patience", "batch_size", "seed", "init", "limit", *RECIPES[Recipe.DEFAULT])
-    values = config.model_dump(mode="json")
-    given = {k: values[k] for k in keys if values[k] is not None}
-    if config.precision is not Precision.AUTO:
-        given["precision"] = config.precision.value
-    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(given.items()))
-    task = "" if config.task is Task.DEPTH else f" --task {config.task.value}"
-    return (
-        f"spdnnc train {' '.join(config.model)} --data {data} --out {config.out} "
-        f"--input {config.input.value} --target {config.target.value}{task} --recipe "
-        f"{config.recipe.value} {flags}"
-    )
-
-
-def _init_record(config: TrainConfig, start: Checkpoint | None) -> WarmStart | None:
-    """What a fine-tuned model started from: the run, its epochs and its loss."""
-    if start is None or config.init is None:
-        return None
-    loss = start.config.resolved().loss
-    return WarmStart(start=config.init, epochs=start.epoch, loss=loss.value)
-
-
-def _data_commit(data: str) -> str:
-    """The commit the data folder was rendered at (DATA.commit beside it), else HEAD's."""
-    stamp = Path(f"{data.rstrip('/')}.commit")
-    if stamp.is_file():
-        return stamp.read_text().strip()
-    return _head()
-
-
-def _head() -> str:
-    """The commit checked out now."""
-    run = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    return run.stdout.strip()
 
 
 def _segmenter(ckpt: Checkpoint | None) -> bool:
@@ -303,8 +249,8 @@ def ship_segmenter_run(
     with tempfile.TemporaryDirectory() as tmp:
         check = check_metrics(loaded, check_set(Path(tmp) / "check"))
     made = ship_segmenter.Made(
-        commit=_head(),
-        data_commit=_data_commit(data),
+        commit=head(),
+        data_commit=data_commit(data),
         train=train_command(RunRecord.read(run).config, data),
         check=CheckSet(count=CHECK_COUNT, seed=CHECK_SEED, metrics=check),
     )
@@ -323,6 +269,7 @@ def main(argv: list[str] | None = None) -> None:
     target = args.out / f"{args.name}.pt"
     record_path = target.with_suffix(".json")
     old = read_record(record_path) if record_path.is_file() else None  # the model it replaces
+    began = origin(RunRecord.read(args.run).config)  # before the new model is written
     target.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
@@ -333,7 +280,7 @@ def main(argv: list[str] | None = None) -> None:
         ship_segmenter.example(loaded, args.data, picture)
     else:
         previous = old.replaced() if isinstance(old, ShippedRecord) else None
-        body = record(args.name, args.run, args.data, loaded, ckpt, previous)
+        body = record(args.name, args.run, args.data, loaded, ckpt, previous, began)
         example(loaded, args.data, picture)
     record_path.write_text(body.text())
     model_card.write_card(args.out, args.name)
