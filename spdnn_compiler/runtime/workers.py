@@ -28,9 +28,9 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from itertools import islice
-from typing import Any, TypeVar
+from typing import TypeVar
 
-from tqdm import tqdm
+from .progress import Progress
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -83,13 +83,14 @@ def imap_progress(
     """``fn(item)`` for each item, in order; in ``jobs`` processes when ``jobs > 1``.
 
     ``fn`` must be a module-level function (it is pickled by name) and ``items`` picklable.
-    ``desc`` shows a tqdm progress bar on stderr (hidden when stderr is not a terminal) of
-    ``total`` steps. ``jobs`` is capped by :func:`check_jobs` and by the number of chunks.
+    ``desc`` shows progress on stderr (:class:`.progress.Progress`: a bar on a terminal, a plain
+    line every 30 s otherwise) of ``total`` steps. ``jobs`` is capped by :func:`check_jobs` and
+    by the number of chunks.
     """
     jobs = check_jobs(jobs)
     if total is not None:
         jobs = min(jobs, max(-(-total // max(chunksize, 1)), 1))
-    bar = _bar(desc, total, unit)
+    bar = Progress(total, desc, unit=unit) if desc is not None else None
     try:
         results = _serial(fn, items) if jobs <= 1 else _pooled(fn, items, jobs, chunksize)
         for result in results:
@@ -99,13 +100,6 @@ def imap_progress(
     finally:
         if bar is not None:
             bar.close()
-
-
-def _bar(desc: str | None, total: int | None, unit: str) -> Any:
-    """A tqdm bar on stderr, or None without ``desc``."""
-    if desc is None:
-        return None
-    return tqdm(total=total, desc=desc, unit=unit, disable=None, leave=False)
 
 
 def _serial(fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:

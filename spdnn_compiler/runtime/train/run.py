@@ -10,7 +10,6 @@ when the run started; a resume on other data is refused).
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
@@ -18,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm import tqdm
 
 from ...errors import Location, ModelError, SpdnnError, printable
 from ...fileio import (
@@ -33,12 +31,12 @@ from ..model.build import parameter_count
 from ..model.config import Schedule, TrainConfig
 from ..model.plan import ModelPlan, resolve
 from ..model.records import EpochRow, RunRecord, RunStatus
+from ..progress import Progress
 from .distributed import Dist, setup, teardown
 from .logs import StepLog, write_logs
 from .trainer import Trainer
 
 Echo = Callable[[str], None]
-PLAIN_PROGRESS_S = 30.0  # seconds between progress lines when stderr is not a terminal
 RUN_FILES = ("config.json", "best.pt", "last.pt", "log.csv", "loss.png", "steps.jsonl", "data.json")
 
 
@@ -116,41 +114,6 @@ def epoch_line(row: EpochRow, epochs: int) -> str:
     )
 
 
-class Progress:
-    """tqdm on a terminal; a plain line every 30 s otherwise (logs, CI, nohup)."""
-
-    def __init__(self, total: int, desc: str, enabled: bool, echo: Echo) -> None:
-        self.plain = enabled and not sys.stderr.isatty()
-        self.bar = tqdm(
-            total=total,
-            desc=desc,
-            unit="sample",
-            leave=False,
-            disable=True if (self.plain or not enabled) else None,
-        )
-        self.total, self.done, self.desc, self.echo = total, 0, desc, echo
-        self.start = self.last = time.perf_counter()
-
-    def update(self, n: int) -> None:
-        self.bar.update(n)
-        self.done += n
-        now = time.perf_counter()
-        if self.plain and now - self.last >= PLAIN_PROGRESS_S:
-            rate = self.done / max(now - self.start, 1e-9)
-            eta = (self.total - self.done) / max(rate, 1e-9)
-            self.echo(
-                f"{self.desc}: {self.done}/{self.total} samples, {rate:.1f}/s, "
-                f"{eta:.0f} s left in the epoch"
-            )
-            self.last = now
-
-    def set_postfix(self, **values: Any) -> None:
-        self.bar.set_postfix(**values)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
 def fit(trainer: Trainer, echo: Echo) -> EpochRow | None:
     """Train until the last epoch or early stopping; returns the last history row."""
     dist = trainer.dist
@@ -182,9 +145,8 @@ def run_epoch(trainer: Trainer, log: StepLog, echo: Echo, eta: Callable[[], floa
     seconds left, asked after the epoch); returns its row."""
     dist, epochs = trainer.dist, trainer.settings.epochs
     start = time.perf_counter()
-    bar = Progress(
-        len(trainer.train_set), f"epoch {trainer.epoch + 1}/{epochs}", dist.is_main, echo
-    )
+    desc = f"epoch {trainer.epoch + 1}/{epochs}"
+    bar = Progress(len(trainer.train_set), desc, dist.is_main, echo, span=" in the epoch")
     try:
         train_loss = trainer.train_epoch(bar, log)
     finally:
