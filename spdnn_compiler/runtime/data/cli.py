@@ -1,4 +1,6 @@
-"""Click commands of the data side: ``spdnnc data synth|targets|stats`` and ``spdnnc stereo``.
+"""Click commands of the data side: ``spdnnc data synth|lidar|targets|stats`` and ``spdnnc
+stereo``. ``spdnnc data labels`` predicts with a model, so it is the training wing's
+(``train/labels_cli.py``), added to this group by ``runtime/cli.py``.
 
 Late imports: every command imports its pipeline module (numpy, cv2, skimage; the worker pool's
 multiprocessing) when it runs: the CLI loads this module on start-up, and ``spdnnc --help``
@@ -72,7 +74,7 @@ max_disp_option = click.option(
 
 @click.group("data", context_settings={"help_option_names": ["-h", "--help"]})
 def data_group() -> None:
-    """Synthetic KITTI-like data sets, stereo targets and their quality.
+    """Synthetic KITTI-like data sets, stereo targets, their quality and predicted labels.
 
     \b
     spdnnc data synth --out data/synth --count 1000   render scenes (KITTI 2015 layout)
@@ -80,6 +82,7 @@ def data_group() -> None:
     spdnnc data stats data/synth                      target quality against the exact depth
     spdnnc data targets data_scene_flow/training      the same on a real KITTI stereo folder
     spdnnc data lidar kitti_raw -o depth              Velodyne scans to sparse depth PNGs
+    spdnnc data labels data/synth -o data/predicted   a segmenter's labels, for gray+seg
     """
 
 

@@ -11,38 +11,34 @@ the depth data folder's, so the data layer reads that folder as the depth data w
 labels in place of the renderer's. Nothing is written through those links: the labels' record is
 ``OUT/runs/segmenter/labels.json``, beside the folder (a ``labels.json`` of the user's data stays
 theirs). Its mIoU is measured on its own test split and, against the
-renderer's labels, on each split of the depth data.
+renderer's labels, on each split of the depth data. The overlay, its record and the scores are
+:mod:`..train.labels`'s, which ``spdnnc data labels`` writes with too.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
 import statistics
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Literal
 
-import cv2
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict
 
-from ...errors import DataError, Location, SpdnnError
-from ...fileio import parse_json, read_bounded, write_atomic
+from ...errors import DataError, Location
+from ...fileio import write_atomic
 from ...spec import parse_spec
 from ..data.classes import NUM_CLASSES
 from ..data.fingerprint import data_fingerprint
-from ..data.inputs import Inputs, model_input, read_gray_unit
-from ..data.io import read_labels, write_png
+from ..data.inputs import Inputs
 from ..data.sources import open_source
 from ..model import checkpoint
 from ..model.config import TrainConfig
 from ..model.load import load_for_inference
+from ..train import labels
+from ..train.labels import Split
 from ..train.run import train_run
-from ..train.segmentation import iou
 from .measures import data_info, network_cost, plan_for
 from .results import Scores, SegmenterInfo, Training
 from .runs import Job, Labels, check_reuse, read_eval, train_samples
@@ -51,11 +47,6 @@ from .studyfile import Study
 
 FOLDER = "runs/segmenter"  # the segmenter's run (run/) and the overlay data folder (data/)
 MAX_IMAGE_BYTES = 64 << 20
-MAX_RECORD_BYTES = 1 << 20  # the labels' record (a key, a digest, the scores)
-BATCH = 16
-SKIPPED = frozenset({"semantic", ".cache"})  # not linked into the overlay
-Split = Literal["train", "val", "test"]
-SPLITS: tuple[Split, ...] = ("train", "val", "test")
 
 
 def _image_digests(data: str) -> dict[str, str]:
@@ -140,76 +131,15 @@ def train_segmenter(job: Job, study: Study, base: Path, seg_data: str) -> Traini
     return training
 
 
-def predictions(
-    model: torch.nn.Module, data: str, names: list[str], size: tuple[int, int]
-) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:
-    """(name, predicted class ids (h,w) uint8 at the model's size, the image's own (H, W))."""
-    source = open_source(Path(data))
-    for start in range(0, len(names), BATCH):
-        chunk = names[start : start + BATCH]
-        grays = [read_gray_unit(source.samples[n].left, photo_only=True) for n in chunk]
-        x = torch.from_numpy(np.stack([model_input(g, None, size) for g in grays]))
-        with torch.inference_mode():
-            ids = model(x).argmax(1).to(torch.uint8).numpy()
-        for name, gray, pred in zip(chunk, grays, ids, strict=True):
-            yield name, pred, (int(gray.shape[0]), int(gray.shape[1]))
-
-
-def _truth(data: str, name: str, size: tuple[int, int]) -> np.ndarray | None:
-    """The renderer's class ids of ``name`` at ``size`` (nearest), or None without any."""
-    source = open_source(Path(data))
-    if source.seg_folder is None or not source.segmentation_path(name).is_file():
-        return None
-    labels = read_labels(source.segmentation_path(name))
-    return cv2.resize(labels, (size[1], size[0]), interpolation=cv2.INTER_NEAREST)
-
-
-def _add(matrix: np.ndarray, pred: np.ndarray, truth: np.ndarray | None) -> None:
-    if truth is not None:
-        t = np.clip(truth.astype(np.int64), 0, NUM_CLASSES - 1).ravel()
-        cells = np.bincount(
-            t * NUM_CLASSES + pred.astype(np.int64).ravel(), minlength=NUM_CLASSES**2
-        )
-        matrix += cells.reshape(NUM_CLASSES, NUM_CLASSES)
-
-
-def _scores(matrix: np.ndarray) -> dict[str, float | None] | None:
-    return iou(torch.from_numpy(matrix)) if matrix.sum() else None
-
-
 def own_test_scores(
     model: torch.nn.Module, seg_data: str, size: tuple[int, int]
 ) -> dict[str, float | None] | None:
     """Per-class IoU, mIoU and pixel accuracy on the segmenter's own test split."""
     matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
-    names = open_source(Path(seg_data)).names("test")
-    for name, pred, _ in predictions(model, seg_data, names, size):
-        _add(matrix, pred, _truth(seg_data, name, size))
-    return _scores(matrix)
-
-
-def _link_overlay(source_root: Path, overlay: Path) -> None:
-    """``overlay`` as links to every entry of ``source_root`` but ``semantic/`` and ``.cache``."""
-    overlay.mkdir(parents=True, exist_ok=True)
-    for entry in sorted(source_root.iterdir()):
-        if entry.name in SKIPPED or entry.name.startswith(".tmp"):
-            continue
-        link = overlay / entry.name
-        if link.is_symlink() and os.readlink(link) == str(entry.resolve()):
-            continue
-        if link.is_symlink() or link.is_file():
-            link.unlink()
-        elif link.exists():
-            shutil.rmtree(link)
-        link.symlink_to(entry.resolve(), target_is_directory=entry.is_dir())
-
-
-def labels_digest(folder: Path) -> str:
-    """sha256 over the names and bytes of the label PNGs of ``folder``."""
-    digest = hashlib.sha256()
-    for path in sorted(folder.glob("*.png")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
+    source = open_source(Path(seg_data))
+    for name, pred, _ in labels.predictions(model, source, source.names("test"), size):
+        labels.add_pixels(matrix, pred, labels.truth(source, name, size))
+    return labels.matrix_scores(matrix)
 
 
 class SegmenterEval(BaseModel):
@@ -220,57 +150,17 @@ class SegmenterEval(BaseModel):
     training: Training
 
 
-class LabelsRecord(BaseModel):
-    """``labels.json``: the segmenter's and data's identity the labels were made from, the
-    labels' digest (:func:`labels_digest`) and their scores per split of the depth data."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    key: str
-    digest: str
-    scores: dict[Split, Scores | None]
-
-
-def _read_record(record: Path) -> LabelsRecord | None:
-    """The labels' record (None when missing or unreadable: the labels are made again)."""
-    try:
-        raw = read_bounded(record, MAX_RECORD_BYTES, "labels record")
-        return LabelsRecord.model_validate(parse_json(raw, "labels record", str(record)))
-    except (SpdnnError, ValidationError):
-        return None
-
-
 def write_labels(
     job: Job, model: torch.nn.Module, size: tuple[int, int], key: str
 ) -> tuple[Labels, dict[Split, Scores | None]]:
     """The overlay folder with predicted labels for every image of the depth data (reused when
     ``key``, the segmenter's and data's identity, is unchanged) and the labels' scores against
     the renderer's per split."""
-    source = open_source(Path(job.data))
     overlay = job.root / FOLDER / "data"
     record = job.root / FOLDER / "labels.json"  # beside the overlay: never through its links
-    semantic = overlay / "semantic"
-    old = _read_record(record)
-    if old is None or old.key != key or old.digest != labels_digest(semantic):
-        job.echo(f"{overlay}: writing the segmenter's labels for {len(source.samples)} images")
-        _link_overlay(source.root, overlay)
-        tmp = overlay / ".tmp-semantic"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
-        scores: dict[Split, Scores | None] = {}
-        for split in SPLITS:
-            matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
-            for name, pred, (h, w) in predictions(model, job.data, source.names(split), size):
-                full = cv2.resize(pred, (w, h), interpolation=cv2.INTER_NEAREST)
-                write_png(tmp / f"{name}.png", full)
-                _add(matrix, pred, _truth(job.data, name, size))
-            scores[split] = _scores(matrix)
-        shutil.rmtree(semantic, ignore_errors=True)
-        tmp.rename(semantic)
-        old = LabelsRecord(key=key, digest=labels_digest(semantic), scores=scores)
-        write_atomic(record, json.dumps(old.model_dump(mode="json"), sort_keys=True) + "\n")
-    fingerprint = hashlib.sha256(f"{job.fingerprint} {old.digest}".encode()).hexdigest()
-    return Labels(str(overlay), fingerprint), old.scores
+    done, _ = labels.write_labels(job.data, overlay, record, model, size, key, job.echo)
+    fingerprint = hashlib.sha256(f"{job.fingerprint} {done.digest}".encode()).hexdigest()
+    return Labels(str(overlay), fingerprint), done.scores
 
 
 def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:
@@ -281,8 +171,8 @@ def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, L
     training = train_segmenter(job, study, base, seg_data)
     best = job.root / training.dir / "best.pt"
     loaded = load_for_inference([str(best)])
-    key = hashlib.sha256(best.read_bytes()).hexdigest() + " " + job.fingerprint
-    labels, scores = write_labels(job, loaded.model, loaded.size, key)
+    key = labels.labels_key(best, job.fingerprint)
+    predicted, scores = write_labels(job, loaded.model, loaded.size, key)
     spec = str(base / study.segmenter.spec)
     params, flops = network_cost([spec], Inputs.GRAY.channels)
     folder = data_info(seg_data, loaded.size, "")
@@ -298,4 +188,4 @@ def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, L
         own_test=own_test_scores(loaded.model, seg_data, loaded.size),
         depth_data=scores,
     )
-    return info, labels
+    return info, predicted
