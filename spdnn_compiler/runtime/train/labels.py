@@ -39,7 +39,6 @@ import cv2
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
-from tqdm import tqdm
 
 from ...errors import Location, ModelError, OutputError, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, refuse_aliases, resolved, write_atomic
@@ -53,6 +52,7 @@ from ..lock import LOCK_NAME, folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
 from ..model.shipped import checkpoint_path
+from ..progress import Progress
 from .segmentation import iou
 
 Echo = Callable[[str], None]
@@ -194,9 +194,8 @@ def _predict_into(
 ) -> dict[Split, Scores | None]:
     """Every sample's labels as ``folder/NAME.png`` at its image's size; their scores per split."""
     scores: dict[Split, Scores | None] = {}
-    hidden = None if desc is not None else True  # None: shown when stderr is a terminal
-    bar = tqdm(total=len(source.samples), desc=desc, unit="image", disable=hidden, leave=False)
-    with bar:
+    bar = Progress(len(source.samples), desc or "", enabled=desc is not None, unit="image")
+    try:
         for split in SPLITS:
             matrix = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
             for name, pred, (h, w) in predictions(model, source, source.names(split), size):
@@ -205,6 +204,8 @@ def _predict_into(
                 add_pixels(matrix, pred, truth(source, name, size))
                 bar.update(1)
             scores[split] = matrix_scores(matrix)
+    finally:
+        bar.close()
     return scores
 
 
@@ -222,7 +223,7 @@ def write_labels(
     """The overlay of ``data`` with ``model``'s labels for every image (reused when ``key``, the
     segmenter's and data's identity, and the labels' digest are unchanged), its record written
     at ``record`` (never through the overlay's links); returns it and whether it was written.
-    ``desc``: a progress bar on stderr (when it is a terminal)."""
+    ``desc``: its progress on stderr (:class:`..progress.Progress`); None: none."""
     source = open_source(Path(data))
     semantic = overlay / SEMANTIC
     old = read_record(record)
