@@ -23,6 +23,7 @@ from spdnn_compiler.runtime.infer.benchfile import BenchFile
 from spdnn_compiler.runtime.model.shiprecord import SegmenterRecord, ShippedRecord, read_record
 from spdnn_compiler.runtime.model.toolrecords import (
     LedgerRow,
+    StepProfile,
     SweepRecord,
     TrainLedger,
     TrainSpeedRecord,
@@ -127,6 +128,65 @@ def _ledger_goals(paths: dict[str, LedgerRow], base: float) -> list[str]:
     ]
 
 
+def step_profile(path: str = "results/bench/step_profile-avx2.json") -> str:
+    """The training step's profile of benchmarks/step_profile.py: phases against the kernels'
+    ceiling, then the levers and page faults (:func:`_step_levers`)."""
+    r = _read(StepProfile.read, path)
+    if r is None:
+        return "(not measured yet: run benchmarks/step_profile.py --json " + path + ")\n"
+    lines = [
+        f"{r.cpu}; {r.threads} threads, batch {r.batch_size}, {r.rounds} interleaved rounds; "
+        f"matmul best {max(r.matmul_gflops):.0f} GFLOP/s; load average {r.load_before:.2f} "
+        f"before and {r.load_after:.2f} after (`{r.command}`)",
+        "",
+        "| part of the step | best (ms) | median (ms) | share of the step |",
+        "|---|---:|---:|---:|",
+    ]
+    alone = {"SSIM term alone (forward and backward)": r.ssim_term}
+    alone[f"ceiling: the {r.convs} convolutions alone, forward and backward"] = r.ceiling
+    alone["their forward alone"] = r.ceiling_forward
+    for name, t in {**r.phases, "**step**": r.step, **alone}.items():
+        share = "" if t.share is None else f"{t.share:.0%}"
+        lines.append(f"| {name} | {t.best_s * 1e3:.1f} | {t.median_s * 1e3:.1f} | {share} |")
+    ops = ", ".join(f"{o.name.removeprefix('aten::')} {o.share:.0%}" for o in r.top_ops[:6])
+    copies = ", ".join(f"{o.name.removeprefix('aten::')} {o.share:.1%}" for o in r.copies[:2])
+    lines += [
+        "",
+        f"The step: {r.samples_per_s:.1f} samples/s, {r.gflops:.1f} GFLOP/s, "
+        f"{r.fraction_of_matmul:.2f} of the matmul rate; the kernels' ceiling "
+        f"{r.ceiling_samples_per_s():.1f} samples/s, the step at {r.fraction_of_ceiling:.2f} "
+        f"of it. Top ops by self CPU time: {ops}; copies made by {copies}. Census: "
+        + ", ".join(f"{k} {v}" for k, v in r.census.items())
+        + ".",
+    ]
+    return "\n".join(lines + _step_levers(r)) + "\n"
+
+
+def _step_levers(r: StepProfile) -> list[str]:
+    """The levers against the default step, the page faults, and why bf16 has no row."""
+    lines = [
+        "",
+        "| lever | × default, best | × default, median | of matmul | weights after 2 steps |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for name, v in r.levers.items():
+        same = "bit-identical" if v.identical_weights else f"{v.max_weight_difference:.0e} off"
+        lines.append(
+            f"| {name} | {v.speedup_best:.2f} | {v.speedup_median:.2f} | "
+            f"{v.fraction_of_matmul:.2f} | {same} |"
+        )
+    faults = r.faults if "as started" in r.faults else {}  # the other rows are against it
+    for name, f in faults.items():
+        base = faults["as started"]
+        env = " ".join(f"`{k}={v}`" for k, v in f.env.items()) or "the environment as it is"
+        lines.append(
+            f"| page faults, {name} ({env}): {f.faults_per_step:,.0f} a step (child processes) "
+            f"| {base.step.best_s / f.step.best_s:.2f} | {base.step.median_s / f.step.median_s:.2f}"
+            " | | the same (the allocator's setting) |"
+        )
+    return lines + (["", r.bf16_skipped + "."] if r.bf16_skipped else [])
+
+
 def weights() -> str:
     every = [read_record(p) for p in sorted((ROOT / "weights").glob("*.json"))]
     records = [r for r in every if isinstance(r, ShippedRecord)]
@@ -202,6 +262,7 @@ RENDER: dict[str, Callable[[], str]] = {
     "train-speed": train_speed,
     "train-speed-avx2": lambda: train_speed("results/bench/train_speed-avx2.json", False),
     "train-ledger": train_ledger,
+    "step-profile": step_profile,
     "weights": weights,
     "bench": bench,
     "paper": paper,

@@ -1,6 +1,7 @@
 """The measured records the repository's tools commit under ``results/``, each declared once:
 :class:`SweepRecord` (``results/sweep/{sweep,losses}.json``, by ``tools/recipe_sweep.py``),
-:class:`TrainLedger` (``results/bench/train_ledger*.json``, by ``benchmarks/train_speed.py``)
+:class:`TrainLedger` (``results/bench/train_ledger*.json``, by ``benchmarks/train_speed.py``),
+:class:`StepProfile` (``results/bench/step_profile*.json``, by ``benchmarks/step_profile.py``)
 and :class:`TrainSpeedRecord` (``results/bench/train_speed*.json``, the samples-per-second
 records of the earlier ``benchmarks/train_speed.py``). ``tools/readme_figures.py`` renders the
 documents' figures from them.
@@ -127,3 +128,84 @@ class TrainSpeedRecord(ToolRecord):
     data: str
     command: str
     cpu: str | None = None
+
+
+class StepTiming(ToolRecord):
+    """Seconds of one thing, best and median over the rounds; ``share``: the median's share of
+    the step's median, where it is a part of the step."""
+
+    best_s: Seconds
+    median_s: Seconds
+    share: float | None = None
+
+
+class StepOp(ToolRecord):
+    """One op of the profiled step (or the copies one op made): calls, self CPU seconds and
+    their share of the step's self CPU time."""
+
+    name: str
+    calls: Count
+    self_s: Seconds
+    share: float
+
+
+class Lever(ToolRecord):
+    """A variant of the step timed in the same rounds as the default: its step, its speed-up
+    over the default (> 1: faster; best over best, median over median), its best's fraction of
+    the matmul rate, and whether its weights after the warm-up equal the default's bit for bit
+    (else the largest difference)."""
+
+    step: StepTiming
+    speedup_best: float
+    speedup_median: float
+    fraction_of_matmul: float
+    identical_weights: bool
+    max_weight_difference: float
+
+
+class FaultRow(ToolRecord):
+    """Child processes' minor page faults per step (median) and steps, under ``env``."""
+
+    env: dict[str, str]
+    faults_per_step: float
+    step: StepTiming
+
+
+class StepProfile(ToolRecord):
+    """``results/bench/step_profile*.json``: where one training step's time goes (phases, top
+    ops, the copies by the op that made them, the census of conversions, host syncs and
+    non-channels-last convolutions), the kernels' ceiling (the model's ``convs`` convolutions
+    alone, forward and backward, summed; their forward alone) and the step's fraction of it, the
+    levers and page faults, the matmul rates, and the machine, load and command."""
+
+    WHAT = "step profile"
+
+    phases: dict[str, StepTiming]
+    step: StepTiming
+    ssim_term: StepTiming
+    samples_per_s: float
+    gflops: float
+    fraction_of_matmul: float
+    top_ops: list[StepOp]
+    copies: list[StepOp]
+    census: dict[str, Count]
+    convs: Count
+    ceiling: StepTiming
+    ceiling_forward: StepTiming
+    fraction_of_ceiling: float
+    levers: dict[str, Lever]
+    faults: dict[str, FaultRow]
+    bf16_skipped: str | None
+    matmul_gflops: Annotated[list[float], Field(min_length=1)]
+    forward_flops_per_sample: Count
+    threads: Count
+    batch_size: Count
+    rounds: Count
+    load_before: float
+    load_after: float
+    command: str
+    cpu: str
+
+    def ceiling_samples_per_s(self) -> float:
+        """The kernels' own training rate: a batch over the ceiling's best seconds."""
+        return self.batch_size / self.ceiling.best_s
