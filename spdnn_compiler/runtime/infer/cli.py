@@ -5,18 +5,19 @@ Each command's parameters are the fields of its options model (:mod:`.options`).
 Late imports: each command imports the modules that do its work (torch, numpy, OpenCV: the
 model's loader, the evaluation, the sources and the colour maps) when it runs: the CLI loads
 this module on start-up, and ``spdnnc --help`` must not pay their ~5 s (numpy alone ~0.15 s);
-``predict`` prints its first line before torch loads.
+``predict`` and ``eval`` (on a terminal) print their first line before torch loads.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 
 from ...clitools import reports_errors
-from ...errors import printable
+from ...errors import DataError, printable
 from ...fileio import refuse_aliases
 from ..options import echo, set_threads
 from . import bench_cli
@@ -44,19 +45,20 @@ def eval_command(opts: EvalOptions) -> None:
     metric depth, per image then averaged over images (definitions: docs/metrics.md). With
     --precision bf16 the run is also made in fp32 and the PSNR change is reported.
     """
-    from .evaluate import write_json
-
-    set_threads(opts.threads)
     if opts.json_path:  # checked before the evaluation, never over (or into) an input
         inputs = [p for p in (opts.checkpoint, opts.data, opts.pred_dir, opts.gt_dir) if p]
         refuse_aliases(opts.json_path, inputs, "--json file")
     _check_eval(opts)
+    if sys.stderr.isatty():  # a progress line, as the bars: on a terminal only
+        click.echo(eval_start_line(opts), err=True)
+    set_threads(opts.threads)  # with --threads: imports torch (after the first line)
     if opts.pred_dir and opts.gt_dir:
         result = _evaluate_folders(opts.pred_dir, opts.gt_dir, opts)
     else:
-        from .session import evaluate_checkpoint
+        from .session import evaluate_checkpoint  # torch: seconds, after the first line
 
         assert opts.checkpoint and opts.data  # checked by _check_eval
+
         result = evaluate_checkpoint(opts.checkpoint, opts.data, opts)
     _echo_result(result)
     if isinstance(result.info, FolderInfo) and (missing := result.info.missing_predictions):
@@ -68,6 +70,8 @@ def eval_command(opts: EvalOptions) -> None:
     if opts.photometric:
         _echo_photometric(result, opts)
     if opts.json_path:
+        from .evaluate import write_json  # late: torch, which the first progress line precedes
+
         write_json(result, opts.json_path)
         click.echo(f"wrote: {printable(opts.json_path)}")
 
@@ -90,6 +94,23 @@ def _check_eval(opts: EvalOptions) -> None:
         raise click.UsageError("--max-depth, --crop and --files apply to --pred DIR --gt-dir DIR")
     if not opts.checkpoint or not opts.data:
         raise click.UsageError("give a CHECKPOINT and --data DIR (or --pred and --gt-dir)")
+
+
+def eval_start_line(opts: EvalOptions) -> str:
+    """eval's first progress line, made before torch loads: the split's size (when its folder
+    can be read; else its error comes in its turn, after the model's) and the model, or the two
+    folders compared."""
+    if opts.pred_dir and opts.gt_dir:
+        return f"eval: {printable(opts.pred_dir)[:200]} against {printable(opts.gt_dir)[:200]} ..."
+    from ..data.sources import open_source
+
+    assert opts.checkpoint and opts.data  # checked by _check_eval
+    try:
+        count = f"{len(open_source(Path(opts.data)).names(opts.split))} image(s), "
+    except DataError:
+        count = ""
+    where = f"{opts.split} split of {printable(opts.data)[:200]}"
+    return f"eval: {count}{where}; loading {printable(opts.checkpoint)[:200]} ..."
 
 
 def _evaluate_folders(pred_dir: str, gt_dir: str, opts: EvalOptions) -> Evaluation:
@@ -140,21 +161,22 @@ def predict_command(opts: PredictRunOptions) -> None:
     spdnnc eval --pred preds --gt-dir truth/      (preds/NAME_depth.png vs truth/NAME.png)
     """
     from ..data.colour import lut
-    from .sources import engine_for_work, expand
+    from .sources import engine_for_work, expand, job_images
 
-    set_threads(opts.threads)
     lut(opts.cmap)  # an unknown colour map or a missing input fails before the model loads
     sources = expand(opts.images, opts.recursive, Path(opts.out))
     videos = sum(s.video for s in sources)  # the first progress line, before the slow loading
     shown = printable(opts.checkpoint)[:200]
     counts = f"{len(sources) - videos} image(s), {videos} video(s)"
     click.echo(f"predict: {counts}; loading {shown} ...", err=True)
+    set_threads(opts.threads)  # with --threads: imports torch (after the first line)
     from .session import engine_for, load, run_predict  # torch: ~4 s, after the first line
 
     loaded = load([opts.checkpoint], opts.model_file, opts.random_weights, depth=True)
     chosen = engine_for_work(opts.engine, sources)  # auto: torch for a few images
-    engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, True)
-    segmenter = _segmenter(opts) if loaded.channels == 2 and not opts.seg else None
+    images = job_images(sources)  # a few: the torch engine that builds quickest
+    engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, True, images)
+    segmenter = _segmenter(opts, images) if loaded.channels == 2 and not opts.seg else None
     run_predict(
         loaded,
         engine,
@@ -183,8 +205,9 @@ def drawing(opts: PredictRunOptions) -> PredictOptions:
     )
 
 
-def _segmenter(opts: PredictRunOptions) -> Any:
-    """The shipped segmenter on the torch engine, for a gray+seg model given no --seg."""
+def _segmenter(opts: PredictRunOptions, images: int | None) -> Any:
+    """The shipped segmenter on the torch engine, for a gray+seg model given no --seg, built
+    for ``images`` images (None: many)."""
     from .segment import Segmenter, check_segmenter, shipped_segmenter_path
     from .session import engine_for, load
 
@@ -192,7 +215,7 @@ def _segmenter(opts: PredictRunOptions) -> Any:
     click.echo(f"predict: no --seg; segmenting with {path.stem} first", err=True)
     loaded = load([str(path)], None, False)
     check_segmenter(loaded)
-    engine = engine_for(loaded, "torch", "fp32", opts.device, opts.threads)
+    engine = engine_for(loaded, "torch", "fp32", opts.device, opts.threads, images=images)
     return Segmenter(engine, loaded.size, path.stem)
 
 

@@ -87,6 +87,21 @@ def flip_averaged(run: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) 
     return 0.5 * (run(x) + run(x.flip(-1)).flip(-1))
 
 
+def eval_dataset(
+    data: str, split: str, inputs: str, size: tuple[int, int], truth: str
+) -> DepthDataset:
+    """The split :func:`evaluate_model` scores (its files checked); an empty one refused."""
+    stereo = truth == "stereo"
+    dataset = DepthDataset(data, split, inputs, "post", size, truth="exact" if stereo else truth)  # type: ignore[arg-type]
+    if not dataset.names:
+        raise DataError(
+            f"the '{split}' split is empty",
+            Location(data),
+            hint="make more samples: spdnnc data synth --count N",
+        )
+    return dataset
+
+
 def evaluate_model(
     model: torch.nn.Module,
     data: str,
@@ -101,20 +116,17 @@ def evaluate_model(
     workers: int = 0,
     engine: Engine | None = None,
     flip_average: bool = False,
+    dataset: DepthDataset | None = None,
 ) -> Evaluation:
     """A model's metrics on a split of a data folder, at the model's input size.
 
     ``engine`` (:mod:`.engines`) runs the model when given; otherwise eager torch.
     ``flip_average``: each prediction averaged with that of the mirrored image (twice the cost).
+    ``dataset``: that split already opened by :func:`eval_dataset` (else it is opened here).
     """
     stereo = truth == "stereo"
-    dataset = DepthDataset(data, split, inputs, "post", size, truth="exact" if stereo else truth)  # type: ignore[arg-type]
-    if not dataset.names:
-        raise DataError(
-            f"the '{split}' split is empty",
-            Location(data),
-            hint="make more samples: spdnnc data synth --count N",
-        )
+    if dataset is None:
+        dataset = eval_dataset(data, split, inputs, size, truth)
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, num_workers=workers)
     acc, rows = MetricAccumulator(), {}
     model.eval()

@@ -14,7 +14,7 @@ from ..data.choices import RANGES, SPLITS
 from ..model.config import Device, Precision
 from ..options import parse_batches, parse_size
 from .clifields import Cli, OneOf, PathKind
-from .engines import AUTO, CHOICES
+from .engines import AUTO, CHOICES, SMALL_WORK
 
 FIXED_PRECISIONS = tuple(p.value for p in Precision if p is not Precision.AUTO)  # no auto here
 ALL = "all"  # spdnnc bench --engine all: every registered engine
@@ -87,7 +87,7 @@ Engine = Annotated[
     Field(
         description="Inference engine; auto: the first installed of openvino, onnxruntime, "
         "torch that runs the device and precision (torch on CUDA; openvino or torch for bf16); "
-        "predict runs at most 8 images and no video on torch."
+        f"predict and eval run a job of at most {SMALL_WORK:,} images (no video) on torch."
     ),
 ]
 FixedPrecision = Annotated[

@@ -11,10 +11,11 @@ from ...errors import DataError, Location, ModelError
 from ..lock import folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
+from .engines import by_work
 from .engines.base import Engine
 from .engines.factory import make_engine
 from .evalrecords import CheckpointInfo
-from .evaluate import Evaluation, evaluate_model
+from .evaluate import Evaluation, eval_dataset, evaluate_model
 from .options import EvalOptions
 from .predict import PredictOptions, Predictor
 from .segment import maps_by_name
@@ -55,10 +56,20 @@ def engine_for(
     device: str,
     threads: int | None,
     streaming: bool = False,
+    images: int | None = None,
 ) -> Engine:
-    """The engine for a loaded model (checked against torch in fp32)."""
+    """The engine for a loaded model (checked against torch in fp32); ``images``: the job's
+    size when known (a few images build the torch engine quicker: :mod:`.engines.torch_engine`)."""
     return make_engine(
-        loaded.model, loaded.channels, loaded.size, engine, precision, device, threads, streaming
+        loaded.model,
+        loaded.channels,
+        loaded.size,
+        engine,
+        precision,
+        device,
+        threads,
+        streaming,
+        images,
     )
 
 
@@ -93,13 +104,17 @@ def run_predict(
 
 
 def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evaluation:
-    """evaluate_model through the chosen engine; bf16 also in fp32, for the PSNR change."""
+    """evaluate_model through the chosen engine (``auto``: by the split's size); bf16 also in
+    fp32, for the PSNR change. The split's files are checked before the engine is built."""
     loaded = load([checkpoint], opts.model_file, opts.random_weights, depth=True)
+    dataset = eval_dataset(data, opts.split, loaded.inputs.value, loaded.size, opts.truth)
+    images = len(dataset) * (2 if opts.flip_average else 1)
 
     def run(engine: Engine) -> Evaluation:
         return evaluate_model(
             loaded.model,
             data,
+            dataset=dataset,
             engine=engine,
             inputs=loaded.inputs.value,
             size=loaded.size,
@@ -111,13 +126,14 @@ def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evalua
             name=Path(checkpoint).parent.name or "model",
         )
 
-    engine = engine_for(loaded, opts.engine, opts.precision, opts.device, opts.threads)
+    chosen = by_work(opts.engine, images)  # auto: torch for a few images
+    engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, images=images)
     result = run(engine)
     info = result.info
     assert isinstance(info, CheckpointInfo)  # evaluate_model's
     if opts.precision == "bf16":
         same = engine.name if engine.name != "onnxruntime" else "torch"
-        fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads))
+        fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads, images=images))
         info.psnr_fp32 = fp32.metrics["psnr"]
         info.psnr_change_vs_fp32 = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
     info.checkpoint = checkpoint

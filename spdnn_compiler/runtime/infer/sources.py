@@ -28,6 +28,7 @@ from ...fileio import output_target, resolved
 from ..data.inputs import MAX_UPSCALE
 from ..data.io import read_labels
 from ..data.walk import glob_paths, walk_files
+from .engines import SMALL_WORK, by_work
 from .engines.base import finite
 from .predict import Geometry, PredictOptions, Predictor, is_own_output, read_image
 from .video import check_video_outputs, frame_count, predict_video, video_outputs
@@ -37,6 +38,16 @@ IMAGE_SUFFIXES = frozenset(
 )
 VIDEO_SUFFIXES = frozenset(".mp4 .avi .mov .mkv .webm .m4v .mpg .mpeg .wmv .flv".split())
 MAX_SOURCES = 1_000_000
+__all__ = [  # SMALL_WORK is the registry's (.engines), named here beside engine_for_work
+    "SMALL_WORK",
+    "Source",
+    "check_outputs",
+    "engine_for_work",
+    "expand",
+    "job_images",
+    "predict_all",
+    "predict_images",
+]
 GLOB_CHARS = frozenset("*?[")
 
 
@@ -137,15 +148,16 @@ def expand(
     return sources
 
 
-SMALL_WORK = 8  # images: below this, compiling an engine costs more than it saves
+def job_images(sources: Sequence[Source]) -> int | None:
+    """The images a job runs through the engine: the sources' count, or None with a video
+    (its frames are many)."""
+    return None if any(s.video for s in sources) else len(sources)
 
 
 def engine_for_work(engine: str, sources: Sequence[Source]) -> str:
-    """``--engine auto`` by the amount of work: a few images (no video) run on torch, whose
-    start-up is the shortest (an ONNX or OpenVINO engine is built and checked first: seconds
-    that a handful of images never win back); a given engine is kept."""
-    small = len(sources) <= SMALL_WORK and not any(s.video for s in sources)
-    return "torch" if engine == "auto" and small else engine
+    """:func:`.engines.by_work` of predict's sources: ``auto`` is torch for at most
+    :data:`SMALL_WORK` images and no video; a named engine is kept."""
+    return by_work(engine, job_images(sources))
 
 
 Prepared = tuple[np.ndarray, Geometry, tuple[int, int], np.ndarray]

@@ -5,14 +5,18 @@ input-channel slice of the weights that meets ``a`` (the bias goes to the first 
 concatenated tensor is never built, and engines that fuse a conv with a following add (OpenVINO
 and ONNX Runtime do) do the sum in the conv's output loop. On the paper model's two full-size
 concatenations (64 and 32 channels) this gains about 7-10 % per forward pass in OpenVINO and ONNX
-Runtime at one thread.
+Runtime at one thread; in torch on the CPU nothing in some processes and 35-45 % of a pass in
+others (paper-gray, 1-2 threads; :data:`.engines.torch_engine.FEW_IMAGES`).
+
+The pieces' channel counts come from one pass of the traced model over the example input
+(:class:`_Channels`), not from ``torch.fx``'s ``ShapeProp``, whose first use imports
+``torch.fx.experimental.symbolic_shapes`` and sympy (~0.3 s of a one-photo ``spdnnc predict``).
 """
 
 from __future__ import annotations
 
 import torch
 from torch import fx, nn
-from torch.fx.passes.shape_prop import ShapeProp
 
 
 class SplitConv(nn.Module):
@@ -46,6 +50,16 @@ class SplitConv(nn.Module):
         return total
 
 
+class _Channels(fx.Interpreter):
+    """Runs a traced model, keeping each node's output channels (dim 1) in ``meta["channels"]``."""
+
+    def run_node(self, n: fx.Node) -> object:
+        result = super().run_node(n)
+        if isinstance(result, torch.Tensor) and result.dim() >= 2:
+            n.meta["channels"] = int(result.shape[1])
+        return result
+
+
 def _splittable(conv: object, cat: object) -> bool:
     """A plain conv fed only by a channel concatenation of several tensors."""
     if not isinstance(conv, nn.Conv2d) or conv.groups != 1 or conv.padding_mode != "zeros":
@@ -71,7 +85,8 @@ def split_concat_convs(model: nn.Module, example: torch.Tensor, min_outputs: int
     """
     try:
         traced = fx.symbolic_trace(model)
-        ShapeProp(traced).propagate(example)
+        with torch.inference_mode():
+            _Channels(traced).run(example)
     except Exception:  # untraceable user code: keep the model as it is
         return model
     modules = dict(traced.named_modules())
@@ -84,7 +99,7 @@ def split_concat_convs(model: nn.Module, example: torch.Tensor, min_outputs: int
         if not _splittable(conv, cat) or conv.out_channels < min_outputs:  # type: ignore[union-attr]
             continue
         pieces = list(cat.args[0] if cat.args else cat.kwargs["tensors"])
-        widths = [int(p.meta["tensor_meta"].shape[1]) for p in pieces]
+        widths = [int(p.meta["channels"]) for p in pieces]
         name = f"split_conv_{changed}"
         traced.add_submodule(name, SplitConv(modules[str(node.target)], widths))
         with traced.graph.inserting_before(node):

@@ -7,8 +7,10 @@ convs, convs over a concatenation split into a sum of convs (:func:`rewrite`), i
 exported to ONNX (CPU only). ``auto`` (:func:`pick`) takes the first engine in the registry's
 order (OpenVINO, then ONNX Runtime, then torch) that is installed and runs the device and the
 precision: torch on CUDA, and OpenVINO or torch for bf16 (ONNX Runtime is fp32 only).
-``spdnnc predict`` runs a few images (at most 8, no video) on torch instead, whose start-up is
-the shortest (:func:`..sources.engine_for_work`).
+``spdnnc predict`` and ``spdnnc eval`` run a job of at most :data:`SMALL_WORK` images (no
+video) on torch instead (:func:`by_work`): its start-up is the shortest, and the ONNX export
+the other two need costs seconds that only thousands of images win back. A torch engine built
+for at most :data:`.torch_engine.FEW_IMAGES` images skips the concat split, as well.
 
 Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
 default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
@@ -55,6 +57,13 @@ ENGINES: dict[str, EngineKind] = {
 }
 AUTO = "auto"
 CHOICES = (*ENGINES, AUTO)
+# Images: a job of at most this many runs ``auto`` on torch (:func:`by_work`). Measured on the
+# 2-core AMD EPYC (AVX2), fp32, 2 threads, paper-gray, background runs paused: building the
+# engine (export, compile, check) takes 7.1 s for OpenVINO, 6.7 s for ONNX Runtime, 0.12 s for
+# torch; a batch-1 pass 7.0-7.4 ms, 8.1-8.2 ms and 10.6-11.5 ms (streams: 9.8, 8.3-8.5 and
+# 11.3 ms per image; batches of 8: 6.9, 8.5 and 8.8 ms). The export is won back after
+# 2,300-5,000 images.
+SMALL_WORK = 3000
 
 
 def installed(name: str) -> bool:
@@ -65,6 +74,13 @@ def installed(name: str) -> bool:
 def _runs(name: str, device: torch.device, precision: str) -> bool:
     kind = ENGINES[name]
     return (kind.cuda or device.type == "cpu") and (kind.bf16 or precision != "bf16")
+
+
+def by_work(engine: str, images: int | None) -> str:
+    """``auto`` by the amount of work: torch for a job of at most :data:`SMALL_WORK` images
+    (``images`` None: unknown or many, a video); a named engine is kept."""
+    small = images is not None and images <= SMALL_WORK
+    return "torch" if engine == AUTO and small else engine
 
 
 def pick(engine: str, device: torch.device, precision: str = "fp32") -> str:

@@ -24,8 +24,10 @@ TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs 
 class Target:
     """What an engine is built for, the second argument of each engine module's
     ``build(model, target)``: the input's channels and (H, W), the device, the precision (fp32
-    or bf16, resolved), the intra-op threads, and whether it will mostly serve
-    :meth:`.base.Engine.stream`."""
+    or bf16, resolved), the intra-op threads, whether it will mostly serve
+    :meth:`.base.Engine.stream`, and the images it will run when the job is known to be that
+    small (None: unknown or many; torch then skips the slower-to-build rewrite for a few:
+    :data:`.torch_engine.FEW_IMAGES`)."""
 
     channels: int
     size: tuple[int, int]
@@ -33,6 +35,7 @@ class Target:
     precision: str
     threads: int | None
     streaming: bool = False
+    images: int | None = None
 
 
 _EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process

@@ -23,19 +23,21 @@ def make_engine(
     device: str | torch.device = "cpu",
     threads: int | None = None,
     streaming: bool = False,
+    images: int | None = None,
 ) -> Engine:
     """An engine for ``model`` (checked against eager torch to 1e-4 when fp32).
 
     ``streaming``: the engine will mostly serve :meth:`Engine.stream` (OpenVINO then also
-    compiles a throughput-tuned model for an async queue). Freed memory is kept in the process
-    from now on (:func:`keep_heap`).
+    compiles a throughput-tuned model for an async queue). ``images``: the job's size when
+    known (:class:`.common.Target`). Freed memory is kept in the process from now on
+    (:func:`keep_heap`).
     """
     where = device if isinstance(device, torch.device) else pick_device(device)
     precision = resolve_precision(precision, where).value
     keep_heap()
     name = pick(engine, where, precision)
     module = importlib.import_module(f"{__package__}.{name}_engine")
-    target = Target(channels, size, where, precision, threads, streaming)
+    target = Target(channels, size, where, precision, threads, streaming, images)
     built: Engine = module.build(model, target)
     if precision == "fp32" and where.type == "cpu":
         diff = max_difference(built, model, channels, size)
