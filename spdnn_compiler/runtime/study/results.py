@@ -29,7 +29,7 @@ from pydantic import (
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
 from ..model.config import RECIPES, Recipe
-from ..model.records import EpochRow
+from ..model.records import EpochRow, Scores
 from .provenance import Scalar, StudySettings, Versions
 from .stamp import Stamp
 
@@ -252,10 +252,6 @@ class Claim(_Model):
     family: bool = True  # pre-registered in the study file (or the default family)
     paper_figure: Text = ""  # the paper's number for the claim, or why it has none
     why_differs: Text = ""  # one line on why ours differs from the paper's
-
-
-Score = Annotated[float, Field(ge=0, le=1)]
-Scores = dict[Annotated[str, Field(max_length=40)], Score | None]
 
 
 class SegmenterInfo(_Model):

@@ -36,11 +36,12 @@ from ..data.sources import open_source
 from ..model import checkpoint
 from ..model.config import TrainConfig
 from ..model.load import load_for_inference
+from ..model.records import Scores
 from ..train import labels
 from ..train.labels import Split
 from ..train.run import train_run
 from .measures import data_info, network_cost, plan_for
-from .results import Scores, SegmenterInfo, Training
+from .results import SegmenterInfo, Training
 from .runs import Job, Labels, check_reuse, read_eval, train_samples
 from .stamp import stamp_of
 from .studyfile import Study

@@ -4,7 +4,8 @@ its own test split and, against the renderer's labels, on each split of the dept
 from __future__ import annotations
 
 from ..data.classes import CLASSES
-from .results import Scores, SegmenterInfo, StudyResults
+from ..model.records import Scores
+from .results import SegmenterInfo, StudyResults
 from .tablemodel import Cell, Group, Row, Table
 
 

@@ -33,12 +33,12 @@ import stat
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Literal
 
 import cv2
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ...errors import Location, ModelError, OutputError, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, refuse_aliases, resolved, write_atomic
@@ -51,6 +51,7 @@ from ..data.sources import DataSource, open_source
 from ..lock import LOCK_NAME, folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
+from ..model.records import Scores
 from ..model.shipped import checkpoint_path
 from ..progress import Progress
 from .segmentation import iou
@@ -58,8 +59,6 @@ from .segmentation import iou
 Echo = Callable[[str], None]
 Split = Literal["train", "val", "test"]
 SPLITS: tuple[Split, ...] = ("train", "val", "test")
-Score = Annotated[float, Field(ge=0, le=1)]
-Scores = dict[Annotated[str, Field(max_length=40)], Score | None]  # iou_CLASS, miou, accuracy
 BATCH = 16
 MAX_RECORD_BYTES = 1 << 20  # the labels' record (a key, a digest, the scores)
 MAX_LABEL_BYTES = 64 << 20  # one label PNG read back for the digest
