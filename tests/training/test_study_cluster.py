@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import shutil
 import socket
 import sys
 import time
@@ -31,8 +32,9 @@ from spdnn_compiler.runtime.study import cluster, cluster_session
 from spdnn_compiler.runtime.study.results import StudyResults
 from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.runner import run_study, sized
-from spdnn_compiler.runtime.study.runs import Job, StudyOptions
+from spdnn_compiler.runtime.study.runs import Job, Labels, StudyOptions, labels_fingerprint
 from spdnn_compiler.runtime.study.studyfile import read_study
+from spdnn_compiler.runtime.train.labels import labels_digest
 
 SPEC = """\
 name: {name}
@@ -204,6 +206,31 @@ def test_a_worker_refuses_another_data_folder_or_study_folder(study_files: tuple
     assert exc.value.location is not None and exc.value.location.file == str(data)
     with pytest.raises(ToolError, match="runs spdnnc"):
         cluster.check_worker(job, cluster.Check("abc", "0.0.0-other"))
+
+
+def test_a_worker_checks_the_predicted_labels_it_sees(
+    study_files: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """seg: predicted: the overlay's fingerprint is the data's and the labels' digest (not the
+    overlay folder's own), recomputed on the worker; a worker seeing other labels is refused
+    (before, every worker refused every overlay: the make paper study on local:2 stopped)."""
+    study_path, data = study_files
+    study, _, _, _ = read_study(study_path)
+    (tmp_path / cluster.TOKEN).write_text("abc\n")
+    overlay = tmp_path / "overlay"
+    shutil.copytree(data / "semantic", overlay / "semantic")
+    fingerprint = data_fingerprint(str(data))
+    digest = labels_digest(overlay / "semantic")
+    labels = Labels(str(overlay), labels_fingerprint(fingerprint, digest))
+    job = Job(study, StudyOptions(), str(data), tmp_path, fingerprint, print, labels=labels)
+    from spdnn_compiler import __version__
+
+    cluster.check_worker(job, cluster.Check("abc", __version__))  # the client's labels: no error
+    first = sorted((overlay / "semantic").iterdir())[0]
+    first.write_bytes(first.read_bytes() + b"\0")  # another segmenter's labels, say
+    with pytest.raises(DataError, match="is not the client's .its fingerprint differs") as exc:
+        cluster.check_worker(job, cluster.Check("abc", __version__))
+    assert exc.value.location is not None and exc.value.location.file == str(overlay)
 
 
 def _check_in(queue: Any, job: Job, check: cluster.Check) -> None:

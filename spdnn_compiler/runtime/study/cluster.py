@@ -34,13 +34,16 @@ from ... import __version__
 from ...errors import DataError, Location, ToolError
 from ...fileio import write_atomic
 from ..data.fingerprint import data_fingerprint
+from ..data.layout import SEMANTIC
 from ..options import set_threads
+from ..train.labels import labels_digest
 from .ablation_runs import compute_matched
 from .cluster_session import Cluster
 from .results import SeedResult
 from .runs import (
     Echo,
     Job,
+    labels_fingerprint,
     method_of,
     parts_of,
     read_eval,
@@ -216,11 +219,13 @@ def check_worker(job: Job, check: Check) -> None:
             Location(str(job.root)),
             hint=SHARE_HINT,
         )
-    sources = [(job.data, job.fingerprint)]
-    if job.labels is not None:
-        sources.append((job.labels.data, job.labels.fingerprint))
-    for data, fingerprint in sources:
-        if data_fingerprint(data) != fingerprint:
+    seen = data_fingerprint(job.data)
+    sources = [(job.data, seen, job.fingerprint)]
+    if job.labels is not None:  # the overlay's fingerprint is the data's and its labels' digest
+        digest = labels_digest(Path(job.labels.data) / SEMANTIC)
+        sources.append((job.labels.data, labels_fingerprint(seen, digest), job.labels.fingerprint))
+    for data, there, fingerprint in sources:
+        if there != fingerprint:
             raise DataError(
                 f"the data folder on worker {host} is not the client's (its fingerprint differs)",
                 Location(data),

@@ -59,10 +59,18 @@ class StudyOptions:
 
 @dataclass(frozen=True)
 class Labels:
-    """The depth data with predicted labels (:mod:`.segmenter`) and its fingerprint."""
+    """The depth data with predicted labels (:mod:`.segmenter`) and its fingerprint
+    (:func:`labels_fingerprint`)."""
 
     data: str
     fingerprint: str
+
+
+def labels_fingerprint(data_fingerprint: str, digest: str) -> str:
+    """The fingerprint of the labels overlay: the depth data's and the labels' digest
+    (:func:`..train.labels.labels_digest` of its ``semantic/``), so a run on it is stamped by
+    both; a worker recomputes it to check it sees the client's labels."""
+    return hashlib.sha256(f"{data_fingerprint} {digest}".encode()).hexdigest()
 
 
 @dataclass(frozen=True)

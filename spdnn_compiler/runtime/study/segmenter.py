@@ -42,7 +42,7 @@ from ..train.labels import Split
 from ..train.run import train_run
 from .measures import data_info, network_cost, plan_for
 from .results import SegmenterInfo, Training
-from .runs import Job, Labels, check_reuse, read_eval, train_samples
+from .runs import Job, Labels, check_reuse, labels_fingerprint, read_eval, train_samples
 from .stamp import stamp_of
 from .studyfile import Study
 
@@ -160,8 +160,7 @@ def write_labels(
     overlay = job.root / FOLDER / "data"
     record = job.root / FOLDER / "labels.json"  # beside the overlay: never through its links
     done, _ = labels.write_labels(job.data, overlay, record, model, size, key, job.echo)
-    fingerprint = hashlib.sha256(f"{job.fingerprint} {done.digest}".encode()).hexdigest()
-    return Labels(str(overlay), fingerprint), done.scores
+    return Labels(str(overlay), labels_fingerprint(job.fingerprint, done.digest)), done.scores
 
 
 def run_segmenter(job: Job, base: Path, seg_data: str) -> tuple[SegmenterInfo, Labels]:
