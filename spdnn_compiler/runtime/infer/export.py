@@ -86,8 +86,10 @@ class _Named(nn.Module):
         return out
 
 
-def ort_session(model: bytes | str | Path, threads: int | None = None) -> Any:
-    """An ONNX Runtime CPU session: all graph optimisations, sequential execution."""
+def ort_session(model: bytes | str | Path, threads: int | None = None, spin: bool = True) -> Any:
+    """An ONNX Runtime CPU session: all graph optimisations, sequential execution; ``spin``
+    False: idle intra-op threads sleep instead of spinning (a stream whose reading and writing
+    threads need the cores between passes)."""
     try:
         import onnxruntime as ort  # late: optional (the onnx extra)
     except ImportError:
@@ -96,6 +98,8 @@ def ort_session(model: bytes | str | Path, threads: int | None = None) -> Any:
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.log_severity_level = 3  # errors only
+    if not spin:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if threads is not None:
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1

@@ -11,8 +11,9 @@ from ...errors import DataError, Location, ModelError
 from ..lock import folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
-from .engines import by_work
+from .engines import AUTO, by_work
 from .engines.base import Engine
+from .engines.common import exported
 from .engines.factory import make_engine
 from .evalrecords import CheckpointInfo
 from .evaluate import Evaluation, eval_dataset, evaluate_model
@@ -59,7 +60,9 @@ def engine_for(
     images: int | None = None,
 ) -> Engine:
     """The engine for a loaded model (checked against torch in fp32); ``images``: the job's
-    size when known (a few images build the torch engine quicker: :mod:`.engines.torch_engine`)."""
+    size when known (a few images build the torch engine quicker: :mod:`.engines.torch_engine`).
+    A trained model's export is kept in the disk cache (:mod:`.engines.cache`); an untrained
+    one's weights are new in every process, so its export is not."""
     return make_engine(
         loaded.model,
         loaded.channels,
@@ -70,7 +73,23 @@ def engine_for(
         threads,
         streaming,
         images,
+        _source(loaded),
     )
+
+
+def _source(loaded: Loaded) -> str | None:
+    """What keys a model's export in the disk cache besides its weights: its source sha256,
+    for trained weights only (random ones would fill the cache with exports never read)."""
+    return loaded.plan.source_sha256 if loaded.trained else None
+
+
+def by_cache(engine: str, loaded: Loaded) -> bool:
+    """Whether ``auto`` may count on a quick start of an engine needing an ONNX export: the
+    loaded model's export is in the disk cache (:mod:`.engines.cache`); a named engine: False."""
+    source = _source(loaded)
+    if engine != AUTO or source is None:
+        return False
+    return exported(loaded.model, loaded.channels, loaded.size, source)
 
 
 def run_predict(
@@ -126,7 +145,7 @@ def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evalua
             name=Path(checkpoint).parent.name or "model",
         )
 
-    chosen = by_work(opts.engine, images)  # auto: torch for a few images
+    chosen = by_work(opts.engine, images, by_cache(opts.engine, loaded))  # auto: torch, a few
     engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, images=images)
     result = run(engine)
     info = result.info

@@ -154,10 +154,11 @@ def job_images(sources: Sequence[Source]) -> int | None:
     return None if any(s.video for s in sources) else len(sources)
 
 
-def engine_for_work(engine: str, sources: Sequence[Source]) -> str:
+def engine_for_work(engine: str, sources: Sequence[Source], exported: bool = False) -> str:
     """:func:`.engines.by_work` of predict's sources: ``auto`` is torch for at most
-    :data:`SMALL_WORK` images and no video; a named engine is kept."""
-    return by_work(engine, job_images(sources))
+    :data:`SMALL_WORK` images (:data:`CACHED_WORK` when the model's export is cached) and no
+    video; a named engine is kept."""
+    return by_work(engine, job_images(sources), exported)
 
 
 Prepared = tuple[np.ndarray, Geometry, tuple[int, int], np.ndarray]

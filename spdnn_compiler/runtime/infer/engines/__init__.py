@@ -9,8 +9,10 @@ order (OpenVINO, then ONNX Runtime, then torch) that is installed and runs the d
 precision: torch on CUDA, and OpenVINO or torch for bf16 (ONNX Runtime is fp32 only).
 ``spdnnc predict`` and ``spdnnc eval`` run a job of at most :data:`SMALL_WORK` images (no
 video) on torch instead (:func:`by_work`): its start-up is the shortest, and the ONNX export
-the other two need costs seconds that only thousands of images win back. A torch engine built
-for at most :data:`.torch_engine.FEW_IMAGES` images skips the concat split, as well.
+the other two need costs seconds that only thousands of images win back. When the model's
+export is in the disk cache (:mod:`.cache`) the export is free, and only a job of at most
+:data:`CACHED_WORK` images stays on torch. A torch engine built for at most
+:data:`.torch_engine.FEW_IMAGES` images skips the concat split, as well.
 
 Precision: ``fp32`` everywhere (OpenVINO is told ``INFERENCE_PRECISION_HINT=f32``, since its
 default on a CPU with AMX or AVX-512 BF16 is bf16); ``bf16`` only where the device has fast bf16
@@ -64,6 +66,14 @@ CHOICES = (*ENGINES, AUTO)
 # 11.3 ms per image; batches of 8: 6.9, 8.5 and 8.8 ms). The export is won back after
 # 2,300-5,000 images.
 SMALL_WORK = 3000
+# Images: the same with the model's ONNX export in the disk cache (no export to win back).
+# Measured end to end on the same machine, warm cache, background runs paused (wall s, torch /
+# OpenVINO / ONNX Runtime): predict paper-gray of copies of a KITTI photo, 1: 2.8-3.0 / 3.2 /
+# 2.9-3.0, 10: 3.9-4.0 / 4.0-4.2 / 3.6-3.7, 25: 5.7 / 5.8 / 5.4-5.5, 50: 8.6-8.9 / 8.4-8.5 /
+# 8.4, 200: 26.8 / 25.8 / 26.2; eval paper-gray of synth splits, 30: 3.6 / 3.9-4.1 / 3.6,
+# 210: 7.2-7.4 / 7.1-7.4 / 6.9-7.4. OpenVINO (auto's first) wins from ~30-40 photos in
+# predict and ~200 images in eval, by ~2 ms an image in eval.
+CACHED_WORK = 100
 
 
 def installed(name: str) -> bool:
@@ -76,10 +86,11 @@ def _runs(name: str, device: torch.device, precision: str) -> bool:
     return (kind.cuda or device.type == "cpu") and (kind.bf16 or precision != "bf16")
 
 
-def by_work(engine: str, images: int | None) -> str:
-    """``auto`` by the amount of work: torch for a job of at most :data:`SMALL_WORK` images
-    (``images`` None: unknown or many, a video); a named engine is kept."""
-    small = images is not None and images <= SMALL_WORK
+def by_work(engine: str, images: int | None, exported: bool = False) -> str:
+    """``auto`` by the amount of work: torch for a job of at most :data:`SMALL_WORK` images, or
+    :data:`CACHED_WORK` when the model's export is ``exported`` to the disk cache (``images``
+    None: unknown or many, a video); a named engine is kept."""
+    small = images is not None and images <= (CACHED_WORK if exported else SMALL_WORK)
     return "torch" if engine == AUTO and small else engine
 
 

@@ -1,20 +1,25 @@
 """What every engine shares: what it is built for (:class:`Target`), the rewritten model (batch
-norm folded, concatenations split), its ONNX export (once per model and process) and the check
-against eager torch. The kept heap and the refusal of a non-finite output need no torch: they
-are in :mod:`.base`."""
+norm folded, concatenations split), its ONNX export (once per model and process, and kept on
+disk across processes when the model's source is known: :mod:`.cache`) and the check against
+eager torch. The kept heap and the refusal of a non-finite output need no torch: they are in
+:mod:`.base`."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.metadata
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from ....errors import ModelError
-from .. import export, fold
-from ..split import split_concat_convs
+from .. import export, fold, split
+from . import cache
 from .base import Engine, finite
 
 TOLERANCE = 1e-4  # an fp32 engine must agree with eager torch to this (max abs difference)
@@ -36,9 +41,15 @@ class Target:
     threads: int | None
     streaming: bool = False
     images: int | None = None
+    source: str | None = None  # the model's source sha256, when known: keys the disk cache
 
 
 _EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process
+REWRITE_VERSION = 1  # the disk cache's entries are of this rewrite (its code is hashed as well)
+# What produces the ONNX bytes besides the model: the rewrite's and the export's code (hashed,
+# so any change to them is a new key) and the packages that write the file.
+_CODE = (fold, split, export, sys.modules[__name__])
+_PACKAGES = ("torch", "onnx", "onnxscript")
 
 
 def _digest(model: nn.Module, channels: int, size: tuple[int, int]) -> str:
@@ -50,22 +61,72 @@ def _digest(model: nn.Module, channels: int, size: tuple[int, int]) -> str:
     return h.hexdigest()
 
 
+@functools.cache
+def _versions() -> str:
+    """The rewrite's version (a hash of its and the export's code), the exporting packages'
+    versions and Python's."""
+    h = hashlib.sha256(f"{REWRITE_VERSION}:{sys.version}".encode())
+    for module in _CODE:
+        try:
+            h.update(Path(str(module.__file__)).read_bytes())
+        except OSError:  # no source file (a frozen install): REWRITE_VERSION stands alone
+            h.update(module.__name__.encode())
+    for name in _PACKAGES:
+        try:
+            h.update(f"{name}={importlib.metadata.version(name)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(f"{name}=none".encode())
+    return h.hexdigest()
+
+
+def cache_key(model: nn.Module, channels: int, size: tuple[int, int], source: str) -> str:
+    """The disk cache's key for a model's export: its source sha256 (its architecture), its
+    weights and input shape (:func:`_digest`) and :func:`_versions`."""
+    parts = (source, _digest(model, channels, size), _versions())
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
 def rewrite(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module:
     """The model as the engines run it: a copy with batch norm folded into the convs, convs over
     a channel concatenation split into a sum (:mod:`.split`, for convs with 3 or more outputs),
     and convs with 1-2 outputs as tap sums (:class:`.fold.TapSumConv`)."""
     example = torch.zeros(1, channels, *size)  # (1,C,H,W): the pieces' channel counts
-    split = split_concat_convs(fold.fold_batchnorm(model), example, min_outputs=3)
-    return fold.tap_sum_small_convs(split)
+    pieces = split.split_concat_convs(fold.fold_batchnorm(model), example, min_outputs=3)
+    return fold.tap_sum_small_convs(pieces)
 
 
-def onnx_of(model: nn.Module, channels: int, size: tuple[int, int]) -> bytes:
-    """:func:`rewrite` of the model as ONNX bytes (exported once per model and process)."""
-    key = _digest(model, channels, size)
+def onnx_of(
+    model: nn.Module, channels: int, size: tuple[int, int], source: str | None = None
+) -> bytes:
+    """:func:`rewrite` of the model as ONNX bytes: exported once per model and process, and
+    with ``source`` (the model's source sha256) read from and kept in the disk cache."""
+    key = (
+        _digest(model, channels, size)
+        if source is None
+        else cache_key(model, channels, size, source)
+    )
     if key not in _EXPORTED:
+        data = cache.lookup(key) if source is not None else None
+        if data is None:
+            data = export.onnx_bytes(rewrite(model, channels, size), channels, size)
+            if source is not None:
+                cache.store(key, data)
         _EXPORTED.clear()  # keep one model's export only
-        _EXPORTED[key] = export.onnx_bytes(rewrite(model, channels, size), channels, size)
+        _EXPORTED[key] = data
     return _EXPORTED[key]
+
+
+def exported(model: nn.Module, channels: int, size: tuple[int, int], source: str) -> bool:
+    """Whether the model's export is in the disk cache (an engine needing it starts quickly)."""
+    return cache.has(cache_key(model, channels, size, source))
+
+
+def forget(model: nn.Module, channels: int, size: tuple[int, int], source: str | None) -> None:
+    """Drop a model's export from the process and the disk cache (its engine disagreed with
+    torch: the next :func:`onnx_of` exports it afresh)."""
+    _EXPORTED.clear()
+    if source is not None:
+        cache.drop(cache_key(model, channels, size, source))
 
 
 def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[int, int]) -> float:

@@ -11,7 +11,7 @@ from ....errors import ModelError
 from ...model.device import pick_device, resolve_precision
 from . import AUTO, pick
 from .base import Engine, keep_heap
-from .common import TOLERANCE, Target, max_difference
+from .common import TOLERANCE, Target, forget, max_difference
 
 
 def make_engine(
@@ -24,24 +24,32 @@ def make_engine(
     threads: int | None = None,
     streaming: bool = False,
     images: int | None = None,
+    source: str | None = None,
 ) -> Engine:
     """An engine for ``model`` (checked against eager torch to 1e-4 when fp32).
 
     ``streaming``: the engine will mostly serve :meth:`Engine.stream` (OpenVINO then also
     compiles a throughput-tuned model for an async queue). ``images``: the job's size when
-    known (:class:`.common.Target`). Freed memory is kept in the process from now on
-    (:func:`keep_heap`).
+    known (:class:`.common.Target`). ``source``: the model's source sha256, when known; the
+    ONNX export is then kept in the disk cache (:mod:`.cache`), and an engine built from a
+    cached export that disagrees with torch is built again from a fresh one. Freed memory is
+    kept in the process from now on (:func:`keep_heap`).
     """
     where = device if isinstance(device, torch.device) else pick_device(device)
     precision = resolve_precision(precision, where).value
     keep_heap()
     name = pick(engine, where, precision)
     module = importlib.import_module(f"{__package__}.{name}_engine")
-    target = Target(channels, size, where, precision, threads, streaming, images)
+    target = Target(channels, size, where, precision, threads, streaming, images, source)
     built: Engine = module.build(model, target)
     if precision == "fp32" and where.type == "cpu":
         diff = max_difference(built, model, channels, size)
+        if not diff <= TOLERANCE and source is not None and name != "torch":
+            forget(model, channels, size, source)  # a cached export: built again, exported anew
+            built = module.build(model, target)
+            diff = max_difference(built, model, channels, size)
         if not diff <= TOLERANCE:  # also refuses NaN (a model with non-finite weights)
+            forget(model, channels, size, source)
             raise ModelError(
                 f"the {name} engine disagrees with torch by {diff:.3g} (more than {TOLERANCE:g})",
                 hint="use --engine torch",
