@@ -1,6 +1,7 @@
 """Small jobs start quickly: ``auto`` is torch for a few images, a torch engine built for at most
 FEW_IMAGES images skips the concat split (and agrees with the full rewrite), no path imports
-sympy, and eval names its split before torch loads."""
+sympy, eval names its split before torch loads (a terminal or not), and eval --pred reports its
+progress in a log."""
 
 from __future__ import annotations
 
@@ -127,7 +128,7 @@ def _terminal_stderr(cmd: list[str]) -> str:
     return b"".join(chunks).decode()
 
 
-def test_eval_on_a_terminal_names_its_split_before_loading_the_model(
+def test_eval_names_its_split_before_loading_the_model_on_a_terminal_or_not(
     synth_dir: Path, tmp_path: Path
 ) -> None:
     train = json.loads((synth_dir / "manifest.json").read_text())["split"]["train"]
@@ -139,7 +140,8 @@ def test_eval_on_a_terminal_names_its_split_before_loading_the_model(
     assert str(broken) in "\n".join(rest)  # the model's error, after the first line
     cmd = [sys.executable, "-m", "spdnn_compiler", *args]
     plain = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
-    assert not plain.stderr.startswith("eval:")  # not a terminal: the errors alone, as before
+    head, tail = plain.stderr.split("\n", 1)
+    assert head == first and str(broken) in tail  # a log, too, shows that eval started
 
 
 START = """
@@ -173,3 +175,21 @@ def test_eval_of_a_small_split_runs_on_torch(
     result = CliRunner().invoke(main, [*args, "--random-weights", "--json", str(out)])
     assert result.exit_code == 0, result.output
     assert json.loads(out.read_text())["engine"]["engine"] == "torch"
+
+
+def test_eval_of_prediction_files_reports_progress_in_a_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from spdnn_compiler.runtime import progress
+    from spdnn_compiler.runtime.data.io import write_png16
+    from spdnn_compiler.runtime.infer.lidar_eval import evaluate_folders
+
+    rng = np.random.default_rng(0)
+    for name in "abc":
+        write_png16(tmp_path / "gt" / f"{name}.png", rng.uniform(2, 60, (8, 12)))
+        write_png16(tmp_path / "pred" / f"{name}_depth.png", rng.uniform(2, 60, (8, 12)))
+    monkeypatch.setattr(progress, "PLAIN_PROGRESS_S", 0.0)  # a line at every image
+    result = evaluate_folders(str(tmp_path / "pred"), str(tmp_path / "gt"))
+    lines = capsys.readouterr().err.splitlines()  # stderr is not a terminal here
+    assert result.images == 3
+    assert [line.split(",")[0] for line in lines] == [f"eval: {i}/3 images" for i in (1, 2, 3)]

@@ -1,5 +1,6 @@
 """Zip-bomb checkpoints under an address-space limit: ``spdnnc eval`` ends with exit 2 and one
-clean message, never a MemoryError traceback, however much the file claims or inflates to.
+clean message (after eval's first progress line), never a MemoryError traceback, however much
+the file claims or inflates to.
 
 Each file is a 2-3 MB zip whose ``data.pkl`` is a genuine deflate stream of 1.9 or 2.4 GiB of
 zeros (one compressed MiB repeated: after a full flush, deflate output does not depend on what
@@ -85,9 +86,11 @@ def test_a_zip_bomb_checkpoint_is_refused_within_the_memory_limit(
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env,
                             preexec_fn=_limited)  # fmt: skip
     assert result.returncode == 2, result.stderr[-2000:]
-    assert result.stderr.startswith(f"{bomb}: ") and words in result.stderr, result.stderr
+    first, *message = result.stderr.splitlines()
+    assert first.startswith("eval: ") and first.endswith(f"loading {bomb} ..."), first
+    assert message[0].startswith(f"{bomb}: ") and words in message[0], result.stderr
     assert "Traceback" not in result.stderr and "MemoryError" not in result.stderr
-    assert len(result.stderr.splitlines()) == 2  # the message and its hint
+    assert len(message) == 2  # after eval's first line: one located message and its hint
 
 
 BIG_SPEC = """\

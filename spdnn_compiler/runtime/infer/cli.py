@@ -5,12 +5,11 @@ Each command's parameters are the fields of its options model (:mod:`.options`).
 Late imports: each command imports the modules that do its work (torch, numpy, OpenCV: the
 model's loader, the evaluation, the sources and the colour maps) when it runs: the CLI loads
 this module on start-up, and ``spdnnc --help`` must not pay their ~5 s (numpy alone ~0.15 s);
-``predict`` and ``eval`` (on a terminal) print their first line before torch loads.
+``predict`` and ``eval`` print their first line (on stderr) before torch loads.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -49,8 +48,7 @@ def eval_command(opts: EvalOptions) -> None:
         inputs = [p for p in (opts.checkpoint, opts.data, opts.pred_dir, opts.gt_dir) if p]
         refuse_aliases(opts.json_path, inputs, "--json file")
     _check_eval(opts)
-    if sys.stderr.isatty():  # a progress line, as the bars: on a terminal only
-        click.echo(eval_start_line(opts), err=True)
+    click.echo(eval_start_line(opts), err=True)  # before torch: a log shows eval started
     set_threads(opts.threads)  # with --threads: imports torch (after the first line)
     if opts.pred_dir and opts.gt_dir:
         result = _evaluate_folders(opts.pred_dir, opts.gt_dir, opts)
@@ -170,10 +168,10 @@ def predict_command(opts: PredictRunOptions) -> None:
     counts = f"{len(sources) - videos} image(s), {videos} video(s)"
     click.echo(f"predict: {counts}; loading {shown} ...", err=True)
     set_threads(opts.threads)  # with --threads: imports torch (after the first line)
-    from .session import engine_for, load, run_predict  # torch: ~4 s, after the first line
+    from .session import by_cache, engine_for, load, run_predict  # torch: after the first line
 
     loaded = load([opts.checkpoint], opts.model_file, opts.random_weights, depth=True)
-    chosen = engine_for_work(opts.engine, sources)  # auto: torch for a few images
+    chosen = engine_for_work(opts.engine, sources, by_cache(opts.engine, loaded))  # auto: a few
     images = job_images(sources)  # a few: the torch engine that builds quickest
     engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, True, images)
     segmenter = _segmenter(opts, images) if loaded.channels == 2 and not opts.seg else None

@@ -33,6 +33,7 @@ from ...fileio import read_bounded
 from ..data.camera import MAX_DEPTH
 from ..data.io import MAX_IMAGE_BYTES, read_png16
 from ..data.walk import walk_files
+from ..progress import Progress
 from .evalrecords import FolderInfo
 from .evaluate import Evaluation
 from .metrics import MetricAccumulator, Metrics, batch_metrics
@@ -237,7 +238,8 @@ def evaluate_folders(
     """Predicted depth files against ground-truth PNGs matched by key (module docstring).
 
     A ground truth without a prediction is listed in ``info.missing_predictions``
-    (``spdnnc eval`` warns with the count); with ``options.strict`` it is an error.
+    (``spdnnc eval`` warns with the count); with ``options.strict`` it is an error. Progress:
+    a bar on a terminal, else a line on stderr every 30 s (:class:`..progress.Progress`).
     """
     options = options or SparseEval()
     pairs, missing = _pairs(Path(pred_dir), Path(gt_dir), options)
@@ -256,13 +258,18 @@ def evaluate_folders(
             hint="predict every image, or drop --strict to score those present",
         )
     acc, rows, resized = MetricAccumulator(), {}, 0
-    for key, pred_path, gt_path in pairs:
-        row, was = score_pair(
-            read_prediction(pred_path), read_png16(gt_path), str(gt_path), options
-        )
-        acc.add(row)
-        rows[f"{key}.png"] = row
-        resized += was
+    progress = Progress(len(pairs), "eval", unit="image")  # a bar, or a line every 30 s
+    try:
+        for key, pred_path, gt_path in pairs:
+            row, was = score_pair(
+                read_prediction(pred_path), read_png16(gt_path), str(gt_path), options
+            )
+            acc.add(row)
+            rows[f"{key}.png"] = row
+            resized += was
+            progress.update()
+    finally:
+        progress.close()
     info = FolderInfo(
         pred_dir=pred_dir,
         gt_dir=gt_dir,
