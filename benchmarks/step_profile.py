@@ -38,7 +38,7 @@ from spdnn_compiler.runtime.infer.benchinfo import cpu_info
 from spdnn_compiler.runtime.model import toolrecords as tr
 from spdnn_compiler.runtime.model.build import instantiate, model_input_shape
 from spdnn_compiler.runtime.model.config import Loss, TrainConfig
-from spdnn_compiler.runtime.model.device import bf16_is_fast
+from spdnn_compiler.runtime.model.device import MALLOC_ENV, bf16_is_fast
 from spdnn_compiler.runtime.model.plan import ModelPlan, plan_from_specs
 from spdnn_compiler.runtime.train.losses import depth_loss, masked_dssim
 from spdnn_compiler.runtime.train.recipe import make_optimizer
@@ -46,7 +46,6 @@ from spdnn_compiler.runtime.train.recipe import make_optimizer
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(str(p) for p in (ROOT / "specs/paper").glob("*.yaml"))
 PHASES = ("forward", "loss", "zero_grad", "backward", "clip", "optimizer")
-MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(32 * 2**20), "MALLOC_TRIM_THRESHOLD_": str(2**30)}
 COPIES = {"aten::copy_", "aten::clone", "aten::contiguous", "aten::_to_copy", "aten::to"}
 LEVERS: dict[str, dict[str, Any]] = {
     "AdamW fused": {"optimizer": {"fused": True}},
@@ -273,7 +272,7 @@ def fault_child(plan: ModelPlan, batch: int, steps: int) -> dict[str, Any]:
 def faults(args: argparse.Namespace) -> dict[str, tr.FaultRow]:
     """Child processes (:func:`fault_child`), in turn as they are and with the malloc thresholds
     (the parent's own MALLOC_ settings are not passed on)."""
-    envs: dict[str, dict[str, str]] = {"as started": {}, "malloc thresholds": MALLOC}
+    envs: dict[str, dict[str, str]] = {"as started": {}, "malloc thresholds": MALLOC_ENV}
     base = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
     cmd = [sys.executable, __file__, "--fault-child", "--steps", str(args.steps), "--threads"]
     cmd += [str(args.threads), "--batch-size", str(args.batch_size), "--model", *args.model]

@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -171,7 +172,9 @@ def test_a_depth_model_or_a_spec_is_refused(train_data: Path, tmp_path: Path) ->
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("case", ["data", "inside", "foreign", "extra file", "file"])
+@pytest.mark.parametrize(
+    "case", ["data", "inside", "foreign", "extra file", "file", "semantic link", "tmp link"]
+)
 def test_the_output_must_be_new_empty_or_a_labels_folder(
     case: str, train_data: Path, segmenter: Path, tmp_path: Path
 ) -> None:
@@ -186,6 +189,14 @@ def test_the_output_must_be_new_empty_or_a_labels_folder(
         (out / "image_2").mkdir()
     elif case == "file":
         out.write_text("mine\n")
+    elif case.endswith("link"):  # its own folder planted as a link to someone else's
+        assert _labels(train_data, segmenter, out)[0] == 0
+        victim = tmp_path / "victim"
+        victim.mkdir()
+        (victim / "keep.txt").write_text("mine\n")
+        own = out / ("semantic" if case == "semantic link" else ".tmp-semantic")
+        shutil.rmtree(own, ignore_errors=True)
+        own.symlink_to(victim, target_is_directory=True)
     mine = _state(out) if out.is_dir() and case != "data" else None
     code, _, stderr = _labels(train_data, segmenter, out)
     assert code == 2, stderr
@@ -195,10 +206,28 @@ def test_the_output_must_be_new_empty_or_a_labels_folder(
         "foreign": "this folder is not a labels folder of 'spdnnc data labels'",
         "extra file": "image_2: this labels folder holds a file this command did not make",
         "file": "is a file",  # click's usage error
+        "semantic link": "semantic: this labels folder holds a file this command did not make",
+        "tmp link": ".tmp-semantic: this labels folder holds a file this command did not make",
     }[case]
     assert message in stderr and ("hint:" in stderr or case == "file")
     assert _state(train_data) == before and not (train_data / "predicted").exists()
     assert mine is None or _state(out) == mine
+    if case.endswith("link"):
+        assert (tmp_path / "victim" / "keep.txt").read_text() == "mine\n"
+
+
+def test_links_of_other_data_are_removed(train_data: Path, segmenter: Path, tmp_path: Path) -> None:
+    """Labelling another data folder into the same labels folder leaves no link into the
+    first: a run on it must not read one data set's maps beside another's images."""
+    other = tmp_path / "other"
+    shutil.copytree(train_data, other, symlinks=True)
+    (other / "extra").mkdir()  # an entry train_data lacks
+    out = tmp_path / "predicted"
+    assert _labels(other, segmenter, out)[0] == 0
+    assert os.readlink(out / "extra") == str((other / "extra").resolve())
+    assert _labels(train_data, segmenter, out)[0] == 0
+    assert not (out / "extra").is_symlink() and not (out / "extra").exists()
+    assert os.readlink(out / "image_2") == str((train_data / "image_2").resolve())
 
 
 def test_check_overlay_refuses_the_data_inside_the_output(train_data: Path) -> None:

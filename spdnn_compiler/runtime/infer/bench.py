@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
-from ..model.device import resolve_precision
+from ..model.device import resolve_precision, tune_allocator
 from . import benchinfo
 from .bench_runners import (
     MATMUL_SIZE,
@@ -46,7 +46,6 @@ from .bench_runners import (
 )
 from .benchinfo import count_flops, format_table, model_flops, spec_flops
 from .benchrecords import BenchMeta, BenchRecord, Goal, MatmulRate, Timing
-from .engines.base import keep_heap
 from .options import Clock
 
 __all__ = [
@@ -169,7 +168,7 @@ def bench(
     _check_model(model, channels, size, own_size or size, batches)
     per_sample = flops if flops is not None else count_flops(model, channels, size)
     plan = _plan(wanted, precisions, say)
-    keep_heap()  # as predict and eval run: no page-fault tax on each call
+    tune_allocator()  # as predict and eval run: no page-fault tax on each call
     load_before, tick = benchinfo.load_average(), CLOCKS[clock]
     with torch_threads(threads) as used:
         items = prepare(model, channels, size, plan, batches, used, per_sample, say)

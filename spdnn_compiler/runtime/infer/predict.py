@@ -34,7 +34,8 @@ from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import MAX_UPSCALE, read_gray_unit, upscale_factor
 from ..data.inputs import model_input as _model_input
 from ..data.io import check_pixels, read_labels, write_png, write_png16
-from .engines.base import Engine, finite, keep_heap
+from ..model.device import tune_allocator
+from .engines.base import Engine, finite
 from .options import DepthFormat, Fit, Upsample
 
 __all__ = ["BAR_WIDTH", "Predictor", "PredictOptions", "colour_map", "read_image", "upsample"]
@@ -194,7 +195,7 @@ class Predictor:
     segmenter: Callable[[np.ndarray], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
-        keep_heap()
+        tune_allocator()
         self.buffer = np.zeros((1, self.channels, *self.size), np.float32)  # (1,C,H,W)
         for _ in range(2):  # warm-up: allocator, kernels, the engine's own buffers
             self.engine(self.buffer)

@@ -162,9 +162,14 @@ def matrix_scores(matrix: np.ndarray) -> dict[str, float | None] | None:
 
 def link_overlay(source_root: Path, overlay: Path, skipped: frozenset[str] = SKIPPED) -> None:
     """``overlay`` as links to every entry of ``source_root`` but those ``skipped`` (and
-    temporaries)."""
+    temporaries); a link whose entry ``source_root`` lacks (left by other data) is removed."""
     overlay.mkdir(parents=True, exist_ok=True)
-    for entry in sorted(source_root.iterdir()):
+    entries = sorted(source_root.iterdir())
+    wanted = {e.name for e in entries}
+    for stale in sorted(overlay.iterdir()):
+        if stale.is_symlink() and (stale.name not in wanted or stale.name in skipped):
+            stale.unlink()
+    for entry in entries:
         if entry.name in skipped or entry.name.startswith(".tmp"):
             continue
         link = overlay / entry.name
@@ -317,10 +322,11 @@ def check_overlay(overlay: Path, data: Path) -> None:
     for name in sorted(names):
         mode = _kind(overlay / name)
         ours = name == RECORD or (name in OWN_FOLDERS and mode is not None and stat.S_ISDIR(mode))
-        if not ours and (mode is None or not stat.S_ISLNK(mode)):
+        link = mode is not None and stat.S_ISLNK(mode) and name not in OWN_FOLDERS
+        if not ours and not link:  # its own folders are real folders, never links
             raise OutputError(
                 "this labels folder holds a file this command did not make (a labels folder "
-                f"holds links into the data, {SEMANTIC}/ and {RECORD})",
+                f"holds links into the data, the folder {SEMANTIC}/ and {RECORD})",
                 Location(str(overlay / name)),
                 hint=hint,
             )

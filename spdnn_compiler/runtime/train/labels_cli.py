@@ -15,7 +15,7 @@ import click
 
 from ...clitools import reports_errors
 from ..model.shipped import SEGMENTER
-from ..options import echo, set_threads
+from ..options import echo, set_threads, threads_option
 
 
 @click.command("labels", context_settings={"help_option_names": ["-h", "--help"]})
@@ -35,23 +35,22 @@ from ..options import echo, set_threads
     required=True,
     help="The labels folder: new, empty, or one this command wrote (then reused or rewritten).",
 )
-@click.option(
-    "--threads",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Intra-op threads for torch [default: torch's own choice].",
-)
+@threads_option
 @reports_errors
 def labels_command(data: Path, model: str, out: Path, threads: int | None) -> None:
-    """Write a segmenter's labels for DATA into OUT, to train a gray+seg model on them.
+    """Write a segmenter's labels for DATA into the folder --out, to train a gray+seg model
+    on what a segmenter sees.
 
     \b
-    OUT/semantic/NAME.png holds the segmenter's class ids for every sample (the image's own
-    size, nearest neighbour); every other entry of DATA is linked into OUT, so
-    'spdnnc train SPEC --data OUT --input gray+seg' reads DATA with the predicted labels.
-    OUT/labels.json records the model and data they came from: run again, unchanged labels
-    are reused, a changed model or data rewrites them. DATA is never written. Printed: mIoU
-    and pixel accuracy per split against DATA's own semantic/ (the renderer's), if it has one.
+      spdnnc data labels data/synth -o data/predicted
+      spdnnc train SPEC --data data/predicted --input gray+seg --out runs/seg
+
+    OUT/semantic/NAME.png holds the segmenter's class ids for every sample (at the image's
+    own size, nearest neighbour); every other entry of DATA is linked into OUT, so a run on
+    OUT reads DATA with the predicted labels. OUT/labels.json records the model and data they
+    came from: run again, unchanged labels are reused, a changed model or data rewrites them.
+    DATA is never written. Printed: mIoU and pixel accuracy per split against DATA's own
+    semantic/ (the renderer's), if it has one.
     """
     from .labels import label_folder, score_lines
 

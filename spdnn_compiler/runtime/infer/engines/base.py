@@ -1,14 +1,13 @@
 """The engine interface: a float32 batch (N,C,H,W) in [0, 1] in, depth / 80 m (N,1,H,W) out.
 
 Implementations: one module each in this package, named in its registry (:data:`.ENGINES`).
-So are the two helpers an engine's callers need (:func:`keep_heap`, :func:`finite`). Nothing
+So is the helper an engine's callers need (:func:`finite`); the allocator setting they start
+with is :func:`...model.device.tune_allocator`. Nothing
 here imports torch, so ``predict`` on ONNX Runtime or OpenVINO never loads it.
 """
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
 
@@ -43,23 +42,6 @@ class Engine:
     def settings(self) -> dict[str, Any]:
         """What the engine was told (for the bench's JSON)."""
         return {"engine": self.name, "precision": self.precision, "threads": self.threads}
-
-
-def keep_heap() -> None:
-    """Keep freed memory in the process (glibc): no page-fault tax on every forward pass.
-
-    glibc returns large freed blocks to the system (mmap threshold, heap trimming), so each
-    forward pass of a fresh process faults its activations in again (~25 % of its CPU time).
-    """
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return
-    try:
-        libc = ctypes.CDLL(name)
-        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: trim only above 1 GiB free at the top
-        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: blocks up to 32 MiB from the heap
-    except (OSError, AttributeError):
-        return
 
 
 def finite(out: np.ndarray, where: str) -> np.ndarray:

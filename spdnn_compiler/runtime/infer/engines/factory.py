@@ -8,9 +8,9 @@ import torch
 from torch import nn
 
 from ....errors import ModelError
-from ...model.device import pick_device, resolve_precision
+from ...model.device import pick_device, resolve_precision, tune_allocator
 from . import AUTO, pick
-from .base import Engine, keep_heap
+from .base import Engine
 from .common import TOLERANCE, Target, forget, max_difference
 
 
@@ -33,11 +33,11 @@ def make_engine(
     known (:class:`.common.Target`). ``source``: the model's source sha256, when known; the
     ONNX export is then kept in the disk cache (:mod:`.cache`), and an engine built from a
     cached export that disagrees with torch is built again from a fresh one. Freed memory is
-    kept in the process from now on (:func:`keep_heap`).
+    kept in the process from now on (:func:`...model.device.tune_allocator`).
     """
     where = device if isinstance(device, torch.device) else pick_device(device)
     precision = resolve_precision(precision, where).value
-    keep_heap()
+    tune_allocator()
     name = pick(engine, where, precision)
     module = importlib.import_module(f"{__package__}.{name}_engine")
     target = Target(channels, size, where, precision, threads, streaming, images, source)
