@@ -54,7 +54,8 @@ def commands(
     while not base and start is not None and len(stages) < MAX_STAGES:
         stages.append(start.config)
         start = warm_start(start.config)
-    lines, made = list(base), set()
+    lines = list(base)
+    made = {line.split()[4] for line in base if line.startswith("spdnnc data synth --out ")}
     for stage in [*reversed(stages), config]:
         folder = data if stage is config else stage.data
         if folder not in made:

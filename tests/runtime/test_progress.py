@@ -15,6 +15,12 @@ def _square(x: int) -> int:
     return x * x
 
 
+@pytest.fixture(autouse=True)
+def off_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    """stderr is a log here, also under ``pytest -s`` in a terminal."""
+    monkeypatch.setattr(progress.sys.stderr, "isatty", lambda: False)
+
+
 @pytest.fixture
 def every_step(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(progress, "PLAIN_PROGRESS_S", 0.0)

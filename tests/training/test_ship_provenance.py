@@ -62,3 +62,14 @@ def test_a_shipped_name_as_init_takes_that_models_commands(tmp_path: Path) -> No
     record = prov.init_record(config, began.start)
     assert record is not None and record.start == "paper-gray"
     assert record.epochs == began.start.epoch
+
+
+def test_a_folder_the_base_made_is_not_made_again(tmp_path: Path) -> None:
+    base = [
+        "spdnnc data synth --out build/wdata2 --count 4400 --seed 7",
+        "spdnnc data targets build/wdata2",
+        "spdnnc train a.yaml --data build/wdata2 --out r0",
+    ]
+    config = TrainConfig(data="build/wdata2", out=str(tmp_path / "r"), init="paper-gray")
+    lines = prov.commands(config, "build/wdata2", None, base)
+    assert lines[:3] == base and len(lines) == 4 and lines[3].startswith("spdnnc train ")

@@ -3,5 +3,8 @@ numpy), so loading the CLI stays light: the compiler's commands import neither t
 
 from __future__ import annotations
 
-SPLITS = ("train", "val", "test")  # a data folder's splits
+from typing import Literal
+
+Split = Literal["train", "val", "test"]  # a data folder's splits
+SPLITS: tuple[Split, ...] = ("train", "val", "test")
 RANGES = ("fixed", "auto")  # a depth colour map's range: 0-80 m, or each image's own

@@ -27,7 +27,8 @@ MAX_RECORD_BYTES = 10_000_000  # config.json carries the merged spec: a paper mo
 T = TypeVar("T", bound=BaseModel)
 
 # A segmentation score in [0, 1] (IoU, pixel accuracy), and the scores of a split by name
-# (iou_CLASS, miou, accuracy; None where a class is absent): the labels record's and the study's.
+# (iou_CLASS, miou, pixel_accuracy; None where a class is absent): the labels record's and the
+# study's.
 Score = Annotated[float, Field(ge=0, le=1)]
 Scores = dict[Annotated[str, Field(max_length=40)], Score | None]
 

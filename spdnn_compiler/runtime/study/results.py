@@ -26,6 +26,7 @@ from pydantic import (
     model_validator,
 )
 
+from ..data.choices import Split
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
 from ..model.config import RECIPES, Recipe
@@ -267,7 +268,7 @@ class SegmenterInfo(_Model):
     flops: Count
     training: Training
     own_test: Scores | None  # on its own data's test split
-    depth_data: dict[Literal["train", "val", "test"], Scores | None]  # its labels, per split
+    depth_data: dict[Split, Scores | None]  # its labels, per split
 
 
 class DataInfo(_Model):

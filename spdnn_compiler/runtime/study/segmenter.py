@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict
 from ...errors import DataError, Location
 from ...fileio import write_atomic
 from ...spec import parse_spec
+from ..data.choices import Split
 from ..data.classes import NUM_CLASSES
 from ..data.fingerprint import data_fingerprint
 from ..data.inputs import Inputs
@@ -38,7 +39,6 @@ from ..model.config import TrainConfig
 from ..model.load import load_for_inference
 from ..model.records import Scores
 from ..train import labels
-from ..train.labels import Split
 from ..train.run import train_run
 from .measures import data_info, network_cost, plan_for
 from .results import SegmenterInfo, Training

@@ -33,7 +33,6 @@ import stat
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import cv2
 import numpy as np
@@ -42,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ...errors import Location, ModelError, OutputError, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, refuse_aliases, resolved, write_atomic
+from ..data.choices import SPLITS, Split
 from ..data.classes import NUM_CLASSES
 from ..data.fingerprint import data_fingerprint
 from ..data.inputs import model_input, read_gray_unit
@@ -57,8 +57,6 @@ from ..progress import Progress
 from .segmentation import iou
 
 Echo = Callable[[str], None]
-Split = Literal["train", "val", "test"]
-SPLITS: tuple[Split, ...] = ("train", "val", "test")
 BATCH = 16
 MAX_RECORD_BYTES = 1 << 20  # the labels' record (a key, a digest, the scores)
 MAX_LABEL_BYTES = 64 << 20  # one label PNG read back for the digest
