@@ -332,3 +332,13 @@ def test_without_distributed_the_hint_says_what_to_install(without_distributed: 
     assert result.exit_code == 2
     assert "error: --cluster needs Dask distributed, which is not installed" in result.output
     assert "pip install -e '.[cluster]'" in result.output
+
+
+def test_a_workers_lines_name_their_run(capsys: pytest.CaptureFixture[str]) -> None:
+    """Two workers' lines interleave in one log: each names the run it trains, once."""
+    cluster._worker_echo("epoch 6/30  train 0.03320", run="runs/exp1/seed0")
+    cluster._worker_echo("results/x/runs/exp1/seed0: resuming", run="runs/exp1/seed0")
+    host = f"[{socket.gethostname()}:"
+    first, second = capsys.readouterr().out.splitlines()
+    assert first.startswith(host) and first.endswith("] runs/exp1/seed0: epoch 6/30  train 0.03320")
+    assert second.endswith("] results/x/runs/exp1/seed0: resuming")

@@ -27,6 +27,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -164,9 +165,9 @@ def run_task(job: Job, task: RunTask, check: Check, *_after: object) -> list[str
     with _ONE_AT_A_TIME:
         check_worker(job, check)
         set_threads(job.opts.threads)
-        job = replace(job, echo=_worker_echo)
-        for seed in task.seeds:
-            _train_seed(job, task, seed)
+        for seed in task.seeds:  # each line names its run: the workers' lines interleave
+            named = partial(_worker_echo, run=f"{task.home}/seed{seed}")
+            _train_seed(replace(job, echo=named), task, seed)
     return task.folders
 
 
@@ -233,8 +234,10 @@ def check_worker(job: Job, check: Check) -> None:
             )
 
 
-def _worker_echo(message: str) -> None:
-    print(f"[{socket.gethostname()}:{os.getpid()}] {message}", flush=True)
+def _worker_echo(message: str, run: str = "") -> None:
+    """A worker's line: its host and process, the run it trains (unless the line names it)."""
+    named = f"{run}: " if run and not message.startswith(run) and run not in message else ""
+    print(f"[{socket.gethostname()}:{os.getpid()}] {named}{message}", flush=True)
 
 
 def train_on_cluster(
