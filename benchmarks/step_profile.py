@@ -32,13 +32,14 @@ from torch import Tensor, nn
 from torch.profiler import ProfilerActivity, profile
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from spdnn_compiler.runtime.allocator import MALLOC_ENV
 from spdnn_compiler.runtime.infer.bench_runners import MATMUL_SIZE as MATMUL
 from spdnn_compiler.runtime.infer.bench_runners import matmul_runner, timed
 from spdnn_compiler.runtime.infer.benchinfo import cpu_info
 from spdnn_compiler.runtime.model import toolrecords as tr
 from spdnn_compiler.runtime.model.build import instantiate, model_input_shape
 from spdnn_compiler.runtime.model.config import Loss, TrainConfig
-from spdnn_compiler.runtime.model.device import MALLOC_ENV, bf16_is_fast
+from spdnn_compiler.runtime.model.device import bf16_is_fast
 from spdnn_compiler.runtime.model.plan import ModelPlan, plan_from_specs
 from spdnn_compiler.runtime.train.losses import depth_loss, masked_dssim
 from spdnn_compiler.runtime.train.recipe import make_optimizer

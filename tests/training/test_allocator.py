@@ -1,4 +1,4 @@
-"""model/device.tune_allocator: a training process keeps its freed buffers instead of
+"""runtime/allocator.tune_allocator: a training process keeps its freed buffers instead of
 faulting them back in each step (glibc), and leaves a user's own malloc settings alone."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 CHILD = """
 import json, resource, sys
 import torch
-from spdnn_compiler.runtime.model.device import tune_allocator
+from spdnn_compiler.runtime.allocator import tune_allocator
 tuned = tune_allocator() if sys.argv[1] == "tune" else None
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 for _ in range(10):  # a step's pattern: activations alive together, then all freed

@@ -28,7 +28,8 @@ import torch
 from torch import nn
 
 from ...errors import ModelError
-from ..model.device import resolve_precision, tune_allocator
+from ..allocator import tune_allocator
+from ..model.device import resolve_precision
 from . import benchinfo
 from .bench_runners import (
     MATMUL_SIZE,

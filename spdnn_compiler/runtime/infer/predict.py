@@ -28,13 +28,13 @@ import numpy as np
 
 from ...errors import DataError, Location
 from ...fileio import write_atomic
+from ..allocator import tune_allocator
 from ..data.camera import MAX_DEPTH
 from ..data.classes import NUM_CLASSES
 from ..data.colour import BAR_WIDTH, colour_map
 from ..data.inputs import MAX_UPSCALE, read_gray_unit, upscale_factor
 from ..data.inputs import model_input as _model_input
 from ..data.io import check_pixels, read_labels, write_png, write_png16
-from ..model.device import tune_allocator
 from .engines.base import Engine, finite
 from .options import DepthFormat, Fit, Upsample
 

@@ -23,7 +23,8 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from ...errors import ModelError
-from ..model.device import pick_device, tune_allocator
+from ..allocator import tune_allocator
+from ..model.device import pick_device
 from ..workers import die_with_parent
 
 DEFAULT_TIMEOUT_S = 600.0
@@ -63,7 +64,7 @@ class Dist:
 
 def setup(device: str) -> Dist:
     """Join the process group torchrun describes in the environment, or run alone; the
-    allocator is tuned for training first (:func:`..model.device.tune_allocator`)."""
+    allocator is tuned for training first (:func:`..allocator.tune_allocator`)."""
     tune_allocator()
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank, local_rank = int(os.environ.get("RANK", "0")), int(os.environ.get("LOCAL_RANK", "0"))

@@ -2,7 +2,7 @@
 
 Implementations: one module each in this package, named in its registry (:data:`.ENGINES`).
 So is the helper an engine's callers need (:func:`finite`); the allocator setting they start
-with is :func:`...model.device.tune_allocator`. Nothing
+with is :func:`...allocator.tune_allocator`. Nothing
 here imports torch, so ``predict`` on ONNX Runtime or OpenVINO never loads it.
 """
 

@@ -8,7 +8,8 @@ import torch
 from torch import nn
 
 from ....errors import ModelError
-from ...model.device import pick_device, resolve_precision, tune_allocator
+from ...allocator import tune_allocator
+from ...model.device import pick_device, resolve_precision
 from . import AUTO, pick
 from .base import Engine
 from .common import TOLERANCE, Target, forget, max_difference
@@ -33,7 +34,7 @@ def make_engine(
     known (:class:`.common.Target`). ``source``: the model's source sha256, when known; the
     ONNX export is then kept in the disk cache (:mod:`.cache`), and an engine built from a
     cached export that disagrees with torch is built again from a fresh one. Freed memory is
-    kept in the process from now on (:func:`...model.device.tune_allocator`).
+    kept in the process from now on (:func:`...allocator.tune_allocator`).
     """
     where = device if isinstance(device, torch.device) else pick_device(device)
     precision = resolve_precision(precision, where).value
