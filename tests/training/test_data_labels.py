@@ -169,6 +169,17 @@ def test_a_depth_model_or_a_spec_is_refused(train_data: Path, tmp_path: Path) ->
     assert "hint: give a segmentation checkpoint" in stderr
     code, _, stderr = _labels(train_data, tmp_path / "tiny.yaml", tmp_path / "out")
     assert code == 2 and "is not a checkpoint" in stderr
+    cases = [("", "no such file"), (str(tmp_path / "none.pt"), "no such file")]
+    for given, what in [*cases, (str(tmp_path), "not a checkpoint file")]:
+        result = cli(
+            "data", "labels", str(train_data), "--model", given, "-o", str(tmp_path / "out")
+        )
+        assert result.returncode == 2 and f"this is not a checkpoint ({what})" in result.stderr
+        assert "hint: give a segmentation checkpoint" in result.stderr
+    result = cli(
+        "data", "labels", str(train_data), "--model", "paper-segmentr", "-o", str(tmp_path / "out")
+    )
+    assert result.returncode == 2 and "did you mean paper-segmenter?" in result.stderr
     assert not (tmp_path / "out").exists()
 
 

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import shutil
 import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -27,14 +27,15 @@ from conftest import make_data
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import DataError, ToolError
+from spdnn_compiler.runtime.data.classes import NUM_CLASSES
 from spdnn_compiler.runtime.data.fingerprint import data_fingerprint
 from spdnn_compiler.runtime.study import cluster, cluster_session
 from spdnn_compiler.runtime.study.results import StudyResults
 from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.runner import run_study, sized
-from spdnn_compiler.runtime.study.runs import Job, Labels, StudyOptions, labels_fingerprint
+from spdnn_compiler.runtime.study.runs import Job, StudyOptions
+from spdnn_compiler.runtime.study.segmenter import write_labels
 from spdnn_compiler.runtime.study.studyfile import read_study
-from spdnn_compiler.runtime.train.labels import labels_digest
 
 SPEC = """\
 name: {name}
@@ -211,26 +212,32 @@ def test_a_worker_refuses_another_data_folder_or_study_folder(study_files: tuple
 def test_a_worker_checks_the_predicted_labels_it_sees(
     study_files: tuple[Path, Path], tmp_path: Path
 ) -> None:
-    """seg: predicted: the overlay's fingerprint is the data's and the labels' digest (not the
-    overlay folder's own), recomputed on the worker; a worker seeing other labels is refused
-    (before, every worker refused every overlay: the make paper study on local:2 stopped)."""
+    """seg: predicted: the worker recomputes the overlay's fingerprint (the data's and the
+    labels' digest) from what it sees and compares it with the client's, as the segmenter
+    wrote it; a worker seeing other labels is refused (before, every worker refused every
+    overlay: the make paper study on local:2 stopped)."""
     study_path, data = study_files
     study, _, _, _ = read_study(study_path)
     (tmp_path / cluster.TOKEN).write_text("abc\n")
-    overlay = tmp_path / "overlay"
-    shutil.copytree(data / "semantic", overlay / "semantic")
-    fingerprint = data_fingerprint(str(data))
-    digest = labels_digest(overlay / "semantic")
-    labels = Labels(str(overlay), labels_fingerprint(fingerprint, digest))
-    job = Job(study, StudyOptions(), str(data), tmp_path, fingerprint, print, labels=labels)
+    job = Job(study, StudyOptions(), str(data), tmp_path, data_fingerprint(str(data)), print)
+    labels, _ = write_labels(job, _Zeros(), (32, 96), "key")  # the client's, as the study does
+    job = replace(job, labels=labels)
     from spdnn_compiler import __version__
 
     cluster.check_worker(job, cluster.Check("abc", __version__))  # the client's labels: no error
-    first = sorted((overlay / "semantic").iterdir())[0]
+    semantic = Path(labels.data) / "semantic"
+    first = sorted(semantic.iterdir())[0]
     first.write_bytes(first.read_bytes() + b"\0")  # another segmenter's labels, say
     with pytest.raises(DataError, match="is not the client's .its fingerprint differs") as exc:
         cluster.check_worker(job, cluster.Check("abc", __version__))
-    assert exc.value.location is not None and exc.value.location.file == str(overlay)
+    assert exc.value.location is not None and exc.value.location.file == labels.data
+
+
+class _Zeros(torch.nn.Module):
+    """A 'segmenter' that predicts class 0 everywhere."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.zeros(x.shape[0], NUM_CLASSES, *x.shape[2:])
 
 
 def _check_in(queue: Any, job: Job, check: cluster.Check) -> None:

@@ -52,7 +52,8 @@ from ..lock import LOCK_NAME, folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
 from ..model.records import Scores
-from ..model.shipped import checkpoint_path
+from ..model.safefile import is_checkpoint
+from ..model.shipped import checkpoint_path, unknown_name
 from ..progress import Progress
 from .segmentation import iou
 
@@ -250,15 +251,21 @@ def write_labels(
 def load_segmenter(arg: str) -> tuple[Loaded, Path]:
     """A trained gray-input segmenter named by ``arg`` (a shipped model's name or a checkpoint)
     and its file; a ModelError for anything else (a depth model, a spec without weights)."""
+    unknown = unknown_name(arg)
+    if unknown is not None:  # a mistyped shipped name: did you mean ...
+        raise unknown
     path = Path(checkpoint_path(arg))
-    loaded = load_for_inference([str(path)])
     where = Location(str(arg))
-    if loaded.checkpoint is None:
+    if not is_checkpoint(path):  # nothing there, a folder, a spec, a model.py (never run)
+        what = "no such file" if _kind(path) is None or not arg else "not a checkpoint file"
         raise ModelError(
-            "this is not a checkpoint: the labels are predicted by a trained segmenter",
+            f"this is not a checkpoint ({what}): the labels are predicted by a trained segmenter",
             where,
             hint=SEGMENTER_HINT,
         )
+    loaded = load_for_inference([str(path)])
+    if loaded.checkpoint is None:
+        raise ModelError("this is not a checkpoint", where, hint=SEGMENTER_HINT)
     if loaded.checkpoint.config.task is not Task.SEGMENTATION:
         raise ModelError(
             "this checkpoint is a depth model: the labels are predicted by a segmenter "
