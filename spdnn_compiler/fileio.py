@@ -17,6 +17,7 @@ loop is refused.
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import math
 import os
@@ -86,6 +87,12 @@ def read_bounded(
             hint="check that this is the file you meant",
         )
     return data
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 of a file's bytes, read in blocks (an OSError is the caller's)."""
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
 def output_target(path: str | Path) -> Path:

@@ -3,7 +3,6 @@ speed, and one training step of the merged model against its parts' steps."""
 
 from __future__ import annotations
 
-import hashlib
 import statistics
 import time
 from functools import lru_cache
@@ -12,6 +11,7 @@ from pathlib import Path
 import torch
 
 from ...errors import ToolError
+from ...fileio import file_sha256
 from ...pipeline import compile_paths
 from ...render import write_contracted_svg
 from ...shapes import graph_cost
@@ -34,15 +34,11 @@ def plan_for(specs: tuple[str, ...], channels: int) -> ModelPlan:
 
 
 def _digest(path: str) -> str:
-    """sha256 of the file's bytes, read in blocks (a spec is small; the compiler bounds it)."""
-    digest = hashlib.sha256()
+    """sha256 of the file's bytes (a spec is small; the compiler bounds it)."""
     try:
-        with open(path, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 16), b""):
-                digest.update(block)
+        return file_sha256(path)
     except OSError:  # the compiler reports the missing or unreadable file
         return ""
-    return digest.hexdigest()
 
 
 @lru_cache(maxsize=64)

@@ -20,7 +20,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from ...errors import DataError, Location, ModelError, SpdnnError
-from ...fileio import parse_json, read_bounded, write_atomic
+from ...fileio import file_sha256, parse_json, read_bounded, write_atomic
 from ..data.fingerprint import data_fingerprint, recorded
 from ..data.inputs import Inputs
 from ..data.sources import open_source
@@ -298,15 +298,8 @@ def init_key(specs: list[str], channels: int, parts: dict[str, str]) -> InitKey:
     """What a warm start's ``init.pt`` derives from: the sha256 of every spec file and of every
     part's checkpoint, and the input channels."""
 
-    def sha(path: str) -> str:
-        digest = hashlib.sha256()
-        with open(path, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-        return digest.hexdigest()
-
-    hashes = {name: sha(path) for name, path in sorted(parts.items())}
-    return InitKey(specs=[sha(s) for s in specs], channels=channels, parts=hashes)
+    hashes = {name: file_sha256(path) for name, path in sorted(parts.items())}
+    return InitKey(specs=[file_sha256(s) for s in specs], channels=channels, parts=hashes)
 
 
 def inherit_init(specs: list[str], run: RunSpec, parts: dict[str, str], init: Path) -> str:

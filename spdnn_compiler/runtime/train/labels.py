@@ -40,7 +40,14 @@ import torch
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ...errors import Location, ModelError, OutputError, SpdnnError, clip
-from ...fileio import parse_json, read_bounded, refuse_aliases, resolved, write_atomic
+from ...fileio import (
+    file_sha256,
+    parse_json,
+    read_bounded,
+    refuse_aliases,
+    resolved,
+    write_atomic,
+)
 from ..data.choices import SPLITS, Split
 from ..data.classes import NUM_CLASSES
 from ..data.fingerprint import data_fingerprint
@@ -82,15 +89,6 @@ class LabelsRecord(BaseModel):
     key: str
     digest: str
     scores: dict[Split, Scores | None]
-
-
-def file_sha256(path: Path) -> str:
-    """sha256 of a file's bytes, read in chunks."""
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def labels_key(model: Path, fingerprint: str) -> str:

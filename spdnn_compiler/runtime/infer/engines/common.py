@@ -1,8 +1,7 @@
 """What every engine shares: what it is built for (:class:`Target`), the rewritten model (batch
 norm folded, concatenations split), its ONNX export (once per model and process, and kept on
 disk across processes when the model's source is known: :mod:`.cache`) and the check against
-eager torch. The kept heap and the refusal of a non-finite output need no torch: they are in
-:mod:`.base`."""
+eager torch. The refusal of a non-finite output needs no torch: it is in :mod:`.base`."""
 
 from __future__ import annotations
 
