@@ -130,3 +130,16 @@ def tiny_run(tiny_spec: Path, train_data: Path, tmp_path_factory: pytest.TempPat
         "0",
     )
     return out
+
+
+@pytest.fixture(scope="session")
+def tiny_segmenter(tmp_path_factory: pytest.TempPathFactory, train_data: Path) -> Path:
+    """SEG_SPEC trained 1 epoch on the session's data (in this process): its best.pt; tests
+    must not modify it."""
+    root = tmp_path_factory.mktemp("tinyseg")
+    spec = root / "tinyseg.yaml"
+    spec.write_text(SEG_SPEC, encoding="utf-8")
+    args = ["--task", "segmentation", "--epochs", "1", "--batch-size", "4", "--workers", "0"]
+    run = cli("train", str(spec), "--data", str(train_data), "--out", str(root / "run"), *args)
+    assert run.returncode == 0, run.stderr
+    return root / "run" / "best.pt"

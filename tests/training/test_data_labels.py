@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from conftest import SEG_SPEC, TINY_SPEC, cli
+from conftest import TINY_SPEC, cli
 
 from spdnn_compiler.errors import OutputError
 from spdnn_compiler.runtime.data.classes import NUM_CLASSES
@@ -38,15 +38,9 @@ SIZE = (32, 96)  # SEG_SPEC's input (H, W)
 
 
 @pytest.fixture(scope="module")
-def segmenter(tmp_path_factory: pytest.TempPathFactory, train_data: Path) -> Path:
-    """The tiny segmenter trained 1 epoch on the session's data: its best.pt."""
-    root = tmp_path_factory.mktemp("labels")
-    spec = root / "tinyseg.yaml"
-    spec.write_text(SEG_SPEC, encoding="utf-8")
-    args = ["--task", "segmentation", "--epochs", "1", "--batch-size", "4", "--workers", "0"]
-    run = cli("train", str(spec), "--data", str(train_data), "--out", str(root / "run"), *args)
-    assert run.returncode == 0, run.stderr
-    return root / "run" / "best.pt"
+def segmenter(tiny_segmenter: Path) -> Path:
+    """The tiny segmenter trained 1 epoch on the session's data (conftest): its best.pt."""
+    return tiny_segmenter
 
 
 def _state(folder: Path) -> dict[str, tuple[int, int]]:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from conftest import SEG_SPEC, spdnnc
+from conftest import spdnnc
 from PIL import Image
 
 from spdnn_compiler.runtime.data.inputs import model_input
@@ -26,29 +26,11 @@ pytestmark = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def weights(tmp_path_factory: pytest.TempPathFactory, train_data: Path) -> Path:
+def weights(tmp_path_factory: pytest.TempPathFactory, tiny_segmenter: Path) -> Path:
     """A weights folder: the shipped paper-gray-seg and a tiny trained segmenter."""
-    root = tmp_path_factory.mktemp("seg")
-    spec = root / "tinyseg.yaml"
-    spec.write_text(SEG_SPEC, encoding="utf-8")
-    run = root / "run"
-    spdnnc(
-        "train",
-        str(spec),
-        "--task",
-        "segmentation",
-        "--data",
-        str(train_data),
-        "--out",
-        str(run),
-        "--epochs",
-        "1",
-        "--batch-size",
-        "4",
-    )
-    folder = root / "weights"
+    folder = tmp_path_factory.mktemp("seg") / "weights"
     folder.mkdir()
-    shutil.copy(run / "best.pt", folder / f"{SEGMENTER}.pt")
+    shutil.copy(tiny_segmenter, folder / f"{SEGMENTER}.pt")
     shipped = shipped_path("paper-gray-seg")
     assert shipped is not None
     shutil.copy(shipped, folder / "paper-gray-seg.pt")
