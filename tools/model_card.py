@@ -29,6 +29,7 @@ LABEL = {"psnr": "PSNR", "mse": "MSE", "rmse": "RMSE", "snr": "SNR", "mae": "MAE
          "rmse_m": "RMSE (m)", "rmse_log": "RMSE log", "a1": "δ<1.25", "a2": "δ<1.25²",
          "a3": "δ<1.25³"}  # fmt: skip
 PRIORS = ("Constant mean", "Row-mean prior", "Mean depth map")
+CLASS_PRIOR = "Class-pixel mean"  # a gray+seg model's prior on its own labels: "... (KIND labels)"
 SEG_KEYS = ("miou", "pixel_accuracy")  # a segmenter's headline scores
 SEG_LABEL = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy"}
 
@@ -65,7 +66,8 @@ def margins(r: ShippedRecord) -> list[str]:
     lines = ["| metric | model | strongest prior | margin |", "|---|---|---|---|"]
     wins = 0
     for k in PAPER + KITTI:
-        priors = {p: test[p][k] for p in PRIORS if p in test and test[p].get(k) is not None}
+        named = [p for p in test if p in PRIORS or p.startswith(CLASS_PRIOR)]
+        priors = {p: test[p][k] for p in named if test[p].get(k) is not None}
         if model.get(k) is None or not priors:
             continue
         pick = max if k in HIGHER else min
@@ -178,7 +180,7 @@ def _head(r: ShippedRecord) -> list[str]:
         f"# {r.name}: the merged paper model, {r.input} → {r.target}",
         "",
         f"`spdnnc predict {r.name} photo.jpg"
-        + (" --seg labels.png" if seg else "")
+        + (" --seg labels.png" if seg and d.labels is None else "")
         + f" -o out/` · {r.parameters:,} parameters · "
         f"trained {r.epochs} epochs (best {r.best_epoch}, converged: "
         f"{'yes' if r.converged else 'no'}) in {r.train_seconds / 60:.0f} min on the CPU "
@@ -191,15 +193,23 @@ def _head(r: ShippedRecord) -> list[str]:
         f"{(r.data_commit or r.commit)[:10]}): {d.train} training, {d.val} "
         f"validation, {d.test} test scenes. Depth-brightness correlation of the test split: "
         f"Pearson {d.depth_brightness_pearson:+.3f}, partial given the row "
-        f"{d.depth_brightness_partial_given_row:+.3f}."
-        + (
-            " The second input channel, in training and test alike, is the renderer's exact "
-            "class-id map: an upper bound on what a segmenter's predicted labels give."
-            if seg
-            else ""
-        ),
+        f"{d.depth_brightness_partial_given_row:+.3f}." + (_labels_line(d.labels) if seg else ""),
         "",
     ]
+
+
+def _labels_line(labels: str | None) -> str:
+    """What a gray+seg model's second channel held in training and test."""
+    if labels == "segmenter":
+        return (
+            " The second input channel, in training and test alike, is the class-id map "
+            "the shipped segmenter predicts (`spdnnc data labels`): what `spdnnc predict` "
+            "gives it on a photo when no `--seg` is given."
+        )
+    return (
+        " The second input channel, in training and test alike, is the renderer's exact "
+        "class-id map: an upper bound on what a segmenter's predicted labels give."
+    )
 
 
 def card(r: ShippedRecord) -> str:

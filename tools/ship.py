@@ -29,7 +29,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import model_card
 import numpy as np
@@ -47,7 +47,7 @@ from ship_provenance import (
 
 from spdnn_compiler.runtime.data.camera import MAX_DEPTH
 from spdnn_compiler.runtime.data.colour import colour_depth
-from spdnn_compiler.runtime.data.inputs import model_input
+from spdnn_compiler.runtime.data.inputs import Inputs, model_input
 from spdnn_compiler.runtime.data.io import encode_png
 from spdnn_compiler.runtime.infer.evaluate import evaluate_model
 from spdnn_compiler.runtime.infer.photometric import (
@@ -72,7 +72,12 @@ from spdnn_compiler.runtime.model.shiprecord import (
     ShippedRecord,
     read_record,
 )
-from spdnn_compiler.runtime.study.baselines import prior_baselines, stereo_baselines
+from spdnn_compiler.runtime.study.baselines import (
+    class_pixel_baselines,
+    prior_baselines,
+    stereo_baselines,
+)
+from spdnn_compiler.runtime.train.labels import overlay_source
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_COUNT, CHECK_SEED = 24, 99
@@ -156,6 +161,8 @@ def evaluate(loaded: Loaded, data: str) -> tuple[dict[str, Metrics], dict[str, M
         loaded.model, data, inputs=loaded.inputs.value, size=loaded.size, flip_average=True
     )
     methods = {**prior_baselines(data, loaded.size), **stereo_baselines(data, loaded.size)}
+    if loaded.inputs is Inputs.GRAY_SEG:  # the prior that sees the labels the model sees
+        methods |= class_pixel_baselines({labels_kind(data): data}, data, loaded.size)
     for method in methods.values():
         test[method.label] = method.mean("exact")
         lidar[method.label] = method.mean("lidar")
@@ -176,7 +183,13 @@ def shortcut_data(loaded: Loaded, data: str) -> tuple[dict[str, float], dict[str
     return psnr, photos
 
 
-def data_summary(data: str, size: Any) -> ShippedData:
+def labels_kind(data: str) -> Literal["renderer", "segmenter"]:
+    """Whose class ids a gray+seg model reads from ``data``: a labels overlay's segmenter's, or
+    the renderer's."""
+    return "renderer" if overlay_source(Path(data)) is None else "segmenter"
+
+
+def data_summary(data: str, size: Any, inputs: Inputs) -> ShippedData:
     """The data folder's split sizes and its depth-brightness correlation (test split)."""
     from spdnn_compiler.runtime.data.dataset import DepthDataset
     from spdnn_compiler.runtime.data.stats import depth_brightness_correlation
@@ -193,6 +206,7 @@ def data_summary(data: str, size: Any) -> ShippedData:
         test=len(test),
         depth_brightness_pearson=pearson,
         depth_brightness_partial_given_row=partial,
+        labels=labels_kind(data) if inputs is Inputs.GRAY_SEG else None,
     )
 
 
@@ -220,7 +234,7 @@ def record(
         input=cfg.input,
         target=cfg.target,
         **ship_segmenter.run_fields(ckpt, last, config),
-        data=data_summary(data, loaded.size),
+        data=data_summary(data, loaded.size, loaded.inputs),
         test=test,
         test_lidar=lidar,
         test_flip_average=flip,

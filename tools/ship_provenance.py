@@ -6,17 +6,20 @@ Part of tools/ship.py: the record's ``commands``, ``init``, ``commit`` and ``dat
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
 from spdnn_compiler.errors import SpdnnError
+from spdnn_compiler.fileio import file_sha256
 from spdnn_compiler.runtime.data.layout import read_manifest
 from spdnn_compiler.runtime.model import checkpoint, safefile
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
 from spdnn_compiler.runtime.model.config import RECIPES, Precision, Recipe, Task, TrainConfig
-from spdnn_compiler.runtime.model.shipped import shipped_path
+from spdnn_compiler.runtime.model.shipped import SEGMENTER, shipped_path
 from spdnn_compiler.runtime.model.shiprecord import WarmStart, read_record
+from spdnn_compiler.runtime.train import labels
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,7 +73,12 @@ LEGACY_DATA = "--count 4400 --seed 7 --synth-version 2"  # the shipped v2 models
 
 def data_commands(data: str) -> list[str]:
     """The commands that rendered a synth folder and its stereo targets, from its manifest
-    (:data:`LEGACY_DATA` when it has none that names its count, seed and version)."""
+    (:data:`LEGACY_DATA` when it has none that names its count, seed and version); for a labels
+    overlay, its data folder's and then the ``spdnnc data labels`` that made it."""
+    source = labels.overlay_source(Path(data))
+    if source is not None:
+        shown = os.path.relpath(source, ROOT) if source.is_relative_to(ROOT) else str(source)
+        return [*data_commands(shown), labels_command(data, shown)]
     try:
         m = read_manifest(Path(data))
     except SpdnnError:
@@ -79,6 +87,17 @@ def data_commands(data: str) -> list[str]:
     if m is not None and None not in (m.count, m.seed, m.version):
         synth = f"--count {m.count} --seed {m.seed} --synth-version {m.version}"
     return [f"spdnnc data synth --out {data} {synth}", f"spdnnc data targets {data}"]
+
+
+def labels_command(overlay: str, source: str) -> str:
+    """The ``spdnnc data labels`` line of an overlay: the shipped segmenter when its labels
+    record's key names that file, else a placeholder for the checkpoint."""
+    record = labels.read_record(Path(overlay) / labels.RECORD)
+    named = shipped_path(SEGMENTER)
+    model = "SEGMENTER.pt"
+    if record is not None and named is not None and record.key.startswith(file_sha256(named)):
+        model = SEGMENTER
+    return f"spdnnc data labels {source} --model {model} -o {overlay}"
 
 
 def warm_start(config: TrainConfig) -> Checkpoint | None:

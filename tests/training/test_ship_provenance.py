@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import ship_provenance as prov
+from conftest import cli
 
 from spdnn_compiler.runtime.model import checkpoint
 from spdnn_compiler.runtime.model.config import TrainConfig
@@ -73,3 +74,21 @@ def test_a_folder_the_base_made_is_not_made_again(tmp_path: Path) -> None:
     config = TrainConfig(data="build/wdata2", out=str(tmp_path / "r"), init="paper-gray")
     lines = prov.commands(config, "build/wdata2", None, base)
     assert lines[:3] == base and len(lines) == 4 and lines[3].startswith("spdnnc train ")
+
+
+def test_a_labels_overlay_is_made_from_its_data_folder(
+    train_data: Path, tiny_segmenter: Path, tmp_path: Path
+) -> None:
+    shipped = tmp_path / "shipped"
+    got = cli("data", "labels", str(train_data), "--model", "paper-segmenter", "-o", str(shipped))
+    assert got.returncode == 0, got.stderr
+    *source, labels = prov.data_commands(str(shipped))
+    assert source == prov.data_commands(str(train_data))  # the folder the links lead to
+    assert labels == f"spdnnc data labels {train_data} --model paper-segmenter -o {shipped}"
+    own = tmp_path / "own"
+    got = cli("data", "labels", str(train_data), "--model", str(tiny_segmenter), "-o", str(own))
+    assert got.returncode == 0, got.stderr
+    assert prov.data_commands(str(own))[-1].split()[5] == "SEGMENTER.pt"  # not the shipped one
+    assert prov.labels_command(str(train_data), str(train_data)).endswith(
+        "SEGMENTER.pt -o " + str(train_data)
+    )

@@ -42,6 +42,9 @@ class ShippedData(Record):
     test: Count
     depth_brightness_pearson: float
     depth_brightness_partial_given_row: float
+    # A gray+seg model's second channel: the renderer's class ids, or a segmenter's (the data
+    # folder is a `spdnnc data labels` overlay); an older record has no key.
+    labels: Literal["renderer", "segmenter"] | None = None
 
 
 class PhotoShortcut(Record):

@@ -179,6 +179,17 @@ def link_overlay(source_root: Path, overlay: Path, skipped: frozenset[str] = SKI
         link.symlink_to(entry.resolve(), target_is_directory=entry.is_dir())
 
 
+def overlay_source(folder: Path) -> Path | None:
+    """The data folder a labels overlay (this command's ``--out``) was made from, read from its
+    links; None when ``folder`` is no overlay."""
+    if not (folder / RECORD).is_file():
+        return None
+    for entry in sorted(folder.iterdir()):
+        if entry.is_symlink() and entry.name not in OWN_FOLDERS:
+            return Path(os.readlink(entry)).parent
+    return None
+
+
 def _unchanged(old: LabelsRecord | None, key: str, semantic: Path) -> bool:
     try:
         return old is not None and old.key == key and old.digest == labels_digest(semantic)
