@@ -1,7 +1,8 @@
 """The disk cache of ONNX exports (engines/cache.py): a second build of the same model reads
 the export instead of making it; a damaged or hostile entry is never loaded, but deleted and
 written afresh; ``SPDNNC_CACHE_DIR`` moves or disables it; the least recently used entries go
-beyond the caps; ``auto`` counts on a cached export for mid-sized jobs."""
+beyond the caps; ``auto`` counts on a cached export for mid-sized jobs; a command hashes the
+weights once for both (asking whether the export is cached, then reading it)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import torch
 from spdnn_compiler.runtime.infer import engines, export
 from spdnn_compiler.runtime.infer.engines import cache, common
 from spdnn_compiler.runtime.infer.engines.factory import make_engine
-from spdnn_compiler.runtime.infer.session import by_cache, engine_for
+from spdnn_compiler.runtime.infer.session import by_cache, engine_for, export_key
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 
@@ -41,7 +42,7 @@ def real(tiny: Loaded) -> bytes:
 def where(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """A private cache (SPDNNC_CACHE_DIR) and no export kept in the process."""
     monkeypatch.setenv(cache.ENV, str(tmp_path / "cache"))
-    common.forget(torch.nn.Identity(), 1, (1, 1), None)  # the process's copy only
+    common.forget(None)  # the process's copy only
     return tmp_path / "cache" / cache.SUBFOLDER
 
 
@@ -59,8 +60,8 @@ def exports(monkeypatch: pytest.MonkeyPatch, real: bytes) -> list[int]:
 
 
 def _build(tiny: Loaded) -> bytes:
-    common.forget(tiny.model, 1, tiny.size, None)  # a new process: nothing kept in memory
-    return common.onnx_of(tiny.model, 1, tiny.size, tiny.plan.source_sha256)
+    common.forget(None)  # a new process: nothing kept in memory
+    return common.onnx_of(tiny.model, 1, tiny.size, _key(tiny))
 
 
 def _entries(where: Path) -> list[Path]:
@@ -75,19 +76,48 @@ def _key(tiny: Loaded) -> str:
 def test_a_second_build_reads_the_cached_export(
     tiny: Loaded, where: Path, exports: list[int], real: bytes
 ) -> None:
-    source = tiny.plan.source_sha256
-    first = make_engine(tiny.model, 1, tiny.size, "onnxruntime", source=source)
+    first = make_engine(tiny.model, 1, tiny.size, "onnxruntime", key=_key(tiny))
     (entry,) = _entries(where)
     assert entry.name == f"{_key(tiny)}-{hashlib.sha256(real).hexdigest()}.onnx"
     assert entry.read_bytes() == real
-    common.forget(tiny.model, 1, tiny.size, None)
-    second = make_engine(tiny.model, 1, tiny.size, "onnxruntime", source=source)
+    common.forget(None)
+    second = make_engine(tiny.model, 1, tiny.size, "onnxruntime", key=_key(tiny))
     assert len(exports) == 1  # the second engine came from the cache
     x = torch.rand(1, 1, *tiny.size).numpy()
     assert (first(x) == second(x)).all()
-    trained = dataclasses.replace(tiny, checkpoint=cast(Checkpoint, object()))
-    assert by_cache("auto", trained) and not by_cache("onnxruntime", trained)
-    assert not by_cache("auto", tiny)  # random weights: never counted on
+    trained = _trained(tiny)
+    key = export_key(trained, "auto")
+    assert key == _key(tiny) and export_key(trained, "onnxruntime") == key
+    assert by_cache("auto", key) and not by_cache("onnxruntime", key)
+    assert export_key(tiny, "auto") is None  # random weights: never kept, never counted on
+    assert export_key(trained, "torch") is None and not by_cache("auto", None)
+
+
+def _trained(tiny: Loaded, model: torch.nn.Module | None = None) -> Loaded:
+    """``tiny`` as if its weights were trained (a checkpoint's), with ``model`` if given."""
+    return dataclasses.replace(
+        tiny, model=model or tiny.model, checkpoint=cast(Checkpoint, object())
+    )
+
+
+@ORT
+def test_auto_hashes_the_weights_once_to_ask_and_to_read(
+    tiny: Loaded, where: Path, exports: list[int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``eval`` and ``predict`` with ``--engine auto``: one key for whether the export is
+    cached and for reading it (it hashed every weight twice)."""
+    _build(tiny)  # the export in the cache
+    common.forget(None)  # a new process
+    model = copy.deepcopy(tiny.model)  # the same weights, its state_dict counted
+    hashed: list[int] = []
+    state_dict = model.state_dict
+    monkeypatch.setattr(model, "state_dict", lambda: hashed.append(1) or state_dict())
+    trained = _trained(tiny, model)
+    key = export_key(trained, "auto")
+    assert by_cache("auto", key)
+    engine = engine_for(trained, "onnxruntime", "fp32", "cpu", 1, images=200, key=key)
+    assert engine.name == "onnxruntime" and len(hashed) == 1  # once for both
+    assert len(exports) == 1  # the engine's export came from the cache
 
 
 @ORT
@@ -95,11 +125,11 @@ def test_an_untrained_models_export_is_not_kept(
     tiny: Loaded, where: Path, exports: list[int]
 ) -> None:
     """Random weights are new in every process: their export would never be read again."""
-    engine_for(tiny, "onnxruntime", "fp32", "cpu", 1)
+    engine_for(tiny, "onnxruntime", "fp32", "cpu", 1, key=export_key(tiny, "onnxruntime"))
     assert len(exports) == 1 and not where.exists()
 
 
-def test_without_a_source_nothing_is_cached(tiny: Loaded, where: Path, exports: list[int]) -> None:
+def test_without_a_key_nothing_is_cached(tiny: Loaded, where: Path, exports: list[int]) -> None:
     common.onnx_of(tiny.model, 1, tiny.size)
     assert not where.exists() and len(exports) == 1
 
@@ -184,7 +214,7 @@ def test_off_keeps_nothing_and_exports_each_time(
     _build(tiny)
     assert len(exports) == 2
     assert list(tmp_path.iterdir()) == []  # no folder named off, nothing in XDG_CACHE_HOME
-    assert not by_cache("auto", tiny)
+    assert not by_cache("auto", _key(tiny))
 
 
 def test_an_unwritable_cache_is_skipped(
@@ -240,8 +270,8 @@ def test_a_cached_export_that_disagrees_is_exported_again(
     assert cache.store(_key(tiny), wrong) is not None
     calls: list[int] = []
     monkeypatch.setattr(export, "onnx_bytes", lambda *a: calls.append(1) or real)
-    common.forget(tiny.model, 1, tiny.size, None)
-    engine = make_engine(tiny.model, 1, tiny.size, "onnxruntime", source=tiny.plan.source_sha256)
+    common.forget(None)
+    engine = make_engine(tiny.model, 1, tiny.size, "onnxruntime", key=_key(tiny))
     assert engine.name == "onnxruntime"
     (entry,) = _entries(where)
     assert len(calls) == 1 and entry.read_bytes() == real  # exported again, and kept

@@ -21,10 +21,10 @@ from click.testing import CliRunner
 from torch import nn
 
 from spdnn_compiler.cli import main
-from spdnn_compiler.runtime.infer.engines import SMALL_WORK, by_work
+from spdnn_compiler.runtime.infer.engines import CACHED_WORK, SMALL_WORK, by_work
 from spdnn_compiler.runtime.infer.engines.factory import make_engine
 from spdnn_compiler.runtime.infer.engines.torch_engine import FEW_IMAGES
-from spdnn_compiler.runtime.infer.sources import Source, job_images
+from spdnn_compiler.runtime.infer.sources import Source, Work, job_images, job_work
 from spdnn_compiler.runtime.infer.split import SplitConv
 from spdnn_compiler.runtime.model.load import Loaded, load_for_inference
 
@@ -77,6 +77,11 @@ def test_auto_is_torch_up_to_small_work_and_a_named_engine_is_kept() -> None:
     assert by_work("openvino", 1) == "openvino"
     photo, clip = Source(Path("a.png"), "a", False), Source(Path("c.mp4"), "c", True)
     assert job_images([photo, photo]) == 2 and job_images([photo, clip]) is None
+    # predict's one count of its sources: the engine and the images it is built for
+    assert job_work("auto", [photo, photo]) == Work("torch", 2)
+    assert job_work("auto", [photo, clip]) == Work("auto", None)
+    assert job_work("openvino", [photo]) == Work("openvino", 1)
+    assert job_work("auto", [photo] * (CACHED_WORK + 1), exported=True).engine == "auto"
 
 
 FRESH = """

@@ -159,7 +159,7 @@ def predict_command(opts: PredictRunOptions) -> None:
     spdnnc eval --pred preds --gt-dir truth/      (preds/NAME_depth.png vs truth/NAME.png)
     """
     from ..data.colour import lut
-    from .sources import engine_for_work, expand, job_images
+    from .sources import expand, job_work
 
     lut(opts.cmap)  # an unknown colour map or a missing input fails before the model loads
     sources = expand(opts.images, opts.recursive, Path(opts.out))
@@ -168,13 +168,15 @@ def predict_command(opts: PredictRunOptions) -> None:
     counts = f"{len(sources) - videos} image(s), {videos} video(s)"
     click.echo(f"predict: {counts}; loading {shown} ...", err=True)
     set_threads(opts.threads)  # with --threads: imports torch (after the first line)
-    from .session import by_cache, engine_for, load, run_predict  # torch: after the first line
+    from .session import by_cache, engine_for, export_key, load, run_predict  # imports torch
 
     loaded = load([opts.checkpoint], opts.model_file, opts.random_weights, depth=True)
-    chosen = engine_for_work(opts.engine, sources, by_cache(opts.engine, loaded))  # auto: a few
-    images = job_images(sources)  # a few: the torch engine that builds quickest
-    engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, True, images)
-    segmenter = _segmenter(opts, images) if loaded.channels == 2 and not opts.seg else None
+    key = export_key(loaded, opts.engine)  # the weights hashed once: the cache asked, then read
+    work = job_work(opts.engine, sources, by_cache(opts.engine, key))  # auto: torch for a few
+    engine = engine_for(  # a few images: the torch engine that builds quickest
+        loaded, work.engine, opts.precision, opts.device, opts.threads, True, work.images, key
+    )
+    segmenter = _segmenter(opts, work.images) if loaded.channels == 2 and not opts.seg else None
     run_predict(
         loaded,
         engine,

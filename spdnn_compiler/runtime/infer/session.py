@@ -1,5 +1,9 @@
 """The commands' shared steps: load a model for inference (trained weights required unless told
-otherwise), build its engine, and run ``spdnnc predict`` over its sources with a progress bar."""
+otherwise), build its engine, and run ``spdnnc predict`` over its sources with a progress bar.
+
+A command hashes its model's weights once (:func:`export_key`): the key answers ``auto``'s
+question (:func:`by_cache`) and is handed to the engine (:func:`engine_for`), which reads or
+keeps the export under it."""
 
 from __future__ import annotations
 
@@ -11,9 +15,9 @@ from ...errors import DataError, Location, ModelError
 from ..lock import folder_lock
 from ..model.config import Task
 from ..model.load import Loaded, load_for_inference
-from .engines import AUTO, by_work
+from .engines import AUTO, by_work, cache
 from .engines.base import Engine
-from .engines.common import exported
+from .engines.common import cache_key
 from .engines.factory import make_engine
 from .evalrecords import CheckpointInfo
 from .evaluate import Evaluation, eval_dataset, evaluate_model
@@ -58,11 +62,12 @@ def engine_for(
     threads: int | None,
     streaming: bool = False,
     images: int | None = None,
+    key: str | None = None,
 ) -> Engine:
     """The engine for a loaded model (checked against torch in fp32); ``images``: the job's
     size when known (a few images build the torch engine quicker: :mod:`.engines.torch_engine`).
-    A trained model's export is kept in the disk cache (:mod:`.engines.cache`); an untrained
-    one's weights are new in every process, so its export is not."""
+    ``key``: the model's :func:`export_key`, under which its export is read from and kept in
+    the disk cache (:mod:`.engines.cache`); None: not kept."""
     return make_engine(
         loaded.model,
         loaded.channels,
@@ -73,23 +78,24 @@ def engine_for(
         threads,
         streaming,
         images,
-        _source(loaded),
+        key,
     )
 
 
-def _source(loaded: Loaded) -> str | None:
-    """What keys a model's export in the disk cache besides its weights: its source sha256,
-    for trained weights only (random ones would fill the cache with exports never read)."""
-    return loaded.plan.source_sha256 if loaded.trained else None
+def export_key(loaded: Loaded, engine: str) -> str | None:
+    """The disk cache's key of the loaded model's export (:func:`.engines.common.cache_key`:
+    its source sha256, weights and input shape), for ``engine`` other than torch (which never
+    exports); None for torch and for untrained weights (new in every process, they would fill
+    the cache with exports never read). It hashes every weight: once per command."""
+    if engine == "torch" or not loaded.trained:
+        return None
+    return cache_key(loaded.model, loaded.channels, loaded.size, loaded.plan.source_sha256)
 
 
-def by_cache(engine: str, loaded: Loaded) -> bool:
+def by_cache(engine: str, key: str | None) -> bool:
     """Whether ``auto`` may count on a quick start of an engine needing an ONNX export: the
-    loaded model's export is in the disk cache (:mod:`.engines.cache`); a named engine: False."""
-    source = _source(loaded)
-    if engine != AUTO or source is None:
-        return False
-    return exported(loaded.model, loaded.channels, loaded.size, source)
+    export under ``key`` (:func:`export_key`) is in the disk cache; a named engine: False."""
+    return engine == AUTO and key is not None and cache.has(key)
 
 
 def run_predict(
@@ -145,14 +151,17 @@ def evaluate_checkpoint(checkpoint: str, data: str, opts: EvalOptions) -> Evalua
             name=Path(checkpoint).parent.name or "model",
         )
 
-    chosen = by_work(opts.engine, images, by_cache(opts.engine, loaded))  # auto: torch, a few
-    engine = engine_for(loaded, chosen, opts.precision, opts.device, opts.threads, images=images)
+    key = export_key(loaded, opts.engine)  # the weights hashed once: the cache asked, then read
+    chosen = by_work(opts.engine, images, by_cache(opts.engine, key))  # auto: torch, a few
+    engine = engine_for(
+        loaded, chosen, opts.precision, opts.device, opts.threads, False, images, key
+    )
     result = run(engine)
     info = result.info
     assert isinstance(info, CheckpointInfo)  # evaluate_model's
     if opts.precision == "bf16":
         same = engine.name if engine.name != "onnxruntime" else "torch"
-        fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads, images=images))
+        fp32 = run(engine_for(loaded, same, "fp32", opts.device, opts.threads, False, images, key))
         info.psnr_fp32 = fp32.metrics["psnr"]
         info.psnr_change_vs_fp32 = result.metrics["psnr"] - fp32.metrics["psnr"]  # type: ignore[operator]
     info.checkpoint = checkpoint

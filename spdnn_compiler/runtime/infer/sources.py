@@ -19,6 +19,7 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
@@ -41,10 +42,12 @@ MAX_SOURCES = 1_000_000
 __all__ = [  # SMALL_WORK is the registry's (.engines), named here beside engine_for_work
     "SMALL_WORK",
     "Source",
+    "Work",
     "check_outputs",
     "engine_for_work",
     "expand",
     "job_images",
+    "job_work",
     "predict_all",
     "predict_images",
 ]
@@ -154,11 +157,25 @@ def job_images(sources: Sequence[Source]) -> int | None:
     return None if any(s.video for s in sources) else len(sources)
 
 
+class Work(NamedTuple):
+    """A predict job's engine (:func:`engine_for_work`) and its images (:func:`job_images`)."""
+
+    engine: str
+    images: int | None
+
+
+def job_work(engine: str, sources: Sequence[Source], exported: bool = False) -> Work:
+    """The engine predict's sources run on and their images, counted once: the engine is
+    :func:`.engines.by_work` of :func:`job_images`."""
+    images = job_images(sources)
+    return Work(by_work(engine, images, exported), images)
+
+
 def engine_for_work(engine: str, sources: Sequence[Source], exported: bool = False) -> str:
-    """:func:`.engines.by_work` of predict's sources: ``auto`` is torch for at most
-    :data:`SMALL_WORK` images (:data:`CACHED_WORK` when the model's export is cached) and no
-    video; a named engine is kept."""
-    return by_work(engine, job_images(sources), exported)
+    """:func:`.engines.by_work` of predict's sources (:func:`job_work`'s engine): ``auto`` is
+    torch for at most :data:`SMALL_WORK` images (:data:`CACHED_WORK` when the model's export is
+    cached) and no video; a named engine is kept."""
+    return job_work(engine, sources, exported).engine
 
 
 Prepared = tuple[np.ndarray, Geometry, tuple[int, int], np.ndarray]

@@ -1,7 +1,8 @@
 """What every engine shares: what it is built for (:class:`Target`), the rewritten model (batch
 norm folded, concatenations split), its ONNX export (once per model and process, and kept on
-disk across processes when the model's source is known: :mod:`.cache`) and the check against
-eager torch. The refusal of a non-finite output needs no torch: it is in :mod:`.base`."""
+disk across processes under its :func:`cache_key` when one is given: :mod:`.cache`) and the
+check against eager torch. The refusal of a non-finite output needs no torch: it is in
+:mod:`.base`."""
 
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ class Target:
     threads: int | None
     streaming: bool = False
     images: int | None = None
-    source: str | None = None  # the model's source sha256, when known: keys the disk cache
+    key: str | None = None  # the export's disk-cache key (cache_key), when it is kept there
 
 
 _EXPORTED: dict[str, bytes] = {}  # ONNX bytes by model digest: export once per process
@@ -80,7 +81,9 @@ def _versions() -> str:
 
 def cache_key(model: nn.Module, channels: int, size: tuple[int, int], source: str) -> str:
     """The disk cache's key for a model's export: its source sha256 (its architecture), its
-    weights and input shape (:func:`_digest`) and :func:`_versions`."""
+    weights and input shape (:func:`_digest`) and :func:`_versions`. It hashes every weight:
+    computed once per command, it is handed on (whether the export is cached, then the export
+    read or kept: :func:`onnx_of`, :func:`forget`)."""
     parts = (source, _digest(model, channels, size), _versions())
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
@@ -95,37 +98,29 @@ def rewrite(model: nn.Module, channels: int, size: tuple[int, int]) -> nn.Module
 
 
 def onnx_of(
-    model: nn.Module, channels: int, size: tuple[int, int], source: str | None = None
+    model: nn.Module, channels: int, size: tuple[int, int], key: str | None = None
 ) -> bytes:
     """:func:`rewrite` of the model as ONNX bytes: exported once per model and process, and
-    with ``source`` (the model's source sha256) read from and kept in the disk cache."""
-    key = (
-        _digest(model, channels, size)
-        if source is None
-        else cache_key(model, channels, size, source)
-    )
-    if key not in _EXPORTED:
-        data = cache.lookup(key) if source is not None else None
+    with ``key`` (its :func:`cache_key`, not hashed again here) read from and kept in the disk
+    cache."""
+    memo = _digest(model, channels, size) if key is None else key
+    if memo not in _EXPORTED:
+        data = cache.lookup(key) if key is not None else None
         if data is None:
             data = export.onnx_bytes(rewrite(model, channels, size), channels, size)
-            if source is not None:
+            if key is not None:
                 cache.store(key, data)
         _EXPORTED.clear()  # keep one model's export only
-        _EXPORTED[key] = data
-    return _EXPORTED[key]
+        _EXPORTED[memo] = data
+    return _EXPORTED[memo]
 
 
-def exported(model: nn.Module, channels: int, size: tuple[int, int], source: str) -> bool:
-    """Whether the model's export is in the disk cache (an engine needing it starts quickly)."""
-    return cache.has(cache_key(model, channels, size, source))
-
-
-def forget(model: nn.Module, channels: int, size: tuple[int, int], source: str | None) -> None:
-    """Drop a model's export from the process and the disk cache (its engine disagreed with
-    torch: the next :func:`onnx_of` exports it afresh)."""
+def forget(key: str | None) -> None:
+    """Drop the process's export and, with ``key`` (a :func:`cache_key`), its disk cache entry
+    (its engine disagreed with torch: the next :func:`onnx_of` exports it afresh)."""
     _EXPORTED.clear()
-    if source is not None:
-        cache.drop(cache_key(model, channels, size, source))
+    if key is not None:
+        cache.drop(key)
 
 
 def max_difference(engine: Engine, model: nn.Module, channels: int, size: tuple[int, int]) -> float:

@@ -45,6 +45,6 @@ class OrtEngine(Engine):
 
 def build(model: nn.Module, target: Target) -> Engine:
     """The registry's constructor (:data:`..engines.ENGINES`)."""
-    onnx = onnx_of(model, target.channels, target.size, target.source)
+    onnx = onnx_of(model, target.channels, target.size, target.key)
     job = target.streaming or target.images is not None
     return OrtEngine(onnx, target.threads, spin=not job)

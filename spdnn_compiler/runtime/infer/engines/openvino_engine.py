@@ -126,5 +126,5 @@ def _chain(first: tuple[K, np.ndarray], rest: Iterator[tuple[K, np.ndarray]]) ->
 
 def build(model: nn.Module, target: Target) -> Engine:
     """The registry's constructor (:data:`..engines.ENGINES`)."""
-    onnx = onnx_of(model, target.channels, target.size, target.source)
+    onnx = onnx_of(model, target.channels, target.size, target.key)
     return OpenVinoEngine(onnx, target.precision, target.threads, target.streaming)
