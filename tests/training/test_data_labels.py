@@ -24,6 +24,7 @@ from spdnn_compiler.errors import OutputError
 from spdnn_compiler.runtime.data.classes import NUM_CLASSES
 from spdnn_compiler.runtime.data.dataset import DepthDataset
 from spdnn_compiler.runtime.data.fingerprint import data_fingerprint
+from spdnn_compiler.runtime.data.sources import DataSource, open_source
 from spdnn_compiler.runtime.model import checkpoint
 from spdnn_compiler.runtime.model.build import instantiate
 from spdnn_compiler.runtime.model.checkpoint import Checkpoint
@@ -32,6 +33,7 @@ from spdnn_compiler.runtime.model.load import load_for_inference
 from spdnn_compiler.runtime.model.plan import plan_from_specs
 from spdnn_compiler.runtime.study.runs import Job, StudyOptions
 from spdnn_compiler.runtime.study.segmenter import FOLDER, write_labels
+from spdnn_compiler.runtime.train import labels
 from spdnn_compiler.runtime.train.labels import check_overlay, labels_key
 
 SIZE = (32, 96)  # SEG_SPEC's input (H, W)
@@ -122,6 +124,29 @@ def test_the_labels_are_the_segmenters_and_scored(
     assert f"test  (2 images): mIoU {test['miou']:.3f}" in stdout
     assert f"pixel accuracy {test['pixel_accuracy']:.3f}" in stdout
     assert _state(train_data) == before  # nothing written into the data
+
+
+def test_label_folder_opens_the_data_once(
+    train_data: Path, segmenter: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The source label_folder opens is the one its labels are written from (write_labels
+    opened the folder again)."""
+    opened: list[object] = []
+
+    def counted(root: Path | DataSource) -> DataSource:
+        if not isinstance(root, DataSource):  # a source handed on is returned as it is
+            opened.append(root)
+        return open_source(root)
+
+    monkeypatch.setattr(labels, "open_source", counted)
+    out = tmp_path / "predicted"
+    done = labels.label_folder(train_data, str(segmenter), out, lambda line: None)
+    assert opened == [train_data]
+    assert done.written and sum(done.counts.values()) == 12 and done.size == SIZE
+    sha = hashlib.sha256(segmenter.read_bytes()).hexdigest()
+    assert done.record.key == f"{sha} {data_fingerprint(train_data)} {train_data.resolve()}"
+    assert done.record.digest == _digest(out / "semantic")
+    assert len(list((out / "semantic").glob("*.png"))) == 12
 
 
 def test_unchanged_labels_are_reused_and_another_model_rewrites_them(

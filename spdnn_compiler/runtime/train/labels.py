@@ -222,7 +222,7 @@ def _predict_into(
 
 
 def write_labels(
-    data: str | Path,
+    data: str | Path | DataSource,
     overlay: Path,
     record: Path,
     model: torch.nn.Module,
@@ -235,8 +235,9 @@ def write_labels(
     """The overlay of ``data`` with ``model``'s labels for every image (reused when ``key``, the
     segmenter's and data's identity, and the labels' digest are unchanged), its record written
     at ``record`` (never through the overlay's links); returns it and whether it was written.
-    ``desc``: its progress on stderr (:class:`..progress.Progress`); None: none."""
-    source = open_source(Path(data))
+    ``data``: a folder, or its source already opened. ``desc``: its progress on stderr
+    (:class:`..progress.Progress`); None: none."""
+    source = open_source(data if isinstance(data, DataSource) else Path(data))
     semantic = overlay / SEMANTIC
     old = read_record(record)
     if old is not None and _unchanged(old, key, semantic):
@@ -372,7 +373,7 @@ def label_folder(data: Path, model: str, overlay: Path, echo: Echo) -> Labelled:
         if read_record(record) is None:  # marks the folder as this command's from the start
             write_atomic(record, record_text(LabelsRecord(key=key, digest="", scores={})))
         done, written = write_labels(
-            data, overlay, record, loaded.model, loaded.size, key, echo, CLI_SKIPPED, "labels"
+            source, overlay, record, loaded.model, loaded.size, key, echo, CLI_SKIPPED, "labels"
         )
     counts: dict[Split, int] = {s: len(source.names(s)) for s in SPLITS}
     own = source.seg_folder is not None and (source.root / source.seg_folder).is_dir()
