@@ -5,6 +5,7 @@ finished study; the seed-level tests themselves are checked in test_seed_stats.p
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +18,11 @@ from spdnn_compiler.errors import SpecError
 from spdnn_compiler.runtime.study.ablation_runs import compute_parts
 from spdnn_compiler.runtime.study.analyse import reanalyse
 from spdnn_compiler.runtime.study.claims import best_on_validation, study_claims
-from spdnn_compiler.runtime.study.results import Method
+from spdnn_compiler.runtime.study.results import FamilyUsed, Method
 from spdnn_compiler.runtime.study.resultsfile import read_results
 from spdnn_compiler.runtime.study.stats import bootstrap_interval, paired
 from spdnn_compiler.runtime.study.studyfile import ComputeMatched, read_study
-from spdnn_compiler.runtime.study.verdicts import Family
+from spdnn_compiler.runtime.study.verdicts import EFFECT, Family
 
 
 def test_bootstrap_over_images_and_seeds() -> None:
@@ -248,6 +249,55 @@ def test_reanalyse_rewrites_a_version_2_study(tmp_path: Path) -> None:
         "merged-vs-best-part-compute",
     ]
     assert "Holm p" in (root / "tables.txt").read_text()
+
+
+def test_analyse_with_the_paper_study_file_rederives_the_committed_study(tmp_path: Path) -> None:
+    """The committed study decided again with the paper's study file (as its claims were):
+    results.json comes out as committed but for the family it now records (the file's ids in
+    their order, its effect, the file as given), tables.txt as committed."""
+    committed, root = Path("results/paper"), tmp_path / "paper"
+    root.mkdir()
+    (root / "results.json").write_bytes((committed / "results.json").read_bytes())
+    reanalyse(root, "experiments/paper.yaml")
+    declared = read_study("experiments/paper.yaml")[0].claims
+    assert declared is not None
+    after = json.loads((root / "results.json").read_text())
+    assert after.pop("family") == {
+        "ids": declared.family,
+        "effect": declared.effect,
+        "study_file": "experiments/paper.yaml",
+    }
+    before = json.loads((committed / "results.json").read_text())
+    assert after == {k: v for k, v in before.items() if k != "family"}
+    assert (root / "tables.txt").read_text() == (committed / "tables.txt").read_text()
+
+
+def test_analyse_records_its_family_and_a_plain_analyse_keeps_it(tmp_path: Path) -> None:
+    """Results that record no family and whose study file declares none: a plain analyse
+    decides within every claim and records that (ids None, the results' own study file).
+    With --study (an absolute path) the file's family of two is recorded, by the file's name;
+    a later plain analyse decides within that family again, not within every claim."""
+    root = tmp_path / "study"
+    _eight_images(root)
+    plain = reanalyse(root)
+    assert plain.family == FamilyUsed(ids=None, effect=EFFECT, study_file=None)
+    assert plain.claims and all(c.family for c in plain.claims)
+    two = tmp_path / "two.yaml"
+    text = (
+        Path("experiments/paper.yaml").read_text().replace("../specs", str(Path("specs").resolve()))
+    )
+    pair = "family: [seg-exact-post, post-vs-raw-gray]"
+    two.write_text(re.sub(r"family: \[[^\]]*\]", pair, text))
+    decided = reanalyse(root, two)
+    assert decided.family == FamilyUsed(
+        ids=["seg-exact-post", "post-vs-raw-gray"], effect=0.5, study_file="two.yaml"
+    )
+    assert read_results(root).family == decided.family
+    again = reanalyse(root)
+    assert again.family == decided.family and again.claims == decided.claims
+    held = [c.id for c in again.claims if c.family]
+    assert held == ["seg-exact-post", "post-vs-raw-gray"]
+    assert all(c.p_holm is None for c in again.claims if not c.family)
 
 
 def test_reanalyse_waits_for_no_running_study(tmp_path: Path) -> None:

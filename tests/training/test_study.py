@@ -250,6 +250,9 @@ def test_claims_are_paired_and_complete(study_out: Path) -> None:
         "warm-vs-scratch-warm2",
     }
     assert expected <= ids and len(ids) == len(results.claims)  # each claim once
+    family = results.family  # the study file declares none: every claim, and it says so
+    assert family is not None and family.ids is None and family.study_file is None
+    assert family.effect == 0.5 and all(c.family for c in results.claims)
     claim = next(c for c in results.claims if c.id == "post-vs-raw-gray")
     a, b = results.runs["exp2"], results.runs["exp4"]
     diffs = [a.seeds[s].per_image["exact"][i]["psnr"] - b.seeds[s].per_image["exact"][i]["psnr"]  # type: ignore[operator]

@@ -145,6 +145,7 @@ def test_settings_and_versions_keep_every_key_as_given() -> None:
         ("claims: {family: [a, b], effect: 0.25}\n", ("a", "b"), 0.25),
         ("claims: {family: [a], effect: -1, note: x}\n", ("a",), EFFECT),  # not positive
         ("claims: {family: [a], effect: yes}\n", ("a",), 1.0),  # YAML's true is 1, as before
+        ("claims: {family: [a], effect: .inf}\n", ("a",), EFFECT),  # no family keeps infinity
         ("claims: {family: a}\n", None, EFFECT),  # not a list: the default family
         ("claims: [a]\n", None, EFFECT),
         ("claims:\n", None, EFFECT),

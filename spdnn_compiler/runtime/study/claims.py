@@ -29,7 +29,7 @@ from .stats import (
     seed_sign_flip_p,
     t_p,
 )
-from .verdicts import METRIC, TRUTH, Family, decide, family_of, skipped
+from .verdicts import METRIC, TRUTH, Family, decide, recorded_family, skipped
 
 STEREO_MARGIN = 0.5  # dB: "comparable" means the gap is within this
 MATCH = 0.10  # "matched" in parameters and FLOPs: each within 10 %
@@ -342,8 +342,8 @@ def warm_claims(results: StudyResults) -> list[Claim]:
 
 
 def study_claims(results: StudyResults, family: Family | None = None) -> list[Claim]:
-    """Every claim, decided within the family (default: the one the results' study file
-    declares, else every claim), in the family's order."""
+    """Every claim, decided within the family (default: the one the results record, else the
+    one their study file declares, else every claim), in the family's order."""
     claims = [
         *merged_claims(results),
         *target_claims(results),
@@ -351,4 +351,4 @@ def study_claims(results: StudyResults, family: Family | None = None) -> list[Cl
         *stereo_claim(results),
         *warm_claims(results),
     ]
-    return decide(claims, family or family_of(results.study_yaml))
+    return decide(claims, family or recorded_family(results))

@@ -161,13 +161,13 @@ def commands() -> list[click.Command]:
     "--study",
     "study_file",
     type=click.Path(dir_okay=False),
-    help="Take the pre-registered family of claims from this study file (default: the one "
-    "results.json holds).",
+    help="Take the pre-registered family of claims from this study file (default: the family "
+    "results.json records, else the one of the study file it holds).",
 )
 @reports_errors
 def experiment_analyse_command(study_dir: str, study_file: str | None) -> None:
     """Decide the claims of a finished study again from its results.json (no training);
-    rewrites results.json and tables.txt."""
+    rewrites results.json (with the family the claims were decided within) and tables.txt."""
     from .analyse import reanalyse
 
     results = reanalyse(study_dir, study_file)

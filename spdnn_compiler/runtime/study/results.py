@@ -14,7 +14,7 @@ import json
 import math
 import statistics
 from enum import Enum
-from pathlib import PurePosixPath
+from pathlib import Path, PurePosixPath
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -255,6 +255,17 @@ class Claim(_Model):
     why_differs: Text = ""  # one line on why ours differs from the paper's
 
 
+class FamilyUsed(_Model):
+    """The family the claims were decided within: Holm's adjustment runs within ``ids`` (in
+    order; None: every claim the study could test, each once) and ``effect`` is the smallest
+    effect of interest in dB; ``study_file`` is the file ``analyse --study`` read it from (as
+    given, its name if absolute), None: the study file these results hold (``study_yaml``)."""
+
+    ids: list[str] | None
+    effect: Annotated[float, Field(gt=0)]
+    study_file: str | None = None
+
+
 class SegmenterInfo(_Model):
     """The segmentation model of ``seg: predicted``: its data (scenes disjoint from the depth
     data's), cost, training and scores (per-class IoU, mIoU, pixel accuracy)."""
@@ -314,6 +325,7 @@ class StudyResults(_Model):
     examples: list[Example] = Field(default_factory=list, max_length=64)
     ablation: Ablation | None = None
     claims: list[Claim] = Field(default_factory=list)
+    family: FamilyUsed | None = None  # the claims' family (None: written before it was kept)
     seconds: Seconds = 0.0
 
     @model_validator(mode="before")
@@ -355,6 +367,12 @@ class StudyResults(_Model):
     def to_json(self) -> str:
         """The file's text (sorted keys, no NaN)."""
         return json.dumps(self.model_dump(mode="json"), indent=1, sort_keys=True) + "\n"
+
+
+def stored_name(path: str) -> str:
+    """A file as results.json names it: as given when relative, else its name (no absolute
+    path is stored)."""
+    return path if not Path(path).is_absolute() else Path(path).name
 
 
 def finite(value: float | None) -> float | None:

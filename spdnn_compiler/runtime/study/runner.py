@@ -42,7 +42,7 @@ from .claims import study_claims
 from .cluster import train_on_cluster
 from .cluster_session import Cluster, session
 from .examples import examples
-from .results import VERSION, Method, SegmenterInfo, StudyResults
+from .results import VERSION, Method, SegmenterInfo, StudyResults, stored_name
 from .runs import (
     Echo,
     Job,
@@ -56,6 +56,7 @@ from .runs import (
 from .segmenter import run_segmenter
 from .studyfile import QUICK_LIMIT, Study, read_study
 from .tables import render_tables
+from .verdicts import family_record, recorded_family
 
 
 def study_runs(job: Job, specs: dict[str, str], seeds: tuple[int, ...]) -> dict[str, Method]:
@@ -105,11 +106,6 @@ def sized(study: Study, opts: StudyOptions) -> tuple[Study, StudyOptions]:
     return study.quick(), replace(opts, limit=opts.limit or QUICK_LIMIT)
 
 
-def _relative_name(path: str) -> str:
-    """The study file as given when relative, else its name (no absolute path is stored)."""
-    return path if not Path(path).is_absolute() else Path(path).name
-
-
 def run_study(path: str, data: str, out: str, opts: StudyOptions, echo: Echo) -> StudyResults:
     """The whole study: runs, baselines, stereo, ablation, examples, claims; writes results.json
     and tables.txt. One writer per study folder (:func:`..lock.folder_lock`); the study's
@@ -148,7 +144,7 @@ def _run_study(
         format="spdnnc-study",
         version=VERSION,
         study=study.name,
-        study_file=_relative_name(path),
+        study_file=stored_name(path),
         study_yaml=Path(path).read_text(encoding="utf-8"),
         settings=_settings(study, opts, seeds),
         versions=versions(),
@@ -173,8 +169,13 @@ def _run_study(
 
 def _finish(results: StudyResults, root: Path, start: float, echo: Echo) -> StudyResults:
     """The results with their claims and wall time, written as results.json and tables.txt."""
+    family = recorded_family(results)  # the study file's: kept with the claims it decides
     results = results.model_copy(
-        update={"claims": study_claims(results), "seconds": time.perf_counter() - start}
+        update={
+            "claims": study_claims(results, family),
+            "family": family_record(family),
+            "seconds": time.perf_counter() - start,
+        }
     )
     write_atomic(root / "results.json", results.to_json())
     tables = render_tables(results)

@@ -3,6 +3,7 @@ then the rule of :func:`.stats.verdict` (docs/study.md)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -10,7 +11,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from . import paper_numbers
-from .results import Claim
+from .results import Claim, FamilyUsed, StudyResults
 from .stats import holm, verdict
 
 METRIC, TRUTH = "psnr", "exact"
@@ -53,8 +54,24 @@ def family_of(study_yaml: str) -> Family:
     if declared is None:
         return Family()
     effect = declared.effect
-    effect = float(effect) if isinstance(effect, int | float) and effect > 0 else EFFECT
-    return Family(tuple(str(c) for c in declared.family), effect)
+    if not (isinstance(effect, int | float) and 0 < effect < math.inf):
+        effect = EFFECT  # not a positive number: the default
+    return Family(tuple(str(c) for c in declared.family), float(effect))
+
+
+def recorded_family(results: StudyResults) -> Family:
+    """The family the results were decided within (:attr:`.StudyResults.family`), else, for
+    results written before it was kept, the one their study file declares."""
+    if results.family is None:
+        return family_of(results.study_yaml)
+    ids = results.family.ids
+    return Family(tuple(ids) if ids is not None else None, results.family.effect)
+
+
+def family_record(family: Family, study_file: str | None = None) -> FamilyUsed:
+    """``family`` as results.json keeps it, read from ``study_file`` (None: the results' own)."""
+    ids = list(family.ids) if family.ids is not None else None
+    return FamilyUsed(ids=ids, effect=family.effect, study_file=study_file)
 
 
 def skipped(cid: str, title: str, paper: str, reason: str) -> Claim:
