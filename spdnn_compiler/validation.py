@@ -5,12 +5,19 @@ key usually explains it), locates it, says it in the caller's words and, for an 
 suggests the closest allowed one (``unknown option 'activaton'`` with the hint ``did you mean
 'activation'? allowed: ...``). The model that owns a key is found by walking the root model's
 field annotations along the error's path, so a caller needs no table of its nested models.
+
+:func:`problem` words the first problem of a document that has no lines to point at (a JSON
+record, a checkpoint's config, a command's values) by the same rule: ``'data.train' is
+invalid: Input should be a valid list``, or, for a command-line option, ``Invalid value for
+'--lr': Input should be greater than 0``. pydantic's message is said the same way in both
+(:func:`error_text`): its ``Value error, `` prefix dropped, clipped.
 """
 
 from __future__ import annotations
 
 import difflib
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
@@ -19,6 +26,43 @@ from pydantic_core import ErrorDetails
 from .errors import Location, SpdnnError, SpecError, clip
 
 Loc = tuple[str | int, ...]
+TEXT_LIMIT, PATH_LIMIT = 300, 80  # characters of pydantic's message, of a field's path
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validation error's first problem (:func:`problem`): its data path, that path as a
+    message names it and pydantic's message (:func:`error_text`)."""
+
+    loc: Loc
+    path: str  # dotted and clipped ('config.lr'); '' for the document itself
+    text: str
+
+    def __str__(self) -> str:
+        """``'data.train' is invalid: Input should be a valid list`` (``'the file'`` when the
+        document itself is wrong)."""
+        return f"'{self.path or 'the file'}' is invalid: {self.text}"
+
+    def option(self, flag: str) -> str:
+        """The problem as a command-line option's (click's words for its own refusals):
+        ``Invalid value for '--lr': Input should be greater than 0``."""
+        return f"Invalid value for '{clip(flag, PATH_LIMIT)}': {self.text}"
+
+
+def problem(exc: ValidationError, under: str = "") -> Problem:
+    """The first problem of ``exc`` (pydantic's order, a missing key after every other one: a
+    misspelt key usually explains it); ``under`` is the validated value's own path in its
+    document (``config``: ``'config.lr' is invalid``)."""
+    first = min(exc.errors(), key=lambda e: e["type"] == "missing")
+    loc = tuple(first["loc"])
+    path = ".".join(str(part) for part in ((under,) if under else ()) + loc)
+    return Problem(loc, clip(path, PATH_LIMIT), error_text(first))
+
+
+def error_text(error: ErrorDetails) -> str:
+    """pydantic's message of one error as ours say it: without its ``Value error, `` prefix,
+    clipped to :data:`TEXT_LIMIT` characters, control characters escaped."""
+    return clip(str(error["msg"]).removeprefix("Value error, "), TEXT_LIMIT)
 
 
 def validation_error(
@@ -56,7 +100,7 @@ def validation_error(
     if kind == "missing":
         text = f"missing required key '{clip(str(loc[-1]))}'"
     else:
-        text = (plain or {}).get(kind, str(first["msg"]).removeprefix("Value error, "))[:300]
+        text = (plain or {}).get(kind) or error_text(first)
     return error(prefix + text, locate(loc), hint=hint(loc, kind, text) if hint else None)
 
 

@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import pickle
 from pathlib import Path
+from typing import Annotated
 
 import pytest
 from click.testing import CliRunner
 from helpers import check_golden
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import DataError, Location, SpdnnError, SpecError, clip
 from spdnn_compiler.spec import InputRef, InputShape, LayerOrigin, LayerSpec, NetworkSpec, Options
-from spdnn_compiler.validation import model_at, validation_error
+from spdnn_compiler.validation import TEXT_LIMIT, Problem, model_at, problem, validation_error
 
 OK = "defaults: {filters: 8}\nlayers:\n  - 3C\n"
 
@@ -352,3 +353,39 @@ def test_model_at_walks_the_spec_models() -> None:
     assert model_at(NetworkSpec, ("input",)) is InputShape
     assert model_at(NetworkSpec, ("defaults",)) is Options
     assert model_at(NetworkSpec, ("name",)) is None
+
+
+def _refused(value: int) -> int:
+    raise ValueError("not wanted \x1b " + "x" * 400)
+
+
+class _Checked(BaseModel):
+    value: Annotated[int, AfterValidator(_refused)]
+
+
+def _problem(data: object, under: str = "", model: type[BaseModel] = _Outer) -> Problem:
+    with pytest.raises(ValidationError) as info:
+        model.model_validate(data)
+    return problem(info.value, under)
+
+
+def test_a_problem_is_its_field_path_and_pydantics_words() -> None:
+    """problem(): the first problem's dotted path (under the value's own path in its file), a
+    missing key after any other problem, 'the file' for the document itself, pydantic's message
+    without 'Value error, ', clipped and escaped; as an option, in click's words."""
+    wrong = _problem({"name": "a", "runs": [{}, {"epochs": "many"}]})
+    assert wrong.loc == ("runs", 1, "epochs")
+    assert str(wrong) == (
+        "'runs.1.epochs' is invalid: "
+        "Input should be a valid integer, unable to parse string as an integer"
+    )
+    assert wrong.option("--runs") == f"Invalid value for '--runs': {wrong.text}"
+    misspelt = _problem({"train": {"lrr": 1}}, "config")  # and 'name' missing: said after
+    assert str(misspelt) == "'config.train.lrr' is invalid: Extra inputs are not permitted"
+    assert str(_problem({})) == "'name' is invalid: Field required"
+    assert str(_problem([1])).startswith("'the file' is invalid: Input should be a valid dict")
+    long = _problem({"name": "a", "by_name": {"k" * 100: {"lr": "x"}}})
+    assert long.path == f"by_name.{'k' * 71}…" and len(long.path) == 80
+    refused = _problem({"value": 1}, model=_Checked).text
+    assert refused.startswith("not wanted \\x1b xxx") and refused.endswith("…")
+    assert len(refused) == TEXT_LIMIT + len("\\x1b") - 1  # clipped, then the escape written

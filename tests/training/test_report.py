@@ -427,15 +427,18 @@ def test_the_summary_is_derived_never_read(study: Path) -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda r: r.update(baselines=7), "results.json: baselines: Input should be"),
+        (lambda r: r.update(baselines=7), "results.json: 'baselines' is invalid: Input should be"),
         (
             lambda r: r["runs"]["exp1"]["seeds"]["0"]["training"].update(history="x"),
             "runs.exp1.seeds.0.training.history",
         ),
-        (lambda r: r["examples"][0].update(truth="/etc/passwd"), "examples.0.truth: "),
+        (lambda r: r["examples"][0].update(truth="/etc/passwd"), "'examples.0.truth' is invalid: "),
         (lambda r: r["examples"][0].update(truth="../../x.png"), "must be a path relative"),
         (lambda r: r["model"].update(parameters=10**60), "model.parameters"),
-        (lambda r: r.update(best="exp9"), "best: 'exp9' is not one of the runs"),
+        (
+            lambda r: r.update(best="exp9"),
+            "'the file' is invalid: best: 'exp9' is not one of the runs",
+        ),
         (
             lambda r: r["runs"]["exp1"]["seeds"]["0"]["eval"]["exact"].update(psnrr=1.0),
             "unknown metric 'psnrr'",

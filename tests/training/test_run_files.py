@@ -116,6 +116,24 @@ def test_epoch_rows_are_checked_field_by_field(rows: list[object], words: str) -
     assert [row.model_dump() for row in back] == good and back[0].val_loss == 1.0
 
 
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"lr": -1.0}, "'config.lr' is invalid: Input should be greater than 0"),
+        ({"lr": 0.1, "bogus": 1}, "'config.bogus' is invalid: Extra inputs are not permitted"),
+    ],
+)
+def test_a_bad_config_is_named_by_its_field(change: dict[str, object], message: str) -> None:
+    """The checkpoint's config is validated as TrainConfig; its first problem is named by its
+    path in the checkpoint, in pydantic's words, at the checkpoint's file."""
+    payload = _ckpt().to_payload()
+    payload["config"] = {**payload["config"], **change}
+    with pytest.raises(ModelError) as info:
+        Checkpoint.from_payload(payload, "c.pt")
+    assert info.value.message == f"the checkpoint's {message}"
+    assert info.value.location is not None and info.value.location.file == "c.pt"
+
+
 @pytest.mark.parametrize("kind", ["fifo", "folder", "zero", "loop"])
 def test_a_run_file_that_is_no_regular_file_is_refused_before_training(
     tmp_path: Path, kind: str

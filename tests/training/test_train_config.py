@@ -67,7 +67,9 @@ def test_a_file_too_large_or_not_a_file_is_refused(tmp_path: Path) -> None:
 
 def test_a_bad_command_line_value_over_a_good_file_names_the_option(tmp_path: Path) -> None:
     file = _write(tmp_path / "run.yaml", "data: d\nout: o\nmodel: m.yaml\n")
-    with pytest.raises(SpecError, match="command line: --lr: Input should be greater than 0"):
+    with pytest.raises(
+        SpecError, match="command line: Invalid value for '--lr': Input should be greater than 0"
+    ):
         config_with(file, {"lr": -1.0})
 
 

@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, Valida
 
 from ...errors import DataError, Location
 from ...fileio import parse_json, read_bounded
+from ...validation import problem
 
 MANIFEST = "manifest.json"
 TARGET_SETTINGS = "targets.json"  # the matcher settings ``data targets`` used
@@ -160,11 +161,7 @@ def read_manifest(root: Path) -> Manifest:
     try:
         manifest = Manifest.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        name = ".".join(str(p) for p in first["loc"])[:80] or "the file"
-        raise DataError(
-            f"malformed manifest ('{name}' is invalid: {first['msg']})", Location(str(path))
-        ) from None
+        raise DataError(f"malformed manifest ({problem(exc)})", Location(str(path))) from None
     names = [name for part in manifest.split.values() for name in part]
     bad = next((n for n in names if not _SYNTH_NAME.fullmatch(n)), None)
     if bad is not None:

@@ -20,6 +20,7 @@ from pydantic import BaseModel, GetCoreSchemaHandler, ValidationError
 from pydantic.fields import FieldInfo
 from pydantic_core import core_schema
 
+from ...validation import problem
 from ..options import FiniteFloatRange, field_bounds, plain_type
 
 M = TypeVar("M", bound=BaseModel)
@@ -158,15 +159,14 @@ def validated(model: type[M], values: dict[str, Any]) -> M:
     try:
         return model.model_validate(values)
     except ValidationError as exc:
-        error = exc.errors()[0]
-        name = str(error["loc"][0]) if error["loc"] else ""
-        info = model.model_fields.get(name)
-        flag = _flag(name, info)
-        raise click.UsageError(f"Invalid value for {flag}: {error['msg']}") from None
+        first = problem(exc)
+        name = str(first.loc[0]) if first.loc else ""
+        raise click.UsageError(first.option(_flag(name, model.model_fields.get(name)))) from None
 
 
 def _flag(name: str, info: FieldInfo | None) -> str:
+    """The option (or argument) a field is given by on the command line."""
     cli = (_found(info, Cli) if info is not None else None) or Cli()
     if cli.argument:
-        return f"'{name.upper()}'"
-    return "'" + (cli.flags[-1] if cli.flags else "--" + name.replace("_", "-")) + "'"
+        return name.upper()
+    return cli.flags[-1] if cli.flags else "--" + name.replace("_", "-")

@@ -28,6 +28,7 @@ from pydantic import ValidationError
 
 from ...errors import Location, ModelError, OutputError
 from ...fileio import output_target
+from ...validation import problem
 from .config import Loss, Recipe, TrainConfig
 from .fields import PayloadFields
 from .records import EpochRow
@@ -222,11 +223,7 @@ def _config(raw: object, version: object, where: str) -> TrainConfig:
     try:
         return TrainConfig.model_validate(values)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        name = ".".join(str(p) for p in first["loc"])
-        raise ModelError(
-            f"the checkpoint's 'config.{name}' is invalid: {first['msg']}", Location(where)
-        ) from None
+        raise ModelError(f"the checkpoint's {problem(exc, 'config')}", Location(where)) from None
 
 
 def save(path: Path, ckpt: Checkpoint | dict[str, Any]) -> None:

@@ -20,6 +20,7 @@ from pydantic import (
 
 from ...errors import Location, ModelError
 from ...fileio import parse_json, read_bounded, write_atomic
+from ...validation import problem
 from .config import Precision, TrainConfig
 
 Count = Annotated[int, Field(ge=0, le=10**12)]
@@ -134,10 +135,9 @@ def validate_record(model: type[T], data: object, path: Path, what: str) -> T:
 
 
 def invalid(exc: ValidationError, what: str, path: Path) -> ModelError:
-    """A record's first validation error, located: ``what: 'data.train' is invalid: ...``."""
-    first = exc.errors()[0]
-    name = ".".join(str(p) for p in first["loc"]) or "the file"
-    return ModelError(f"{what}: '{name[:80]}' is invalid: {first['msg']}", Location(str(path)))
+    """A record's first validation error (:func:`...validation.problem`), located at its file:
+    ``what: 'data.train' is invalid: ...``."""
+    return ModelError(f"{what}: {problem(exc)}", Location(str(path)))
 
 
 def read_json_record(model: type[T], path: Path, what: str, limit: int) -> T:

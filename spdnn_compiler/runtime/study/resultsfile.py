@@ -11,12 +11,9 @@ from typing import Any
 from pydantic import ValidationError
 
 from ...errors import DataError, Location
+from ...validation import problem
 from .numbers import number_problem
 from .results import FORMAT, MAX_RESULTS_BYTES, READABLE, RESULTS, VERSION, StudyResults
-
-
-def _field(loc: tuple[Any, ...]) -> str:
-    return ".".join(str(p) for p in loc) or "(top level)"
 
 
 def read_results(study_dir: str | Path) -> StudyResults:
@@ -66,16 +63,12 @@ def validate_results(data: Any, where: Location, hint: str) -> StudyResults:
             where,
             hint="rerun the study with this spdnnc (finished runs are reused where unchanged)",
         )
-    problem = number_problem(data)
-    if problem is not None:
-        raise DataError(f"results.json: {problem}"[:300], where, hint=hint)
+    bad_number = number_problem(data)
+    if bad_number is not None:
+        raise DataError(f"results.json: {bad_number}"[:300], where, hint=hint)
     try:
         return StudyResults.model_validate(data)
     except ValidationError as exc:
-        error = exc.errors()[0]
-        message = str(error["msg"]).removeprefix("Value error, ")[:200]
-        raise DataError(
-            f"results.json: {_field(tuple(error['loc']))}: {message}", where, hint=hint
-        ) from None
+        raise DataError(f"results.json: {problem(exc)}", where, hint=hint) from None
     except RecursionError:
         raise DataError("the file nests too deeply to be the results of a study", where) from None

@@ -22,7 +22,7 @@ from pydantic import ValidationError
 from ...errors import Location, ModelError, SpecError
 from ...fileio import read_bounded
 from ...source import Source, parse_yaml
-from ...validation import validation_error
+from ...validation import problem, validation_error
 from ..model.config import TrainConfig
 from ..options import parse_seeds
 
@@ -81,12 +81,11 @@ def run_with(path: str | Path, given: dict[str, Any]) -> FileRun:
     try:
         return FileRun(TrainConfig.model_validate(merged), seeds)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        top = first["loc"][0] if first["loc"] else None
+        first = problem(exc)
+        top = first.loc[0] if first.loc else None
         if top in given:
-            raise SpecError(
-                f"--{str(top).replace('_', '-')}: {first['msg']}"[:300], Location("command line")
-            ) from None
+            flag = "--" + str(top).replace("_", "-")
+            raise SpecError(first.option(flag), Location("command line")) from None
         error = validation_error(exc, TrainConfig, source.locate, hint=lambda *_: HINT)
         raise error from None
 
