@@ -161,6 +161,11 @@ def _before(r: ShippedRecord) -> list[str]:
     lines = [
         f"### Against the model it replaced (commit {old.commit[:10]}, {old.epochs} "
         f"epochs, loss {old.loss})",
+        *(
+            [f"Both on this model's test split ({old.data}), the old one evaluated again.", ""]
+            if old.data
+            else []
+        ),
         "| | " + " | ".join(LABEL[k] for k in keys) + " | photometric: worst change (dB) |",
         "|---" * (len(keys) + 2) + "|",
     ]
@@ -200,7 +205,7 @@ def _head(r: ShippedRecord) -> list[str]:
 
 def _labels_line(labels: str | None) -> str:
     """What a gray+seg model's second channel held in training and test."""
-    if labels == "segmenter":
+    if labels == "predicted":
         return (
             " The second input channel, in training and test alike, is the class-id map "
             "the shipped segmenter predicts (`spdnnc data labels`): what `spdnnc predict` "

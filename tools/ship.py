@@ -29,7 +29,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import model_card
 import numpy as np
@@ -46,6 +46,7 @@ from ship_provenance import (
 )
 
 from spdnn_compiler.runtime.data.camera import MAX_DEPTH
+from spdnn_compiler.runtime.data.choices import Labels
 from spdnn_compiler.runtime.data.colour import colour_depth
 from spdnn_compiler.runtime.data.inputs import Inputs, model_input
 from spdnn_compiler.runtime.data.io import encode_png
@@ -183,10 +184,10 @@ def shortcut_data(loaded: Loaded, data: str) -> tuple[dict[str, float], dict[str
     return psnr, photos
 
 
-def labels_kind(data: str) -> Literal["renderer", "segmenter"]:
-    """Whose class ids a gray+seg model reads from ``data``: a labels overlay's segmenter's, or
-    the renderer's."""
-    return "renderer" if overlay_source(Path(data)) is None else "segmenter"
+def labels_kind(data: str) -> Labels:
+    """Whose class ids a gray+seg model reads from ``data``: a labels overlay's segmenter's
+    (predicted), or the renderer's (exact)."""
+    return "exact" if overlay_source(Path(data)) is None else "predicted"
 
 
 def data_summary(data: str, size: Any, inputs: Inputs) -> ShippedData:
@@ -250,6 +251,19 @@ def record(
     )
 
 
+def previous_on(old: ShippedRecord, model: Loaded | None, data: str) -> Previous:
+    """The replaced model's headline figures; measured again on ``data``'s test split (exact
+    truth, photometric invariance) when its record's are on another data folder."""
+    previous = old.replaced()
+    if model is None or old.data.folder == data:
+        return previous
+    test = evaluate_model(model.model, data, inputs=model.inputs.value, size=model.size)
+    photometric, _ = shortcut_data(model, data)
+    return previous.model_copy(
+        update={"test": test.metrics, "photometric": photometric, "data": data}
+    )
+
+
 def _segmenter(ckpt: Checkpoint | None) -> bool:
     """Whether a checkpoint is a segmentation run's."""
     return ckpt is not None and ckpt.config.task is Task.SEGMENTATION
@@ -284,6 +298,8 @@ def main(argv: list[str] | None = None) -> None:
     record_path = target.with_suffix(".json")
     old = read_record(record_path) if record_path.is_file() else None  # the model it replaces
     began = origin(RunRecord.read(args.run).config)  # before the new model is written
+    replaced = old if isinstance(old, ShippedRecord) else None
+    old_model = load_for_inference([str(target)]) if replaced is not None else None
     target.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
@@ -293,7 +309,7 @@ def main(argv: list[str] | None = None) -> None:
         body = ship_segmenter_run(args.name, args.run, args.data, loaded, old)
         ship_segmenter.example(loaded, args.data, picture)
     else:
-        previous = old.replaced() if isinstance(old, ShippedRecord) else None
+        previous = None if replaced is None else previous_on(replaced, old_model, args.data)
         body = record(args.name, args.run, args.data, loaded, ckpt, previous, began)
         example(loaded, args.data, picture)
     record_path.write_text(body.text())

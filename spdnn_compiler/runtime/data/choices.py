@@ -7,4 +7,6 @@ from typing import Literal
 
 Split = Literal["train", "val", "test"]  # a data folder's splits
 SPLITS: tuple[Split, ...] = ("train", "val", "test")
+# The class-id maps a gray+seg model is fed: the renderer's, or a segmenter's predicted ones.
+Labels = Literal["exact", "predicted"]
 RANGES = ("fixed", "auto")  # a depth colour map's range: 0-80 m, or each image's own

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..data.choices import Labels
 from ..data.inputs import Inputs
 from .config import Precision, ResolvedConfig, Target
 from .records import EpochRow, read_json, read_json_record, validate_record
@@ -42,9 +43,9 @@ class ShippedData(Record):
     test: Count
     depth_brightness_pearson: float
     depth_brightness_partial_given_row: float
-    # A gray+seg model's second channel: the renderer's class ids, or a segmenter's (the data
-    # folder is a `spdnnc data labels` overlay); an older record has no key.
-    labels: Literal["renderer", "segmenter"] | None = None
+    # A gray+seg model's second channel: the renderer's class ids (exact), or a segmenter's
+    # (predicted: the folder is a `spdnnc data labels` overlay); an older record has no key.
+    labels: Labels | None = None
 
 
 class PhotoShortcut(Record):
@@ -84,6 +85,9 @@ class Previous(Record):
     test: Metrics
     photometric: dict[str, float]
     photos: dict[str, PhotoShortcut]
+    # The data folder ``test`` and ``photometric`` were measured on, when the new model's
+    # differs from the old one's: the old model evaluated again on the new test split.
+    data: str | None = None
 
 
 class ModelRecord(Record):
