@@ -26,7 +26,7 @@ from pydantic import (
     model_validator,
 )
 
-from ..data.choices import Split
+from ..data.choices import Labels, Split
 from ..infer.evaluate import TRUTHS
 from ..infer.metrics import METRIC_KEYS
 from ..model.config import RECIPES, Recipe
@@ -125,7 +125,7 @@ class Method(_Model):
     label: Annotated[str, Field(max_length=200)]
     kind: Literal["scratch", "warm", "part", "compute", "wide", "voting", "prior", "stereo"]
     input: Literal["gray", "gray+seg"] | None = None
-    seg: Literal["exact", "predicted"] | None = None  # gray+seg: the labels it was fed
+    seg: Labels | None = None  # gray+seg: the labels it was fed
     target: Literal["post", "raw", "exact", "lidar"] | None = None
     parameters: Count | None = None
     flops: Count | None = None  # per sample, forward
@@ -315,7 +315,7 @@ class StudyResults(_Model):
     versions: Versions
     data: DataInfo
     model: ModelInfo
-    seg: Literal["exact", "predicted"] = "exact"
+    seg: Labels = "exact"
     segmenter: SegmenterInfo | None = None  # seg: predicted
     runs: dict[str, Method] = Field(min_length=1)
     run_order: list[Annotated[str, Field(max_length=200)]] = Field([], max_length=32)  # as studied

@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from ...errors import Location, SpecError, clip
 from ...source import Source, parse_yaml
+from ..data.choices import Labels
 from ..data.inputs import Inputs
 from ..model.config import Schedule, Target, TrainSettings
 
@@ -49,7 +50,7 @@ class RunSpec(_Strict):
     input: Annotated[Inputs, Field(strict=False)] = Inputs.GRAY
     target: Annotated[Target, Field(strict=False)] = Target.POST
     kind: Literal["scratch", "warm"] = "scratch"  # warm: from the specs trained alone first
-    seg: Literal["exact", "predicted"] | None = None  # gray+seg: the labels (default: the study's)
+    seg: Labels | None = None  # gray+seg: the labels (default: the study's)
 
     @property
     def title(self) -> str:
@@ -139,7 +140,7 @@ class Study(_Strict):
     seeds: Seeds = Field([0], min_length=1, max_length=16)
     ablation: Ablation | None = None
     examples: int = Field(3, ge=0, le=16)
-    seg: Literal["exact", "predicted"] = "exact"  # the labels gray+seg runs see
+    seg: Labels = "exact"  # the labels gray+seg runs see
     segmenter: Segmenter | None = None
     claims: Claims | None = None  # the pre-registered family (default: every claim, once)
     cluster: ClusterAddress | None = None  # a Dask scheduler for the trainings (cluster.py)
@@ -167,7 +168,7 @@ class Study(_Strict):
             raise ValueError("seeds must be distinct")
         return self
 
-    def seg_of(self, run: RunSpec) -> Literal["exact", "predicted"]:
+    def seg_of(self, run: RunSpec) -> Labels:
         """The labels a gray+seg run is fed: its own ``seg:``, else the study's."""
         return run.seg or self.seg
 
