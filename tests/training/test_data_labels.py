@@ -20,7 +20,8 @@ import pytest
 import torch
 from conftest import TINY_SPEC, cli
 
-from spdnn_compiler.errors import OutputError
+from spdnn_compiler.errors import DataError, OutputError
+from spdnn_compiler.runtime.data import fingerprint
 from spdnn_compiler.runtime.data.classes import NUM_CLASSES
 from spdnn_compiler.runtime.data.dataset import DepthDataset
 from spdnn_compiler.runtime.data.fingerprint import data_fingerprint
@@ -129,8 +130,8 @@ def test_the_labels_are_the_segmenters_and_scored(
 def test_label_folder_opens_the_data_once(
     train_data: Path, segmenter: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The source label_folder opens is the one its labels are written from (write_labels
-    opened the folder again)."""
+    """The source label_folder opens is the one its labels are written from and fingerprinted
+    (write_labels, then data_fingerprint, opened the folder again)."""
     opened: list[object] = []
 
     def counted(root: Path | DataSource) -> DataSource:
@@ -139,6 +140,7 @@ def test_label_folder_opens_the_data_once(
         return open_source(root)
 
     monkeypatch.setattr(labels, "open_source", counted)
+    monkeypatch.setattr(fingerprint, "open_source", counted)
     out = tmp_path / "predicted"
     done = labels.label_folder(train_data, str(segmenter), out, lambda line: None)
     assert opened == [train_data]
@@ -147,6 +149,25 @@ def test_label_folder_opens_the_data_once(
     assert done.record.key == f"{sha} {data_fingerprint(train_data)} {train_data.resolve()}"
     assert done.record.digest == _digest(out / "semantic")
     assert len(list((out / "semantic").glob("*.png"))) == 12
+
+
+def test_the_fingerprint_of_an_opened_source_is_the_folders(
+    train_data: Path, tmp_path: Path
+) -> None:
+    """data_fingerprint of a folder (str or Path) and of its source already opened are one
+    value; a source is not opened again (its folder's manifest broken, it is still
+    fingerprinted, while the folder no longer opens)."""
+    value = data_fingerprint(train_data)
+    assert data_fingerprint(str(train_data)) == value
+    assert data_fingerprint(open_source(train_data)) == value
+    copy = tmp_path / "copy"
+    shutil.copytree(train_data, copy)  # the same names, sizes and mtimes: the same data
+    source = open_source(copy)
+    assert data_fingerprint(source) == data_fingerprint(copy) == value
+    (copy / "manifest.json").write_text("{")  # the folder no longer opens
+    assert data_fingerprint(source) == value
+    with pytest.raises(DataError, match="malformed manifest"):
+        data_fingerprint(copy)
 
 
 def test_unchanged_labels_are_reused_and_another_model_rewrites_them(

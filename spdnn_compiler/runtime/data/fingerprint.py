@@ -19,15 +19,16 @@ from pydantic import BaseModel, ConfigDict, StrictStr, ValidationError
 
 from ...errors import DataError, Location, SpdnnError, clip
 from ...fileio import parse_json, read_bounded, resolved, write_atomic
-from .sources import open_source
+from .sources import DataSource, open_source
 
 RECORD = "data.json"
 MAX_RECORD_BYTES = 1 << 16
 
 
-def data_fingerprint(data: str | Path) -> str:
-    """sha256 of the data folder's split and of every sample file's size and mtime."""
-    source = open_source(Path(data))
+def data_fingerprint(data: str | Path | DataSource) -> str:
+    """sha256 of the data folder's split and of every sample file's size and mtime. ``data``:
+    a folder, or its source already opened (not opened again; the same value)."""
+    source = open_source(data if isinstance(data, DataSource) else Path(data))
     digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
     for name in sorted(source.samples):
         paths = [source.samples[name].left, source.samples[name].right]

@@ -367,7 +367,7 @@ def label_folder(data: Path, model: str, overlay: Path, echo: Echo) -> Labelled:
     check_overlay(overlay, data)
     loaded, path = load_segmenter(model)
     # the data's resolved folder too: the overlay's links point there (moved data: relinked)
-    key = f"{labels_key(path, data_fingerprint(data))} {resolved(source.root)}"
+    key = f"{labels_key(path, data_fingerprint(source))} {resolved(source.root)}"
     record = overlay / RECORD
     with folder_lock(overlay, "labels folder"):
         if read_record(record) is None:  # marks the folder as this command's from the start
