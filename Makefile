@@ -81,6 +81,7 @@ paper-data: install
 
 WEIGHTS_DATA := build/wdata2
 WSEG_DATA := build/wseg4
+WEIGHTS_V4 := build/wdata4
 WFT := --loss mse+rel+ssim --lr 0.001
 
 # The shipped models in weights/ (resumable: run it again to continue): 4400 synthetic scenes;
@@ -88,7 +89,9 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # fine-tunes it with the default loss (10 / 8 epochs, ~1 h each on 2 AVX2 cores in fp32), the gray
 # model a third stage at the default lr (10 epochs, ~40 min), a fourth under the plateau
 # schedule until converged (14 epochs, ~50 min) and a fifth, as the fourth, with the log-ratio
-# loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card.
+# loss (12 epochs, ~45 min), then tools/ship.py writes each model's checkpoint, record and card;
+# paper-gray is then fine-tuned on 3000 scenes of the version-4 world with exact depth targets
+# until converged (16 epochs; 148 min beside the study, about 1 h estimated quiet), shipped in its place.
 # Last the segmenter paper-segmenter (what `spdnnc predict paper-gray-seg` runs on a photo given
 # no --seg): specs/seg/segmenter.yaml trained on its own 1500 scenes (synth version 4, seed
 # 300000) for up to 15 epochs (~35 min on 2 AVX2 cores), shipped with its test mIoU beside two
@@ -106,6 +109,11 @@ weights: install
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-ft4 gray $(WEIGHTS_DATA) 30 --loss mse+log+ssim \
 	  --schedule plateau --lr 0.0005 --patience 3 --init build/weights/paper-gray-ft3/best.pt
 	$(PY) tools/ship.py paper-gray --run build/weights/paper-gray-ft4 --data $(WEIGHTS_DATA)
+	$(BIN)/spdnnc data synth --out $(WEIGHTS_V4) --count 3000 --seed 200000 --synth-version 4
+	$(BIN)/spdnnc data targets $(WEIGHTS_V4)
+	BIN=$(BIN) tools/train_shipped.sh paper-gray-v4 gray $(WEIGHTS_V4) 30 --target exact \
+	  --loss mse+log+ssim --schedule plateau --lr 0.0005 --patience 3 --init paper-gray
+	$(PY) tools/ship.py paper-gray --run build/weights/paper-gray-v4 --data $(WEIGHTS_V4)
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg gray+seg $(WEIGHTS_DATA) 10 --loss mse
 	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg-ft gray+seg $(WEIGHTS_DATA) 8 $(WFT) \
 	  --init build/weights/paper-gray-seg/best.pt

@@ -124,12 +124,16 @@ def _fine_tuned(r: ShippedRecord) -> list[str]:
     init = r.init
     if init is None:
         return []
-    folder = str(Path(init.start).parent)
+    made = (
+        f"the `spdnnc train --out {Path(init.start).parent}` below"
+        if "/" in init.start or init.start.endswith(".pt")
+        else "the commands below but the last training"  # a shipped model's name
+    )
     return [
         "",
         f"Fine-tuned: the run started from `{init.start}` (its best epoch, {init.epochs}, "
-        f"loss {init.loss}; made by the `spdnnc train --out {folder}` below); the epochs and "
-        "minutes above are the fine-tuning run's alone.",
+        f"loss {init.loss}; made by {made}); the epochs and minutes above are the fine-tuning "
+        "run's alone.",
     ]
 
 

@@ -197,18 +197,24 @@ def weights() -> str:
 
 
 def depth_table(records: list[ShippedRecord]) -> str:
-    rows = {f"**{r.name}** ({r.input} → {r.target})": r.model_test for r in records}
-    baselines = records[0].baselines
-    lines = [
-        "| on the test split | PSNR (dB) | SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, m in {**rows, **baselines}.items():
-        lines.append(
-            f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
-            f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |"
-        )
-    return "\n".join(lines) + "\n"
+    """The shipped depth models on their test splits, one table per data folder, each beside
+    the baselines of that folder's test split."""
+    tables = []
+    for folder in sorted({r.data.folder for r in records}):
+        group = [r for r in records if r.data.folder == folder]
+        rows = {f"**{r.name}** ({r.input} → {r.target})": r.model_test for r in group}
+        lines = [
+            f"| on the test split of `{folder}` ({group[0].data.test} scenes) | PSNR (dB) | "
+            "SSIM | δ<1.25 | Abs Rel | RMSE (m) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, m in {**rows, **group[0].baselines}.items():
+            lines.append(
+                f"| {name} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['a1']:.3f} | "
+                f"{m['abs_rel']:.3f} | {m['rmse_m']:.2f} |"
+            )
+        tables.append("\n".join(lines) + "\n")
+    return "\n".join(tables)
 
 
 def segmenter_table(record: SegmenterRecord) -> str:

@@ -65,7 +65,11 @@ def test_the_listing_shows_a_valid_record_and_names_one_that_is_not_json(tmp_pat
     (tmp_path / "good.json").write_text((ROOT / "weights" / "paper-gray.json").read_text())
     listing = CliRunner().invoke(main, ["weights"], env={"SPDNNC_WEIGHTS": str(tmp_path)})
     assert listing.exit_code == 0, listing.output
-    assert "good: gray -> post, 12 epochs; test PSNR 22.60 dB" in listing.output
+    shipped = ShippedRecord.read(ROOT / "weights" / "paper-gray.json")
+    psnr = shipped.model_test["psnr"]
+    assert psnr is not None
+    head = f"good: {shipped.input} -> {shipped.target}, {shipped.epochs} epochs; test PSNR"
+    assert f"{head} {psnr:.2f} dB" in listing.output
     (tmp_path / "good.json").write_text("{")
     broken = CliRunner().invoke(main, ["weights"], env={"SPDNNC_WEIGHTS": str(tmp_path)})
     assert broken.exit_code == 2 and "Traceback" not in broken.output
