@@ -95,7 +95,9 @@ WFT := --loss mse+rel+ssim --lr 0.001
 # Last the segmenter paper-segmenter (what `spdnnc predict paper-gray-seg` runs on a photo given
 # no --seg): specs/seg/segmenter.yaml trained on its own 1500 scenes (synth version 4, seed
 # 300000) for up to 15 epochs (~35 min on 2 AVX2 cores), shipped with its test mIoU beside two
-# class priors.
+# class priors. Then paper-gray-seg is fine-tuned on the version-4 scenes with the segmenter's
+# labels as its second channel (what it gets on a photo), until converged (17 epochs, 91 min
+# beside the study), and shipped in its place.
 weights: install
 	$(BIN)/spdnnc data synth --out $(WEIGHTS_DATA) --count 4400 --seed 7 --synth-version 2
 	$(BIN)/spdnnc data targets $(WEIGHTS_DATA)
@@ -121,6 +123,11 @@ weights: install
 	$(BIN)/spdnnc data synth --out $(WSEG_DATA) --count 1500 --seed 300000
 	BIN=$(BIN) tools/train_segmenter.sh $(WSEG_DATA) 15
 	$(PY) tools/ship.py paper-segmenter --run build/weights/paper-segmenter --data $(WSEG_DATA)
+	$(BIN)/spdnnc data labels $(WEIGHTS_V4) --model paper-segmenter -o $(WEIGHTS_V4)-seg
+	BIN=$(BIN) tools/train_shipped.sh paper-gray-seg-v4 gray+seg $(WEIGHTS_V4)-seg 30 \
+	  --target exact --loss mse+log+ssim --schedule plateau --lr 0.0005 --patience 3 \
+	  --init paper-gray-seg
+	$(PY) tools/ship.py paper-gray-seg --run build/weights/paper-gray-seg-v4 --data $(WEIGHTS_V4)-seg
 
 lint: install
 	$(BIN)/ruff check .

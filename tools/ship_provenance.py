@@ -136,7 +136,11 @@ def init_record(config: TrainConfig, start: Checkpoint | None) -> WarmStart | No
 
 
 def data_commit(data: str) -> str:
-    """The commit the data folder was rendered at (DATA.commit beside it), else HEAD's."""
+    """The commit the data folder was rendered at (DATA.commit beside it), else HEAD's; a
+    labels overlay's is its data folder's."""
+    source = labels.overlay_source(Path(data))
+    if source is not None:
+        return data_commit(str(source))
     stamp = Path(f"{data.rstrip('/')}.commit")
     if stamp.is_file():
         return stamp.read_text().strip()

@@ -85,6 +85,12 @@ def test_a_labels_overlay_is_made_from_its_data_folder(
     *source, labels = prov.data_commands(str(shipped))
     assert source == prov.data_commands(str(train_data))  # the folder the links lead to
     assert labels == f"spdnnc data labels {train_data} --model paper-segmenter -o {shipped}"
+    stamp = Path(f"{train_data}.commit")  # the commit the data folder was rendered at
+    try:
+        stamp.write_text("0123abc\n")
+        assert prov.data_commit(str(shipped)) == "0123abc"  # the overlay's is its data's
+    finally:
+        stamp.unlink()
     own = tmp_path / "own"
     got = cli("data", "labels", str(train_data), "--model", str(tiny_segmenter), "-o", str(own))
     assert got.returncode == 0, got.stderr
