@@ -12,54 +12,21 @@ from pathlib import Path
 import model_card
 import pytest
 import ship
-import torch
 from conftest import TINY_SPEC, cli
+from fakerun import made_run
 
-from spdnn_compiler.runtime.model import checkpoint
-from spdnn_compiler.runtime.model.build import instantiate, parameter_count
-from spdnn_compiler.runtime.model.checkpoint import Checkpoint
-from spdnn_compiler.runtime.model.config import Precision, TrainConfig
-from spdnn_compiler.runtime.model.plan import plan_from_spec_yaml
-from spdnn_compiler.runtime.model.records import EpochRow, RunRecord, RunStatus
+from spdnn_compiler.runtime.model.records import EpochRow
 from spdnn_compiler.runtime.model.shiprecord import ShippedRecord, read_record
 
 NAME = "tiny-gray-seg"
 
 
 def _run(folder: Path, data: Path) -> Path:
-    """A finished 1-epoch gray+seg depth run: best.pt, last.pt and config.json (not trained)."""
+    """A finished 1-epoch gray+seg depth run (not trained: seeded weights)."""
     text = TINY_SPEC.replace("channels: 1", "channels: 2")
-    spec = folder / "tiny2.yaml"
-    spec.write_text(text, encoding="utf-8")
-    run = folder / "run"
-    run.mkdir()
-    plan = plan_from_spec_yaml(text, str(spec))
-    torch.manual_seed(5)
-    net = instantiate(plan)
     given = {"input": "gray+seg", "target": "post", "epochs": 1, "batch_size": 4}
-    cfg = TrainConfig.model_validate(
-        {"data": str(data), "out": str(run), "model": [str(spec)], **given}
-    )
     row = EpochRow(epoch=1, step=2, train_loss=0.1, val_loss=0.1, val_psnr=12.0, val_rmse=0.2)
-    ckpt = Checkpoint(cfg, net.state_dict(), plan.source_sha256, spec_yaml=plan.spec_yaml, epoch=1)
-    ckpt.best_epoch, ckpt.history, ckpt.parameters = 1, [row], parameter_count(net)
-    for name in ("best.pt", "last.pt"):
-        checkpoint.save(run / name, ckpt)
-    status = RunStatus(epochs_trained=1, best_epoch=1, best_val_loss=0.1, converged=False)
-    RunRecord(
-        **dict(cfg),
-        precision_used=Precision.FP32,
-        device_used="cpu",
-        processes=1,
-        model_origin=str(spec),
-        source_sha256=plan.source_sha256,
-        settings=cfg.resolved(),
-        spec_yaml=plan.spec_yaml,
-        parameters=ckpt.parameters,
-        torch=torch.__version__,
-        status=status,
-    ).write(run)
-    return run
+    return made_run(folder, text, data, given, row, seed=5)
 
 
 @pytest.fixture(scope="module")

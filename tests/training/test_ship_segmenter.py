@@ -17,17 +17,13 @@ import ship_segmenter
 import torch
 from click.testing import CliRunner
 from conftest import SEG_SPEC
+from fakerun import made_run
 
 from spdnn_compiler.cli import main
 from spdnn_compiler.errors import ModelError
 from spdnn_compiler.runtime.data.classes import NUM_CLASSES
 from spdnn_compiler.runtime.data.dataset import DepthDataset
-from spdnn_compiler.runtime.model import checkpoint
-from spdnn_compiler.runtime.model.build import instantiate, parameter_count
-from spdnn_compiler.runtime.model.checkpoint import Checkpoint
-from spdnn_compiler.runtime.model.config import Precision, TrainConfig
-from spdnn_compiler.runtime.model.plan import plan_from_spec_yaml
-from spdnn_compiler.runtime.model.records import EpochRow, RunRecord, RunStatus
+from spdnn_compiler.runtime.model.records import EpochRow
 from spdnn_compiler.runtime.model.shiprecord import SegmenterRecord, read_record
 from spdnn_compiler.runtime.train.segmentation import split_input
 
@@ -35,38 +31,10 @@ NAME = "paper-segmenter"
 
 
 def _run(folder: Path, data: Path) -> Path:
-    """A finished 1-epoch segmentation run: best.pt, last.pt and config.json (not trained)."""
-    spec = folder / "tinyseg.yaml"
-    spec.write_text(SEG_SPEC, encoding="utf-8")
-    run = folder / "run"
-    run.mkdir()
-    plan = plan_from_spec_yaml(SEG_SPEC, str(spec))
-    torch.manual_seed(3)
-    net = instantiate(plan)
+    """A finished 1-epoch segmentation run (not trained: seeded weights)."""
     given = {"task": "segmentation", "input": "gray", "target": "exact", "epochs": 1}
-    cfg = TrainConfig.model_validate(
-        {"data": str(data), "out": str(run), "model": [str(spec)], "batch_size": 4, **given}
-    )
     row = EpochRow(epoch=1, step=2, train_loss=2.1, val_loss=2.0, val_miou=0.1, val_accuracy=0.4)
-    weights = net.state_dict()
-    ckpt = Checkpoint(cfg, weights, plan.source_sha256, spec_yaml=plan.spec_yaml, epoch=1)
-    ckpt.best_epoch, ckpt.history, ckpt.parameters = 1, [row], parameter_count(net)
-    for name in ("best.pt", "last.pt"):
-        checkpoint.save(run / name, ckpt)
-    status = RunStatus(epochs_trained=1, best_epoch=1, best_val_loss=2.0, converged=False)
-    used = {"precision_used": Precision.FP32, "device_used": "cpu", "processes": 1}
-    model = {"model_origin": str(spec), "source_sha256": plan.source_sha256}
-    RunRecord(
-        **dict(cfg),
-        **used,
-        **model,
-        settings=cfg.resolved(),
-        spec_yaml=plan.spec_yaml,
-        parameters=ckpt.parameters,
-        torch=torch.__version__,
-        status=status,
-    ).write(run)
-    return run
+    return made_run(folder, SEG_SPEC, data, {**given, "batch_size": 4}, row, seed=3)
 
 
 def _labels(data: Path, split: str) -> torch.Tensor:
