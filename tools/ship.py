@@ -299,7 +299,8 @@ def main(argv: list[str] | None = None) -> None:
     old = read_record(record_path) if record_path.is_file() else None  # the model it replaces
     began = origin(RunRecord.read(args.run).config)  # before the new model is written
     replaced = old if isinstance(old, ShippedRecord) else None
-    old_model = load_for_inference([str(target)]) if replaced is not None else None
+    known = replaced is not None and target.is_file()  # the old weights, to evaluate again
+    old_model = load_for_inference([str(target)]) if known else None
     target.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
