@@ -15,7 +15,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import asdict
+from typing import get_args
 
+from ..data.choices import Labels
 from . import paper_numbers
 from .convergence import ANNEALED, unannealed
 from .results import Ablation, Claim, Method, StudyResults
@@ -268,7 +270,7 @@ def segmentation_claims(results: StudyResults) -> list[Claim]:
     """Segmentation helps, with the exact labels (an upper bound) and with predicted ones."""
     pairs = list(_pairs(results, "input", "gray+seg", "gray"))
     claims: list[Claim] = []
-    for labels in ("exact", "predicted"):
+    for labels in get_args(Labels):
         cid, title = f"seg-{labels}", f"Segmentation ({labels} labels) helps"
         mine = [(a, b) for a, b in pairs if labels_of(results, results.runs[a]) == labels]
         if not mine:
