@@ -32,8 +32,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 import spdnn_compiler
 from spdnn_compiler.errors import SpdnnError
+from spdnn_compiler.fileio import parse_json, read_bounded
+from spdnn_compiler.validation import problem
 
 MAX_DEPTH = 80.0
+MAX_FILE_BYTES = 1024 * 1024  # PHOTOS.json
 BANDS = ((0.0, 20.0), (20.0, 40.0), (40.0, MAX_DEPTH))
 Box = tuple[int, int, int, int]  # top, bottom, left, right
 
@@ -82,13 +85,13 @@ def scores(depth: np.ndarray, photo: Photo) -> dict[str, float]:
 
 def read_photos(path: Path) -> list[Photo]:
     """PHOTOS.json as typed entries (a SpdnnError naming the file for anything wrong)."""
+    raw = parse_json(read_bounded(path, MAX_FILE_BYTES, "photos file"), "photos file", str(path))
+    if not isinstance(raw, list) or not 0 < len(raw) <= 1000:
+        raise SpdnnError(f"{path}: a list of 1 to 1000 photos is expected")
     try:
-        raw = json.loads(path.read_text()[:1_000_000])
-        if not isinstance(raw, list) or not 0 < len(raw) <= 1000:
-            raise SpdnnError(f"{path}: a list of 1 to 1000 photos is expected")
         return [Photo.model_validate(entry) for entry in raw]
-    except (OSError, ValueError, ValidationError) as exc:
-        raise SpdnnError(f"{path}: {str(exc).splitlines()[0][:300]}") from None
+    except ValidationError as exc:
+        raise SpdnnError(f"{path}: {problem(exc)}") from None
 
 
 def check(photo: Photo, depth: np.ndarray) -> None:

@@ -58,7 +58,10 @@ def test_a_bad_file_or_box_is_refused(bench: ModuleType, tmp_path: Path) -> None
     for text, message in (
         ("{", "Expecting"),
         ("[]", "a list of 1 to 1000 photos"),
-        ('[{"photo": "a.png", "boxes": [], "x": 1}]', "validation error"),
+        (
+            '[{"photo": "a.png", "boxes": [], "x": 1}]',
+            "'boxes' is invalid: List should have at least 1",
+        ),
     ):
         path.write_text(text)
         with pytest.raises(SpdnnError, match=message):
