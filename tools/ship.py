@@ -173,15 +173,19 @@ def evaluate(loaded: Loaded, data: str) -> tuple[dict[str, Metrics], dict[str, M
 def shortcut_data(loaded: Loaded, data: str) -> tuple[dict[str, float], dict[str, PhotoShortcut]]:
     """Photometric invariance (test PSNR by input change) and the brightness shortcut on
     photos (gray-input models only: photos carry no class-id map)."""
-    invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
     gray = loaded.channels == 1
     shortcut = brightness_shortcut(_predict(loaded), sample_photos()) if gray else {}
     photos = {
         k: PhotoShortcut(pearson=p, partial_given_row=q, outdoor=k in OUTDOOR)
         for k, (p, q) in shortcut.items()
     }
-    psnr = {k: v for k, m in invariance.items() if (v := m["psnr"]) is not None}
-    return psnr, photos
+    return photometric(loaded, data), photos
+
+
+def photometric(loaded: Loaded, data: str) -> dict[str, float]:
+    """Test PSNR by input change (brightness, gamma)."""
+    invariance = photometric_invariance(loaded.model, data, loaded.inputs.value, loaded.size)
+    return {k: v for k, m in invariance.items() if (v := m["psnr"]) is not None}
 
 
 def labels_kind(data: str) -> Labels:
@@ -252,15 +256,15 @@ def record(
 
 
 def previous_on(old: ShippedRecord, model: Loaded | None, data: str) -> Previous:
-    """The replaced model's headline figures; measured again on ``data``'s test split (exact
-    truth, photometric invariance) when its record's are on another data folder."""
+    """The replaced model's headline figures; with its weights (``model``, loaded when its
+    record's figures are on another data folder), measured again on ``data``'s test split
+    (exact truth, photometric invariance)."""
     previous = old.replaced()
-    if model is None or old.data.folder == data:
+    if model is None:
         return previous
     test = evaluate_model(model.model, data, inputs=model.inputs.value, size=model.size)
-    photometric, _ = shortcut_data(model, data)
     return previous.model_copy(
-        update={"test": test.metrics, "photometric": photometric, "data": data}
+        update={"test": test.metrics, "photometric": photometric(model, data), "data": data}
     )
 
 
@@ -299,8 +303,9 @@ def main(argv: list[str] | None = None) -> None:
     old = read_record(record_path) if record_path.is_file() else None  # the model it replaces
     began = origin(RunRecord.read(args.run).config)  # before the new model is written
     replaced = old if isinstance(old, ShippedRecord) else None
-    known = replaced is not None and target.is_file()  # the old weights, to evaluate again
-    old_model = load_for_inference([str(target)]) if known else None
+    # The old weights, to evaluate again on this model's data when it was tested on other data.
+    again = replaced is not None and replaced.data.folder != args.data and target.is_file()
+    old_model = load_for_inference([str(target)]) if again else None
     target.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.save(target, dataclasses.replace(ckpt, optimizer=None, rng=None))
     loaded = load_for_inference([str(target)])
