@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from spdnn_compiler.runtime.data.inputs import Inputs
+from spdnn_compiler.runtime.model.shipped import NAME
 from spdnn_compiler.runtime.model.shiprecord import (
     AnyRecord,
     Metrics,
@@ -126,7 +127,7 @@ def _fine_tuned(r: ShippedRecord) -> list[str]:
         return []
     made = (
         f"the `spdnnc train --out {Path(init.start).parent}` below"
-        if "/" in init.start or init.start.endswith(".pt")
+        if not NAME.match(init.start)
         else "the commands below but the last training"  # a shipped model's name
     )
     return [
