@@ -28,7 +28,7 @@ MAX_RECORD_BYTES = 1 << 16
 def data_fingerprint(data: str | Path | DataSource) -> str:
     """sha256 of the data folder's split and of every sample file's size and mtime. ``data``:
     a folder, or its source already opened (not opened again; the same value)."""
-    source = open_source(data if isinstance(data, DataSource) else Path(data))
+    source = open_source(data)
     digest = hashlib.sha256(json.dumps(source.split, sort_keys=True).encode())
     for name in sorted(source.samples):
         paths = [source.samples[name].left, source.samples[name].right]

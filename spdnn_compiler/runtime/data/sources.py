@@ -149,7 +149,7 @@ def _read_calib(path: Path, cameras: tuple[int, int]) -> StereoCalib:
     return read_stereo_calib(path, cameras)
 
 
-def open_source(root: Path | DataSource) -> DataSource:
+def open_source(root: str | Path | DataSource) -> DataSource:
     """Detect the layout of ``root``: synth (manifest.json), KITTI stereo, or a DataError.
 
     A :class:`DataSource` is returned as it is, so callers may hand on one already opened.

@@ -123,7 +123,7 @@ def predictions(
     model: torch.nn.Module, data: str | Path | DataSource, names: list[str], size: tuple[int, int]
 ) -> Iterator[tuple[str, np.ndarray, tuple[int, int]]]:
     """(name, predicted class ids (h,w) uint8 at the model's size, the image's own (H, W))."""
-    source = open_source(data if isinstance(data, DataSource) else Path(data))
+    source = open_source(data)
     for start in range(0, len(names), BATCH):
         chunk = names[start : start + BATCH]
         grays = [read_gray_unit(source.samples[n].left, photo_only=True) for n in chunk]
@@ -237,7 +237,7 @@ def write_labels(
     at ``record`` (never through the overlay's links); returns it and whether it was written.
     ``data``: a folder, or its source already opened. ``desc``: its progress on stderr
     (:class:`..progress.Progress`); None: none."""
-    source = open_source(data if isinstance(data, DataSource) else Path(data))
+    source = open_source(data)
     semantic = overlay / SEMANTIC
     old = read_record(record)
     if old is not None and _unchanged(old, key, semantic):
